@@ -160,6 +160,22 @@ class Table:
             out.append(float(v))
         return out
 
+    def strings(self, name: str, *, length: int | None = None,
+                choices: tuple[str, ...] | None = None) -> list[str]:
+        """Read an array of strings, each one of ``choices`` if given."""
+        self._used.add(name)
+        raw = self.data.get(name)
+        allowed = f" out of {', '.join(choices)}" if choices else ""
+        if (not isinstance(raw, list) or not all(isinstance(v, str) for v in raw)
+                or (length is not None and len(raw) != length)):
+            n = f"{length} " if length is not None else ""
+            raise self.error(name, f"expected an array of {n}strings{allowed}, got {raw!r}")
+        if choices is not None:
+            for i, v in enumerate(raw):
+                if v not in choices:
+                    raise self.error(f"{name}[{i}]", f"{v!r} is not allowed; allowed:{allowed[4:]}")
+        return list(raw)
+
     def table(self, name: str, *, required: bool = True) -> "Table | None":
         """Read a sub-table; ``None`` if optional and absent."""
         if name not in self.data:
