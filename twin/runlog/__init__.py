@@ -1,0 +1,13 @@
+"""Run logs: MCAP files of a simulated run that open directly in Rerun.
+
+The simulator writes a log with :class:`RunLogWriter` (one ``append`` per block
+of ticks); analysis reads it back with :func:`read_log`; ``twin view`` and
+``twin replay`` (``twin/logview_cli.py``) show it in Rerun. See
+``twin/runlog/writer.py`` for the topics and schemas.
+"""
+from twin.runlog.channels import AIR_GAP_M, standard_channels, standard_limits
+from twin.runlog.reader import LogInfo, log_info, read_events, read_log, read_shapes, read_view
+from twin.runlog.writer import EVENT_KINDS, Channel, RunLogWriter
+
+__all__ = ["AIR_GAP_M", "EVENT_KINDS", "Channel", "LogInfo", "RunLogWriter", "log_info", "read_events",
+           "read_log", "read_shapes", "read_view", "standard_channels", "standard_limits"]

@@ -1,0 +1,71 @@
+"""Rerun blueprint (``RUN.rbl``) for a run log opened directly in Rerun.
+
+When Rerun opens ``RUN.mcap`` it names the recording's application id after the
+file stem (``RUN``, dots replaced by ``_``); a blueprint saved for that id is
+applied when it is opened alongside (``rerun RUN.mcap RUN.rbl``). Rerun's MCAP
+importer turns every JointState view topic into the entity
+``<topic>/position`` holding ``Scalars`` with one named line per value.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Mapping, Sequence
+
+#: channels shown on the first tab, in this order; the others go to a second tab
+MAIN_CHANNELS = ("deflection", "control_current", "coil_voltage", "speed")
+LIMIT_COLOR = (230, 40, 40)
+TIMELINE = "message_log_time"
+
+
+def application_id(log_path) -> str:
+    """Application id Rerun gives a recording opened from ``log_path``."""
+    return Path(log_path).stem.replace(".", "_")
+
+
+def _views(channel, limits: Mapping[str, object]):
+    import rerun as rr
+    import rerun.blueprint as rrb
+
+    unit = channel.view_unit or channel.unit
+    out = []
+    for group, _ in channel.view_groups():
+        topic = channel.view_topic(group)
+        key = f"{channel.name}/{group}" if group else channel.name
+        contents = [f"{topic}/position"]
+        overrides = {}
+        if key in limits or channel.name in limits:
+            lim = "/view/limits/" + topic[len("/view/"):] + "/position"
+            contents.append(lim)
+            overrides[lim] = rr.SeriesLines(colors=[LIMIT_COLOR, LIMIT_COLOR], widths=[1.5, 1.5])
+        title = f"{channel.name} {group}".strip() + f" [{unit}]"
+        out.append(rrb.TimeSeriesView(name=title, origin="/", contents=contents, overrides=overrides))
+    return out
+
+
+def make_blueprint(channels: Sequence, limits: Mapping[str, object] | None = None):
+    """Return the ``rerun.blueprint.Blueprint`` for a log with ``channels``."""
+    import rerun.blueprint as rrb
+
+    limits = dict(limits or {})
+    by_name = {c.name: c for c in channels}
+    main = [v for n in MAIN_CHANNELS if n in by_name for v in _views(by_name[n], limits)]
+    rest = [v for c in channels if c.name not in MAIN_CHANNELS for v in _views(c, limits)]
+    deflection = [v for v in main[:len(by_name["deflection"].view_groups())]] if "deflection" in by_name else []
+    others = main[len(deflection):]
+    rows = []
+    if deflection:
+        rows.append(rrb.Horizontal(*deflection, name="deflection"))
+    if others:
+        rows.append(rrb.Horizontal(*others, name="actuators"))
+    rows.append(rrb.TextLogView(name="events", origin="/log"))
+    tabs = [rrb.Vertical(*rows, row_shares=[3, 3, 1][-len(rows):], name="run")]
+    if rest:
+        tabs.append(rrb.Grid(*rest, name="signals"))
+    return rrb.Blueprint(rrb.Tabs(*tabs), rrb.TimePanel(timeline=TIMELINE), collapse_panels=False)
+
+
+def write_blueprint(log_path, channels: Sequence, limits: Mapping[str, object] | None = None) -> Path:
+    """Write ``<stem>.rbl`` beside ``log_path``; return its path."""
+    out = Path(log_path).with_suffix(".rbl")
+    make_blueprint(channels, limits).save(application_id(log_path), str(out))
+    return out

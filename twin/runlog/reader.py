@@ -1,0 +1,195 @@
+"""Read run logs back (through the ``mcap`` library) for analysis and tests.
+
+Complete logs are read through their chunk index, so a channel's chunks are the
+only ones decompressed. A log without summary (the writing process was killed)
+is scanned from the start and read up to its last complete chunk.
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from mcap.exceptions import McapError
+from mcap.reader import make_reader
+from mcap.records import Attachment, Channel, Chunk, Message, Metadata, Schema
+from mcap.stream_reader import StreamReader, breakup_chunk
+
+from twin.runlog import schemas
+
+
+@dataclass
+class LogInfo:
+    """What a log says about itself.
+
+    Attributes
+    ----------
+    complete : bool
+        True only if the writer closed the log after a finished run.
+    indexed : bool
+        True if the file has its summary (false for a killed writer).
+    metadata : dict of str to dict
+        MCAP metadata records by name (``twin.run``, ``twin.units``, ...).
+    attachments : dict of str to bytes
+        Attached files by name.
+    channels : dict of str to dict
+        Per logged channel: fields, unit, dtype.
+    topics : list of str
+        Every MCAP topic.
+    tick_ns : int
+        Duration of a tick (ns).
+    """
+
+    complete: bool
+    indexed: bool
+    metadata: dict = field(default_factory=dict)
+    attachments: dict = field(default_factory=dict)
+    channels: dict = field(default_factory=dict)
+    topics: list = field(default_factory=list)
+    tick_ns: int = 25_000
+
+
+def _scan(path):
+    """Yield every record of a possibly truncated MCAP file, messages out of their chunks."""
+    with open(path, "rb") as f:
+        records = StreamReader(f, skip_magic=False).records
+        while True:
+            try:
+                rec = next(records)
+            except StopIteration:
+                return
+            except (McapError, EOFError, ValueError, IndexError, OSError, Exception) as exc:  # truncated tail
+                if isinstance(exc, (KeyboardInterrupt,)):
+                    raise
+                return
+            if isinstance(rec, Chunk):
+                try:
+                    yield from breakup_chunk(rec)
+                except Exception:  # a chunk cut short cannot be decompressed
+                    return
+            else:
+                yield rec
+
+
+def _indexed(path) -> bool:
+    try:
+        with open(path, "rb") as f:
+            make_reader(f).get_summary()
+        return True
+    except Exception:
+        return False
+
+
+def log_info(path) -> LogInfo:
+    """Return metadata, attachments, channels and completeness of a log."""
+    path = Path(path)
+    info = LogInfo(complete=False, indexed=_indexed(path))
+    for rec in _scan(path):
+        if isinstance(rec, Metadata):
+            info.metadata[rec.name] = dict(rec.metadata)
+        elif isinstance(rec, Attachment):
+            info.attachments[rec.name] = bytes(rec.data)
+        elif isinstance(rec, Channel) and rec.topic not in info.topics:
+            info.topics.append(rec.topic)
+    info.channels = {k: json.loads(v) for k, v in info.metadata.get("twin.channels", {}).items()}
+    info.tick_ns = int(info.metadata.get("twin.run", {}).get("tick_ns", 25_000))
+    info.complete = info.metadata.get("twin.run.end", {}).get("complete") == "true"
+    return info
+
+
+def _messages(path, topics: set[str], end_ns: int | None = None):
+    """Yield ``(topic, log_time, data)`` of ``topics``, in log-time order where indexed."""
+    if _indexed(path):
+        with open(path, "rb") as f:
+            for _, ch, msg in make_reader(f).iter_messages(topics=sorted(topics), end_time=end_ns):
+                yield ch.topic, msg.log_time, msg.data
+        return
+    ids: dict[int, str] = {}
+    out = []
+    for rec in _scan(path):
+        if isinstance(rec, Channel):
+            ids[rec.id] = rec.topic
+        elif isinstance(rec, Message) and ids.get(rec.channel_id) in topics:
+            if end_ns is None or rec.log_time < end_ns:
+                out.append((rec.log_time, ids[rec.channel_id], rec.data))
+    out.sort(key=lambda r: r[0])
+    for t, topic, data in out:
+        yield topic, t, data
+
+
+def _ticks(t_s: float | None, tick_ns: int) -> int | None:
+    return None if t_s is None else int(round(t_s * 1e9 / tick_ns))
+
+
+def read_log(path, channel: str, t_from: float | None = None, t_to: float | None = None):
+    """Read one full-rate channel.
+
+    Parameters
+    ----------
+    path : str or Path
+        The ``.mcap`` log.
+    channel : str
+        Channel name (e.g. ``"deflection"``).
+    t_from, t_to : float, optional
+        Time window (s from the start of the run), ``[t_from, t_to)``.
+
+    Returns
+    -------
+    ticks : ndarray of int64 (n,)
+        Tick of every row.
+    values : ndarray (n, nfields)
+        Values in the channel's SI unit and stored dtype.
+    """
+    info = log_info(path)
+    if channel not in info.channels:
+        raise KeyError(f"{path}: no channel {channel!r}; channels are {sorted(info.channels)}")
+    meta = info.channels[channel]
+    k0, k1 = _ticks(t_from, info.tick_ns), _ticks(t_to, info.tick_ns)
+    ticks, values = [], []
+    for _, _, data in _messages(path, {f"/full/{channel}"}, None if k1 is None else k1 * info.tick_ns):
+        b = schemas.Block.FromString(data)
+        a = np.frombuffer(b.data, np.dtype(b.dtype)).reshape(b.tick_count, b.field_count)
+        t = b.first_tick + np.arange(b.tick_count, dtype=np.int64)
+        keep = np.ones(len(t), bool)
+        if k0 is not None:
+            keep &= t >= k0
+        if k1 is not None:
+            keep &= t < k1
+        if keep.any():
+            ticks.append(t[keep])
+            values.append(a[keep])
+    if not ticks:
+        return np.zeros(0, np.int64), np.zeros((0, len(meta["fields"])), np.dtype(meta["dtype"]))
+    return np.concatenate(ticks), np.concatenate(values)
+
+
+def read_view(path, topic: str):
+    """Read a view (JointState) topic; return ``(log_time_ns (n,), names, values (n, k))``."""
+    times, rows, names = [], [], ()
+    for _, t, data in _messages(path, {topic}):
+        _, names, v = schemas.decode_jointstate(data)
+        times.append(t)
+        rows.append(v)
+    return np.array(times, np.int64), names, (np.array(rows) if rows else np.zeros((0, len(names))))
+
+
+def read_events(path) -> list[dict]:
+    """Return every event as a dict with ``tick``, ``kind``, ``text``, ``value``."""
+    out = []
+    for _, _, data in _messages(path, {"/events"}):
+        e = schemas.Event.FromString(data)
+        out.append({"tick": e.tick, "kind": e.kind, "text": e.text, "value": e.value})
+    return out
+
+
+def read_shapes(path):
+    """Return the logged deflection shapes: ``(ticks (n,), z_m (n, nn), x_m (n, nn), y_m (n, nn))``."""
+    ticks, z, x, y = [], [], [], []
+    for _, _, data in _messages(path, {"/shape"}):
+        s = schemas.Shape.FromString(data)
+        ticks.append(s.tick)
+        z.append(list(s.z_m))
+        x.append(list(s.x_m))
+        y.append(list(s.y_m))
+    return np.array(ticks, np.int64), np.array(z), np.array(x), np.array(y)
