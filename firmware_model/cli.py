@@ -1,0 +1,131 @@
+"""``twin firmware ...``: register map, test-bench vectors, vector check, verification."""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+
+def register(subparsers) -> None:
+    """Add the ``firmware`` subcommand group to the ``twin`` CLI."""
+    fw = subparsers.add_parser("firmware", help="FPGA fixed-point controller model")
+    sub = fw.add_subparsers(dest="firmware_command", metavar="SUBCOMMAND")
+    fw.set_defaults(func=lambda args: (fw.print_help(), 2)[1])
+
+    p = sub.add_parser("registers", help="register map of a parameter set")
+    p.add_argument("params", help="parameter-set TOML file")
+    p.add_argument("--json", dest="json_out", help="also write the map as JSON to this file")
+    p.set_defaults(func=_registers)
+
+    p = sub.add_parser("vectors", help="write HDL test-bench vectors")
+    p.add_argument("source", help="parameter-set TOML file (scenario files: not yet, needs the simulator)")
+    p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--stimulus", choices=("synthetic", "synthetic_full_range"), default="synthetic")
+    p.add_argument("--ticks", type=int, default=4000)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--force", action="store_true", help="overwrite a non-empty --out")
+    p.set_defaults(func=_vectors)
+
+    p = sub.add_parser("check", help="re-verify a vector set (e.g. an RTL dump) against the model")
+    p.add_argument("dir", help="vector directory (header.json + vectors.csv)")
+    p.set_defaults(func=_check)
+
+    p = sub.add_parser("verify", help="bit-exactness, fixed-vs-float error, saturation counts")
+    p.add_argument("params", help="parameter-set TOML file")
+    p.add_argument("--ticks", type=int, default=20000)
+    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--json", dest="json_out", help="also write the report as JSON to this file")
+    p.set_defaults(func=_verify)
+
+
+def register_map(params_path) -> dict:
+    """Register map of a parameter file as a JSON-ready dict."""
+    from firmware_model import regmap as rm
+    from firmware_model.params import build_registers, load_params, register_names
+    rs = build_registers(load_params(params_path))
+    names = register_names()
+    rows = []
+    for i, v in enumerate(rs.regs):
+        row = {"index": i, "name": names[i], "value": int(v)}
+        if i in rs.coefficients:
+            c = rs.coefficients[i]
+            row.update(origin=c.key, physical=c.physical, unit=c.unit, real=c.real,
+                       quantised=c.quantised, rel_error=c.rel_error,
+                       format=f"s18 mantissa, value = m * 2^-{c.shift} (shift in register {i + 1})")
+        elif i in rs.limits:
+            o, val, unit = rs.limits[i]
+            row.update(origin=o, physical=val, unit=unit)
+        elif i == rm.R_VERSION:
+            row.update(origin="datapath version")
+        else:
+            row.update(origin="shift of register %d" % (i - 1), format="u6 right shift")
+        rows.append(row)
+    return {"params": str(params_path), "name": rs.params.name, "nreg": len(rows), "registers": rows}
+
+
+def _registers(args) -> int:
+    m = register_map(args.params)
+    print(f"# register map of {m['name']} ({args.params}), {m['nreg']} int64 registers")
+    print(f"{'idx':>3} {'name':<20} {'value':>16}  {'origin':<40} {'real':>14} {'rel err':>10}")
+    for r in m["registers"]:
+        real = f"{r['real']:.6g}" if "real" in r else ""
+        err = f"{r['rel_error']:.2e}" if "rel_error" in r else ""
+        print(f"{r['index']:>3} {r['name']:<20} {r['value']:>16}  {r.get('origin', ''):<40} {real:>14} {err:>10}")
+    if args.json_out:
+        Path(args.json_out).write_text(json.dumps(m, indent=1) + "\n")
+    return 0
+
+
+def _vectors(args) -> int:
+    from firmware_model.stimulus import synthetic_adc
+    from firmware_model.vectors import write_vectors
+    if args.source.endswith(".toml") and "[[step]]" in Path(args.source).read_text():
+        print("error: scenario sources need the simulator (not available yet); "
+              "pass a parameter-set file", file=sys.stderr)
+        return 2
+    adc = synthetic_adc(args.ticks, seed=args.seed, full_range=args.stimulus.endswith("full_range"))
+    try:
+        out = write_vectors(args.out, args.source, adc, {"stimulus": args.stimulus,
+                                                          "seed": args.seed, "ticks": args.ticks},
+                            force=args.force)
+    except FileExistsError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(f"wrote {args.ticks} ticks to {out}/header.json, {out}/vectors.csv")
+    return 0
+
+
+def _check(args) -> int:
+    from firmware_model.vectors import check_vectors
+    r = check_vectors(args.dir)
+    if r.ok:
+        print(f"OK: {r.ticks} ticks, every column matches the model")
+        return 0
+    print(f"MISMATCH: {r.mismatches} cells differ; first at tick {r.first_tick}, "
+          f"column {r.first_column}: model {r.expected}, file {r.found}")
+    return 1
+
+
+def _verify(args) -> int:
+    from firmware_model.verify import verify_params
+    rep = verify_params(args.params, ticks=args.ticks, seed=args.seed)
+    print(f"# verify {rep['name']} ({rep['params']}), {rep['ticks']} ticks synthetic, seed {rep['seed']}")
+    for key in ("bit_exact", "bit_exact_full_range"):
+        b = rep[key]
+        print(f"{key:<22} ticks {b['ticks']:>6}  samples {b['samples_compared']:>8}  "
+              f"duty mism {b['duty_mismatches']}  state mism {b['state_mismatches']}  "
+              f"counter mism {b['counter_mismatches']}")
+    ff = rep["fixed_vs_float"]
+    print(f"{'fixed - float':<14} {'duty max':>9} {'duty rms':>9} {'I* max':>9} {'I* rms':>9}  (LSB)")
+    for ch in ff["duty_lsb"]:
+        d, i = ff["duty_lsb"][ch], ff["icmd_lsb"][ch]
+        print(f"{ch:<14} {d['max']:>9.3f} {d['rms']:>9.3f} {i['max']:>9.3f} {i['rms']:>9.3f}")
+    print("counters: " + ", ".join(f"{k}={v}" for k, v in ff["counters"].items() if v))
+    q = max(abs(v["rel_error"]) for v in rep["quantisation"].values())
+    print(f"largest coefficient quantisation error: {q:.2e} (relative)")
+    print("closed-loop comparison: not wired (needs the simulator; see verify.closed_loop_compare)")
+    print("RESULT:", "bit-exact" if rep["ok"] else "MISMATCH")
+    if args.json_out:
+        Path(args.json_out).write_text(json.dumps(rep, indent=1) + "\n")
+    return 0 if rep["ok"] else 1

@@ -1,0 +1,162 @@
+"""Test-bench vectors: write a stimulus/response set, re-check one against the model.
+
+Format (documented in DATAPATH.md, "Vector files"): a directory with
+
+``header.json``
+    format name and version, datapath version, tick count, column names
+    and their formats, the register array loaded (``registers``, NREG
+    ints, with names), the state before tick 0 (``initial_state``),
+    parameter provenance and free ``meta``.
+``vectors.csv``
+    one header line of column names, then one line per tick of decimal
+    integers: ``tick``, 8 ADC codes, 4 duties, then the NSTATE state
+    registers *after* the tick.
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from firmware_model import formats as fm
+from firmware_model import regmap as rm
+from firmware_model.kernel import fw_run, make_counters, make_state
+from firmware_model.params import build_registers, load_params, register_names
+
+FORMAT_NAME = "amb-twin-firmware-vectors"
+FORMAT_VERSION = 1
+ADC_COLUMNS = [f"adc_pos_{c}" for c in fm.CHANNEL_NAMES] + [f"adc_cur_{c}" for c in fm.CHANNEL_NAMES]
+DUTY_COLUMNS = [f"duty_{c}" for c in fm.CHANNEL_NAMES]
+
+
+def columns() -> list[str]:
+    """All CSV column names in order."""
+    return ["tick"] + ADC_COLUMNS + DUTY_COLUMNS + rm.state_names()
+
+
+def write_vectors(out_dir, params_path, adc_codes: np.ndarray, meta: dict, *,
+                  force: bool = False, initial_state: np.ndarray | None = None) -> Path:
+    """Run the fixed-point model over ADC codes and write a vector set.
+
+    Parameters
+    ----------
+    out_dir : str or Path
+        Target directory; created. Must be empty or absent unless ``force``.
+    params_path : str or Path
+        Parameter-set TOML file.
+    adc_codes : numpy.ndarray
+        int64 ``(N, 8)`` ADC codes per tick (e.g. recorded by the simulator).
+    meta : dict
+        Free JSON-serialisable provenance (scenario, seed, ...).
+    force : bool
+        Overwrite the files of a non-empty directory.
+    initial_state : numpy.ndarray, optional
+        int64 ``(NSTATE,)`` state before tick 0 (zeros by default).
+
+    Returns
+    -------
+    Path
+        ``out_dir``.
+
+    Raises
+    ------
+    FileExistsError
+        If ``out_dir`` is non-empty and ``force`` is false.
+    """
+    out = Path(out_dir)
+    if out.exists() and any(out.iterdir()) and not force:
+        raise FileExistsError(f"{out} is not empty (use --force to overwrite)")
+    out.mkdir(parents=True, exist_ok=True)
+    rs = build_registers(load_params(params_path))
+    adc = np.ascontiguousarray(adc_codes, dtype=np.int64)
+    if adc.ndim != 2 or adc.shape[1] != fm.NADC:
+        raise ValueError(f"adc_codes must be (N, {fm.NADC}), got {adc.shape}")
+    if adc.min(initial=0) < fm.ADC_MIN or adc.max(initial=0) > fm.ADC_MAX:
+        raise ValueError("adc_codes outside the signed 16-bit range")
+    n = adc.shape[0]
+    state0 = make_state() if initial_state is None else np.array(initial_state, dtype=np.int64)
+    state = state0.copy()
+    counters = make_counters()
+    duty = np.zeros((n, fm.NCHANNEL), np.int64)
+    trace = np.zeros((n, rm.NSTATE), np.int64)
+    fw_run(rs.regs, state, counters, adc, duty, trace)
+    table = np.hstack([np.arange(n, dtype=np.int64)[:, None], adc, duty, trace])
+    fmts = rm.state_formats()
+    header = {
+        "format": FORMAT_NAME, "format_version": FORMAT_VERSION,
+        "datapath_version": rm.DATAPATH_VERSION, "ticks": n,
+        "columns": columns(),
+        "column_formats": {"tick": "tick index, 25 us each",
+                           **{c: "s16 ADC code" for c in ADC_COLUMNS},
+                           **{c: "s13 PWM compare, FPGA counts (100 MHz), |duty| <= 2187"
+                              for c in DUTY_COLUMNS},
+                           **{n_: fmts[i % rm.NSTATE_CH] for i, n_ in enumerate(rm.state_names())}},
+        "state_columns_are": "state registers after the tick",
+        "registers": [int(r) for r in rs.regs],
+        "register_names": register_names(),
+        "initial_state": [int(s) for s in state0],
+        "counters_final": dict(zip(rm.COUNTER_NAMES, map(int, counters))),
+        "params_file": str(params_path), "params_name": rs.params.name,
+        "meta": meta,
+    }
+    (out / "header.json").write_text(json.dumps(header, indent=1) + "\n")
+    with (out / "vectors.csv").open("w") as fh:
+        fh.write(",".join(columns()) + "\n")
+        np.savetxt(fh, table, fmt="%d", delimiter=",")
+    return out
+
+
+@dataclass
+class CheckResult:
+    """Outcome of :func:`check_vectors`."""
+    ticks: int
+    mismatches: int                 # number of mismatching (tick, column) cells
+    first_tick: int | None = None
+    first_column: str | None = None
+    expected: int | None = None     # model value at the first mismatch
+    found: int | None = None        # file value at the first mismatch
+
+    @property
+    def ok(self) -> bool:
+        """True if every cell matched."""
+        return self.mismatches == 0
+
+
+def read_vectors(vec_dir) -> tuple[dict, np.ndarray]:
+    """Read a vector set; returns ``(header, table int64 (N, ncol))``."""
+    d = Path(vec_dir)
+    header = json.loads((d / "header.json").read_text())
+    if header.get("format") != FORMAT_NAME:
+        raise ValueError(f"{d}: not a {FORMAT_NAME} set")
+    with (d / "vectors.csv").open() as fh:
+        cols = fh.readline().strip().split(",")
+        table = np.loadtxt(fh, dtype=np.int64, delimiter=",", ndmin=2)
+    if cols != header["columns"]:
+        raise ValueError(f"{d}: CSV columns differ from header.json")
+    return header, table
+
+
+def check_vectors(vec_dir) -> CheckResult:
+    """Re-run the model on a vector set's ADC codes and compare every column.
+
+    The registers and initial state are taken from ``header.json`` (what
+    the RTL was loaded with), so a dump from an RTL simulation in the same
+    format can be checked directly.
+    """
+    header, table = read_vectors(vec_dir)
+    n = table.shape[0]
+    regs = np.array(header["registers"], dtype=np.int64)
+    state = np.array(header["initial_state"], dtype=np.int64)
+    adc = np.ascontiguousarray(table[:, 1:1 + fm.NADC])
+    duty = np.zeros((n, fm.NCHANNEL), np.int64)
+    trace = np.zeros((n, rm.NSTATE), np.int64)
+    fw_run(regs, state, make_counters(), adc, duty, trace)
+    expect = np.hstack([np.arange(n, dtype=np.int64)[:, None], adc, duty, trace])
+    bad = expect != table
+    count = int(bad.sum())
+    if count == 0:
+        return CheckResult(n, 0)
+    k, j = np.argwhere(bad)[0]
+    return CheckResult(n, count, int(k), header["columns"][j], int(expect[k, j]), int(table[k, j]))
