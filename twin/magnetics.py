@@ -379,7 +379,8 @@ def amb_force(p, dx, dy, ic_x, ic_y, i_b):
     ``F = eps_F sum_p B_p^2 A / (2 mu0) [cos theta_p, sin theta_p]`` with the
     pole flux densities of the saturable network described in the module
     docstring (PHYSICS.md 1.3; Schweitzer & Maslen 2009, Ch. 4). Never
-    linearised. No allocation; about 0.1 us per call.
+    linearised. No allocation; 0.15-0.27 us per call measured on the shared
+    2-core box (mostly the two square roots per pole and pass).
 
     Parameters
     ----------

@@ -1,0 +1,213 @@
+"""Tests of twin.magnetics against closed forms (PHYSICS.md 1, paper Eqs. 2-6)."""
+import math
+
+import numpy as np
+import pytest
+
+from twin.errors import InputError
+from twin.magnetics import (
+    AMB_NPARAM, MU0, AmbSpec, PmsmSpec, amb_flux_linkage, amb_force,
+    amb_force_constant_n_m2_per_a2, amb_ideal_current_gain_n_per_a,
+    amb_ideal_stiffness_n_per_m, amb_linearisation, amb_max_force_n,
+    amb_max_force_saturated_n, amb_max_force_unsaturated_n, amb_network_stiffness_n_per_m,
+    amb_pole_flux_density, coil_back_emf_constant_v_s_per_m, coil_inductance_h, compile_amb,
+    pmsm_airgap_flux_density_t, pmsm_negative_stiffness_n_per_m)
+from twin.tomlread import Table
+
+G0 = 0.4e-3
+A = 6e-4
+N = 90.0
+ALPHA = math.pi / 8
+
+
+def ideal() -> AmbSpec:
+    """No iron, no saturation, no derating."""
+    return AmbSpec(air_gap_m=G0, pole_area_m2=A, turns_per_horseshoe=N, pole_half_angle_rad=ALPHA,
+                   iron_path_length_m=0.0, iron_relative_permeability=1.0,
+                   saturation_flux_density_t=math.inf, force_derating=1.0,
+                   control_coil_resistance_ohm=0.4)
+
+
+K = MU0 * N ** 2 * A * math.cos(ALPHA) / 4.0
+
+
+def test_force_constant_matches_physics_table():
+    assert amb_force_constant_n_m2_per_a2(ideal()) == pytest.approx(1.41e-6, rel=2e-3)
+    assert compile_amb(ideal()).shape == (AMB_NPARAM,)
+
+
+@pytest.mark.parametrize("ic", [-4.0, -1.3, 0.0, 0.7, 2.5, 4.0])
+def test_ideal_force_at_centre_is_two_horseshoe_closed_form(ic):
+    p = compile_amb(ideal())
+    ib = 4.0
+    fx, fy, bmax = amb_force(p, 0.0, 0.0, ic, 0.0, ib)
+    expected = K * ((ib + ic) ** 2 - (ib - ic) ** 2) / G0 ** 2
+    assert fx == pytest.approx(expected, rel=1e-12, abs=1e-9)
+    assert abs(fy) < 1e-9
+    assert bmax == pytest.approx(MU0 * N * (ib + abs(ic)) / (2 * G0), rel=1e-12)
+
+
+@pytest.mark.parametrize("ib", [1.0, 2.4, 4.3, 8.0])
+def test_ideal_linearisation_closed_forms(ib):
+    s = ideal()
+    k_i, k_x = amb_linearisation(s, ib)
+    assert k_i == pytest.approx(4 * K * ib / G0 ** 2, rel=1e-4)
+    assert k_i == pytest.approx(amb_ideal_current_gain_n_per_a(s, ib), rel=1e-4)
+    # 8-pole network: -mu0 N^2 A I_B^2 / g0^3 = textbook / cos(alpha)
+    assert k_x == pytest.approx(-MU0 * N ** 2 * A * ib ** 2 / G0 ** 3, rel=1e-4)
+    assert k_x == pytest.approx(amb_network_stiffness_n_per_m(s, ib), rel=1e-4)
+    assert k_x == pytest.approx(amb_ideal_stiffness_n_per_m(s, ib) / math.cos(ALPHA), rel=1e-4)
+    assert amb_ideal_stiffness_n_per_m(s, ib) == pytest.approx(-4 * K * ib ** 2 / G0 ** 3, rel=1e-12)
+    # textbook ratio -I_B/g0, network ratio -I_B/(g0 cos alpha)
+    assert amb_ideal_stiffness_n_per_m(s, ib) / amb_ideal_current_gain_n_per_a(s, ib) == \
+        pytest.approx(-ib / G0, rel=1e-12)
+    assert k_x / k_i == pytest.approx(-ib / (G0 * math.cos(ALPHA)), rel=1e-4)
+
+
+def test_ideal_stiffness_is_isotropic():
+    p = compile_amb(ideal())
+    h = 1e-8
+    kyy = (amb_force(p, 0, h, 0, 0, 3.0)[1] - amb_force(p, 0, -h, 0, 0, 3.0)[1]) / (2 * h)
+    kxy = (amb_force(p, 0, h, 0, 0, 3.0)[0] - amb_force(p, 0, -h, 0, 0, 3.0)[0]) / (2 * h)
+    assert -kyy == pytest.approx(amb_network_stiffness_n_per_m(ideal(), 3.0), rel=1e-4)
+    assert abs(kxy) < 1e-6 * abs(kyy)
+
+
+def test_gains_scale_with_bias_unsaturated():
+    s = AmbSpec.reference()
+    s = AmbSpec(**{**s.__dict__, "saturation_flux_density_t": math.inf})
+    ib = np.linspace(1.0, 8.0, 8)
+    ks = np.array([amb_linearisation(s, i) for i in ib])
+    np.testing.assert_allclose(ks[:, 0] / ib, ks[0, 0], rtol=1e-6)
+    np.testing.assert_allclose(ks[:, 1] / ib ** 2, ks[0, 1], rtol=1e-6)
+    # iron adds l_fe/(2 mu_r) to the gap, derating scales the force
+    g = G0 + 0.15 / 6000.0
+    assert ks[0, 0] == pytest.approx(0.9 * 4 * K / g ** 2, rel=1e-4)
+
+
+@pytest.mark.parametrize("spec", [ideal(), AmbSpec.reference()], ids=["ideal", "reference"])
+def test_force_odd_symmetry(spec):
+    p = compile_amb(spec)
+    for dx, ic in [(3e-5, 0.0), (0.0, 1.5), (-7e-5, 2.0), (1e-4, -3.0)]:
+        f1 = amb_force(p, dx, 0.0, ic, 0.0, 4.3)
+        f2 = amb_force(p, -dx, 0.0, -ic, 0.0, 4.3)
+        assert f1[0] == pytest.approx(-f2[0], rel=1e-12, abs=1e-9)
+        assert abs(f1[1]) < 1e-9 and abs(f2[1]) < 1e-9
+        # the same on the y axis
+        g = amb_force(p, 0.0, dx, 0.0, ic, 4.3)
+        assert g[1] == pytest.approx(f1[0], rel=1e-9, abs=1e-9)
+
+
+def test_saturation_bounds_force_and_is_subquadratic():
+    s = AmbSpec.reference()
+    p = compile_amb(s)
+    f_sat = amb_max_force_saturated_n(s)
+    assert f_sat == pytest.approx(0.9 * 1.5 ** 2 * A * math.cos(ALPHA) / MU0, rel=1e-12)
+    ib = np.linspace(0.5, 40.0, 80)
+    f = np.array([amb_force(p, 0.0, 0.0, i, 0.0, i)[0] for i in ib])
+    assert np.all(f < f_sat)
+    assert f[-1] > 0.9 * f_sat
+    # F/I^2 falls (sub-quadratic) and bmax stays below B_sat
+    assert np.all(np.diff(f / ib ** 2) < 0)
+    assert amb_force(p, 0.0, 0.0, 40.0, 0.0, 40.0)[2] < 1.5
+    # far below saturation it is the unsaturated limit
+    assert f[0] == pytest.approx(amb_max_force_unsaturated_n(s, 0.5), rel=1e-3)
+
+
+def test_control_beyond_bias_reverses_far_side_flux_and_force_peaks():
+    ib = 4.3
+    bp = np.zeros(8)
+    # ideal: far horseshoe (poles 4, 5) flux crosses zero at I_c = I_B
+    p = compile_amb(ideal())
+    amb_pole_flux_density(p, 0, 0, 0.5 * ib, 0, ib, bp)
+    far_before = bp[4]
+    amb_pole_flux_density(p, 0, 0, 1.5 * ib, 0, ib, bp)
+    assert far_before * bp[4] < 0
+    amb_pole_flux_density(p, 0, 0, ib, 0, ib, bp)
+    assert abs(bp[4]) < 1e-12
+    # with saturation the force is no longer monotone in I_c
+    p = compile_amb(AmbSpec.reference())
+    ic = np.linspace(0, 8 * ib, 400)
+    f = np.array([amb_force(p, 0, 0, c, 0, ib)[0] for c in ic])
+    k = int(np.argmax(f))
+    assert ic[k] > ib and k < len(ic) - 1
+    assert f[-1] < 0.9 * f[k]
+
+
+def test_flux_conservation_holds_over_wide_range():
+    p = compile_amb(AmbSpec.reference())
+    rng = np.random.default_rng(1)
+    bp = np.zeros(8)
+    for _ in range(300):
+        dx, dy = rng.uniform(-2e-4, 2e-4, 2)
+        icx, icy = rng.uniform(-12, 12, 2)
+        ib = rng.uniform(0, 10)
+        res = amb_pole_flux_density(p, dx, dy, icx, icy, ib, bp)
+        assert abs(res) <= 1e-9 * max(np.abs(bp).max(), 1e-3)
+        assert np.abs(bp).max() < 1.5
+
+
+def test_ideal_coil_inductance_and_back_emf():
+    s = ideal()
+    for ib in (2.4, 4.3):
+        # series channel of two horseshoe coils: 2 L0, L0 = mu0 N^2 A / (2 g0)
+        assert coil_inductance_h(s, ib) == pytest.approx(MU0 * N ** 2 * A / G0, rel=1e-6)
+        k_i, _ = amb_linearisation(s, ib)
+        assert coil_back_emf_constant_v_s_per_m(s, ib) == pytest.approx(k_i, rel=1e-6)
+    p = compile_amb(s)
+    # the bias alone links no flux with the control channels at the centre
+    assert max(abs(v) for v in amb_flux_linkage(p, 0, 0, 0, 0, 4.3)) < 1e-15
+
+
+def test_reference_coil_electrics():
+    s = AmbSpec.reference()
+    L = coil_inductance_h(s, 4.3)
+    # per horseshoe coil L/2 in the 5-10 mH range of PHYSICS.md 1.6
+    assert 5e-3 < L / 2 < 10e-3
+    # saturation lowers L
+    assert coil_inductance_h(s, 7.6) < coil_inductance_h(s, 2.4)
+    k_i, _ = amb_linearisation(s, 2.4)
+    assert coil_back_emf_constant_v_s_per_m(s, 2.4) == pytest.approx(k_i, rel=2e-2)
+
+
+def test_pmsm_by_hand():
+    s = PmsmSpec.reference()
+    b = 1.2 / (1 + 2.5 * 1.05 / 6)
+    assert b == pytest.approx(0.8348, abs=1e-4)
+    assert pmsm_airgap_flux_density_t(s) == pytest.approx(b, rel=1e-12)
+    k = -math.pi * 0.04 * 0.08 * b ** 2 / (2 * 4e-7 * math.pi * 2.5e-3)
+    assert pmsm_negative_stiffness_n_per_m(s) == pytest.approx(k, rel=1e-12)
+    assert k == pytest.approx(-1.115e6, rel=1e-3)
+
+
+def test_from_table_defaults_and_units():
+    s = AmbSpec.from_table(Table({"pole_half_angle_deg": 22.5}, "rig.toml", "amb"))
+    assert s == AmbSpec.reference()
+    p = PmsmSpec.from_table(Table({"remanence_t": 1.1}, "rig.toml", "pmsm"))
+    assert p.remanence_t == 1.1
+
+
+@pytest.mark.parametrize("key,value", [
+    ("air_gap_m", 0.0), ("air_gap_m", -1e-4), ("force_derating", 1.2), ("force_derating", 0.0),
+    ("pole_half_angle_deg", 60.0), ("iron_relative_permeability", 0.5),
+    ("saturation_flux_density_t", 0.0), ("air_gap_mm", 0.4), ("turns_per_horseshoe", "90")])
+def test_bad_amb_table_names_key(key, value):
+    with pytest.raises(InputError) as exc:
+        AmbSpec.from_table(Table({key: value}, "rig.toml", "amb"))
+    assert f"amb.{key}" in str(exc.value) and "rig.toml" in str(exc.value)
+
+
+@pytest.mark.parametrize("key,value", [("magnetic_gap_m", 0.0), ("magnet_relative_permeability", 0.9),
+                                       ("remanence_tesla", 1.2)])
+def test_bad_pmsm_table_names_key(key, value):
+    with pytest.raises(InputError) as exc:
+        PmsmSpec.from_table(Table({key: value}, "rig.toml", "pmsm"))
+    assert f"pmsm.{key}" in str(exc.value)
+
+
+def test_reference_max_forces_order():
+    s = AmbSpec.reference()
+    # at 7.6 A the DWS limit is saturation-limited (PHYSICS.md 1.6: ~800 N)
+    assert amb_max_force_n(s, 7.6) < amb_max_force_unsaturated_n(s, 7.6)
+    assert amb_max_force_n(s, 7.6) < amb_max_force_saturated_n(s)
+    assert amb_max_force_n(s, 2.4) == pytest.approx(amb_max_force_unsaturated_n(s, 2.4), rel=2e-2)
