@@ -13,8 +13,10 @@ a killed process leaves a file readable up to its last complete chunk.
 """
 from __future__ import annotations
 
+import queue
 import struct
-from typing import BinaryIO
+import threading
+from typing import BinaryIO, Callable
 
 import numpy as np
 from mcap.data_stream import RecordBuilder
@@ -55,11 +57,22 @@ class McapFile:
         Chunk compression.
     level : int
         Compression level (zstd: 1..22, lz4: 0 = fast mode).
+    threaded : bool
+        Compress and write on a background thread (zstd and lz4 release the GIL), so
+        the caller only pays for building the chunk bodies. Records are still written
+        in call order; at most ``queue_chunks`` chunks wait in memory.
     """
 
     def __init__(self, stream: BinaryIO, *, compression: str = "zstd", level: int = 1,
-                 profile: str = "", library: str = "twin.runlog"):
+                 profile: str = "", library: str = "twin.runlog", threaded: bool = True,
+                 queue_chunks: int = 8):
         self._f = stream
+        self._error: BaseException | None = None
+        self._queue: queue.Queue | None = None
+        if threaded:
+            self._queue = queue.Queue(maxsize=queue_chunks)
+            self._thread = threading.Thread(target=self._work, name="runlog-writer", daemon=True)
+            self._thread.start()
         self.compression = compression
         if compression == "zstd":
             import zstandard
@@ -80,8 +93,26 @@ class McapFile:
                                  chunk_count=0, message_count=0, message_end_time=0,
                                  message_start_time=0, metadata_count=0, schema_count=0)
         self._any_message = False
-        self._f.write(MAGIC)
-        self._write(Header(profile=profile, library=library))
+        self._submit(lambda: (self._f.write(MAGIC), self._write(Header(profile=profile, library=library))))
+
+    def _work(self) -> None:
+        while True:
+            job = self._queue.get()
+            if job is None:
+                return
+            if self._error is None:
+                try:
+                    job()
+                except BaseException as exc:  # re-raised in the caller's thread
+                    self._error = exc
+
+    def _submit(self, job: Callable[[], object]) -> None:
+        if self._error is not None:
+            raise RuntimeError(f"run-log writer thread failed: {self._error!r}") from self._error
+        if self._queue is None:
+            job()
+        else:
+            self._queue.put(job)
 
     def _write(self, record) -> int:
         """Serialize ``record`` at the current position; return its start offset."""
@@ -95,7 +126,7 @@ class McapFile:
         """Register a schema (written at once, and again in the summary); return its id."""
         s = Schema(id=len(self._schemas) + 1, name=name, encoding=encoding, data=data)
         self._schemas.append(s)
-        self._write(s)
+        self._submit(lambda: self._write(s))
         self._stats.schema_count += 1
         return s.id
 
@@ -105,13 +136,17 @@ class McapFile:
         c = Channel(id=len(self._channels) + 1, topic=topic, message_encoding=message_encoding,
                     metadata=dict(metadata or {}), schema_id=schema_id)
         self._channels.append(c)
-        self._write(c)
+        self._submit(lambda: self._write(c))
         self._stats.channel_count += 1
         self._stats.channel_message_counts[c.id] = 0
         return c.id
 
     def add_metadata(self, name: str, metadata: dict[str, str]) -> None:
         """Write a Metadata record (outside any chunk)."""
+        metadata = dict(metadata)
+        self._submit(lambda: self._add_metadata(name, metadata))
+
+    def _add_metadata(self, name: str, metadata: dict[str, str]) -> None:
         pos = self._f.tell()
         self._write(Metadata(name=name, metadata=dict(metadata)))
         self._metadata_indexes.append(MetadataIndex(offset=pos, length=self._f.tell() - pos, name=name))
@@ -121,6 +156,9 @@ class McapFile:
     def add_attachment(self, name: str, data: bytes, *, media_type: str = "application/octet-stream",
                        log_time_ns: int = 0) -> None:
         """Write an Attachment record (outside any chunk)."""
+        self._submit(lambda: self._add_attachment(name, data, media_type, log_time_ns))
+
+    def _add_attachment(self, name: str, data: bytes, media_type: str, log_time_ns: int) -> None:
         pos = self._f.tell()
         self._write(Attachment(create_time=log_time_ns, log_time=log_time_ns, name=name,
                                media_type=media_type, data=data))
@@ -130,20 +168,25 @@ class McapFile:
         self._stats.attachment_count += 1
         self._f.flush()
 
-    def add_chunk(self, body: bytes | memoryview, channel: np.ndarray, log_time: np.ndarray,
+    def add_chunk(self, body, channel: np.ndarray, log_time: np.ndarray,
                   offset: np.ndarray) -> None:
         """Compress and write one chunk and its message indexes.
 
         Parameters
         ----------
-        body : bytes
-            Concatenated serialized Message records (uncompressed chunk content).
+        body : bytes or list of bytes-like
+            Serialized Message records (uncompressed chunk content), or parts of it to
+            concatenate. Parts must not be modified afterwards.
         channel, log_time, offset : ndarray (nmsg,)
             Channel id, log time (ns) and byte offset in ``body`` of every message.
         """
         if len(channel) == 0:
             return
-        body = bytes(body)
+        # joining the parts is a copy: done on the writer thread too
+        self._submit(lambda: self._add_chunk(body if isinstance(body, bytes) else b"".join(body),
+                                             channel, log_time, offset))
+
+    def _add_chunk(self, body: bytes, channel: np.ndarray, log_time: np.ndarray, offset: np.ndarray) -> None:
         data = self._compress(body)
         t0, t1 = int(log_time.min()), int(log_time.max())
         start = self._f.tell()
@@ -182,7 +225,27 @@ class McapFile:
         self._f.flush()
 
     def finish(self) -> None:
-        """Write data end, the summary section and the footer."""
+        """Write data end, the summary section and the footer; wait for the writer thread."""
+        self._submit(self._finish)
+        self.join()
+
+    def join(self) -> None:
+        """Wait until every submitted record is written (stops the writer thread)."""
+        if self._queue is not None:
+            self._queue.put(None)
+            self._thread.join()
+            self._queue = None
+        if self._error is not None:
+            raise RuntimeError(f"run-log writer thread failed: {self._error!r}") from self._error
+
+    def stop(self) -> None:
+        """Stop the writer thread after the records already submitted (never raises)."""
+        if self._queue is not None:
+            self._queue.put(None)
+            self._thread.join()
+            self._queue = None
+
+    def _finish(self) -> None:
         self._write(DataEnd(data_section_crc=0))
         summary_start = self._f.tell()
         offsets: list[SummaryOffset] = []

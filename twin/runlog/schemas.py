@@ -78,6 +78,30 @@ Block = message_factory.GetMessageClass(_POOL.FindMessageTypeByName(f"{PACKAGE}.
 Shape = message_factory.GetMessageClass(_POOL.FindMessageTypeByName(f"{PACKAGE}.Shape"))
 Event = message_factory.GetMessageClass(_POOL.FindMessageTypeByName(f"{PACKAGE}.Event"))
 
+def _varint(v: int) -> bytes:
+    v &= (1 << 64) - 1  # negative int64 as two's complement, like protobuf
+    out = bytearray()
+    while True:
+        b = v & 0x7F
+        v >>= 7
+        if v:
+            out.append(b | 0x80)
+        else:
+            out.append(b)
+            return bytes(out)
+
+
+def block_head(first_tick: int, tick_count: int, field_count: int, dtype: str, nbytes: int) -> bytes:
+    """Serialized ``Block`` fields 1-4 and the tag and length of ``data``; the raw data follows.
+
+    Lets the writer append a block's array bytes without another copy through the
+    protobuf library; the result parses as a ``Block`` (checked by the tests).
+    """
+    d = dtype.encode()
+    return (b"\x08" + _varint(first_tick) + b"\x10" + _varint(tick_count) + b"\x18" + _varint(field_count)
+            + b"\x22" + _varint(len(d)) + d + b"\x2a" + _varint(nbytes))
+
+
 JOINTSTATE_NAME = "sensor_msgs/msg/JointState"
 LOG_NAME = "rcl_interfaces/msg/Log"
 

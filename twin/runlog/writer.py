@@ -38,6 +38,7 @@ from typing import Mapping
 import numpy as np
 
 from twin.runlog import schemas
+from twin.runlog._kernels import envelope, fill_frames
 from twin.runlog.mcapfile import MESSAGE_HEAD, McapFile, message_record
 
 EVENT_KINDS = ("touchdown_contact", "current_limit", "voltage_limit", "fixed_point_overflow",
@@ -130,7 +131,7 @@ class _ChunkBuffer:
 
     def flush_to(self, f: McapFile) -> None:
         if self.parts:
-            f.add_chunk(b"".join(self.parts), np.concatenate(self.channel), np.concatenate(self.log_time),
+            f.add_chunk(self.parts, np.concatenate(self.channel), np.concatenate(self.log_time),
                         np.concatenate(self.offset))
         self.__init__()
 
@@ -196,13 +197,15 @@ class RunLogWriter:
         Uncompressed size (bytes) at which a chunk is written.
     blueprint : bool
         Write ``<stem>.rbl`` beside the log.
+    threaded : bool
+        Compress and write chunks on a background thread (see ``McapFile``).
     """
 
     def __init__(self, path, *, channels, tick_ns: int = 25_000, metadata: Mapping[str, str] | None = None,
                  attachments: Mapping[str, bytes] | None = None, overwrite: bool = False,
                  overview_divider: int = 40, limits: Mapping[str, object] | None = None,
                  compression: str = "zstd", compression_level: int = 1, chunk_bytes: int = 1 << 20,
-                 blueprint: bool = True):
+                 blueprint: bool = True, threaded: bool = True):
         self.path = Path(path)
         self.channels = tuple(channels)
         self.tick_ns = int(tick_ns)
@@ -225,7 +228,7 @@ class RunLogWriter:
             raise FileExistsError(f"{self.path} exists; refusing to overwrite it (pass overwrite=True)")
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._stream = open(self.path, "wb")
-        self._f = McapFile(self._stream, compression=compression, level=compression_level)
+        self._f = McapFile(self._stream, compression=compression, level=compression_level, threaded=threaded)
         self._closed = False
         self._next_tick: int | None = None
         self._first_tick: int | None = None
@@ -278,19 +281,20 @@ class RunLogWriter:
             unit = c.view_unit or c.unit
             for group, gfields in c.view_groups():
                 cols = np.array([c.fields.index(f) for f in gfields])
+                short = tuple(f[len(group) + 1:] if group and f.startswith(group + "_") else f for f in gfields)
                 if c.envelope:
-                    names = tuple(f"{f} {s} [{unit}]" for f in gfields for s in ("max", "min"))
+                    names = tuple(f"{f} {s}" for f in short for s in ("max", "min"))
                     views.append(_ViewTopic(c.view_topic(group), c.name, names, cols, "envelope",
                                             scale=c.view_scale))
                 else:
-                    names = tuple(f"{f} [{unit}]" for f in gfields)
+                    names = tuple(f"{f} [{unit}]" for f in short)
                     views.append(_ViewTopic(c.view_topic(group), c.name, names, cols, "last",
                                             scale=c.view_scale))
                 lim = self.limits.get(f"{c.name}/{group}" if group else c.name, self.limits.get(c.name))
                 if lim is None:
                     continue
                 topic = "/view/limits/" + c.view_topic(group)[len("/view/"):]
-                names = (f"+limit [{unit}]", f"-limit [{unit}]")
+                names = ("+limit", "-limit")
                 if isinstance(lim, str):
                     views.append(_ViewTopic(topic, lim, names, np.array([0]), "limit_ref", scale=c.view_scale))
                 else:
@@ -310,32 +314,22 @@ class RunLogWriter:
             off += len(rec)
         self._frame = np.frombuffer(b"".join(parts), np.uint8)
         self._frame_size = off
+        self._head_off = np.array([v.frame_offset for v in self._views], np.int64)
+        self._stamp_off = self._head_off + MESSAGE_HEAD + [v.template.stamp_offset for v in self._views]
+        self._val_off = self._head_off + MESSAGE_HEAD + [v.template.values_offset for v in self._views]
+        self._val_count = np.array([v.template.count for v in self._views], np.int64)
+        self._val_start = np.concatenate([[0], np.cumsum(self._val_count)[:-1]]).astype(np.int64)
+        self._nvalues = int(self._val_count.sum())
+        self._view_ids = np.array([v.channel_id for v in self._views], np.int64)
 
     def _view_frames(self, tick0: int, stats: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]) -> None:
         """Encode the view messages of ``nw`` windows starting at ``tick0`` into the view buffer."""
         nw = len(next(iter(stats.values()))[0])
         if nw == 0 or not self._views:
             return
-        buf = np.empty((nw, self._frame_size), np.uint8)
-        buf[:] = self._frame
-        raw = buf.reshape(-1)
-        t_ns = (tick0 + np.arange(nw, dtype=np.int64) * self.divider) * self.tick_ns
-        fs = self._frame_size
-
-        def field(off: int, dtype: str, n: int = 0) -> np.ndarray:
-            shape, strides = ((nw, n), (fs, 8)) if n else ((nw,), (fs,))
-            return np.ndarray(shape, dtype, buffer=raw, offset=off, strides=strides)
-
-        seq = (tick0 // self.divider + np.arange(nw)).astype(np.uint32)
-        for v in self._views:
-            o = v.frame_offset
-            field(o + 11, "<u4")[:] = seq
-            field(o + 15, "<u8")[:] = t_ns
-            field(o + 23, "<u8")[:] = t_ns
-            s = o + MESSAGE_HEAD + v.template.stamp_offset
-            field(s, "<i4")[:] = t_ns // 1_000_000_000
-            field(s + 4, "<u4")[:] = t_ns % 1_000_000_000
-            vals = field(o + MESSAGE_HEAD + v.template.values_offset, "<f8", v.template.count)
+        values = np.empty((nw, self._nvalues))
+        for v, c0 in zip(self._views, self._val_start):
+            vals = values[:, c0:c0 + v.template.count]
             mx, mn, last = stats[v.channel]
             if v.stat == "envelope":
                 vals[:, 0::2] = mx[:, v.columns] * v.scale
@@ -347,10 +341,15 @@ class RunLogWriter:
                 vals[:, 0], vals[:, 1] = ref, -ref
             else:
                 vals[:, 0], vals[:, 1] = v.static[0] * v.scale, v.static[1] * v.scale
-        offsets = (np.arange(nw)[:, None] * fs + np.array([v.frame_offset for v in self._views])[None, :])
-        ids = np.broadcast_to(np.array([v.channel_id for v in self._views]), offsets.shape)
+        t_ns = (tick0 + np.arange(nw, dtype=np.int64) * self.divider) * self.tick_ns
+        seq = tick0 // self.divider + np.arange(nw, dtype=np.int64)
+        buf = np.empty((nw, self._frame_size), np.uint8)
+        fill_frames(buf, self._frame, self._head_off, self._stamp_off, self._val_off, self._val_start,
+                    self._val_count, values.view(np.uint8), t_ns, seq)
+        offsets = np.arange(nw)[:, None] * self._frame_size + self._head_off[None, :]
+        ids = np.broadcast_to(self._view_ids, offsets.shape)
         times = np.broadcast_to(t_ns[:, None], offsets.shape)
-        self._view_buf.add(raw.tobytes(), ids, times, offsets)
+        self._view_buf.add(buf.data, ids, times, offsets)
 
     # public API ----------------------------------------------------------------------------
     def append(self, first_tick: int, block: Mapping[str, np.ndarray]) -> None:
@@ -394,10 +393,9 @@ class RunLogWriter:
         # full-rate blocks, one chunk stream per channel
         for c in self.channels:
             a = arrays[c.name]
-            msg = schemas.Block(first_tick=first_tick, tick_count=n, field_count=a.shape[1],
-                                dtype=a.dtype.str, data=a.tobytes())
+            head = schemas.block_head(first_tick, n, a.shape[1], a.dtype.str, a.nbytes)
             buf = self._full_buf[c.name]
-            buf.add_message(self._full_id[c.name], t_ns, msg.SerializeToString())
+            buf.add_message(self._full_id[c.name], t_ns, head + a.tobytes())
             if buf.size >= self.chunk_bytes:
                 buf.flush_to(self._f)
 
@@ -420,14 +418,13 @@ class RunLogWriter:
         nw = total // d
         stats = {}
         for name, a in rows.items():
-            full = a[:nw * d].reshape(nw, d, a.shape[1])
-            stats[name] = (full.max(axis=1), full.min(axis=1), full[:, -1])
+            stats[name] = envelope(a, d)
             self._pending[name] = a[nw * d:].copy()
         self._view_frames(self._pending_tick, stats)
         self._pending_tick += nw * d
         if final and total > nw * d:
             # a last, shorter window
-            stats = {name: (a.max(axis=0)[None], a.min(axis=0)[None], a[-1:]) for name, a in self._pending.items()}
+            stats = {name: envelope(a, len(a)) for name, a in self._pending.items()}
             self._view_frames(self._pending_tick, stats)
             self._pending = {}
 
@@ -497,6 +494,7 @@ class RunLogWriter:
                                                   "end_tick": str(last), "ticks": str(last - first)})
             self._f.finish()
         finally:
+            self._f.stop()
             self._stream.close()
 
     def _check_open(self) -> None:
