@@ -91,6 +91,7 @@ def _coupling(regs, state, counters, ch, y):
     lp = _lp_p(state, o + _rm.S_CLP, counters, y, state[o + _rm.S_Y_PREV],
                regs[rc + _rm.CA_M], regs[rc + _rm.CA_F])
     dop = sat_count((y << GP) - lp, W_DATA, counters, _rm.C_DOP_SAT)
+    lp = sat_count(lp, W_DATA, counters, _rm.C_DOP_SAT)  # only clips with unstable alpha
     return (mul_shr(lp, regs[rc + _rm.CKP_M], regs[rc + _rm.CKP_F])
             + mul_shr(dop, regs[rc + _rm.CKDW_M], regs[rc + _rm.CKDW_F]))
 

@@ -128,6 +128,7 @@ class OracleController:
             lpc = self._lowpass(base + rm.S_CLP, y, y_old, cr(rm.CA_M), cr(rm.CA_F), gp,
                                 rm.C_PDIFF_SAT, "coupling LP")
             hpc = _saturate(y * 2 ** gp - lpc, fm.W_DATA, cn, rm.C_DOP_SAT)
+            lpc = _saturate(lpc, fm.W_DATA, cn, rm.C_DOP_SAT)
             cpl_out[ch] = (_product(lpc, cr(rm.CKP_M), cr(rm.CKP_F), "coupling P")
                            + _product(hpc, cr(rm.CKDW_M), cr(rm.CKDW_F), "coupling D"))
         for ch in range(4):
