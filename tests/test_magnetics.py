@@ -180,11 +180,41 @@ def test_pmsm_by_hand():
     assert k == pytest.approx(-1.115e6, rel=1e-3)
 
 
-def test_from_table_defaults_and_units():
-    s = AmbSpec.from_table(Table({"pole_half_angle_deg": 22.5}, "rig.toml", "amb"))
-    assert s == AmbSpec.reference()
-    p = PmsmSpec.from_table(Table({"remanence_t": 1.1}, "rig.toml", "pmsm"))
+def _amb_table(**over):
+    r = AmbSpec.reference()
+    d = {"air_gap_m": r.air_gap_m, "pole_area_m2": r.pole_area_m2,
+         "turns_per_horseshoe": r.turns_per_horseshoe,
+         "pole_half_angle_deg": math.degrees(r.pole_half_angle_rad),
+         "iron_path_length_m": r.iron_path_length_m,
+         "iron_relative_permeability": r.iron_relative_permeability,
+         "saturation_flux_density_t": r.saturation_flux_density_t, "force_derating": r.force_derating,
+         "control_coil_resistance_ohm": r.control_coil_resistance_ohm,
+         "leakage_inductance_h": r.leakage_inductance_h}
+    d.update(over)
+    return Table(d, "rig.toml", "amb")
+
+
+def _pmsm_table(**over):
+    r = PmsmSpec.reference()
+    d = {k: getattr(r, k) for k in ("airgap_radius_m", "active_length_m", "magnetic_gap_m",
+                                    "magnet_thickness_m", "remanence_t", "magnet_relative_permeability")}
+    d.update(over)
+    return Table(d, "rig.toml", "pmsm")
+
+
+def test_from_table_units():
+    s = AmbSpec.from_table(_amb_table())
+    assert s.air_gap_m == AmbSpec.reference().air_gap_m
+    assert s.pole_half_angle_rad == pytest.approx(math.pi / 8, rel=1e-12)
+    p = PmsmSpec.from_table(_pmsm_table(remanence_t=1.1))
     assert p.remanence_t == 1.1
+
+
+def test_missing_amb_key_is_named():
+    t = _amb_table()
+    del t.data["force_derating"]
+    with pytest.raises(InputError, match="amb.force_derating: missing"):
+        AmbSpec.from_table(t)
 
 
 @pytest.mark.parametrize("key,value", [
@@ -193,7 +223,7 @@ def test_from_table_defaults_and_units():
     ("saturation_flux_density_t", 0.0), ("air_gap_mm", 0.4), ("turns_per_horseshoe", "90")])
 def test_bad_amb_table_names_key(key, value):
     with pytest.raises(InputError) as exc:
-        AmbSpec.from_table(Table({key: value}, "rig.toml", "amb"))
+        AmbSpec.from_table(_amb_table(**{key: value}))
     assert f"amb.{key}" in str(exc.value) and "rig.toml" in str(exc.value)
 
 
@@ -201,7 +231,7 @@ def test_bad_amb_table_names_key(key, value):
                                        ("remanence_tesla", 1.2)])
 def test_bad_pmsm_table_names_key(key, value):
     with pytest.raises(InputError) as exc:
-        PmsmSpec.from_table(Table({key: value}, "rig.toml", "pmsm"))
+        PmsmSpec.from_table(_pmsm_table(**{key: value}))
     assert f"pmsm.{key}" in str(exc.value)
 
 

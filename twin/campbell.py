@@ -139,7 +139,7 @@ def critical_speeds(speeds_rad_s, branches_hz, whirls):
     for f, w in zip(branches_hz, whirls):
         g = f - sync_hz
         for k in range(len(g) - 1):
-            if w[k] > 0 and w[k + 1] > 0 and g[k] > 0 >= g[k + 1]:
+            if w[k + 1] > 0 and g[k] > 0 >= g[k + 1]:
                 t = g[k] / (g[k] - g[k + 1])
                 out.append(float(units.rad_s_to_rpm(speeds_rad_s[k] + t * (speeds_rad_s[k + 1] - speeds_rad_s[k]))))
     return sorted(out)

@@ -186,7 +186,7 @@ class AmbSpec:
 
     @classmethod
     def from_table(cls, t: Table) -> "AmbSpec":
-        """Read an ``[amb]`` rig-file table; missing keys take :meth:`reference` values.
+        """Read an ``[amb]`` rig-file table; every key is required (a rig names its bearing).
 
         Keys: ``air_gap_m``, ``pole_area_m2``, ``turns_per_horseshoe``,
         ``pole_half_angle_deg`` (converted to rad here), ``iron_path_length_m``,
@@ -199,28 +199,19 @@ class AmbSpec:
         InputError
             Naming file, key and allowed range, for a bad or unknown key.
         """
-        r = cls.reference()
         spec = cls(
-            air_gap_m=t.number("air_gap_m", lo=0, hi=5e-3, lo_open=True, default=r.air_gap_m),
-            pole_area_m2=t.number("pole_area_m2", lo=0, hi=0.1, lo_open=True,
-                                  default=r.pole_area_m2),
-            turns_per_horseshoe=t.number("turns_per_horseshoe", lo=0, hi=1e4, lo_open=True,
-                                         default=r.turns_per_horseshoe),
+            air_gap_m=t.number("air_gap_m", lo=0, hi=5e-3, lo_open=True),
+            pole_area_m2=t.number("pole_area_m2", lo=0, hi=0.1, lo_open=True),
+            turns_per_horseshoe=t.number("turns_per_horseshoe", lo=0, hi=1e4, lo_open=True),
             pole_half_angle_rad=math.radians(
-                t.number("pole_half_angle_deg", lo=0, hi=45, lo_open=True,
-                         default=math.degrees(r.pole_half_angle_rad))),
-            iron_path_length_m=t.number("iron_path_length_m", lo=0, hi=10,
-                                        default=r.iron_path_length_m),
-            iron_relative_permeability=t.number("iron_relative_permeability", lo=1, hi=1e6,
-                                                default=r.iron_relative_permeability),
+                t.number("pole_half_angle_deg", lo=0, hi=45, lo_open=True)),
+            iron_path_length_m=t.number("iron_path_length_m", lo=0, hi=10),
+            iron_relative_permeability=t.number("iron_relative_permeability", lo=1, hi=1e6),
             saturation_flux_density_t=t.number("saturation_flux_density_t", lo=0, hi=5,
-                                               lo_open=True, default=r.saturation_flux_density_t),
-            force_derating=t.number("force_derating", lo=0, hi=1, lo_open=True,
-                                    default=r.force_derating),
-            control_coil_resistance_ohm=t.number("control_coil_resistance_ohm", lo=0, hi=100,
-                                                 default=r.control_coil_resistance_ohm),
-            leakage_inductance_h=t.number("leakage_inductance_h", lo=0, hi=1.0,
-                                          default=r.leakage_inductance_h),
+                                               lo_open=True),
+            force_derating=t.number("force_derating", lo=0, hi=1, lo_open=True),
+            control_coil_resistance_ohm=t.number("control_coil_resistance_ohm", lo=0, hi=100),
+            leakage_inductance_h=t.number("leakage_inductance_h", lo=0, hi=1.0),
         )
         t.done()
         return spec
@@ -782,27 +773,20 @@ class PmsmSpec:
 
     @classmethod
     def from_table(cls, t: Table) -> "PmsmSpec":
-        """Read a ``[pmsm]`` rig-file table; missing keys take :meth:`reference` values.
+        """Read a ``[pmsm]`` rig-file table; every key is required.
 
         Raises
         ------
         InputError
             Naming file, key and allowed range, for a bad or unknown key.
         """
-        r = cls.reference()
         spec = cls(
-            airgap_radius_m=t.number("airgap_radius_m", lo=0, hi=1, lo_open=True,
-                                     default=r.airgap_radius_m),
-            active_length_m=t.number("active_length_m", lo=0, hi=2, lo_open=True,
-                                     default=r.active_length_m),
-            magnetic_gap_m=t.number("magnetic_gap_m", lo=0, hi=0.05, lo_open=True,
-                                    default=r.magnetic_gap_m),
-            magnet_thickness_m=t.number("magnet_thickness_m", lo=0, hi=0.1, lo_open=True,
-                                        default=r.magnet_thickness_m),
-            remanence_t=t.number("remanence_t", lo=0, hi=2, lo_open=True,
-                                 default=r.remanence_t),
-            magnet_relative_permeability=t.number("magnet_relative_permeability", lo=1, hi=10,
-                                                  default=r.magnet_relative_permeability),
+            airgap_radius_m=t.number("airgap_radius_m", lo=0, hi=1, lo_open=True),
+            active_length_m=t.number("active_length_m", lo=0, hi=2, lo_open=True),
+            magnetic_gap_m=t.number("magnetic_gap_m", lo=0, hi=0.05, lo_open=True),
+            magnet_thickness_m=t.number("magnet_thickness_m", lo=0, hi=0.1, lo_open=True),
+            remanence_t=t.number("remanence_t", lo=0, hi=2, lo_open=True),
+            magnet_relative_permeability=t.number("magnet_relative_permeability", lo=1, hi=10),
         )
         t.done()
         return spec
