@@ -1,0 +1,92 @@
+"""Vector files, golden vectors, and the ``twin firmware`` CLI."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from firmware_model.oracle import OracleController
+from firmware_model.params import registers_from_file
+from firmware_model.vectors import check_vectors, read_vectors
+from twin.cli import main
+
+from .conftest import DATA_DIR, PARAMS_DIR
+
+HI = str(PARAMS_DIR / "pid_runup_high_speed.toml")
+
+
+def test_golden_vectors_match_model_and_oracle():
+    gold = DATA_DIR / "golden_high_speed"
+    header, table = read_vectors(gold)
+    # registers in the golden header are still what the shipped file quantises to
+    assert header["registers"] == [int(r) for r in registers_from_file(PARAMS_DIR / "pid_runup_high_speed.toml")]
+    assert check_vectors(gold).ok
+    # independent: the oracle reproduces the stored duties and states
+    oc = OracleController(header["registers"], header["initial_state"])
+    duties, states = oc.run(table[:, 1:9], trace=True)
+    assert np.array_equal(np.array(duties), table[:, 9:13])
+    assert np.array_equal(np.array(states), table[:, 13:])
+
+
+def test_vectors_check_roundtrip_and_mismatch(tmp_path, capsys):
+    out = tmp_path / "vec"
+    assert main(["firmware", "vectors", HI, "--out", str(out), "--ticks", "300", "--seed", "3"]) == 0
+    assert main(["firmware", "check", str(out)]) == 0
+    # refuses to overwrite without --force
+    assert main(["firmware", "vectors", HI, "--out", str(out), "--ticks", "10"]) == 2
+    # corrupt one state register: check names tick and column, exits non-zero
+    lines = (out / "vectors.csv").read_text().splitlines()
+    header = json.loads((out / "header.json").read_text())
+    col = header["columns"].index("lower_y.cur_int")
+    row = lines[1 + 123].split(",")
+    row[col] = str(int(row[col]) + 1)
+    lines[1 + 123] = ",".join(row)
+    (out / "vectors.csv").write_text("\n".join(lines) + "\n")
+    capsys.readouterr()
+    assert main(["firmware", "check", str(out)]) == 1
+    msg = capsys.readouterr().out
+    assert "tick 123" in msg and "lower_y.cur_int" in msg
+    assert main(["firmware", "vectors", HI, "--out", str(out), "--ticks", "10", "--force"]) == 0
+
+
+def test_registers_and_verify_cli(tmp_path, capsys):
+    js = tmp_path / "r.json"
+    assert main(["firmware", "registers", HI, "--json", str(js)]) == 0
+    m = json.loads(js.read_text())
+    assert m["nreg"] == 54 and sum("rel_error" in r for r in m["registers"]) == 22
+    vj = tmp_path / "v.json"
+    assert main(["firmware", "verify", HI, "--ticks", "1500", "--json", str(vj)]) == 0
+    rep = json.loads(vj.read_text())
+    assert rep["ok"] and rep["bit_exact"]["duty_mismatches"] == 0
+    assert "not wired" in capsys.readouterr().out
+
+
+def test_bad_params_cli_names_key(tmp_path, capsys):
+    p = tmp_path / "bad.toml"
+    p.write_text((PARAMS_DIR / "pid_runup_high_speed.toml").read_text().replace(
+        "d_lowpass_hz = 2000.0", "d_lowpass_hz = 1.0", 1))
+    assert main(["firmware", "registers", str(p)]) == 2
+    assert "position.upper.d_lowpass_hz" in capsys.readouterr().err
+
+
+def test_closed_loop_hook_with_toy_coil_plant():
+    # hook for the simulator: here an R-L coil per channel, rotor held at the centre
+    from firmware_model import formats as fm
+    from firmware_model.params import load_params
+    from firmware_model.verify import closed_loop_compare
+
+    def make_plant():
+        i = np.zeros(4)
+
+        def plant(duty):
+            u = duty * fm.VOLT_PER_COUNT_V
+            i[:] = i + fm.DT_S / 7.6e-3 * (u - 0.4 * i)
+            adc = np.zeros(8, np.int64)
+            adc[:4] = [30, -20, 10, 0]
+            adc[4:] = np.clip(np.round(i / fm.CURRENT_LSB_A), -32768, 32767)
+            return adc
+        return plant
+    rep = closed_loop_compare(load_params(HI), make_plant, ticks=400)
+    # Kp,I = 95 V/A makes one current LSB of difference 1.3 duty counts
+    assert rep["adc_lsb"]["max"] <= 3 and rep["duty_lsb"]["max"] < 6
