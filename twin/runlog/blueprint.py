@@ -42,26 +42,36 @@ def _views(channel, limits: Mapping[str, object]):
     return out
 
 
-def make_blueprint(channels: Sequence, limits: Mapping[str, object] | None = None):
-    """Return the ``rerun.blueprint.Blueprint`` for a log with ``channels``."""
+def log_tabs(channels: Sequence, limits: Mapping[str, object] | None = None) -> list:
+    """Return the blueprint tabs of a log's view streams: ``run`` and ``signals``."""
     import rerun.blueprint as rrb
 
     limits = dict(limits or {})
     by_name = {c.name: c for c in channels}
-    main = [v for n in MAIN_CHANNELS if n in by_name for v in _views(by_name[n], limits)]
+    deflection = _views(by_name["deflection"], limits) if "deflection" in by_name else []
+    others = [v for n in MAIN_CHANNELS[1:] if n in by_name for v in _views(by_name[n], limits)]
     rest = [v for c in channels if c.name not in MAIN_CHANNELS for v in _views(c, limits)]
-    deflection = [v for v in main[:len(by_name["deflection"].view_groups())]] if "deflection" in by_name else []
-    others = main[len(deflection):]
-    rows = []
+    rows, shares = [], []
     if deflection:
         rows.append(rrb.Horizontal(*deflection, name="deflection"))
+        shares.append(3)
     if others:
         rows.append(rrb.Horizontal(*others, name="actuators"))
+        shares.append(3)
     rows.append(rrb.TextLogView(name="events", origin="/log"))
-    tabs = [rrb.Vertical(*rows, row_shares=[3, 3, 1][-len(rows):], name="run")]
+    shares.append(1)
+    tabs = [rrb.Vertical(*rows, row_shares=shares, name="run")]
     if rest:
         tabs.append(rrb.Grid(*rest, name="signals"))
-    return rrb.Blueprint(rrb.Tabs(*tabs), rrb.TimePanel(timeline=TIMELINE), collapse_panels=False)
+    return tabs
+
+
+def make_blueprint(channels: Sequence, limits: Mapping[str, object] | None = None, extra_tabs: Sequence = ()):
+    """Return the ``rerun.blueprint.Blueprint`` for a log with ``channels`` (plus ``extra_tabs``)."""
+    import rerun.blueprint as rrb
+
+    return rrb.Blueprint(rrb.Tabs(*log_tabs(channels, limits), *extra_tabs), rrb.TimePanel(timeline=TIMELINE),
+                         collapse_panels=False)
 
 
 def write_blueprint(log_path, channels: Sequence, limits: Mapping[str, object] | None = None) -> Path:

@@ -34,7 +34,7 @@ class LogInfo:
     attachments : dict of str to bytes
         Attached files by name.
     channels : dict of str to dict
-        Per logged channel: fields, unit, dtype.
+        Per logged channel: fields, unit, dtype, groups, envelope, view_unit, view_scale.
     topics : list of str
         Every MCAP topic.
     tick_ns : int
@@ -48,6 +48,15 @@ class LogInfo:
     channels: dict = field(default_factory=dict)
     topics: list = field(default_factory=list)
     tick_ns: int = 25_000
+
+    def channel_objects(self) -> list:
+        """The logged channels as ``Channel`` objects, in logging order."""
+        from twin.runlog.writer import Channel
+        return [Channel.from_json(json.dumps(c)) for c in self.channels.values()]
+
+    def limits(self) -> dict:
+        """The ``limits`` the log was written with."""
+        return {k: json.loads(v) for k, v in self.metadata.get("twin.limits", {}).items()}
 
 
 def _scan(path):

@@ -31,7 +31,7 @@ from __future__ import annotations
 import json
 import math
 import subprocess
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Mapping
 
@@ -83,6 +83,20 @@ class Channel:
     envelope: bool = True
     view_unit: str | None = None
     view_scale: float = 1.0
+
+    def to_json(self) -> str:
+        """Return the channel as JSON (stored in the log's ``twin.channels`` metadata)."""
+        d = asdict(self)
+        d["dtype"] = np.dtype(self.dtype).str
+        return json.dumps(d)
+
+    @classmethod
+    def from_json(cls, text: str) -> "Channel":
+        """Rebuild a channel from :meth:`to_json` output."""
+        d = json.loads(text)
+        d["fields"] = tuple(d["fields"])
+        d["groups"] = tuple((g, tuple(f)) for g, f in d.get("groups", ()))
+        return cls(**d)
 
     def view_groups(self) -> tuple[tuple[str, tuple[str, ...]], ...]:
         """Return the view groups, ``(("", fields),)`` when none were given."""
@@ -242,9 +256,7 @@ class RunLogWriter:
         run.update({str(k): str(v) for k, v in (metadata or {}).items()})
         self._f.add_metadata("twin.run", run)
         self._f.add_metadata("twin.units", {f"{c.name}.{f}": c.unit for c in self.channels for f in c.fields})
-        self._f.add_metadata("twin.channels", {c.name: json.dumps(
-            {"fields": list(c.fields), "unit": c.unit, "dtype": np.dtype(c.dtype).str,
-             "view_unit": c.view_unit or c.unit, "view_scale": c.view_scale}) for c in self.channels})
+        self._f.add_metadata("twin.channels", {c.name: c.to_json() for c in self.channels})
         self._f.add_metadata("twin.limits", {k: json.dumps(v) for k, v in self.limits.items()})
         for name, data in (attachments or {}).items():
             media = "application/toml" if name.endswith(".toml") else "application/octet-stream"
