@@ -59,19 +59,21 @@ def state_matrix(M, D, K, G, omega_rad_s):
                      [-minv @ K, -minv @ (D + omega_rad_s * G)]])
 
 
-def damped_modes(A, translation_x_idx, translation_y_idx, fmax_hz):
+def damped_modes(A, Cx, Cy, fmax_hz):
     """Eigen-analysis of ``A`` keeping oscillatory modes up to ``fmax_hz``.
 
-    Returns frequencies (Hz), damping ratios, whirl (+1/-1) and the
-    translational eigenvector parts used for tracking, all sorted by frequency.
+    ``Cx``, ``Cy`` (each ``(k, nstate)``) give the rotor's x and y
+    translations from a state vector. Returns frequencies (Hz), damping
+    ratios, whirl (+1/-1) and the translational eigenvector parts used for
+    tracking, all sorted by frequency.
     """
     lam, vec = sla.eig(A)
     keep = (lam.imag > 1e-6) & (lam.imag / (2 * np.pi) <= fmax_hz)
     lam, vec = lam[keep], vec[:, keep]
     order = np.argsort(lam.imag)
     lam, vec = lam[order], vec[:, order]
-    X = vec[translation_x_idx]
-    Y = vec[translation_y_idx]
+    X = Cx @ vec
+    Y = Cy @ vec
     fwd = np.sum(np.abs(X + 1j * Y) ** 2, axis=0)
     bwd = np.sum(np.abs(X - 1j * Y) ** 2, axis=0)
     whirl = np.where(fwd >= bwd, 1, -1)
@@ -82,7 +84,7 @@ def damped_modes(A, translation_x_idx, translation_y_idx, fmax_hz):
     return freq, zeta, whirl, shapes
 
 
-def campbell(system_at, speeds_rad_s, translation_x_idx, translation_y_idx, *, fmax_hz=2000.0):
+def campbell(system_at, speeds_rad_s, Cx, Cy, *, fmax_hz=2000.0):
     """Campbell analysis of a linear rotor system.
 
     Parameters
@@ -90,13 +92,13 @@ def campbell(system_at, speeds_rad_s, translation_x_idx, translation_y_idx, *, f
     system_at : callable
         ``system_at(omega_rad_s) -> A`` first-order state matrix at a speed.
     speeds_rad_s : array (nspeed,)
-    translation_x_idx, translation_y_idx : int arrays
-        State indices of the rotor x and y translations (for whirl and tracking).
+    Cx, Cy : ndarray (k, nstate)
+        Rotor x and y translations at the nodes from the state (for whirl and tracking).
     fmax_hz : float
         Highest damped frequency reported (Hz).
     """
     speeds = np.asarray(speeds_rad_s, dtype=float)
-    per_speed = [damped_modes(system_at(w), translation_x_idx, translation_y_idx, fmax_hz) for w in speeds]
+    per_speed = [damped_modes(system_at(w), Cx, Cy, fmax_hz) for w in speeds]
     modes = [[Mode(float(f), "forward" if wh > 0 else "backward", float(z))
               for f, z, wh in zip(fr, ze, whs)] for fr, ze, whs, _ in per_speed]
     branches, whirls = _track(per_speed)
