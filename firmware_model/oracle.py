@@ -6,7 +6,7 @@ rounding here is done with ``divmod``, saturation with explicit bounds)
 and it *asserts* the width budget of DATAPATH.md at every site: each
 multiplier operand fits 27 bits, each coefficient 18 bits, each product
 and accumulator 48 bits. A violated budget raises ``AssertionError``.
-Slow (about 20k ticks/s); that is fine for an oracle.
+Slow (about 4.5k ticks/s, against ~2.4M ticks/s for the numba kernel); fine for an oracle.
 """
 from __future__ import annotations
 
