@@ -59,20 +59,24 @@ class LogInfo:
         return {k: json.loads(v) for k, v in self.metadata.get("twin.limits", {}).items()}
 
 
-def _scan(path):
-    """Yield every record of a possibly truncated MCAP file, messages out of their chunks."""
+def _scan(path, *, chunks: bool = True):
+    """Yield every record of a possibly truncated MCAP file.
+
+    With ``chunks`` the messages are taken out of their chunks (decompressing them);
+    without, chunks are skipped, which is enough for metadata, attachments and channels.
+    """
     with open(path, "rb") as f:
-        records = StreamReader(f, skip_magic=False).records
+        records = StreamReader(f, skip_magic=False, emit_chunks=True).records
         while True:
             try:
                 rec = next(records)
             except StopIteration:
                 return
-            except (McapError, EOFError, ValueError, IndexError, OSError, Exception) as exc:  # truncated tail
-                if isinstance(exc, (KeyboardInterrupt,)):
-                    raise
+            except Exception:  # a truncated tail: stop at the last complete record
                 return
             if isinstance(rec, Chunk):
+                if not chunks:
+                    continue
                 try:
                     yield from breakup_chunk(rec)
                 except Exception:  # a chunk cut short cannot be decompressed
@@ -94,13 +98,24 @@ def log_info(path) -> LogInfo:
     """Return metadata, attachments, channels and completeness of a log."""
     path = Path(path)
     info = LogInfo(complete=False, indexed=_indexed(path))
-    for rec in _scan(path):
-        if isinstance(rec, Metadata):
-            info.metadata[rec.name] = dict(rec.metadata)
-        elif isinstance(rec, Attachment):
-            info.attachments[rec.name] = bytes(rec.data)
-        elif isinstance(rec, Channel) and rec.topic not in info.topics:
-            info.topics.append(rec.topic)
+    if info.indexed:
+        # through the summary's indexes: no chunk is read
+        with open(path, "rb") as f:
+            reader = make_reader(f)
+            summary = reader.get_summary()
+            info.topics = [c.topic for c in sorted(summary.channels.values(), key=lambda c: c.id)]
+            for m in reader.iter_metadata():
+                info.metadata[m.name] = dict(m.metadata)
+            for a in reader.iter_attachments():
+                info.attachments[a.name] = bytes(a.data)
+    else:
+        for rec in _scan(path, chunks=False):
+            if isinstance(rec, Metadata):
+                info.metadata[rec.name] = dict(rec.metadata)
+            elif isinstance(rec, Attachment):
+                info.attachments[rec.name] = bytes(rec.data)
+            elif isinstance(rec, Channel) and rec.topic not in info.topics:
+                info.topics.append(rec.topic)
     info.channels = {k: json.loads(v) for k, v in info.metadata.get("twin.channels", {}).items()}
     info.tick_ns = int(info.metadata.get("twin.run", {}).get("tick_ns", 25_000))
     info.complete = info.metadata.get("twin.run.end", {}).get("complete") == "true"
@@ -111,7 +126,7 @@ def _messages(path, topics: set[str], end_ns: int | None = None):
     """Yield ``(topic, log_time, data)`` of ``topics``, in log-time order where indexed."""
     if _indexed(path):
         with open(path, "rb") as f:
-            for _, ch, msg in make_reader(f).iter_messages(topics=sorted(topics), end_time=end_ns):
+            for _, ch, msg in make_reader(f).iter_messages(topics=sorted(topics), ending_before=end_ns):
                 yield ch.topic, msg.log_time, msg.data
         return
     ids: dict[int, str] = {}

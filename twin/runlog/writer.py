@@ -281,6 +281,7 @@ class RunLogWriter:
         self._event_id = self._f.add_channel("/events", "protobuf", proto["Event"])
         self._log_id = self._f.add_channel("/log", "cdr", log)
         self._view_buf = _ChunkBuffer()
+        self._sparse_buf = _ChunkBuffer()  # shapes and events: own chunks, so reading them is cheap
         self._build_frame()
         if blueprint:
             from twin.runlog.blueprint import write_blueprint
@@ -415,6 +416,7 @@ class RunLogWriter:
         self._windows(arrays, final=False)
         if self._view_buf.size >= self.chunk_bytes:
             self._view_buf.flush_to(self._f)
+            self._sparse_buf.flush_to(self._f)
 
     def _windows(self, arrays: Mapping[str, np.ndarray] | None, *, final: bool) -> None:
         d = self.divider
@@ -455,7 +457,7 @@ class RunLogWriter:
         self._check_open()
         msg = schemas.Shape(tick=int(tick), z_m=np.asarray(z_m, float), x_m=np.asarray(x_m, float),
                             y_m=np.asarray(y_m, float))
-        self._view_buf.add_message(self._shape_id, int(tick) * self.tick_ns, msg.SerializeToString())
+        self._sparse_buf.add_message(self._shape_id, int(tick) * self.tick_ns, msg.SerializeToString())
 
     def event(self, tick: int, kind: str, text: str, value: float = math.nan) -> None:
         """Log a discrete event.
@@ -477,9 +479,9 @@ class RunLogWriter:
             raise ValueError(f"event kind {kind!r} is not one of {EVENT_KINDS}")
         t_ns = int(tick) * self.tick_ns
         msg = schemas.Event(tick=int(tick), kind=kind, text=str(text), value=float(value))
-        self._view_buf.add_message(self._event_id, t_ns, msg.SerializeToString())
+        self._sparse_buf.add_message(self._event_id, t_ns, msg.SerializeToString())
         line = f"{text} (value={value:.6g})" if not math.isnan(value) else str(text)
-        self._view_buf.add_message(self._log_id, t_ns, schemas.encode_log(t_ns, _EVENT_LEVEL[kind], kind, line))
+        self._sparse_buf.add_message(self._log_id, t_ns, schemas.encode_log(t_ns, _EVENT_LEVEL[kind], kind, line))
 
     def close(self, *, complete: bool = True, reason: str = "") -> None:
         """Flush everything, write the end record and the MCAP summary.
@@ -499,6 +501,7 @@ class RunLogWriter:
             for buf in self._full_buf.values():
                 buf.flush_to(self._f)
             self._view_buf.flush_to(self._f)
+            self._sparse_buf.flush_to(self._f)
             first = self._first_tick if self._first_tick is not None else 0
             last = self._next_tick if self._next_tick is not None else first
             self._f.add_metadata("twin.run.end", {"complete": "true" if complete else "false",
