@@ -102,6 +102,11 @@ def campbell(system_at, speeds_rad_s, Cx, Cy, *, fmax_hz=2000.0):
     modes = [[Mode(float(f), "forward" if wh > 0 else "backward", float(z))
               for f, z, wh in zip(fr, ze, whs)] for fr, ze, whs, _ in per_speed]
     branches, whirls = _track(per_speed)
+    if speeds[0] == 0.0 and len(speeds) > 1:
+        # at standstill each pair is degenerate and its whirl undefined: name it after its branch
+        whirls[:, 0] = whirls[:, 1]
+        modes[0] = [Mode(m.frequency_hz, "forward" if w > 0 else "backward", m.damping_ratio)
+                    for m, w in zip(modes[0], list(whirls[:, 0]) + [1] * (len(modes[0]) - len(whirls)))]
     crit = critical_speeds(speeds, branches, whirls)
     return CampbellResult(units.rad_s_to_rpm(speeds), modes, branches, whirls, crit)
 
@@ -130,7 +135,7 @@ def _track(per_speed):
                     prev[:, b] = s[:, j]
                     prev_f[b] = f[j]
                     break
-    order = np.argsort(branches[:, 0])
+    order = np.argsort(branches[:, 0], kind="stable")
     return branches[order], whirls[order]
 
 

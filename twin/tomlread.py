@@ -62,6 +62,15 @@ class Table:
         """An :class:`InputError` for key ``name`` of this table."""
         return InputError(self.source, self.key(name), problem)
 
+    def missing(self, name: str, wanted: str) -> InputError:
+        """Error for a required key that is absent; points at a look-alike with another unit suffix."""
+        stem = name.rsplit("_", 1)[0] if "_" in name else name
+        alike = sorted(k for k in self.data
+                       if k != name and k not in self._used and k.rsplit("_", 1)[0] == stem)
+        if alike:
+            return self.error(alike[0], f"unknown key (wrong unit?); expected {name}, {wanted}")
+        return self.error(name, f"missing (required, {wanted})")
+
     def has(self, name: str) -> bool:
         """True if the table holds ``name``."""
         return name in self.data
@@ -76,7 +85,7 @@ class Table:
         rng = _range_text(lo, hi, lo_open)
         if name not in self.data:
             if default is None:
-                raise self.error(name, f"missing (required, a number {rng})")
+                raise self.missing(name, f"a number {rng}")
             self._used.add(name)
             return float(default)
         self._used.add(name)
@@ -97,7 +106,7 @@ class Table:
         rng = _range_text(lo, hi, False)
         if name not in self.data:
             if default is None:
-                raise self.error(name, f"missing (required, an integer {rng})")
+                raise self.missing(name, f"an integer {rng}")
             self._used.add(name)
             return int(default)
         self._used.add(name)
