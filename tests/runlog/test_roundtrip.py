@@ -176,3 +176,32 @@ def test_jointstate_roundtrip():
     t, n, v = schemas.decode_jointstate(schemas.encode_jointstate(3_000_025_000, names, vals))
     assert t == 3_000_025_000 and n == names
     np.testing.assert_array_equal(v, vals)
+
+
+def test_message_indexes_point_at_their_messages(run_log):
+    """Every MessageIndex entry points at a Message of that channel and log time (what indexed readers use)."""
+    import struct
+
+    from mcap.records import MessageIndex
+    from mcap.stream_reader import StreamReader, get_chunk_data_stream  # noqa: F401
+
+    path, _ = run_log
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        checked = 0
+        for ci in summary.chunk_indexes:
+            f.seek(ci.chunk_start_offset)
+            chunk = next(iter(StreamReader(f, skip_magic=True, emit_chunks=True).records))
+            import zstandard
+            body = zstandard.ZstdDecompressor().decompress(chunk.data, max_output_size=chunk.uncompressed_size)
+            assert len(body) == chunk.uncompressed_size
+            for cid, off in ci.message_index_offsets.items():
+                f.seek(off)
+                idx = next(iter(StreamReader(f, skip_magic=True).records))
+                assert isinstance(idx, MessageIndex) and idx.channel_id == cid
+                for log_time, pos in idx.records:
+                    opcode, _, ch, _, lt = struct.unpack_from("<BQHIQ", body, pos)
+                    assert (opcode, ch, lt) == (0x05, cid, log_time)
+                    checked += 1
+        assert checked == sum(summary.statistics.channel_message_counts.values())

@@ -133,12 +133,14 @@ class _ChunkBuffer:
         self.offset: list[np.ndarray] = []
         self.size = 0
 
-    def add(self, body: bytes, channel, log_time, offset) -> None:
+    def add(self, body, channel, log_time, offset) -> None:
+        """Add serialized records ``body`` (bytes-like) with the index entries of its messages."""
+        body = memoryview(body).cast("B")
         self.parts.append(body)
         self.channel.append(np.asarray(channel, np.uint16).ravel())
         self.log_time.append(np.asarray(log_time, np.uint64).ravel())
         self.offset.append(np.asarray(offset, np.uint64).ravel() + self.size)
-        self.size += len(body)
+        self.size += body.nbytes
 
     def add_message(self, channel_id: int, log_time_ns: int, payload: bytes) -> None:
         self.add(message_record(channel_id, 0, log_time_ns, payload), [channel_id], [log_time_ns], [0])
