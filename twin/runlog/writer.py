@@ -28,6 +28,7 @@ attachments written at the start.
 """
 from __future__ import annotations
 
+import atexit
 import json
 import math
 import subprocess
@@ -285,6 +286,8 @@ class RunLogWriter:
         self._view_buf = _ChunkBuffer()
         self._sparse_buf = _ChunkBuffer()  # shapes and events: own chunks, so reading them is cheap
         self._build_frame()
+        # a writer never closed (the simulator forgot, or died in Python) still gets its summary
+        atexit.register(self._close_at_exit)
         if blueprint:
             from twin.runlog.blueprint import write_blueprint
             write_blueprint(self.path, self.channels, self.limits)
@@ -498,6 +501,7 @@ class RunLogWriter:
         if self._closed:
             return
         self._closed = True
+        atexit.unregister(self._close_at_exit)
         try:
             self._windows(None, final=True)
             for buf in self._full_buf.values():
@@ -513,6 +517,10 @@ class RunLogWriter:
         finally:
             self._f.stop()
             self._stream.close()
+
+    def _close_at_exit(self) -> None:
+        if not self._closed:
+            self.close(complete=False, reason="process exited without close()")
 
     def _check_open(self) -> None:
         if self._closed:
