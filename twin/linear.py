@@ -237,4 +237,5 @@ def plant(rig: RigSpec, *, speed_rad_s: float, bias_current_a: float, with_stato
     inputs = [f"f_un[{i}]" for i in range(8)] + [f"u_set[{i}]" for i in range(4)]
     outputs = ([f"dq[{i}]" for i in range(10)] + [f"i_c[{i}]" for i in range(4)]
                + [f"y_sen[{i}]" for i in range(4)] + [f"i_f[{i}]" for i in range(4)])
-    return control.interconnect(blocks, inplist=inputs, outlist=outputs, name="plant")
+    return control.interconnect(blocks, inplist=inputs, outlist=outputs, inputs=inputs, outputs=outputs,
+                                name="plant")

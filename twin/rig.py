@@ -166,6 +166,10 @@ class RigSpec:
     sensors: SensorSpec | None = None
     amplifier: AmplifierSpec | None = None
     touchdown_gaps_m: dict[str, float] = field(default_factory=dict)
+    #: contact law of the touchdown bearings and the specimen catcher (PHYSICS.md 4)
+    contact_stiffness_n_per_m: float = 1.0e8
+    contact_damping_n_s_per_m: float = 2.0e3
+    friction_coefficient: float = 0.2
     reference_support_stiffness_n_per_m: float = 1.0e6
     reduction_cutoff_hz: float = 5000.0
 
@@ -243,8 +247,13 @@ def load_rig(path: str | Path) -> RigSpec:
         amp_t.done()
 
     gaps: dict[str, float] = {}
+    contact = {}
     td_t = top.table("touchdown", required=False)
     if td_t is not None:
+        contact = dict(
+            contact_stiffness_n_per_m=td_t.number("contact_stiffness_n_per_m", lo=0, lo_open=True, hi=1e11),
+            contact_damping_n_s_per_m=td_t.number("contact_damping_n_s_per_m", lo=0, hi=1e7),
+            friction_coefficient=td_t.number("friction_coefficient", lo=0, hi=2.0))
         for loc in ("touchdown_upper", "touchdown_lower", "specimen"):
             key = f"{loc}_gap_m"
             if td_t.has(key):
@@ -263,7 +272,7 @@ def load_rig(path: str | Path) -> RigSpec:
     return RigSpec(name=name, source=str(path), text=text, rotor=rotor, supports=supports,
                    max_speed_rad_s=units.rpm_to_rad_s(max_speed_rpm), stator=stator, amb=amb,
                    pmsm=pmsm, sensors=sensors, amplifier=amplifier, touchdown_gaps_m=gaps,
-                   reference_support_stiffness_n_per_m=k_ref, reduction_cutoff_hz=cutoff)
+                   reference_support_stiffness_n_per_m=k_ref, reduction_cutoff_hz=cutoff, **contact)
 
 
 def _read_element(t: Table) -> tuple[ElementSpec, int]:

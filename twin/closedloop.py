@@ -1,0 +1,119 @@
+"""The controlled rig as linear models: the controller in continuous form, closed loop, sensitivity.
+
+The controller is the firmware's structure (paper Fig. 10A; ``firmware_model``)
+as continuous transfer functions, per radial direction (same set for x and y):
+
+* ``I*_u = -(C_q,uu y_u + C_q,ul y_l)``, ``I*_l = -(C_q,lu y_u + C_q,ll y_l)``
+* ``C_q,ii(s) = [Kp + Ki/s + Kd s/(1 + s/w_d)] / (1 + s/w_lp)`` (decentral PID)
+* ``C_q,ij(s) = (Kp + Kd s)/(1 + s/w_lp)`` (PD coupling)
+* ``U_set = C_I(s) (I* - I_f)``, ``C_I(s) = (Kp + Ki/s)/(1 + s/w_lp)`` (current PI)
+
+The command limit and the voltage clamp are not part of the linear model.
+Sensitivity (paper Eq. 7, ISO 14839-3): noise ``n_i`` added to the measured
+position ``i``; ``S_ii = (y_i + n_i)/n_i``. ISO 14839-3 zones on the peak of
+``|S_ii|``: A < 9.5 dB (3), B < 12 dB (4), C < 14 dB (5), D above.
+"""
+from __future__ import annotations
+
+import control
+import numpy as np
+
+from twin.linear import plant
+
+#: ISO 14839-3 zone limits on the peak sensitivity (dB): A/B, B/C, C/D
+ISO_14839_ZONES_DB = (9.5, 12.0, 14.0)
+
+
+def iso_zone(peak_db: float) -> str:
+    """ISO 14839-3 zone (A, B, C or D) of a peak sensitivity in dB."""
+    for zone, limit in zip("ABC", ISO_14839_ZONES_DB):
+        if peak_db < limit:
+            return zone
+    return "D"
+
+
+def _lp(f_hz, enabled=True):
+    if not enabled:
+        return control.tf([1.0], [1.0])
+    w = 2 * np.pi * f_hz
+    return control.tf([w], [1.0, w])
+
+
+def _pid(p):
+    s = control.tf([1.0, 0.0], [1.0])
+    wd = 2 * np.pi * p.d_lowpass_hz
+    c = p.kp_a_per_m + p.ki_a_per_m_s / s + p.kd_a_s_per_m * s * _lp(p.d_lowpass_hz) / wd * wd
+    return c * _lp(p.lowpass_hz)
+
+
+def _pd(p):
+    s = control.tf([1.0, 0.0], [1.0])
+    return (p.kp_a_per_m + p.kd_a_s_per_m * s) * _lp(p.lowpass_hz)
+
+
+def _pi(p):
+    s = control.tf([1.0, 0.0], [1.0])
+    return (p.kp_v_per_a + p.ki_v_per_a_s / s) * _lp(p.lowpass_hz, p.lowpass_enabled)
+
+
+def controller(ps) -> control.StateSpace:
+    """Continuous controller: inputs ``y_sen[0..3]``, ``i_f[0..3]``; outputs ``u_set[0..3]``.
+
+    Channel order ``[upper_x, upper_y, lower_x, lower_y]``. ``ps`` is a
+    ``firmware_model.params.ParameterSet``.
+    """
+    blocks = []
+    c_uu, c_ll = _pid(ps.pos_upper), _pid(ps.pos_lower)
+    c_ul, c_lu = _pd(ps.cpl_upper_from_lower), _pd(ps.cpl_lower_from_upper)
+    ci_u, ci_l = _pi(ps.cur_upper), _pi(ps.cur_lower)
+    for iu, il in ((0, 2), (1, 3)):
+        # position: I*_u = -(C_uu y_u + C_ul y_l), I*_l = -(C_lu y_u + C_ll y_l)
+        for name, tf, src, dst in (("uu", c_uu, iu, iu), ("ul", c_ul, il, iu), ("lu", c_lu, iu, il),
+                                   ("ll", c_ll, il, il)):
+            blocks.append(control.ss(-tf, inputs=f"y_sen[{src}]", outputs=f"i_{name}[{dst}]",
+                                     name=f"c_{name}{dst}"))
+        blocks.append(control.summing_junction([f"i_uu[{iu}]", f"i_ul[{iu}]"], f"i_set[{iu}]", name=f"sum{iu}"))
+        blocks.append(control.summing_junction([f"i_lu[{il}]", f"i_ll[{il}]"], f"i_set[{il}]", name=f"sum{il}"))
+        for ch, ci in ((iu, ci_u), (il, ci_l)):
+            blocks.append(control.summing_junction([f"i_set[{ch}]", f"-i_f[{ch}]"], f"e[{ch}]", name=f"err{ch}"))
+            blocks.append(control.ss(ci, inputs=f"e[{ch}]", outputs=f"u_set[{ch}]", name=f"current{ch}"))
+    inputs = [f"y_sen[{i}]" for i in range(4)] + [f"i_f[{i}]" for i in range(4)]
+    outputs = [f"u_set[{i}]" for i in range(4)]
+    return control.interconnect(blocks, inplist=inputs, outlist=outputs, inputs=inputs, outputs=outputs,
+                                name="controller")
+
+
+def closed_loop(rig, ps, *, speed_rad_s: float, bias_current_a: float | None = None,
+                plant_sys: control.StateSpace | None = None) -> control.StateSpace:
+    """Closed loop with inputs ``f_un[0..7]``, ``n[0..3]`` (position noise, m) and outputs of the plant.
+
+    Outputs: ``dq[0..9]``, ``i_c[0..3]``, ``y_sen[0..3]``, ``i_f[0..3]``, ``y_meas[0..3]``
+    (= y_sen + n, the signal the controller sees) and ``u_set[0..3]``.
+    """
+    ib = ps.bias_current_a if bias_current_a is None else bias_current_a
+    P = plant_sys if plant_sys is not None else plant(rig, speed_rad_s=speed_rad_s, bias_current_a=ib)
+    C = controller(ps)
+    C = control.ss(C.A, C.B, C.C, C.D, inputs=[f"y_meas[{i}]" for i in range(4)] + [f"i_f[{i}]" for i in range(4)],
+                   outputs=[f"u_set[{i}]" for i in range(4)], name="controller")
+    noise = control.ss([], [], [], np.hstack([np.eye(4), np.eye(4)]),
+                       inputs=[f"y_sen[{i}]" for i in range(4)] + [f"n[{i}]" for i in range(4)],
+                       outputs=[f"y_meas[{i}]" for i in range(4)], name="noise")
+    outs = ([f"dq[{i}]" for i in range(10)] + [f"i_c[{i}]" for i in range(4)] + [f"y_sen[{i}]" for i in range(4)]
+            + [f"i_f[{i}]" for i in range(4)] + [f"y_meas[{i}]" for i in range(4)] + [f"u_set[{i}]" for i in range(4)])
+    ins = [f"f_un[{i}]" for i in range(8)] + [f"n[{i}]" for i in range(4)]
+    return control.interconnect([P, C, noise], inplist=ins, outlist=outs, inputs=ins, outputs=outs,
+                                name="closed_loop")
+
+
+def max_real_pole(cl: control.StateSpace) -> float:
+    """Largest real part of the closed-loop poles (1/s); negative means stable."""
+    return float(np.max(np.linalg.eigvals(cl.A).real))
+
+
+def sensitivity_peaks_db(cl: control.StateSpace, freqs_hz: np.ndarray) -> np.ndarray:
+    """Peak ``|S_ii|`` (dB) per channel over ``freqs_hz`` from the closed loop's ``n -> y_meas``."""
+    n_in = [cl.input_labels.index(f"n[{i}]") for i in range(4)]
+    y_out = [cl.output_labels.index(f"y_meas[{i}]") for i in range(4)]
+    H = cl(2j * np.pi * np.asarray(freqs_hz))  # (nout, nin, nf)
+    peaks = [20 * np.log10(np.max(np.abs(H[y_out[i], n_in[i], :]))) for i in range(4)]
+    return np.array(peaks)

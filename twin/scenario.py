@@ -1,0 +1,229 @@
+"""Scenario files: what a run does, declared in TOML and validated before anything runs.
+
+A scenario names a rig, a controller parameter set, a speed profile of
+typed steps (PyBaMM's "do this for this long"), parameter/bias switches
+(at a time or when the speed first passes a value), faults and the run's
+options. Speeds are in rpm and times in s at this edge only; the compiled
+:class:`Scenario` is SI.
+
+Example::
+
+    [scenario]
+    name = "runup_0_30k"
+    rig = "rigs/reference.toml"                 # relative to this file
+    controller = "../firmware_model/params/pid_runup_low_speed.toml"
+    seed = 1
+
+    [[speed]]
+    kind = "ramp"          # "ramp" to to_rpm, or "hold"
+    to_rpm = 30000.0
+    duration_s = 300.0
+
+    [[switch]]
+    at_speed_rpm = 6000.0   # or at_time_s
+    controller = "../firmware_model/params/pid_runup_high_speed.toml"
+
+    [[fault]]
+    kind = "sensor_lost"    # sensor_lost | supply_dip | unbalance_jump | controller_off
+    at_time_s = 2.0
+    channel = "upper_x"
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from twin import units
+from twin.errors import InputError
+from twin.tomlread import Table, load_toml
+
+CHANNELS = ("upper_x", "upper_y", "lower_x", "lower_y")
+FAULT_KINDS = ("sensor_lost", "supply_dip", "unbalance_jump", "controller_off")
+LOG_LEVELS = ("full", "overview", "off")
+#: longest run a scenario may ask for (s): a fatigue test of 10,000 cycles of 24 s
+MAX_DURATION_S = 3.0e5
+
+
+@dataclass(frozen=True)
+class SpeedSegment:
+    """Constant angular acceleration from ``t0_s`` for ``duration_s`` (SI)."""
+    t0_s: float
+    duration_s: float
+    omega0_rad_s: float
+    omega1_rad_s: float
+
+
+@dataclass(frozen=True)
+class Switch:
+    """Load another controller parameter set (and its bias current) at a time or speed."""
+    at_time_s: float | None
+    at_speed_rad_s: float | None
+    controller: Path
+
+
+@dataclass(frozen=True)
+class Fault:
+    """A fault from ``at_time_s`` for ``duration_s`` (``inf`` = to the end)."""
+    kind: str
+    at_time_s: float
+    duration_s: float
+    channel: int = -1                       # sensor_lost
+    supply_voltage_v: float = math.nan      # supply_dip
+    unbalance_kg_m: float = 0.0             # unbalance_jump
+    unbalance_phase_rad: float = 0.0
+    node: int = -1
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A validated scenario (SI)."""
+    name: str
+    source: Path
+    text: str
+    rig_path: Path
+    controller: Path
+    seed: int
+    segments: tuple[SpeedSegment, ...]
+    switches: tuple[Switch, ...] = ()
+    faults: tuple[Fault, ...] = ()
+    log: str = "full"
+    noise: bool = True
+    speed_cell_rpm: float = 20.0
+    envelope_window_s: float = 0.01
+    shape_rate_hz: float = 100.0
+
+    @property
+    def duration_s(self) -> float:
+        last = self.segments[-1]
+        return last.t0_s + last.duration_s
+
+    @property
+    def max_speed_rad_s(self) -> float:
+        return max(max(s.omega0_rad_s, s.omega1_rad_s) for s in self.segments)
+
+
+def _path(t: Table, key: str, base: Path) -> Path:
+    rel = t.string(key)
+    p = (base / rel).resolve()
+    if not p.is_file():
+        raise t.error(key, f"file {rel!r} not found (resolved to {p})")
+    return p
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read and validate a scenario file, its rig and its controller files.
+
+    Raises
+    ------
+    InputError
+        For any problem, naming the file, the key and the allowed range,
+        before anything is simulated or written.
+    """
+    path = Path(path)
+    top = load_toml(path)
+    base = path.resolve().parent
+    sc = top.table("scenario")
+    name = sc.string("name", default=path.stem)
+    sc.string("description", default="")
+    rig_path = _path(sc, "rig", base)
+    controller = _path(sc, "controller", base)
+    seed = sc.integer("seed", lo=0, hi=2**31 - 1, default=0)
+    initial_rpm = sc.number("initial_speed_rpm", lo=0, hi=200000, default=0.0)
+    sc.done()
+
+    from twin.rig import load_rig
+    rig = load_rig(rig_path)
+    max_rpm = units.rad_s_to_rpm(rig.max_speed_rad_s)
+
+    segments = []
+    t0, w0 = 0.0, units.rpm_to_rad_s(initial_rpm)
+    if initial_rpm > max_rpm:
+        raise InputError(str(path), "scenario.initial_speed_rpm",
+                         f"{initial_rpm:g} exceeds the rig's max_speed_rpm; allowed [0, {max_rpm:g}]")
+    steps = top.tables("speed", min_count=1)
+    for st in steps:
+        kind = st.string("kind", choices=("ramp", "hold"))
+        dur = st.number("duration_s", lo=0, lo_open=True, hi=MAX_DURATION_S)
+        repeat = st.integer("repeat", lo=1, hi=100000, default=1) if kind == "hold" else 1
+        if kind == "ramp":
+            to_rpm = st.number("to_rpm", lo=0, hi=max_rpm)
+            w1 = units.rpm_to_rad_s(to_rpm)
+        else:
+            w1 = w0
+        st.done()
+        for _ in range(repeat):
+            segments.append(SpeedSegment(t0, dur, w0, w1))
+            t0 += dur
+        w0 = w1
+    cyc = top.table("cycle", required=False)
+    if cyc is not None:
+        # fatigue cycling: ramp up, hold, ramp down, hold, repeated (paper Section 4)
+        lo_w = units.rpm_to_rad_s(cyc.number("low_rpm", lo=0, hi=max_rpm))
+        hi_w = units.rpm_to_rad_s(cyc.number("high_rpm", lo=0, hi=max_rpm))
+        up = cyc.number("ramp_up_s", lo=0, lo_open=True, hi=3600)
+        hold_hi = cyc.number("hold_high_s", lo=0, hi=3600)
+        down = cyc.number("ramp_down_s", lo=0, lo_open=True, hi=3600)
+        hold_lo = cyc.number("hold_low_s", lo=0, hi=3600)
+        n = cyc.integer("cycles", lo=1, hi=200000)
+        cyc.done()
+        if abs(w0 - lo_w) > 1e-9:
+            raise cyc.error("low_rpm", f"the speed steps end at {units.rad_s_to_rpm(w0):g} rpm; "
+                                       f"the cycle must start there")
+        for _ in range(n):
+            for dur, a, b in ((up, lo_w, hi_w), (hold_hi, hi_w, hi_w), (down, hi_w, lo_w), (hold_lo, lo_w, lo_w)):
+                if dur > 0:
+                    segments.append(SpeedSegment(t0, dur, a, b))
+                    t0 += dur
+    if t0 > MAX_DURATION_S:
+        raise InputError(str(path), "speed", f"total duration {t0:g} s exceeds {MAX_DURATION_S:g} s")
+
+    switches = []
+    for sw in top.tables("switch", required=False):
+        at_t = sw.number("at_time_s", lo=0, hi=t0) if sw.has("at_time_s") else None
+        at_w = (units.rpm_to_rad_s(sw.number("at_speed_rpm", lo=0, hi=max_rpm))
+                if sw.has("at_speed_rpm") else None)
+        if (at_t is None) == (at_w is None):
+            raise sw.error("at_time_s", "give exactly one of at_time_s (s) or at_speed_rpm (rpm)")
+        switches.append(Switch(at_t, at_w, _path(sw, "controller", base)))
+        sw.done()
+
+    faults = []
+    for ft in top.tables("fault", required=False):
+        kind = ft.string("kind", choices=FAULT_KINDS)
+        at = ft.number("at_time_s", lo=0, hi=t0)
+        dur = ft.number("duration_s", lo=0, lo_open=True, hi=MAX_DURATION_S, default=math.inf) \
+            if ft.has("duration_s") else math.inf
+        kw = {}
+        if kind == "sensor_lost":
+            kw["channel"] = CHANNELS.index(ft.string("channel", choices=CHANNELS))
+        elif kind == "supply_dip":
+            kw["supply_voltage_v"] = ft.number("supply_voltage_v", lo=0, hi=rig.amplifier.supply_voltage_v)
+        elif kind == "unbalance_jump":
+            kw["unbalance_kg_m"] = units.g_mm_to_kg_m(ft.number("unbalance_g_mm", lo=0, lo_open=True, hi=1e5))
+            kw["unbalance_phase_rad"] = math.radians(ft.number("phase_deg", lo=-360, hi=360, default=0.0))
+            loc = ft.string("location", choices=tuple(rig.rotor.locations), default="specimen")
+            kw["node"] = rig.rotor.locations[loc]
+        ft.done()
+        faults.append(Fault(kind, at, dur, **kw))
+
+    opt = top.table("simulation", required=False)
+    log, noise, cell, env, shape = "full", True, 20.0, 0.01, 100.0
+    if opt is not None:
+        log = opt.string("log", choices=LOG_LEVELS, default=log)
+        noise = opt.boolean("noise", default=noise)
+        cell = opt.number("speed_cell_rpm", lo=0.1, hi=1000.0, default=cell)
+        env = opt.number("envelope_window_s", lo=1e-3, hi=10.0, default=env)
+        shape = opt.number("shape_rate_hz", lo=1.0, hi=4000.0, default=shape)
+        opt.done()
+    top.done()
+
+    # the controller files must load (names their own keys on error)
+    from firmware_model.params import load_params
+    load_params(controller)
+    for sw in switches:
+        load_params(sw.controller)
+    return Scenario(name=name, source=path.resolve(), text=path.read_text(), rig_path=rig_path,
+                    controller=controller, seed=seed, segments=tuple(segments), switches=tuple(switches),
+                    faults=tuple(faults), log=log, noise=noise, speed_cell_rpm=cell, envelope_window_s=env,
+                    shape_rate_hz=shape)

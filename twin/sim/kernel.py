@@ -1,0 +1,526 @@
+"""The 40 kHz kernel: one main cycle of the FPGA per tick, numba-compiled.
+
+Order of one tick ``k`` (time ``t_k = k dt``), as in the hardware's main cycle
+(paper Section 2.2):
+
+1. **sense**: the ADC samples the position chain's output (the chain's value
+   at ``t_k - 14.3 us``, computed exactly last tick) and the anti-aliased
+   control current; white noise; quantisation to the firmware's int16 codes.
+2. **firmware**: ``firmware_model.fw_step`` turns the codes into duty codes.
+3. **amplifier + coils**: the H-bridge is off during acquisition and
+   computation (3 us), then applies ``+-U_supply`` for ``|duty|`` clock
+   counts centred in the remaining 22 us window (mean delay 14 us, paper
+   2.2). Each coil ``U = R I + L I' + k_ind dq'`` is solved exactly segment
+   by segment (piecewise exponential, back-EMF held over the cycle), giving
+   the current at the next sample, its cycle mean and its ripple.
+4. **forces** at the tick's midpoint: nonlinear reluctance-network AMB
+   force of both opposing coils from the mean current (never the
+   linearisation), contact forces, unbalance ``m e (Omega^2, Omega')``.
+5. **integrate**: exact modal update of the mechanics (see ``model.py``).
+6. **outputs**, sensor chain update, statistics, logging.
+
+All arrays come preallocated; nothing is allocated per tick.
+"""
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit
+
+from firmware_model.kernel import fw_step
+from twin.magnetics import amb_force
+from twin.sim import model as mdl
+
+# statistics (float) slots
+S_DEFL = 0      # 5: max radial relative deflection at nodes 2, 3, 6, 8, 9 (m)
+S_IC = 5        # 4: max |I_c| per channel (A)
+S_U = 9         # 4: max |U| mean per cycle per channel (V)
+S_B = 13        # 2: max pole flux density per bearing (T)
+NSTAT = 15
+# counters (int) slots
+K_CON_ON = 0    # 3: contact onsets
+K_CON_T = 3     # 3: ticks in contact
+K_ILIM_T = 6    # 4: ticks with |I_c| > I_B
+K_ILIM_ON = 10  # 4: onsets of |I_c| > I_B
+K_ULIM_T = 14   # 4: ticks at the duty limit
+K_SAT_T = 18    # 2: ticks with a pole above 0.9 B_sat
+K_EV_DROP = 20  # events dropped (buffer full)
+NCOUNT = 21
+# event kinds
+E_CONTACT, E_CURRENT_LIMIT, E_VOLTAGE_LIMIT, E_OVERFLOW, E_STEP, E_FAULT = 0, 1, 2, 3, 4, 5
+EVENT_NAMES = ("touchdown_contact", "current_limit", "voltage_limit", "fixed_point_overflow",
+               "scenario_step", "fault")
+# envelope row: t_s, speed, 5 deflections, 4 |I_c|, 4 |U|
+ENV_COLS = 15
+NLOGF = 10
+
+
+class SimData(NamedTuple):
+    """Mutable state of a run; every field is an array (scalars as length-1 arrays)."""
+    tick: np.ndarray          # (1,) int64
+    cell: np.ndarray          # (1,) int64 current speed cell
+    set_idx: np.ndarray       # (1,) int64 register set in use
+    sw_pos: np.ndarray        # (1,) int64 next switch
+    z: np.ndarray             # (n_z,) complex modal state
+    y: np.ndarray             # (NOUT,) outputs at t_k
+    coil_i: np.ndarray        # (4,) control current at t_k (A)
+    cur_filt: np.ndarray      # (4,) anti-aliased current at t_k (A)
+    sen_s: np.ndarray         # (4, 3) sensor chain states at t_k
+    sen_in: np.ndarray        # (4,) chain input at t_k (m)
+    pos_next: np.ndarray      # (4,) chain output at t_k - delay (m)
+    fw_state: np.ndarray      # (NSTATE,) int64
+    fw_counters: np.ndarray   # (NCOUNTER,) int64
+    rng: np.ndarray           # (1,) uint64 splitmix64 state
+    flags: np.ndarray         # (11,) int64: contact 3, current limit 4, voltage limit 4 (for onsets)
+    stats: np.ndarray         # (NSTAT,)
+    counts: np.ndarray        # (NCOUNT,) int64
+    sync_acc: np.ndarray      # (3, nsync) complex: synchronous response per speed bin (sensors u/l, specimen)
+    sync_n: np.ndarray        # (nsync,) int64
+    env_acc: np.ndarray       # (ENV_COLS,) running maxima of the envelope window
+    duty: np.ndarray          # (4,) int64
+    adc: np.ndarray           # (8,) int64
+    u: np.ndarray             # (NIN,) inputs scratch
+    cycle: np.ndarray         # (12,) this cycle's mean currents, ripples, mean voltages
+    x_scratch: np.ndarray     # (2 n_xi,) scratch for basis changes and shapes
+
+
+class BlockOut(NamedTuple):
+    """Per-block outputs, preallocated by the runner; ``n`` ticks per block."""
+    log_adc: np.ndarray       # (n, 8) int64 (or (0, 8) with logging off)
+    log_f: np.ndarray         # (n, NLOGF, 4) float: position m, I_c A, ripple A, U V, deflection (2 rows), ...
+    log_defl: np.ndarray      # (n, 10) deflections at nodes 2, 3, 6, 8, 9 (x, y), m
+    log_duty: np.ndarray      # (n, 4) int64
+    log_speed: np.ndarray     # (n, 2) speed rad/s, bias A
+    env: np.ndarray           # (nwin, ENV_COLS)
+    shape_xi: np.ndarray      # (nshape, n_xi)
+    shape_tick: np.ndarray    # (nshape,) int64
+    events: np.ndarray        # (nev, 4) float: tick, kind, channel, value
+    nevents: np.ndarray       # (1,) int64
+    nshape: np.ndarray        # (1,) int64
+    nenv: np.ndarray          # (1,) int64
+
+
+@njit(cache=True)
+def _uniform(rng):
+    """splitmix64 (Steele et al. 2014): a uniform in (0, 1); state in ``rng[0]``."""
+    rng[0] += np.uint64(0x9E3779B97F4A7C15)
+    z = rng[0]
+    z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+    z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+    z = z ^ (z >> np.uint64(31))
+    return (float(z >> np.uint64(11)) + 0.5) * (1.0 / 9007199254740992.0)
+
+
+@njit(cache=True)
+def _gauss_pair(rng):
+    """Two independent standard normals (Box-Muller)."""
+    r = math.sqrt(-2.0 * math.log(_uniform(rng)))
+    t = 2.0 * math.pi * _uniform(rng)
+    return r * math.cos(t), r * math.sin(t)
+
+
+@njit(cache=True)
+def speed_phase(m, tick, t_s):
+    """Spin speed (rad/s), acceleration (rad/s^2) and angle (rad) of the profile at ``t_s``."""
+    nseg = m.seg_tick0.shape[0]
+    s = nseg - 1
+    while s > 0 and tick < m.seg_tick0[s]:
+        s -= 1
+    tau = t_s - m.seg_tick0[s] * m.dt_s
+    a = m.seg_alpha[s]
+    w = m.seg_omega0[s] + a * tau
+    phi = m.seg_phi0[s] + m.seg_omega0[s] * tau + 0.5 * a * tau * tau
+    return w, a, phi
+
+
+@njit(cache=True)
+def pwm_coil(i0, y0, u_on, t1, t_on, t2, e_emf, r_ohm, l_h, tau_f):
+    """Exact control-coil current over one main cycle of three constant-voltage segments.
+
+    ``L I' = u - R I - e`` per segment (0 V for ``t1``, ``u_on`` for ``t_on``, 0 V
+    for ``t2``): ``I(h) = I_ss + (I0 - I_ss) e^{-h R/L}``, ``I_ss = (u - e)/R``.
+    The anti-alias low-pass ``y' = (I - y)/tau_f`` is driven by the current,
+    taken as linear within a segment (its curvature ``h/tau_L < 1e-3`` is negligible).
+
+    Returns
+    -------
+    i_end, i_mean, i_min, i_max, y_end : float
+        Current at the cycle end (A), its cycle mean, extremes, filtered current at the end.
+    """
+    i = i0
+    y = y0
+    total = 0.0
+    integral = 0.0
+    imin = i0
+    imax = i0
+    for seg in range(3):
+        if seg == 0:
+            h = t1
+            u = 0.0
+        elif seg == 1:
+            h = t_on
+            u = u_on
+        else:
+            h = t2
+            u = 0.0
+        if h <= 0.0:
+            continue
+        a = math.exp(-h * r_ohm / l_h)
+        iss = (u - e_emf) / r_ohm
+        i1 = iss + (i - iss) * a
+        integral += iss * h + (i - iss) * (l_h / r_ohm) * (1.0 - a)
+        af = math.exp(-h / tau_f)
+        slope = (i1 - i) / h
+        y = i1 - tau_f * slope + (y - i + tau_f * slope) * af
+        i = i1
+        total += h
+        if i < imin:
+            imin = i
+        if i > imax:
+            imax = i
+    return i, integral / total, imin, imax, y
+
+
+@njit(cache=True)
+def contact_force(dx, dy, vx, vy, gap, k, c, mu, omega, radius):
+    """Touchdown contact on the rotor (N): penalty normal force and regularised Coulomb friction.
+
+    ``F_n = k delta + c delta'`` for penetration ``delta = |r| - gap > 0`` (never
+    pulling), friction ``mu F_n`` against the slip velocity ``Omega R + t.v``
+    of the rotor surface (PHYSICS.md 4).
+    """
+    r = math.sqrt(dx * dx + dy * dy)
+    if r <= gap:
+        return 0.0, 0.0, False
+    nx = dx / r
+    ny = dy / r
+    fn = k * (r - gap) + c * (nx * vx + ny * vy)
+    if fn < 0.0:
+        fn = 0.0
+    tx = -ny
+    ty = nx
+    slip = omega * radius + tx * vx + ty * vy
+    ft = -mu * fn * math.tanh(slip / 1e-3)
+    return -fn * nx + ft * tx, -fn * ny + ft * ty, True
+
+
+@njit(cache=True)
+def _event(out, tick, kind, channel, value, counts):
+    j = out.nevents[0]
+    if j < out.events.shape[0]:
+        out.events[j, 0] = tick
+        out.events[j, 1] = kind
+        out.events[j, 2] = channel
+        out.events[j, 3] = value
+        out.nevents[0] = j + 1
+    else:
+        counts[K_EV_DROP] += 1
+
+
+@njit(cache=True)
+def _outputs(m, d):
+    c = d.cell[0]
+    cz = m.cell_cz[c]
+    for r in range(cz.shape[0]):
+        acc = 0.0
+        for j in range(cz.shape[1]):
+            acc += (cz[r, j] * d.z[j]).real
+        d.y[r] = acc
+
+
+@njit(cache=True)
+def _change_cell(m, d, new):
+    vd = m.cell_vd[d.cell[0]]
+    w = m.cell_w[new]
+    x = d.x_scratch
+    for r in range(vd.shape[0]):
+        acc = 0.0
+        for j in range(vd.shape[1]):
+            acc += (vd[r, j] * d.z[j]).real
+        x[r] = acc
+    for j in range(w.shape[0]):
+        acc = 0j
+        for r in range(w.shape[1]):
+            acc += w[j, r] * x[r]
+        d.z[j] = acc
+    d.cell[0] = new
+
+
+@njit(cache=True)
+def _runout(m, ch, phi):
+    """Target runout (m) seen by sensor channel ``ch`` at spin angle ``phi``: harmonics 2x..12x."""
+    e1 = complex(math.cos(phi), math.sin(phi))
+    p = e1 * e1
+    acc = 0.0
+    for h in range(m.runout.shape[1]):
+        acc += (m.runout[ch, h] * p).real
+        p *= e1
+    return acc
+
+
+@njit(cache=True)
+def run_ticks(m, d, nticks, log_on, out):
+    """Advance the run by ``nticks`` main cycles, writing logs/envelopes/events into ``out``.
+
+    Parameters
+    ----------
+    m : SimModel
+    d : SimData (modified in place)
+    nticks : int
+    log_on : bool
+        Fill the full-rate ``out.log_*`` arrays (rows 0..nticks-1).
+    out : BlockOut
+    """
+    dt = m.dt_s
+    out.nevents[0] = 0
+    out.nshape[0] = 0
+    out.nenv[0] = 0
+    ncell = m.cell_lam_exp.shape[0]
+    env_every = int(round(0.01 / dt))
+    shape_every = out.shape_tick.shape[0] and max(1, nticks // max(out.shape_tick.shape[0], 1))
+    fw_total = 0
+    for q in range(d.fw_counters.shape[0]):
+        fw_total += d.fw_counters[q]
+    for kk in range(nticks):
+        tick = d.tick[0]
+        t = tick * dt
+        # --- schedule: register set switches and faults
+        while tick >= m.sw_tick[d.sw_pos[0]]:
+            d.set_idx[0] = m.sw_set[d.sw_pos[0]]
+            d.sw_pos[0] += 1
+            _event(out, tick, E_STEP, d.set_idx[0], m.set_bias_a[d.set_idx[0]], d.counts)
+        s = d.set_idx[0]
+        i_b = m.set_bias_a[s]
+        supply = m.supply_v
+        lost = -1
+        ctrl_off = False
+        frag_on = False
+        for f in range(m.fault_kind.shape[0]):
+            if m.fault_tick0[f] <= tick < m.fault_tick1[f]:
+                if tick == m.fault_tick0[f]:
+                    _event(out, tick, E_FAULT, m.fault_kind[f], m.fault_value[f], d.counts)
+                kind = m.fault_kind[f]
+                if kind == mdl.F_SENSOR_LOST:
+                    lost = m.fault_channel[f]
+                elif kind == mdl.F_SUPPLY_DIP:
+                    supply = m.fault_value[f]
+                elif kind == mdl.F_UNBALANCE_JUMP:
+                    frag_on = True
+                else:
+                    ctrl_off = True
+        # --- 1. sense: ADC codes of position and current
+        for ch in range(4):
+            v = d.pos_next[ch]
+            ic = d.cur_filt[ch]
+            if m.noise_on:
+                g1, g2 = _gauss_pair(d.rng)
+                v += m.pos_noise_m * g1
+                ic += m.cur_noise_a * g2
+            code = int(round(v / m.pos_lsb_m))
+            code = min(max(code, -32768), 32767)
+            d.adc[ch] = 0 if ch == lost else code
+            code = int(round(ic / m.cur_lsb_a))
+            d.adc[4 + ch] = min(max(code, -32768), 32767)
+        # --- 2. firmware
+        fw_step(m.regs[s], d.fw_state, d.fw_counters, d.adc, d.duty)
+        if ctrl_off:
+            for ch in range(4):
+                d.duty[ch] = 0
+        # --- 3. amplifier and coils over this cycle
+        l_h = m.set_coil_l_h[s]
+        k_ind = m.set_coil_kind[s]
+        means = d.cycle  # mean currents (0:4), ripple (4:8), mean voltages (8:12) of this cycle
+        for ch in range(4):
+            counts_on = abs(d.duty[ch])
+            t_on = counts_on * dt / m.duty_counts_per_cycle
+            t1 = m.window_start_s + 0.5 * (m.window_s - t_on)
+            t2 = dt - t1 - t_on
+            u_on = supply if d.duty[ch] >= 0 else -supply
+            e = k_ind * d.y[mdl.Y_AMB_V + ch]
+            i_end, i_avg, i_lo, i_hi, y_end = pwm_coil(d.coil_i[ch], d.cur_filt[ch], u_on, t1, t_on, t2, e,
+                                                       m.coil_r_ohm, l_h, m.aa_tau_s)
+            means[ch] = i_avg
+            means[4 + ch] = i_hi - i_lo
+            means[8 + ch] = u_on * t_on / dt
+            if log_on:
+                out.log_f[kk, 1, ch] = d.coil_i[ch]
+                out.log_f[kk, 2, ch] = i_hi - i_lo
+                out.log_f[kk, 3, ch] = u_on * t_on / dt
+            d.coil_i[ch] = i_end
+            d.cur_filt[ch] = y_end
+        # --- 4. forces at the midpoint
+        w_mid, alpha, phi_mid = speed_phase(m, tick, t + 0.5 * dt)
+        cnew = int(w_mid / m.cell_width_rad_s + 0.5)
+        if cnew > ncell - 1:
+            cnew = ncell - 1
+        if cnew != d.cell[0]:
+            _change_cell(m, d, cnew)
+            _outputs(m, d)
+        u = d.u
+        for b in range(2):
+            dx = d.y[mdl.Y_AMB + 2 * b] + 0.5 * dt * d.y[mdl.Y_AMB_V + 2 * b]
+            dy = d.y[mdl.Y_AMB + 2 * b + 1] + 0.5 * dt * d.y[mdl.Y_AMB_V + 2 * b + 1]
+            fx, fy, bmax = amb_force(m.amb_p, dx, dy, means[2 * b], means[2 * b + 1], i_b)
+            u[mdl.U_AMB + 2 * b] = fx + m.k_ref_n_per_m * dx
+            u[mdl.U_AMB + 2 * b + 1] = fy + m.k_ref_n_per_m * dy
+            if bmax > d.stats[S_B + b]:
+                d.stats[S_B + b] = bmax
+            if bmax > m.bsat_count_t:
+                d.counts[K_SAT_T + b] += 1
+        any_contact = False
+        for j in range(3):
+            dx = d.y[mdl.Y_CON + 2 * j] + 0.5 * dt * d.y[mdl.Y_CON_V + 2 * j]
+            dy = d.y[mdl.Y_CON + 2 * j + 1] + 0.5 * dt * d.y[mdl.Y_CON_V + 2 * j + 1]
+            fx, fy, on = contact_force(dx, dy, d.y[mdl.Y_CON_V + 2 * j], d.y[mdl.Y_CON_V + 2 * j + 1],
+                                       m.con_gap_m[j], m.con_k, m.con_c, m.con_mu, w_mid, m.con_radius_m[j])
+            u[mdl.U_CONTACT + 2 * j] = fx
+            u[mdl.U_CONTACT + 2 * j + 1] = fy
+            if on:
+                any_contact = True
+                d.counts[K_CON_T + j] += 1
+                if d.flags[j] == 0:
+                    d.counts[K_CON_ON + j] += 1
+                    _event(out, tick, E_CONTACT, j, math.sqrt(dx * dx + dy * dy), d.counts)
+            d.flags[j] = 1 if on else 0
+        c_phi = math.cos(phi_mid)
+        s_phi = math.sin(phi_mid)
+        u[mdl.U_UNB] = w_mid * w_mid * c_phi + alpha * s_phi
+        u[mdl.U_UNB + 1] = w_mid * w_mid * s_phi - alpha * c_phi
+        u[mdl.U_FRAG] = u[mdl.U_UNB] if frag_on else 0.0
+        u[mdl.U_FRAG + 1] = u[mdl.U_UNB + 1] if frag_on else 0.0
+        # --- log the state at t_k (before the step)
+        if log_on:
+            for ch in range(4):
+                out.log_adc[kk, ch] = d.adc[ch]
+                out.log_adc[kk, 4 + ch] = d.adc[4 + ch]
+                out.log_f[kk, 0, ch] = d.adc[ch] * m.pos_lsb_m
+                out.log_duty[kk, ch] = d.duty[ch]
+            out.log_defl[kk, 0] = d.y[mdl.Y_CON]
+            out.log_defl[kk, 1] = d.y[mdl.Y_CON + 1]
+            for r in range(4):
+                out.log_defl[kk, 2 + r] = d.y[mdl.Y_AMB + r]
+            for r in range(4):
+                out.log_defl[kk, 6 + r] = d.y[mdl.Y_CON + 2 + r]
+            w_t, _, _ = speed_phase(m, tick, t)
+            out.log_speed[kk, 0] = w_t
+            out.log_speed[kk, 1] = i_b
+        # --- statistics on t_k
+        for loc in range(5):
+            if loc == 0:
+                a0 = mdl.Y_CON
+            elif loc == 1:
+                a0 = mdl.Y_AMB
+            elif loc == 2:
+                a0 = mdl.Y_AMB + 2
+            elif loc == 3:
+                a0 = mdl.Y_CON + 2
+            else:
+                a0 = mdl.Y_CON + 4
+            rr = math.sqrt(d.y[a0] ** 2 + d.y[a0 + 1] ** 2)
+            if rr > d.stats[S_DEFL + loc]:
+                d.stats[S_DEFL + loc] = rr
+            if rr > d.env_acc[2 + loc]:
+                d.env_acc[2 + loc] = rr
+        for ch in range(4):
+            ia = abs(d.coil_i[ch])
+            if ia > d.stats[S_IC + ch]:
+                d.stats[S_IC + ch] = ia
+            if ia > d.env_acc[7 + ch]:
+                d.env_acc[7 + ch] = ia
+            ua = abs(means[8 + ch])
+            if ua > d.stats[S_U + ch]:
+                d.stats[S_U + ch] = ua
+            if ua > d.env_acc[11 + ch]:
+                d.env_acc[11 + ch] = ua
+            over = abs(means[ch]) > i_b
+            if over:
+                d.counts[K_ILIM_T + ch] += 1
+                if d.flags[3 + ch] == 0:
+                    d.counts[K_ILIM_ON + ch] += 1
+                    _event(out, tick, E_CURRENT_LIMIT, ch, means[ch], d.counts)
+            d.flags[3 + ch] = 1 if over else 0
+            at_lim = abs(d.duty[ch]) >= m.duty_max
+            if at_lim:
+                d.counts[K_ULIM_T + ch] += 1
+                if d.flags[7 + ch] == 0:
+                    _event(out, tick, E_VOLTAGE_LIMIT, ch, means[8 + ch], d.counts)
+            d.flags[7 + ch] = 1 if at_lim else 0
+        # --- 5. integrate the mechanics exactly over the tick
+        c = d.cell[0]
+        lam = m.cell_lam_exp[c]
+        bz = m.cell_bz[c]
+        for j in range(d.z.shape[0]):
+            acc = lam[j] * d.z[j]
+            for r in range(4):
+                acc += bz[j, r] * u[r]
+            if any_contact:
+                for r in range(mdl.U_CONTACT, mdl.U_CONTACT + 6):
+                    acc += bz[j, r] * u[r]
+            acc += bz[j, mdl.U_UNB] * u[mdl.U_UNB] + bz[j, mdl.U_UNB + 1] * u[mdl.U_UNB + 1]
+            if frag_on:
+                acc += bz[j, mdl.U_FRAG] * u[mdl.U_FRAG] + bz[j, mdl.U_FRAG + 1] * u[mdl.U_FRAG + 1]
+            d.z[j] = acc
+        d.tick[0] = tick + 1
+        # --- 6. outputs at t_{k+1}, sensor chain, synchronous response
+        _outputs(m, d)
+        w1, _, phi1 = speed_phase(m, tick + 1, t + dt)
+        for ch in range(4):
+            q_new = d.y[mdl.Y_SEN + ch] + _runout(m, ch, phi1)
+            q_old = d.sen_in[ch]
+            r_q = q_new - q_old
+            nxt = 0.0
+            for i in range(3):
+                acc = m.sen_e12_d[i] * q_old + m.sen_e13_d[i] * r_q
+                for j in range(3):
+                    acc += m.sen_e11_d[i, j] * d.sen_s[ch, j]
+                if i == 2:
+                    nxt = acc
+            s0 = m.sen_e11_t[0, 0] * d.sen_s[ch, 0] + m.sen_e11_t[0, 1] * d.sen_s[ch, 1] + \
+                m.sen_e11_t[0, 2] * d.sen_s[ch, 2] + m.sen_e12_t[0] * q_old + m.sen_e13_t[0] * r_q
+            s1 = m.sen_e11_t[1, 0] * d.sen_s[ch, 0] + m.sen_e11_t[1, 1] * d.sen_s[ch, 1] + \
+                m.sen_e11_t[1, 2] * d.sen_s[ch, 2] + m.sen_e12_t[1] * q_old + m.sen_e13_t[1] * r_q
+            s2 = m.sen_e11_t[2, 0] * d.sen_s[ch, 0] + m.sen_e11_t[2, 1] * d.sen_s[ch, 1] + \
+                m.sen_e11_t[2, 2] * d.sen_s[ch, 2] + m.sen_e12_t[2] * q_old + m.sen_e13_t[2] * r_q
+            d.sen_s[ch, 0] = s0
+            d.sen_s[ch, 1] = s1
+            d.sen_s[ch, 2] = s2
+            d.pos_next[ch] = nxt
+            d.sen_in[ch] = q_new
+        b = int(w1 / m.sync_bin_width_rad_s)
+        if b < m.nsync:
+            e = complex(math.cos(phi1), -math.sin(phi1))
+            d.sync_acc[0, b] += complex(d.y[mdl.Y_SEN], d.y[mdl.Y_SEN + 1]) * e
+            d.sync_acc[1, b] += complex(d.y[mdl.Y_SEN + 2], d.y[mdl.Y_SEN + 3]) * e
+            d.sync_acc[2, b] += complex(d.y[mdl.Y_CON + 4], d.y[mdl.Y_CON + 5]) * e
+            d.sync_n[b] += 1
+        # fixed-point overflow events (any counter moved this tick)
+        tot = 0
+        for q in range(d.fw_counters.shape[0]):
+            tot += d.fw_counters[q]
+        if tot != fw_total:
+            _event(out, tick, E_OVERFLOW, -1, float(tot - fw_total), d.counts)
+            fw_total = tot
+        # envelope window and shape snapshots
+        if (tick + 1) % env_every == 0:
+            j = out.nenv[0]
+            if j < out.env.shape[0]:
+                out.env[j, 0] = (tick + 1) * dt
+                out.env[j, 1] = w1
+                for r in range(2, ENV_COLS):
+                    out.env[j, r] = d.env_acc[r]
+                out.nenv[0] = j + 1
+            for r in range(ENV_COLS):
+                d.env_acc[r] = 0.0
+        if shape_every > 0 and (kk + 1) % shape_every == 0:
+            j = out.nshape[0]
+            if j < out.shape_tick.shape[0]:
+                vd = m.cell_vd[d.cell[0]]
+                for r in range(m.n_xi):
+                    acc = 0.0
+                    for jj in range(vd.shape[1]):
+                        acc += (vd[r, jj] * d.z[jj]).real
+                    out.shape_xi[j, r] = acc
+                out.shape_tick[j] = tick + 1
+                out.nshape[0] = j + 1

@@ -1,0 +1,196 @@
+"""Run a scenario: compile, step the kernel block by block, log, summarise.
+
+``simulate`` is the Python side of the loop: it allocates everything, calls
+the kernel for blocks of ``BLOCK_TICKS`` ticks (0.1 s), hands each block to
+the log writer, prints progress and, at the end, builds the summary. The
+kernel never sees a Python object.
+"""
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from firmware_model.kernel import make_counters, make_state
+from twin import units
+from twin.rig import RigSpec, load_rig
+from twin.scenario import Scenario
+from twin.sim import kernel as kn
+from twin.sim import model as mdl
+
+BLOCK_TICKS = 4000            # 0.1 s per kernel call
+DEFLECTION_LOCATIONS = ("touchdown_upper", "amb_upper", "amb_lower", "touchdown_lower", "specimen")
+PAPER_NODES = (2, 3, 6, 8, 9)
+CHANNELS = ("upper_x", "upper_y", "lower_x", "lower_y")
+
+
+def make_data(m: mdl.SimModel, seed: int) -> kn.SimData:
+    """Allocate the run state: rotor centred and at rest, coils at zero control current."""
+    ss = np.random.SeedSequence(seed).generate_state(2, np.uint64)
+    d = kn.SimData(
+        tick=np.zeros(1, np.int64), cell=np.zeros(1, np.int64), set_idx=np.zeros(1, np.int64),
+        sw_pos=np.zeros(1, np.int64), z=np.zeros(m.n_z, complex), y=np.zeros(mdl.NOUT),
+        coil_i=np.zeros(4), cur_filt=np.zeros(4), sen_s=np.zeros((4, 3)), sen_in=np.zeros(4),
+        pos_next=np.zeros(4), fw_state=make_state(), fw_counters=make_counters(),
+        rng=np.array([ss[0]], np.uint64), flags=np.zeros(11, np.int64), stats=np.zeros(kn.NSTAT),
+        counts=np.zeros(kn.NCOUNT, np.int64), sync_acc=np.zeros((3, m.nsync), complex),
+        sync_n=np.zeros(m.nsync, np.int64), env_acc=np.zeros(kn.ENV_COLS), duty=np.zeros(4, np.int64),
+        adc=np.zeros(8, np.int64), u=np.zeros(mdl.NIN), cycle=np.zeros(12), x_scratch=np.zeros(2 * m.n_xi))
+    for ch in range(4):
+        d.sen_in[ch] = kn._runout(m, ch, 0.0)
+    return d
+
+
+def make_block(m: mdl.SimModel, n: int, *, log_on: bool, shapes_per_block: int) -> kn.BlockOut:
+    """Preallocate one block's outputs."""
+    nl = n if log_on else 0
+    nwin = n // int(round(0.01 / m.dt_s)) + 1
+    return kn.BlockOut(
+        log_adc=np.zeros((nl, 8), np.int64), log_f=np.zeros((nl, kn.NLOGF, 4)), log_defl=np.zeros((nl, 10)),
+        log_duty=np.zeros((nl, 4), np.int64), log_speed=np.zeros((nl, 2)), env=np.zeros((nwin, kn.ENV_COLS)),
+        shape_xi=np.zeros((shapes_per_block, m.n_xi)), shape_tick=np.zeros(shapes_per_block, np.int64),
+        events=np.zeros((4096, 4)), nevents=np.zeros(1, np.int64), nshape=np.zeros(1, np.int64),
+        nenv=np.zeros(1, np.int64))
+
+
+@dataclass
+class RunResult:
+    """What a run produced (arrays SI)."""
+    summary: dict
+    envelope: np.ndarray        # (nwin, ENV_COLS)
+    events: list
+    log_path: Path | None
+    data: kn.SimData
+    model: mdl.SimModel
+
+
+def critical_speeds_from_sync(m: mdl.SimModel, d: kn.SimData, *, rel_prominence: float = 1.3) -> list[float]:
+    """Speeds (rpm) where the synchronous (1x) forward response at the specimen peaks.
+
+    The kernel demodulates ``x + j y`` with ``e^{-j phi}`` per 50 rpm speed bin;
+    a peak is a bin whose amplitude exceeds both neighbours' and the local
+    minima on each side by ``rel_prominence``.
+    """
+    n = np.maximum(d.sync_n, 1)
+    amp = np.abs(d.sync_acc[2]) / n
+    amp[d.sync_n == 0] = np.nan
+    rpm = (np.arange(len(amp)) + 0.5) * units.rad_s_to_rpm(m.sync_bin_width_rad_s)
+    out = []
+    valid = np.flatnonzero(~np.isnan(amp))
+    a = amp[valid]
+    for k in range(1, len(a) - 1):
+        if a[k] >= a[k - 1] and a[k] > a[k + 1]:
+            left = np.min(a[:k]) if k > 0 else a[k]
+            right = np.min(a[k + 1:])
+            if a[k] > rel_prominence * max(left, right, 1e-12) and rpm[valid[k]] > 100:
+                out.append(float(rpm[valid[k]]))
+    return out
+
+
+def summarise(scn: Scenario, rig: RigSpec, m: mdl.SimModel, d: kn.SimData, wall_s: float) -> dict:
+    """The run summary (the issue's keys; SI values, speeds in rpm)."""
+    gaps = dict(touchdown_upper=rig.touchdown_gaps_m.get("touchdown_upper", math.nan),
+                amb_upper=rig.amb.air_gap_m, amb_lower=rig.amb.air_gap_m,
+                touchdown_lower=rig.touchdown_gaps_m.get("touchdown_lower", math.nan),
+                specimen=rig.touchdown_gaps_m.get("specimen", math.nan))
+    sim_t = d.tick[0] * m.dt_s
+    volt_max = m.duty_max * m.supply_v / m.duty_counts_per_cycle
+    defl = {f"node{n}_{loc}": float(d.stats[kn.S_DEFL + i]) for i, (n, loc) in
+            enumerate(zip(PAPER_NODES, DEFLECTION_LOCATIONS))}
+    limits = {f"node{n}_{loc}": float(gaps[loc]) for n, loc in zip(PAPER_NODES, DEFLECTION_LOCATIONS)}
+    fw_names = __import__("firmware_model.regmap", fromlist=["COUNTER_NAMES"]).COUNTER_NAMES
+    return {
+        "scenario": scn.name,
+        "rig": rig.name,
+        "seed": scn.seed,
+        "sim_time_s": sim_t,
+        "wall_time_s": wall_s,
+        "real_time_factor": sim_t / wall_s if wall_s > 0 else math.inf,
+        "max_abs_deflection_m": defl,
+        "deflection_note": "radial relative deflection sqrt(x^2 + y^2), rotor minus stator",
+        "limits_m": limits,
+        "within_limits": bool(all(defl[k] < limits[k] for k in defl)),
+        "max_abs_control_current_a": {c: float(d.stats[kn.S_IC + i]) for i, c in enumerate(CHANNELS)},
+        "bias_current_a": sorted({float(b) for b in m.set_bias_a}),
+        "max_abs_voltage_v": {c: float(d.stats[kn.S_U + i]) for i, c in enumerate(CHANNELS)},
+        "voltage_use": {c: float(d.stats[kn.S_U + i] / volt_max) for i, c in enumerate(CHANNELS)},
+        "voltage_limit_ticks": {c: int(d.counts[kn.K_ULIM_T + i]) for i, c in enumerate(CHANNELS)},
+        "current_limit_ticks": {c: int(d.counts[kn.K_ILIM_T + i]) for i, c in enumerate(CHANNELS)},
+        "touchdown_contacts": {loc: int(d.counts[kn.K_CON_ON + i]) for i, loc in enumerate(mdl.CONTACT_LOCATIONS)},
+        "touchdown_contact_ticks": {loc: int(d.counts[kn.K_CON_T + i]) for i, loc in enumerate(mdl.CONTACT_LOCATIONS)},
+        "amb_max_flux_density_t": [float(d.stats[kn.S_B]), float(d.stats[kn.S_B + 1])],
+        "amb_saturation_ticks": [int(d.counts[kn.K_SAT_T]), int(d.counts[kn.K_SAT_T + 1])],
+        "fixed_point_counters": {n: int(v) for n, v in zip(fw_names, d.fw_counters)},
+        "critical_speeds_rpm": critical_speeds_from_sync(m, d),
+        "events_dropped": int(d.counts[kn.K_EV_DROP]),
+    }
+
+
+def simulate(scn: Scenario, *, rig: RigSpec | None = None, log_writer=None, progress=True,
+             max_ticks: int | None = None, block_ticks: int = BLOCK_TICKS, model: mdl.SimModel | None = None,
+             data: kn.SimData | None = None) -> RunResult:
+    """Run a scenario to its end (or ``max_ticks``), returning summary, envelope and events.
+
+    Parameters
+    ----------
+    scn : Scenario
+    rig : RigSpec, optional
+        Defaults to the scenario's rig.
+    log_writer : callable, optional
+        ``log_writer(block_out, first_tick, n, model)`` called after each block.
+    progress : bool
+        Print progress to stderr.
+    max_ticks : int, optional
+        Stop after this many ticks (for chunked runs and tests).
+    model, data : optional
+        Continue an existing run (``data`` is advanced in place).
+    """
+    rig = rig or load_rig(scn.rig_path)
+    m = model or mdl.compile_model(rig, scn)
+    d = data if data is not None else make_data(m, scn.seed)
+    total = int(round(scn.duration_s / m.dt_s))
+    if max_ticks is not None:
+        total = min(total, int(d.tick[0]) + max_ticks)
+    log_on = log_writer is not None and scn.log == "full"
+    shapes = max(1, int(round(scn.shape_rate_hz * block_ticks * m.dt_s)))
+    out = make_block(m, block_ticks, log_on=log_on, shapes_per_block=shapes)
+    env_rows, events = [], []
+    t_wall = time.perf_counter()
+    last_print = 0.0
+    while d.tick[0] < total:
+        first = int(d.tick[0])
+        n = min(block_ticks, total - first)
+        kn.run_ticks(m, d, n, log_on, out)
+        env_rows.append(out.env[:out.nenv[0]].copy())
+        for row in out.events[:out.nevents[0]]:
+            events.append((int(row[0]), kn.EVENT_NAMES[int(row[1])], int(row[2]), float(row[3])))
+        if log_writer is not None:
+            log_writer(out, first, n, m)
+        now = time.perf_counter()
+        if progress and (now - last_print > 1.0 or d.tick[0] >= total):
+            last_print = now
+            t_s = d.tick[0] * m.dt_s
+            w = kn.speed_phase(m, int(d.tick[0]), t_s)[0]
+            el = now - t_wall
+            frac = (d.tick[0]) / total
+            eta = el / max(frac, 1e-9) - el
+            print(f"\r  {t_s:8.2f} / {total * m.dt_s:.2f} s  {units.rad_s_to_rpm(w):7.0f} rpm  "
+                  f"{100 * frac:5.1f} %  RTF {t_s / max(el, 1e-9):6.1f}  ETA {eta:6.1f} s", end="",
+                  file=sys.stderr, flush=True)
+    if progress:
+        print(file=sys.stderr)
+    wall = time.perf_counter() - t_wall
+    env = np.vstack(env_rows) if env_rows else np.zeros((0, kn.ENV_COLS))
+    return RunResult(summarise(scn, rig, m, d, wall), env, events, None, d, m)
+
+
+def write_summary(path: Path, summary: dict) -> None:
+    """Write the summary JSON atomically (temp file, then rename)."""
+    tmp = path.with_suffix(path.suffix + ".part")
+    tmp.write_text(json.dumps(summary, indent=1))
+    tmp.replace(path)
