@@ -54,7 +54,7 @@ class CampbellResult:
 def state_matrix(M, D, K, G, omega_rad_s):
     """First-order system matrix ``A`` for ``x = [q, q']`` at spin speed ``omega_rad_s``."""
     n = M.shape[0]
-    minv = sla.inv(M)
+    minv = np.linalg.inv(M)
     return np.block([[np.zeros((n, n)), np.eye(n)],
                      [-minv @ K, -minv @ (D + omega_rad_s * G)]])
 

@@ -81,7 +81,7 @@ class Mechanics:
     def state_matrix(self, omega_rad_s: float) -> np.ndarray:
         """First-order ``A`` for ``[xi, xi']`` at a spin speed (rad/s)."""
         n = self.M.shape[0]
-        minv = sla.inv(self.M)
+        minv = np.linalg.inv(self.M)
         return np.block([[np.zeros((n, n)), np.eye(n)],
                          [-minv @ self.K, -minv @ (self.D + omega_rad_s * self.G)]])
 
@@ -196,7 +196,7 @@ def plant(rig: RigSpec, *, speed_rad_s: float, bias_current_a: float, with_stato
     k_ind = magnetics.coil_back_emf_constant_v_s_per_m(rig.amb, bias_current_a)
     R = rig.amb.control_coil_resistance_ohm
     n = mech.M.shape[0]
-    minv = sla.inv(mech.M)
+    minv = np.linalg.inv(mech.M)
 
     # selector rows of the AMB channels, sensors, deflection outputs, unbalance planes
     s_amb = np.vstack([mech.relative(rig, CHANNEL_LOCATION[c.split("_")[0]])[0 if c.endswith("x") else 1]

@@ -184,26 +184,59 @@ def pwm_coil(i0, y0, u_on, t1, t_on, t2, e_emf, r_ohm, l_h, tau_f):
 
 
 @njit(cache=True)
-def contact_force(dx, dy, vx, vy, gap, k, c, mu, omega, radius):
-    """Touchdown contact on the rotor (N): penalty normal force and regularised Coulomb friction.
+def _contacts(m, d, u, omega, dt):
+    """Contact forces at the touchdown bearings and the specimen catcher, implicit in the normal.
 
-    ``F_n = k delta + c delta'`` for penetration ``delta = |r| - gap > 0`` (never
-    pulling), friction ``mu F_n`` against the slip velocity ``Omega R + t.v``
-    of the rotor surface (PHYSICS.md 4).
+    Penalty law ``F_n = k delta + c delta'`` (never pulling) on the penetration
+    ``delta = |r| - gap`` of the relative deflection ``r`` at the end of the
+    tick, with the one-tick compliance ``h = n^T H n`` of the exactly
+    integrated mechanics: ``F_n = [(k + c/dt) delta_free - (c/dt) delta_0] /
+    (1 + (k + c/dt) h)`` (backward Euler in the contact spring: stable for any
+    stiffness). Friction ``mu F_n`` opposes the slip of the rotor surface,
+    ``Omega R + t.v``, regularised with ``tanh(v/1 mm/s)`` (PHYSICS.md 4).
+    Writes the held forces into ``u`` and returns True if any acts.
     """
-    r = math.sqrt(dx * dx + dy * dy)
-    if r <= gap:
-        return 0.0, 0.0, False
-    nx = dx / r
-    ny = dy / r
-    fn = k * (r - gap) + c * (nx * vx + ny * vy)
-    if fn < 0.0:
-        fn = 0.0
-    tx = -ny
-    ty = nx
-    slip = omega * radius + tx * vx + ty * vy
-    ft = -mu * fn * math.tanh(slip / 1e-3)
-    return -fn * nx + ft * tx, -fn * ny + ft * ty, True
+    c = d.cell[0]
+    cz = m.cell_cz[c]
+    H = m.cell_hcon[c]
+    any_on = False
+    for j in range(3):
+        u[mdl.U_CONTACT + 2 * j] = 0.0
+        u[mdl.U_CONTACT + 2 * j + 1] = 0.0
+        x0 = d.y[mdl.Y_CON + 2 * j]
+        y0 = d.y[mdl.Y_CON + 2 * j + 1]
+        vx = d.y[mdl.Y_CON_V + 2 * j]
+        vy = d.y[mdl.Y_CON_V + 2 * j + 1]
+        gap = m.con_gap_m[j]
+        r0 = math.sqrt(x0 * x0 + y0 * y0)
+        if r0 + dt * math.sqrt(vx * vx + vy * vy) < 0.98 * gap:
+            continue
+        # free end-of-tick position (without contact forces)
+        xe = 0.0
+        ye = 0.0
+        for q in range(cz.shape[1]):
+            xe += (cz[mdl.Y_CON + 2 * j, q] * d.z[q]).real
+            ye += (cz[mdl.Y_CON + 2 * j + 1, q] * d.z[q]).real
+        re = math.sqrt(xe * xe + ye * ye)
+        if re <= gap:
+            continue
+        nx = xe / re
+        ny = ye / re
+        h = (nx * (H[2 * j, 2 * j] * nx + H[2 * j, 2 * j + 1] * ny)
+             + ny * (H[2 * j + 1, 2 * j] * nx + H[2 * j + 1, 2 * j + 1] * ny))
+        keff = m.con_k + m.con_c / dt
+        d0 = max(r0 - gap, 0.0)
+        fn = (keff * (re - gap) - m.con_c / dt * d0) / (1.0 + keff * max(h, 0.0))
+        if fn <= 0.0:
+            continue
+        tx = -ny
+        ty = nx
+        slip = omega * m.con_radius_m[j] + tx * vx + ty * vy
+        ft = -m.con_mu * fn * math.tanh(slip / 1e-3)
+        u[mdl.U_CONTACT + 2 * j] = -fn * nx + ft * tx
+        u[mdl.U_CONTACT + 2 * j + 1] = -fn * ny + ft * ty
+        any_on = True
+    return any_on
 
 
 @njit(cache=True)
@@ -369,21 +402,6 @@ def run_ticks(m, d, nticks, log_on, out):
                 d.stats[S_B + b] = bmax
             if bmax > m.bsat_count_t:
                 d.counts[K_SAT_T + b] += 1
-        any_contact = False
-        for j in range(3):
-            dx = d.y[mdl.Y_CON + 2 * j] + 0.5 * dt * d.y[mdl.Y_CON_V + 2 * j]
-            dy = d.y[mdl.Y_CON + 2 * j + 1] + 0.5 * dt * d.y[mdl.Y_CON_V + 2 * j + 1]
-            fx, fy, on = contact_force(dx, dy, d.y[mdl.Y_CON_V + 2 * j], d.y[mdl.Y_CON_V + 2 * j + 1],
-                                       m.con_gap_m[j], m.con_k, m.con_c, m.con_mu, w_mid, m.con_radius_m[j])
-            u[mdl.U_CONTACT + 2 * j] = fx
-            u[mdl.U_CONTACT + 2 * j + 1] = fy
-            if on:
-                any_contact = True
-                d.counts[K_CON_T + j] += 1
-                if d.flags[j] == 0:
-                    d.counts[K_CON_ON + j] += 1
-                    _event(out, tick, E_CONTACT, j, math.sqrt(dx * dx + dy * dy), d.counts)
-            d.flags[j] = 1 if on else 0
         c_phi = math.cos(phi_mid)
         s_phi = math.sin(phi_mid)
         u[mdl.U_UNB] = w_mid * w_mid * c_phi + alpha * s_phi
@@ -447,7 +465,7 @@ def run_ticks(m, d, nticks, log_on, out):
                 if d.flags[7 + ch] == 0:
                     _event(out, tick, E_VOLTAGE_LIMIT, ch, means[8 + ch], d.counts)
             d.flags[7 + ch] = 1 if at_lim else 0
-        # --- 5. integrate the mechanics exactly over the tick
+        # --- 5. integrate the mechanics exactly over the tick (contact forces implicit, below)
         c = d.cell[0]
         lam = m.cell_lam_exp[c]
         bz = m.cell_bz[c]
@@ -455,13 +473,25 @@ def run_ticks(m, d, nticks, log_on, out):
             acc = lam[j] * d.z[j]
             for r in range(4):
                 acc += bz[j, r] * u[r]
-            if any_contact:
-                for r in range(mdl.U_CONTACT, mdl.U_CONTACT + 6):
-                    acc += bz[j, r] * u[r]
             acc += bz[j, mdl.U_UNB] * u[mdl.U_UNB] + bz[j, mdl.U_UNB + 1] * u[mdl.U_UNB + 1]
             if frag_on:
                 acc += bz[j, mdl.U_FRAG] * u[mdl.U_FRAG] + bz[j, mdl.U_FRAG + 1] * u[mdl.U_FRAG + 1]
             d.z[j] = acc
+        if _contacts(m, d, u, w_mid, dt):
+            for j in range(d.z.shape[0]):
+                acc = d.z[j]
+                for r in range(mdl.U_CONTACT, mdl.U_CONTACT + 6):
+                    acc += bz[j, r] * u[r]
+                d.z[j] = acc
+        for j in range(3):
+            on = u[mdl.U_CONTACT + 2 * j] != 0.0 or u[mdl.U_CONTACT + 2 * j + 1] != 0.0
+            if on:
+                d.counts[K_CON_T + j] += 1
+                if d.flags[j] == 0:
+                    d.counts[K_CON_ON + j] += 1
+                    _event(out, tick, E_CONTACT, j, math.hypot(u[mdl.U_CONTACT + 2 * j], u[mdl.U_CONTACT + 2 * j + 1]),
+                           d.counts)
+            d.flags[j] = 1 if on else 0
         d.tick[0] = tick + 1
         # --- 6. outputs at t_{k+1}, sensor chain, synchronous response
         _outputs(m, d)

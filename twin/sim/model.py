@@ -78,6 +78,7 @@ class SimModel(NamedTuple):
     cell_cz: np.ndarray           # (ncell, NOUT, n_z) complex (D folded in)
     cell_vd: np.ndarray           # (ncell, 2 n_xi, n_z) complex: x = Re(vd z)
     cell_w: np.ndarray            # (ncell, n_z, 2 n_xi) complex: z = w x
+    cell_hcon: np.ndarray         # (ncell, 6, 6) contact compliance over one tick: dq_con(t+dt) per held contact force
     # speed profile
     seg_tick0: np.ndarray         # (nseg,) int64 first tick of each segment
     seg_omega0: np.ndarray        # (nseg,) rad/s at the segment start
@@ -129,6 +130,9 @@ class SimModel(NamedTuple):
     fault_value: np.ndarray       # (nf,) float64
     # magnetic saturation threshold for counting (T)
     bsat_count_t: float
+    # rotor deflection shape: relative x (rows 0..nn-1) and y (nn..2nn-1) at every node from xi
+    shape_map: np.ndarray         # (2 nnodes, n_xi)
+    shape_z_m: np.ndarray         # (nnodes,)
     # synchronous response bins
     sync_bin_width_rad_s: float
     nsync: int
@@ -148,7 +152,7 @@ def _cells(A0, A1, B, C, omegas, dt):
         tol = 1e-9 * max(1.0, np.abs(lam).max())
         real = np.abs(lam.imag) <= tol
         sel = np.flatnonzero((lam.imag > tol) | real)
-        Vi = sla.inv(V)
+        Vi = np.linalg.inv(V)
         lam_s = lam[sel]
         d = np.where(real[sel], 1.0, 2.0)
         x = lam_s * dt
@@ -232,7 +236,7 @@ def compile_model(rig: RigSpec, scn: Scenario, *, n_cells_min: int = 1) -> SimMo
 
     mech = mechanics(rig, with_stator=True, amb_spring_n_per_m=k_ref, include_pmsm=True, reduced=True)
     n = mech.M.shape[0]
-    minv = sla.inv(mech.M)
+    minv = np.linalg.inv(mech.M)
     A0 = np.block([[np.zeros((n, n)), np.eye(n)], [-minv @ mech.K, -minv @ mech.D]])
     A1 = np.block([[np.zeros((n, n)), np.zeros((n, n))], [np.zeros((n, n)), -minv @ mech.G]])
 
@@ -325,11 +329,23 @@ def compile_model(rig: RigSpec, scn: Scenario, *, n_cells_min: int = 1) -> SimMo
         fc.append(f.channel)
         fv.append(f.supply_voltage_v if f.kind == "supply_dip" else 0.0)
 
+    from twin.structure import body_point_selector, node_selector
+    st = rig.stator
+    names = [bd.name for bd in st.bodies]
+    ib = names.index(st.default_body)
+    nn = rig.rotor.nnodes
+    shape_map = np.zeros((2 * nn, n))
+    for i, z in enumerate(rig.rotor.node_z_m):
+        sel = np.hstack([node_selector(mech.n_rotor, i),
+                         -body_point_selector(len(names), ib, z, st.bodies[ib].cg_z_m)]) @ mech.T
+        shape_map[i], shape_map[nn + i] = sel[0], sel[1]
+
     window_start = amp.acquisition_s + amp.compute_s
     return SimModel(
         dt_s=dt, n_xi=n, n_z=cells["lam"].shape[1],
         cell_width_rad_s=width, cell_lam_exp=cells["lam"], cell_bz=cells["bz"], cell_cz=cells["cz"],
         cell_vd=cells["vd"], cell_w=cells["w"],
+        cell_hcon=np.einsum("crj,cjk->crk", cells["cz"][:, Y_CON:Y_CON + 6], cells["bz"][:, :, U_CONTACT:U_CONTACT + 6]).real.copy(),
         seg_tick0=seg_tick0, seg_omega0=seg_w0, seg_alpha=seg_alpha, seg_phi0=seg_phi0,
         amb_p=magnetics.compile_amb(rig.amb), k_ref_n_per_m=float(k_ref),
         coil_r_ohm=rig.amb.control_coil_resistance_ohm,
@@ -345,6 +361,7 @@ def compile_model(rig: RigSpec, scn: Scenario, *, n_cells_min: int = 1) -> SimMo
         fault_kind=np.array(fk, np.int64), fault_tick0=np.array(f0, np.int64), fault_tick1=np.array(f1, np.int64),
         fault_channel=np.array(fc, np.int64), fault_value=np.array(fv, float),
         bsat_count_t=0.9 * rig.amb.saturation_flux_density_t,
+        shape_map=shape_map, shape_z_m=np.asarray(rig.rotor.node_z_m),
         sync_bin_width_rad_s=2 * math.pi / 60 * 50.0,
         nsync=int(scn.max_speed_rad_s / (2 * math.pi / 60 * 50.0)) + 2,
     )

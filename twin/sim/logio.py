@@ -1,0 +1,81 @@
+"""Bridge from the kernel's block outputs to the run log (``twin.runlog``)."""
+from __future__ import annotations
+
+import platform
+import subprocess
+from pathlib import Path
+
+import numpy as np
+
+from twin.rig import RigSpec
+from twin.scenario import Scenario
+from twin.sim import kernel as kn
+
+
+def git_revision() -> str:
+    """The git revision of the working tree, or "unknown"."""
+    try:
+        return subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5,
+                              cwd=Path(__file__).resolve().parent).stdout.strip() or "unknown"
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+def open_log(path: Path, scn: Scenario, rig: RigSpec, *, overwrite: bool):
+    """A :class:`twin.runlog.RunLogWriter` with the twin's channels, metadata and attachments."""
+    import numba
+
+    from twin.runlog import RunLogWriter, standard_channels, standard_limits
+
+    meta = {
+        "scenario": scn.name, "rig": rig.name, "seed": str(scn.seed), "git_revision": git_revision(),
+        "python": platform.python_version(), "numpy": np.__version__, "numba": numba.__version__,
+        "tick_s": "25e-6", "time": "log_time = tick x 25,000 ns from the start of the run",
+    }
+    attachments = {Path(scn.source).name: scn.text.encode(), Path(rig.source).name: rig.text.encode()}
+    for p in {scn.controller, *(s.controller for s in scn.switches)}:
+        attachments[Path(p).name] = Path(p).read_bytes()
+    return RunLogWriter(path, channels=standard_channels(), metadata=meta, attachments=attachments,
+                        overwrite=overwrite, limits=standard_limits())
+
+
+class BlockLogger:
+    """Callable for :func:`twin.sim.runner.simulate`: hands each block to the writer."""
+
+    def __init__(self, writer):
+        self.w = writer
+
+    def __call__(self, out: kn.BlockOut, first: int, n: int, m) -> None:
+        f = out.log_f[:n]
+        self.w.append(first, {
+            "sensor_adc": out.log_adc[:n].astype(np.int16),
+            "sensor_position": f[:, 0, :].astype(np.float32),
+            "control_current": f[:, 1, :].astype(np.float32),
+            "coil_voltage": f[:, 3, :].astype(np.float32),
+            "duty": out.log_duty[:n].astype(np.int16),
+            "deflection": out.log_defl[:n].astype(np.float32),
+            "speed": out.log_speed[:n, 0:1].astype(np.float64),
+            "bias_current": out.log_speed[:n, 1:2].astype(np.float32),
+        })
+        nn = m.shape_z_m.shape[0]
+        for k in range(out.nshape[0]):
+            q = m.shape_map @ out.shape_xi[k]
+            self.w.shape(int(out.shape_tick[k]), m.shape_z_m, q[:nn], q[nn:])
+        for row in out.events[:out.nevents[0]]:
+            kind = kn.EVENT_NAMES[int(row[1])]
+            self.w.event(int(row[0]), kind, _event_text(kind, int(row[2]), float(row[3])), float(row[3]))
+
+
+def _event_text(kind: str, channel: int, value: float) -> str:
+    axes = ("upper_x", "upper_y", "lower_x", "lower_y")
+    if kind == "touchdown_contact":
+        return f"contact at {('touchdown_upper', 'touchdown_lower', 'specimen')[channel]}, force {value:.1f} N"
+    if kind == "current_limit":
+        return f"|I_c| > I_B on {axes[channel]} ({value:.3f} A)"
+    if kind == "voltage_limit":
+        return f"duty at its limit on {axes[channel]} ({value:.2f} V)"
+    if kind == "fixed_point_overflow":
+        return f"{int(value)} firmware saturation/overflow counter increments"
+    if kind == "scenario_step":
+        return f"controller set {channel} loaded, I_B = {value:g} A"
+    return f"fault {('sensor_lost', 'supply_dip', 'unbalance_jump', 'controller_off')[channel]} starts"

@@ -1,0 +1,189 @@
+"""``twin run`` and ``twin bench``: run a scenario; measure the kernel's speed."""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from twin import units
+from twin.errors import InputError
+
+
+def plot_envelopes(env: np.ndarray, summary: dict, path: Path, *, title: str) -> None:
+    """Deflection and control-current envelopes over speed (like the paper's Fig. 7A), as PNG."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rpm = units.rad_s_to_rpm(env[:, 1])
+    fig, axs = plt.subplots(3, 1, figsize=(9, 9), dpi=110, sharex=True)
+    names = ("node 2 (TDB upper)", "node 3 (AMB upper)", "node 6 (AMB lower)", "node 8 (TDB lower)",
+             "node 9 (specimen)")
+    lims = list(summary["limits_m"].values())
+    for i, nm in enumerate(names[:4]):
+        line, = axs[0].plot(rpm, env[:, 2 + i] * 1e6, lw=0.8, label=nm)
+        axs[0].axhline(lims[i] * 1e6, color=line.get_color(), ls=":", lw=0.8)
+    axs[0].set_ylabel("max radial deflection (um)")
+    axs[0].set_ylim(0, 1.1 * max(lims[:4]) * 1e6)
+    axs[0].legend(fontsize=7, ncol=2, loc="upper right")
+    axs[1].plot(rpm, env[:, 6] * 1e6, lw=0.8, color="tab:purple", label=names[4])
+    axs[1].axhline(lims[4] * 1e6, color="tab:purple", ls=":", lw=0.8, label="catcher gap")
+    axs[1].set_ylabel("specimen deflection (um)")
+    axs[1].legend(fontsize=7, loc="upper right")
+    for i, ch in enumerate(("upper x", "upper y", "lower x", "lower y")):
+        axs[2].plot(rpm, env[:, 7 + i], lw=0.8, label=f"|I_c| {ch}")
+    for ib in summary["bias_current_a"]:
+        axs[2].axhline(ib, color="k", ls=":", lw=0.8)
+    axs[2].set_ylabel("max control current (A); dotted: I_B")
+    axs[2].set_xlabel("spin speed (rpm)")
+    axs[2].legend(fontsize=7, ncol=4, loc="upper right")
+    for c in summary.get("critical_speeds_rpm", []):
+        for ax in axs:
+            ax.axvline(c, color="0.6", lw=0.6, ls="--")
+    for ax in axs:
+        ax.grid(True, alpha=0.3)
+    axs[0].set_title(title)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def format_summary(s: dict) -> str:
+    """The summary as a short human-readable table."""
+    lines = [f"scenario {s['scenario']} on rig {s['rig']}, seed {s['seed']}: "
+             f"{s['sim_time_s']:.2f} s simulated in {s['wall_time_s']:.1f} s (real-time factor {s['real_time_factor']:.1f})"]
+    lines.append("  max radial deflection (um) / limit (um):")
+    for k, v in s["max_abs_deflection_m"].items():
+        lim = s["limits_m"][k]
+        flag = "" if v < lim else "   <-- beyond the gap"
+        lines.append(f"    {k:24s} {v * 1e6:8.1f} / {lim * 1e6:6.0f}{flag}")
+    lines.append("  max |I_c| (A): " + ", ".join(f"{k} {v:.2f}" for k, v in s["max_abs_control_current_a"].items())
+                 + f"   I_B: {', '.join(f'{b:g}' for b in s['bias_current_a'])} A")
+    lines.append("  voltage use: " + ", ".join(f"{k} {100 * v:.0f} %" for k, v in s["voltage_use"].items()))
+    lines.append("  touchdown contacts: " + ", ".join(f"{k} {v}" for k, v in s["touchdown_contacts"].items()))
+    lines.append("  critical speeds from the 1x response (rpm): "
+                 + (", ".join(f"{c:.0f}" for c in s["critical_speeds_rpm"]) or "none"))
+    lines.append(f"  within all limits: {'yes' if s['within_limits'] else 'NO'}")
+    return "\n".join(lines)
+
+
+def _cmd_run(args) -> int:
+    from twin.rig import load_rig
+    from twin.scenario import load_scenario
+    from twin.sim.logio import BlockLogger, open_log
+    from twin.sim.runner import simulate, write_summary
+
+    scn = load_scenario(args.scenario)
+    if args.seed is not None:
+        if not 0 <= args.seed < 2**31:
+            raise InputError("command line", "--seed", "allowed 0 .. 2^31-1")
+        scn = dataclasses.replace(scn, seed=args.seed)
+    if args.log is not None:
+        scn = dataclasses.replace(scn, log=args.log)
+    rig = load_rig(scn.rig_path)
+    out_dir = Path(args.out)
+    stem = f"{scn.name}" if args.seed is None else f"{scn.name}.seed{scn.seed}"
+    paths = {k: out_dir / f"{stem}{ext}" for k, ext in
+             (("mcap", ".mcap"), ("summary", ".summary.json"), ("png", ".envelope.png"))}
+    existing = [str(p) for p in paths.values() if p.exists()]
+    if existing and not args.overwrite:
+        raise InputError("command line", "--out", f"{', '.join(existing)} exist; pass --overwrite or another --out")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    print(f"compiling {scn.name} ({scn.duration_s:g} s, rig {rig.name}) ...", file=sys.stderr)
+    if scn.log == "off":
+        res = simulate(scn, rig=rig, progress=not args.quiet)
+    else:
+        writer = open_log(paths["mcap"], scn, rig, overwrite=args.overwrite)
+        try:
+            res = simulate(scn, rig=rig, log_writer=BlockLogger(writer), progress=not args.quiet)
+        except BaseException as exc:
+            writer.close(complete=False, reason=f"{type(exc).__name__}: {exc}")
+            print(f"run interrupted; {paths['mcap']} is kept, marked incomplete", file=sys.stderr)
+            raise
+        t0 = time.perf_counter()
+        writer.close()
+        res.summary["log_close_s"] = time.perf_counter() - t0
+        res.summary["log_path"] = str(paths["mcap"])
+        res.summary["log_bytes"] = paths["mcap"].stat().st_size
+    write_summary(paths["summary"], res.summary)
+    plot_envelopes(res.envelope, res.summary, paths["png"], title=f"{scn.name}: envelopes over speed")
+    print(format_summary(res.summary))
+    print(f"wrote {paths['summary']}, {paths['png']}" + (f", {paths['mcap']}" if scn.log != "off" else ""))
+    return 0
+
+
+def _cmd_bench(args) -> int:
+    """Benchmark the full loop (prints figures; it asserts nothing)."""
+    import tempfile
+
+    from twin.rig import load_rig
+    from twin.scenario import load_scenario
+    from twin.sim import kernel as kn
+    from twin.sim import model as mdl
+    from twin.sim.logio import BlockLogger, open_log
+    from twin.sim.runner import BLOCK_TICKS, make_block, make_data
+
+    scn = load_scenario(args.scenario)
+    rig = load_rig(scn.rig_path)
+    t0 = time.perf_counter()
+    m = mdl.compile_model(rig, scn)
+    print(f"compile (Python, once per run): {time.perf_counter() - t0:.2f} s; modal states {m.n_z}, "
+          f"speed cells {m.cell_lam_exp.shape[0]}")
+    ticks = int(round(args.seconds / m.dt_s))
+    for log_on in (False, True):
+        d = make_data(m, scn.seed)
+        out = make_block(m, BLOCK_TICKS, log_on=log_on, shapes_per_block=10)
+        kn.run_ticks(m, d, 400, log_on, out)  # warm up (JIT from cache)
+        d = make_data(m, scn.seed)
+        tmp = tempfile.mkdtemp()
+        writer = open_log(Path(tmp) / "bench.mcap", scn, rig, overwrite=True) if log_on else None
+        logger = BlockLogger(writer) if log_on else None
+        t_kernel = t_log = 0.0
+        done = 0
+        while done < ticks:
+            n = min(BLOCK_TICKS, ticks - done)
+            a = time.perf_counter()
+            kn.run_ticks(m, d, n, log_on, out)
+            b = time.perf_counter()
+            if logger:
+                logger(out, done, n, m)
+            t_kernel += b - a
+            t_log += time.perf_counter() - b
+            done += n
+        if writer:
+            a = time.perf_counter()
+            writer.close()
+            t_log += time.perf_counter() - a
+            size = (Path(tmp) / "bench.mcap").stat().st_size
+        total = t_kernel + t_log
+        sim = ticks * m.dt_s
+        print(f"logging {'on ' if log_on else 'off'}: {ticks / total:,.0f} steps/s, real-time factor "
+              f"{sim / total:.1f} ({sim:g} s simulated in {total:.2f} s; kernel {t_kernel:.2f} s"
+              + (f", logging {t_log:.2f} s, {size / 1e6:.1f} MB = {size / 1e6 / sim:.1f} MB per simulated s)"
+                 if log_on else ")"))
+    return 0
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``twin run`` and ``twin bench``."""
+    p = sub.add_parser("run", help="run a scenario: MCAP log, summary JSON, envelope PNG",
+                       description="Validate a scenario (and its rig and controller files), run it at 40 kHz "
+                                   "with progress, write <name>.mcap, <name>.summary.json and "
+                                   "<name>.envelope.png into --out, and print the summary.")
+    p.add_argument("scenario", help="scenario file (TOML)")
+    p.add_argument("--out", default="logs", help="output folder (default: logs)")
+    p.add_argument("--seed", type=int, help="override the scenario's noise seed")
+    p.add_argument("--log", choices=("full", "off"), help="override the scenario's logging")
+    p.add_argument("--overwrite", action="store_true", help="replace existing outputs of the same name")
+    p.add_argument("--quiet", action="store_true", help="no progress line")
+    p.set_defaults(func=_cmd_run)
+    b = sub.add_parser("bench", help="benchmark the full-fidelity loop (steps/s, real-time factor)")
+    b.add_argument("scenario", nargs="?", default=str(Path(__file__).resolve().parents[1] / "scenarios" /
+                                                      "runup_0_30k.toml"))
+    b.add_argument("--seconds", type=float, default=10.0, help="simulated seconds per measurement (default 10)")
+    b.set_defaults(func=_cmd_bench)
