@@ -22,23 +22,40 @@ def application_id(log_path) -> str:
     return Path(log_path).stem.replace(".", "_")
 
 
+#: one color per field of a view (its max and min lines share it)
+PALETTE = ((31, 119, 220), (255, 127, 14), (44, 160, 44), (148, 103, 189), (140, 86, 75), (227, 119, 194),
+           (127, 127, 127), (188, 189, 34))
+COLOR_NAMES = ("blue", "orange", "green", "purple", "brown", "pink", "grey", "olive")
+
+
 def _views(channel, limits: Mapping[str, object]):
     import rerun as rr
     import rerun.blueprint as rrb
 
     unit = channel.view_unit or channel.unit
     out = []
-    for group, _ in channel.view_groups():
+    for group, gfields in channel.view_groups():
         topic = channel.view_topic(group)
         key = f"{channel.name}/{group}" if group else channel.name
         contents = [f"{topic}/position"]
-        overrides = {}
+        per_field = 2 if channel.envelope else 1
+        colors = [PALETTE[k % len(PALETTE)] for k in range(len(gfields)) for _ in range(per_field)]
+        overrides = {f"{topic}/position": rr.SeriesLines(colors=colors)}
         if key in limits or channel.name in limits:
             lim = "/view/limits/" + topic[len("/view/"):] + "/position"
             contents.append(lim)
             overrides[lim] = rr.SeriesLines(colors=[LIMIT_COLOR, LIMIT_COLOR], widths=[1.5, 1.5])
-        title = f"{channel.name} {group}".strip() + f" [{unit}]"
-        out.append(rrb.TimeSeriesView(name=title, origin="/", contents=contents, overrides=overrides))
+        if len(gfields) <= 2 and channel.envelope:
+            # small plots: a color key in the title instead of a legend over the data
+            short = [f[len(group) + 1:] if group and f.startswith(group + "_") else f for f in gfields]
+            key_text = ", ".join(f"{f} {COLOR_NAMES[k]}" for k, f in enumerate(short))
+            title = f"{group or channel.name} [{unit}] {key_text}, limit red"
+            legend = rrb.PlotLegend(visible=False)
+        else:
+            title = f"{channel.name} {group}".strip() + f" [{unit}]"
+            legend = rrb.PlotLegend(corner="LeftTop", visible=True)
+        out.append(rrb.TimeSeriesView(name=title, origin="/", contents=contents, overrides=overrides,
+                                      plot_legend=legend))
     return out
 
 
@@ -66,12 +83,13 @@ def log_tabs(channels: Sequence, limits: Mapping[str, object] | None = None) -> 
     return tabs
 
 
-def make_blueprint(channels: Sequence, limits: Mapping[str, object] | None = None, extra_tabs: Sequence = ()):
+def make_blueprint(channels: Sequence, limits: Mapping[str, object] | None = None, extra_tabs: Sequence = (),
+                   active_tab: str | None = None):
     """Return the ``rerun.blueprint.Blueprint`` for a log with ``channels`` (plus ``extra_tabs``)."""
     import rerun.blueprint as rrb
 
-    return rrb.Blueprint(rrb.Tabs(*log_tabs(channels, limits), *extra_tabs), rrb.TimePanel(timeline=TIMELINE),
-                         collapse_panels=False)
+    return rrb.Blueprint(rrb.Tabs(*log_tabs(channels, limits), *extra_tabs, active_tab=active_tab),
+                         rrb.TimePanel(timeline=TIMELINE), collapse_panels=False)
 
 
 def write_blueprint(log_path, channels: Sequence, limits: Mapping[str, object] | None = None) -> Path:

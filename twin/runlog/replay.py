@@ -138,7 +138,7 @@ def replay_blueprint(channels, limits):
         ),
         name="replay",
     )
-    return make_blueprint(channels, limits, extra_tabs=[replay])
+    return make_blueprint(channels, limits, extra_tabs=[replay], active_tab="replay")
 
 
 def replay(path, out, *, t_from: float | None = None, t_to: float | None = None,

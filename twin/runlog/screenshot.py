@@ -139,7 +139,9 @@ def screenshot(log: Path, out: Path, *, wait_s: float = 60.0, width: int = 1600,
                chromium: str = "chromium", rerun: str = "rerun") -> Path:
     """Save a PNG of ``log`` (and its ``.rbl``) in Rerun's web viewer; return ``out``."""
     log = Path(log).resolve()
-    files = [log.name] + ([log.with_suffix(".rbl").name] if log.with_suffix(".rbl").exists() else [])
+    rbl = log.with_suffix(".rbl")
+    # an .rrd (e.g. from twin replay) carries its own blueprint
+    files = [log.name] + ([rbl.name] if log.suffix == ".mcap" and rbl.exists() else [])
     web_port, grpc_port, cdp_port = _free_port(), _free_port(), _free_port()
     procs: list[subprocess.Popen] = []
     profile = tempfile.mkdtemp(prefix="twin-chromium-")
