@@ -85,10 +85,15 @@ def log_tabs(channels: Sequence, limits: Mapping[str, object] | None = None) -> 
 
 def make_blueprint(channels: Sequence, limits: Mapping[str, object] | None = None, extra_tabs: Sequence = (),
                    active_tab: str | None = None):
-    """Return the ``rerun.blueprint.Blueprint`` for a log with ``channels`` (plus ``extra_tabs``)."""
+    """Return the ``rerun.blueprint.Blueprint`` for a log with ``channels`` (plus ``extra_tabs``).
+
+    ``active_tab`` names one of ``extra_tabs`` to show first.
+    """
     import rerun.blueprint as rrb
 
-    return rrb.Blueprint(rrb.Tabs(*log_tabs(channels, limits), *extra_tabs, active_tab=active_tab),
+    tabs = [*log_tabs(channels, limits), *extra_tabs]
+    index = None if active_tab is None else len(tabs) - len(extra_tabs) + [t.name for t in extra_tabs].index(active_tab)
+    return rrb.Blueprint(rrb.Tabs(*tabs, active_tab=index),
                          rrb.TimePanel(timeline=TIMELINE), collapse_panels=False)
 
 
