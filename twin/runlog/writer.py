@@ -20,6 +20,15 @@ Topics (``T`` = tick, ``log_time = T * tick_ns`` ns from the start of the run):
     protobuf ``twin.runlog.Event`` (exact) and ROS 2 ``rcl_interfaces/msg/Log``
     (shown by Rerun as a text log).
 
+Why ROS 2 JointState for the view streams: Rerun's MCAP importer maps it to
+``Scalars`` with ``SeriesLines`` names, so the plots exist as soon as the file
+is opened; a custom protobuf message would arrive as a struct component that
+needs per-field blueprint mappings, and batched arrays would show as lists.
+
+Time: Rerun shows MCAP ``log_time`` as a timestamp (near 1970-01-01) when the
+``.mcap`` is opened directly; ``twin view``/``twin replay`` and ``rerun mcap
+convert --timeline-type duration`` import it as a duration instead.
+
 Metadata records: ``twin.run`` (``complete=false``, software versions, git
 revision, user metadata) first, ``twin.units`` (unit of every field),
 ``twin.channels``, and ``twin.run.end`` (``complete=true`` only after a clean
@@ -380,6 +389,13 @@ class RunLogWriter:
         block : mapping of str to ndarray
             For every channel, an array ``(n, nfields)`` (or ``(n,)`` for one field) of
             values in the channel's SI unit; ``n`` is the same for all channels.
+
+        Notes
+        -----
+        The arrays are copied before this returns, so the caller may reuse its
+        preallocated buffers for the next block. Compression and file writes run on
+        a background thread; this call only encodes (about 14 ms of CPU per simulated
+        second for the standard channels, see ``python -m twin.runlog.bench``).
         """
         self._check_open()
         first_tick = int(first_tick)
