@@ -282,6 +282,34 @@ def _change_cell(m, d, new):
 
 
 @njit(cache=True)
+def sensor_step(m, s, q_old, q_new):
+    """Advance one position channel's sensor chain by a tick; return the next ADC sample (m).
+
+    The chain (analog 50 kHz, digital 10 kHz, anti-alias 5.6 kHz low-passes,
+    states ``s`` (3,), updated in place) is driven by the relative position
+    as a straight line from ``q_old`` (at ``t_k``) to ``q_new`` (at ``t_k + dt``)
+    and integrated exactly. The sample the ADC takes at ``t_k + dt`` is the
+    chain's output at ``t_k + dt - tau`` (the evaluation unit's delay ``tau``),
+    which lies inside this tick.
+    """
+    r = q_new - q_old
+    nxt = m.sen_e12_d[2] * q_old + m.sen_e13_d[2] * r
+    for j in range(3):
+        nxt += m.sen_e11_d[2, j] * s[j]
+    s0 = m.sen_e12_t[0] * q_old + m.sen_e13_t[0] * r
+    s1 = m.sen_e12_t[1] * q_old + m.sen_e13_t[1] * r
+    s2 = m.sen_e12_t[2] * q_old + m.sen_e13_t[2] * r
+    for j in range(3):
+        s0 += m.sen_e11_t[0, j] * s[j]
+        s1 += m.sen_e11_t[1, j] * s[j]
+        s2 += m.sen_e11_t[2, j] * s[j]
+    s[0] = s0
+    s[1] = s1
+    s[2] = s2
+    return nxt
+
+
+@njit(cache=True)
 def _runout(m, ch, phi):
     """Target runout (m) seen by sensor channel ``ch`` at spin angle ``phi``: harmonics 2x..12x."""
     e1 = complex(math.cos(phi), math.sin(phi))
@@ -311,7 +339,7 @@ def run_ticks(m, d, nticks, log_on, out):
     out.nshape[0] = 0
     out.nenv[0] = 0
     ncell = m.cell_lam_exp.shape[0]
-    env_every = int(round(0.01 / dt))
+    env_every = m.env_every_ticks
     shape_every = out.shape_tick.shape[0] and max(1, nticks // max(out.shape_tick.shape[0], 1))
     fw_total = 0
     for q in range(d.fw_counters.shape[0]):
@@ -370,7 +398,15 @@ def run_ticks(m, d, nticks, log_on, out):
             t_on = counts_on * dt / m.duty_counts_per_cycle
             t1 = m.window_start_s + 0.5 * (m.window_s - t_on)
             t2 = dt - t1 - t_on
-            u_on = supply if d.duty[ch] >= 0 else -supply
+            if m.inj_amp_v[ch] != 0.0:
+                # U_d: a test voltage added to the set voltage before the PWM (paper 3.1)
+                u_set = d.duty[ch] * supply / m.duty_counts_per_cycle + m.inj_amp_v[ch] * math.sin(m.inj_omega_rad_s * t)
+                t_on = min(abs(u_set) / supply, m.window_s / dt) * dt
+                t1 = m.window_start_s + 0.5 * (m.window_s - t_on)
+                t2 = dt - t1 - t_on
+                u_on = supply if u_set >= 0 else -supply
+            else:
+                u_on = supply if d.duty[ch] >= 0 else -supply
             e = k_ind * d.y[mdl.Y_AMB_V + ch]
             i_end, i_avg, i_lo, i_hi, y_end = pwm_coil(d.coil_i[ch], d.cur_filt[ch], u_on, t1, t_on, t2, e,
                                                        m.coil_r_ohm, l_h, m.aa_tau_s)
@@ -404,10 +440,10 @@ def run_ticks(m, d, nticks, log_on, out):
                 d.counts[K_SAT_T + b] += 1
         c_phi = math.cos(phi_mid)
         s_phi = math.sin(phi_mid)
-        u[mdl.U_UNB] = w_mid * w_mid * c_phi + alpha * s_phi
-        u[mdl.U_UNB + 1] = w_mid * w_mid * s_phi - alpha * c_phi
-        u[mdl.U_FRAG] = u[mdl.U_UNB] if frag_on else 0.0
-        u[mdl.U_FRAG + 1] = u[mdl.U_UNB + 1] if frag_on else 0.0
+        u[mdl.U_UNB] = (w_mid * w_mid * c_phi + alpha * s_phi) * m.unbalance_scale
+        u[mdl.U_UNB + 1] = (w_mid * w_mid * s_phi - alpha * c_phi) * m.unbalance_scale
+        u[mdl.U_FRAG] = (w_mid * w_mid * c_phi + alpha * s_phi) if frag_on else 0.0
+        u[mdl.U_FRAG + 1] = (w_mid * w_mid * s_phi - alpha * c_phi) if frag_on else 0.0
         # --- log the state at t_k (before the step)
         if log_on:
             for ch in range(4):
@@ -498,25 +534,7 @@ def run_ticks(m, d, nticks, log_on, out):
         w1, _, phi1 = speed_phase(m, tick + 1, t + dt)
         for ch in range(4):
             q_new = d.y[mdl.Y_SEN + ch] + _runout(m, ch, phi1)
-            q_old = d.sen_in[ch]
-            r_q = q_new - q_old
-            nxt = 0.0
-            for i in range(3):
-                acc = m.sen_e12_d[i] * q_old + m.sen_e13_d[i] * r_q
-                for j in range(3):
-                    acc += m.sen_e11_d[i, j] * d.sen_s[ch, j]
-                if i == 2:
-                    nxt = acc
-            s0 = m.sen_e11_t[0, 0] * d.sen_s[ch, 0] + m.sen_e11_t[0, 1] * d.sen_s[ch, 1] + \
-                m.sen_e11_t[0, 2] * d.sen_s[ch, 2] + m.sen_e12_t[0] * q_old + m.sen_e13_t[0] * r_q
-            s1 = m.sen_e11_t[1, 0] * d.sen_s[ch, 0] + m.sen_e11_t[1, 1] * d.sen_s[ch, 1] + \
-                m.sen_e11_t[1, 2] * d.sen_s[ch, 2] + m.sen_e12_t[1] * q_old + m.sen_e13_t[1] * r_q
-            s2 = m.sen_e11_t[2, 0] * d.sen_s[ch, 0] + m.sen_e11_t[2, 1] * d.sen_s[ch, 1] + \
-                m.sen_e11_t[2, 2] * d.sen_s[ch, 2] + m.sen_e12_t[2] * q_old + m.sen_e13_t[2] * r_q
-            d.sen_s[ch, 0] = s0
-            d.sen_s[ch, 1] = s1
-            d.sen_s[ch, 2] = s2
-            d.pos_next[ch] = nxt
+            d.pos_next[ch] = sensor_step(m, d.sen_s[ch], d.sen_in[ch], q_new)
             d.sen_in[ch] = q_new
         b = int(w1 / m.sync_bin_width_rad_s)
         if b < m.nsync:

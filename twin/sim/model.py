@@ -116,6 +116,10 @@ class SimModel(NamedTuple):
     pos_noise_m: float            # white position noise (RMS)
     cur_noise_a: float            # white current noise (RMS)
     runout: np.ndarray            # (4, N_HARMONICS) complex: amplitude e^{j theta} of harmonic h=2..
+    # test inputs
+    inj_amp_v: np.ndarray         # (4,) amplitude of a sinusoidal voltage injection per channel (V)
+    inj_omega_rad_s: float        # its angular frequency
+    unbalance_scale: float        # 1 with the rig's unbalance, 0 without
     # contacts
     con_gap_m: np.ndarray         # (3,)
     con_radius_m: np.ndarray      # (3,) journal radius (m)
@@ -133,6 +137,7 @@ class SimModel(NamedTuple):
     # rotor deflection shape: relative x (rows 0..nn-1) and y (nn..2nn-1) at every node from xi
     shape_map: np.ndarray         # (2 nnodes, n_xi)
     shape_z_m: np.ndarray         # (nnodes,)
+    env_every_ticks: int          # envelope window (ticks)
     # synchronous response bins
     sync_bin_width_rad_s: float
     nsync: int
@@ -356,12 +361,13 @@ def compile_model(rig: RigSpec, scn: Scenario, *, n_cells_min: int = 1) -> SimMo
         sen_e13_d=e_d[2], aa_tau_s=taus[2], pos_lsb_m=fwf.POSITION_LSB_M, cur_lsb_a=fwf.CURRENT_LSB_A,
         noise_on=bool(scn.noise), pos_noise_m=0.4 * sen.position_noise_m, cur_noise_a=sen.current_noise_a,
         runout=runout if scn.noise else np.zeros_like(runout),
+        inj_amp_v=np.zeros(4), inj_omega_rad_s=0.0, unbalance_scale=1.0 if scn.unbalance else 0.0,
         con_gap_m=gaps, con_radius_m=np.array(radius), con_k=rig.contact_stiffness_n_per_m,
         con_c=rig.contact_damping_n_s_per_m, con_mu=rig.friction_coefficient,
         fault_kind=np.array(fk, np.int64), fault_tick0=np.array(f0, np.int64), fault_tick1=np.array(f1, np.int64),
         fault_channel=np.array(fc, np.int64), fault_value=np.array(fv, float),
         bsat_count_t=0.9 * rig.amb.saturation_flux_density_t,
-        shape_map=shape_map, shape_z_m=np.asarray(rig.rotor.node_z_m),
+        env_every_ticks=max(1, int(round(scn.envelope_window_s / dt))), shape_map=shape_map, shape_z_m=np.asarray(rig.rotor.node_z_m),
         sync_bin_width_rad_s=2 * math.pi / 60 * 50.0,
         nsync=int(scn.max_speed_rad_s / (2 * math.pi / 60 * 50.0)) + 2,
     )

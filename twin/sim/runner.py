@@ -49,7 +49,7 @@ def make_data(m: mdl.SimModel, seed: int) -> kn.SimData:
 def make_block(m: mdl.SimModel, n: int, *, log_on: bool, shapes_per_block: int) -> kn.BlockOut:
     """Preallocate one block's outputs."""
     nl = n if log_on else 0
-    nwin = n // int(round(0.01 / m.dt_s)) + 1
+    nwin = n // m.env_every_ticks + 1
     return kn.BlockOut(
         log_adc=np.zeros((nl, 8), np.int64), log_f=np.zeros((nl, kn.NLOGF, 4)), log_defl=np.zeros((nl, 10)),
         log_duty=np.zeros((nl, 4), np.int64), log_speed=np.zeros((nl, 2)), env=np.zeros((nwin, kn.ENV_COLS)),

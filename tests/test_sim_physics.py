@@ -1,0 +1,142 @@
+"""The kernel's building blocks against closed forms and independent solvers."""
+import dataclasses
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import scipy.linalg as sla
+from scipy.integrate import solve_ivp
+
+from twin.rig import load_rig
+from twin.scenario import load_scenario
+from twin.sim import kernel as kn
+from twin.sim import model as mdl
+from twin.sim.runner import make_block, make_data
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def smoke():
+    scn = load_scenario(ROOT / "scenarios" / "smoke.toml")
+    rig = load_rig(scn.rig_path)
+    return scn, rig, mdl.compile_model(rig, scn)
+
+
+def _continuous_A(rig, scn, omega):
+    """The continuous mechanics the model diagonalised, rebuilt from twin.linear."""
+    from twin import magnetics
+    from twin.linear import mechanics
+    from firmware_model.params import load_params
+    k_ref = magnetics.amb_linearisation(rig.amb, load_params(scn.controller).bias_current_a)[1]
+    mech = mechanics(rig, with_stator=True, amb_spring_n_per_m=k_ref, include_pmsm=True, reduced=True)
+    return mech.state_matrix(omega)
+
+
+def test_modal_step_is_the_exact_flow_even_for_5khz_modes(smoke):
+    """Free response after 400 ticks equals expm(A t) x0 (scipy), incl. the modes up to ~5 kHz."""
+    scn, rig, m = smoke
+    c = 20
+    omega = c * m.cell_width_rad_s
+    A = _continuous_A(rig, scn, omega)
+    lam = np.linalg.eigvals(A)
+    f_max = np.abs(lam.imag).max() / (2 * np.pi)
+    assert f_max > 4000.0  # the test covers the fast modes
+    rng = np.random.default_rng(0)
+    x0 = rng.standard_normal(A.shape[0]) * 1e-6
+    z = m.cell_w[c] @ x0
+    for _ in range(400):
+        z = m.cell_lam_exp[c] * z
+    x_kernel = (m.cell_vd[c] @ z).real
+    x_exact = sla.expm(A * 400 * m.dt_s) @ x0
+    np.testing.assert_allclose(x_kernel, x_exact, rtol=1e-7, atol=1e-9 * np.abs(x_exact).max())
+    # every mode up to 5 kHz: its per-tick multiplier is e^{lambda dt} of the continuous
+    # eigenvalue, i.e. neither damped (|.|) nor detuned (angle) by the integrator
+    fast = lam[(lam.imag > 0) & (lam.imag < 2 * np.pi * 5200)]
+    assert fast.imag.max() > 2 * np.pi * 4000
+    for lj in fast:
+        err = np.min(np.abs(m.cell_lam_exp[c] - np.exp(lj * m.dt_s)))
+        assert err < 1e-10
+
+
+def test_pwm_coil_matches_ode_solver_and_rl_step():
+    """One coil under PWM: exact segments vs solve_ivp; the envelope follows the RL step."""
+    R, L, V, dt, tau_f = 0.4, 0.014, 54.0, 25e-6, 1 / (2 * math.pi * 5600)
+    duty = 800  # counts of 2500
+    t_on = duty / 2500 * dt
+    t1 = 3e-6 + 0.5 * (22e-6 - t_on)
+    t2 = dt - t1 - t_on
+
+    def u_of(t):
+        tc = t % dt
+        return V if t1 <= tc < t1 + t_on else 0.0
+
+    i, y = 0.0, 0.0
+    samples = []
+    ncyc = 400
+    for _ in range(ncyc):
+        i, i_mean, lo, hi, y = kn.pwm_coil(i, y, V, t1, t_on, t2, 0.0, R, L, tau_f)
+        samples.append((i, i_mean, hi - lo))
+    # independent solution of L i' = u(t) - R i over the same cycles
+    ref = solve_ivp(lambda t, x: [(u_of(t) - R * x[0]) / L], (0, ncyc * dt), [0.0],
+                    t_eval=np.arange(1, ncyc + 1) * dt, max_step=0.2e-6, rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose([s[0] for s in samples], ref.y[0], rtol=2e-6, atol=1e-9)
+    # the cycle mean follows the RL step of the mean voltage (ripple-free averaged model)
+    u_mean = V * t_on / dt
+    t_mid = (np.arange(ncyc) + 0.5) * dt
+    rl = u_mean / R * (1 - np.exp(-t_mid * R / L))
+    np.testing.assert_allclose([s[1] for s in samples], rl, rtol=0, atol=2e-3 * u_mean / R + 5e-4)
+    # ripple (pp): the rise during the pulse, (U - R i) t_on / L, since tau_L >> dt
+    ripple = samples[-1][2]
+    assert ripple == pytest.approx((V - R * samples[-1][1]) * t_on / L, rel=0.01)
+
+
+def test_sensor_chain_matches_lowpasses_and_fractional_delay(smoke):
+    """A sinusoidal position through the exact chain: amplitude and phase of 3 LPs and 14.3 us."""
+    scn, rig, m = smoke
+    sen = rig.sensors
+    for f in (100.0, 1000.0, 3000.0):
+        w = 2 * np.pi * f
+        s = np.zeros(3)
+        n = int(round(0.02 / m.dt_s))
+        t = np.arange(n + 1) * m.dt_s
+        q = np.sin(w * t)
+        out = np.zeros(n)
+        for k in range(n):
+            out[k] = kn.sensor_step(m, s, q[k], q[k + 1])  # sample taken at t[k+1]
+        h = np.prod([1 / (1 + 1j * f / fc) for fc in
+                     (sen.analog_lowpass_hz, sen.digital_lowpass_hz, sen.antialias_lowpass_hz)])
+        h *= np.exp(-1j * w * sen.delay_s)
+        tt = t[1:][n // 2:]
+        expected = np.abs(h) * np.sin(w * tt + np.angle(h))
+        # first-order hold of the input between ticks: error ~ (w dt)^2 / 12 of the amplitude
+        tol = 1e-3 + (w * m.dt_s) ** 2 / 10
+        np.testing.assert_allclose(out[n // 2:], expected, atol=tol)
+
+
+def test_open_loop_instability_matches_linear_plant(smoke):
+    """Controller off, coils shorted by the bridge: the rotor diverges at the plant's unstable pole."""
+    from twin.linear import plant
+    scn, rig, m = smoke
+    scn0 = dataclasses.replace(scn, noise=False, unbalance=False)
+    m0 = mdl.compile_model(rig, dataclasses.replace(scn0, faults=(
+        __import__("twin.scenario", fromlist=["Fault"]).Fault("controller_off", 0.0, math.inf),)))
+    d = make_data(m0, 0)
+    x0 = np.zeros(2 * m0.n_xi)
+    x0[:m0.n_xi] = np.linalg.lstsq(m0.shape_map, np.r_[np.full(m0.shape_z_m.size, 1e-12),
+                                                       np.zeros(m0.shape_z_m.size)], rcond=None)[0]
+    d.z[:] = m0.cell_w[0] @ x0
+    kn._outputs(m0, d)
+    out = make_block(m0, 2000, log_on=True, shapes_per_block=1)
+    kn.run_ticks(m0, d, 2000, True, out)
+    r = np.abs(out.log_defl[:, 2])  # upper AMB, x
+    t = np.arange(2000) * m0.dt_s
+    # linear range (|dq| < 1 um = g0/400), after the faster stable transients have died out
+    sl = np.flatnonzero((r > 1e-9) & (r < 1e-6) & (t > 0.008))
+    assert len(sl) > 200
+    rate = np.polyfit(t[sl], np.log(r[sl]), 1)[0]
+    P = plant(rig, speed_rad_s=0.0, bias_current_a=m0.set_bias_a[0])
+    p = P.poles()
+    p_max = p.real.max()
+    assert rate == pytest.approx(p_max, rel=0.03)
