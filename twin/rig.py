@@ -170,6 +170,7 @@ class RigSpec:
     contact_stiffness_n_per_m: float = 1.0e8
     contact_damping_n_s_per_m: float = 2.0e3
     friction_coefficient: float = 0.2
+    touchdown_race_inertia_kg_m2: float = 2.0e-5
     reference_support_stiffness_n_per_m: float = 1.0e6
     reduction_cutoff_hz: float = 5000.0
 
@@ -253,7 +254,8 @@ def load_rig(path: str | Path) -> RigSpec:
         contact = dict(
             contact_stiffness_n_per_m=td_t.number("contact_stiffness_n_per_m", lo=0, lo_open=True, hi=1e11),
             contact_damping_n_s_per_m=td_t.number("contact_damping_n_s_per_m", lo=0, hi=1e7),
-            friction_coefficient=td_t.number("friction_coefficient", lo=0, hi=2.0))
+            friction_coefficient=td_t.number("friction_coefficient", lo=0, hi=2.0),
+            touchdown_race_inertia_kg_m2=td_t.number("race_inertia_kg_m2", lo=0, hi=10.0))
         for loc in ("touchdown_upper", "touchdown_lower", "specimen"):
             key = f"{loc}_gap_m"
             if td_t.has(key):

@@ -83,6 +83,7 @@ class SimData(NamedTuple):
     adc: np.ndarray           # (8,) int64
     u: np.ndarray             # (NIN,) inputs scratch
     cycle: np.ndarray         # (12,) this cycle's mean currents, ripples, mean voltages
+    race_omega: np.ndarray    # (3,) spin speed of the touchdown bearings' races (rad/s)
     x_scratch: np.ndarray     # (2 n_xi,) scratch for basis changes and shapes
 
 
@@ -192,8 +193,11 @@ def _contacts(m, d, u, omega, dt):
     tick, with the one-tick compliance ``h = n^T H n`` of the exactly
     integrated mechanics: ``F_n = [(k + c/dt) delta_free - (c/dt) delta_0] /
     (1 + (k + c/dt) h)`` (backward Euler in the contact spring: stable for any
-    stiffness). Friction ``mu F_n`` opposes the slip of the rotor surface,
-    ``Omega R + t.v``, regularised with ``tanh(v/1 mm/s)`` (PHYSICS.md 4).
+    stiffness). Coulomb friction ``mu F_n`` opposes the slip of the rotor
+    surface against the race, ``Omega R + t.v - w_race R``, capped at the
+    force that stops the slip within the tick (stick without chatter). A
+    touchdown bearing's race spins up, ``J w_race' = -F_t R`` (PHYSICS.md 4);
+    the specimen catcher has no race.
     Writes the held forces into ``u`` and returns True if any acts.
     """
     c = d.cell[0]
@@ -231,8 +235,18 @@ def _contacts(m, d, u, omega, dt):
             continue
         tx = -ny
         ty = nx
-        slip = omega * m.con_radius_m[j] + tx * vx + ty * vy
-        ft = -m.con_mu * fn * math.tanh(slip / 1e-3)
+        # slip of the rotor surface against the catcher (the race turns with it, if it has one)
+        r_j = m.con_radius_m[j]
+        slip = omega * r_j + tx * vx + ty * vy - d.race_omega[j] * r_j
+        # Coulomb friction, but never more than what stops the slip within this tick:
+        # with the tangential compliance h_t, a held force F changes the slip by ~2 F h_t / dt
+        h_t = (tx * (H[2 * j, 2 * j] * tx + H[2 * j, 2 * j + 1] * ty)
+               + ty * (H[2 * j + 1, 2 * j] * tx + H[2 * j + 1, 2 * j + 1] * ty))
+        f_stick = abs(slip) * dt / (2.0 * max(h_t, 1e-30))
+        ft = -min(m.con_mu * fn, f_stick) * (1.0 if slip > 0 else -1.0)
+        if m.con_race_inertia[j] > 0.0:
+            # the race spins up under the friction torque: J w' = -F_t r
+            d.race_omega[j] += -ft * r_j * dt / m.con_race_inertia[j]
         u[mdl.U_CONTACT + 2 * j] = -fn * nx + ft * tx
         u[mdl.U_CONTACT + 2 * j + 1] = -fn * ny + ft * ty
         any_on = True

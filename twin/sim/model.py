@@ -126,6 +126,7 @@ class SimModel(NamedTuple):
     con_k: float
     con_c: float
     con_mu: float
+    con_race_inertia: np.ndarray  # (3,) polar inertia of each catcher's race (kg m^2); 0 = fixed ring
     # faults
     fault_kind: np.ndarray        # (nf,) int64
     fault_tick0: np.ndarray       # (nf,) int64
@@ -364,6 +365,7 @@ def compile_model(rig: RigSpec, scn: Scenario, *, n_cells_min: int = 1) -> SimMo
         inj_amp_v=np.zeros(4), inj_omega_rad_s=0.0, unbalance_scale=1.0 if scn.unbalance else 0.0,
         con_gap_m=gaps, con_radius_m=np.array(radius), con_k=rig.contact_stiffness_n_per_m,
         con_c=rig.contact_damping_n_s_per_m, con_mu=rig.friction_coefficient,
+        con_race_inertia=np.array([rig.touchdown_race_inertia_kg_m2, rig.touchdown_race_inertia_kg_m2, 0.0]),
         fault_kind=np.array(fk, np.int64), fault_tick0=np.array(f0, np.int64), fault_tick1=np.array(f1, np.int64),
         fault_channel=np.array(fc, np.int64), fault_value=np.array(fv, float),
         bsat_count_t=0.9 * rig.amb.saturation_flux_density_t,

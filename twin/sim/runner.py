@@ -40,7 +40,7 @@ def make_data(m: mdl.SimModel, seed: int) -> kn.SimData:
         rng=np.array([ss[0]], np.uint64), flags=np.zeros(11, np.int64), stats=np.zeros(kn.NSTAT),
         counts=np.zeros(kn.NCOUNT, np.int64), sync_acc=np.zeros((3, m.nsync), complex),
         sync_n=np.zeros(m.nsync, np.int64), env_acc=np.zeros(kn.ENV_COLS), duty=np.zeros(4, np.int64),
-        adc=np.zeros(8, np.int64), u=np.zeros(mdl.NIN), cycle=np.zeros(12), x_scratch=np.zeros(2 * m.n_xi))
+        adc=np.zeros(8, np.int64), u=np.zeros(mdl.NIN), cycle=np.zeros(12), race_omega=np.zeros(3), x_scratch=np.zeros(2 * m.n_xi))
     for ch in range(4):
         d.sen_in[ch] = kn._runout(m, ch, 0.0)
     return d

@@ -1,0 +1,143 @@
+"""Whole runs: determinism, chunking, scenario validation, faults, the CLI."""
+import dataclasses
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from twin.errors import InputError
+from twin.rig import load_rig
+from twin.scenario import load_scenario
+from twin.sim import kernel as kn
+from twin.sim import model as mdl
+from twin.sim.runner import make_block, make_data, simulate
+
+ROOT = Path(__file__).resolve().parents[1]
+SMOKE = ROOT / "scenarios" / "smoke.toml"
+
+
+@pytest.fixture(scope="module")
+def smoke():
+    scn = load_scenario(SMOKE)
+    rig = load_rig(scn.rig_path)
+    return scn, rig, mdl.compile_model(rig, scn)
+
+
+def _run(m, seed, sizes, log=True):
+    d = make_data(m, seed)
+    logs = []
+    for n in sizes:
+        out = make_block(m, n, log_on=log, shapes_per_block=2)
+        kn.run_ticks(m, d, n, log, out)
+        logs.append((out.log_adc[:n].copy(), out.log_defl[:n].copy(), out.log_f[:n].copy()))
+    cat = [np.concatenate([lg[i] for lg in logs]) for i in range(3)]
+    return d, cat
+
+
+def test_same_seed_is_bit_identical_and_chunking_changes_nothing(smoke):
+    scn, rig, m = smoke
+    d1, a1 = _run(m, 11, [3000])
+    d2, a2 = _run(m, 11, [3000])
+    d3, a3 = _run(m, 11, [1, 999, 1234, 766])
+    for x, y in ((d1, d2), (d1, d3)):
+        for f in kn.SimData._fields:
+            np.testing.assert_array_equal(getattr(x, f), getattr(y, f), err_msg=f)
+    for p, q in zip(a1, a3):
+        np.testing.assert_array_equal(p, q)
+    d4, a4 = _run(m, 12, [3000])
+    assert not np.array_equal(a1[0], a4[0])  # the seed matters (noise on)
+
+
+def test_smoke_run_levitates_within_limits(smoke):
+    scn, rig, m = smoke
+    res = simulate(scn, rig=rig, model=m, progress=False)
+    s = res.summary
+    assert s["within_limits"]
+    assert max(s["max_abs_deflection_m"].values()) < 50e-6
+    assert all(v == 0 for v in s["touchdown_contacts"].values())
+    assert max(s["max_abs_control_current_a"].values()) < 7.6
+    assert s["sim_time_s"] == pytest.approx(0.3)
+
+
+def test_controller_off_drops_rotor_on_touchdown_bearings(smoke):
+    scn, rig, m = smoke
+    scn2 = load_scenario(ROOT / "scenarios" / "faults" / "controller_off.toml")
+    scn2 = dataclasses.replace(scn2, segments=(dataclasses.replace(scn2.segments[0], duration_s=0.4),),
+                               faults=(dataclasses.replace(scn2.faults[0], at_time_s=0.05),))
+    res = simulate(scn2, rig=rig, progress=False)
+    s = res.summary
+    assert s["touchdown_contacts"]["touchdown_upper"] > 0 and s["touchdown_contacts"]["touchdown_lower"] > 0
+    kinds = {e[1] for e in res.events}
+    assert {"fault", "touchdown_contact"} <= kinds
+    # the touchdown bearings catch the rotor: the AMB gap (0.4 mm) is never closed
+    assert s["max_abs_deflection_m"]["node3_amb_upper"] < 0.4e-3
+    assert s["max_abs_deflection_m"]["node2_touchdown_upper"] < 0.3e-3
+
+
+def test_sensor_lost_is_logged_and_counted(smoke):
+    scn2 = load_scenario(ROOT / "scenarios" / "faults" / "sensor_lost.toml")
+    scn2 = dataclasses.replace(scn2, segments=(dataclasses.replace(scn2.segments[0], duration_s=0.1),),
+                               faults=(dataclasses.replace(scn2.faults[0], at_time_s=0.05),))
+    rig = load_rig(scn2.rig_path)
+    m = mdl.compile_model(rig, scn2)
+    d = make_data(m, 1)
+    out = make_block(m, 4000, log_on=True, shapes_per_block=1)
+    kn.run_ticks(m, d, 4000, True, out)
+    lost = out.log_adc[2000:, 0]
+    assert np.all(lost == 0) and np.any(out.log_adc[:2000, 0] != 0)
+    assert any(out.events[i, 1] == kn.E_FAULT for i in range(out.nevents[0]))
+
+
+GOOD = """
+[scenario]
+name = "t"
+rig = "{rig}"
+controller = "{ctl}"
+[[speed]]
+kind = "ramp"
+to_rpm = 1000.0
+duration_s = 0.01
+"""
+
+
+@pytest.mark.parametrize("edit, key, allowed", [
+    (lambda t: t.replace('kind = "ramp"', 'kind = "ramp"\nspeed = 3'), "speed[0].speed", "unknown key"),
+    (lambda t: t.replace("to_rpm = 1000.0", "to_krpm = 1.0"), "speed[0].to_krpm", "wrong unit"),
+    (lambda t: t.replace("duration_s = 0.01", "duration_s = -1.0"), "speed[0].duration_s", "(0, 300000]"),
+    (lambda t: t.replace("to_rpm = 1000.0", "to_rpm = 50000.0"), "speed[0].to_rpm", "[0, 40000]"),
+    (lambda t: t.replace('rig = "', 'rig = "nope/'), "scenario.rig", "not found"),
+    (lambda t: t.replace('kind = "ramp"', 'kind = "sprint"'), "speed[0].kind", "ramp, hold"),
+])
+def test_bad_scenario_fails_before_the_run_and_leaves_nothing(tmp_path, edit, key, allowed):
+    from twin.cli import main
+    rig = ROOT / "scenarios" / "rigs" / "reference.toml"
+    ctl = ROOT / "firmware_model" / "params" / "pid_runup_low_speed.toml"
+    p = tmp_path / "bad.toml"
+    p.write_text(edit(GOOD.format(rig=rig, ctl=ctl)))
+    with pytest.raises(InputError) as exc:
+        load_scenario(p)
+    msg = str(exc.value)
+    assert str(p) in msg and key in msg and allowed in msg
+    out = tmp_path / "out"
+    assert main(["run", str(p), "--out", str(out), "--quiet"]) == 2
+    assert not out.exists()
+
+
+def test_cli_run_writes_summary_png_and_log_and_refuses_overwrite(tmp_path, capsys):
+    from twin.cli import main
+    rig = ROOT / "scenarios" / "rigs" / "reference.toml"
+    ctl = ROOT / "firmware_model" / "params" / "pid_runup_low_speed.toml"
+    p = tmp_path / "short.toml"
+    p.write_text(GOOD.format(rig=rig, ctl=ctl).replace('name = "t"', 'name = "short"')
+                 + "[simulation]\nspeed_cell_rpm = 100.0\n")
+    out = tmp_path / "out"
+    assert main(["run", str(p), "--out", str(out), "--quiet"]) == 0
+    s = json.loads((out / "short.summary.json").read_text())
+    for key in ("max_abs_deflection_m", "limits_m", "max_abs_control_current_a", "bias_current_a", "voltage_use",
+                "touchdown_contacts", "critical_speeds_rpm", "sim_time_s", "wall_time_s", "real_time_factor"):
+        assert key in s
+    assert (out / "short.envelope.png").read_bytes()[:4] == b"\x89PNG"
+    assert (out / "short.mcap").stat().st_size > 0
+    assert main(["run", str(p), "--out", str(out), "--quiet"]) == 2  # never overwrite silently
+    assert "exist" in capsys.readouterr().err
