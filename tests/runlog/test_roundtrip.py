@@ -205,3 +205,32 @@ def test_message_indexes_point_at_their_messages(run_log):
                     assert (opcode, ch, lt) == (0x05, cid, log_time)
                     checked += 1
         assert checked == sum(summary.statistics.channel_message_counts.values())
+
+
+def _log_reference(t_ns, level, name, text):
+    """CDR of rcl_interfaces/msg/Log through the generic (slow) encoder: the oracle."""
+    c = schemas._Cdr()
+    c.time(t_ns)
+    c.u8(level)
+    for s in (name, text, "", ""):
+        c.string(s)
+    c.u32(0)
+    return bytes(c.b)
+
+
+@settings(max_examples=80, deadline=None)
+@given(t=st.integers(0, 2**31 * 10**9 - 1), level=st.sampled_from([20, 30, 40]), name=st.text(max_size=20),
+       text=st.text(max_size=60))
+def test_fast_log_encoder_matches_generic_cdr(t, level, name, text):
+    assert schemas.encode_log(t, level, name, text) == _log_reference(t, level, name, text)
+
+
+@settings(max_examples=60, deadline=None)
+@given(tick=st.integers(0, 2**50), kind=st.sampled_from(["fault", "current_limit"]), text=st.text(max_size=40),
+       value=st.floats(allow_nan=False), n=st.integers(0, 80))
+def test_hand_encoded_event_and_shape_parse_as_protobuf(tick, kind, text, value, n):
+    e = schemas.Event.FromString(schemas.encode_event(tick, kind, text, value))
+    assert (e.tick, e.kind, e.text, e.value) == (tick, kind, text, value)
+    z, x, y = np.linspace(0, 1, n), np.arange(n) * 1e-6, -np.arange(n) * 1e-7
+    s = schemas.Shape.FromString(schemas.encode_shape(tick, z, x, y))
+    assert s.tick == tick and list(s.z_m) == list(z) and list(s.x_m) == list(x) and list(s.y_m) == list(y)

@@ -102,6 +102,22 @@ def block_head(first_tick: int, tick_count: int, field_count: int, dtype: str, n
             + b"\x22" + _varint(len(d)) + d + b"\x2a" + _varint(nbytes))
 
 
+def _pb_bytes(field: int, data: bytes) -> bytes:
+    return _varint(field << 3 | 2) + _varint(len(data)) + data
+
+
+def encode_event(tick: int, kind: str, text: str, value: float) -> bytes:
+    """Serialized ``Event`` (hand-encoded: the writer's hot path for frequent events)."""
+    return (b"\x08" + _varint(tick) + _pb_bytes(2, kind.encode()) + _pb_bytes(3, text.encode())
+            + b"\x21" + struct.pack("<d", value))
+
+
+def encode_shape(tick: int, z_m: np.ndarray, x_m: np.ndarray, y_m: np.ndarray) -> bytes:
+    """Serialized ``Shape`` with packed repeated doubles (hand-encoded)."""
+    return (b"\x08" + _varint(tick) + _pb_bytes(2, np.asarray(z_m, "<f8").tobytes())
+            + _pb_bytes(3, np.asarray(x_m, "<f8").tobytes()) + _pb_bytes(4, np.asarray(y_m, "<f8").tobytes()))
+
+
 JOINTSTATE_NAME = "sensor_msgs/msg/JointState"
 LOG_NAME = "rcl_interfaces/msg/Log"
 
@@ -239,14 +255,20 @@ def decode_jointstate(data: bytes) -> tuple[int, tuple[str, ...], np.ndarray]:
     return sec * 1_000_000_000 + nsec, names, values
 
 
+def _cdr_string(s: str, pos: int) -> tuple[bytes, int]:
+    """CDR string at payload offset ``pos`` (after the encapsulation header): padding, length, bytes."""
+    e = s.encode() + b"\x00"
+    pad = -pos % 4
+    out = b"\x00" * pad + struct.pack("<I", len(e)) + e
+    return out, pos + len(out)
+
+
 def encode_log(t_ns: int, level: int, name: str, text: str) -> bytes:
-    """Encode one ``rcl_interfaces/msg/Log`` (CDR)."""
-    c = _Cdr()
-    c.time(t_ns)
-    c.u8(level)
-    c.string(name)
-    c.string(text)
-    c.string("")  # file
-    c.string("")  # function
-    c.u32(0)  # line
-    return bytes(c.b)
+    """Encode one ``rcl_interfaces/msg/Log`` (CDR): stamp, level, name, msg, file, function, line."""
+    parts = [b"\x00\x01\x00\x00", struct.pack("<iIB", t_ns // 1_000_000_000, t_ns % 1_000_000_000, level)]
+    pos = 9
+    for s in (name, text, "", ""):
+        b, pos = _cdr_string(s, pos)
+        parts.append(b)
+    parts.append(b"\x00" * (-pos % 4) + b"\x00\x00\x00\x00")  # line = 0
+    return b"".join(parts)

@@ -141,6 +141,10 @@ class _ChunkBuffer:
         self.channel: list[np.ndarray] = []
         self.log_time: list[np.ndarray] = []
         self.offset: list[np.ndarray] = []
+        # single messages: plain lists, converted once at flush (cheaper per message)
+        self.one_channel: list[int] = []
+        self.one_time: list[int] = []
+        self.one_offset: list[int] = []
         self.size = 0
 
     def add(self, body, channel, log_time, offset) -> None:
@@ -153,12 +157,18 @@ class _ChunkBuffer:
         self.size += body.nbytes
 
     def add_message(self, channel_id: int, log_time_ns: int, payload: bytes) -> None:
-        self.add(message_record(channel_id, 0, log_time_ns, payload), [channel_id], [log_time_ns], [0])
+        rec = message_record(channel_id, 0, log_time_ns, payload)
+        self.parts.append(rec)
+        self.one_channel.append(channel_id)
+        self.one_time.append(log_time_ns)
+        self.one_offset.append(self.size)
+        self.size += len(rec)
 
     def flush_to(self, f: McapFile) -> None:
         if self.parts:
-            f.add_chunk(self.parts, np.concatenate(self.channel), np.concatenate(self.log_time),
-                        np.concatenate(self.offset))
+            f.add_chunk(self.parts, np.concatenate(self.channel + [np.array(self.one_channel, np.uint16)]),
+                        np.concatenate(self.log_time + [np.array(self.one_time, np.uint64)]),
+                        np.concatenate(self.offset + [np.array(self.one_offset, np.uint64)]))
         self.__init__()
 
 
@@ -476,9 +486,8 @@ class RunLogWriter:
             Lateral deflection of the nodes (m, rotor minus stator).
         """
         self._check_open()
-        msg = schemas.Shape(tick=int(tick), z_m=np.asarray(z_m, float), x_m=np.asarray(x_m, float),
-                            y_m=np.asarray(y_m, float))
-        self._sparse_buf.add_message(self._shape_id, int(tick) * self.tick_ns, msg.SerializeToString())
+        self._sparse_buf.add_message(self._shape_id, int(tick) * self.tick_ns,
+                                     schemas.encode_shape(int(tick), z_m, x_m, y_m))
 
     def event(self, tick: int, kind: str, text: str, value: float = math.nan) -> None:
         """Log a discrete event.
@@ -499,9 +508,9 @@ class RunLogWriter:
         if kind not in EVENT_KINDS:
             raise ValueError(f"event kind {kind!r} is not one of {EVENT_KINDS}")
         t_ns = int(tick) * self.tick_ns
-        msg = schemas.Event(tick=int(tick), kind=kind, text=str(text), value=float(value))
-        self._sparse_buf.add_message(self._event_id, t_ns, msg.SerializeToString())
-        line = f"{text} (value={value:.6g})" if not math.isnan(value) else str(text)
+        self._sparse_buf.add_message(self._event_id, t_ns, schemas.encode_event(int(tick), kind, str(text),
+                                                                                float(value)))
+        line = str(text) if math.isnan(value) else f"{text} (value={value:.6g})"
         self._sparse_buf.add_message(self._log_id, t_ns, schemas.encode_log(t_ns, _EVENT_LEVEL[kind], kind, line))
 
     def close(self, *, complete: bool = True, reason: str = "") -> None:
