@@ -30,7 +30,8 @@ def _continuous_A(rig, scn, omega):
     from twin.linear import mechanics
     from firmware_model.params import load_params
     k_ref = magnetics.amb_linearisation(rig.amb, load_params(scn.controller).bias_current_a)[1]
-    mech = mechanics(rig, with_stator=True, amb_spring_n_per_m=k_ref, include_pmsm=True, reduced=True)
+    mech = mechanics(rig, with_stator=True, amb_spring_n_per_m=k_ref, include_pmsm=True, reduced=True,
+                     residual=False)
     return mech.state_matrix(omega)
 
 
@@ -136,7 +137,7 @@ def test_open_loop_instability_matches_linear_plant(smoke):
     sl = np.flatnonzero((r > 1e-9) & (r < 1e-6) & (t > 0.008))
     assert len(sl) > 200
     rate = np.polyfit(t[sl], np.log(r[sl]), 1)[0]
-    P = plant(rig, speed_rad_s=0.0, bias_current_a=m0.set_bias_a[0])
+    P = plant(rig, speed_rad_s=0.0, bias_current_a=m0.set_bias_a[0], residual=False)
     p = P.poles()
     p_max = p.real.max()
     assert rate == pytest.approx(p_max, rel=0.03)

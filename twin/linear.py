@@ -88,7 +88,7 @@ class Mechanics:
 
 def mechanics(rig: RigSpec, *, with_stator: bool = False, amb_spring_n_per_m: float | None = None,
               bias_current_a: float | None = None, include_pmsm: bool = False,
-              reduced: bool = True) -> Mechanics:
+              reduced: bool = True, residual: bool = True) -> Mechanics:
     """Linear mechanics of a rig at an operating point.
 
     Parameters
@@ -105,6 +105,11 @@ def mechanics(rig: RigSpec, *, with_stator: bool = False, amb_spring_n_per_m: fl
         Add the PMSM's negative stiffness (paper Eqs. 4-6).
     reduced : bool
         Modal reduction of the rotor (:mod:`twin.modal`), else the full FE model.
+    residual : bool
+        Add the static residual vectors to the reduction basis. The simulator
+        leaves them out: their Ritz frequencies (7-27 kHz) lie above the 20 kHz
+        Nyquist frequency of the 40 kHz tick, where a held force cannot
+        represent their quasi-static response.
     """
     if amb_spring_n_per_m is not None and bias_current_a is not None:
         raise ValueError("give amb_spring_n_per_m or bias_current_a, not both")
@@ -138,11 +143,11 @@ def mechanics(rig: RigSpec, *, with_stator: bool = False, amb_spring_n_per_m: fl
 
     if not reduced:
         return Mechanics(M, D, K, G, np.eye(n), n_rotor, with_stator)
-    T = reduction_matrix(rig, n)
+    T = reduction_matrix(rig, n, residual=residual)
     return Mechanics(T.T @ M @ T, T.T @ D @ T, T.T @ K @ T, T.T @ G @ T, T, n_rotor, with_stator)
 
 
-def reduction_matrix(rig: RigSpec, n_phys: int) -> np.ndarray:
+def reduction_matrix(rig: RigSpec, n_phys: int, *, residual: bool = True) -> np.ndarray:
     """``T`` (n_phys, n_red): rotor reduction basis, stator DOFs kept as they are."""
     from twin.structure import rotor_matrices
     Mr, Kr, _ = rotor_matrices(rig.rotor)
@@ -151,7 +156,8 @@ def reduction_matrix(rig: RigSpec, n_phys: int) -> np.ndarray:
     nodes = {loc[k] for k in ("amb_upper", "amb_lower", "pmsm_upper", "pmsm_lower",
                               "touchdown_upper", "touchdown_lower", "specimen") if k in loc}
     nodes |= {s.node for s in rig.supports}
-    basis = rotor_basis(Mr, k_ref, cutoff_hz=rig.reduction_cutoff_hz, residual_nodes=tuple(sorted(nodes)))
+    basis = rotor_basis(Mr, k_ref, cutoff_hz=rig.reduction_cutoff_hz,
+                        residual_nodes=tuple(sorted(nodes)) if residual else ())
     n_s = n_phys - Mr.shape[0]
     return sla.block_diag(basis.V, np.eye(n_s)) if n_s else basis.V
 
@@ -175,7 +181,7 @@ def position_sensor_tf(sensors) -> control.TransferFunction:
 
 
 def plant(rig: RigSpec, *, speed_rad_s: float, bias_current_a: float, with_stator: bool = True,
-          include_pmsm: bool = True, reduced: bool = True) -> control.StateSpace:
+          include_pmsm: bool = True, reduced: bool = True, residual: bool = True) -> control.StateSpace:
     """Linearised plant of the paper's Fig. 5 as a python-control ``StateSpace``.
 
     Inputs (SI): ``f_un[0..7]`` unbalance forces (N) at the four planes
@@ -190,7 +196,7 @@ def plant(rig: RigSpec, *, speed_rad_s: float, bias_current_a: float, with_stato
     if not rig.is_full or rig.sensors is None or rig.amplifier is None:
         raise ValueError(f"{rig.source}: the plant needs [amb], [sensors] and [amplifier]")
     mech = mechanics(rig, with_stator=with_stator, bias_current_a=bias_current_a,
-                     include_pmsm=include_pmsm, reduced=reduced)
+                     include_pmsm=include_pmsm, reduced=reduced, residual=residual)
     k_i, _ = magnetics.amb_linearisation(rig.amb, bias_current_a)
     L = magnetics.coil_inductance_h(rig.amb, bias_current_a)
     k_ind = magnetics.coil_back_emf_constant_v_s_per_m(rig.amb, bias_current_a)

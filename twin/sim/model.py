@@ -155,9 +155,12 @@ def _cells(A0, A1, B, C, omegas, dt):
     per = []
     for w in omegas:
         lam, V = sla.eig(A0 + w * A1)
-        tol = 1e-9 * max(1.0, np.abs(lam).max())
-        real = np.abs(lam.imag) <= tol
-        sel = np.flatnonzero((lam.imag > tol) | real)
+        # LAPACK (dgeev) returns real eigenvalues with an exactly zero imaginary part and complex
+        # ones as exact conjugate pairs; classify exactly. A tolerance would treat a nearly real
+        # conjugate pair as two real modes and leave their non-physical (imaginary) combination
+        # free to grow unseen at the rate of an unstable pole.
+        real = lam.imag == 0.0
+        sel = np.flatnonzero((lam.imag > 0.0) | real)
         Vi = np.linalg.inv(V)
         lam_s = lam[sel]
         d = np.where(real[sel], 1.0, 2.0)
@@ -240,7 +243,8 @@ def compile_model(rig: RigSpec, scn: Scenario, *, n_cells_min: int = 1) -> SimMo
     bias0 = params[0].bias_current_a
     k_ref = magnetics.amb_linearisation(rig.amb, bias0)[1]
 
-    mech = mechanics(rig, with_stator=True, amb_spring_n_per_m=k_ref, include_pmsm=True, reduced=True)
+    mech = mechanics(rig, with_stator=True, amb_spring_n_per_m=k_ref, include_pmsm=True, reduced=True,
+                     residual=False)
     n = mech.M.shape[0]
     minv = np.linalg.inv(mech.M)
     A0 = np.block([[np.zeros((n, n)), np.eye(n)], [-minv @ mech.K, -minv @ mech.D]])
