@@ -15,7 +15,7 @@ from firmware_model.vectors import write_vectors
 
 HERE = Path(__file__).resolve().parent
 GOLDEN = HERE / "data" / "golden_high_speed"
-PARAMS = HERE.parents[1] / "firmware_model" / "params" / "pid_runup_high_speed.toml"
+PARAMS = HERE / "data" / "golden_params.toml"  # frozen: re-tuning the shipped sets must not move the golden pair
 TICKS, SEED = 600, 42
 
 

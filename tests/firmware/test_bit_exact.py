@@ -77,14 +77,15 @@ def test_oracle_detects_a_difference():
     # the comparison can fail: a one-LSB register change is visible
     from .conftest import PARAMS_DIR
     regs = registers_from_file(PARAMS_DIR / "pid_runup_high_speed.toml")
-    adc = synthetic_adc(500, seed=7)
+    adc = synthetic_adc(500, seed=7) // 64  # small enough that the duty does not sit at its clamp
     other = regs.copy()
     other[rm.pos_reg(0, rm.PKP_M)] += 1
     n = adc.shape[0]
     d = np.zeros((n, 4), np.int64)
-    fw_run(other, make_state(), make_counters(), adc, d, np.zeros((0, rm.NSTATE), np.int64))
-    od, _ = OracleController(regs).run(adc)
-    assert (np.array(od) != d).any()
+    tr = np.zeros((n, rm.NSTATE), np.int64)
+    fw_run(other, make_state(), make_counters(), adc, d, tr)
+    od, os_ = OracleController(regs).run(adc, trace=True)
+    assert (np.array(od) != d).any() or (np.array(os_) != tr).any()
 
 
 def test_callable_from_njit():

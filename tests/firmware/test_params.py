@@ -28,7 +28,7 @@ def _sub(pattern, repl, count=1):
 @pytest.mark.parametrize("pattern,repl,key,words", [
     (r"d_lowpass_hz = 2000.0", "d_lowpass_hz = 5.0", "position.upper.d_lowpass_hz", "out of range"),
     (r"lowpass_hz = 15000.0", "lowpass_hz = 19000.0", "position.upper.lowpass_hz", "out of range"),
-    (r"kd_a_s_per_m = 24.0", "kd_a_s_per_m = -24.0", "position.upper.kd_a_s_per_m", "out of range"),
+    (r"kd_a_s_per_m = 19.2", "kd_a_s_per_m = -24.0", "position.upper.kd_a_s_per_m", "out of range"),
     (r"kp_a_per_m = 1.7e4", "kp_a_per_m = 0.0", "position.upper.kp_a_per_m", "out of range"),
     (r"ki_a_per_m_s = 5.0e4", "ki_a_per_m_s = 10.0", "position.upper.ki_a_per_m_s", "out of range"),
     (r"kp_v_per_a = 95.0", "kp_v_per_a = -95.0", "current.upper.kp_v_per_a", "out of range"),

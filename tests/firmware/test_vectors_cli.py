@@ -19,8 +19,8 @@ HI = str(PARAMS_DIR / "pid_runup_high_speed.toml")
 def test_golden_vectors_match_model_and_oracle():
     gold = DATA_DIR / "golden_high_speed"
     header, table = read_vectors(gold)
-    # registers in the golden header are still what the shipped file quantises to
-    assert header["registers"] == [int(r) for r in registers_from_file(PARAMS_DIR / "pid_runup_high_speed.toml")]
+    # registers in the golden header are still what the frozen parameter file quantises to
+    assert header["registers"] == [int(r) for r in registers_from_file(DATA_DIR / "golden_params.toml")]
     assert check_vectors(gold).ok
     # independent: the oracle reproduces the stored duties and states
     oc = OracleController(header["registers"], header["initial_state"])
