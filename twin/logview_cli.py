@@ -41,7 +41,7 @@ def cmd_view(args) -> int:
 
     from twin.runlog.blueprint import application_id, make_blueprint
     from twin.runlog.reader import log_info
-    from twin.runlog.replay import view_stream
+    from twin.runlog.replay import useful_chunks, view_stream
 
     path = Path(args.log)
     _check_log(path)
@@ -56,7 +56,7 @@ def cmd_view(args) -> int:
         rr.serve_web_viewer(connect_to=uri, open_browser=not args.no_browser, web_port=args.web_port)
     else:
         rr.spawn(default_blueprint=blueprint)
-    rr.send_chunks(view_stream(path, t_from=t0, t_to=t1, indexed=info.indexed))
+    rr.send_chunks(useful_chunks(view_stream(path, t_from=t0, t_to=t1, indexed=info.indexed)))
     rr.send_blueprint(blueprint)
     if args.web:
         print(f"serving the web viewer on http://localhost:{args.web_port}  (Ctrl-C to stop)")

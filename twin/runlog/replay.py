@@ -48,6 +48,15 @@ def view_stream(path, *, t_from: float | None = None, t_to: float | None = None,
         end_time_ns=None if t_to is None else int(t_to * 1e9)).stream()
 
 
+def useful_chunks(stream):
+    """Drop the always-empty JointState ``velocity``/``effort`` entities of the view topics."""
+    for chunk in stream:
+        ep = chunk.entity_path
+        if ep.startswith("/view/") and ep.endswith(("/velocity", "/effort")):
+            continue
+        yield chunk
+
+
 def _scalars(chunk) -> tuple[np.ndarray, np.ndarray] | None:
     """``(log_time_ns (n,), values (n, k))`` of a chunk holding ``Scalars``, else None."""
     rb = chunk.to_record_batch()
@@ -184,7 +193,7 @@ def replay(path, out, *, t_from: float | None = None, t_to: float | None = None,
     kept: dict[str, list] = {}
     n = 0
     wanted = ("/view/deflection/", "/view/control_current/position", "/view/speed/position")
-    for chunk in view_stream(path, t_from=t_from, t_to=t_to, indexed=info.indexed):
+    for chunk in useful_chunks(view_stream(path, t_from=t_from, t_to=t_to, indexed=info.indexed)):
         rr.send_chunks(chunk, recording=rec)
         ep = chunk.entity_path
         if ep.startswith(wanted) and ep.endswith("/position") and "/limits/" not in ep:
