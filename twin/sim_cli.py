@@ -14,37 +14,50 @@ from twin import units
 from twin.errors import InputError
 
 
-def plot_envelopes(env: np.ndarray, summary: dict, path: Path, *, title: str) -> None:
-    """Deflection and control-current envelopes over speed (like the paper's Fig. 7A), as PNG."""
+def plot_envelopes(env: np.ndarray, summary: dict, path: Path, *, title: str, sync_rpm=None, sync_amp=None) -> None:
+    """Deflection and control-current envelopes over speed (like the paper's Fig. 7A), and the 1x response, as PNG.
+
+    Air-gap limits are drawn where they fit the data's scale and named in the
+    legend otherwise, so that small deflections stay readable.
+    """
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     rpm = units.rad_s_to_rpm(env[:, 1])
-    fig, axs = plt.subplots(3, 1, figsize=(9, 9), dpi=110, sharex=True)
+    n = 4 if sync_rpm is not None and len(sync_rpm) else 3
+    fig, axs = plt.subplots(n, 1, figsize=(9, 2.8 * n + 0.6), dpi=110, sharex=True)
     names = ("node 2 (TDB upper)", "node 3 (AMB upper)", "node 6 (AMB lower)", "node 8 (TDB lower)",
              "node 9 (specimen)")
     lims = list(summary["limits_m"].values())
-    for i, nm in enumerate(names[:4]):
-        line, = axs[0].plot(rpm, env[:, 2 + i] * 1e6, lw=0.8, label=nm)
-        axs[0].axhline(lims[i] * 1e6, color=line.get_color(), ls=":", lw=0.8)
-    axs[0].set_ylabel("max radial deflection (um)")
-    axs[0].set_ylim(0, 1.1 * max(lims[:4]) * 1e6)
-    axs[0].legend(fontsize=7, ncol=2, loc="upper right")
-    axs[1].plot(rpm, env[:, 6] * 1e6, lw=0.8, color="tab:purple", label=names[4])
-    axs[1].axhline(lims[4] * 1e6, color="tab:purple", ls=":", lw=0.8, label="catcher gap")
-    axs[1].set_ylabel("specimen deflection (um)")
-    axs[1].legend(fontsize=7, loc="upper right")
+
+    def panel(ax, cols, labels, limits, ylabel):
+        top = max(float(np.max(env[:, c])) if len(env) else 0.0 for c in cols) * 1e6
+        for c, lab, lim in zip(cols, labels, limits):
+            line, = ax.plot(rpm, env[:, c] * 1e6, lw=0.8, label=f"{lab}, gap {lim * 1e6:.0f} um")
+            if lim * 1e6 < 3 * max(top, 1e-3):
+                ax.axhline(lim * 1e6, color=line.get_color(), ls=":", lw=0.9)
+        ax.set_ylim(0, max(1.2 * top, 1e-3) if top < min(limits) * 1e6 / 3 else 1.1 * max(limits) * 1e6)
+        ax.set_ylabel(ylabel)
+        ax.legend(fontsize=7, ncol=2, loc="upper right")
+
+    panel(axs[0], range(2, 6), names[:4], lims[:4], "max radial deflection (um)")
+    panel(axs[1], [6], names[4:], lims[4:], "specimen deflection (um)")
     for i, ch in enumerate(("upper x", "upper y", "lower x", "lower y")):
         axs[2].plot(rpm, env[:, 7 + i], lw=0.8, label=f"|I_c| {ch}")
     for ib in summary["bias_current_a"]:
         axs[2].axhline(ib, color="k", ls=":", lw=0.8)
-    axs[2].set_ylabel("max control current (A); dotted: I_B")
-    axs[2].set_xlabel("spin speed (rpm)")
+    axs[2].set_ylabel("max |I_c| (A); dotted: I_B")
     axs[2].legend(fontsize=7, ncol=4, loc="upper right")
+    if n == 4:
+        for a, lab in zip(sync_amp, ("upper sensor", "lower sensor", "specimen")):
+            axs[3].plot(sync_rpm, a * 1e6, lw=0.9, label=lab)
+        axs[3].set_ylabel("1x forward response (um)")
+        axs[3].legend(fontsize=7, loc="upper right")
     for c in summary.get("critical_speeds_rpm", []):
         for ax in axs:
-            ax.axvline(c, color="0.6", lw=0.6, ls="--")
+            ax.axvline(c, color="0.5", lw=0.7, ls="--")
+    axs[-1].set_xlabel("spin speed (rpm); dashed: critical speeds from the 1x response")
     for ax in axs:
         ax.grid(True, alpha=0.3)
     axs[0].set_title(title)
@@ -88,6 +101,8 @@ def _cmd_run(args) -> int:
     rig = load_rig(scn.rig_path)
     out_dir = Path(args.out)
     stem = f"{scn.name}" if args.seed is None else f"{scn.name}.seed{scn.seed}"
+    if args.float_controller:
+        stem += ".float"
     paths = {k: out_dir / f"{stem}{ext}" for k, ext in
              (("mcap", ".mcap"), ("summary", ".summary.json"), ("png", ".envelope.png"))}
     existing = [str(p) for p in paths.values() if p.exists()]
@@ -96,11 +111,12 @@ def _cmd_run(args) -> int:
     out_dir.mkdir(parents=True, exist_ok=True)
     print(f"compiling {scn.name} ({scn.duration_s:g} s, rig {rig.name}) ...", file=sys.stderr)
     if scn.log == "off":
-        res = simulate(scn, rig=rig, progress=not args.quiet)
+        res = simulate(scn, rig=rig, progress=not args.quiet, float_controller=args.float_controller)
     else:
         writer = open_log(paths["mcap"], scn, rig, overwrite=args.overwrite)
         try:
-            res = simulate(scn, rig=rig, log_writer=BlockLogger(writer), progress=not args.quiet)
+            res = simulate(scn, rig=rig, log_writer=BlockLogger(writer), progress=not args.quiet,
+                           float_controller=args.float_controller)
         except BaseException as exc:
             writer.close(complete=False, reason=f"{type(exc).__name__}: {exc}")
             print(f"run interrupted; {paths['mcap']} is kept, marked incomplete", file=sys.stderr)
@@ -111,7 +127,8 @@ def _cmd_run(args) -> int:
         res.summary["log_path"] = str(paths["mcap"])
         res.summary["log_bytes"] = paths["mcap"].stat().st_size
     write_summary(paths["summary"], res.summary)
-    plot_envelopes(res.envelope, res.summary, paths["png"], title=f"{scn.name}: envelopes over speed")
+    plot_envelopes(res.envelope, res.summary, paths["png"], title=f"{scn.name}: envelopes over speed",
+                   sync_rpm=res.sync_rpm, sync_amp=res.sync_amp_m)
     print(format_summary(res.summary))
     print(f"wrote {paths['summary']}, {paths['png']}" + (f", {paths['mcap']}" if scn.log != "off" else ""))
     return 0
@@ -181,6 +198,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--log", choices=("full", "off"), help="override the scenario's logging")
     p.add_argument("--overwrite", action="store_true", help="replace existing outputs of the same name")
     p.add_argument("--quiet", action="store_true", help="no progress line")
+    p.add_argument("--float-controller", action="store_true",
+                   help="run the float64 reference controller instead of the bit-exact fixed-point firmware")
     p.set_defaults(func=_cmd_run)
     b = sub.add_parser("bench", help="benchmark the full-fidelity loop (steps/s, real-time factor)")
     b.add_argument("scenario", nargs="?", default=str(Path(__file__).resolve().parents[1] / "scenarios" /

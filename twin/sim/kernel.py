@@ -30,6 +30,7 @@ import numpy as np
 from numba import njit
 
 from firmware_model.kernel import fw_step
+from firmware_model.reference_float import float_step
 from twin.magnetics import amb_force
 from twin.sim import model as mdl
 
@@ -79,7 +80,9 @@ class SimData(NamedTuple):
     sync_acc: np.ndarray      # (3, nsync) complex: synchronous response per speed bin (sensors u/l, specimen)
     sync_n: np.ndarray        # (nsync,) int64
     env_acc: np.ndarray       # (ENV_COLS,) running maxima of the envelope window
-    duty: np.ndarray          # (4,) int64
+    duty: np.ndarray          # (4,) int64 duty codes of this tick
+    duty_f: np.ndarray        # (4,) the same as float counts (the float reference's unrounded output)
+    fw_fstate: np.ndarray     # (NSTATE,) state of the float reference controller
     adc: np.ndarray           # (8,) int64
     u: np.ndarray             # (NIN,) inputs scratch
     cycle: np.ndarray         # (12,) this cycle's mean currents, ripples, mean voltages
@@ -398,29 +401,36 @@ def run_ticks(m, d, nticks, log_on, out):
             d.adc[ch] = 0 if ch == lost else code
             code = int(round(ic / m.cur_lsb_a))
             d.adc[4 + ch] = min(max(code, -32768), 32767)
-        # --- 2. firmware
-        fw_step(m.regs[s], d.fw_state, d.fw_counters, d.adc, d.duty)
+        # --- 2. firmware (bit-exact fixed point, or the float reference for comparison)
+        if m.float_ctrl:
+            float_step(m.fregs[s], d.fw_fstate, d.adc, d.duty_f)
+            for ch in range(4):
+                d.duty[ch] = int(round(d.duty_f[ch]))
+        else:
+            fw_step(m.regs[s], d.fw_state, d.fw_counters, d.adc, d.duty)
+            for ch in range(4):
+                d.duty_f[ch] = d.duty[ch]
         if ctrl_off:
             for ch in range(4):
                 d.duty[ch] = 0
+                d.duty_f[ch] = 0.0
         # --- 3. amplifier and coils over this cycle
         l_h = m.set_coil_l_h[s]
         k_ind = m.set_coil_kind[s]
         means = d.cycle  # mean currents (0:4), ripple (4:8), mean voltages (8:12) of this cycle
         for ch in range(4):
-            counts_on = abs(d.duty[ch])
-            t_on = counts_on * dt / m.duty_counts_per_cycle
+            t_on = abs(d.duty_f[ch]) * dt / m.duty_counts_per_cycle
             t1 = m.window_start_s + 0.5 * (m.window_s - t_on)
             t2 = dt - t1 - t_on
             if m.inj_amp_v[ch] != 0.0:
                 # U_d: a test voltage added to the set voltage before the PWM (paper 3.1)
-                u_set = d.duty[ch] * supply / m.duty_counts_per_cycle + m.inj_amp_v[ch] * math.sin(m.inj_omega_rad_s * t)
+                u_set = d.duty_f[ch] * supply / m.duty_counts_per_cycle + m.inj_amp_v[ch] * math.sin(m.inj_omega_rad_s * t)
                 t_on = min(abs(u_set) / supply, m.window_s / dt) * dt
                 t1 = m.window_start_s + 0.5 * (m.window_s - t_on)
                 t2 = dt - t1 - t_on
                 u_on = supply if u_set >= 0 else -supply
             else:
-                u_on = supply if d.duty[ch] >= 0 else -supply
+                u_on = supply if d.duty_f[ch] >= 0 else -supply
             e = k_ind * d.y[mdl.Y_AMB_V + ch]
             i_end, i_avg, i_lo, i_hi, y_end = pwm_coil(d.coil_i[ch], d.cur_filt[ch], u_on, t1, t_on, t2, e,
                                                        m.coil_r_ohm, l_h, m.aa_tau_s)
@@ -509,7 +519,7 @@ def run_ticks(m, d, nticks, log_on, out):
                     d.counts[K_ILIM_ON + ch] += 1
                     _event(out, tick, E_CURRENT_LIMIT, ch, means[ch], d.counts)
             d.flags[3 + ch] = 1 if over else 0
-            at_lim = abs(d.duty[ch]) >= m.duty_max
+            at_lim = abs(d.duty_f[ch]) >= m.duty_max
             if at_lim:
                 d.counts[K_ULIM_T + ch] += 1
                 if d.flags[7 + ch] == 0:

@@ -39,6 +39,7 @@ import scipy.linalg as sla
 
 from firmware_model import formats as fwf
 from firmware_model.params import build_registers, load_params
+from firmware_model.reference_float import build_float_registers
 from twin import magnetics
 from twin.linear import CHANNEL_LOCATION, SENSOR_LOCATION, mechanics
 from twin.rig import RigSpec
@@ -90,6 +91,8 @@ class SimModel(NamedTuple):
     coil_r_ohm: float
     # controller sets and schedule
     regs: np.ndarray              # (nset, NREG) int64
+    float_ctrl: bool              # run the float64 reference controller instead of the fixed point
+    fregs: np.ndarray             # (nset, NREG) float64 registers of the float reference
     set_bias_a: np.ndarray        # (nset,) bias current of each set (A)
     set_coil_l_h: np.ndarray      # (nset,) control channel inductance at that bias (H)
     set_coil_kind: np.ndarray     # (nset,) back-EMF constant (V s/m)
@@ -235,8 +238,13 @@ def _first_time_at_speed(scn: Scenario, w: float) -> float | None:
     return None
 
 
-def compile_model(rig: RigSpec, scn: Scenario, *, n_cells_min: int = 1) -> SimModel:
-    """Build the :class:`SimModel` of a run (seconds of Python; none of it per tick)."""
+def compile_model(rig: RigSpec, scn: Scenario, *, n_cells_min: int = 1, float_controller: bool = False) -> SimModel:
+    """Build the :class:`SimModel` of a run (seconds of Python; none of it per tick).
+
+    ``float_controller`` swaps the bit-exact fixed-point firmware for its
+    float64 reference (same structure and discretisation), to measure what
+    the quantisation changes in closed loop.
+    """
     dt = fwf.DT_S
     sets = [scn.controller] + [sw.controller for sw in scn.switches]
     params = [load_params(p) for p in sets]
@@ -359,7 +367,8 @@ def compile_model(rig: RigSpec, scn: Scenario, *, n_cells_min: int = 1) -> SimMo
         seg_tick0=seg_tick0, seg_omega0=seg_w0, seg_alpha=seg_alpha, seg_phi0=seg_phi0,
         amb_p=magnetics.compile_amb(rig.amb), k_ref_n_per_m=float(k_ref),
         coil_r_ohm=rig.amb.control_coil_resistance_ohm,
-        regs=regs, set_bias_a=bias, set_coil_l_h=coil_l, set_coil_kind=coil_k, sw_tick=sw_tick, sw_set=sw_set,
+        regs=regs, float_ctrl=bool(float_controller),
+        fregs=np.vstack([build_float_registers(p) for p in params]), set_bias_a=bias, set_coil_l_h=coil_l, set_coil_kind=coil_k, sw_tick=sw_tick, sw_set=sw_set,
         supply_v=amp.supply_voltage_v, window_start_s=window_start, window_s=dt - window_start,
         duty_counts_per_cycle=fwf.COUNTS_PER_CYCLE, duty_max=fwf.DUTY_MAX,
         sen_e11_t=e_t[0], sen_e12_t=e_t[1], sen_e13_t=e_t[2], sen_e11_d=e_d[0], sen_e12_d=e_d[1],

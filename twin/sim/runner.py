@@ -39,7 +39,8 @@ def make_data(m: mdl.SimModel, seed: int) -> kn.SimData:
         pos_next=np.zeros(4), fw_state=make_state(), fw_counters=make_counters(),
         rng=np.array([ss[0]], np.uint64), flags=np.zeros(11, np.int64), stats=np.zeros(kn.NSTAT),
         counts=np.zeros(kn.NCOUNT, np.int64), sync_acc=np.zeros((3, m.nsync), complex),
-        sync_n=np.zeros(m.nsync, np.int64), env_acc=np.zeros(kn.ENV_COLS), duty=np.zeros(4, np.int64),
+        sync_n=np.zeros(m.nsync, np.int64), env_acc=np.zeros(kn.ENV_COLS), duty=np.zeros(4, np.int64), duty_f=np.zeros(4),
+        fw_fstate=np.zeros(make_state().shape[0]),
         adc=np.zeros(8, np.int64), u=np.zeros(mdl.NIN), cycle=np.zeros(12), race_omega=np.zeros(3), x_scratch=np.zeros(2 * m.n_xi))
     for ch in range(4):
         d.sen_in[ch] = kn._runout(m, ch, 0.0)
@@ -63,33 +64,66 @@ class RunResult:
     """What a run produced (arrays SI)."""
     summary: dict
     envelope: np.ndarray        # (nwin, ENV_COLS)
+    sync_rpm: np.ndarray        # (nbin,) speed bins of the synchronous response
+    sync_amp_m: np.ndarray      # (3, nbin) 1x amplitude at upper sensor, lower sensor, specimen
     events: list
     log_path: Path | None
     data: kn.SimData
     model: mdl.SimModel
 
 
-def critical_speeds_from_sync(m: mdl.SimModel, d: kn.SimData, *, rel_prominence: float = 1.3) -> list[float]:
-    """Speeds (rpm) where the synchronous (1x) forward response at the specimen peaks.
+def synchronous_response(m: mdl.SimModel, d: kn.SimData):
+    """Forward synchronous (1x) response amplitude per 50 rpm speed bin.
 
-    The kernel demodulates ``x + j y`` with ``e^{-j phi}`` per 50 rpm speed bin;
-    a peak is a bin whose amplitude exceeds both neighbours' and the local
-    minima on each side by ``rel_prominence``.
+    The kernel demodulates ``x + j y`` with ``e^{-j phi}`` (phi the spin angle)
+    at the upper and lower sensors and the specimen; the mean over a bin is
+    the complex amplitude of the forward 1x orbit.
+
+    Returns
+    -------
+    speed_rpm : ndarray (nbin,)
+        Bin centres of the bins the run visited.
+    amplitude_m : ndarray (3, nbin)
+        Upper sensor, lower sensor, specimen (m).
     """
-    n = np.maximum(d.sync_n, 1)
-    amp = np.abs(d.sync_acc[2]) / n
-    amp[d.sync_n == 0] = np.nan
-    rpm = (np.arange(len(amp)) + 0.5) * units.rad_s_to_rpm(m.sync_bin_width_rad_s)
-    out = []
-    valid = np.flatnonzero(~np.isnan(amp))
-    a = amp[valid]
-    for k in range(1, len(a) - 1):
-        if a[k] >= a[k - 1] and a[k] > a[k + 1]:
-            left = np.min(a[:k]) if k > 0 else a[k]
-            right = np.min(a[k + 1:])
-            if a[k] > rel_prominence * max(left, right, 1e-12) and rpm[valid[k]] > 100:
-                out.append(float(rpm[valid[k]]))
-    return out
+    seen = d.sync_n > 0
+    rpm = (np.arange(len(d.sync_n)) + 0.5) * units.rad_s_to_rpm(m.sync_bin_width_rad_s)
+    amp = np.abs(d.sync_acc[:, seen]) / d.sync_n[seen]
+    return rpm[seen], amp
+
+
+def critical_speeds_from_sync(speed_rpm: np.ndarray, amp: np.ndarray, *, min_rpm: float = 300.0,
+                              prominence: float = 1.5, min_share: float = 0.05) -> list[float]:
+    """Speeds (rpm) where the synchronous response peaks (any of the three signals).
+
+    A peak of the 5-bin moving average counts if it is at least ``prominence``
+    times the lowest value between it and the neighbouring higher ground on
+    both sides, and at least ``min_share`` of that signal's largest value.
+    Nearby peaks of the three signals (within 5 %) are merged.
+    """
+    out: list[float] = []
+    if len(speed_rpm) < 7:
+        return out
+    kernel = np.ones(5) / 5
+    for a in amp:
+        sm = np.convolve(a, kernel, mode="same")
+        top = sm.max()
+        for k in range(3, len(sm) - 3):  # the moving average is biased at both ends
+            if speed_rpm[k] < min_rpm or not (sm[k] > sm[k - 1] and sm[k] >= sm[k + 1]) or sm[k] < min_share * top:
+                continue
+            left = sm[:k][::-1]
+            right = sm[k + 1:]
+            lmin = left[:np.argmax(left > sm[k])].min() if np.any(left > sm[k]) else left.min()
+            rmin = right[:np.argmax(right > sm[k])].min() if np.any(right > sm[k]) else right.min()
+            if sm[k] >= prominence * max(lmin, rmin):
+                out.append(float(speed_rpm[k]))
+    out.sort()
+    merged: list[float] = []
+    for c in out:
+        if merged and c < 1.05 * merged[-1]:
+            continue
+        merged.append(c)
+    return merged
 
 
 def summarise(scn: Scenario, rig: RigSpec, m: mdl.SimModel, d: kn.SimData, wall_s: float) -> dict:
@@ -106,6 +140,7 @@ def summarise(scn: Scenario, rig: RigSpec, m: mdl.SimModel, d: kn.SimData, wall_
     fw_names = __import__("firmware_model.regmap", fromlist=["COUNTER_NAMES"]).COUNTER_NAMES
     return {
         "scenario": scn.name,
+        "controller": "float64 reference" if m.float_ctrl else "fixed-point firmware (bit-exact)",
         "rig": rig.name,
         "seed": scn.seed,
         "sim_time_s": sim_t,
@@ -126,14 +161,14 @@ def summarise(scn: Scenario, rig: RigSpec, m: mdl.SimModel, d: kn.SimData, wall_
         "amb_max_flux_density_t": [float(d.stats[kn.S_B]), float(d.stats[kn.S_B + 1])],
         "amb_saturation_ticks": [int(d.counts[kn.K_SAT_T]), int(d.counts[kn.K_SAT_T + 1])],
         "fixed_point_counters": {n: int(v) for n, v in zip(fw_names, d.fw_counters)},
-        "critical_speeds_rpm": critical_speeds_from_sync(m, d),
+        "critical_speeds_rpm": critical_speeds_from_sync(*synchronous_response(m, d)),
         "events_dropped": int(d.counts[kn.K_EV_DROP]),
     }
 
 
 def simulate(scn: Scenario, *, rig: RigSpec | None = None, log_writer=None, progress=True,
              max_ticks: int | None = None, block_ticks: int = BLOCK_TICKS, model: mdl.SimModel | None = None,
-             data: kn.SimData | None = None) -> RunResult:
+             data: kn.SimData | None = None, float_controller: bool = False) -> RunResult:
     """Run a scenario to its end (or ``max_ticks``), returning summary, envelope and events.
 
     Parameters
@@ -149,9 +184,11 @@ def simulate(scn: Scenario, *, rig: RigSpec | None = None, log_writer=None, prog
         Stop after this many ticks (for chunked runs and tests).
     model, data : optional
         Continue an existing run (``data`` is advanced in place).
+    float_controller : bool
+        Run the float64 reference controller instead of the fixed-point firmware.
     """
     rig = rig or load_rig(scn.rig_path)
-    m = model or mdl.compile_model(rig, scn)
+    m = model or mdl.compile_model(rig, scn, float_controller=float_controller)
     d = data if data is not None else make_data(m, scn.seed)
     total = int(round(scn.duration_s / m.dt_s))
     if max_ticks is not None:
@@ -186,7 +223,8 @@ def simulate(scn: Scenario, *, rig: RigSpec | None = None, log_writer=None, prog
         print(file=sys.stderr)
     wall = time.perf_counter() - t_wall
     env = np.vstack(env_rows) if env_rows else np.zeros((0, kn.ENV_COLS))
-    return RunResult(summarise(scn, rig, m, d, wall), env, events, None, d, m)
+    sync_rpm, sync_amp = synchronous_response(m, d)
+    return RunResult(summarise(scn, rig, m, d, wall), env, sync_rpm, sync_amp, events, None, d, m)
 
 
 def write_summary(path: Path, summary: dict) -> None:

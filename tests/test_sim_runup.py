@@ -1,0 +1,69 @@
+"""The paper's run-up (0 -> 30,000 rpm in 300 s) and the discretisation's convergence.
+
+These are the suite's longest tests (about a minute each on the 2-core machine).
+"""
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from twin.rig import load_rig
+from twin.scenario import load_scenario
+from twin.sim.runner import simulate
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def runup():
+    scn = dataclasses.replace(load_scenario(ROOT / "scenarios" / "runup_0_30k.toml"), log="off")
+    return simulate(scn, progress=False)
+
+
+def test_runup_completes_inside_all_limits(runup):
+    s = runup.summary
+    assert s["sim_time_s"] == pytest.approx(300.0)
+    assert s["within_limits"]
+    for key, v in s["max_abs_deflection_m"].items():
+        assert v < 0.5 * s["limits_m"][key], key           # with margin, not just inside
+    assert all(v == 0 for v in s["touchdown_contacts"].values())
+    assert all(v == 0 for v in s["current_limit_ticks"].values())
+    assert max(s["max_abs_control_current_a"].values()) < 4.3
+    assert s["bias_current_a"] == [4.3, 7.6]
+
+
+def test_runup_critical_speeds_lie_where_the_campbell_diagram_puts_them(runup):
+    """Peaks of the 1x response vs the forward 1x crossings of the Campbell diagram (Fig. 3 setting).
+
+    The Campbell diagram has the AMBs as 1e6 N/m springs; the controlled
+    bearings are close to that near the third critical (k_i Kp - |k_x| = 0.71e6
+    N/m at 4.3 A, plus derivative action), so the third, strongest critical
+    (specimen tilt) must agree within 10 %. The first two are weak in the run
+    (the unbalance force grows with speed squared) and are shifted by the
+    PID's frequency-dependent stiffness; they must lie below 6,000 rpm.
+    None may lie in the operating range 15,000-30,000 rpm.
+    """
+    from twin.campbell_cli import run_campbell
+    rig = load_rig(ROOT / "scenarios" / "rigs" / "reference.toml")
+    camp = run_campbell(rig, np.linspace(0, 30000, 61), amb_spring_n_per_m=1e6).critical_speeds_rpm
+    found = runup.summary["critical_speeds_rpm"]
+    assert len(camp) == 3
+    assert any(abs(c - camp[2]) / camp[2] < 0.10 for c in found), (found, camp)
+    assert all(not 15000 <= c <= 30000 for c in found), found
+    assert all(c < 6000 or abs(c - camp[2]) / camp[2] < 0.10 for c in found), (found, camp)
+
+
+def test_halving_the_speed_cell_changes_peaks_by_less_than_0p1_percent():
+    """The only internal discretisation step besides the hardware's tick is the speed cell."""
+    scn = load_scenario(ROOT / "scenarios" / "runup_0_30k.toml")
+    w0, w1 = 9000 * np.pi / 30, 15000 * np.pi / 30
+    seg = dataclasses.replace(scn.segments[0], duration_s=30.0, omega0_rad_s=w0, omega1_rad_s=w1)
+    base = dataclasses.replace(scn, segments=(seg,), switches=(), log="off", noise=False,
+                               controller=scn.switches[0].controller)
+    peaks = []
+    for cell in (20.0, 10.0):
+        s = simulate(dataclasses.replace(base, speed_cell_rpm=cell), progress=False).summary
+        peaks.append(np.array(list(s["max_abs_deflection_m"].values())))
+    rel = np.abs(peaks[1] / peaks[0] - 1)
+    assert rel.max() < 1e-3, rel
