@@ -74,7 +74,7 @@ class SimData(NamedTuple):
     fw_state: np.ndarray      # (NSTATE,) int64
     fw_counters: np.ndarray   # (NCOUNTER,) int64
     rng: np.ndarray           # (1,) uint64 splitmix64 state
-    flags: np.ndarray         # (11,) int64: contact 3, current limit 4, voltage limit 4 (for onsets)
+    flags: np.ndarray         # (12,) int64 onset flags: contact 3, current limit 4, voltage limit 4, firmware counters 1
     stats: np.ndarray         # (NSTAT,)
     counts: np.ndarray        # (NCOUNT,) int64
     sync_acc: np.ndarray      # (3, nsync) complex: synchronous response per speed bin (sensors u/l, specimen)
@@ -571,9 +571,14 @@ def run_ticks(m, d, nticks, log_on, out):
         tot = 0
         for q in range(d.fw_counters.shape[0]):
             tot += d.fw_counters[q]
+        # (one event per episode: a tick whose counters move after a quiet tick)
         if tot != fw_total:
-            _event(out, tick, E_OVERFLOW, -1, float(tot - fw_total), d.counts)
+            if d.flags[11] == 0:
+                _event(out, tick, E_OVERFLOW, -1, float(tot - fw_total), d.counts)
+            d.flags[11] = 1
             fw_total = tot
+        else:
+            d.flags[11] = 0
         # envelope window and shape snapshots
         if (tick + 1) % env_every == 0:
             j = out.nenv[0]

@@ -37,7 +37,7 @@ def make_data(m: mdl.SimModel, seed: int) -> kn.SimData:
         sw_pos=np.zeros(1, np.int64), z=np.zeros(m.n_z, complex), y=np.zeros(mdl.NOUT),
         coil_i=np.zeros(4), cur_filt=np.zeros(4), sen_s=np.zeros((4, 3)), sen_in=np.zeros(4),
         pos_next=np.zeros(4), fw_state=make_state(), fw_counters=make_counters(),
-        rng=np.array([ss[0]], np.uint64), flags=np.zeros(11, np.int64), stats=np.zeros(kn.NSTAT),
+        rng=np.array([ss[0]], np.uint64), flags=np.zeros(12, np.int64), stats=np.zeros(kn.NSTAT),
         counts=np.zeros(kn.NCOUNT, np.int64), sync_acc=np.zeros((3, m.nsync), complex),
         sync_n=np.zeros(m.nsync, np.int64), env_acc=np.zeros(kn.ENV_COLS), duty=np.zeros(4, np.int64), duty_f=np.zeros(4),
         fw_fstate=np.zeros(make_state().shape[0]),
