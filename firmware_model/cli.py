@@ -19,7 +19,8 @@ def register(subparsers) -> None:
     p.set_defaults(func=_registers)
 
     p = sub.add_parser("vectors", help="write HDL test-bench vectors")
-    p.add_argument("source", help="parameter-set TOML file (scenario files: not yet, needs the simulator)")
+    p.add_argument("source", help="scenario file (ADC codes recorded from the simulator running it) or "
+                                  "parameter-set file (with --stimulus)")
     p.add_argument("--out", required=True, help="output directory")
     p.add_argument("--stimulus", choices=("synthetic", "synthetic_full_range"), default="synthetic")
     p.add_argument("--ticks", type=int, default=4000)
@@ -80,19 +81,25 @@ def _registers(args) -> int:
 def _vectors(args) -> int:
     from firmware_model.stimulus import synthetic_adc
     from firmware_model.vectors import write_vectors
-    if args.source.endswith(".toml") and "[[step]]" in Path(args.source).read_text():
-        print("error: scenario sources need the simulator (not available yet); "
-              "pass a parameter-set file", file=sys.stderr)
-        return 2
-    adc = synthetic_adc(args.ticks, seed=args.seed, full_range=args.stimulus.endswith("full_range"))
+    import tomllib
     try:
-        out = write_vectors(args.out, args.source, adc, {"stimulus": args.stimulus,
-                                                          "seed": args.seed, "ticks": args.ticks},
-                            force=args.force)
+        is_scenario = "scenario" in tomllib.loads(Path(args.source).read_text())
+    except (OSError, tomllib.TOMLDecodeError):
+        is_scenario = False
+    if is_scenario:
+        # closed-loop stimulus: the ADC codes the simulator produced while running the scenario
+        from twin.sim.runner import record_adc
+        adc, params, meta = record_adc(args.source, ticks=args.ticks)
+    else:
+        params = args.source
+        adc = synthetic_adc(args.ticks, seed=args.seed, full_range=args.stimulus.endswith("full_range"))
+        meta = {"stimulus": args.stimulus, "seed": args.seed, "ticks": args.ticks}
+    try:
+        out = write_vectors(args.out, params, adc, meta, force=args.force)
     except FileExistsError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    print(f"wrote {args.ticks} ticks to {out}/header.json, {out}/vectors.csv")
+    print(f"wrote {len(adc)} ticks to {out}/header.json, {out}/vectors.csv")
     return 0
 
 

@@ -141,3 +141,23 @@ def test_cli_run_writes_summary_png_and_log_and_refuses_overwrite(tmp_path, caps
     assert (out / "short.mcap").stat().st_size > 0
     assert main(["run", str(p), "--out", str(out), "--quiet"]) == 2  # never overwrite silently
     assert "exist" in capsys.readouterr().err
+
+
+def test_vectors_recorded_from_a_scenario_are_bit_exact_in_the_oracle(tmp_path):
+    """Issue 4: zero mismatches over vectors recorded from a real (closed-loop) scenario."""
+    from firmware_model.cli import register  # noqa: F401  (the CLI path is exercised below)
+    from firmware_model.kernel import fw_run, make_counters, make_state
+    from firmware_model.oracle import OracleController
+    from firmware_model.params import registers_from_file
+    from twin.cli import main
+    from twin.sim.runner import record_adc
+    adc, params, meta = record_adc(SMOKE, ticks=3000)
+    assert adc.shape == (3000, 8) and np.abs(adc[:, :4]).max() > 10  # real, moving signals
+    regs = registers_from_file(params)
+    duty = np.zeros((len(adc), 4), np.int64)
+    fw_run(regs, make_state(), make_counters(), adc, duty, np.zeros((0, make_state().size), np.int64))
+    od, _ = OracleController([int(r) for r in regs]).run(adc)
+    assert np.array_equal(np.array(od), duty)
+    out = tmp_path / "vec"
+    assert main(["firmware", "vectors", str(SMOKE), "--out", str(out), "--ticks", "500"]) == 0
+    assert main(["firmware", "check", str(out)]) == 0

@@ -232,3 +232,30 @@ def write_summary(path: Path, summary: dict) -> None:
     tmp = path.with_suffix(path.suffix + ".part")
     tmp.write_text(json.dumps(summary, indent=1))
     tmp.replace(path)
+
+
+def record_adc(scenario_path, *, ticks: int) -> tuple[np.ndarray, Path, dict]:
+    """Run a scenario and return the ADC codes the firmware saw, for HDL test-bench vectors.
+
+    The run stops after ``ticks`` ticks or before the first controller switch
+    (a vector set holds one register set), whichever comes first.
+
+    Returns
+    -------
+    adc : ndarray (N, 8) int64
+    params : Path
+        The parameter set in use during those ticks.
+    meta : dict
+        Provenance for the vector header.
+    """
+    from twin.scenario import load_scenario
+    scn = load_scenario(scenario_path)
+    rig = load_rig(scn.rig_path)
+    m = mdl.compile_model(rig, scn)
+    n = min(int(ticks), int(round(scn.duration_s / m.dt_s)), int(m.sw_tick[0]))
+    d = make_data(m, scn.seed)
+    out = make_block(m, n, log_on=True, shapes_per_block=1)
+    kn.run_ticks(m, d, n, True, out)
+    meta = {"stimulus": "scenario", "scenario": str(scn.source), "seed": scn.seed, "ticks": n,
+            "note": "ADC codes recorded from the closed-loop simulation (twin.sim)"}
+    return out.log_adc[:n].copy(), scn.controller, meta
