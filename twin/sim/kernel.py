@@ -87,6 +87,7 @@ class SimData(NamedTuple):
     u: np.ndarray             # (NIN,) inputs scratch
     cycle: np.ndarray         # (12,) this cycle's mean currents, ripples, mean voltages
     race_omega: np.ndarray    # (3,) spin speed of the touchdown bearings' races (rad/s)
+    con_scratch: np.ndarray   # (3, 8) contact solver scratch
     x_scratch: np.ndarray     # (2 n_xi,) scratch for basis changes and shapes
 
 
@@ -206,10 +207,14 @@ def _contacts(m, d, u, omega, dt):
     c = d.cell[0]
     cz = m.cell_cz[c]
     H = m.cell_hcon[c]
-    any_on = False
+    cs = d.con_scratch  # per location: active, nx, ny, delta_free, d0, vx, vy, fn
+    keff = m.con_k + m.con_c / dt
+    n_active = 0
     for j in range(3):
         u[mdl.U_CONTACT + 2 * j] = 0.0
         u[mdl.U_CONTACT + 2 * j + 1] = 0.0
+        cs[j, 0] = 0.0
+        cs[j, 7] = 0.0
         x0 = d.y[mdl.Y_CON + 2 * j]
         y0 = d.y[mdl.Y_CON + 2 * j + 1]
         vx = d.y[mdl.Y_CON_V + 2 * j]
@@ -227,15 +232,43 @@ def _contacts(m, d, u, omega, dt):
         re = math.sqrt(xe * xe + ye * ye)
         if re <= gap:
             continue
-        nx = xe / re
-        ny = ye / re
-        h = (nx * (H[2 * j, 2 * j] * nx + H[2 * j, 2 * j + 1] * ny)
-             + ny * (H[2 * j + 1, 2 * j] * nx + H[2 * j + 1, 2 * j + 1] * ny))
-        keff = m.con_k + m.con_c / dt
-        d0 = max(r0 - gap, 0.0)
-        fn = (keff * (re - gap) - m.con_c / dt * d0) / (1.0 + keff * max(h, 0.0))
-        if fn <= 0.0:
+        cs[j, 0] = 1.0
+        cs[j, 1] = xe / re
+        cs[j, 2] = ye / re
+        cs[j, 3] = re - gap
+        cs[j, 4] = max(r0 - gap, 0.0)
+        cs[j, 5] = vx
+        cs[j, 6] = vy
+        n_active += 1
+    if n_active == 0:
+        return False
+    # normal forces of all active contacts together: the locations are coupled through the
+    # rotor (H's off-diagonal blocks); Gauss-Seidel on (I + keff H_nn) F = keff delta - (c/dt) d0
+    for it in range(12 if n_active > 1 else 1):
+        for j in range(3):
+            if cs[j, 0] == 0.0:
+                continue
+            nxj, nyj = cs[j, 1], cs[j, 2]
+            coupled = 0.0
+            h_jj = 0.0
+            for i in range(3):
+                if cs[i, 0] == 0.0:
+                    continue
+                nxi, nyi = cs[i, 1], cs[i, 2]
+                h = (nxj * (H[2 * j, 2 * i] * nxi + H[2 * j, 2 * i + 1] * nyi)
+                     + nyj * (H[2 * j + 1, 2 * i] * nxi + H[2 * j + 1, 2 * i + 1] * nyi))
+                if i == j:
+                    h_jj = h
+                else:
+                    coupled += h * cs[i, 7]
+            fn = (keff * (cs[j, 3] - coupled) - m.con_c / dt * cs[j, 4]) / (1.0 + keff * max(h_jj, 0.0))
+            cs[j, 7] = fn if fn > 0.0 else 0.0
+    any_on = False
+    for j in range(3):
+        fn = cs[j, 7]
+        if cs[j, 0] == 0.0 or fn <= 0.0:
             continue
+        nx, ny, vx, vy = cs[j, 1], cs[j, 2], cs[j, 5], cs[j, 6]
         tx = -ny
         ty = nx
         # slip of the rotor surface against the catcher (the race turns with it, if it has one)
