@@ -161,3 +161,15 @@ def test_vectors_recorded_from_a_scenario_are_bit_exact_in_the_oracle(tmp_path):
     out = tmp_path / "vec"
     assert main(["firmware", "vectors", str(SMOKE), "--out", str(out), "--ticks", "500"]) == 0
     assert main(["firmware", "check", str(out)]) == 0
+
+
+def test_float_reference_controller_changes_little(smoke):
+    """Issue 4: swapping in the float reference changes the closed loop by a small amount."""
+    scn, rig, m = smoke
+    fixed = simulate(scn, rig=rig, model=m, progress=False).summary
+    flt = simulate(scn, rig=rig, progress=False, float_controller=True).summary
+    assert flt["controller"].startswith("float") and fixed["controller"].startswith("fixed")
+    for k, v in fixed["max_abs_deflection_m"].items():
+        assert flt["max_abs_deflection_m"][k] == pytest.approx(v, rel=0.05), k
+    for k, v in fixed["max_abs_control_current_a"].items():
+        assert flt["max_abs_control_current_a"][k] == pytest.approx(v, rel=0.10), k

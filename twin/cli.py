@@ -14,6 +14,7 @@ import sys
 # modules that contribute subcommands, in the order `twin --help` lists them
 _REGISTRARS = (
     "twin.campbell_cli",
+    "twin.sensitivity_cli",
     "twin.sim_cli",
     "firmware_model.cli",
     "twin.logview_cli",

@@ -110,10 +110,33 @@ def max_real_pole(cl: control.StateSpace) -> float:
     return float(np.max(np.linalg.eigvals(cl.A).real))
 
 
-def sensitivity_peaks_db(cl: control.StateSpace, freqs_hz: np.ndarray) -> np.ndarray:
-    """Peak ``|S_ii|`` (dB) per channel over ``freqs_hz`` from the closed loop's ``n -> y_meas``."""
+def frequency_response(sys: control.StateSpace, freqs_hz, rows, cols) -> np.ndarray:
+    """``C (sI - A)^-1 B + D`` at ``s = j 2 pi f``, ``(len(rows), len(cols), nf)``, after balancing ``A``.
+
+    The interconnected models mix metres, volts and amperes over 10 decades of
+    time constants; diagonal balancing (``scipy.linalg.matrix_balance``)
+    keeps the evaluation accurate where an unbalanced realization loses digits.
+    """
+    import scipy.linalg as sla
+    Ab, (sc, _) = sla.matrix_balance(sys.A, permute=False, separate=True)
+    Bb = sys.B[:, cols] / sc[:, None]
+    Cb = sys.C[rows] * sc[None, :]
+    D = sys.D[np.ix_(rows, cols)]
+    eye = np.eye(Ab.shape[0])
+    out = np.empty((len(rows), len(cols), len(freqs_hz)), complex)
+    for k, f in enumerate(freqs_hz):
+        out[:, :, k] = Cb @ np.linalg.solve(2j * np.pi * f * eye - Ab, Bb) + D
+    return out
+
+
+def sensitivity(cl: control.StateSpace, freqs_hz) -> np.ndarray:
+    """``|S_ii(j w)|`` (dB), ``(4, nf)``: noise on measured position i -> measured position i (paper Eq. 7)."""
     n_in = [cl.input_labels.index(f"n[{i}]") for i in range(4)]
     y_out = [cl.output_labels.index(f"y_meas[{i}]") for i in range(4)]
-    H = cl(2j * np.pi * np.asarray(freqs_hz))  # (nout, nin, nf)
-    peaks = [20 * np.log10(np.max(np.abs(H[y_out[i], n_in[i], :]))) for i in range(4)]
-    return np.array(peaks)
+    H = frequency_response(cl, freqs_hz, y_out, n_in)
+    return 20 * np.log10(np.abs(np.array([H[i, i] for i in range(4)])))
+
+
+def sensitivity_peaks_db(cl: control.StateSpace, freqs_hz: np.ndarray) -> np.ndarray:
+    """Peak ``|S_ii|`` (dB) per channel over ``freqs_hz``."""
+    return sensitivity(cl, freqs_hz).max(axis=1)
