@@ -62,7 +62,7 @@ def test_halving_the_speed_cell_changes_peaks_by_less_than_0p1_percent():
     base = dataclasses.replace(scn, segments=(seg,), switches=(), log="off", noise=False,
                                controller=scn.switches[0].controller)
     peaks = []
-    for cell in (20.0, 10.0):
+    for cell in (10.0, 5.0):  # the default cell and its half
         s = simulate(dataclasses.replace(base, speed_cell_rpm=cell), progress=False).summary
         peaks.append(np.array(list(s["max_abs_deflection_m"].values())))
     rel = np.abs(peaks[1] / peaks[0] - 1)

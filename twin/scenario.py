@@ -90,7 +90,7 @@ class Scenario:
     log: str = "full"
     noise: bool = True
     unbalance: bool = True
-    speed_cell_rpm: float = 20.0
+    speed_cell_rpm: float = 10.0
     envelope_window_s: float = 0.01
     shape_rate_hz: float = 100.0
 
@@ -209,7 +209,8 @@ def load_scenario(path: str | Path) -> Scenario:
         faults.append(Fault(kind, at, dur, **kw))
 
     opt = top.table("simulation", required=False)
-    log, noise, unb, cell, env, shape = "full", True, True, 20.0, 0.01, 100.0
+    # 10 rpm cells: halving them changes a run-up's peak deflections by < 0.1 % (tests/test_sim_runup.py)
+    log, noise, unb, cell, env, shape = "full", True, True, 10.0, 0.01, 100.0
     if opt is not None:
         log = opt.string("log", choices=LOG_LEVELS, default=log)
         noise = opt.boolean("noise", default=noise)
