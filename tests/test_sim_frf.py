@@ -43,8 +43,8 @@ def _identify(m, f_hz, amp_v):
         kn.run_ticks(mm, d, settle + n_meas, True, out)
         sl = slice(settle, settle + n_meas)
         t = np.arange(settle, settle + n_meas) * m.dt_s
-        u = out.log_f[sl, 3, :]  # applied mean voltage per cycle, injection included
-        y = np.hstack([out.log_defl[sl, 2:6], out.log_f[sl, 1, :]])
+        u = out.log_f[sl, kn.LF_U, :]  # applied mean voltage per cycle, injection included
+        y = np.hstack([out.log_defl[sl, 2:6], out.log_f[sl, kn.LF_IC, :]])
         # least squares: sinusoid at w plus a quadratic for the slow closed-loop transients
         tn = (t - t[0]) / (t[-1] - t[0])
         basis = np.column_stack([np.cos(w * t), np.sin(w * t), np.ones_like(t), tn, tn**2])

@@ -24,6 +24,8 @@ def standard_channels() -> tuple[Channel, ...]:
                                  ("current", tuple(f"cur_{a}" for a in AXES)))),
         Channel("sensor_position", AXES, "m", "float32", view_unit="mm", view_scale=1e3),
         Channel("control_current", AXES, "A", "float32"),
+        # PWM ripple of the control current within each main cycle (peak-to-peak)
+        Channel("current_ripple", AXES, "A", "float32"),
         Channel("coil_voltage", AXES, "V", "float32"),
         Channel("duty", AXES, "1", "int16"),
         Channel("deflection", tuple(f"n{n}_{a}" for n in nodes for a in "xy"), "m", "float32",

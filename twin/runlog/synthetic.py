@@ -52,8 +52,9 @@ def runup_block(first_tick: int, n: int, *, duration_s: float = 300.0, top_rpm: 
     adc[:, :4] = np.clip(np.round(pos / 0.5e-3 * 32767), -32768, 32767)
     adc[:, 4:] = np.clip(np.round(cur / 10 * 32767), -32768, 32767)
     duty = np.clip(np.round(volt / 150 * 2048), -2048, 2048).astype(np.int16)
+    ripple = (0.02 + 0.002 * rng.standard_normal((n, 4))).astype(np.float32)  # PWM ripple, ~20 mA pp
     return {"sensor_adc": adc, "sensor_position": pos.astype(np.float32), "control_current": cur,
-            "coil_voltage": volt, "duty": duty, "deflection": defl, "speed": omega,
+            "current_ripple": ripple, "coil_voltage": volt, "duty": duty, "deflection": defl, "speed": omega,
             "bias_current": bias}
 
 

@@ -55,7 +55,9 @@ EVENT_NAMES = ("touchdown_contact", "current_limit", "voltage_limit", "fixed_poi
                "scenario_step", "fault")
 # envelope row: t_s, speed, 5 deflections, 4 |I_c|, 4 |U|
 ENV_COLS = 15
-NLOGF = 10
+# rows of BlockOut.log_f
+LF_POS, LF_IC, LF_RIPPLE, LF_U = 0, 1, 2, 3
+NLOGF = 4
 
 
 class SimData(NamedTuple):
@@ -94,7 +96,8 @@ class SimData(NamedTuple):
 class BlockOut(NamedTuple):
     """Per-block outputs, preallocated by the runner; ``n`` ticks per block."""
     log_adc: np.ndarray       # (n, 8) int64 (or (0, 8) with logging off)
-    log_f: np.ndarray         # (n, NLOGF, 4) float: position m, I_c A, ripple A, U V, deflection (2 rows), ...
+    log_f: np.ndarray         # (n, NLOGF, 4) float per channel: sensor position (m), sampled I_c (A),
+                              # current ripple peak-to-peak within the cycle (A), mean coil voltage (V)
     log_defl: np.ndarray      # (n, 10) deflections at nodes 2, 3, 6, 8, 9 (x, y), m
     log_duty: np.ndarray      # (n, 4) int64
     log_speed: np.ndarray     # (n, 2) speed rad/s, bias A
@@ -390,7 +393,7 @@ def run_ticks(m, d, nticks, log_on, out):
     out.nenv[0] = 0
     ncell = m.cell_lam_exp.shape[0]
     env_every = m.env_every_ticks
-    shape_every = out.shape_tick.shape[0] and max(1, nticks // max(out.shape_tick.shape[0], 1))
+    shape_every = max(1, nticks // out.shape_tick.shape[0]) if out.shape_tick.shape[0] > 0 else 0
     fw_total = 0
     for q in range(d.fw_counters.shape[0]):
         fw_total += d.fw_counters[q]
@@ -471,9 +474,9 @@ def run_ticks(m, d, nticks, log_on, out):
             means[4 + ch] = i_hi - i_lo
             means[8 + ch] = u_on * t_on / dt
             if log_on:
-                out.log_f[kk, 1, ch] = d.coil_i[ch]
-                out.log_f[kk, 2, ch] = i_hi - i_lo
-                out.log_f[kk, 3, ch] = u_on * t_on / dt
+                out.log_f[kk, LF_IC, ch] = d.coil_i[ch]
+                out.log_f[kk, LF_RIPPLE, ch] = i_hi - i_lo
+                out.log_f[kk, LF_U, ch] = u_on * t_on / dt
             d.coil_i[ch] = i_end
             d.cur_filt[ch] = y_end
         # --- 4. forces at the midpoint
@@ -506,7 +509,7 @@ def run_ticks(m, d, nticks, log_on, out):
             for ch in range(4):
                 out.log_adc[kk, ch] = d.adc[ch]
                 out.log_adc[kk, 4 + ch] = d.adc[4 + ch]
-                out.log_f[kk, 0, ch] = d.adc[ch] * m.pos_lsb_m
+                out.log_f[kk, LF_POS, ch] = d.adc[ch] * m.pos_lsb_m
                 out.log_duty[kk, ch] = d.duty[ch]
             out.log_defl[kk, 0] = d.y[mdl.Y_CON]
             out.log_defl[kk, 1] = d.y[mdl.Y_CON + 1]

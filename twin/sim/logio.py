@@ -49,9 +49,10 @@ class BlockLogger:
         f = out.log_f[:n]
         self.w.append(first, {
             "sensor_adc": out.log_adc[:n].astype(np.int16),
-            "sensor_position": f[:, 0, :].astype(np.float32),
-            "control_current": f[:, 1, :].astype(np.float32),
-            "coil_voltage": f[:, 3, :].astype(np.float32),
+            "sensor_position": f[:, kn.LF_POS, :].astype(np.float32),
+            "control_current": f[:, kn.LF_IC, :].astype(np.float32),
+            "current_ripple": f[:, kn.LF_RIPPLE, :].astype(np.float32),
+            "coil_voltage": f[:, kn.LF_U, :].astype(np.float32),
             "duty": out.log_duty[:n].astype(np.int16),
             "deflection": out.log_defl[:n].astype(np.float32),
             "speed": out.log_speed[:n, 0:1].astype(np.float64),

@@ -67,7 +67,6 @@ class RunResult:
     sync_rpm: np.ndarray        # (nbin,) speed bins of the synchronous response
     sync_amp_m: np.ndarray      # (3, nbin) 1x amplitude at upper sensor, lower sensor, specimen
     events: list
-    log_path: Path | None
     data: kn.SimData
     model: mdl.SimModel
 
@@ -224,7 +223,7 @@ def simulate(scn: Scenario, *, rig: RigSpec | None = None, log_writer=None, prog
     wall = time.perf_counter() - t_wall
     env = np.vstack(env_rows) if env_rows else np.zeros((0, kn.ENV_COLS))
     sync_rpm, sync_amp = synchronous_response(m, d)
-    return RunResult(summarise(scn, rig, m, d, wall), env, sync_rpm, sync_amp, events, None, d, m)
+    return RunResult(summarise(scn, rig, m, d, wall), env, sync_rpm, sync_amp, events, d, m)
 
 
 def write_summary(path: Path, summary: dict) -> None:
