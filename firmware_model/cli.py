@@ -37,6 +37,8 @@ def register(subparsers) -> None:
     p.add_argument("--ticks", type=int, default=20000)
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--json", dest="json_out", help="also write the report as JSON to this file")
+    p.add_argument("--no-closed-loop", dest="closed_loop", action="store_false",
+                   help="skip the closed-loop fixed-vs-float comparison on the twin (smoke scenario)")
     p.set_defaults(func=_verify)
 
 
@@ -131,7 +133,16 @@ def _verify(args) -> int:
     print("counters: " + ", ".join(f"{k}={v}" for k, v in ff["counters"].items() if v))
     q = max(abs(v["rel_error"]) for v in rep["quantisation"].values())
     print(f"largest coefficient quantisation error: {q:.2e} (relative)")
-    print("closed-loop comparison: not wired (needs the simulator; see verify.closed_loop_compare)")
+    if args.closed_loop:
+        from twin.sim.runner import closed_loop_fixed_vs_float
+        cl = closed_loop_fixed_vs_float(args.params)
+        rep["closed_loop"] = cl
+        print(f"closed loop on the twin ({Path(cl['scenario']).name}, {cl['ticks']} ticks, same noise): "
+              "max |fixed - float|")
+        for (k, v), pf, pl in zip(cl["max_abs_difference_m"].items(), cl["peak_deflection_fixed_m"],
+                                  cl["peak_deflection_float_m"]):
+            print(f"  {k:<24} {v * 1e9:8.1f} nm   (peaks {pf * 1e6:.2f} / {pl * 1e6:.2f} um)")
+        print("  control current: " + ", ".join(f"{k} {v * 1e3:.1f} mA" for k, v in cl["max_abs_difference_a"].items()))
     print("RESULT:", "bit-exact" if rep["ok"] else "MISMATCH")
     if args.json_out:
         Path(args.json_out).write_text(json.dumps(rep, indent=1) + "\n")

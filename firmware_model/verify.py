@@ -2,12 +2,11 @@
 
 :func:`verify_params` runs the synthetic stimulus through the numba kernel,
 the pure-Python-int oracle and the float64 reference. The closed-loop
-comparison needs the simulator's plant; :func:`closed_loop_compare` is the
-hook: it takes a plant factory and is not yet wired to ``twin/``.
+comparison runs on the twin: ``twin.sim.runner.closed_loop_fixed_vs_float``
+(``twin firmware verify`` calls it).
 """
 from __future__ import annotations
 
-from typing import Callable
 
 import numpy as np
 
@@ -90,46 +89,3 @@ def verify_params(params_path, *, ticks: int = 20000, seed: int = 1) -> dict:
     rep["ok"] = all(b["duty_mismatches"] == b["state_mismatches"] == b["counter_mismatches"] == 0
                     for b in be)
     return rep
-
-
-def closed_loop_compare(ps: ParameterSet, make_plant: Callable[[], Callable[[np.ndarray], np.ndarray]],
-                        *, ticks: int) -> dict:
-    """Closed-loop fixed vs float comparison on a plant (hook for the simulator).
-
-    Parameters
-    ----------
-    ps : ParameterSet
-        Controller parameters.
-    make_plant : callable
-        ``make_plant()`` returns a fresh plant ``plant(duty) -> adc`` that
-        takes the 4 duties of a tick (float counts) and returns the 8 ADC
-        codes (int64) sampled at the start of the next tick. Called twice:
-        one plant for the fixed-point and one for the float controller.
-    ticks : int
-        Number of ticks.
-
-    Returns
-    -------
-    dict
-        Duty and ADC trajectories' difference statistics.
-    """
-    rs = build_registers(ps)
-    fregs = build_float_registers(ps)
-    st, ct = make_state(), make_counters()
-    fst = np.zeros(rm.NSTATE)
-    p_fix, p_flt = make_plant(), make_plant()
-    adc_fix = np.zeros(fm.NADC, np.int64)
-    adc_flt = np.zeros(fm.NADC, np.int64)
-    d_fix = np.zeros(4, np.int64)
-    d_flt = np.zeros(4)
-    dd = np.zeros((ticks, 4))
-    da = np.zeros((ticks, fm.NADC))
-    for k in range(ticks):
-        fw_step(rs.regs, st, ct, adc_fix, d_fix)
-        float_step(fregs, fst, adc_flt, d_flt)
-        dd[k] = d_fix - d_flt
-        adc_fix = np.asarray(p_fix(d_fix.astype(float)), dtype=np.int64)
-        adc_flt = np.asarray(p_flt(d_flt.copy()), dtype=np.int64)
-        da[k] = adc_fix - adc_flt
-    return {"duty_lsb": _stats(dd), "adc_lsb": _stats(da),
-            "counters": dict(zip(rm.COUNTER_NAMES, map(int, ct)))}

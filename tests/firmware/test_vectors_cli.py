@@ -59,7 +59,11 @@ def test_registers_and_verify_cli(tmp_path, capsys):
     assert main(["firmware", "verify", HI, "--ticks", "1500", "--json", str(vj)]) == 0
     rep = json.loads(vj.read_text())
     assert rep["ok"] and rep["bit_exact"]["duty_mismatches"] == 0
-    assert "not wired" in capsys.readouterr().out
+    # closed loop on the twin: same noise, fixed vs float differ by about an ADC LSB (15 nm)
+    cl = rep["closed_loop"]
+    assert 0 < max(cl["max_abs_difference_m"].values()) < 200e-9
+    assert max(cl["max_abs_difference_a"].values()) < 0.02
+    assert "closed loop on the twin" in capsys.readouterr().out
 
 
 def test_bad_params_cli_names_key(tmp_path, capsys):
@@ -68,25 +72,3 @@ def test_bad_params_cli_names_key(tmp_path, capsys):
         "d_lowpass_hz = 2000.0", "d_lowpass_hz = 1.0", 1))
     assert main(["firmware", "registers", str(p)]) == 2
     assert "position.upper.d_lowpass_hz" in capsys.readouterr().err
-
-
-def test_closed_loop_hook_with_toy_coil_plant():
-    # hook for the simulator: here an R-L coil per channel, rotor held at the centre
-    from firmware_model import formats as fm
-    from firmware_model.params import load_params
-    from firmware_model.verify import closed_loop_compare
-
-    def make_plant():
-        i = np.zeros(4)
-
-        def plant(duty):
-            u = duty * fm.VOLT_PER_COUNT_V
-            i[:] = i + fm.DT_S / 7.6e-3 * (u - 0.4 * i)
-            adc = np.zeros(8, np.int64)
-            adc[:4] = [30, -20, 10, 0]
-            adc[4:] = np.clip(np.round(i / fm.CURRENT_LSB_A), -32768, 32767)
-            return adc
-        return plant
-    rep = closed_loop_compare(load_params(HI), make_plant, ticks=400)
-    # Kp,I = 95 V/A makes one current LSB of difference 1.3 duty counts
-    assert rep["adc_lsb"]["max"] <= 3 and rep["duty_lsb"]["max"] < 6

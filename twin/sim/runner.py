@@ -258,3 +258,44 @@ def record_adc(scenario_path, *, ticks: int) -> tuple[np.ndarray, Path, dict]:
     meta = {"stimulus": "scenario", "scenario": str(scn.source), "seed": scn.seed, "ticks": n,
             "note": "ADC codes recorded from the closed-loop simulation (twin.sim)"}
     return out.log_adc[:n].copy(), scn.controller, meta
+
+
+def closed_loop_fixed_vs_float(params_path, *, scenario_path=None, seconds: float = 0.5) -> dict:
+    """Closed-loop comparison of the fixed-point firmware and its float reference on the twin.
+
+    Runs the smoke scenario (levitation at standstill, then a ramp) with the
+    given parameter set as the controller, once with each controller and the
+    same noise seed, and compares the full-rate deflections and control
+    currents tick by tick.
+
+    Returns
+    -------
+    dict
+        ``max_abs_difference_m`` per deflection location, ``max_abs_difference_a``
+        per channel, the peaks of both runs, and the scenario used.
+    """
+    import dataclasses
+
+    from twin.scenario import load_scenario
+    scn_path = Path(scenario_path) if scenario_path else Path(__file__).resolve().parents[2] / "scenarios" / "smoke.toml"
+    scn = load_scenario(scn_path)
+    scn = dataclasses.replace(scn, controller=Path(params_path).resolve(), switches=())
+    rig = load_rig(scn.rig_path)
+    n = min(int(round(seconds / 25e-6)), int(round(scn.duration_s / 25e-6)))
+    runs = {}
+    for flt in (False, True):
+        m = mdl.compile_model(rig, scn, float_controller=flt)
+        d = make_data(m, scn.seed)
+        out = make_block(m, n, log_on=True, shapes_per_block=1)
+        kn.run_ticks(m, d, n, True, out)
+        runs[flt] = (out.log_defl[:n].copy(), out.log_f[:n, kn.LF_IC].copy())
+    (dfx, icx), (dfl, icl) = runs[False], runs[True]
+    radial = lambda a: np.hypot(a[:, 0::2], a[:, 1::2])  # noqa: E731
+    return {
+        "scenario": str(scn_path), "ticks": n,
+        "max_abs_difference_m": {f"node{p}_{loc}": float(v) for p, loc, v in
+                                 zip(PAPER_NODES, DEFLECTION_LOCATIONS, radial(dfx - dfl).max(axis=0))},
+        "max_abs_difference_a": {c: float(v) for c, v in zip(CHANNELS, np.abs(icx - icl).max(axis=0))},
+        "peak_deflection_fixed_m": [float(v) for v in radial(dfx).max(axis=0)],
+        "peak_deflection_float_m": [float(v) for v in radial(dfl).max(axis=0)],
+    }
