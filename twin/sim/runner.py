@@ -108,6 +108,8 @@ def critical_speeds_from_sync(speed_rpm: np.ndarray, amp: np.ndarray, *, min_rpm
         sm = np.convolve(a, kernel, mode="same")
         top = sm.max()
         for k in range(3, len(sm) - 3):  # the moving average is biased at both ends
+            if speed_rpm[k] > 0.98 * speed_rpm[-1]:
+                break  # a response still rising when the run ends is not a peak
             if speed_rpm[k] < min_rpm or not (sm[k] > sm[k - 1] and sm[k] >= sm[k + 1]) or sm[k] < min_share * top:
                 continue
             left = sm[:k][::-1]
