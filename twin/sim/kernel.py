@@ -309,10 +309,11 @@ def _event(out, tick, kind, channel, value, counts):
 def _outputs(m, d):
     c = d.cell[0]
     cz = m.cell_cz[c]
+    z = d.z
     for r in range(cz.shape[0]):
         acc = 0.0
         for j in range(cz.shape[1]):
-            acc += (cz[r, j] * d.z[j]).real
+            acc += cz[r, j].real * z[j].real - cz[r, j].imag * z[j].imag  # Re(cz z), 2 products
         d.y[r] = acc
 
 
