@@ -192,7 +192,16 @@ def pwm_coil(i0, y0, u_on, t1, t_on, t2, e_emf, r_ohm, l_h, tau_f):
 
 
 @njit(cache=True)
-def _contacts(m, d, u, omega, dt):
+def _re_dot(a, z):
+    """``Re(sum a_j z_j)`` of two complex vectors."""
+    acc = 0.0
+    for j in range(a.shape[0]):
+        acc += a[j].real * z[j].real - a[j].imag * z[j].imag
+    return acc
+
+
+@njit(cache=True)
+def _contacts(cz, H, y, z, u, cs, race_omega, gaps, radius, race_inertia, k_c, c_c, mu, omega, dt):
     """Contact forces at the touchdown bearings and the specimen catcher, implicit in the normal.
 
     Penalty law ``F_n = k delta + c delta'`` (never pulling) on the penetration
@@ -207,31 +216,36 @@ def _contacts(m, d, u, omega, dt):
     the specimen catcher has no race.
     Writes the held forces into ``u`` and returns True if any acts.
     """
-    c = d.cell[0]
-    cz = m.cell_cz[c]
-    H = m.cell_hcon[c]
-    cs = d.con_scratch  # per location: active, nx, ny, delta_free, d0, vx, vy, fn
-    keff = m.con_k + m.con_c / dt
-    n_active = 0
+    # cs (3, 8) scratch per location: active, nx, ny, delta_free, d0, vx, vy, fn
+    keff = k_c + c_c / dt
+    # cheap gate first (positions and velocities at the tick's start): nearly always nothing is near
+    near = False
     for j in range(3):
         u[mdl.U_CONTACT + 2 * j] = 0.0
         u[mdl.U_CONTACT + 2 * j + 1] = 0.0
         cs[j, 0] = 0.0
         cs[j, 7] = 0.0
-        x0 = d.y[mdl.Y_CON + 2 * j]
-        y0 = d.y[mdl.Y_CON + 2 * j + 1]
-        vx = d.y[mdl.Y_CON_V + 2 * j]
-        vy = d.y[mdl.Y_CON_V + 2 * j + 1]
-        gap = m.con_gap_m[j]
-        r0 = math.sqrt(x0 * x0 + y0 * y0)
-        if r0 + dt * math.sqrt(vx * vx + vy * vy) < 0.98 * gap:
+        x0 = y[mdl.Y_CON + 2 * j]
+        y0 = y[mdl.Y_CON + 2 * j + 1]
+        vx = y[mdl.Y_CON_V + 2 * j]
+        vy = y[mdl.Y_CON_V + 2 * j + 1]
+        if math.sqrt(x0 * x0 + y0 * y0) + dt * math.sqrt(vx * vx + vy * vy) >= 0.98 * gaps[j]:
+            cs[j, 0] = -1.0  # candidate
+            near = True
+    if not near:
+        return False
+    n_active = 0
+    for j in range(3):
+        if cs[j, 0] == 0.0:
             continue
+        cs[j, 0] = 0.0
+        gap = gaps[j]
+        x0 = y[mdl.Y_CON + 2 * j]
+        y0 = y[mdl.Y_CON + 2 * j + 1]
+        r0 = math.sqrt(x0 * x0 + y0 * y0)
         # free end-of-tick position (without contact forces)
-        xe = 0.0
-        ye = 0.0
-        for q in range(cz.shape[1]):
-            xe += (cz[mdl.Y_CON + 2 * j, q] * d.z[q]).real
-            ye += (cz[mdl.Y_CON + 2 * j + 1, q] * d.z[q]).real
+        xe = _re_dot(cz[mdl.Y_CON + 2 * j], z)
+        ye = _re_dot(cz[mdl.Y_CON + 2 * j + 1], z)
         re = math.sqrt(xe * xe + ye * ye)
         if re <= gap:
             continue
@@ -240,8 +254,8 @@ def _contacts(m, d, u, omega, dt):
         cs[j, 2] = ye / re
         cs[j, 3] = re - gap
         cs[j, 4] = max(r0 - gap, 0.0)
-        cs[j, 5] = vx
-        cs[j, 6] = vy
+        cs[j, 5] = y[mdl.Y_CON_V + 2 * j]
+        cs[j, 6] = y[mdl.Y_CON_V + 2 * j + 1]
         n_active += 1
     if n_active == 0:
         return False
@@ -264,7 +278,7 @@ def _contacts(m, d, u, omega, dt):
                     h_jj = h
                 else:
                     coupled += h * cs[i, 7]
-            fn = (keff * (cs[j, 3] - coupled) - m.con_c / dt * cs[j, 4]) / (1.0 + keff * max(h_jj, 0.0))
+            fn = (keff * (cs[j, 3] - coupled) - c_c / dt * cs[j, 4]) / (1.0 + keff * max(h_jj, 0.0))
             cs[j, 7] = fn if fn > 0.0 else 0.0
     any_on = False
     for j in range(3):
@@ -275,17 +289,17 @@ def _contacts(m, d, u, omega, dt):
         tx = -ny
         ty = nx
         # slip of the rotor surface against the catcher (the race turns with it, if it has one)
-        r_j = m.con_radius_m[j]
-        slip = omega * r_j + tx * vx + ty * vy - d.race_omega[j] * r_j
+        r_j = radius[j]
+        slip = omega * r_j + tx * vx + ty * vy - race_omega[j] * r_j
         # Coulomb friction, but never more than what stops the slip within this tick:
         # with the tangential compliance h_t, a held force F changes the slip by ~2 F h_t / dt
         h_t = (tx * (H[2 * j, 2 * j] * tx + H[2 * j, 2 * j + 1] * ty)
                + ty * (H[2 * j + 1, 2 * j] * tx + H[2 * j + 1, 2 * j + 1] * ty))
         f_stick = abs(slip) * dt / (2.0 * max(h_t, 1e-30))
-        ft = -min(m.con_mu * fn, f_stick) * (1.0 if slip > 0 else -1.0)
-        if m.con_race_inertia[j] > 0.0:
+        ft = -min(mu * fn, f_stick) * (1.0 if slip > 0 else -1.0)
+        if race_inertia[j] > 0.0:
             # the race spins up under the friction torque: J w' = -F_t r
-            d.race_omega[j] += -ft * r_j * dt / m.con_race_inertia[j]
+            race_omega[j] += -ft * r_j * dt / race_inertia[j]
         u[mdl.U_CONTACT + 2 * j] = -fn * nx + ft * tx
         u[mdl.U_CONTACT + 2 * j + 1] = -fn * ny + ft * ty
         any_on = True
@@ -306,33 +320,32 @@ def _event(out, tick, kind, channel, value, counts):
 
 
 @njit(cache=True)
-def _outputs(m, d):
-    c = d.cell[0]
-    cz = m.cell_cz[c]
-    z = d.z
+def _outputs(cz, z, y):
+    """``y = Re(cz z)``: the outputs from the modal state (the model's D factors are in ``cz``).
+
+    Helpers take arrays, not the model/data tuples: a call that is not
+    inlined copies a NamedTuple argument (about 1 us for the model's).
+    """
     for r in range(cz.shape[0]):
         acc = 0.0
         for j in range(cz.shape[1]):
             acc += cz[r, j].real * z[j].real - cz[r, j].imag * z[j].imag  # Re(cz z), 2 products
-        d.y[r] = acc
+        y[r] = acc
 
 
 @njit(cache=True)
-def _change_cell(m, d, new):
-    vd = m.cell_vd[d.cell[0]]
-    w = m.cell_w[new]
-    x = d.x_scratch
-    for r in range(vd.shape[0]):
+def _change_cell(vd_old, w_new, z, x):
+    """Map the modal state to another speed cell's basis: ``x = Re(vd_old z)``, ``z = w_new x``."""
+    for r in range(vd_old.shape[0]):
         acc = 0.0
-        for j in range(vd.shape[1]):
-            acc += (vd[r, j] * d.z[j]).real
+        for j in range(vd_old.shape[1]):
+            acc += vd_old[r, j].real * z[j].real - vd_old[r, j].imag * z[j].imag
         x[r] = acc
-    for j in range(w.shape[0]):
+    for j in range(w_new.shape[0]):
         acc = 0j
-        for r in range(w.shape[1]):
-            acc += w[j, r] * x[r]
-        d.z[j] = acc
-    d.cell[0] = new
+        for r in range(w_new.shape[1]):
+            acc += w_new[j, r] * x[r]
+        z[j] = acc
 
 
 @njit(cache=True)
@@ -486,8 +499,9 @@ def run_ticks(m, d, nticks, log_on, out):
         if cnew > ncell - 1:
             cnew = ncell - 1
         if cnew != d.cell[0]:
-            _change_cell(m, d, cnew)
-            _outputs(m, d)
+            _change_cell(m.cell_vd[d.cell[0]], m.cell_w[cnew], d.z, d.x_scratch)
+            d.cell[0] = cnew
+            _outputs(m.cell_cz[cnew], d.z, d.y)
         u = d.u
         for b in range(2):
             dx = d.y[mdl.Y_AMB + 2 * b] + 0.5 * dt * d.y[mdl.Y_AMB_V + 2 * b]
@@ -574,7 +588,8 @@ def run_ticks(m, d, nticks, log_on, out):
             if frag_on:
                 acc += bz[j, mdl.U_FRAG] * u[mdl.U_FRAG] + bz[j, mdl.U_FRAG + 1] * u[mdl.U_FRAG + 1]
             d.z[j] = acc
-        if _contacts(m, d, u, w_mid, dt):
+        if _contacts(m.cell_cz[c], m.cell_hcon[c], d.y, d.z, u, d.con_scratch, d.race_omega, m.con_gap_m,
+                     m.con_radius_m, m.con_race_inertia, m.con_k, m.con_c, m.con_mu, w_mid, dt):
             for j in range(d.z.shape[0]):
                 acc = d.z[j]
                 for r in range(mdl.U_CONTACT, mdl.U_CONTACT + 6):
@@ -591,7 +606,7 @@ def run_ticks(m, d, nticks, log_on, out):
             d.flags[j] = 1 if on else 0
         d.tick[0] = tick + 1
         # --- 6. outputs at t_{k+1}, sensor chain, synchronous response
-        _outputs(m, d)
+        _outputs(m.cell_cz[d.cell[0]], d.z, d.y)
         w1, _, phi1 = speed_phase(m, tick + 1, t + dt)
         for ch in range(4):
             q_new = d.y[mdl.Y_SEN + ch] + _runout(m, ch, phi1)
