@@ -12,10 +12,10 @@ import numpy as np
 
 from firmware_model import formats as fm
 from firmware_model import regmap as rm
-from firmware_model.kernel import fw_run, fw_step, make_counters, make_state
+from firmware_model.kernel import fw_run, make_counters, make_state
 from firmware_model.oracle import OracleController
 from firmware_model.params import ParameterSet, build_registers, load_params
-from firmware_model.reference_float import build_float_registers, float_run, float_step
+from firmware_model.reference_float import build_float_registers, float_run
 from firmware_model.stimulus import synthetic_adc
 
 

@@ -41,11 +41,11 @@ def test_closed_loop_matches_python_control_feedback(setup):
     n_in = [cl.input_labels.index(f"n[{i}]") for i in range(4)]
     y_out = [cl.output_labels.index(f"y_meas[{i}]") for i in range(4)]
     for f in (5.0, 10.0, 30.0, 100.0, 1000.0):
-        s = 2j * np.pi * f
         np.testing.assert_allclose(frequency_response(cl, [f], y_out, n_in)[:, :, 0],
                                    frequency_response(T, [f], list(range(4)), list(range(4)))[:, :, 0], rtol=1e-6, atol=1e-9)
     # far above the loop bandwidth the loop gain vanishes: |S| -> 1
-    np.testing.assert_allclose(np.abs(np.diag(cl(2j * np.pi * 20000.0)[np.ix_(y_out, n_in)])), 1.0, atol=0.05)
+    np.testing.assert_allclose(np.abs(np.diag(frequency_response(cl, [20000.0], y_out, n_in)[:, :, 0])), 1.0,
+                               atol=0.05)
 
 
 def test_iso_zones():

@@ -1,6 +1,5 @@
 """Timoshenko beam elements against closed-form beam theory."""
 import numpy as np
-import pytest
 import scipy.linalg as sla
 from scipy.optimize import brentq
 
@@ -94,7 +93,6 @@ def test_gyroscopic_matrix_is_skew_and_mass_stiffness_symmetric():
 
 def test_plane_modes_are_mass_normalised_pairs():
     M, K, _ = _beam(0.6, 0.05, 0.0, 12)
-    n = M.shape[0]
     Ks = K.copy()
     for node in (2, 10):
         for dof in (0, 2):

@@ -230,9 +230,7 @@ def test_campbell_cli_json_and_png(tmp_path):
 
 
 def test_plant_structure_dc_gain_and_unstable_poles(reference):
-    import control
     from twin.linear import plant, mechanics
-    from twin import magnetics
     P = plant(reference, speed_rad_s=0.0, bias_current_a=4.3)
     assert P.ninputs == 12 and P.noutputs == 22
     # at DC the coil is a resistor: i_c = u_set / R (no motion-induced voltage)

@@ -145,7 +145,6 @@ def test_cli_run_writes_summary_png_and_log_and_refuses_overwrite(tmp_path, caps
 
 def test_vectors_recorded_from_a_scenario_are_bit_exact_in_the_oracle(tmp_path):
     """Issue 4: zero mismatches over vectors recorded from a real (closed-loop) scenario."""
-    from firmware_model.cli import register  # noqa: F401  (the CLI path is exercised below)
     from firmware_model.kernel import fw_run, make_counters, make_state
     from firmware_model.oracle import OracleController
     from firmware_model.params import registers_from_file

@@ -43,7 +43,6 @@ def run_campbell(rig, speeds_rpm, *, amb_spring_n_per_m=None, with_stator=False,
     mech = mechanics(rig, with_stator=with_stator, amb_spring_n_per_m=amb_spring_n_per_m if rig.is_full else None,
                      include_pmsm=include_pmsm, reduced=reduced)
     cx, cy = mech.rotor_translations()
-    n = mech.M.shape[0]
     cx = np.hstack([cx, np.zeros_like(cx)])
     cy = np.hstack([cy, np.zeros_like(cy)])
     return campbell(mech.state_matrix, units.rpm_to_rad_s(np.asarray(speeds_rpm, float)), cx, cy,
