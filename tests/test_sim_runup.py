@@ -54,6 +54,33 @@ def test_runup_critical_speeds_lie_where_the_campbell_diagram_puts_them(runup):
     assert all(c < 6000 or abs(c - camp[2]) / camp[2] < 0.10 for c in found), (found, camp)
 
 
+def test_runup_critical_speeds_match_the_closed_loop_campbell_diagram(runup):
+    """Against the Campbell diagram of the controlled rig (plant + the run-up's controller schedule).
+
+    The strongest critical within 5 %; every other peak within 20 % of a
+    closed-loop crossing: the low-speed modes are heavily damped by the PID
+    (zeta ~ 0.1-0.3), which moves the peak of an unbalance response (force ~
+    Omega^2) above the crossing by 1/sqrt(1 - 2 zeta^2), up to ~10 %, and the
+    300 s ramp passes them fast relative to their build-up.
+    """
+    from firmware_model.params import load_params
+    from twin.closedloop import closed_loop_campbell
+    rig = load_rig(ROOT / "scenarios" / "rigs" / "reference.toml")
+    lo = load_params(ROOT / "firmware_model" / "params" / "pid_runup_low_speed.toml")
+    hi = load_params(ROOT / "firmware_model" / "params" / "pid_runup_high_speed.toml")
+    camp = closed_loop_campbell(rig, lambda rpm: lo if rpm < 6000 else hi, np.arange(0, 30001, 500))
+    crit = [c for c in camp.critical_speeds_rpm if c > 300]  # the stator's 3.6 Hz base mode: below the ramp's start
+    found = runup.summary["critical_speeds_rpm"]
+    amp = runup.sync_amp_m.max(axis=0)
+    strongest = max(found, key=lambda c: amp[np.argmin(np.abs(runup.sync_rpm - c))])  # the largest 1x peak
+    assert min(abs(strongest - k) / k for k in crit) < 0.05, (found, crit)
+    for c in found:
+        assert min(abs(c - k) / k for k in crit) < 0.20, (found, crit)
+    # in the operating range only the stator's housing-tilt mode meets 1x, near 17,000 rpm (paper Section 4)
+    in_range = [k for k in crit if 15000 <= k <= 30000]
+    assert len(in_range) == 1 and abs(in_range[0] - 17000) < 500, crit
+
+
 def test_halving_the_speed_cell_changes_peaks_by_less_than_0p1_percent():
     """The only internal discretisation step besides the hardware's tick is the speed cell."""
     scn = load_scenario(ROOT / "scenarios" / "runup_0_30k.toml")

@@ -59,16 +59,21 @@ def state_matrix(M, D, K, G, omega_rad_s):
                      [-minv @ K, -minv @ (D + omega_rad_s * G)]])
 
 
-def damped_modes(A, Cx, Cy, fmax_hz):
+def damped_modes(A, Cx, Cy, fmax_hz, min_participation=0.0):
     """Eigen-analysis of ``A`` keeping oscillatory modes up to ``fmax_hz``.
 
     ``Cx``, ``Cy`` (each ``(k, nstate)``) give the rotor's x and y
     translations from a state vector. Returns frequencies (Hz), damping
     ratios, whirl (+1/-1) and the translational eigenvector parts used for
-    tracking, all sorted by frequency.
+    tracking, all sorted by frequency. With ``min_participation > 0``, modes
+    whose rotor translations are below that share of the largest such share
+    are left out (controller and filter modes of a closed loop).
     """
     lam, vec = sla.eig(A)
     keep = (lam.imag > 1e-6) & (lam.imag / (2 * np.pi) <= fmax_hz)
+    if min_participation > 0.0:
+        part = np.sqrt(np.sum(np.abs(Cx @ vec) ** 2 + np.abs(Cy @ vec) ** 2, axis=0)) / np.linalg.norm(vec, axis=0)
+        keep &= part >= min_participation * part[keep].max()
     lam, vec = lam[keep], vec[:, keep]
     order = np.argsort(lam.imag)
     lam, vec = lam[order], vec[:, order]
@@ -84,7 +89,7 @@ def damped_modes(A, Cx, Cy, fmax_hz):
     return freq, zeta, whirl, shapes
 
 
-def campbell(system_at, speeds_rad_s, Cx, Cy, *, fmax_hz=2000.0):
+def campbell(system_at, speeds_rad_s, Cx, Cy, *, fmax_hz=2000.0, min_participation=0.0):
     """Campbell analysis of a linear rotor system.
 
     Parameters
@@ -98,7 +103,7 @@ def campbell(system_at, speeds_rad_s, Cx, Cy, *, fmax_hz=2000.0):
         Highest damped frequency reported (Hz).
     """
     speeds = np.asarray(speeds_rad_s, dtype=float)
-    per_speed = [damped_modes(system_at(w), Cx, Cy, fmax_hz) for w in speeds]
+    per_speed = [damped_modes(system_at(w), Cx, Cy, fmax_hz, min_participation) for w in speeds]
     modes = [[Mode(float(f), "forward" if wh > 0 else "backward", float(z))
               for f, z, wh in zip(fr, ze, whs)] for fr, ze, whs, _ in per_speed]
     branches, whirls = _track(per_speed)

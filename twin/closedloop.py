@@ -140,3 +140,42 @@ def sensitivity(cl: control.StateSpace, freqs_hz) -> np.ndarray:
 def sensitivity_peaks_db(cl: control.StateSpace, freqs_hz: np.ndarray) -> np.ndarray:
     """Peak ``|S_ii|`` (dB) per channel over ``freqs_hz``."""
     return sensitivity(cl, freqs_hz).max(axis=1)
+
+
+def closed_loop_campbell(rig, schedule, speeds_rpm, *, fmax_hz: float = 1000.0):
+    """Campbell diagram of the controlled rig (plant of Fig. 5 + controller, stator and PMSM included).
+
+    Parameters
+    ----------
+    rig : RigSpec
+    schedule : callable
+        ``schedule(speed_rpm) -> ParameterSet``: the controller (and bias) in use at a speed,
+        e.g. the run-up's 7.6 A set below 6,000 rpm and the 4.3 A set above.
+    speeds_rpm : array
+    fmax_hz : float
+
+    Returns
+    -------
+    twin.campbell.CampbellResult
+        Rotor modes only (controller and filter modes have no rotor participation and are left out).
+    """
+    from twin.campbell import campbell
+    from twin.linear import mechanics
+    mechs = {}
+
+    def A_at(w):
+        ps = schedule(w * 30 / np.pi)
+        ib = ps.bias_current_a
+        if ib not in mechs:
+            mechs[ib] = mechanics(rig, with_stator=True, bias_current_a=ib, include_pmsm=True)
+        P = plant(rig, speed_rad_s=w, bias_current_a=ib, mech=mechs[ib])
+        return closed_loop(rig, ps, speed_rad_s=w, plant_sys=P).A
+
+    A0 = A_at(0.0)
+    mech = next(iter(mechs.values()))
+    cx, cy = mech.rotor_translations()
+    n = mech.M.shape[0]
+    pad = np.zeros((cx.shape[0], A0.shape[0] - n))
+    Cx, Cy = np.hstack([cx, pad]), np.hstack([cy, pad])  # xi is the first block of the closed loop's state
+    return campbell(A_at, np.asarray(speeds_rpm, float) * np.pi / 30, Cx, Cy, fmax_hz=fmax_hz,
+                    min_participation=1e-3)

@@ -181,7 +181,8 @@ def position_sensor_tf(sensors) -> control.TransferFunction:
 
 
 def plant(rig: RigSpec, *, speed_rad_s: float, bias_current_a: float, with_stator: bool = True,
-          include_pmsm: bool = True, reduced: bool = True, residual: bool = True) -> control.StateSpace:
+          include_pmsm: bool = True, reduced: bool = True, residual: bool = True,
+          mech: Mechanics | None = None) -> control.StateSpace:
     """Linearised plant of the paper's Fig. 5 as a python-control ``StateSpace``.
 
     Inputs (SI): ``f_un[0..7]`` unbalance forces (N) at the four planes
@@ -192,11 +193,16 @@ def plant(rig: RigSpec, *, speed_rad_s: float, bias_current_a: float, with_stato
     (x, y each), ``i_c[0..3]`` control currents (A), ``y_sen[0..3]``
     measured and filtered sensor signals (m; upper x, upper y, lower x,
     lower y), ``i_f[0..3]`` filtered currents (A).
+
+    The first states are the mechanics ``[xi, xi']`` of :func:`mechanics`
+    (then the four coil currents). ``mech`` passes that model in, built with
+    the same options and bias, to avoid rebuilding it for every speed.
     """
     if not rig.is_full or rig.sensors is None or rig.amplifier is None:
         raise ValueError(f"{rig.source}: the plant needs [amb], [sensors] and [amplifier]")
-    mech = mechanics(rig, with_stator=with_stator, bias_current_a=bias_current_a,
-                     include_pmsm=include_pmsm, reduced=reduced, residual=residual)
+    if mech is None:
+        mech = mechanics(rig, with_stator=with_stator, bias_current_a=bias_current_a,
+                         include_pmsm=include_pmsm, reduced=reduced, residual=residual)
     k_i, _ = magnetics.amb_linearisation(rig.amb, bias_current_a)
     L = magnetics.coil_inductance_h(rig.amb, bias_current_a)
     k_ind = magnetics.coil_back_emf_constant_v_s_per_m(rig.amb, bias_current_a)

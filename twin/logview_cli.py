@@ -82,7 +82,8 @@ def cmd_replay(args) -> int:
     replay(path, out, t_from=t0, t_to=t1)
     if args.spawn:
         import subprocess
-        subprocess.Popen(["rerun", str(out)])
+        from twin.runlog import rerun_cli
+        subprocess.Popen([rerun_cli(), str(out)])
     return 0
 
 

@@ -72,7 +72,8 @@ def test_events_become_a_text_log(run_log):
 def test_rerun_cli_convert(run_log, tmp_path):
     path, _ = run_log
     out = tmp_path / "run.rrd"
-    r = subprocess.run(["rerun", "mcap", "convert", str(path), "--timeline-type", "duration", "-o", str(out),
+    from twin.runlog import rerun_cli
+    r = subprocess.run([rerun_cli(), "mcap", "convert", str(path), "--timeline-type", "duration", "-o", str(out),
                         "-n", "^/full/"], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     entities = {c.entity_path for c in rrc.RrdReader(out).stream()}

@@ -9,5 +9,14 @@ from twin.runlog.channels import AIR_GAP_M, standard_channels, standard_limits
 from twin.runlog.reader import LogInfo, log_info, read_events, read_log, read_shapes, read_view
 from twin.runlog.writer import EVENT_KINDS, Channel, RunLogWriter
 
-__all__ = ["AIR_GAP_M", "EVENT_KINDS", "Channel", "LogInfo", "RunLogWriter", "log_info", "read_events",
+def rerun_cli() -> str:
+    """Path of the ``rerun`` command: the one installed beside this Python (a venv not on PATH), else PATH's."""
+    import shutil
+    import sys
+    from pathlib import Path
+    here = Path(sys.executable).parent / "rerun"
+    return str(here) if here.exists() else (shutil.which("rerun") or "rerun")
+
+
+__all__ = ["rerun_cli", "AIR_GAP_M", "EVENT_KINDS", "Channel", "LogInfo", "RunLogWriter", "log_info", "read_events",
            "read_log", "read_shapes", "read_view", "standard_channels", "standard_limits"]

@@ -136,8 +136,11 @@ class _CorsHandler(http.server.SimpleHTTPRequestHandler):
 
 
 def screenshot(log: Path, out: Path, *, wait_s: float = 60.0, width: int = 1600, height: int = 1000,
-               chromium: str = "chromium", rerun: str = "rerun") -> Path:
+               chromium: str = "chromium", rerun: str | None = None) -> Path:
     """Save a PNG of ``log`` (and its ``.rbl``) in Rerun's web viewer; return ``out``."""
+    if rerun is None:
+        from twin.runlog import rerun_cli
+        rerun = rerun_cli()
     log = Path(log).resolve()
     rbl = log.with_suffix(".rbl")
     # an .rrd (e.g. from twin replay) carries its own blueprint

@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import platform
-import subprocess
 from pathlib import Path
 
 import numpy as np
@@ -12,24 +11,13 @@ from twin.scenario import Scenario
 from twin.sim import kernel as kn
 
 
-def git_revision() -> str:
-    """The git revision of the working tree, or "unknown"."""
-    try:
-        return subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5,
-                              cwd=Path(__file__).resolve().parent).stdout.strip() or "unknown"
-    except (OSError, subprocess.SubprocessError):
-        return "unknown"
-
-
 def open_log(path: Path, scn: Scenario, rig: RigSpec, *, overwrite: bool):
     """A :class:`twin.runlog.RunLogWriter` with the twin's channels, metadata and attachments."""
-    import numba
-
     from twin.runlog import RunLogWriter, standard_channels, standard_limits
 
+    # software versions and the git revision are recorded by the writer itself (twin.run metadata)
     meta = {
-        "scenario": scn.name, "rig": rig.name, "seed": str(scn.seed), "git_revision": git_revision(),
-        "python": platform.python_version(), "numpy": np.__version__, "numba": numba.__version__,
+        "scenario": scn.name, "rig": rig.name, "seed": str(scn.seed), "python": platform.python_version(),
         "tick_s": "25e-6", "time": "log_time = tick x 25,000 ns from the start of the run",
     }
     attachments = {Path(scn.source).name: scn.text.encode(), Path(rig.source).name: rig.text.encode()}
