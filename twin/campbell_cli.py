@@ -98,8 +98,16 @@ def _cmd(args) -> int:
     if args.amb_as_springs is not None and args.amb_as_springs <= 0:
         raise InputError("command line", "--amb-as-springs", "stiffness must be > 0 N/m")
     speeds = parse_speeds_rpm(args.speeds_rpm)
-    res = run_campbell(rig, speeds, amb_spring_n_per_m=args.amb_as_springs, with_stator=args.with_stator,
-                       include_pmsm=args.pmsm, reduced=not args.full, fmax_hz=args.fmax_hz)
+    if args.controller:
+        from firmware_model.params import load_params
+        from twin.closedloop import closed_loop_campbell
+        if not rig.is_full:
+            raise InputError(rig.source, "amb", "a closed-loop Campbell diagram needs a rig with [amb]")
+        ps = load_params(args.controller)
+        res = closed_loop_campbell(rig, lambda rpm: ps, speeds, fmax_hz=args.fmax_hz)
+    else:
+        res = run_campbell(rig, speeds, amb_spring_n_per_m=args.amb_as_springs, with_stator=args.with_stator,
+                           include_pmsm=args.pmsm, reduced=not args.full, fmax_hz=args.fmax_hz)
     print(format_table(res))
     if args.json:
         Path(args.json).write_text(json.dumps(res.to_json(), indent=1))
@@ -107,6 +115,8 @@ def _cmd(args) -> int:
     if args.png:
         k = args.amb_as_springs or (rig.reference_support_stiffness_n_per_m if rig.is_full else None)
         sup = f"AMBs as {k:.3g} N/m springs" if rig.is_full else "linear supports"
+        if args.controller:
+            sup = f"closed loop, {Path(args.controller).stem}"
         plot_campbell(res, Path(args.png), title=f"Campbell diagram: {rig.name} ({sup})")
         print(f"wrote {args.png}")
     return 0
@@ -126,6 +136,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--pmsm", action="store_true", help="include the PMSM's negative stiffness")
     p.add_argument("--full", action="store_true", help="use the full FE model, not the reduced one")
     p.add_argument("--fmax-hz", type=float, default=2000.0, help="highest frequency reported (Hz)")
+    p.add_argument("--controller", metavar="PARAMS",
+                   help="closed-loop Campbell diagram: the rig's plant (Fig. 5, stator and PMSM included) with "
+                        "this controller parameter set, rotor modes only")
     p.add_argument("--json", metavar="OUT", help="write the result as JSON")
     p.add_argument("--png", metavar="OUT", help="write the Campbell diagram as PNG")
     p.set_defaults(func=_cmd)
