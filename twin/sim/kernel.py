@@ -33,6 +33,7 @@ from firmware_model.kernel import fw_step
 from firmware_model.reference_float import float_step
 from twin.magnetics import amb_force
 from twin.sim import model as mdl
+from twin.sim.contact import contact_forces
 
 # statistics (float) slots
 S_DEFL = 0      # 5: max radial relative deflection at nodes 2, 3, 6, 8, 9 (m)
@@ -189,121 +190,6 @@ def pwm_coil(i0, y0, u_on, t1, t_on, t2, e_emf, r_ohm, l_h, tau_f):
         if i > imax:
             imax = i
     return i, integral / total, imin, imax, y
-
-
-@njit(cache=True)
-def _re_dot(a, z):
-    """``Re(sum a_j z_j)`` of two complex vectors."""
-    acc = 0.0
-    for j in range(a.shape[0]):
-        acc += a[j].real * z[j].real - a[j].imag * z[j].imag
-    return acc
-
-
-@njit(cache=True)
-def _contacts(cz, H, y, z, u, cs, race_omega, gaps, radius, race_inertia, k_c, c_c, mu, omega, dt):
-    """Contact forces at the touchdown bearings and the specimen catcher, implicit in the normal.
-
-    Penalty law ``F_n = k delta + c delta'`` (never pulling) on the penetration
-    ``delta = |r| - gap`` of the relative deflection ``r`` at the end of the
-    tick, with the one-tick compliance ``h = n^T H n`` of the exactly
-    integrated mechanics: ``F_n = [(k + c/dt) delta_free - (c/dt) delta_0] /
-    (1 + (k + c/dt) h)`` (backward Euler in the contact spring: stable for any
-    stiffness). Coulomb friction ``mu F_n`` opposes the slip of the rotor
-    surface against the race, ``Omega R + t.v - w_race R``, capped at the
-    force that stops the slip within the tick (stick without chatter). A
-    touchdown bearing's race spins up, ``J w_race' = -F_t R`` (PHYSICS.md 4);
-    the specimen catcher has no race.
-    Writes the held forces into ``u`` and returns True if any acts.
-    """
-    # cs (3, 8) scratch per location: active, nx, ny, delta_free, d0, vx, vy, fn
-    keff = k_c + c_c / dt
-    # cheap gate first (positions and velocities at the tick's start): nearly always nothing is near
-    near = False
-    for j in range(3):
-        u[mdl.U_CONTACT + 2 * j] = 0.0
-        u[mdl.U_CONTACT + 2 * j + 1] = 0.0
-        cs[j, 0] = 0.0
-        cs[j, 7] = 0.0
-        x0 = y[mdl.Y_CON + 2 * j]
-        y0 = y[mdl.Y_CON + 2 * j + 1]
-        vx = y[mdl.Y_CON_V + 2 * j]
-        vy = y[mdl.Y_CON_V + 2 * j + 1]
-        if math.sqrt(x0 * x0 + y0 * y0) + dt * math.sqrt(vx * vx + vy * vy) >= 0.98 * gaps[j]:
-            cs[j, 0] = -1.0  # candidate
-            near = True
-    if not near:
-        return False
-    n_active = 0
-    for j in range(3):
-        if cs[j, 0] == 0.0:
-            continue
-        cs[j, 0] = 0.0
-        gap = gaps[j]
-        x0 = y[mdl.Y_CON + 2 * j]
-        y0 = y[mdl.Y_CON + 2 * j + 1]
-        r0 = math.sqrt(x0 * x0 + y0 * y0)
-        # free end-of-tick position (without contact forces)
-        xe = _re_dot(cz[mdl.Y_CON + 2 * j], z)
-        ye = _re_dot(cz[mdl.Y_CON + 2 * j + 1], z)
-        re = math.sqrt(xe * xe + ye * ye)
-        if re <= gap:
-            continue
-        cs[j, 0] = 1.0
-        cs[j, 1] = xe / re
-        cs[j, 2] = ye / re
-        cs[j, 3] = re - gap
-        cs[j, 4] = max(r0 - gap, 0.0)
-        cs[j, 5] = y[mdl.Y_CON_V + 2 * j]
-        cs[j, 6] = y[mdl.Y_CON_V + 2 * j + 1]
-        n_active += 1
-    if n_active == 0:
-        return False
-    # normal forces of all active contacts together: the locations are coupled through the
-    # rotor (H's off-diagonal blocks); Gauss-Seidel on (I + keff H_nn) F = keff delta - (c/dt) d0
-    for it in range(12 if n_active > 1 else 1):
-        for j in range(3):
-            if cs[j, 0] == 0.0:
-                continue
-            nxj, nyj = cs[j, 1], cs[j, 2]
-            coupled = 0.0
-            h_jj = 0.0
-            for i in range(3):
-                if cs[i, 0] == 0.0:
-                    continue
-                nxi, nyi = cs[i, 1], cs[i, 2]
-                h = (nxj * (H[2 * j, 2 * i] * nxi + H[2 * j, 2 * i + 1] * nyi)
-                     + nyj * (H[2 * j + 1, 2 * i] * nxi + H[2 * j + 1, 2 * i + 1] * nyi))
-                if i == j:
-                    h_jj = h
-                else:
-                    coupled += h * cs[i, 7]
-            fn = (keff * (cs[j, 3] - coupled) - c_c / dt * cs[j, 4]) / (1.0 + keff * max(h_jj, 0.0))
-            cs[j, 7] = fn if fn > 0.0 else 0.0
-    any_on = False
-    for j in range(3):
-        fn = cs[j, 7]
-        if cs[j, 0] == 0.0 or fn <= 0.0:
-            continue
-        nx, ny, vx, vy = cs[j, 1], cs[j, 2], cs[j, 5], cs[j, 6]
-        tx = -ny
-        ty = nx
-        # slip of the rotor surface against the catcher (the race turns with it, if it has one)
-        r_j = radius[j]
-        slip = omega * r_j + tx * vx + ty * vy - race_omega[j] * r_j
-        # Coulomb friction, but never more than what stops the slip within this tick:
-        # with the tangential compliance h_t, a held force F changes the slip by ~2 F h_t / dt
-        h_t = (tx * (H[2 * j, 2 * j] * tx + H[2 * j, 2 * j + 1] * ty)
-               + ty * (H[2 * j + 1, 2 * j] * tx + H[2 * j + 1, 2 * j + 1] * ty))
-        f_stick = abs(slip) * dt / (2.0 * max(h_t, 1e-30))
-        ft = -min(mu * fn, f_stick) * (1.0 if slip > 0 else -1.0)
-        if race_inertia[j] > 0.0:
-            # the race spins up under the friction torque: J w' = -F_t r
-            race_omega[j] += -ft * r_j * dt / race_inertia[j]
-        u[mdl.U_CONTACT + 2 * j] = -fn * nx + ft * tx
-        u[mdl.U_CONTACT + 2 * j + 1] = -fn * ny + ft * ty
-        any_on = True
-    return any_on
 
 
 @njit(cache=True)
@@ -588,7 +474,7 @@ def run_ticks(m, d, nticks, log_on, out):
             if frag_on:
                 acc += bz[j, mdl.U_FRAG] * u[mdl.U_FRAG] + bz[j, mdl.U_FRAG + 1] * u[mdl.U_FRAG + 1]
             d.z[j] = acc
-        if _contacts(m.cell_cz[c], m.cell_hcon[c], d.y, d.z, u, d.con_scratch, d.race_omega, m.con_gap_m,
+        if contact_forces(m.cell_cz[c], m.cell_hcon[c], d.y, d.z, u, d.con_scratch, d.race_omega, m.con_gap_m,
                      m.con_radius_m, m.con_race_inertia, m.con_k, m.con_c, m.con_mu, w_mid, dt):
             for j in range(d.z.shape[0]):
                 acc = d.z[j]
