@@ -127,8 +127,9 @@ def test_open_loop_instability_matches_linear_plant(smoke):
     x0 = np.zeros(2 * m0.n_xi)
     x0[:m0.n_xi] = np.linalg.lstsq(m0.shape_map, np.r_[np.full(m0.shape_z_m.size, 1e-12),
                                                        np.zeros(m0.shape_z_m.size)], rcond=None)[0]
-    d.z[:] = m0.cell_w[0] @ x0
-    kn._outputs(m0.cell_cz[0], d.z, d.y)
+    z0 = m0.cell_w[0] @ x0
+    d.zr[:], d.zi[:] = z0.real, z0.imag
+    kn._outputs(m0.cell_czT_re[0], m0.cell_czT_im[0], d.zr, d.zi, d.y)
     out = make_block(m0, 2000, log_on=True, shapes_per_block=1)
     kn.run_ticks(m0, d, 2000, True, out)
     r = np.abs(out.log_defl[:, 2])  # upper AMB, x

@@ -13,16 +13,17 @@ from twin.sim import model as mdl
 
 
 @njit(cache=True)
-def _re_dot(a, z):
-    """``Re(sum a_j z_j)`` of two complex vectors."""
+def _output_row(czT_re, czT_im, row, zr, zi):
+    """One output ``Re(cz[row] z)`` from the split modal state."""
     acc = 0.0
-    for j in range(a.shape[0]):
-        acc += a[j].real * z[j].real - a[j].imag * z[j].imag
+    for j in range(zr.shape[0]):
+        acc += czT_re[j, row] * zr[j] - czT_im[j, row] * zi[j]
     return acc
 
 
 @njit(cache=True)
-def contact_forces(cz, H, y, z, u, cs, race_omega, gaps, radius, race_inertia, k_c, c_c, mu, omega, dt):
+def contact_forces(czT_re, czT_im, H, y, zr, zi, u, cs, race_omega, gaps, radius, race_inertia, k_c, c_c, mu,
+                   omega, dt):
     """Contact forces at the touchdown bearings and the specimen catcher, implicit in the normal.
 
     Penalty law ``F_n = k delta + c delta'`` (never pulling) on the penetration
@@ -65,8 +66,8 @@ def contact_forces(cz, H, y, z, u, cs, race_omega, gaps, radius, race_inertia, k
         y0 = y[mdl.Y_CON + 2 * j + 1]
         r0 = math.sqrt(x0 * x0 + y0 * y0)
         # free end-of-tick position (without contact forces)
-        xe = _re_dot(cz[mdl.Y_CON + 2 * j], z)
-        ye = _re_dot(cz[mdl.Y_CON + 2 * j + 1], z)
+        xe = _output_row(czT_re, czT_im, mdl.Y_CON + 2 * j, zr, zi)
+        ye = _output_row(czT_re, czT_im, mdl.Y_CON + 2 * j + 1, zr, zi)
         re = math.sqrt(xe * xe + ye * ye)
         if re <= gap:
             continue

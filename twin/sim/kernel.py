@@ -67,7 +67,8 @@ class SimData(NamedTuple):
     cell: np.ndarray          # (1,) int64 current speed cell
     set_idx: np.ndarray       # (1,) int64 register set in use
     sw_pos: np.ndarray        # (1,) int64 next switch
-    z: np.ndarray             # (n_z,) complex modal state
+    zr: np.ndarray            # (n_z,) modal state, real part
+    zi: np.ndarray            # (n_z,) modal state, imaginary part
     y: np.ndarray             # (NOUT,) outputs at t_k
     coil_i: np.ndarray        # (4,) control current at t_k (A)
     cur_filt: np.ndarray      # (4,) anti-aliased current at t_k (A)
@@ -206,32 +207,46 @@ def _event(out, tick, kind, channel, value, counts):
 
 
 @njit(cache=True)
-def _outputs(cz, z, y):
-    """``y = Re(cz z)``: the outputs from the modal state (the model's D factors are in ``cz``).
+def _outputs(czT_re, czT_im, zr, zi, y):
+    """``y = Re(cz z)`` from the split modal state (``czT`` is ``cz`` transposed, D factors folded in).
 
-    Helpers take arrays, not the model/data tuples: a call that is not
-    inlined copies a NamedTuple argument (about 1 us for the model's).
+    The loop runs over the outputs innermost so that it vectorises without
+    reassociating sums (no fastmath). Helpers take arrays, not the
+    model/data tuples: a call that is not inlined copies a NamedTuple argument.
     """
-    for r in range(cz.shape[0]):
-        acc = 0.0
-        for j in range(cz.shape[1]):
-            acc += cz[r, j].real * z[j].real - cz[r, j].imag * z[j].imag  # Re(cz z), 2 products
-        y[r] = acc
+    for r in range(y.shape[0]):
+        y[r] = 0.0
+    for j in range(zr.shape[0]):
+        a = zr[j]
+        b = zi[j]
+        for r in range(y.shape[0]):
+            y[r] += czT_re[j, r] * a - czT_im[j, r] * b
 
 
 @njit(cache=True)
-def _change_cell(vd_old, w_new, z, x):
+def _change_cell(vd_old, w_new, zr, zi, x):
     """Map the modal state to another speed cell's basis: ``x = Re(vd_old z)``, ``z = w_new x``."""
     for r in range(vd_old.shape[0]):
         acc = 0.0
         for j in range(vd_old.shape[1]):
-            acc += vd_old[r, j].real * z[j].real - vd_old[r, j].imag * z[j].imag
+            acc += vd_old[r, j].real * zr[j] - vd_old[r, j].imag * zi[j]
         x[r] = acc
     for j in range(w_new.shape[0]):
-        acc = 0j
+        ar = 0.0
+        ai = 0.0
         for r in range(w_new.shape[1]):
-            acc += w_new[j, r] * x[r]
-        z[j] = acc
+            ar += w_new[j, r].real * x[r]
+            ai += w_new[j, r].imag * x[r]
+        zr[j] = ar
+        zi[j] = ai
+
+
+@njit(cache=True)
+def _add_input(bzT_re, bzT_im, r, value, zr, zi):
+    """``z += bz[:, r] value`` for one held input."""
+    for j in range(zr.shape[0]):
+        zr[j] += bzT_re[r, j] * value
+        zi[j] += bzT_im[r, j] * value
 
 
 @njit(cache=True)
@@ -385,9 +400,9 @@ def run_ticks(m, d, nticks, log_on, out):
         if cnew > ncell - 1:
             cnew = ncell - 1
         if cnew != d.cell[0]:
-            _change_cell(m.cell_vd[d.cell[0]], m.cell_w[cnew], d.z, d.x_scratch)
+            _change_cell(m.cell_vd[d.cell[0]], m.cell_w[cnew], d.zr, d.zi, d.x_scratch)
             d.cell[0] = cnew
-            _outputs(m.cell_cz[cnew], d.z, d.y)
+            _outputs(m.cell_czT_re[cnew], m.cell_czT_im[cnew], d.zr, d.zi, d.y)
         u = d.u
         for b in range(2):
             dx = d.y[mdl.Y_AMB + 2 * b] + 0.5 * dt * d.y[mdl.Y_AMB_V + 2 * b]
@@ -464,23 +479,28 @@ def run_ticks(m, d, nticks, log_on, out):
             d.flags[7 + ch] = 1 if at_lim else 0
         # --- 5. integrate the mechanics exactly over the tick (contact forces implicit, below)
         c = d.cell[0]
-        lam = m.cell_lam_exp[c]
-        bz = m.cell_bz[c]
-        for j in range(d.z.shape[0]):
-            acc = lam[j] * d.z[j]
-            for r in range(4):
-                acc += bz[j, r] * u[r]
-            acc += bz[j, mdl.U_UNB] * u[mdl.U_UNB] + bz[j, mdl.U_UNB + 1] * u[mdl.U_UNB + 1]
-            if frag_on:
-                acc += bz[j, mdl.U_FRAG] * u[mdl.U_FRAG] + bz[j, mdl.U_FRAG + 1] * u[mdl.U_FRAG + 1]
-            d.z[j] = acc
-        if contact_forces(m.cell_cz[c], m.cell_hcon[c], d.y, d.z, u, d.con_scratch, d.race_omega, m.con_gap_m,
-                     m.con_radius_m, m.con_race_inertia, m.con_k, m.con_c, m.con_mu, w_mid, dt):
-            for j in range(d.z.shape[0]):
-                acc = d.z[j]
-                for r in range(mdl.U_CONTACT, mdl.U_CONTACT + 6):
-                    acc += bz[j, r] * u[r]
-                d.z[j] = acc
+        lr = m.cell_lam_re[c]
+        li = m.cell_lam_im[c]
+        bzr = m.cell_bzT_re[c]
+        bzi = m.cell_bzT_im[c]
+        zr = d.zr
+        zi = d.zi
+        for j in range(zr.shape[0]):
+            tr = lr[j] * zr[j] - li[j] * zi[j]
+            zi[j] = lr[j] * zi[j] + li[j] * zr[j]
+            zr[j] = tr
+        for r in range(4):
+            _add_input(bzr, bzi, mdl.U_AMB + r, u[mdl.U_AMB + r], zr, zi)
+        _add_input(bzr, bzi, mdl.U_UNB, u[mdl.U_UNB], zr, zi)
+        _add_input(bzr, bzi, mdl.U_UNB + 1, u[mdl.U_UNB + 1], zr, zi)
+        if frag_on:
+            _add_input(bzr, bzi, mdl.U_FRAG, u[mdl.U_FRAG], zr, zi)
+            _add_input(bzr, bzi, mdl.U_FRAG + 1, u[mdl.U_FRAG + 1], zr, zi)
+        if contact_forces(m.cell_czT_re[c], m.cell_czT_im[c], m.cell_hcon[c], d.y, zr, zi, u, d.con_scratch,
+                          d.race_omega, m.con_gap_m, m.con_radius_m, m.con_race_inertia, m.con_k, m.con_c,
+                          m.con_mu, w_mid, dt):
+            for r in range(mdl.U_CONTACT, mdl.U_CONTACT + 6):
+                _add_input(bzr, bzi, r, u[r], zr, zi)
         for j in range(3):
             on = u[mdl.U_CONTACT + 2 * j] != 0.0 or u[mdl.U_CONTACT + 2 * j + 1] != 0.0
             if on:
@@ -492,7 +512,7 @@ def run_ticks(m, d, nticks, log_on, out):
             d.flags[j] = 1 if on else 0
         d.tick[0] = tick + 1
         # --- 6. outputs at t_{k+1}, sensor chain, synchronous response
-        _outputs(m.cell_cz[d.cell[0]], d.z, d.y)
+        _outputs(m.cell_czT_re[d.cell[0]], m.cell_czT_im[d.cell[0]], d.zr, d.zi, d.y)
         w1, _, phi1 = speed_phase(m, tick + 1, t + dt)
         for ch in range(4):
             q_new = d.y[mdl.Y_SEN + ch] + _runout(m, ch, phi1)
@@ -535,7 +555,7 @@ def run_ticks(m, d, nticks, log_on, out):
                 for r in range(m.n_xi):
                     acc = 0.0
                     for jj in range(vd.shape[1]):
-                        acc += (vd[r, jj] * d.z[jj]).real
+                        acc += vd[r, jj].real * d.zr[jj] - vd[r, jj].imag * d.zi[jj]
                     out.shape_xi[j, r] = acc
                 out.shape_tick[j] = tick + 1
                 out.nshape[0] = j + 1

@@ -80,6 +80,13 @@ class SimModel(NamedTuple):
     cell_vd: np.ndarray           # (ncell, 2 n_xi, n_z) complex: x = Re(vd z)
     cell_w: np.ndarray            # (ncell, n_z, 2 n_xi) complex: z = w x
     cell_hcon: np.ndarray         # (ncell, 6, 6) contact compliance over one tick: dq_con(t+dt) per held contact force
+    # the same in real arithmetic, laid out for the kernel's vectorised loops (over the modal states)
+    cell_lam_re: np.ndarray       # (ncell, n_z)
+    cell_lam_im: np.ndarray       # (ncell, n_z)
+    cell_bzT_re: np.ndarray       # (ncell, NIN, n_z)
+    cell_bzT_im: np.ndarray       # (ncell, NIN, n_z)
+    cell_czT_re: np.ndarray       # (ncell, n_z, NOUT)
+    cell_czT_im: np.ndarray       # (ncell, n_z, NOUT)
     # speed profile
     seg_tick0: np.ndarray         # (nseg,) int64 first tick of each segment
     seg_omega0: np.ndarray        # (nseg,) rad/s at the segment start
@@ -363,6 +370,11 @@ def compile_model(rig: RigSpec, scn: Scenario, *, n_cells_min: int = 1, float_co
         dt_s=dt, n_xi=n, n_z=cells["lam"].shape[1],
         cell_width_rad_s=width, cell_lam_exp=cells["lam"], cell_bz=cells["bz"], cell_cz=cells["cz"],
         cell_vd=cells["vd"], cell_w=cells["w"],
+        cell_lam_re=cells["lam"].real.copy(), cell_lam_im=cells["lam"].imag.copy(),
+        cell_bzT_re=np.ascontiguousarray(cells["bz"].transpose(0, 2, 1).real),
+        cell_bzT_im=np.ascontiguousarray(cells["bz"].transpose(0, 2, 1).imag),
+        cell_czT_re=np.ascontiguousarray(cells["cz"].transpose(0, 2, 1).real),
+        cell_czT_im=np.ascontiguousarray(cells["cz"].transpose(0, 2, 1).imag),
         cell_hcon=np.einsum("crj,cjk->crk", cells["cz"][:, Y_CON:Y_CON + 6], cells["bz"][:, :, U_CONTACT:U_CONTACT + 6]).real.copy(),
         seg_tick0=seg_tick0, seg_omega0=seg_w0, seg_alpha=seg_alpha, seg_phi0=seg_phi0,
         amb_p=magnetics.compile_amb(rig.amb), k_ref_n_per_m=float(k_ref),

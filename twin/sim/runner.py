@@ -34,7 +34,7 @@ def make_data(m: mdl.SimModel, seed: int) -> kn.SimData:
     ss = np.random.SeedSequence(seed).generate_state(2, np.uint64)
     d = kn.SimData(
         tick=np.zeros(1, np.int64), cell=np.zeros(1, np.int64), set_idx=np.zeros(1, np.int64),
-        sw_pos=np.zeros(1, np.int64), z=np.zeros(m.n_z, complex), y=np.zeros(mdl.NOUT),
+        sw_pos=np.zeros(1, np.int64), zr=np.zeros(m.n_z), zi=np.zeros(m.n_z), y=np.zeros(mdl.NOUT),
         coil_i=np.zeros(4), cur_filt=np.zeros(4), sen_s=np.zeros((4, 3)), sen_in=np.zeros(4),
         pos_next=np.zeros(4), fw_state=make_state(), fw_counters=make_counters(),
         rng=np.array([ss[0]], np.uint64), flags=np.zeros(12, np.int64), stats=np.zeros(kn.NSTAT),
