@@ -93,6 +93,7 @@ class SimData(NamedTuple):
     race_omega: np.ndarray    # (3,) spin speed of the touchdown bearings' races (rad/s)
     con_scratch: np.ndarray   # (3, 8) contact solver scratch
     x_scratch: np.ndarray     # (2 n_xi,) scratch for basis changes and shapes
+    harm: np.ndarray          # (N_HARMONICS,) complex: e^{j h phi} of this tick
 
 
 class BlockOut(NamedTuple):
@@ -278,14 +279,21 @@ def sensor_step(m, s, q_old, q_new):
 
 
 @njit(cache=True)
-def _runout(m, ch, phi):
-    """Target runout (m) seen by sensor channel ``ch`` at spin angle ``phi``: harmonics 2x..12x."""
+def harmonics(phi, out):
+    """``out[k] = e^{j (k+2) phi}``: the spin harmonics 2x, 3x, ... of the runout model."""
     e1 = complex(math.cos(phi), math.sin(phi))
     p = e1 * e1
-    acc = 0.0
-    for h in range(m.runout.shape[1]):
-        acc += (m.runout[ch, h] * p).real
+    for k in range(out.shape[0]):
+        out[k] = p
         p *= e1
+
+
+@njit(cache=True)
+def runout(coef, harm):
+    """Target runout (m) of one sensor channel: ``Re(sum c_h e^{j h phi})`` (scratches, paper 3.1)."""
+    acc = 0.0
+    for k in range(coef.shape[0]):
+        acc += coef[k].real * harm[k].real - coef[k].imag * harm[k].imag
     return acc
 
 
@@ -514,8 +522,9 @@ def run_ticks(m, d, nticks, log_on, out):
         # --- 6. outputs at t_{k+1}, sensor chain, synchronous response
         _outputs(m.cell_czT_re[d.cell[0]], m.cell_czT_im[d.cell[0]], d.zr, d.zi, d.y)
         w1, _, phi1 = speed_phase(m, tick + 1, t + dt)
+        harmonics(phi1, d.harm)
         for ch in range(4):
-            q_new = d.y[mdl.Y_SEN + ch] + _runout(m, ch, phi1)
+            q_new = d.y[mdl.Y_SEN + ch] + runout(m.runout[ch], d.harm)
             d.pos_next[ch] = sensor_step(m, d.sen_s[ch], d.sen_in[ch], q_new)
             d.sen_in[ch] = q_new
         b = int(w1 / m.sync_bin_width_rad_s)

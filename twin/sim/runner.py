@@ -41,9 +41,11 @@ def make_data(m: mdl.SimModel, seed: int) -> kn.SimData:
         counts=np.zeros(kn.NCOUNT, np.int64), sync_acc=np.zeros((3, m.nsync), complex),
         sync_n=np.zeros(m.nsync, np.int64), env_acc=np.zeros(kn.ENV_COLS), duty=np.zeros(4, np.int64), duty_f=np.zeros(4),
         fw_fstate=np.zeros(make_state().shape[0]),
-        adc=np.zeros(8, np.int64), u=np.zeros(mdl.NIN), cycle=np.zeros(12), race_omega=np.zeros(3), con_scratch=np.zeros((3, 8)), x_scratch=np.zeros(2 * m.n_xi))
+        adc=np.zeros(8, np.int64), u=np.zeros(mdl.NIN), cycle=np.zeros(12), race_omega=np.zeros(3),
+        con_scratch=np.zeros((3, 8)), x_scratch=np.zeros(2 * m.n_xi), harm=np.zeros(mdl.N_HARMONICS, complex))
+    kn.harmonics(0.0, d.harm)
     for ch in range(4):
-        d.sen_in[ch] = kn._runout(m, ch, 0.0)
+        d.sen_in[ch] = kn.runout(m.runout[ch], d.harm)
     return d
 
 
