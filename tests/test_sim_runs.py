@@ -172,3 +172,15 @@ def test_float_reference_controller_changes_little(smoke):
         assert flt["max_abs_deflection_m"][k] == pytest.approx(v, rel=0.05), k
     for k, v in fixed["max_abs_control_current_a"].items():
         assert flt["max_abs_control_current_a"][k] == pytest.approx(v, rel=0.10), k
+
+
+def test_run_beyond_every_clearance_stops_with_a_clear_verdict():
+    """A 2,000 g mm fragment at 15,000 rpm (5 kN) overwhelms the contact model: the run must stop, not
+    produce garbage, and the summary must say so."""
+    scn = load_scenario(ROOT / "scenarios" / "faults" / "unbalance_jump.toml")
+    scn = dataclasses.replace(scn, log="off", segments=(dataclasses.replace(scn.segments[0], duration_s=1.0),),
+                              faults=(dataclasses.replace(scn.faults[0], at_time_s=0.05, unbalance_kg_m=2e-3),))
+    s = simulate(scn, progress=False).summary
+    assert s["aborted_at_s"] is not None and 0.05 < s["aborted_at_s"] < 1.0
+    assert not s["within_limits"]
+    assert s["sim_time_s"] == pytest.approx(s["aborted_at_s"] + 25e-6, abs=1e-9)

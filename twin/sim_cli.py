@@ -81,6 +81,8 @@ def format_summary(s: dict) -> str:
     lines.append("  critical speeds from the 1x response (rpm): "
                  + (", ".join(f"{c:.0f}" for c in s["critical_speeds_rpm"]) or "none"))
     lines.append(f"  within all limits: {'yes' if s['within_limits'] else 'NO'}")
+    if s.get("aborted_at_s") is not None:
+        lines.append(f"  RUN STOPPED at {s['aborted_at_s']:.4f} s: deflection beyond every clearance (see stderr)")
     return "\n".join(lines)
 
 

@@ -49,7 +49,8 @@ K_ILIM_ON = 10  # 4: onsets of |I_c| > I_B
 K_ULIM_T = 14   # 4: ticks at the duty limit
 K_SAT_T = 18    # 2: ticks with a pole above 0.9 B_sat
 K_EV_DROP = 20  # events dropped (buffer full)
-NCOUNT = 21
+K_ABORT = 21    # tick + 1 at which the run was stopped (deflection beyond any clearance, or not finite)
+NCOUNT = 22
 # event kinds
 E_CONTACT, E_CURRENT_LIMIT, E_VOLTAGE_LIMIT, E_OVERFLOW, E_STEP, E_FAULT = 0, 1, 2, 3, 4, 5
 EVENT_NAMES = ("touchdown_contact", "current_limit", "voltage_limit", "fixed_point_overflow",
@@ -457,6 +458,8 @@ def run_ticks(m, d, nticks, log_on, out):
             else:
                 a0 = mdl.Y_CON + 4
             rr = math.sqrt(d.y[a0] ** 2 + d.y[a0 + 1] ** 2)
+            if not rr < m.abort_deflection_m:  # also catches NaN
+                d.counts[K_ABORT] = tick + 1
             if rr > d.stats[S_DEFL + loc]:
                 d.stats[S_DEFL + loc] = rr
             if rr > d.env_acc[2 + loc]:
@@ -568,3 +571,5 @@ def run_ticks(m, d, nticks, log_on, out):
                     out.shape_xi[j, r] = acc
                 out.shape_tick[j] = tick + 1
                 out.nshape[0] = j + 1
+        if d.counts[K_ABORT] > 0:
+            break

@@ -143,6 +143,8 @@ class SimModel(NamedTuple):
     fault_tick1: np.ndarray       # (nf,) int64 (exclusive; huge for permanent)
     fault_channel: np.ndarray     # (nf,) int64
     fault_value: np.ndarray       # (nf,) float64
+    # a relative deflection beyond this ends the run (m): no clearance of the rig is that large
+    abort_deflection_m: float
     # magnetic saturation threshold for counting (T)
     bsat_count_t: float
     # rotor deflection shape: relative x (rows 0..nn-1) and y (nn..2nn-1) at every node from xi
@@ -393,6 +395,7 @@ def compile_model(rig: RigSpec, scn: Scenario, *, n_cells_min: int = 1, float_co
         con_race_inertia=np.array([rig.touchdown_race_inertia_kg_m2, rig.touchdown_race_inertia_kg_m2, 0.0]),
         fault_kind=np.array(fk, np.int64), fault_tick0=np.array(f0, np.int64), fault_tick1=np.array(f1, np.int64),
         fault_channel=np.array(fc, np.int64), fault_value=np.array(fv, float),
+        abort_deflection_m=5.0 * max(float(gaps.max()), rig.amb.air_gap_m),
         bsat_count_t=0.9 * rig.amb.saturation_flux_density_t,
         env_every_ticks=max(1, int(round(scn.envelope_window_s / dt))), shape_map=shape_map, shape_z_m=np.asarray(rig.rotor.node_z_m),
         sync_bin_width_rad_s=2 * math.pi / 60 * 50.0,

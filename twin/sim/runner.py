@@ -152,7 +152,7 @@ def summarise(scn: Scenario, rig: RigSpec, m: mdl.SimModel, d: kn.SimData, wall_
         "max_abs_deflection_m": defl,
         "deflection_note": "radial relative deflection sqrt(x^2 + y^2), rotor minus stator",
         "limits_m": limits,
-        "within_limits": bool(all(defl[k] < limits[k] for k in defl)),
+        "within_limits": bool(all(defl[k] < limits[k] for k in defl)) and not d.counts[kn.K_ABORT],
         "max_abs_control_current_a": {c: float(d.stats[kn.S_IC + i]) for i, c in enumerate(CHANNELS)},
         "bias_current_a": sorted({float(b) for b in m.set_bias_a}),
         "max_abs_voltage_v": {c: float(d.stats[kn.S_U + i]) for i, c in enumerate(CHANNELS)},
@@ -166,6 +166,7 @@ def summarise(scn: Scenario, rig: RigSpec, m: mdl.SimModel, d: kn.SimData, wall_
         "fixed_point_counters": {n: int(v) for n, v in zip(fw_names, d.fw_counters)},
         "critical_speeds_rpm": critical_speeds_from_sync(*synchronous_response(m, d)),
         "events_dropped": int(d.counts[kn.K_EV_DROP]),
+        "aborted_at_s": (float((d.counts[kn.K_ABORT] - 1) * m.dt_s) if d.counts[kn.K_ABORT] else None),
     }
 
 
@@ -209,8 +210,15 @@ def simulate(scn: Scenario, *, rig: RigSpec | None = None, log_writer=None, prog
         env_rows.append(out.env[:out.nenv[0]].copy())
         for row in out.events[:out.nevents[0]]:
             events.append((int(row[0]), kn.EVENT_NAMES[int(row[1])], int(row[2]), float(row[3])))
+        if d.counts[kn.K_ABORT]:
+            n = int(d.tick[0]) - first  # the block ended early
         if log_writer is not None:
             log_writer(out, first, n, m)
+        if d.counts[kn.K_ABORT]:
+            print(f"\nrun stopped at {d.tick[0] * m.dt_s:.4f} s: a relative deflection exceeded "
+                  f"{m.abort_deflection_m * 1e3:.1f} mm (beyond every clearance of the rig; the contact model "
+                  "cannot represent this), or the state was not finite", file=sys.stderr)
+            break
         now = time.perf_counter()
         if progress and (now - last_print > 1.0 or d.tick[0] >= total):
             last_print = now
