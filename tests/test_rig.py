@@ -169,10 +169,6 @@ def _unbalance_response(mech, rig, rpm, location):
     """Synchronous forward unbalance response amplitude (m) at a location (complex x + j y)."""
     w = rpm * np.pi / 30
     n = mech.M.shape[0]
-    f = np.zeros(n, complex)
-    for u in rig.rotor.unbalances:
-        sel = mech.rotor_node(u.node)
-        f += u.unbalance_kg_m * w**2 * np.exp(1j * u.phase_rad) * (sel[0] - 1j * sel[1]) / 2 * 2
     # forward excitation x = Re(F e^{jwt}), y = Im(F e^{jwt}): solve the complex system
     Z = -w**2 * mech.M + 1j * w * (mech.D + w * mech.G) + mech.K
     fx = np.zeros(n, complex)

@@ -9,7 +9,7 @@ import scipy.linalg as sla
 from scipy.integrate import solve_ivp
 
 from twin.rig import load_rig
-from twin.scenario import load_scenario
+from twin.scenario import Fault, load_scenario
 from twin.sim import kernel as kn
 from twin.sim import model as mdl
 from twin.sim.runner import make_block, make_data
@@ -47,8 +47,9 @@ def test_modal_step_is_the_exact_flow_even_for_5khz_modes(smoke):
     rng = np.random.default_rng(0)
     x0 = rng.standard_normal(A.shape[0]) * 1e-6
     z = m.cell_w[c] @ x0
+    lam_exp = m.cell_lam_re[c] + 1j * m.cell_lam_im[c]
     for _ in range(400):
-        z = m.cell_lam_exp[c] * z
+        z = lam_exp * z
     x_kernel = (m.cell_vd[c] @ z).real
     x_exact = sla.expm(A * 400 * m.dt_s) @ x0
     np.testing.assert_allclose(x_kernel, x_exact, rtol=1e-7, atol=1e-9 * np.abs(x_exact).max())
@@ -57,7 +58,7 @@ def test_modal_step_is_the_exact_flow_even_for_5khz_modes(smoke):
     fast = lam[(lam.imag > 0) & (lam.imag < 2 * np.pi * 5200)]
     assert fast.imag.max() > 2 * np.pi * 4000
     for lj in fast:
-        err = np.min(np.abs(m.cell_lam_exp[c] - np.exp(lj * m.dt_s)))
+        err = np.min(np.abs(lam_exp - np.exp(lj * m.dt_s)))
         assert err < 1e-10
 
 
@@ -121,8 +122,7 @@ def test_open_loop_instability_matches_linear_plant(smoke):
     from twin.linear import plant
     scn, rig, m = smoke
     scn0 = dataclasses.replace(scn, noise=False, unbalance=False)
-    m0 = mdl.compile_model(rig, dataclasses.replace(scn0, faults=(
-        __import__("twin.scenario", fromlist=["Fault"]).Fault("controller_off", 0.0, math.inf),)))
+    m0 = mdl.compile_model(rig, dataclasses.replace(scn0, faults=(Fault("controller_off", 0.0, math.inf),)))
     d = make_data(m0, 0)
     x0 = np.zeros(2 * m0.n_xi)
     x0[:m0.n_xi] = np.linalg.lstsq(m0.shape_map, np.r_[np.full(m0.shape_z_m.size, 1e-12),

@@ -31,6 +31,7 @@ import scipy.linalg as sla
 
 from twin import magnetics
 from twin.modal import rotor_basis
+from twin.pmsm import pmsm_negative_stiffness_n_per_m
 from twin.rig import RigSpec
 from twin.structure import (build_structure, node_selector, reference_support_stiffness,
                             relative_selector, support_matrices)
@@ -137,7 +138,7 @@ def mechanics(rig: RigSpec, *, with_stator: bool = False, amb_spring_n_per_m: fl
         for loc in CHANNEL_LOCATION.values():
             add_relative(loc, k_amb)
         if include_pmsm and rig.pmsm is not None:
-            k_p = magnetics.pmsm_negative_stiffness_n_per_m(rig.pmsm)
+            k_p = pmsm_negative_stiffness_n_per_m(rig.pmsm)
             for loc in ("pmsm_upper", "pmsm_lower"):
                 add_relative(loc, 0.5 * k_p)
 

@@ -162,7 +162,7 @@ class RigSpec:
     max_speed_rad_s: float
     stator: StatorSpec | None = None
     amb: object | None = None          # twin.magnetics.AmbSpec
-    pmsm: object | None = None         # twin.magnetics.PmsmSpec
+    pmsm: object | None = None         # twin.pmsm.PmsmSpec
     sensors: SensorSpec | None = None
     amplifier: AmplifierSpec | None = None
     touchdown_gaps_m: dict[str, float] = field(default_factory=dict)
@@ -212,7 +212,7 @@ def load_rig(path: str | Path) -> RigSpec:
                 raise InputError(str(path), f"rotor.locations.{loc}", "required when [amb] is given")
     pmsm_t = top.table("pmsm", required=False)
     if pmsm_t is not None:
-        from twin.magnetics import PmsmSpec
+        from twin.pmsm import PmsmSpec
         pmsm = PmsmSpec.from_table(pmsm_t)
         for loc in ("pmsm_upper", "pmsm_lower"):
             if loc not in rotor.locations:
@@ -286,7 +286,7 @@ def _read_element(t: Table) -> tuple[ElementSpec, int]:
         raise t.error("inner_diameter_m", f"{idm:g} must be smaller than outer_diameter_m = {od:g}")
     e = t.number("youngs_modulus_pa", lo=1e6, hi=1e13)
     g = t.number("shear_modulus_pa", lo=1e5, hi=1e13)
-    if not (e / 3.0 <= g <= e / 2.0 * 1.0000001 or g < e / 3.0):
+    if g > e / 2.0 * (1 + 1e-7):
         raise t.error("shear_modulus_pa", f"{g:g} implies Poisson's ratio E/(2G)-1 < 0; allowed <= E/2 = {e / 2:g}")
     rho = t.number("density_kg_m3", lo=1.0, hi=30000.0)
     add_mass = add_id = add_ip = 0.0

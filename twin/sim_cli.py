@@ -151,7 +151,7 @@ def _cmd_bench(args) -> int:
     t0 = time.perf_counter()
     m = mdl.compile_model(rig, scn)
     print(f"compile (Python, once per run): {time.perf_counter() - t0:.2f} s; modal states {m.n_z}, "
-          f"speed cells {m.cell_lam_exp.shape[0]}")
+          f"speed cells {m.cell_lam_re.shape[0]}")
     ticks = int(round(args.seconds / m.dt_s))
     for log_on in (False, True):
         d = make_data(m, scn.seed)

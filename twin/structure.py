@@ -187,7 +187,7 @@ def modal_damping_matrix(M: np.ndarray, omega: np.ndarray, phi: np.ndarray, rati
     return mp @ np.diag(2.0 * ratios * omega) @ mp.T
 
 
-def support_matrices(rig: RigSpec, n_rotor: int, k_override: dict[int, float] | None = None):
+def support_matrices(rig: RigSpec, n_rotor: int):
     """Stiffness and damping of the linear supports (rotor to ground), ``(n_rotor, n_rotor)``."""
     K = np.zeros((n_rotor, n_rotor))
     D = np.zeros((n_rotor, n_rotor))

@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 import numpy as np
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
 
 from firmware_model import regmap as rm
 from firmware_model.kernel import fw_run, fw_step, make_counters, make_state

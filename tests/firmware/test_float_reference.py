@@ -1,15 +1,12 @@
 """Float reference: against the continuous transfer functions, and fixed point against it."""
 from __future__ import annotations
 
-import math
-
 import control
 import numpy as np
 import pytest
 
 from firmware_model import formats as fm
 from firmware_model import regmap as rm
-from firmware_model.kernel import fw_run, make_counters, make_state
 from firmware_model.params import CouplingPd, load_params
 from firmware_model.reference_float import build_float_registers, float_run
 from firmware_model.stimulus import synthetic_adc

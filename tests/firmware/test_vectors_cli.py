@@ -4,7 +4,6 @@ from __future__ import annotations
 import json
 
 import numpy as np
-import pytest
 
 from firmware_model.oracle import OracleController
 from firmware_model.params import registers_from_file

@@ -315,7 +315,7 @@ def run_ticks(m, d, nticks, log_on, out):
     out.nevents[0] = 0
     out.nshape[0] = 0
     out.nenv[0] = 0
-    ncell = m.cell_lam_exp.shape[0]
+    ncell = m.cell_lam_re.shape[0]
     env_every = m.env_every_ticks
     shape_every = max(1, nticks // out.shape_tick.shape[0]) if out.shape_tick.shape[0] > 0 else 0
     fw_total = 0

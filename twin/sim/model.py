@@ -74,18 +74,16 @@ class SimModel(NamedTuple):
     n_z: int                      # modal states kept (one per conjugate pair)
     # speed cells
     cell_width_rad_s: float
-    cell_lam_exp: np.ndarray      # (ncell, n_z) complex: e^{lambda dt}
-    cell_bz: np.ndarray           # (ncell, n_z, NIN) complex
-    cell_cz: np.ndarray           # (ncell, NOUT, n_z) complex (D folded in)
     cell_vd: np.ndarray           # (ncell, 2 n_xi, n_z) complex: x = Re(vd z)
     cell_w: np.ndarray            # (ncell, n_z, 2 n_xi) complex: z = w x
     cell_hcon: np.ndarray         # (ncell, 6, 6) contact compliance over one tick: dq_con(t+dt) per held contact force
-    # the same in real arithmetic, laid out for the kernel's vectorised loops (over the modal states)
-    cell_lam_re: np.ndarray       # (ncell, n_z)
-    cell_lam_im: np.ndarray       # (ncell, n_z)
-    cell_bzT_re: np.ndarray       # (ncell, NIN, n_z)
+    # the modal update in real arithmetic, laid out for the kernel's vectorised loops over the states:
+    # z <- lam z + bz u, y = Re(cz z) with D folded into cz
+    cell_lam_re: np.ndarray       # (ncell, n_z) Re e^{lambda dt}
+    cell_lam_im: np.ndarray       # (ncell, n_z) Im e^{lambda dt}
+    cell_bzT_re: np.ndarray       # (ncell, NIN, n_z) bz transposed, real part
     cell_bzT_im: np.ndarray       # (ncell, NIN, n_z)
-    cell_czT_re: np.ndarray       # (ncell, n_z, NOUT)
+    cell_czT_re: np.ndarray       # (ncell, n_z, NOUT) cz transposed, real part
     cell_czT_im: np.ndarray       # (ncell, n_z, NOUT)
     # speed profile
     seg_tick0: np.ndarray         # (nseg,) int64 first tick of each segment
@@ -370,8 +368,7 @@ def compile_model(rig: RigSpec, scn: Scenario, *, n_cells_min: int = 1, float_co
     window_start = amp.acquisition_s + amp.compute_s
     return SimModel(
         dt_s=dt, n_xi=n, n_z=cells["lam"].shape[1],
-        cell_width_rad_s=width, cell_lam_exp=cells["lam"], cell_bz=cells["bz"], cell_cz=cells["cz"],
-        cell_vd=cells["vd"], cell_w=cells["w"],
+        cell_width_rad_s=width, cell_vd=cells["vd"], cell_w=cells["w"],
         cell_lam_re=cells["lam"].real.copy(), cell_lam_im=cells["lam"].imag.copy(),
         cell_bzT_re=np.ascontiguousarray(cells["bz"].transpose(0, 2, 1).real),
         cell_bzT_im=np.ascontiguousarray(cells["bz"].transpose(0, 2, 1).imag),

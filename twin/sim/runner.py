@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from firmware_model.kernel import make_counters, make_state
+from firmware_model.regmap import COUNTER_NAMES
 from twin import units
 from twin.rig import RigSpec, load_rig
 from twin.scenario import Scenario
@@ -140,7 +141,6 @@ def summarise(scn: Scenario, rig: RigSpec, m: mdl.SimModel, d: kn.SimData, wall_
     defl = {f"node{n}_{loc}": float(d.stats[kn.S_DEFL + i]) for i, (n, loc) in
             enumerate(zip(PAPER_NODES, DEFLECTION_LOCATIONS))}
     limits = {f"node{n}_{loc}": float(gaps[loc]) for n, loc in zip(PAPER_NODES, DEFLECTION_LOCATIONS)}
-    fw_names = __import__("firmware_model.regmap", fromlist=["COUNTER_NAMES"]).COUNTER_NAMES
     return {
         "scenario": scn.name,
         "controller": "float64 reference" if m.float_ctrl else "fixed-point firmware (bit-exact)",
@@ -163,7 +163,7 @@ def summarise(scn: Scenario, rig: RigSpec, m: mdl.SimModel, d: kn.SimData, wall_
         "touchdown_contact_ticks": {loc: int(d.counts[kn.K_CON_T + i]) for i, loc in enumerate(mdl.CONTACT_LOCATIONS)},
         "amb_max_flux_density_t": [float(d.stats[kn.S_B]), float(d.stats[kn.S_B + 1])],
         "amb_saturation_ticks": [int(d.counts[kn.K_SAT_T]), int(d.counts[kn.K_SAT_T + 1])],
-        "fixed_point_counters": {n: int(v) for n, v in zip(fw_names, d.fw_counters)},
+        "fixed_point_counters": {n: int(v) for n, v in zip(COUNTER_NAMES, d.fw_counters)},
         "critical_speeds_rpm": critical_speeds_from_sync(*synchronous_response(m, d)),
         "events_dropped": int(d.counts[kn.K_EV_DROP]),
         "aborted_at_s": (float((d.counts[kn.K_ABORT] - 1) * m.dt_s) if d.counts[kn.K_ABORT] else None),
