@@ -11,7 +11,7 @@ from __future__ import annotations
 from numba import njit
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def sat(v, bits):
     """Saturate ``v`` to a signed ``bits``-wide word.
 
@@ -36,7 +36,7 @@ def sat(v, bits):
     return v
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def sat_count(v, bits, counters, site):
     """:func:`sat`, and add 1 to ``counters[site]`` when it clips."""
     hi = (1 << (bits - 1)) - 1
@@ -50,7 +50,7 @@ def sat_count(v, bits, counters, site):
     return v
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def clamp_count(v, limit, counters, site):
     """Clamp ``v`` to ``[-limit, limit]`` (symmetric), counting clips.
 
@@ -69,7 +69,7 @@ def clamp_count(v, limit, counters, site):
     return v, 0
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def shr_round(v, n):
     """Arithmetic right shift by ``n >= 0`` with round-half-up.
 
@@ -83,7 +83,7 @@ def shr_round(v, n):
     return (v + (1 << (n - 1))) >> n
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def mul(a, b):
     """Product of a 27-bit data word and an 18-bit coefficient.
 
@@ -94,7 +94,7 @@ def mul(a, b):
     return a * b
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def mul_shr(a, m, f):
     """``shr_round(a * m, f)``: one coefficient product site.
 

@@ -26,7 +26,7 @@ NCH = _fm.NCHANNEL
 NS = _rm.NSTATE_CH
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _lp_p(state, idx, counters, u, u_prev, am, af):
     """P-domain delta-form low-pass; returns its output at GP fraction bits."""
     s = state[idx]
@@ -37,7 +37,7 @@ def _lp_p(state, idx, counters, u, u_prev, am, af):
     return shr_round(s, G - GP)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _lp_w(state, idx, counters, v, v_prev, am, af, site):
     """I/U-domain delta-form low-pass (multiplier guard 0); returns its output."""
     s = state[idx]
@@ -47,7 +47,7 @@ def _lp_w(state, idx, counters, v, v_prev, am, af, site):
     return shr_round(s, G)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _position_pid(regs, state, counters, ch, y):
     """C_q,uu / C_q,ll of channel ``ch``: returns the low-passed PID output (I-format)."""
     b = ch // 2
@@ -78,7 +78,7 @@ def _position_pid(regs, state, counters, ch, y):
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _coupling(regs, state, counters, ch, y):
     """PD coupling fed by channel ``ch``'s position; returns its output (I-format).
 
@@ -96,7 +96,7 @@ def _coupling(regs, state, counters, ch, y):
             + mul_shr(dop, regs[rc + _rm.CKDW_M], regs[rc + _rm.CKDW_F]))
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _current_pi(regs, state, counters, ch, icmd, i_code):
     """C_I,uu / C_I,ll of channel ``ch``: returns the duty (counts)."""
     b = ch // 2
@@ -130,7 +130,7 @@ def _current_pi(regs, state, counters, ch, icmd, i_code):
     return duty
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def fw_step(regs, state, counters, adc_in, duty_out):
     """Advance the controller by one 40 kHz main cycle.
 

@@ -52,7 +52,7 @@ def build_float_registers(ps: ParameterSet) -> np.ndarray:
     return f
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _clamp(v, lim):
     if v > lim:
         return lim, 1
@@ -61,14 +61,14 @@ def _clamp(v, lim):
     return v, 0
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _lp(state, idx, u, u_prev, alpha):
     s = state[idx] + alpha * (u + u_prev - 2.0 * state[idx])
     state[idx] = s
     return s
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def float_step(fregs, fstate, adc_in, duty_out):
     """One tick of the float reference (same argument layout as ``fw_step``).
 
@@ -83,8 +83,10 @@ def float_step(fregs, fstate, adc_in, duty_out):
     duty_out : numpy.ndarray
         float64 ``(4,)`` duty in counts (unrounded, clamped to +/-DUTY_MAX).
     """
-    out = np.empty(4)  # outputs of the position stage per channel (C y, A)
-    cpl = np.empty(4)
+    # duty_out first collects each channel's position-stage sum C y (A): its own PID
+    # output plus the coupling from the other bearing (no scratch arrays: no allocation)
+    for ch in range(4):
+        duty_out[ch] = 0.0
     for ch in range(4):
         b = ch // 2
         o = ch * NS
@@ -100,18 +102,18 @@ def float_step(fregs, fstate, adc_in, duty_out):
             lim = fregs[_rm.R_LIM + b * _rm.LIM_STRIDE + _rm.LIM_PINT]
             fstate[o + _rm.S_PINT] = _clamp(fstate[o + _rm.S_PINT] + inc, lim)[0]
         v = p + fstate[o + _rm.S_PINT] + d
-        out[ch] = _lp(fstate, o + _rm.S_PLP, v, fstate[o + _rm.S_PV_PREV], fregs[rb + _rm.PAL_M])
+        duty_out[ch] += _lp(fstate, o + _rm.S_PLP, v, fstate[o + _rm.S_PV_PREV], fregs[rb + _rm.PAL_M])
         fstate[o + _rm.S_PV_PREV] = v
         c = 1 - b
         rc = _rm.R_CPL + c * _rm.CPL_STRIDE
         lp = _lp(fstate, o + _rm.S_CLP, y, yp, fregs[rc + _rm.CA_M])
-        cpl[ch] = fregs[rc + _rm.CKP_M] * lp + fregs[rc + _rm.CKDW_M] * (y - lp)
+        duty_out[ch ^ 2] += fregs[rc + _rm.CKP_M] * lp + fregs[rc + _rm.CKDW_M] * (y - lp)
     for ch in range(4):
         fstate[ch * NS + _rm.S_Y_PREV] = adc_in[ch] * LSB_P
     for ch in range(4):
         b = ch // 2
         o = ch * NS
-        icmd, flag = _clamp(-(out[ch] + cpl[ch ^ 2]),
+        icmd, flag = _clamp(-duty_out[ch],
                             fregs[_rm.R_LIM + b * _rm.LIM_STRIDE + _rm.LIM_ICMD])
         fstate[o + _rm.S_PFLAG] = flag
         fstate[o + _rm.S_ICMD] = icmd

@@ -78,7 +78,8 @@ def test_pwm_coil_matches_ode_solver_and_rl_step():
     samples = []
     ncyc = 400
     for _ in range(ncyc):
-        i, i_mean, lo, hi, y = kn.pwm_coil(i, y, V, t1, t_on, t2, 0.0, R, L, tau_f)
+        i, i_mean, lo, hi, y = kn.pwm_coil(i, y, V, t1, t_on, t2, 0.0, R, L, tau_f,
+                                           kn.segment_decays(t1, t_on, t2, R, L, tau_f))
         samples.append((i, i_mean, hi - lo))
     # independent solution of L i' = u(t) - R i over the same cycles
     ref = solve_ivp(lambda t, x: [(u_of(t) - R * x[0]) / L], (0, ncyc * dt), [0.0],
@@ -100,13 +101,13 @@ def test_sensor_chain_matches_lowpasses_and_fractional_delay(smoke):
     sen = rig.sensors
     for f in (100.0, 1000.0, 3000.0):
         w = 2 * np.pi * f
-        s = np.zeros(3)
+        s = np.zeros((1, 3))
         n = int(round(0.02 / m.dt_s))
         t = np.arange(n + 1) * m.dt_s
         q = np.sin(w * t)
         out = np.zeros(n)
         for k in range(n):
-            out[k] = kn.sensor_step(m, s, q[k], q[k + 1])  # sample taken at t[k+1]
+            out[k] = kn.sensor_step(m.sen_t, m.sen_d, s, 0, q[k], q[k + 1])  # sample taken at t[k+1]
         h = np.prod([1 / (1 + 1j * f / fc) for fc in
                      (sen.analog_lowpass_hz, sen.digital_lowpass_hz, sen.antialias_lowpass_hz)])
         h *= np.exp(-1j * w * sen.delay_s)

@@ -249,7 +249,7 @@ def compile_amb(spec: AmbSpec) -> np.ndarray:
     return p
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _pole_gap(p, dx, dy, k):
     """Effective gap of pole k (m): guarded air gap plus iron share."""
     g = p[AMB_GAP_M] - dx * p[AMB_POLE_COS + k] - dy * p[AMB_POLE_SIN + k]
@@ -258,14 +258,14 @@ def _pole_gap(p, dx, dy, k):
     return g + p[AMB_IRON_GAP_M]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _pole_mmf(p, ic_x, ic_y, i_b, k):
     """MMF of pole k (A): bias plus control winding, ``s_p (N/2)(I_B + w_p I_c)``."""
     return p[AMB_POLE_SIGN + k] * p[AMB_TURNS_PER_POLE] * (
         i_b + p[AMB_POLE_WX + k] * ic_x + p[AMB_POLE_WY + k] * ic_y)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _poles(p, dx, dy, ic_x, ic_y, i_b):
     """Pole permeances per area mu0/g_eff (H/m^2) and MMFs (A), as two 8-tuples."""
     mu0 = 4e-7 * np.pi
@@ -280,7 +280,7 @@ def _poles(p, dx, dy, ic_x, ic_y, i_b):
     return a, m
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _sat(b_lin, inv_bsat):
     """Saturated flux density ``B_lin (1 + u^4)^(-1/4)``, u = B_lin/B_sat, and dB/dB_lin."""
     u = b_lin * inv_bsat
@@ -290,7 +290,7 @@ def _sat(b_lin, inv_bsat):
     return b_lin * r, r * r2 * r2
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _network(p, a, m):
     """Solve the network: yoke-rotor potential V (A) and the raw pole sums.
 
@@ -358,7 +358,7 @@ def _network(p, a, m):
     return v, sx, sy, bmax
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def amb_force(p, dx, dy, ic_x, ic_y, i_b):
     """Nonlinear force of one radial AMB on the rotor (8-pole reluctance network).
 

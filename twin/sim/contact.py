@@ -12,7 +12,7 @@ from numba import njit
 from twin.sim import model as mdl
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _output_row(czT_re, czT_im, row, zr, zi):
     """One output ``Re(cz[row] z)`` from the split modal state."""
     acc = 0.0
@@ -21,7 +21,7 @@ def _output_row(czT_re, czT_im, row, zr, zi):
     return acc
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def contact_forces(czT_re, czT_im, H, y, zr, zi, u, cs, race_omega, gaps, radius, race_inertia, k_c, c_c, mu,
                    omega, dt):
     """Contact forces at the touchdown bearings and the specimen catcher, implicit in the normal.

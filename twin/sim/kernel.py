@@ -28,6 +28,15 @@ from typing import NamedTuple
 
 import numpy as np
 from numba import njit
+from numba.core.options import DefaultOptions
+
+# The tick loop compiled without reference counting: arrays that numba's inliner
+# hands to helpers otherwise get an atomic incref/decref pair per use, ~20 % of a
+# tick even with every array hoisted into a local. Safe here because the kernel
+# allocates nothing and every array it touches is owned by the caller's tuples for
+# the whole call. ``_nrt`` is numba's own (underscore) option; without it the
+# kernel compiles as usual, only slower.
+_NO_REFCOUNT = {"_nrt": False} if hasattr(DefaultOptions, "_nrt") else {}
 
 from firmware_model.kernel import fw_step
 from firmware_model.reference_float import float_step
@@ -114,7 +123,7 @@ class BlockOut(NamedTuple):
     nenv: np.ndarray          # (1,) int64
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _uniform(rng):
     """splitmix64 (Steele et al. 2014): a uniform in (0, 1); state in ``rng[0]``."""
     rng[0] += np.uint64(0x9E3779B97F4A7C15)
@@ -125,7 +134,7 @@ def _uniform(rng):
     return (float(z >> np.uint64(11)) + 0.5) * (1.0 / 9007199254740992.0)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _gauss_pair(rng):
     """Two independent standard normals (Box-Muller)."""
     r = math.sqrt(-2.0 * math.log(_uniform(rng)))
@@ -133,28 +142,40 @@ def _gauss_pair(rng):
     return r * math.cos(t), r * math.sin(t)
 
 
-@njit(cache=True)
-def speed_phase(m, tick, t_s):
-    """Spin speed (rad/s), acceleration (rad/s^2) and angle (rad) of the profile at ``t_s``."""
-    nseg = m.seg_tick0.shape[0]
-    s = nseg - 1
-    while s > 0 and tick < m.seg_tick0[s]:
+@njit(cache=True, inline="always")
+def profile_at(seg_tick0, seg_omega0, seg_alpha, seg_phi0, dt, tick, t_s):
+    """Spin speed (rad/s), acceleration (rad/s^2) and angle (rad) of the profile at ``t_s``.
+
+    Piecewise constant acceleration: ``Omega = Omega_0 + a tau``, ``phi = phi_0 +
+    Omega_0 tau + a tau^2 / 2`` in the segment holding ``tick``.
+    """
+    s = seg_tick0.shape[0] - 1
+    while s > 0 and tick < seg_tick0[s]:
         s -= 1
-    tau = t_s - m.seg_tick0[s] * m.dt_s
-    a = m.seg_alpha[s]
-    w = m.seg_omega0[s] + a * tau
-    phi = m.seg_phi0[s] + m.seg_omega0[s] * tau + 0.5 * a * tau * tau
+    tau = t_s - seg_tick0[s] * dt
+    a = seg_alpha[s]
+    w = seg_omega0[s] + a * tau
+    phi = seg_phi0[s] + seg_omega0[s] * tau + 0.5 * a * tau * tau
     return w, a, phi
 
 
 @njit(cache=True)
-def pwm_coil(i0, y0, u_on, t1, t_on, t2, e_emf, r_ohm, l_h, tau_f):
+def speed_phase(m, tick, t_s):
+    """:func:`profile_at` of the model's speed profile (for callers outside the kernel)."""
+    return profile_at(m.seg_tick0, m.seg_omega0, m.seg_alpha, m.seg_phi0, m.dt_s, tick, t_s)
+
+
+@njit(cache=True, inline="always")
+def pwm_coil(i0, y0, u_on, t1, t_on, t2, e_emf, r_ohm, l_h, tau_f, decay):
     """Exact control-coil current over one main cycle of three constant-voltage segments.
 
     ``L I' = u - R I - e`` per segment (0 V for ``t1``, ``u_on`` for ``t_on``, 0 V
     for ``t2``): ``I(h) = I_ss + (I0 - I_ss) e^{-h R/L}``, ``I_ss = (u - e)/R``.
     The anti-alias low-pass ``y' = (I - y)/tau_f`` is driven by the current,
     taken as linear within a segment (its curvature ``h/tau_L < 1e-3`` is negligible).
+    ``decay`` holds the segments' factors ``(e^{-t1 R/L}, e^{-t_on R/L},
+    e^{-t2 R/L}, e^{-t1/tau_f}, e^{-t_on/tau_f}, e^{-t2/tau_f})``
+    (:func:`segment_decays`; the kernel gets them with two exponentials per coil).
 
     Returns
     -------
@@ -179,11 +200,11 @@ def pwm_coil(i0, y0, u_on, t1, t_on, t2, e_emf, r_ohm, l_h, tau_f):
             u = 0.0
         if h <= 0.0:
             continue
-        a = math.exp(-h * r_ohm / l_h)
+        a = decay[seg]
         iss = (u - e_emf) / r_ohm
         i1 = iss + (i - iss) * a
         integral += iss * h + (i - iss) * (l_h / r_ohm) * (1.0 - a)
-        af = math.exp(-h / tau_f)
+        af = decay[3 + seg]
         slope = (i1 - i) / h
         y = i1 - tau_f * slope + (y - i + tau_f * slope) * af
         i = i1
@@ -195,20 +216,41 @@ def pwm_coil(i0, y0, u_on, t1, t_on, t2, e_emf, r_ohm, l_h, tau_f):
     return i, integral / total, imin, imax, y
 
 
+@njit(cache=True, inline="always")
+def segment_decays(t1, t_on, t2, r_ohm, l_h, tau_f):
+    """The six decay factors :func:`pwm_coil` takes, from six exponentials (any segment lengths)."""
+    return (math.exp(-t1 * r_ohm / l_h), math.exp(-t_on * r_ohm / l_h), math.exp(-t2 * r_ohm / l_h),
+            math.exp(-t1 / tau_f), math.exp(-t_on / tau_f), math.exp(-t2 / tau_f))
+
+
+@njit(cache=True, inline="always")
+def centred_decays(t_on, edge, r_ohm, l_h, tau_f):
+    """:func:`segment_decays` for a pulse centred in the PWM window, from two exponentials.
+
+    With the window centre ``c`` the segments are ``t1 = c - t_on/2`` and
+    ``t2 = (dt - c) - t_on/2``, so ``e^{-t1 x} = e^{-c x} q``, ``e^{-t2 x} =
+    e^{-(dt-c) x} q`` and ``e^{-t_on x} = 1/q^2`` with ``q = e^{t_on x/2}``;
+    ``edge`` holds ``(e^{-c R/L}, e^{-(dt-c) R/L}, e^{-c/tau_f}, e^{-(dt-c)/tau_f})``.
+    """
+    q = math.exp(0.5 * t_on * r_ohm / l_h)
+    qf = math.exp(0.5 * t_on / tau_f)
+    return (edge[0] * q, 1.0 / (q * q), edge[1] * q, edge[2] * qf, 1.0 / (qf * qf), edge[3] * qf)
+
+
 @njit(cache=True)
-def _event(out, tick, kind, channel, value, counts):
-    j = out.nevents[0]
-    if j < out.events.shape[0]:
-        out.events[j, 0] = tick
-        out.events[j, 1] = kind
-        out.events[j, 2] = channel
-        out.events[j, 3] = value
-        out.nevents[0] = j + 1
+def _event(events, nevents, tick, kind, channel, value, counts):
+    j = nevents[0]
+    if j < events.shape[0]:
+        events[j, 0] = tick
+        events[j, 1] = kind
+        events[j, 2] = channel
+        events[j, 3] = value
+        nevents[0] = j + 1
     else:
         counts[K_EV_DROP] += 1
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _outputs(czT_re, czT_im, zr, zi, y):
     """``y = Re(cz z)`` from the split modal state (``czT`` is ``cz`` transposed, D factors folded in).
 
@@ -243,7 +285,7 @@ def _change_cell(vd_old, w_new, zr, zi, x):
         zi[j] = ai
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _add_input(bzT_re, bzT_im, r, value, zr, zi):
     """``z += bz[:, r] value`` for one held input."""
     for j in range(zr.shape[0]):
@@ -251,56 +293,58 @@ def _add_input(bzT_re, bzT_im, r, value, zr, zi):
         zi[j] += bzT_im[r, j] * value
 
 
-@njit(cache=True)
-def sensor_step(m, s, q_old, q_new):
+@njit(cache=True, inline="always")
+def sensor_step(sen_t, sen_d, s, ch, q_old, q_new):
     """Advance one position channel's sensor chain by a tick; return the next ADC sample (m).
 
     The chain (analog 50 kHz, digital 10 kHz, anti-alias 5.6 kHz low-passes,
-    states ``s`` (3,), updated in place) is driven by the relative position
+    states ``s[ch]`` of ``s`` (4, 3), updated in place) is driven by the relative position
     as a straight line from ``q_old`` (at ``t_k``) to ``q_new`` (at ``t_k + dt``)
-    and integrated exactly. The sample the ADC takes at ``t_k + dt`` is the
-    chain's output at ``t_k + dt - tau`` (the evaluation unit's delay ``tau``),
-    which lies inside this tick.
+    and integrated exactly (``sen_t = [E11 | E12 | E13]`` over one tick). The
+    sample the ADC takes at ``t_k + dt`` is the chain's output at ``t_k + dt - tau``
+    (the evaluation unit's delay ``tau``), which lies inside this tick: ``sen_d``
+    is the output row of the same matrices over ``dt - tau``.
     """
     r = q_new - q_old
-    nxt = m.sen_e12_d[2] * q_old + m.sen_e13_d[2] * r
-    for j in range(3):
-        nxt += m.sen_e11_d[2, j] * s[j]
-    s0 = m.sen_e12_t[0] * q_old + m.sen_e13_t[0] * r
-    s1 = m.sen_e12_t[1] * q_old + m.sen_e13_t[1] * r
-    s2 = m.sen_e12_t[2] * q_old + m.sen_e13_t[2] * r
-    for j in range(3):
-        s0 += m.sen_e11_t[0, j] * s[j]
-        s1 += m.sen_e11_t[1, j] * s[j]
-        s2 += m.sen_e11_t[2, j] * s[j]
-    s[0] = s0
-    s[1] = s1
-    s[2] = s2
+    s0 = s[ch, 0]
+    s1 = s[ch, 1]
+    s2 = s[ch, 2]
+    nxt = sen_d[0] * s0 + sen_d[1] * s1 + sen_d[2] * s2 + sen_d[3] * q_old + sen_d[4] * r
+    n0 = sen_t[0, 0] * s0 + sen_t[0, 1] * s1 + sen_t[0, 2] * s2 + sen_t[0, 3] * q_old + sen_t[0, 4] * r
+    n1 = sen_t[1, 0] * s0 + sen_t[1, 1] * s1 + sen_t[1, 2] * s2 + sen_t[1, 3] * q_old + sen_t[1, 4] * r
+    n2 = sen_t[2, 0] * s0 + sen_t[2, 1] * s1 + sen_t[2, 2] * s2 + sen_t[2, 3] * q_old + sen_t[2, 4] * r
+    s[ch, 0] = n0
+    s[ch, 1] = n1
+    s[ch, 2] = n2
     return nxt
 
 
-@njit(cache=True)
-def harmonics(phi, out):
+@njit(cache=True, inline="always")
+def harmonics(cos_phi, sin_phi, out):
     """``out[k] = e^{j (k+2) phi}``: the spin harmonics 2x, 3x, ... of the runout model."""
-    e1 = complex(math.cos(phi), math.sin(phi))
+    e1 = complex(cos_phi, sin_phi)
     p = e1 * e1
     for k in range(out.shape[0]):
         out[k] = p
         p *= e1
 
 
-@njit(cache=True)
-def runout(coef, harm):
-    """Target runout (m) of one sensor channel: ``Re(sum c_h e^{j h phi})`` (scratches, paper 3.1)."""
+@njit(cache=True, inline="always")
+def runout(coef, ch, harm):
+    """Target runout (m) of sensor channel ``ch``: ``Re(sum c_h e^{j h phi})`` (scratches, paper 3.1)."""
     acc = 0.0
-    for k in range(coef.shape[0]):
-        acc += coef[k].real * harm[k].real - coef[k].imag * harm[k].imag
+    for k in range(coef.shape[1]):
+        acc += coef[ch, k].real * harm[k].real - coef[ch, k].imag * harm[k].imag
     return acc
 
 
-@njit(cache=True)
+@njit(cache=True, **_NO_REFCOUNT)
 def run_ticks(m, d, nticks, log_on, out):
     """Advance the run by ``nticks`` main cycles, writing logs/envelopes/events into ``out``.
+
+    Every array the loop touches is taken out of the tuples into a local first
+    (with reference counting, reading an array field of a tuple inside the loop
+    cost an atomic update per access: ~40 % of the time per tick).
 
     Parameters
     ----------
@@ -312,139 +356,182 @@ def run_ticks(m, d, nticks, log_on, out):
     out : BlockOut
     """
     dt = m.dt_s
-    out.nevents[0] = 0
-    out.nshape[0] = 0
-    out.nenv[0] = 0
+    # --- model arrays and scalars
+    seg_tick0, seg_omega0, seg_alpha, seg_phi0 = m.seg_tick0, m.seg_omega0, m.seg_alpha, m.seg_phi0
+    sw_tick, sw_set, set_bias_a = m.sw_tick, m.sw_set, m.set_bias_a
+    set_coil_l_h, set_coil_kind = m.set_coil_l_h, m.set_coil_kind
+    fault_kind, fault_tick0, fault_tick1 = m.fault_kind, m.fault_tick0, m.fault_tick1
+    fault_channel, fault_value = m.fault_channel, m.fault_value
+    inj_amp_v, amb_p, runout_c = m.inj_amp_v, m.amb_p, m.runout
+    sen_t, sen_d = m.sen_t, m.sen_d
+    con_gap, con_radius, con_inertia = m.con_gap_m, m.con_radius_m, m.con_race_inertia
+    noise_on, pos_noise, cur_noise = m.noise_on, m.pos_noise_m, m.cur_noise_a
+    pos_lsb, cur_lsb = m.pos_lsb_m, m.cur_lsb_a
+    counts_per_cycle, duty_max = m.duty_counts_per_cycle, m.duty_max
+    window_start, window = m.window_start_s, m.window_s
+    r_coil, tau_aa, k_ref = m.coil_r_ohm, m.aa_tau_s, m.k_ref_n_per_m
+    float_ctrl = m.float_ctrl
     ncell = m.cell_lam_re.shape[0]
     env_every = m.env_every_ticks
-    shape_every = max(1, nticks // out.shape_tick.shape[0]) if out.shape_tick.shape[0] > 0 else 0
+    abort_m = m.abort_deflection_m
+    # --- state arrays
+    zr, zi, y, u = d.zr, d.zi, d.y, d.u
+    coil_i, cur_filt, sen_s, sen_in, pos_next = d.coil_i, d.cur_filt, d.sen_s, d.sen_in, d.pos_next
+    fw_state, fw_counters, fw_fstate = d.fw_state, d.fw_counters, d.fw_fstate
+    adc, duty, duty_f, means = d.adc, d.duty, d.duty_f, d.cycle
+    rng, flags, stats, counts = d.rng, d.flags, d.stats, d.counts
+    sync_acc, sync_n, env_acc, harm = d.sync_acc, d.sync_n, d.env_acc, d.harm
+    race_omega, con_scratch = d.race_omega, d.con_scratch
+    # --- block outputs
+    events, nevents = out.events, out.nevents
+    log_adc, log_f, log_defl, log_duty, log_speed = out.log_adc, out.log_f, out.log_defl, out.log_duty, out.log_speed
+    env_out, shape_xi, shape_tick = out.env, out.shape_xi, out.shape_tick
+    nevents[0] = 0
+    out.nshape[0] = 0
+    out.nenv[0] = 0
+    nenv = 0
+    nshape = 0
+    shape_every = max(1, nticks // shape_tick.shape[0]) if shape_tick.shape[0] > 0 else 0
     fw_total = 0
-    for q in range(d.fw_counters.shape[0]):
-        fw_total += d.fw_counters[q]
+    for q in range(fw_counters.shape[0]):
+        fw_total += fw_counters[q]
+    # views of the current speed cell and register set, renewed only when they change
+    c = d.cell[0]
+    lr, li = m.cell_lam_re[c], m.cell_lam_im[c]
+    bzr, bzi = m.cell_bzT_re[c], m.cell_bzT_im[c]
+    czr, czi = m.cell_czT_re[c], m.cell_czT_im[c]
+    hcon = m.cell_hcon[c]
+    s = d.set_idx[0]
+    sw_pos = d.sw_pos[0]
+    regs, fregs, edge = m.regs[s], m.fregs[s], m.set_pwm_edge[s]
+    tick = d.tick[0]
     for kk in range(nticks):
-        tick = d.tick[0]
         t = tick * dt
         # --- schedule: register set switches and faults
-        while tick >= m.sw_tick[d.sw_pos[0]]:
-            d.set_idx[0] = m.sw_set[d.sw_pos[0]]
-            d.sw_pos[0] += 1
-            _event(out, tick, E_STEP, d.set_idx[0], m.set_bias_a[d.set_idx[0]], d.counts)
-        s = d.set_idx[0]
-        i_b = m.set_bias_a[s]
+        while tick >= sw_tick[sw_pos]:
+            s = sw_set[sw_pos]
+            sw_pos += 1
+            regs, fregs, edge = m.regs[s], m.fregs[s], m.set_pwm_edge[s]
+            _event(events, nevents, tick, E_STEP, s, set_bias_a[s], counts)
+        i_b = set_bias_a[s]
         supply = m.supply_v
         lost = -1
         ctrl_off = False
         frag_on = False
-        for f in range(m.fault_kind.shape[0]):
-            if m.fault_tick0[f] <= tick < m.fault_tick1[f]:
-                if tick == m.fault_tick0[f]:
-                    _event(out, tick, E_FAULT, m.fault_kind[f], m.fault_value[f], d.counts)
-                kind = m.fault_kind[f]
+        for f in range(fault_kind.shape[0]):
+            if fault_tick0[f] <= tick < fault_tick1[f]:
+                if tick == fault_tick0[f]:
+                    _event(events, nevents, tick, E_FAULT, fault_kind[f], fault_value[f], counts)
+                kind = fault_kind[f]
                 if kind == mdl.F_SENSOR_LOST:
-                    lost = m.fault_channel[f]
+                    lost = fault_channel[f]
                 elif kind == mdl.F_SUPPLY_DIP:
-                    supply = m.fault_value[f]
+                    supply = fault_value[f]
                 elif kind == mdl.F_UNBALANCE_JUMP:
                     frag_on = True
                 else:
                     ctrl_off = True
         # --- 1. sense: ADC codes of position and current
         for ch in range(4):
-            v = d.pos_next[ch]
-            ic = d.cur_filt[ch]
-            if m.noise_on:
-                g1, g2 = _gauss_pair(d.rng)
-                v += m.pos_noise_m * g1
-                ic += m.cur_noise_a * g2
-            code = int(round(v / m.pos_lsb_m))
+            v = pos_next[ch]
+            ic = cur_filt[ch]
+            if noise_on:
+                g1, g2 = _gauss_pair(rng)
+                v += pos_noise * g1
+                ic += cur_noise * g2
+            code = int(round(v / pos_lsb))
             code = min(max(code, -32768), 32767)
-            d.adc[ch] = 0 if ch == lost else code
-            code = int(round(ic / m.cur_lsb_a))
-            d.adc[4 + ch] = min(max(code, -32768), 32767)
+            adc[ch] = 0 if ch == lost else code
+            code = int(round(ic / cur_lsb))
+            adc[4 + ch] = min(max(code, -32768), 32767)
         # --- 2. firmware (bit-exact fixed point, or the float reference for comparison)
-        if m.float_ctrl:
-            float_step(m.fregs[s], d.fw_fstate, d.adc, d.duty_f)
+        if float_ctrl:
+            float_step(fregs, fw_fstate, adc, duty_f)
             for ch in range(4):
-                d.duty[ch] = int(round(d.duty_f[ch]))
+                duty[ch] = int(round(duty_f[ch]))
         else:
-            fw_step(m.regs[s], d.fw_state, d.fw_counters, d.adc, d.duty)
+            fw_step(regs, fw_state, fw_counters, adc, duty)
             for ch in range(4):
-                d.duty_f[ch] = d.duty[ch]
+                duty_f[ch] = duty[ch]
         if ctrl_off:
             for ch in range(4):
-                d.duty[ch] = 0
-                d.duty_f[ch] = 0.0
-        # --- 3. amplifier and coils over this cycle
-        l_h = m.set_coil_l_h[s]
-        k_ind = m.set_coil_kind[s]
-        means = d.cycle  # mean currents (0:4), ripple (4:8), mean voltages (8:12) of this cycle
+                duty[ch] = 0
+                duty_f[ch] = 0.0
+        # --- 3. amplifier and coils over this cycle: means holds the mean currents (0:4),
+        # ripples (4:8) and mean voltages (8:12) of this cycle
+        l_h = set_coil_l_h[s]
+        k_ind = set_coil_kind[s]
         for ch in range(4):
-            t_on = abs(d.duty_f[ch]) * dt / m.duty_counts_per_cycle
-            t1 = m.window_start_s + 0.5 * (m.window_s - t_on)
-            t2 = dt - t1 - t_on
-            if m.inj_amp_v[ch] != 0.0:
+            if inj_amp_v[ch] != 0.0:
                 # U_d: a test voltage added to the set voltage before the PWM (paper 3.1)
-                u_set = d.duty_f[ch] * supply / m.duty_counts_per_cycle + m.inj_amp_v[ch] * math.sin(m.inj_omega_rad_s * t)
-                t_on = min(abs(u_set) / supply, m.window_s / dt) * dt
-                t1 = m.window_start_s + 0.5 * (m.window_s - t_on)
-                t2 = dt - t1 - t_on
+                u_set = duty_f[ch] * supply / counts_per_cycle + inj_amp_v[ch] * math.sin(m.inj_omega_rad_s * t)
+                t_on = min(abs(u_set) / supply, window / dt) * dt
                 u_on = supply if u_set >= 0 else -supply
             else:
-                u_on = supply if d.duty_f[ch] >= 0 else -supply
-            e = k_ind * d.y[mdl.Y_AMB_V + ch]
-            i_end, i_avg, i_lo, i_hi, y_end = pwm_coil(d.coil_i[ch], d.cur_filt[ch], u_on, t1, t_on, t2, e,
-                                                       m.coil_r_ohm, l_h, m.aa_tau_s)
+                t_on = abs(duty_f[ch]) * dt / counts_per_cycle
+                u_on = supply if duty_f[ch] >= 0 else -supply
+            t1 = window_start + 0.5 * (window - t_on)
+            t2 = dt - t1 - t_on
+            decay = centred_decays(t_on, edge, r_coil, l_h, tau_aa)
+            e = k_ind * y[mdl.Y_AMB_V + ch]
+            i_end, i_avg, i_lo, i_hi, y_end = pwm_coil(coil_i[ch], cur_filt[ch], u_on, t1, t_on, t2, e,
+                                                       r_coil, l_h, tau_aa, decay)
             means[ch] = i_avg
             means[4 + ch] = i_hi - i_lo
             means[8 + ch] = u_on * t_on / dt
             if log_on:
-                out.log_f[kk, LF_IC, ch] = d.coil_i[ch]
-                out.log_f[kk, LF_RIPPLE, ch] = i_hi - i_lo
-                out.log_f[kk, LF_U, ch] = u_on * t_on / dt
-            d.coil_i[ch] = i_end
-            d.cur_filt[ch] = y_end
+                log_f[kk, LF_IC, ch] = coil_i[ch]
+                log_f[kk, LF_RIPPLE, ch] = i_hi - i_lo
+                log_f[kk, LF_U, ch] = u_on * t_on / dt
+            coil_i[ch] = i_end
+            cur_filt[ch] = y_end
         # --- 4. forces at the midpoint
-        w_mid, alpha, phi_mid = speed_phase(m, tick, t + 0.5 * dt)
+        w_mid, alpha, phi_mid = profile_at(seg_tick0, seg_omega0, seg_alpha, seg_phi0, dt, tick, t + 0.5 * dt)
         cnew = int(w_mid / m.cell_width_rad_s + 0.5)
         if cnew > ncell - 1:
             cnew = ncell - 1
-        if cnew != d.cell[0]:
-            _change_cell(m.cell_vd[d.cell[0]], m.cell_w[cnew], d.zr, d.zi, d.x_scratch)
-            d.cell[0] = cnew
-            _outputs(m.cell_czT_re[cnew], m.cell_czT_im[cnew], d.zr, d.zi, d.y)
-        u = d.u
+        if cnew != c:
+            _change_cell(m.cell_vd[c], m.cell_w[cnew], zr, zi, d.x_scratch)
+            c = cnew
+            lr, li = m.cell_lam_re[c], m.cell_lam_im[c]
+            bzr, bzi = m.cell_bzT_re[c], m.cell_bzT_im[c]
+            czr, czi = m.cell_czT_re[c], m.cell_czT_im[c]
+            hcon = m.cell_hcon[c]
+            _outputs(czr, czi, zr, zi, y)
         for b in range(2):
-            dx = d.y[mdl.Y_AMB + 2 * b] + 0.5 * dt * d.y[mdl.Y_AMB_V + 2 * b]
-            dy = d.y[mdl.Y_AMB + 2 * b + 1] + 0.5 * dt * d.y[mdl.Y_AMB_V + 2 * b + 1]
-            fx, fy, bmax = amb_force(m.amb_p, dx, dy, means[2 * b], means[2 * b + 1], i_b)
-            u[mdl.U_AMB + 2 * b] = fx + m.k_ref_n_per_m * dx
-            u[mdl.U_AMB + 2 * b + 1] = fy + m.k_ref_n_per_m * dy
-            if bmax > d.stats[S_B + b]:
-                d.stats[S_B + b] = bmax
+            dx = y[mdl.Y_AMB + 2 * b] + 0.5 * dt * y[mdl.Y_AMB_V + 2 * b]
+            dy = y[mdl.Y_AMB + 2 * b + 1] + 0.5 * dt * y[mdl.Y_AMB_V + 2 * b + 1]
+            fx, fy, bmax = amb_force(amb_p, dx, dy, means[2 * b], means[2 * b + 1], i_b)
+            u[mdl.U_AMB + 2 * b] = fx + k_ref * dx
+            u[mdl.U_AMB + 2 * b + 1] = fy + k_ref * dy
+            if bmax > stats[S_B + b]:
+                stats[S_B + b] = bmax
             if bmax > m.bsat_count_t:
-                d.counts[K_SAT_T + b] += 1
+                counts[K_SAT_T + b] += 1
         c_phi = math.cos(phi_mid)
         s_phi = math.sin(phi_mid)
-        u[mdl.U_UNB] = (w_mid * w_mid * c_phi + alpha * s_phi) * m.unbalance_scale
-        u[mdl.U_UNB + 1] = (w_mid * w_mid * s_phi - alpha * c_phi) * m.unbalance_scale
-        u[mdl.U_FRAG] = (w_mid * w_mid * c_phi + alpha * s_phi) if frag_on else 0.0
-        u[mdl.U_FRAG + 1] = (w_mid * w_mid * s_phi - alpha * c_phi) if frag_on else 0.0
+        ua = w_mid * w_mid * c_phi + alpha * s_phi
+        ub = w_mid * w_mid * s_phi - alpha * c_phi
+        u[mdl.U_UNB] = ua * m.unbalance_scale
+        u[mdl.U_UNB + 1] = ub * m.unbalance_scale
+        u[mdl.U_FRAG] = ua if frag_on else 0.0
+        u[mdl.U_FRAG + 1] = ub if frag_on else 0.0
         # --- log the state at t_k (before the step)
         if log_on:
             for ch in range(4):
-                out.log_adc[kk, ch] = d.adc[ch]
-                out.log_adc[kk, 4 + ch] = d.adc[4 + ch]
-                out.log_f[kk, LF_POS, ch] = d.adc[ch] * m.pos_lsb_m
-                out.log_duty[kk, ch] = d.duty[ch]
-            out.log_defl[kk, 0] = d.y[mdl.Y_CON]
-            out.log_defl[kk, 1] = d.y[mdl.Y_CON + 1]
+                log_adc[kk, ch] = adc[ch]
+                log_adc[kk, 4 + ch] = adc[4 + ch]
+                log_f[kk, LF_POS, ch] = adc[ch] * pos_lsb
+                log_duty[kk, ch] = duty[ch]
+            log_defl[kk, 0] = y[mdl.Y_CON]
+            log_defl[kk, 1] = y[mdl.Y_CON + 1]
             for r in range(4):
-                out.log_defl[kk, 2 + r] = d.y[mdl.Y_AMB + r]
+                log_defl[kk, 2 + r] = y[mdl.Y_AMB + r]
             for r in range(4):
-                out.log_defl[kk, 6 + r] = d.y[mdl.Y_CON + 2 + r]
-            w_t, _, _ = speed_phase(m, tick, t)
-            out.log_speed[kk, 0] = w_t
-            out.log_speed[kk, 1] = i_b
+                log_defl[kk, 6 + r] = y[mdl.Y_CON + 2 + r]
+            w_t, _, _ = profile_at(seg_tick0, seg_omega0, seg_alpha, seg_phi0, dt, tick, t)
+            log_speed[kk, 0] = w_t
+            log_speed[kk, 1] = i_b
         # --- statistics on t_k
         for loc in range(5):
             if loc == 0:
@@ -457,45 +544,38 @@ def run_ticks(m, d, nticks, log_on, out):
                 a0 = mdl.Y_CON + 2
             else:
                 a0 = mdl.Y_CON + 4
-            rr = math.sqrt(d.y[a0] ** 2 + d.y[a0 + 1] ** 2)
-            if not rr < m.abort_deflection_m:  # also catches NaN
-                d.counts[K_ABORT] = tick + 1
-            if rr > d.stats[S_DEFL + loc]:
-                d.stats[S_DEFL + loc] = rr
-            if rr > d.env_acc[2 + loc]:
-                d.env_acc[2 + loc] = rr
+            rr = math.sqrt(y[a0] ** 2 + y[a0 + 1] ** 2)
+            if not rr < abort_m:  # also catches NaN
+                counts[K_ABORT] = tick + 1
+            if rr > stats[S_DEFL + loc]:
+                stats[S_DEFL + loc] = rr
+            if rr > env_acc[2 + loc]:
+                env_acc[2 + loc] = rr
         for ch in range(4):
-            ia = abs(d.coil_i[ch])
-            if ia > d.stats[S_IC + ch]:
-                d.stats[S_IC + ch] = ia
-            if ia > d.env_acc[7 + ch]:
-                d.env_acc[7 + ch] = ia
-            ua = abs(means[8 + ch])
-            if ua > d.stats[S_U + ch]:
-                d.stats[S_U + ch] = ua
-            if ua > d.env_acc[11 + ch]:
-                d.env_acc[11 + ch] = ua
+            ia = abs(coil_i[ch])
+            if ia > stats[S_IC + ch]:
+                stats[S_IC + ch] = ia
+            if ia > env_acc[7 + ch]:
+                env_acc[7 + ch] = ia
+            uabs = abs(means[8 + ch])
+            if uabs > stats[S_U + ch]:
+                stats[S_U + ch] = uabs
+            if uabs > env_acc[11 + ch]:
+                env_acc[11 + ch] = uabs
             over = abs(means[ch]) > i_b
             if over:
-                d.counts[K_ILIM_T + ch] += 1
-                if d.flags[3 + ch] == 0:
-                    d.counts[K_ILIM_ON + ch] += 1
-                    _event(out, tick, E_CURRENT_LIMIT, ch, means[ch], d.counts)
-            d.flags[3 + ch] = 1 if over else 0
-            at_lim = abs(d.duty_f[ch]) >= m.duty_max
+                counts[K_ILIM_T + ch] += 1
+                if flags[3 + ch] == 0:
+                    counts[K_ILIM_ON + ch] += 1
+                    _event(events, nevents, tick, E_CURRENT_LIMIT, ch, means[ch], counts)
+            flags[3 + ch] = 1 if over else 0
+            at_lim = abs(duty_f[ch]) >= duty_max
             if at_lim:
-                d.counts[K_ULIM_T + ch] += 1
-                if d.flags[7 + ch] == 0:
-                    _event(out, tick, E_VOLTAGE_LIMIT, ch, means[8 + ch], d.counts)
-            d.flags[7 + ch] = 1 if at_lim else 0
+                counts[K_ULIM_T + ch] += 1
+                if flags[7 + ch] == 0:
+                    _event(events, nevents, tick, E_VOLTAGE_LIMIT, ch, means[8 + ch], counts)
+            flags[7 + ch] = 1 if at_lim else 0
         # --- 5. integrate the mechanics exactly over the tick (contact forces implicit, below)
-        c = d.cell[0]
-        lr = m.cell_lam_re[c]
-        li = m.cell_lam_im[c]
-        bzr = m.cell_bzT_re[c]
-        bzi = m.cell_bzT_im[c]
-        zr = d.zr
-        zi = d.zi
         for j in range(zr.shape[0]):
             tr = lr[j] * zr[j] - li[j] * zi[j]
             zi[j] = lr[j] * zi[j] + li[j] * zr[j]
@@ -507,69 +587,74 @@ def run_ticks(m, d, nticks, log_on, out):
         if frag_on:
             _add_input(bzr, bzi, mdl.U_FRAG, u[mdl.U_FRAG], zr, zi)
             _add_input(bzr, bzi, mdl.U_FRAG + 1, u[mdl.U_FRAG + 1], zr, zi)
-        if contact_forces(m.cell_czT_re[c], m.cell_czT_im[c], m.cell_hcon[c], d.y, zr, zi, u, d.con_scratch,
-                          d.race_omega, m.con_gap_m, m.con_radius_m, m.con_race_inertia, m.con_k, m.con_c,
-                          m.con_mu, w_mid, dt):
+        if contact_forces(czr, czi, hcon, y, zr, zi, u, con_scratch, race_omega, con_gap, con_radius,
+                          con_inertia, m.con_k, m.con_c, m.con_mu, w_mid, dt):
             for r in range(mdl.U_CONTACT, mdl.U_CONTACT + 6):
                 _add_input(bzr, bzi, r, u[r], zr, zi)
         for j in range(3):
             on = u[mdl.U_CONTACT + 2 * j] != 0.0 or u[mdl.U_CONTACT + 2 * j + 1] != 0.0
             if on:
-                d.counts[K_CON_T + j] += 1
-                if d.flags[j] == 0:
-                    d.counts[K_CON_ON + j] += 1
-                    _event(out, tick, E_CONTACT, j, math.hypot(u[mdl.U_CONTACT + 2 * j], u[mdl.U_CONTACT + 2 * j + 1]),
-                           d.counts)
-            d.flags[j] = 1 if on else 0
-        d.tick[0] = tick + 1
+                counts[K_CON_T + j] += 1
+                if flags[j] == 0:
+                    counts[K_CON_ON + j] += 1
+                    _event(events, nevents, tick, E_CONTACT, j,
+                           math.hypot(u[mdl.U_CONTACT + 2 * j], u[mdl.U_CONTACT + 2 * j + 1]), counts)
+            flags[j] = 1 if on else 0
+        tick += 1
         # --- 6. outputs at t_{k+1}, sensor chain, synchronous response
-        _outputs(m.cell_czT_re[d.cell[0]], m.cell_czT_im[d.cell[0]], d.zr, d.zi, d.y)
-        w1, _, phi1 = speed_phase(m, tick + 1, t + dt)
-        harmonics(phi1, d.harm)
+        _outputs(czr, czi, zr, zi, y)
+        w1, _, phi1 = profile_at(seg_tick0, seg_omega0, seg_alpha, seg_phi0, dt, tick, t + dt)
+        c1 = math.cos(phi1)
+        s1 = math.sin(phi1)
+        harmonics(c1, s1, harm)
         for ch in range(4):
-            q_new = d.y[mdl.Y_SEN + ch] + runout(m.runout[ch], d.harm)
-            d.pos_next[ch] = sensor_step(m, d.sen_s[ch], d.sen_in[ch], q_new)
-            d.sen_in[ch] = q_new
+            q_new = y[mdl.Y_SEN + ch] + runout(runout_c, ch, harm)
+            pos_next[ch] = sensor_step(sen_t, sen_d, sen_s, ch, sen_in[ch], q_new)
+            sen_in[ch] = q_new
         b = int(w1 / m.sync_bin_width_rad_s)
         if b < m.nsync:
-            e = complex(math.cos(phi1), -math.sin(phi1))
-            d.sync_acc[0, b] += complex(d.y[mdl.Y_SEN], d.y[mdl.Y_SEN + 1]) * e
-            d.sync_acc[1, b] += complex(d.y[mdl.Y_SEN + 2], d.y[mdl.Y_SEN + 3]) * e
-            d.sync_acc[2, b] += complex(d.y[mdl.Y_CON + 4], d.y[mdl.Y_CON + 5]) * e
-            d.sync_n[b] += 1
+            rot = complex(c1, -s1)
+            sync_acc[0, b] += complex(y[mdl.Y_SEN], y[mdl.Y_SEN + 1]) * rot
+            sync_acc[1, b] += complex(y[mdl.Y_SEN + 2], y[mdl.Y_SEN + 3]) * rot
+            sync_acc[2, b] += complex(y[mdl.Y_CON + 4], y[mdl.Y_CON + 5]) * rot
+            sync_n[b] += 1
         # fixed-point overflow events (any counter moved this tick)
         tot = 0
-        for q in range(d.fw_counters.shape[0]):
-            tot += d.fw_counters[q]
+        for q in range(fw_counters.shape[0]):
+            tot += fw_counters[q]
         # (one event per episode: a tick whose counters move after a quiet tick)
         if tot != fw_total:
-            if d.flags[11] == 0:
-                _event(out, tick, E_OVERFLOW, -1, float(tot - fw_total), d.counts)
-            d.flags[11] = 1
+            if flags[11] == 0:
+                _event(events, nevents, tick - 1, E_OVERFLOW, -1, float(tot - fw_total), counts)
+            flags[11] = 1
             fw_total = tot
         else:
-            d.flags[11] = 0
+            flags[11] = 0
         # envelope window and shape snapshots
-        if (tick + 1) % env_every == 0:
-            j = out.nenv[0]
-            if j < out.env.shape[0]:
-                out.env[j, 0] = (tick + 1) * dt
-                out.env[j, 1] = w1
+        if tick % env_every == 0:
+            if nenv < env_out.shape[0]:
+                env_out[nenv, 0] = tick * dt
+                env_out[nenv, 1] = w1
                 for r in range(2, ENV_COLS):
-                    out.env[j, r] = d.env_acc[r]
-                out.nenv[0] = j + 1
+                    env_out[nenv, r] = env_acc[r]
+                nenv += 1
             for r in range(ENV_COLS):
-                d.env_acc[r] = 0.0
+                env_acc[r] = 0.0
         if shape_every > 0 and (kk + 1) % shape_every == 0:
-            j = out.nshape[0]
-            if j < out.shape_tick.shape[0]:
-                vd = m.cell_vd[d.cell[0]]
+            if nshape < shape_tick.shape[0]:
+                vd = m.cell_vd[c]
                 for r in range(m.n_xi):
                     acc = 0.0
                     for jj in range(vd.shape[1]):
-                        acc += vd[r, jj].real * d.zr[jj] - vd[r, jj].imag * d.zi[jj]
-                    out.shape_xi[j, r] = acc
-                out.shape_tick[j] = tick + 1
-                out.nshape[0] = j + 1
-        if d.counts[K_ABORT] > 0:
+                        acc += vd[r, jj].real * zr[jj] - vd[r, jj].imag * zi[jj]
+                    shape_xi[nshape, r] = acc
+                shape_tick[nshape] = tick
+                nshape += 1
+        if counts[K_ABORT] > 0:
             break
+    d.tick[0] = tick
+    d.cell[0] = c
+    d.set_idx[0] = s
+    d.sw_pos[0] = sw_pos
+    out.nenv[0] = nenv
+    out.nshape[0] = nshape

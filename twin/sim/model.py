@@ -101,6 +101,7 @@ class SimModel(NamedTuple):
     set_bias_a: np.ndarray        # (nset,) bias current of each set (A)
     set_coil_l_h: np.ndarray      # (nset,) control channel inductance at that bias (H)
     set_coil_kind: np.ndarray     # (nset,) back-EMF constant (V s/m)
+    set_pwm_edge: np.ndarray      # (nset, 4) e^{-c R/L}, e^{-(dt-c) R/L}, e^{-c/tau_aa}, e^{-(dt-c)/tau_aa}; c = PWM window centre
     sw_tick: np.ndarray           # (nsw,) int64 ticks at which a set is loaded, ascending
     sw_set: np.ndarray            # (nsw,) int64
     # amplifier
@@ -109,13 +110,9 @@ class SimModel(NamedTuple):
     window_s: float               # PWM window (s)
     duty_counts_per_cycle: int
     duty_max: int
-    # sensor chain (3 first-order sections) with FOH input
-    sen_e11_t: np.ndarray         # (3, 3) over one tick
-    sen_e12_t: np.ndarray         # (3,)
-    sen_e13_t: np.ndarray         # (3,)
-    sen_e11_d: np.ndarray         # (3, 3) over dt - delay
-    sen_e12_d: np.ndarray
-    sen_e13_d: np.ndarray
+    # sensor chain (3 first-order sections) with FOH input: [E11 | E12 | E13] (see _foh_matrices)
+    sen_t: np.ndarray             # (3, 5) over one tick
+    sen_d: np.ndarray             # (5,) output row (third section) over dt - delay
     aa_tau_s: float               # anti-alias low-pass time constant (current channels)
     pos_lsb_m: float
     cur_lsb_a: float
@@ -366,6 +363,10 @@ def compile_model(rig: RigSpec, scn: Scenario, *, n_cells_min: int = 1, float_co
         shape_map[i], shape_map[nn + i] = sel[0], sel[1]
 
     window_start = amp.acquisition_s + amp.compute_s
+    c_win = 0.5 * (window_start + dt)  # the pulse is centred in the window [window_start, dt]
+    r_coil = rig.amb.control_coil_resistance_ohm
+    pwm_edge = np.array([[math.exp(-c_win * r_coil / lh), math.exp(-(dt - c_win) * r_coil / lh),
+                          math.exp(-c_win / taus[2]), math.exp(-(dt - c_win) / taus[2])] for lh in coil_l])
     return SimModel(
         dt_s=dt, n_xi=n, n_z=cells["lam"].shape[1],
         cell_width_rad_s=width, cell_vd=cells["vd"], cell_w=cells["w"],
@@ -379,11 +380,12 @@ def compile_model(rig: RigSpec, scn: Scenario, *, n_cells_min: int = 1, float_co
         amb_p=magnetics.compile_amb(rig.amb), k_ref_n_per_m=float(k_ref),
         coil_r_ohm=rig.amb.control_coil_resistance_ohm,
         regs=regs, float_ctrl=bool(float_controller),
-        fregs=np.vstack([build_float_registers(p) for p in params]), set_bias_a=bias, set_coil_l_h=coil_l, set_coil_kind=coil_k, sw_tick=sw_tick, sw_set=sw_set,
+        fregs=np.vstack([build_float_registers(p) for p in params]), set_bias_a=bias, set_coil_l_h=coil_l, set_coil_kind=coil_k, set_pwm_edge=pwm_edge,
+        sw_tick=sw_tick, sw_set=sw_set,
         supply_v=amp.supply_voltage_v, window_start_s=window_start, window_s=dt - window_start,
         duty_counts_per_cycle=fwf.COUNTS_PER_CYCLE, duty_max=fwf.DUTY_MAX,
-        sen_e11_t=e_t[0], sen_e12_t=e_t[1], sen_e13_t=e_t[2], sen_e11_d=e_d[0], sen_e12_d=e_d[1],
-        sen_e13_d=e_d[2], aa_tau_s=taus[2], pos_lsb_m=fwf.POSITION_LSB_M, cur_lsb_a=fwf.CURRENT_LSB_A,
+        sen_t=np.column_stack([e_t[0], e_t[1], e_t[2]]), sen_d=np.concatenate([e_d[0][2], [e_d[1][2], e_d[2][2]]]),
+        aa_tau_s=taus[2], pos_lsb_m=fwf.POSITION_LSB_M, cur_lsb_a=fwf.CURRENT_LSB_A,
         noise_on=bool(scn.noise), pos_noise_m=0.4 * sen.position_noise_m, cur_noise_a=sen.current_noise_a,
         runout=runout if scn.noise else np.zeros_like(runout),
         inj_amp_v=np.zeros(4), inj_omega_rad_s=0.0, unbalance_scale=1.0 if scn.unbalance else 0.0,

@@ -44,9 +44,9 @@ def make_data(m: mdl.SimModel, seed: int) -> kn.SimData:
         fw_fstate=np.zeros(make_state().shape[0]),
         adc=np.zeros(8, np.int64), u=np.zeros(mdl.NIN), cycle=np.zeros(12), race_omega=np.zeros(3),
         con_scratch=np.zeros((3, 8)), x_scratch=np.zeros(2 * m.n_xi), harm=np.zeros(mdl.N_HARMONICS, complex))
-    kn.harmonics(0.0, d.harm)
+    kn.harmonics(1.0, 0.0, d.harm)
     for ch in range(4):
-        d.sen_in[ch] = kn.runout(m.runout[ch], d.harm)
+        d.sen_in[ch] = kn.runout(m.runout, ch, d.harm)
     return d
 
 
