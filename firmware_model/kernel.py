@@ -8,12 +8,19 @@ simulator's own ``@njit`` kernel. The datapath is specified in
 """
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 from numba import njit
 
 from firmware_model import formats as _fm
 from firmware_model import regmap as _rm
 from firmware_model.fixed import clamp_count, mul_shr, sat_count, shr_round
+from twin.jitcache import invalidate_if_changed
+
+# fw_step inlines the integer helpers and index constants of these modules
+_HERE = Path(__file__).resolve().parent
+invalidate_if_changed(__file__, [str(_HERE / f) for f in ("fixed.py", "formats.py", "regmap.py")])
 
 # structural constants (bit widths of the design; frozen at compile time on purpose)
 G = _fm.GUARD_STATE

@@ -6,7 +6,7 @@ import pytest
 
 from twin.errors import InputError
 from twin.magnetics import (
-    AMB_NPARAM, MU0, AmbSpec, amb_flux_linkage, amb_force,
+    AMB_NPARAM, MU0, AmbSpec, amb_flux_linkage, amb_force, amb_force_converged,
     amb_force_constant_n_m2_per_a2, amb_ideal_current_gain_n_per_a,
     amb_ideal_stiffness_n_per_m, amb_linearisation, amb_max_force_n,
     amb_max_force_saturated_n, amb_max_force_unsaturated_n, amb_network_stiffness_n_per_m,
@@ -146,6 +146,56 @@ def test_flux_conservation_holds_over_wide_range():
         res = amb_pole_flux_density(p, dx, dy, icx, icy, ib, bp)
         assert abs(res) <= 1e-9 * max(np.abs(bp).max(), 1e-3)
         assert np.abs(bp).max() < 1.5
+
+
+def _network_force_by_root_finding(spec: AmbSpec, dx, dy, icx, icy, ib):
+    """The 8-pole network of the module docstring, written out again and solved with brentq."""
+    from scipy.optimize import brentq
+    theta = np.deg2rad(-22.5 + 45.0 * np.arange(8))
+    sign = np.array([1, -1, -1, 1, 1, -1, -1, 1])
+    wx = np.array([1, 1, 0, 0, -1, -1, 0, 0])
+    wy = np.array([0, 0, 1, 1, 0, 0, -1, -1])
+    g0 = spec.air_gap_m
+    gap = np.maximum(g0 - dx * np.cos(theta) - dy * np.sin(theta), 0.05 * g0)
+    gap = gap + spec.iron_path_length_m / (2 * spec.iron_relative_permeability)
+    mmf = sign * spec.turns_per_horseshoe / 2 * (ib + wx * icx + wy * icy)
+
+    def b_of(v):
+        b_lin = MU0 * (mmf - v) / gap
+        return b_lin / (1 + (b_lin / spec.saturation_flux_density_t) ** 4) ** 0.25
+
+    v = brentq(lambda v: b_of(v).sum(), mmf.min(), mmf.max(), xtol=1e-14, rtol=1e-15)
+    b = b_of(v)
+    c = spec.force_derating * spec.pole_area_m2 / (2 * MU0)
+    return c * np.sum(b ** 2 * np.cos(theta)), c * np.sum(b ** 2 * np.sin(theta)), c * np.sum(b ** 2)
+
+
+def test_kernel_force_matches_root_found_network():
+    """amb_force (one pass + first-order last step) and the converged solver vs brentq, saturation included."""
+    spec = AmbSpec.reference()
+    p = compile_amb(spec)
+    rng = np.random.default_rng(7)
+    worst = {"wide": 0.0, "normal": 0.0, "converged": 0.0}
+    for k in range(800):
+        if k % 2:  # anywhere: up to 10 A bias (saturated), |I_c| <= I_B, 0.25 mm off centre
+            ib = rng.uniform(1.0, 10.0)
+            dx, dy = rng.uniform(-2.5e-4, 2.5e-4, 2)
+            icx, icy = rng.uniform(-ib, ib, 2)
+        else:  # normal operation of the run-up: 4.3 A, |I_c| < 1 A, 50 um
+            ib = 4.3
+            dx, dy = rng.uniform(-5e-5, 5e-5, 2)
+            icx, icy = rng.uniform(-1.0, 1.0, 2)
+        fx, fy, scale = _network_force_by_root_finding(spec, dx, dy, icx, icy, ib)
+        kx, ky, _ = amb_force(p, dx, dy, icx, icy, ib)
+        cx, cy, _ = amb_force_converged(p, dx, dy, icx, icy, ib)
+        case = "wide" if k % 2 else "normal"
+        worst[case] = max(worst[case], math.hypot(kx - fx, ky - fy) / scale)
+        worst["converged"] = max(worst["converged"], math.hypot(cx - fx, cy - fy) / scale)
+    # relative to the sum of all pole forces (the force itself may be near zero); the
+    # extrapolated last step errs by ~26 (dV/spread)^2 with dV/spread <= 1e-4 (measured 2.6e-7, 5.3e-9)
+    assert worst["wide"] < 1e-6
+    assert worst["normal"] < 2e-8
+    assert worst["converged"] < 1e-11  # brentq's own resolution
 
 
 def test_ideal_coil_inductance_and_back_emf():

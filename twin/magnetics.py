@@ -92,6 +92,12 @@ AMB_NPOLE = 8
 # most bracketed Newton steps on the yoke-rotor potential (usually 1-2 are
 # taken; tests check the flux-conservation residual over a wide range)
 AMB_NEWTON_STEPS = 4
+# amb_force stops Newton once the next step is below this share of the MMF spread and
+# takes the force sums to first order in that step instead of another pass. Their error
+# is second order in it: against a root-found network, 5e-9 of the summed pole forces in
+# normal operation (4.3 A, 1 A, 50 um), 3e-7 at worst (10 A, saturated);
+# tests/test_magnetics.py checks both.
+AMB_EXTRAPOLATE_STEP = 1e-4
 
 
 @dataclass(frozen=True)
@@ -291,7 +297,7 @@ def _sat(b_lin, inv_bsat):
 
 
 @njit(cache=True, inline="always")
-def _network(p, a, m):
+def _network(p, a, m, extrapolate):
     """Solve the network: yoke-rotor potential V (A) and the raw pole sums.
 
     Flux conservation ``sum_p A B_p(V) = 0`` (PHYSICS.md 1.3). Starts from
@@ -299,9 +305,15 @@ def _network(p, a, m):
     saturation, then one pass only) and takes up to AMB_NEWTON_STEPS Newton
     steps on the monotone decreasing ``sum_p B_p(V)``, kept inside the
     bracket ``[min Theta_p, max Theta_p]``. It stops when the next step is
-    below 1e-12 of the MMF spread and returns the sums of the last pass,
-    so the force error is below ~1e-12 relative; the result is a
-    deterministic function of the inputs.
+    below 1e-12 of the MMF spread and returns the sums of the last pass, so
+    the force error is below ~1e-12 relative; the result is a deterministic
+    function of the inputs.
+
+    With ``extrapolate`` > 0 it stops as soon as the next step ``dV`` is below
+    ``extrapolate`` times the MMF spread and returns ``V + dV`` with the sums
+    taken to first order, ``S(V + dV) = S(V) + dV dS/dV`` (``dB_p/dV = -a_p
+    dB_p/dB_lin``): one pass instead of three in normal operation, with an
+    error of second order in ``dV``.
 
     Returns
     -------
@@ -324,6 +336,7 @@ def _network(p, a, m):
     v = num / den
     inv = p[AMB_INV_BSAT_PER_T]
     tol = 1e-12 * (hi - lo)
+    tol_x = extrapolate * (hi - lo)
     sx = 0.0
     sy = 0.0
     bmax = 0.0
@@ -332,6 +345,8 @@ def _network(p, a, m):
         ds = 0.0
         sx = 0.0
         sy = 0.0
+        dsx = 0.0
+        dsy = 0.0
         bmax = 0.0
         for k in range(AMB_NPOLE):
             b, db = _sat(a[k] * (m[k] - v), inv)
@@ -340,6 +355,9 @@ def _network(p, a, m):
             f = b * b
             sx += f * p[AMB_POLE_COS + k]
             sy += f * p[AMB_POLE_SIN + k]
+            g = b * a[k] * db  # -(1/2) d(B_p^2)/dV
+            dsx += g * p[AMB_POLE_COS + k]
+            dsy += g * p[AMB_POLE_SIN + k]
             bmax = max(bmax, abs(b))
         if inv == 0.0 or it == AMB_NEWTON_STEPS:
             break
@@ -350,6 +368,11 @@ def _network(p, a, m):
             hi = v
         step = s / ds
         if abs(step) <= tol:
+            break
+        if abs(step) <= tol_x:
+            sx -= 2.0 * step * dsx
+            sy -= 2.0 * step * dsy
+            v += step
             break
         v_new = v + step
         if not (lo < v_new < hi):
@@ -365,8 +388,11 @@ def amb_force(p, dx, dy, ic_x, ic_y, i_b):
     ``F = eps_F sum_p B_p^2 A / (2 mu0) [cos theta_p, sin theta_p]`` with the
     pole flux densities of the saturable network described in the module
     docstring (PHYSICS.md 1.3; Schweitzer & Maslen 2009, Ch. 4). Never
-    linearised. No allocation; 0.15-0.27 us per call measured on the shared
-    2-core box (mostly the two square roots per pole and pass).
+    linearised. The kernel's version: one network pass in normal operation,
+    the last Newton step taken to first order (``AMB_EXTRAPOLATE_STEP``;
+    :func:`amb_force_converged` iterates to 1e-12). No allocation; about
+    0.05 us per call on the 2-core development box (two square roots and a
+    division per pole and pass).
 
     Parameters
     ----------
@@ -387,8 +413,22 @@ def amb_force(p, dx, dy, ic_x, ic_y, i_b):
     bmax : float
         Largest pole flux density magnitude (T), for saturation counting.
     """
+    return _force(p, dx, dy, ic_x, ic_y, i_b, AMB_EXTRAPOLATE_STEP)
+
+
+@njit(cache=True)
+def amb_force_converged(p, dx, dy, ic_x, ic_y, i_b):
+    """:func:`amb_force` with Newton run to 1e-12 of the MMF spread (no extrapolation).
+
+    For the linearisation and the maximum forces, which take differences of forces.
+    """
+    return _force(p, dx, dy, ic_x, ic_y, i_b, 0.0)
+
+
+@njit(cache=True, inline="always")
+def _force(p, dx, dy, ic_x, ic_y, i_b, extrapolate):
     a, m = _poles(p, dx, dy, ic_x, ic_y, i_b)
-    _, sx, sy, bmax = _network(p, a, m)
+    _, sx, sy, bmax = _network(p, a, m, extrapolate)
     c = p[AMB_FORCE_DERATING] * p[AMB_POLE_AREA_M2] / (2.0 * 4e-7 * np.pi)
     return c * sx, c * sy, bmax
 
@@ -417,7 +457,7 @@ def amb_pole_flux_density(p, dx, dy, ic_x, ic_y, i_b, out):
         Residual of the flux conservation ``sum_p B_p`` (T), for checks.
     """
     a, m = _poles(p, dx, dy, ic_x, ic_y, i_b)
-    v = _network(p, a, m)[0]
+    v = _network(p, a, m, 0.0)[0]
     s = 0.0
     for k in range(AMB_NPOLE):
         b, _ = _sat(a[k] * (m[k] - v), p[AMB_INV_BSAT_PER_T])
@@ -450,7 +490,7 @@ def amb_flux_linkage(p, dx, dy, ic_x, ic_y, i_b):
         Flux linkage of the x and y control channel (V s).
     """
     a, m = _poles(p, dx, dy, ic_x, ic_y, i_b)
-    v = _network(p, a, m)[0]
+    v = _network(p, a, m, 0.0)[0]
     px = 0.0
     py = 0.0
     for k in range(AMB_NPOLE):
@@ -498,11 +538,11 @@ def amb_linearisation(spec_or_p, i_b: float) -> tuple[float, float]:
     """
     p = _params(spec_or_p)
     hx, hi = _steps(p, i_b)
-    fp = amb_force(p, 0.0, 0.0, hi, 0.0, i_b)[0]
-    fm = amb_force(p, 0.0, 0.0, -hi, 0.0, i_b)[0]
+    fp = amb_force_converged(p, 0.0, 0.0, hi, 0.0, i_b)[0]
+    fm = amb_force_converged(p, 0.0, 0.0, -hi, 0.0, i_b)[0]
     k_i = (fp - fm) / (2.0 * hi)
-    fp = amb_force(p, hx, 0.0, 0.0, 0.0, i_b)[0]
-    fm = amb_force(p, -hx, 0.0, 0.0, 0.0, i_b)[0]
+    fp = amb_force_converged(p, hx, 0.0, 0.0, 0.0, i_b)[0]
+    fm = amb_force_converged(p, -hx, 0.0, 0.0, 0.0, i_b)[0]
     k_x = -(fp - fm) / (2.0 * hx)
     return k_i, k_x
 
@@ -716,4 +756,4 @@ def amb_max_force_n(spec_or_p, i_b: float) -> float:
     float
         Force (N).
     """
-    return amb_force(_params(spec_or_p), 0.0, 0.0, i_b, 0.0, i_b)[0]
+    return amb_force_converged(_params(spec_or_p), 0.0, 0.0, i_b, 0.0, i_b)[0]

@@ -24,11 +24,20 @@ All arrays come preallocated; nothing is allocated per tick.
 from __future__ import annotations
 
 import math
+from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
 from numba import njit
 from numba.core.options import DefaultOptions
+
+import firmware_model
+from firmware_model.kernel import fw_step
+from firmware_model.reference_float import float_step
+from twin.jitcache import invalidate_if_changed
+from twin.magnetics import amb_force
+from twin.sim import model as mdl
+from twin.sim.contact import contact_forces
 
 # The tick loop compiled without reference counting: arrays that numba's inliner
 # hands to helpers otherwise get an atomic incref/decref pair per use, ~20 % of a
@@ -38,11 +47,12 @@ from numba.core.options import DefaultOptions
 # kernel compiles as usual, only slower.
 _NO_REFCOUNT = {"_nrt": False} if hasattr(DefaultOptions, "_nrt") else {}
 
-from firmware_model.kernel import fw_step
-from firmware_model.reference_float import float_step
-from twin.magnetics import amb_force
-from twin.sim import model as mdl
-from twin.sim.contact import contact_forces
+# the tick loop inlines these modules: recompile it when one of them changes
+_HERE = Path(__file__).resolve().parent
+_FW = Path(firmware_model.__file__).resolve().parent
+invalidate_if_changed(__file__, [str(f) for f in (
+    _FW / "kernel.py", _FW / "fixed.py", _FW / "formats.py", _FW / "regmap.py", _FW / "reference_float.py",
+    _HERE.parent / "magnetics.py", _HERE / "contact.py", _HERE / "model.py")])
 
 # statistics (float) slots
 S_DEFL = 0      # 5: max radial relative deflection at nodes 2, 3, 6, 8, 9 (m)
