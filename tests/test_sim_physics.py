@@ -95,6 +95,26 @@ def test_pwm_coil_matches_ode_solver_and_rl_step():
     assert ripple == pytest.approx((V - R * samples[-1][1]) * t_on / L, rel=0.01)
 
 
+def test_noise_generator_is_standard_normal():
+    """The kernel's polar-method normals against scipy's normal distribution (KS), and independent."""
+    from numba import njit
+    from scipy import stats
+
+    @njit
+    def draw(rng, n):
+        out = np.empty((n, 2))
+        for k in range(n):
+            out[k, 0], out[k, 1] = kn._gauss_pair(rng)
+        return out
+
+    x = draw(np.array([12345], np.uint64), 100_000)
+    for col in (x[:, 0], x[:, 1]):
+        assert stats.kstest(col, "norm").pvalue > 1e-3
+    assert abs(np.corrcoef(x[:, 0], x[:, 1])[0, 1]) < 0.02
+    assert abs(np.corrcoef(x[:-1, 0], x[1:, 0])[0, 1]) < 0.02
+    assert np.std(x) == pytest.approx(1.0, abs=0.01)
+
+
 def test_centred_pulse_decays_equal_the_six_exponentials(smoke):
     """The kernel's two-exponential shortcut for a pulse centred in the PWM window."""
     scn, rig, m = smoke

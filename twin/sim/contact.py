@@ -22,6 +22,21 @@ def _output_row(czT_re, czT_im, row, zr, zi):
 
 
 @njit(cache=True, inline="always")
+def near_contact_velocities(czT_re, czT_im, zr, zi, y, gaps):
+    """Fill the velocity rows ``y[Y_CON_V..]`` of the locations beyond half their clearance.
+
+    Call with the state at the tick's start (before the modal update); the
+    kernel's per-tick outputs leave these rows out, :func:`contact_forces` reads them.
+    """
+    for j in range(3):
+        x0 = y[mdl.Y_CON + 2 * j]
+        y0 = y[mdl.Y_CON + 2 * j + 1]
+        if x0 * x0 + y0 * y0 >= 0.25 * gaps[j] * gaps[j]:
+            y[mdl.Y_CON_V + 2 * j] = _output_row(czT_re, czT_im, mdl.Y_CON_V + 2 * j, zr, zi)
+            y[mdl.Y_CON_V + 2 * j + 1] = _output_row(czT_re, czT_im, mdl.Y_CON_V + 2 * j + 1, zr, zi)
+
+
+@njit(cache=True, inline="always")
 def contact_forces(czT_re, czT_im, H, y, zr, zi, u, cs, race_omega, gaps, radius, race_inertia, k_c, c_c, mu,
                    omega, dt):
     """Contact forces at the touchdown bearings and the specimen catcher, implicit in the normal.
@@ -40,7 +55,10 @@ def contact_forces(czT_re, czT_im, H, y, zr, zi, u, cs, race_omega, gaps, radius
     """
     # cs (3, 8) scratch per location: active, nx, ny, delta_free, d0, vx, vy, fn
     keff = k_c + c_c / dt
-    # cheap gate first (positions and velocities at the tick's start): nearly always nothing is near
+    # cheap gate first (positions and velocities at the tick's start): nearly always nothing is
+    # near. A location less than half its clearance out is not a candidate without looking at
+    # its velocity: it would need 0.5 gap/dt (4 m/s at a 0.2 mm clearance) to arrive within the
+    # tick. Beyond that the kernel has filled in the velocity rows (see near_contact_velocities).
     near = False
     for j in range(3):
         u[mdl.U_CONTACT + 2 * j] = 0.0
@@ -49,9 +67,12 @@ def contact_forces(czT_re, czT_im, H, y, zr, zi, u, cs, race_omega, gaps, radius
         cs[j, 7] = 0.0
         x0 = y[mdl.Y_CON + 2 * j]
         y0 = y[mdl.Y_CON + 2 * j + 1]
+        r2 = x0 * x0 + y0 * y0
+        if r2 < 0.25 * gaps[j] * gaps[j]:
+            continue
         vx = y[mdl.Y_CON_V + 2 * j]
         vy = y[mdl.Y_CON_V + 2 * j + 1]
-        if math.sqrt(x0 * x0 + y0 * y0) + dt * math.sqrt(vx * vx + vy * vy) >= 0.98 * gaps[j]:
+        if math.sqrt(r2) + dt * math.sqrt(vx * vx + vy * vy) >= 0.98 * gaps[j]:
             cs[j, 0] = -1.0  # candidate
             near = True
     if not near:

@@ -37,7 +37,7 @@ from firmware_model.reference_float import float_step
 from twin.jitcache import invalidate_if_changed
 from twin.magnetics import amb_force
 from twin.sim import model as mdl
-from twin.sim.contact import contact_forces
+from twin.sim.contact import contact_forces, near_contact_velocities
 
 # The tick loop compiled without reference counting: arrays that numba's inliner
 # hands to helpers otherwise get an atomic incref/decref pair per use, ~20 % of a
@@ -146,10 +146,18 @@ def _uniform(rng):
 
 @njit(cache=True, inline="always")
 def _gauss_pair(rng):
-    """Two independent standard normals (Box-Muller)."""
-    r = math.sqrt(-2.0 * math.log(_uniform(rng)))
-    t = 2.0 * math.pi * _uniform(rng)
-    return r * math.cos(t), r * math.sin(t)
+    """Two independent standard normals: Marsaglia's polar method (Marsaglia & Bray 1964).
+
+    A point uniform in the unit disc (accepted with probability pi/4) is scaled
+    by ``sqrt(-2 ln s / s)``: the same pair as Box-Muller without sine and cosine.
+    """
+    while True:
+        a = 2.0 * _uniform(rng) - 1.0
+        b = 2.0 * _uniform(rng) - 1.0
+        s = a * a + b * b
+        if 0.0 < s < 1.0:
+            f = math.sqrt(-2.0 * math.log(s) / s)
+            return a * f, b * f
 
 
 @njit(cache=True, inline="always")
@@ -264,16 +272,19 @@ def _event(events, nevents, tick, kind, channel, value, counts):
 def _outputs(czT_re, czT_im, zr, zi, y):
     """``y = Re(cz z)`` from the split modal state (``czT`` is ``cz`` transposed, D factors folded in).
 
+    Rows ``0 .. Y_CON_V - 1``: the contact velocities (the last rows) are only
+    needed near a contact, and :func:`twin.sim.contact.contact_forces` computes them there.
+
     The loop runs over the outputs innermost so that it vectorises without
     reassociating sums (no fastmath). Helpers take arrays, not the
     model/data tuples: a call that is not inlined copies a NamedTuple argument.
     """
-    for r in range(y.shape[0]):
+    for r in range(mdl.Y_CON_V):
         y[r] = 0.0
     for j in range(zr.shape[0]):
         a = zr[j]
         b = zi[j]
-        for r in range(y.shape[0]):
+        for r in range(mdl.Y_CON_V):
             y[r] += czT_re[j, r] * a - czT_im[j, r] * b
 
 
@@ -586,14 +597,19 @@ def run_ticks(m, d, nticks, log_on, out):
                     _event(events, nevents, tick, E_VOLTAGE_LIMIT, ch, means[8 + ch], counts)
             flags[7 + ch] = 1 if at_lim else 0
         # --- 5. integrate the mechanics exactly over the tick (contact forces implicit, below)
+        near_contact_velocities(czr, czi, zr, zi, y, con_gap)
+        # z <- e^{lambda dt} z + bz u for the inputs held every tick, in one pass over the states
+        u0, u1, u2, u3 = u[mdl.U_AMB], u[mdl.U_AMB + 1], u[mdl.U_AMB + 2], u[mdl.U_AMB + 3]
+        ua, ub = u[mdl.U_UNB], u[mdl.U_UNB + 1]
         for j in range(zr.shape[0]):
-            tr = lr[j] * zr[j] - li[j] * zi[j]
-            zi[j] = lr[j] * zi[j] + li[j] * zr[j]
-            zr[j] = tr
-        for r in range(4):
-            _add_input(bzr, bzi, mdl.U_AMB + r, u[mdl.U_AMB + r], zr, zi)
-        _add_input(bzr, bzi, mdl.U_UNB, u[mdl.U_UNB], zr, zi)
-        _add_input(bzr, bzi, mdl.U_UNB + 1, u[mdl.U_UNB + 1], zr, zi)
+            a_r = zr[j]
+            a_i = zi[j]
+            zr[j] = (lr[j] * a_r - li[j] * a_i + bzr[mdl.U_AMB, j] * u0 + bzr[mdl.U_AMB + 1, j] * u1
+                     + bzr[mdl.U_AMB + 2, j] * u2 + bzr[mdl.U_AMB + 3, j] * u3
+                     + bzr[mdl.U_UNB, j] * ua + bzr[mdl.U_UNB + 1, j] * ub)
+            zi[j] = (lr[j] * a_i + li[j] * a_r + bzi[mdl.U_AMB, j] * u0 + bzi[mdl.U_AMB + 1, j] * u1
+                     + bzi[mdl.U_AMB + 2, j] * u2 + bzi[mdl.U_AMB + 3, j] * u3
+                     + bzi[mdl.U_UNB, j] * ua + bzi[mdl.U_UNB + 1, j] * ub)
         if frag_on:
             _add_input(bzr, bzi, mdl.U_FRAG, u[mdl.U_FRAG], zr, zi)
             _add_input(bzr, bzi, mdl.U_FRAG + 1, u[mdl.U_FRAG + 1], zr, zi)
