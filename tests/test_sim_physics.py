@@ -62,6 +62,12 @@ def test_modal_step_is_the_exact_flow_even_for_5khz_modes(smoke):
         assert err < 1e-10
 
 
+def segment_decays(t1, t_on, t2, r_ohm, l_h, tau_f):
+    """The six decay factors kn.pwm_coil takes, one exponential each (any segment lengths)."""
+    return (math.exp(-t1 * r_ohm / l_h), math.exp(-t_on * r_ohm / l_h), math.exp(-t2 * r_ohm / l_h),
+            math.exp(-t1 / tau_f), math.exp(-t_on / tau_f), math.exp(-t2 / tau_f))
+
+
 def test_pwm_coil_matches_ode_solver_and_rl_step():
     """One coil under PWM: exact segments vs solve_ivp; the envelope follows the RL step."""
     R, L, V, dt, tau_f = 0.4, 0.014, 54.0, 25e-6, 1 / (2 * math.pi * 5600)
@@ -79,7 +85,7 @@ def test_pwm_coil_matches_ode_solver_and_rl_step():
     ncyc = 400
     for _ in range(ncyc):
         i, i_mean, lo, hi, y = kn.pwm_coil(i, y, V, t1, t_on, t2, 0.0, R, L, tau_f,
-                                           kn.segment_decays(t1, t_on, t2, R, L, tau_f))
+                                           segment_decays(t1, t_on, t2, R, L, tau_f))
         samples.append((i, i_mean, hi - lo))
     # independent solution of L i' = u(t) - R i over the same cycles
     ref = solve_ivp(lambda t, x: [(u_of(t) - R * x[0]) / L], (0, ncyc * dt), [0.0],
@@ -124,7 +130,7 @@ def test_centred_pulse_decays_equal_the_six_exponentials(smoke):
             t_on = duty * dt / m.duty_counts_per_cycle
             t1 = m.window_start_s + 0.5 * (m.window_s - t_on)
             t2 = dt - t1 - t_on
-            ref = kn.segment_decays(t1, t_on, t2, m.coil_r_ohm, m.set_coil_l_h[s], m.aa_tau_s)
+            ref = segment_decays(t1, t_on, t2, m.coil_r_ohm, m.set_coil_l_h[s], m.aa_tau_s)
             got = kn.centred_decays(t_on, m.set_pwm_edge[s], m.coil_r_ohm, m.set_coil_l_h[s], m.aa_tau_s)
             np.testing.assert_allclose(got, ref, rtol=1e-14)
 

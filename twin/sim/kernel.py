@@ -20,6 +20,17 @@ Order of one tick ``k`` (time ``t_k = k dt``), as in the hardware's main cycle
 6. **outputs**, sensor chain update, statistics, logging.
 
 All arrays come preallocated; nothing is allocated per tick.
+
+Where the time goes (about 1.15 us per tick on the 2-core development box,
+``perf record`` of ``twin bench``; the profile is flat): the output projection
+(18 rows x 28 complex modal states) and the fused modal update, the bit-exact
+firmware (4 channels, ~0.13 us), the AMB network (two bearings, one pass of
+8 poles with two square roots and a division each), libm (11 %: the spin
+angle's sine and cosine twice, 8 exponentials for the PWM coils, 4 logarithms
+for the noise), then statistics, sensor chains and runout. Two things that
+cost most before are gone: atomic reference counting of arrays read from the
+tuples (40 % of a tick; now locals, compiled without reference counting) and
+three network passes per bearing (now one, the last Newton step extrapolated).
 """
 from __future__ import annotations
 
@@ -193,7 +204,7 @@ def pwm_coil(i0, y0, u_on, t1, t_on, t2, e_emf, r_ohm, l_h, tau_f, decay):
     taken as linear within a segment (its curvature ``h/tau_L < 1e-3`` is negligible).
     ``decay`` holds the segments' factors ``(e^{-t1 R/L}, e^{-t_on R/L},
     e^{-t2 R/L}, e^{-t1/tau_f}, e^{-t_on/tau_f}, e^{-t2/tau_f})``
-    (:func:`segment_decays`; the kernel gets them with two exponentials per coil).
+    (the kernel gets them with two exponentials per coil, :func:`centred_decays`).
 
     Returns
     -------
@@ -235,15 +246,8 @@ def pwm_coil(i0, y0, u_on, t1, t_on, t2, e_emf, r_ohm, l_h, tau_f, decay):
 
 
 @njit(cache=True, inline="always")
-def segment_decays(t1, t_on, t2, r_ohm, l_h, tau_f):
-    """The six decay factors :func:`pwm_coil` takes, from six exponentials (any segment lengths)."""
-    return (math.exp(-t1 * r_ohm / l_h), math.exp(-t_on * r_ohm / l_h), math.exp(-t2 * r_ohm / l_h),
-            math.exp(-t1 / tau_f), math.exp(-t_on / tau_f), math.exp(-t2 / tau_f))
-
-
-@njit(cache=True, inline="always")
 def centred_decays(t_on, edge, r_ohm, l_h, tau_f):
-    """:func:`segment_decays` for a pulse centred in the PWM window, from two exponentials.
+    """:func:`pwm_coil`'s six decay factors for a pulse centred in the PWM window, from two exponentials.
 
     With the window centre ``c`` the segments are ``t1 = c - t_on/2`` and
     ``t2 = (dt - c) - t_on/2``, so ``e^{-t1 x} = e^{-c x} q``, ``e^{-t2 x} =
