@@ -12,6 +12,7 @@ from twin.rig import load_rig
 from twin.scenario import Fault, load_scenario
 from twin.sim import kernel as kn
 from twin.sim import model as mdl
+from twin.sim import parts
 from twin.sim.runner import make_block, make_data
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -63,7 +64,7 @@ def test_modal_step_is_the_exact_flow_even_for_5khz_modes(smoke):
 
 
 def segment_decays(t1, t_on, t2, r_ohm, l_h, tau_f):
-    """The six decay factors kn.pwm_coil takes, one exponential each (any segment lengths)."""
+    """The six decay factors parts.pwm_coil takes, one exponential each (any segment lengths)."""
     return (math.exp(-t1 * r_ohm / l_h), math.exp(-t_on * r_ohm / l_h), math.exp(-t2 * r_ohm / l_h),
             math.exp(-t1 / tau_f), math.exp(-t_on / tau_f), math.exp(-t2 / tau_f))
 
@@ -84,7 +85,7 @@ def test_pwm_coil_matches_ode_solver_and_rl_step():
     samples = []
     ncyc = 400
     for _ in range(ncyc):
-        i, i_mean, lo, hi, y = kn.pwm_coil(i, y, V, t1, t_on, t2, 0.0, R, L, tau_f,
+        i, i_mean, lo, hi, y = parts.pwm_coil(i, y, V, t1, t_on, t2, 0.0, R, L, tau_f,
                                            segment_decays(t1, t_on, t2, R, L, tau_f))
         samples.append((i, i_mean, hi - lo))
     # independent solution of L i' = u(t) - R i over the same cycles
@@ -110,7 +111,7 @@ def test_noise_generator_is_standard_normal():
     def draw(rng, n):
         out = np.empty((n, 2))
         for k in range(n):
-            out[k, 0], out[k, 1] = kn._gauss_pair(rng)
+            out[k, 0], out[k, 1] = parts.gauss_pair(rng)
         return out
 
     x = draw(np.array([12345], np.uint64), 100_000)
@@ -131,7 +132,7 @@ def test_centred_pulse_decays_equal_the_six_exponentials(smoke):
             t1 = m.window_start_s + 0.5 * (m.window_s - t_on)
             t2 = dt - t1 - t_on
             ref = segment_decays(t1, t_on, t2, m.coil_r_ohm, m.set_coil_l_h[s], m.aa_tau_s)
-            got = kn.centred_decays(t_on, m.set_pwm_edge[s], m.coil_r_ohm, m.set_coil_l_h[s], m.aa_tau_s)
+            got = parts.centred_decays(t_on, m.set_pwm_edge[s], m.coil_r_ohm, m.set_coil_l_h[s], m.aa_tau_s)
             np.testing.assert_allclose(got, ref, rtol=1e-14)
 
 
@@ -147,7 +148,7 @@ def test_sensor_chain_matches_lowpasses_and_fractional_delay(smoke):
         q = np.sin(w * t)
         out = np.zeros(n)
         for k in range(n):
-            out[k] = kn.sensor_step(m.sen_t, m.sen_d, s, 0, q[k], q[k + 1])  # sample taken at t[k+1]
+            out[k] = parts.sensor_step(m.sen_t, m.sen_d, s, 0, q[k], q[k + 1])  # sample taken at t[k+1]
         h = np.prod([1 / (1 + 1j * f / fc) for fc in
                      (sen.analog_lowpass_hz, sen.digital_lowpass_hz, sen.antialias_lowpass_hz)])
         h *= np.exp(-1j * w * sen.delay_s)

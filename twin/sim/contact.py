@@ -22,18 +22,37 @@ def _output_row(czT_re, czT_im, row, zr, zi):
 
 
 @njit(cache=True, inline="always")
-def near_contact_velocities(czT_re, czT_im, zr, zi, y, gaps):
-    """Fill the velocity rows ``y[Y_CON_V..]`` of the locations beyond half their clearance.
+def contact_candidates(czT_re, czT_im, zr, zi, y, u, cs, gaps, dt):
+    """The cheap gate, at the tick's start (before the modal update): may a location touch?
 
-    Call with the state at the tick's start (before the modal update); the
-    kernel's per-tick outputs leave these rows out, :func:`contact_forces` reads them.
+    Clears the contact inputs ``u`` and the scratch ``cs`` (3, 8: active, nx,
+    ny, delta_free, d0, vx, vy, fn). A location counts as a candidate if its
+    position plus one tick at its velocity comes within 2 % of its clearance.
+    One less than half its clearance out is no candidate without looking at its
+    velocity: it would need 0.5 gap/dt (4 m/s at a 0.2 mm clearance) to arrive
+    within the tick. Beyond that its velocity is computed from the modal state
+    (the kernel's per-tick outputs leave the velocity rows out) and kept in ``cs``.
+    Returns True if any location is a candidate; nearly always none is.
     """
+    near = False
     for j in range(3):
+        u[mdl.U_CONTACT + 2 * j] = 0.0
+        u[mdl.U_CONTACT + 2 * j + 1] = 0.0
+        cs[j, 0] = 0.0
+        cs[j, 7] = 0.0
         x0 = y[mdl.Y_CON + 2 * j]
         y0 = y[mdl.Y_CON + 2 * j + 1]
-        if x0 * x0 + y0 * y0 >= 0.25 * gaps[j] * gaps[j]:
-            y[mdl.Y_CON_V + 2 * j] = _output_row(czT_re, czT_im, mdl.Y_CON_V + 2 * j, zr, zi)
-            y[mdl.Y_CON_V + 2 * j + 1] = _output_row(czT_re, czT_im, mdl.Y_CON_V + 2 * j + 1, zr, zi)
+        r2 = x0 * x0 + y0 * y0
+        if r2 < 0.25 * gaps[j] * gaps[j]:
+            continue
+        vx = _output_row(czT_re, czT_im, mdl.Y_CON_V + 2 * j, zr, zi)
+        vy = _output_row(czT_re, czT_im, mdl.Y_CON_V + 2 * j + 1, zr, zi)
+        cs[j, 5] = vx
+        cs[j, 6] = vy
+        if math.sqrt(r2) + dt * math.sqrt(vx * vx + vy * vy) >= 0.98 * gaps[j]:
+            cs[j, 0] = -1.0  # candidate
+            near = True
+    return near
 
 
 @njit(cache=True, inline="always")
@@ -51,32 +70,12 @@ def contact_forces(czT_re, czT_im, H, y, zr, zi, u, cs, race_omega, gaps, radius
     force that stops the slip within the tick (stick without chatter). A
     touchdown bearing's race spins up, ``J w_race' = -F_t R`` (PHYSICS.md 4);
     the specimen catcher has no race.
-    Writes the held forces into ``u`` and returns True if any acts.
+    Call after the contact-free modal update, for the candidates that
+    :func:`contact_candidates` marked in ``cs`` at the tick's start (``y`` still
+    holds the outputs at the start). Writes the held forces into ``u`` and
+    returns True if any acts.
     """
-    # cs (3, 8) scratch per location: active, nx, ny, delta_free, d0, vx, vy, fn
     keff = k_c + c_c / dt
-    # cheap gate first (positions and velocities at the tick's start): nearly always nothing is
-    # near. A location less than half its clearance out is not a candidate without looking at
-    # its velocity: it would need 0.5 gap/dt (4 m/s at a 0.2 mm clearance) to arrive within the
-    # tick. Beyond that the kernel has filled in the velocity rows (see near_contact_velocities).
-    near = False
-    for j in range(3):
-        u[mdl.U_CONTACT + 2 * j] = 0.0
-        u[mdl.U_CONTACT + 2 * j + 1] = 0.0
-        cs[j, 0] = 0.0
-        cs[j, 7] = 0.0
-        x0 = y[mdl.Y_CON + 2 * j]
-        y0 = y[mdl.Y_CON + 2 * j + 1]
-        r2 = x0 * x0 + y0 * y0
-        if r2 < 0.25 * gaps[j] * gaps[j]:
-            continue
-        vx = y[mdl.Y_CON_V + 2 * j]
-        vy = y[mdl.Y_CON_V + 2 * j + 1]
-        if math.sqrt(r2) + dt * math.sqrt(vx * vx + vy * vy) >= 0.98 * gaps[j]:
-            cs[j, 0] = -1.0  # candidate
-            near = True
-    if not near:
-        return False
     n_active = 0
     for j in range(3):
         if cs[j, 0] == 0.0:
@@ -97,8 +96,6 @@ def contact_forces(czT_re, czT_im, H, y, zr, zi, u, cs, race_omega, gaps, radius
         cs[j, 2] = ye / re
         cs[j, 3] = re - gap
         cs[j, 4] = max(r0 - gap, 0.0)
-        cs[j, 5] = y[mdl.Y_CON_V + 2 * j]
-        cs[j, 6] = y[mdl.Y_CON_V + 2 * j + 1]
         n_active += 1
     if n_active == 0:
         return False

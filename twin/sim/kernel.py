@@ -48,7 +48,8 @@ from firmware_model.reference_float import float_step
 from twin.jitcache import invalidate_if_changed
 from twin.magnetics import amb_force
 from twin.sim import model as mdl
-from twin.sim.contact import contact_forces, near_contact_velocities
+from twin.sim.contact import contact_candidates, contact_forces
+from twin.sim.parts import centred_decays, gauss_pair, harmonics, profile_at, pwm_coil, runout, sensor_step
 
 # The tick loop compiled without reference counting: arrays that numba's inliner
 # hands to helpers otherwise get an atomic incref/decref pair per use, ~20 % of a
@@ -63,7 +64,7 @@ _HERE = Path(__file__).resolve().parent
 _FW = Path(firmware_model.__file__).resolve().parent
 invalidate_if_changed(__file__, [str(f) for f in (
     _FW / "kernel.py", _FW / "fixed.py", _FW / "formats.py", _FW / "regmap.py", _FW / "reference_float.py",
-    _HERE.parent / "magnetics.py", _HERE / "contact.py", _HERE / "model.py")])
+    _HERE.parent / "magnetics.py", _HERE / "contact.py", _HERE / "model.py", _HERE / "parts.py")])
 
 # statistics (float) slots
 S_DEFL = 0      # 5: max radial relative deflection at nodes 2, 3, 6, 8, 9 (m)
@@ -71,6 +72,8 @@ S_IC = 5        # 4: max |I_c| per channel (A)
 S_U = 9         # 4: max |U| mean per cycle per channel (V)
 S_B = 13        # 2: max pole flux density per bearing (T)
 NSTAT = 15
+# x rows of the outputs behind S_DEFL's five locations (y row = x row + 1)
+DEFL_ROWS = np.array([mdl.Y_CON, mdl.Y_AMB, mdl.Y_AMB + 2, mdl.Y_CON + 2, mdl.Y_CON + 4])
 # counters (int) slots
 K_CON_ON = 0    # 3: contact onsets
 K_CON_T = 3     # 3: ticks in contact
@@ -144,121 +147,6 @@ class BlockOut(NamedTuple):
     nenv: np.ndarray          # (1,) int64
 
 
-@njit(cache=True, inline="always")
-def _uniform(rng):
-    """splitmix64 (Steele et al. 2014): a uniform in (0, 1); state in ``rng[0]``."""
-    rng[0] += np.uint64(0x9E3779B97F4A7C15)
-    z = rng[0]
-    z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
-    z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
-    z = z ^ (z >> np.uint64(31))
-    return (float(z >> np.uint64(11)) + 0.5) * (1.0 / 9007199254740992.0)
-
-
-@njit(cache=True, inline="always")
-def _gauss_pair(rng):
-    """Two independent standard normals: Marsaglia's polar method (Marsaglia & Bray 1964).
-
-    A point uniform in the unit disc (accepted with probability pi/4) is scaled
-    by ``sqrt(-2 ln s / s)``: the same pair as Box-Muller without sine and cosine.
-    """
-    while True:
-        a = 2.0 * _uniform(rng) - 1.0
-        b = 2.0 * _uniform(rng) - 1.0
-        s = a * a + b * b
-        if 0.0 < s < 1.0:
-            f = math.sqrt(-2.0 * math.log(s) / s)
-            return a * f, b * f
-
-
-@njit(cache=True, inline="always")
-def profile_at(seg_tick0, seg_omega0, seg_alpha, seg_phi0, dt, tick, t_s):
-    """Spin speed (rad/s), acceleration (rad/s^2) and angle (rad) of the profile at ``t_s``.
-
-    Piecewise constant acceleration: ``Omega = Omega_0 + a tau``, ``phi = phi_0 +
-    Omega_0 tau + a tau^2 / 2`` in the segment holding ``tick``.
-    """
-    s = seg_tick0.shape[0] - 1
-    while s > 0 and tick < seg_tick0[s]:
-        s -= 1
-    tau = t_s - seg_tick0[s] * dt
-    a = seg_alpha[s]
-    w = seg_omega0[s] + a * tau
-    phi = seg_phi0[s] + seg_omega0[s] * tau + 0.5 * a * tau * tau
-    return w, a, phi
-
-
-@njit(cache=True)
-def speed_phase(m, tick, t_s):
-    """:func:`profile_at` of the model's speed profile (for callers outside the kernel)."""
-    return profile_at(m.seg_tick0, m.seg_omega0, m.seg_alpha, m.seg_phi0, m.dt_s, tick, t_s)
-
-
-@njit(cache=True, inline="always")
-def pwm_coil(i0, y0, u_on, t1, t_on, t2, e_emf, r_ohm, l_h, tau_f, decay):
-    """Exact control-coil current over one main cycle of three constant-voltage segments.
-
-    ``L I' = u - R I - e`` per segment (0 V for ``t1``, ``u_on`` for ``t_on``, 0 V
-    for ``t2``): ``I(h) = I_ss + (I0 - I_ss) e^{-h R/L}``, ``I_ss = (u - e)/R``.
-    The anti-alias low-pass ``y' = (I - y)/tau_f`` is driven by the current,
-    taken as linear within a segment (its curvature ``h/tau_L < 1e-3`` is negligible).
-    ``decay`` holds the segments' factors ``(e^{-t1 R/L}, e^{-t_on R/L},
-    e^{-t2 R/L}, e^{-t1/tau_f}, e^{-t_on/tau_f}, e^{-t2/tau_f})``
-    (the kernel gets them with two exponentials per coil, :func:`centred_decays`).
-
-    Returns
-    -------
-    i_end, i_mean, i_min, i_max, y_end : float
-        Current at the cycle end (A), its cycle mean, extremes, filtered current at the end.
-    """
-    i = i0
-    y = y0
-    total = 0.0
-    integral = 0.0
-    imin = i0
-    imax = i0
-    for seg in range(3):
-        if seg == 0:
-            h = t1
-            u = 0.0
-        elif seg == 1:
-            h = t_on
-            u = u_on
-        else:
-            h = t2
-            u = 0.0
-        if h <= 0.0:
-            continue
-        a = decay[seg]
-        iss = (u - e_emf) / r_ohm
-        i1 = iss + (i - iss) * a
-        integral += iss * h + (i - iss) * (l_h / r_ohm) * (1.0 - a)
-        af = decay[3 + seg]
-        slope = (i1 - i) / h
-        y = i1 - tau_f * slope + (y - i + tau_f * slope) * af
-        i = i1
-        total += h
-        if i < imin:
-            imin = i
-        if i > imax:
-            imax = i
-    return i, integral / total, imin, imax, y
-
-
-@njit(cache=True, inline="always")
-def centred_decays(t_on, edge, r_ohm, l_h, tau_f):
-    """:func:`pwm_coil`'s six decay factors for a pulse centred in the PWM window, from two exponentials.
-
-    With the window centre ``c`` the segments are ``t1 = c - t_on/2`` and
-    ``t2 = (dt - c) - t_on/2``, so ``e^{-t1 x} = e^{-c x} q``, ``e^{-t2 x} =
-    e^{-(dt-c) x} q`` and ``e^{-t_on x} = 1/q^2`` with ``q = e^{t_on x/2}``;
-    ``edge`` holds ``(e^{-c R/L}, e^{-(dt-c) R/L}, e^{-c/tau_f}, e^{-(dt-c)/tau_f})``.
-    """
-    q = math.exp(0.5 * t_on * r_ohm / l_h)
-    qf = math.exp(0.5 * t_on / tau_f)
-    return (edge[0] * q, 1.0 / (q * q), edge[1] * q, edge[2] * qf, 1.0 / (qf * qf), edge[3] * qf)
-
-
 @njit(cache=True)
 def _event(events, nevents, tick, kind, channel, value, counts):
     j = nevents[0]
@@ -276,8 +164,9 @@ def _event(events, nevents, tick, kind, channel, value, counts):
 def _outputs(czT_re, czT_im, zr, zi, y):
     """``y = Re(cz z)`` from the split modal state (``czT`` is ``cz`` transposed, D factors folded in).
 
-    Rows ``0 .. Y_CON_V - 1``: the contact velocities (the last rows) are only
-    needed near a contact, and :func:`twin.sim.contact.contact_forces` computes them there.
+    Rows ``0 .. Y_CON_V - 1``: the contact velocities (the last rows, left at 0
+    in ``y``) are only needed near a contact, where
+    :func:`twin.sim.contact.contact_candidates` computes them.
 
     The loop runs over the outputs innermost so that it vectorises without
     reassociating sums (no fastmath). Helpers take arrays, not the
@@ -316,51 +205,6 @@ def _add_input(bzT_re, bzT_im, r, value, zr, zi):
     for j in range(zr.shape[0]):
         zr[j] += bzT_re[r, j] * value
         zi[j] += bzT_im[r, j] * value
-
-
-@njit(cache=True, inline="always")
-def sensor_step(sen_t, sen_d, s, ch, q_old, q_new):
-    """Advance one position channel's sensor chain by a tick; return the next ADC sample (m).
-
-    The chain (analog 50 kHz, digital 10 kHz, anti-alias 5.6 kHz low-passes,
-    states ``s[ch]`` of ``s`` (4, 3), updated in place) is driven by the relative position
-    as a straight line from ``q_old`` (at ``t_k``) to ``q_new`` (at ``t_k + dt``)
-    and integrated exactly (``sen_t = [E11 | E12 | E13]`` over one tick). The
-    sample the ADC takes at ``t_k + dt`` is the chain's output at ``t_k + dt - tau``
-    (the evaluation unit's delay ``tau``), which lies inside this tick: ``sen_d``
-    is the output row of the same matrices over ``dt - tau``.
-    """
-    r = q_new - q_old
-    s0 = s[ch, 0]
-    s1 = s[ch, 1]
-    s2 = s[ch, 2]
-    nxt = sen_d[0] * s0 + sen_d[1] * s1 + sen_d[2] * s2 + sen_d[3] * q_old + sen_d[4] * r
-    n0 = sen_t[0, 0] * s0 + sen_t[0, 1] * s1 + sen_t[0, 2] * s2 + sen_t[0, 3] * q_old + sen_t[0, 4] * r
-    n1 = sen_t[1, 0] * s0 + sen_t[1, 1] * s1 + sen_t[1, 2] * s2 + sen_t[1, 3] * q_old + sen_t[1, 4] * r
-    n2 = sen_t[2, 0] * s0 + sen_t[2, 1] * s1 + sen_t[2, 2] * s2 + sen_t[2, 3] * q_old + sen_t[2, 4] * r
-    s[ch, 0] = n0
-    s[ch, 1] = n1
-    s[ch, 2] = n2
-    return nxt
-
-
-@njit(cache=True, inline="always")
-def harmonics(cos_phi, sin_phi, out):
-    """``out[k] = e^{j (k+2) phi}``: the spin harmonics 2x, 3x, ... of the runout model."""
-    e1 = complex(cos_phi, sin_phi)
-    p = e1 * e1
-    for k in range(out.shape[0]):
-        out[k] = p
-        p *= e1
-
-
-@njit(cache=True, inline="always")
-def runout(coef, ch, harm):
-    """Target runout (m) of sensor channel ``ch``: ``Re(sum c_h e^{j h phi})`` (scratches, paper 3.1)."""
-    acc = 0.0
-    for k in range(coef.shape[1]):
-        acc += coef[ch, k].real * harm[k].real - coef[ch, k].imag * harm[k].imag
-    return acc
 
 
 @njit(cache=True, **_NO_REFCOUNT)
@@ -461,7 +305,7 @@ def run_ticks(m, d, nticks, log_on, out):
             v = pos_next[ch]
             ic = cur_filt[ch]
             if noise_on:
-                g1, g2 = _gauss_pair(rng)
+                g1, g2 = gauss_pair(rng)
                 v += pos_noise * g1
                 ic += cur_noise * g2
             code = int(round(v / pos_lsb))
@@ -559,16 +403,7 @@ def run_ticks(m, d, nticks, log_on, out):
             log_speed[kk, 1] = i_b
         # --- statistics on t_k
         for loc in range(5):
-            if loc == 0:
-                a0 = mdl.Y_CON
-            elif loc == 1:
-                a0 = mdl.Y_AMB
-            elif loc == 2:
-                a0 = mdl.Y_AMB + 2
-            elif loc == 3:
-                a0 = mdl.Y_CON + 2
-            else:
-                a0 = mdl.Y_CON + 4
+            a0 = DEFL_ROWS[loc]
             rr = math.sqrt(y[a0] ** 2 + y[a0 + 1] ** 2)
             if not rr < abort_m:  # also catches NaN
                 counts[K_ABORT] = tick + 1
@@ -601,7 +436,7 @@ def run_ticks(m, d, nticks, log_on, out):
                     _event(events, nevents, tick, E_VOLTAGE_LIMIT, ch, means[8 + ch], counts)
             flags[7 + ch] = 1 if at_lim else 0
         # --- 5. integrate the mechanics exactly over the tick (contact forces implicit, below)
-        near_contact_velocities(czr, czi, zr, zi, y, con_gap)
+        near = contact_candidates(czr, czi, zr, zi, y, u, con_scratch, con_gap, dt)
         # z <- e^{lambda dt} z + bz u for the inputs held every tick, in one pass over the states
         u0, u1, u2, u3 = u[mdl.U_AMB], u[mdl.U_AMB + 1], u[mdl.U_AMB + 2], u[mdl.U_AMB + 3]
         ua, ub = u[mdl.U_UNB], u[mdl.U_UNB + 1]
@@ -617,8 +452,8 @@ def run_ticks(m, d, nticks, log_on, out):
         if frag_on:
             _add_input(bzr, bzi, mdl.U_FRAG, u[mdl.U_FRAG], zr, zi)
             _add_input(bzr, bzi, mdl.U_FRAG + 1, u[mdl.U_FRAG + 1], zr, zi)
-        if contact_forces(czr, czi, hcon, y, zr, zi, u, con_scratch, race_omega, con_gap, con_radius,
-                          con_inertia, m.con_k, m.con_c, m.con_mu, w_mid, dt):
+        if near and contact_forces(czr, czi, hcon, y, zr, zi, u, con_scratch, race_omega, con_gap, con_radius,
+                                   con_inertia, m.con_k, m.con_c, m.con_mu, w_mid, dt):
             for r in range(mdl.U_CONTACT, mdl.U_CONTACT + 6):
                 _add_input(bzr, bzi, r, u[r], zr, zi)
         for j in range(3):

@@ -56,7 +56,7 @@ Y_AMB = 0          # 4: relative AMB deflection (m)
 Y_AMB_V = 4        # 4: relative AMB velocity (m/s)
 Y_SEN = 8          # 4: relative deflection at the sensors (m)
 Y_CON = 12         # 6: relative deflection at the contact locations (m)
-Y_CON_V = 18       # 6: relative velocity there (m/s)
+Y_CON_V = 18       # 6: relative velocity there (m/s); rows of cz only: the contact gate evaluates them where needed
 NOUT = 24
 CONTACT_LOCATIONS = ("touchdown_upper", "touchdown_lower", "specimen")
 # fault kinds (kernel codes)

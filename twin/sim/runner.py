@@ -23,6 +23,7 @@ from twin.rig import RigSpec, load_rig
 from twin.scenario import Scenario
 from twin.sim import kernel as kn
 from twin.sim import model as mdl
+from twin.sim import parts
 
 BLOCK_TICKS = 4000            # 0.1 s per kernel call
 DEFLECTION_LOCATIONS = ("touchdown_upper", "amb_upper", "amb_lower", "touchdown_lower", "specimen")
@@ -44,9 +45,9 @@ def make_data(m: mdl.SimModel, seed: int) -> kn.SimData:
         fw_fstate=np.zeros(make_state().shape[0]),
         adc=np.zeros(8, np.int64), u=np.zeros(mdl.NIN), cycle=np.zeros(12), race_omega=np.zeros(3),
         con_scratch=np.zeros((3, 8)), x_scratch=np.zeros(2 * m.n_xi), harm=np.zeros(mdl.N_HARMONICS, complex))
-    kn.harmonics(1.0, 0.0, d.harm)
+    parts.harmonics(1.0, 0.0, d.harm)
     for ch in range(4):
-        d.sen_in[ch] = kn.runout(m.runout, ch, d.harm)
+        d.sen_in[ch] = parts.runout(m.runout, ch, d.harm)
     return d
 
 
@@ -223,7 +224,7 @@ def simulate(scn: Scenario, *, rig: RigSpec | None = None, log_writer=None, prog
         if progress and (now - last_print > 1.0 or d.tick[0] >= total):
             last_print = now
             t_s = d.tick[0] * m.dt_s
-            w = kn.speed_phase(m, int(d.tick[0]), t_s)[0]
+            w = parts.speed_phase(m, int(d.tick[0]), t_s)[0]
             el = now - t_wall
             frac = (d.tick[0]) / total
             eta = el / max(frac, 1e-9) - el

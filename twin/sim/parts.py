@@ -1,0 +1,173 @@
+"""The kernel's per-tick part models besides mechanics, AMB, contacts and firmware.
+
+Amplifier and coil (PWM segments solved exactly), sensor chain with the
+fractional delay, target runout, measurement noise and the speed profile.
+Each is a small ``@njit(inline="always")`` function of arrays and scalars that
+:func:`twin.sim.kernel.run_ticks` composes once per 25 us main cycle.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True, inline="always")
+def _uniform(rng):
+    """splitmix64 (Steele et al. 2014): a uniform in (0, 1); state in ``rng[0]``."""
+    rng[0] += np.uint64(0x9E3779B97F4A7C15)
+    z = rng[0]
+    z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+    z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+    z = z ^ (z >> np.uint64(31))
+    return (float(z >> np.uint64(11)) + 0.5) * (1.0 / 9007199254740992.0)
+
+
+@njit(cache=True, inline="always")
+def gauss_pair(rng):
+    """Two independent standard normals: Marsaglia's polar method (Marsaglia & Bray 1964).
+
+    A point uniform in the unit disc (accepted with probability pi/4) is scaled
+    by ``sqrt(-2 ln s / s)``: the same pair as Box-Muller without sine and cosine.
+    """
+    while True:
+        a = 2.0 * _uniform(rng) - 1.0
+        b = 2.0 * _uniform(rng) - 1.0
+        s = a * a + b * b
+        if 0.0 < s < 1.0:
+            f = math.sqrt(-2.0 * math.log(s) / s)
+            return a * f, b * f
+
+
+@njit(cache=True, inline="always")
+def profile_at(seg_tick0, seg_omega0, seg_alpha, seg_phi0, dt, tick, t_s):
+    """Spin speed (rad/s), acceleration (rad/s^2) and angle (rad) of the profile at ``t_s``.
+
+    Piecewise constant acceleration: ``Omega = Omega_0 + a tau``, ``phi = phi_0 +
+    Omega_0 tau + a tau^2 / 2`` in the segment holding ``tick``.
+    """
+    s = seg_tick0.shape[0] - 1
+    while s > 0 and tick < seg_tick0[s]:
+        s -= 1
+    tau = t_s - seg_tick0[s] * dt
+    a = seg_alpha[s]
+    w = seg_omega0[s] + a * tau
+    phi = seg_phi0[s] + seg_omega0[s] * tau + 0.5 * a * tau * tau
+    return w, a, phi
+
+
+@njit(cache=True)
+def speed_phase(m, tick, t_s):
+    """:func:`profile_at` of the model's speed profile (for callers outside the kernel)."""
+    return profile_at(m.seg_tick0, m.seg_omega0, m.seg_alpha, m.seg_phi0, m.dt_s, tick, t_s)
+
+
+@njit(cache=True, inline="always")
+def pwm_coil(i0, y0, u_on, t1, t_on, t2, e_emf, r_ohm, l_h, tau_f, decay):
+    """Exact control-coil current over one main cycle of three constant-voltage segments.
+
+    ``L I' = u - R I - e`` per segment (0 V for ``t1``, ``u_on`` for ``t_on``, 0 V
+    for ``t2``): ``I(h) = I_ss + (I0 - I_ss) e^{-h R/L}``, ``I_ss = (u - e)/R``.
+    The anti-alias low-pass ``y' = (I - y)/tau_f`` is driven by the current,
+    taken as linear within a segment (its curvature ``h/tau_L < 1e-3`` is negligible).
+    ``decay`` holds the segments' factors ``(e^{-t1 R/L}, e^{-t_on R/L},
+    e^{-t2 R/L}, e^{-t1/tau_f}, e^{-t_on/tau_f}, e^{-t2/tau_f})``
+    (the kernel gets them with two exponentials per coil, :func:`centred_decays`).
+
+    Returns
+    -------
+    i_end, i_mean, i_min, i_max, y_end : float
+        Current at the cycle end (A), its cycle mean, extremes, filtered current at the end.
+    """
+    i = i0
+    y = y0
+    total = 0.0
+    integral = 0.0
+    imin = i0
+    imax = i0
+    for seg in range(3):
+        if seg == 0:
+            h = t1
+            u = 0.0
+        elif seg == 1:
+            h = t_on
+            u = u_on
+        else:
+            h = t2
+            u = 0.0
+        if h <= 0.0:
+            continue
+        a = decay[seg]
+        iss = (u - e_emf) / r_ohm
+        i1 = iss + (i - iss) * a
+        integral += iss * h + (i - iss) * (l_h / r_ohm) * (1.0 - a)
+        af = decay[3 + seg]
+        slope = (i1 - i) / h
+        y = i1 - tau_f * slope + (y - i + tau_f * slope) * af
+        i = i1
+        total += h
+        if i < imin:
+            imin = i
+        if i > imax:
+            imax = i
+    return i, integral / total, imin, imax, y
+
+
+@njit(cache=True, inline="always")
+def centred_decays(t_on, edge, r_ohm, l_h, tau_f):
+    """:func:`pwm_coil`'s six decay factors for a pulse centred in the PWM window, from two exponentials.
+
+    With the window centre ``c`` the segments are ``t1 = c - t_on/2`` and
+    ``t2 = (dt - c) - t_on/2``, so ``e^{-t1 x} = e^{-c x} q``, ``e^{-t2 x} =
+    e^{-(dt-c) x} q`` and ``e^{-t_on x} = 1/q^2`` with ``q = e^{t_on x/2}``;
+    ``edge`` holds ``(e^{-c R/L}, e^{-(dt-c) R/L}, e^{-c/tau_f}, e^{-(dt-c)/tau_f})``.
+    """
+    q = math.exp(0.5 * t_on * r_ohm / l_h)
+    qf = math.exp(0.5 * t_on / tau_f)
+    return (edge[0] * q, 1.0 / (q * q), edge[1] * q, edge[2] * qf, 1.0 / (qf * qf), edge[3] * qf)
+
+
+@njit(cache=True, inline="always")
+def sensor_step(sen_t, sen_d, s, ch, q_old, q_new):
+    """Advance one position channel's sensor chain by a tick; return the next ADC sample (m).
+
+    The chain (analog 50 kHz, digital 10 kHz, anti-alias 5.6 kHz low-passes,
+    states ``s[ch]`` of ``s`` (4, 3), updated in place) is driven by the relative position
+    as a straight line from ``q_old`` (at ``t_k``) to ``q_new`` (at ``t_k + dt``)
+    and integrated exactly (``sen_t = [E11 | E12 | E13]`` over one tick). The
+    sample the ADC takes at ``t_k + dt`` is the chain's output at ``t_k + dt - tau``
+    (the evaluation unit's delay ``tau``), which lies inside this tick: ``sen_d``
+    is the output row of the same matrices over ``dt - tau``.
+    """
+    r = q_new - q_old
+    s0 = s[ch, 0]
+    s1 = s[ch, 1]
+    s2 = s[ch, 2]
+    nxt = sen_d[0] * s0 + sen_d[1] * s1 + sen_d[2] * s2 + sen_d[3] * q_old + sen_d[4] * r
+    n0 = sen_t[0, 0] * s0 + sen_t[0, 1] * s1 + sen_t[0, 2] * s2 + sen_t[0, 3] * q_old + sen_t[0, 4] * r
+    n1 = sen_t[1, 0] * s0 + sen_t[1, 1] * s1 + sen_t[1, 2] * s2 + sen_t[1, 3] * q_old + sen_t[1, 4] * r
+    n2 = sen_t[2, 0] * s0 + sen_t[2, 1] * s1 + sen_t[2, 2] * s2 + sen_t[2, 3] * q_old + sen_t[2, 4] * r
+    s[ch, 0] = n0
+    s[ch, 1] = n1
+    s[ch, 2] = n2
+    return nxt
+
+
+@njit(cache=True, inline="always")
+def harmonics(cos_phi, sin_phi, out):
+    """``out[k] = e^{j (k+2) phi}``: the spin harmonics 2x, 3x, ... of the runout model."""
+    e1 = complex(cos_phi, sin_phi)
+    p = e1 * e1
+    for k in range(out.shape[0]):
+        out[k] = p
+        p *= e1
+
+
+@njit(cache=True, inline="always")
+def runout(coef, ch, harm):
+    """Target runout (m) of sensor channel ``ch``: ``Re(sum c_h e^{j h phi})`` (scratches, paper 3.1)."""
+    acc = 0.0
+    for k in range(coef.shape[1]):
+        acc += coef[ch, k].real * harm[k].real - coef[ch, k].imag * harm[k].imag
+    return acc
