@@ -156,9 +156,13 @@ def _cmd_bench(args) -> int:
     for log_on in (False, True):
         d = make_data(m, scn.seed)
         out = make_block(m, BLOCK_TICKS, log_on=log_on, shapes_per_block=10)
-        kn.run_ticks(m, d, 400, log_on, out)  # warm up (JIT from cache)
-        d = make_data(m, scn.seed)
         tmp = tempfile.mkdtemp()
+        kn.run_ticks(m, d, 400, log_on, out)  # warm up (JIT from cache), the log writer's too
+        if log_on:
+            warm = open_log(Path(tmp) / "warmup.mcap", scn, rig, overwrite=True)
+            BlockLogger(warm)(out, 0, 400, m)
+            warm.close()
+        d = make_data(m, scn.seed)
         writer = open_log(Path(tmp) / "bench.mcap", scn, rig, overwrite=True) if log_on else None
         logger = BlockLogger(writer) if log_on else None
         t_kernel = t_log = 0.0
