@@ -1,0 +1,63 @@
+"""Closed loops in state space (paper Eq. 10), their stability and exact H-infinity norms.
+
+With the generalized plant ``x' = A x + B1 w + B2 u``, ``z = C1 x + D11 w + D12 u``,
+``y = C2 x + D21 w`` (no feedthrough from ``u`` to ``y``: the sensor chain and the coil
+are strictly proper) and the controller ``xk' = Ak xk + Bk y``, ``u = Ck xk + Dk y``,
+the lower LFT ``G_zw = F_l(P, K)`` has (Zhou, Doyle & Glover, *Robust and Optimal
+Control*, 1996, Section 10.1)::
+
+    A_cl = [[A + B2 Dk C2, B2 Ck], [Bk C2, Ak]]    B_cl = [[B1 + B2 Dk D21], [Bk D21]]
+    C_cl = [C1 + D12 Dk C2, D12 Ck]                D_cl = D11 + D12 Dk D21
+
+The exact H-infinity norm is computed by the Hamiltonian-based algorithm of Bruinsma &
+Steinbuch (1990) (SLICOT ``AB13DD`` through ``control.linfnorm``); it is the H-infinity
+norm only for a stable ``A_cl``, which :func:`hinf_norm` checks first.
+"""
+from __future__ import annotations
+
+import control
+import numpy as np
+
+
+def loop_matrix(A, B, C, Ak, Bk, Ck, Dk) -> np.ndarray:
+    """``A_cl`` of the loop ``x' = A x + B u``, ``y = C x``, ``u = K y``."""
+    return np.block([[A + B @ Dk @ C, B @ Ck], [Bk @ C, Ak]])
+
+
+def spectral_abscissa(A: np.ndarray) -> float:
+    """Largest real part of the eigenvalues (1/s); negative means stable."""
+    return float(np.max(np.linalg.eigvals(A).real))
+
+
+def lft(P: control.StateSpace, K, n_w: int, n_z: int) -> control.StateSpace:
+    """Lower LFT ``F_l(P, K)``: ``P`` with inputs ``[w (n_w), u]``, outputs ``[z (n_z), y]``.
+
+    ``K`` is ``(Ak, Bk, Ck, Dk)`` with ``u = K y``. The result keeps ``P``'s ``w``/``z`` names.
+    """
+    Ak, Bk, Ck, Dk = K
+    A, B, C, D = P.A, P.B, P.C, P.D
+    B1, B2 = B[:, :n_w], B[:, n_w:]
+    C1, C2 = C[:n_z], C[n_z:]
+    D11, D12, D21, D22 = D[:n_z, :n_w], D[:n_z, n_w:], D[n_z:, :n_w], D[n_z:, n_w:]
+    if np.any(D22 != 0):
+        raise ValueError("the plant has feedthrough from u to y; this LFT assumes none")
+    Acl = np.block([[A + B2 @ Dk @ C2, B2 @ Ck], [Bk @ C2, Ak]])
+    Bcl = np.vstack([B1 + B2 @ Dk @ D21, Bk @ D21])
+    Ccl = np.hstack([C1 + D12 @ Dk @ C2, D12 @ Ck])
+    Dcl = D11 + D12 @ Dk @ D21
+    return control.ss(Acl, Bcl, Ccl, Dcl, inputs=P.input_labels[:n_w], outputs=P.output_labels[:n_z])
+
+
+def hinf_norm(G: control.StateSpace, *, tol: float = 1e-7) -> tuple[float, float]:
+    """``(||G||_inf, peak frequency in Hz)``, exact (Hamiltonian bisection, SLICOT AB13DD).
+
+    Raises
+    ------
+    ValueError
+        If ``G`` is not stable (its H-infinity norm is infinite).
+    """
+    alpha = spectral_abscissa(G.A)
+    if alpha >= 0:
+        raise ValueError(f"the closed loop is unstable (pole with real part {alpha:.3g} 1/s)")
+    gpeak, wpeak = control.linfnorm(G, tol)
+    return float(gpeak), float(wpeak) / (2 * np.pi)

@@ -1,0 +1,175 @@
+"""Structured H-infinity tuning: first stabilise, then minimise Eq. 22 (as ``hinfstruct`` does).
+
+Method (our choice, stated as the issue asks):
+
+1. **Stabilise.** If a start does not stabilise every design speed, minimise the largest
+   closed-loop spectral abscissa over the design speeds (L-BFGS-B with finite-difference
+   gradients, bounded) until it is below :data:`twin.design.objective.STABILITY_MARGIN`;
+   a start that cannot be stabilised is dropped and counted.
+2. **Minimise** the largest singular value over the frequency grids of all included
+   systems through a smoothed maximum, ``f_p = ln(sum exp(p sigma_k))/p`` (the
+   log-sum-exp or "entropic" smoothing of a finite max; Polak, *Optimization:
+   Algorithms and Consistent Approximations*, 1997, Section 2.9, and its use for
+   H-infinity-type objectives in Apkarian & Noll, IEEE TAC 51(1), 2006, "Nonsmooth
+   H-infinity synthesis", which is the method behind ``hinfstruct``), by a projected BFGS
+   quasi-Newton method (:func:`bfgs`: box bounds by projection, steps of at most
+   :data:`MAX_STEP` in ``x``, Armijo backtracking that also backs off from points that
+   do not stabilise) with the analytic gradient of
+   :meth:`twin.design.objective.Problem.smooth`. ``p`` is raised in steps (``p gamma`` = 20, 60, 200, 600), so the
+   smoothing error ``ln(N)/p`` falls below 1.3 % of gamma and each stage starts where the
+   last one ended. Points that destabilise a design speed return ``inf``, so the line
+   search backs off (the H-infinity norm is a barrier at the stability boundary);
+   scipy's L-BFGS-B cannot be used for this, its line search gives up at the first
+   infinite value.
+3. **Several starts**: the given start (the PID) and ``n`` random ones (log-normal
+   perturbations of the positive parameters, small couplings of either sign), all from
+   one ``numpy`` generator seeded by the user, so a design is reproducible.
+
+The result's gamma on the grid is then confirmed by the exact norm in
+:mod:`twin.design.procedure`.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.optimize as so
+
+from twin.design import structure as S
+from twin.design.objective import STABILITY_MARGIN, Problem
+
+P_SCHEDULE = (20.0, 60.0, 200.0, 600.0)
+#: largest step of the quasi-Newton method in x (0.5: a factor 1.65 on a positive parameter)
+MAX_STEP = 0.5
+
+
+@dataclass
+class StartResult:
+    """One start: where it began, where it ended, what it reached."""
+    label: str
+    x0: np.ndarray
+    x: np.ndarray
+    gamma_grid: float
+    evaluations: int
+    stabilised: bool
+
+
+def stabilise(problem: Problem, x0: np.ndarray, *, max_iter: int = 40) -> np.ndarray | None:
+    """A stabilising ``x`` near ``x0``, or None."""
+    if problem.stable(S.to_theta(x0)):
+        return x0
+    target = 2.0 * STABILITY_MARGIN
+    active = problem.st.active()
+
+    def fun(xa):
+        x = x0.copy()
+        x[active] = xa
+        problem.evaluations += 1
+        return max(float(problem.abscissa(S.to_theta(x)).max()), target)
+
+    bounds = [b for b, a in zip(S.x_bounds(), active) if a]
+    res = so.minimize(fun, x0[active], method="L-BFGS-B", bounds=bounds,
+                      options={"maxiter": max_iter, "eps": 1e-4})
+    x = x0.copy()
+    x[active] = res.x
+    return x if problem.stable(S.to_theta(x)) else None
+
+
+def bfgs(fun, x0: np.ndarray, lo: np.ndarray, hi: np.ndarray, *, max_iter: int = 60,
+         ftol: float = 1e-7) -> tuple[np.ndarray, float]:
+    """Projected BFGS on ``fun(x) -> (f, g)`` within ``[lo, hi]``; ``f = inf`` is rejected.
+
+    Inverse-Hessian update (Nocedal & Wright, *Numerical Optimization*, 2006, Eq. 6.17),
+    skipped when ``s^T y <= 0``; a variable at a bound whose step points outward is held;
+    stops after ``max_iter`` iterations or when three iterations in a row lower ``f`` by
+    less than ``ftol`` relatively.
+    """
+    x = np.clip(x0, lo, hi)
+    f, g = fun(x)
+    n = len(x)
+    H = np.eye(n) * (0.05 / max(np.abs(g).max(), 1e-30))
+    slow = 0
+    for _ in range(max_iter):
+        d = -H @ g
+        held = ((x <= lo) & (d < 0)) | ((x >= hi) & (d > 0))
+        d[held] = 0.0
+        if not np.any(d):
+            break
+        big = np.abs(d).max()
+        if big > MAX_STEP:
+            d *= MAX_STEP / big
+        slope = g @ d
+        if slope >= 0:                       # not a descent direction: restart from steepest descent
+            H = np.eye(n) * (0.05 / max(np.abs(g).max(), 1e-30))
+            continue
+        t = 1.0
+        for _ in range(30):
+            xt = np.clip(x + t * d, lo, hi)
+            ft, gt = fun(xt)
+            if np.isfinite(ft) and ft <= f + 1e-4 * t * slope:
+                break
+            t *= 0.5
+        else:
+            break
+        sv, yv = xt - x, gt - g
+        sy = sv @ yv
+        if sy > 1e-12:
+            rho = 1.0 / sy
+            V = np.eye(n) - rho * np.outer(sv, yv)
+            H = V @ H @ V.T + rho * np.outer(sv, sv)
+        slow = slow + 1 if f - ft < ftol * abs(f) else 0
+        x, f, g = xt, ft, gt
+        if slow >= 3:
+            break
+    return x, f
+
+
+def minimise(problem: Problem, x0: np.ndarray, *, max_iter: int = 60) -> np.ndarray:
+    """Minimise Eq. 22 from a stabilising ``x0`` (see the module docstring)."""
+    x = x0.copy()
+    active = problem.st.active()
+    lo, hi = (v[active] for v in np.array(S.x_bounds()).T)
+    gamma = problem.value(S.to_theta(x))
+    for c in P_SCHEDULE:
+        p = c / gamma
+
+        def fun(xa, p=p):
+            xf = x.copy()
+            xf[active] = xa
+            f, g = problem.smooth(xf, p)
+            return f, g[active]
+
+        xa, _ = bfgs(fun, x[active], lo, hi, max_iter=max_iter)
+        xn = x.copy()
+        xn[active] = xa
+        gn = problem.value(S.to_theta(xn))
+        if gn <= gamma:
+            x, gamma = xn, gn
+    return x
+
+
+def random_start(x_ref: np.ndarray, rng: np.random.Generator, *, spread: float = 0.7) -> np.ndarray:
+    """A random start around ``x_ref``: log-normal factors on positive parameters, couplings of either sign."""
+    x = x_ref.copy()
+    is_log = np.array([p[1] == "log" for p in S.PARAMETERS])
+    x[is_log] += rng.normal(0.0, spread, is_log.sum())
+    x[~is_log] = rng.uniform(-0.3, 0.3, (~is_log).sum())
+    lo, hi = np.array(S.x_bounds()).T
+    return np.clip(x, lo, hi)
+
+
+def run_starts(problem: Problem, starts: list[tuple[str, np.ndarray]], *, progress=None,
+               max_iter: int = 60) -> list[StartResult]:
+    """Stabilise and minimise from every start; results in the starts' order."""
+    out = []
+    for k, (label, x0) in enumerate(starts):
+        e0 = problem.evaluations
+        xs = stabilise(problem, x0)
+        if xs is None:
+            out.append(StartResult(label, x0, x0, np.inf, problem.evaluations - e0, False))
+        else:
+            x = minimise(problem, xs, max_iter=max_iter)
+            out.append(StartResult(label, x0, x, problem.value(S.to_theta(x)), problem.evaluations - e0, True))
+        if progress:
+            progress(k + 1, len(starts), out[-1])
+    return out

@@ -1,0 +1,250 @@
+"""The weighted generalized plant ``P_W(s, Omega, I_B)`` (paper Fig. 8) and ``P_W,S`` (Fig. 11A).
+
+Signals (SI before weighting, dimensionless after):
+
+* ``w`` (20): ``w_fun[0..7]`` unbalance (``F_un = W_Fun w``), ``w_ud[0..3]`` voltage
+  disturbance (``U_d = W_Ud w``), ``w_nq[0..3]`` position noise, ``w_ni[0..3]`` current
+  noise (``n = W_n w``);
+* ``u`` (4): controller output (V), ``U_set = u + U_d``;
+* ``z`` (18): ``z_dq[0..9] = W_dq dq``, ``z_i[0..3] = W_I I_c``, ``z_u[0..3] = W_U u``;
+* ``y`` (8): ``y[0..3] = y_sen + n_q`` (m), ``y[4..7] = I_f + n_I`` (A).
+
+``G_zw = P_zw + P_zu K (I - P_yu K)^-1 P_yw`` with ``u = K y`` (Eq. 10; the paper writes
+``u = -C y``, the sign sits in ``K = -C``). The sensitivity plant has ``w = n_q`` (4),
+``z = W_S (y_sen + n_q)`` (4) and the same ``u``, ``y``, so ``W_S S = W_S [(I - P_yu K)^-1]_qq``
+(Eq. 20).
+
+:class:`PlantModel` holds, per bias current, the linear mechanics and couplings of
+:func:`twin.linear.plant`; :meth:`PlantModel.frequency_response` evaluates the plant's
+blocks at any speed and frequencies from the second-order mechanics directly
+(``Z(s) = M s^2 + (D + Omega G) s + K``, one complex solve per frequency), which is what
+makes the design fast; :func:`weighted_plant` and :func:`sensitivity_plant` build the
+same systems as python-control ``StateSpace`` objects with named signals (the tests
+check the two against each other).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import control
+import numpy as np
+
+from twin import linear, magnetics
+from twin.design import weights as W
+from twin.rig import RigSpec
+
+N_W, N_U, N_Z, N_Y = 20, 4, 18, 8
+W_NAMES = ([f"w_fun[{i}]" for i in range(8)] + [f"w_ud[{i}]" for i in range(4)]
+           + [f"w_nq[{i}]" for i in range(4)] + [f"w_ni[{i}]" for i in range(4)])
+Z_NAMES = ([f"z_dq[{i}]" for i in range(10)] + [f"z_i[{i}]" for i in range(4)]
+           + [f"z_u[{i}]" for i in range(4)])
+U_NAMES = [f"u[{i}]" for i in range(4)]
+Y_NAMES = [f"y[{i}]" for i in range(8)]
+
+
+def _pade_at(delay_s: float, s: np.ndarray) -> np.ndarray:
+    num, den = control.pade(delay_s, 3)
+    return np.polyval(num, s) / np.polyval(den, s)
+
+
+def _lp_at(f_hz: float, s: np.ndarray) -> np.ndarray:
+    w = W.TWO_PI * f_hz
+    return w / (s + w)
+
+
+@dataclass(frozen=True)
+class FrequencyBlocks:
+    """``P_W(j w)`` split as in Eq. 9, each ``(nf, rows, cols)`` complex."""
+    s: np.ndarray
+    P_zw: np.ndarray
+    P_zu: np.ndarray
+    P_yw: np.ndarray
+    P_yu: np.ndarray
+
+
+class PlantModel:
+    """Linear plant of one rig at one bias current (paper Fig. 5), ready for any speed.
+
+    Parameters
+    ----------
+    rig : RigSpec
+        A full rig (AMBs, sensors, amplifier; stator and PMSM are included when present).
+    bias_current_a : float
+    spec : DesignSpec
+    """
+
+    def __init__(self, rig: RigSpec, bias_current_a: float, spec: W.DesignSpec | None = None):
+        if not rig.is_full or rig.sensors is None or rig.amplifier is None:
+            raise ValueError(f"{rig.source}: controller design needs [amb], [sensors] and [amplifier]")
+        self.rig, self.bias, self.spec = rig, float(bias_current_a), spec or W.DesignSpec()
+        self.mech = linear.mechanics(rig, with_stator=True, bias_current_a=self.bias, include_pmsm=True)
+        amb = rig.amb
+        self.k_i = magnetics.amb_linearisation(amb, self.bias)[0]
+        self.L = magnetics.coil_inductance_h(amb, self.bias)
+        self.k_ind = magnetics.coil_back_emf_constant_v_s_per_m(amb, self.bias)
+        self.R = amb.control_coil_resistance_ohm
+        self.u_max = rig.amplifier.max_mean_voltage_v
+        m = self.mech
+        ch = linear.CHANNELS
+        self.s_amb = np.vstack([m.relative(rig, linear.CHANNEL_LOCATION[c.split("_")[0]])[0 if c.endswith("x") else 1]
+                                for c in ch])
+        self.s_sen = np.vstack([m.relative(rig, linear.SENSOR_LOCATION[c.split("_")[0]])[0 if c.endswith("x") else 1]
+                                for c in ch])
+        self.s_dq = np.vstack([m.relative(rig, loc) for loc in linear.DEFLECTION_LOCATIONS])
+        self.b_un = np.vstack([m.rotor_node(u.node) for u in rig.rotor.unbalances]).T
+        if self.b_un.shape[1] != 8:
+            raise ValueError(f"{rig.source}: the design's unbalance input needs four unbalance planes "
+                             f"(paper Fig. 9), the rig has {self.b_un.shape[1] // 2}")
+        self.unbalance_kg_m = np.array([u.unbalance_kg_m for u in rig.rotor.unbalances])
+        self._ss_cache: dict[float, control.StateSpace] = {}
+
+    # ------------------------------------------------------------ frequency domain --
+    def plant_blocks(self, omega: float, s: np.ndarray):
+        """Physical plant at speed ``omega`` (rad/s) and ``s`` (nf,): dict of ``(nf, ., .)`` blocks.
+
+        Keys ``dq_f`` (10x8), ``dq_u`` (10x4), ``i_f`` (4x8), ``i_u`` (4x4), ``q_f`` (4x8),
+        ``q_u`` (4x4) from the unbalance forces (N) and the coil voltages ``U`` (V, after the
+        amplifier delay), and the scalar chains ``amp``, ``sen``, ``cur`` (nf,).
+        """
+        m = self.mech
+        s = np.asarray(s, complex)
+        Z = (m.M[None] * (s * s)[:, None, None] + (m.D + omega * m.G)[None] * s[:, None, None] + m.K[None])
+        rhs = np.hstack([self.s_amb.T, self.b_un])                       # (n, 12)
+        X = np.linalg.solve(Z, np.broadcast_to(rhs, (len(s),) + rhs.shape))
+        Xa, Xb = X[:, :, :4], X[:, :, 4:]
+        H = self.s_amb @ Xa                                              # (nf, 4, 4)
+        Hf = self.s_amb @ Xb                                             # (nf, 4, 8)
+        coil = ((self.L * s + self.R)[:, None, None] * np.eye(4)[None]
+                + (self.k_ind * self.k_i * s)[:, None, None] * H)
+        Yc = np.linalg.inv(coil)                                         # i = Yc (U - k_ind s Hf f)
+        i_u = Yc
+        i_f = -(self.k_ind * s)[:, None, None] * (Yc @ Hf)
+        out = {"i_u": i_u, "i_f": i_f}
+        for key, sel in (("dq", self.s_dq), ("q", self.s_sen)):
+            SXa = sel @ Xa
+            out[f"{key}_u"] = self.k_i * SXa @ i_u
+            out[f"{key}_f"] = self.k_i * SXa @ i_f + sel @ Xb
+        sen, amp = self.rig.sensors, self.rig.amplifier
+        out["amp"] = _pade_at(amp.delay_s, s)
+        out["sen"] = (_pade_at(sen.delay_s, s) * _lp_at(sen.analog_lowpass_hz, s)
+                      * _lp_at(sen.digital_lowpass_hz, s) * _lp_at(sen.antialias_lowpass_hz, s))
+        out["cur"] = _lp_at(sen.antialias_lowpass_hz, s)
+        return out
+
+    def frequency_response(self, omega: float, freqs_hz: np.ndarray) -> FrequencyBlocks:
+        """``P_W(j 2 pi f)`` at speed ``omega`` (rad/s): the blocks of Eq. 9."""
+        sp = self.spec
+        s = 1j * W.TWO_PI * np.asarray(freqs_hz, float)
+        nf = len(s)
+        b = self.plant_blocks(omega, s)
+        amp, sen, cur = b["amp"][:, None, None], b["sen"][:, None, None], b["cur"][:, None, None]
+        wf = (W.unbalance_bandpass(s, omega, sp)[:, None, None]
+              * W.unbalance_gains(self.unbalance_kg_m, omega)[None, None, :])      # (nf, 1, 8)
+        wud = W.w_voltage_disturbance(sp, self.u_max).gain
+        wdq = W.w_dq(sp)[None, :, None]
+        wi = W.w_current(sp, self.bias).at(s)[:, None, None]
+        wu = W.w_voltage(sp, self.u_max).at(s)
+        wnq = W.w_noise(sp.n_q_max_m, sp).at(s)
+        wni = W.w_noise(sp.n_i_max_a, sp).at(s)
+        eye4 = np.eye(4)[None]
+        P_zw = np.zeros((nf, N_Z, N_W), complex)
+        P_zw[:, 0:10, 0:8] = wdq * b["dq_f"] * wf
+        P_zw[:, 0:10, 8:12] = wdq * b["dq_u"] * amp * wud
+        P_zw[:, 10:14, 0:8] = wi * b["i_f"] * wf
+        P_zw[:, 10:14, 8:12] = wi * b["i_u"] * amp * wud
+        P_zu = np.zeros((nf, N_Z, N_U), complex)
+        P_zu[:, 0:10] = wdq * b["dq_u"] * amp
+        P_zu[:, 10:14] = wi * b["i_u"] * amp
+        P_zu[:, 14:18] = wu[:, None, None] * eye4
+        P_yw = np.zeros((nf, N_Y, N_W), complex)
+        P_yw[:, 0:4, 0:8] = sen * b["q_f"] * wf
+        P_yw[:, 0:4, 8:12] = sen * b["q_u"] * amp * wud
+        P_yw[:, 0:4, 12:16] = wnq[:, None, None] * eye4
+        P_yw[:, 4:8, 0:8] = cur * b["i_f"] * wf
+        P_yw[:, 4:8, 8:12] = cur * b["i_u"] * amp * wud
+        P_yw[:, 4:8, 16:20] = wni[:, None, None] * eye4
+        P_yu = np.zeros((nf, N_Y, N_U), complex)
+        P_yu[:, 0:4] = sen * b["q_u"] * amp
+        P_yu[:, 4:8] = cur * b["i_u"] * amp
+        return FrequencyBlocks(s, P_zw, P_zu, P_yw, P_yu)
+
+    def sensitivity_response(self, P_yu: np.ndarray, s: np.ndarray) -> FrequencyBlocks:
+        """``P_W,S(j w)`` (Fig. 11A) from ``P_yu``: ``z = W_S (y_q)``, ``w = n_q``."""
+        nf = len(s)
+        ws = W.w_sensitivity(self.spec).at(s)[:, None, None]
+        E = np.zeros((N_Y, 4))
+        E[:4, :4] = np.eye(4)
+        P_zw = ws * np.broadcast_to(np.eye(4), (nf, 4, 4))
+        P_zu = ws * P_yu[:, 0:4, :]
+        P_yw = np.broadcast_to(E, (nf, N_Y, 4))
+        return FrequencyBlocks(s, P_zw, P_zu, P_yw, P_yu)
+
+    # ------------------------------------------------------------ state space --
+    def plant_ss(self, omega: float) -> control.StateSpace:
+        """The physical plant of :func:`twin.linear.plant` (inputs ``f_un``, ``u_set``)."""
+        if omega not in self._ss_cache:
+            self._ss_cache[omega] = linear.plant(self.rig, speed_rad_s=omega, bias_current_a=self.bias,
+                                                 mech=self.mech)
+        return self._ss_cache[omega]
+
+    def loop_matrices(self):
+        """``(A0, A1, B, C)`` of the ``u_set -> y_sen, i_f`` plant with ``A(Omega) = A0 + Omega A1``.
+
+        Only the gyroscopic block depends on the speed, linearly; two realisations of
+        :func:`twin.linear.plant` (same interconnection, so the same state order) give it.
+        """
+        if not hasattr(self, "_loop"):
+            p0, p1 = self.plant_ss(0.0), self.plant_ss(1.0)
+            iu = [p0.input_labels.index(f"u_set[{i}]") for i in range(4)]
+            iy = ([p0.output_labels.index(f"y_sen[{i}]") for i in range(4)]
+                  + [p0.output_labels.index(f"i_f[{i}]") for i in range(4)])
+            self._loop = (p0.A, p1.A - p0.A, p0.B[:, iu], p0.C[iy])
+        return self._loop
+
+
+def weighted_plant(pm: PlantModel, omega: float) -> control.StateSpace:
+    """``P_W(s, Omega, I_B)`` (Fig. 8, Eqs. 8-16) as a ``StateSpace``: inputs ``w, u``, outputs ``z, y``."""
+    sp = pm.spec
+    P = pm.plant_ss(omega)
+    ib, umax = pm.bias, pm.u_max
+    blocks = [P]
+    bp = W.unbalance_bandpass_tf(omega, sp)
+    g_un = W.unbalance_gains(pm.unbalance_kg_m, omega)
+    wdq = W.w_dq(sp)
+    wud = W.w_voltage_disturbance(sp, umax).gain
+    for i in range(8):
+        blocks.append(control.ss(bp * g_un[i], inputs=f"w_fun[{i}]", outputs=f"f_un[{i}]", name=f"W_fun{i}"))
+    for i in range(10):
+        blocks.append(control.ss([], [], [], [[wdq[i]]], inputs=f"dq[{i}]", outputs=f"z_dq[{i}]", name=f"W_dq{i}"))
+    for i in range(4):
+        blocks += [
+            control.summing_junction([f"u[{i}]", f"ud[{i}]"], f"u_set[{i}]", name=f"uset{i}"),
+            control.ss([], [], [], [[wud]], inputs=f"w_ud[{i}]", outputs=f"ud[{i}]", name=f"W_ud{i}"),
+            control.ss(W.w_current(sp, ib).tf(), inputs=f"i_c[{i}]", outputs=f"z_i[{i}]", name=f"W_i{i}"),
+            control.ss(W.w_voltage(sp, umax).tf(), inputs=f"u[{i}]", outputs=f"z_u[{i}]", name=f"W_u{i}"),
+            control.ss(W.w_noise(sp.n_q_max_m, sp).tf(), inputs=f"w_nq[{i}]", outputs=f"nq[{i}]", name=f"W_nq{i}"),
+            control.ss(W.w_noise(sp.n_i_max_a, sp).tf(), inputs=f"w_ni[{i}]", outputs=f"ni[{i}]", name=f"W_ni{i}"),
+            control.summing_junction([f"y_sen[{i}]", f"nq[{i}]"], f"y[{i}]", name=f"yq{i}"),
+            control.summing_junction([f"i_f[{i}]", f"ni[{i}]"], f"y[{4 + i}]", name=f"yi{i}"),
+        ]
+    ins, outs = W_NAMES + U_NAMES, Z_NAMES + Y_NAMES
+    return control.interconnect(blocks, inplist=ins, outlist=outs, inputs=ins, outputs=outs,
+                                name="P_W")
+
+
+def sensitivity_plant(pm: PlantModel, omega: float) -> control.StateSpace:
+    """``P_W,S`` (Fig. 11A, Eqs. 20-21): inputs ``n_q[0..3], u``, outputs ``z_s[0..3] = W_S y_q``, ``y``."""
+    P = pm.plant_ss(omega)
+    ws = W.w_sensitivity(pm.spec).tf()
+    blocks = [P]
+    for i in range(4):
+        blocks += [
+            control.summing_junction([f"y_sen[{i}]", f"n_q[{i}]"], f"y[{i}]", name=f"yq{i}"),
+            control.ss([], [], [], [[1.0]], inputs=f"i_f[{i}]", outputs=f"y[{4 + i}]", name=f"yi{i}"),
+            control.ss(ws, inputs=f"y[{i}]", outputs=f"z_s[{i}]", name=f"W_s{i}"),
+            control.ss([], [], [], [[1.0]], inputs=f"u[{i}]", outputs=f"u_set[{i}]", name=f"uset{i}"),
+        ]
+    ins = [f"n_q[{i}]" for i in range(4)] + U_NAMES
+    outs = [f"z_s[{i}]" for i in range(4)] + Y_NAMES
+    return control.interconnect(blocks, inplist=ins, outlist=outs, inputs=ins, outputs=outs,
+                                name="P_WS")
