@@ -36,6 +36,22 @@ BASE_GRID_HZ = np.geomspace(0.1, 30.0e3, int(round(40 * np.log10(30.0e3 / 0.1)))
 STABILITY_MARGIN = -1.0e-3
 
 
+def resonance_points(A: np.ndarray, *, zeta_max: float = 0.05, fmax_hz: float = 30.0e3) -> np.ndarray:
+    """Grid points (Hz) around every lightly damped pole of ``A``: ``f_d (1 + zeta k)``, k = -3..3.
+
+    A pole with damping ``zeta`` has a resonance peak of relative half-power width ``~2 zeta``;
+    a grid of fixed density misses a peak narrower than its spacing (the stator's housing
+    tilt at 283 Hz has ``zeta ~ 1e-3``), these points put it on the grid.
+    """
+    lam = np.linalg.eigvals(A)
+    lam = lam[lam.imag > 0]
+    wn = np.abs(lam)
+    zeta = -lam.real / np.maximum(wn, 1e-30)
+    keep = (zeta < zeta_max) & (lam.imag < 2 * np.pi * fmax_hz) & (lam.imag > 2 * np.pi * 0.05)
+    fd, z = lam.imag[keep] / (2 * np.pi), np.maximum(zeta[keep], 1e-6)
+    return (fd[:, None] * (1.0 + z[:, None] * np.arange(-3, 4)[None, :])).ravel()
+
+
 def design_grid(kind: str, speed_rpm: float, extra_hz=()) -> np.ndarray:
     """Frequency grid (Hz) of one system: the base grid, the unbalance band, extra points."""
     parts = [BASE_GRID_HZ, np.asarray(extra_hz, float)]
@@ -98,20 +114,28 @@ class Problem:
     """Eq. 22 for one bias current and the speed sets ``G`` and ``S`` (rpm)."""
 
     def __init__(self, pm: PlantModel, speeds_G_rpm, speeds_S_rpm, st: S.Structure,
-                 extra_hz: dict | None = None):
+                 extra_hz: dict | None = None, theta: np.ndarray | None = None):
         self.pm, self.st = pm, st
         self.extra = {} if extra_hz is None else {k: list(v) for k, v in extra_hz.items()}
         self.speeds = {"G": sorted(set(float(v) for v in speeds_G_rpm)),
                        "S": sorted(set(float(v) for v in speeds_S_rpm))}
-        self._build()
         self.A0, self.A1, self.B, self.C = pm.loop_matrices()
+        self.resonances = {}
+        for rpm in self.stability_speeds_rpm:
+            A = self.A0 + rpm * RPM * self.A1
+            pts = [resonance_points(A)]
+            if theta is not None:
+                pts.append(resonance_points(loop_matrix(A, self.B, self.C, *S.controller_ss(theta, st))))
+            self.resonances[rpm] = np.concatenate(pts)
+        self._build()
         self.evaluations = 0
 
     def _build(self):
         self.systems = []
         for kind in ("G", "S"):
             for rpm in self.speeds[kind]:
-                f = design_grid(kind, rpm, self.extra.get((kind, rpm), ()))
+                f = design_grid(kind, rpm, np.concatenate([self.extra.get((kind, rpm), []),
+                                                           self.resonances[rpm]]))
                 self.systems.append(System(kind, rpm, f, system_blocks(self.pm, kind, rpm, f)))
         self.batches = [_Batch([s for s in self.systems if s.kind == k]) for k in ("G", "S")]
 

@@ -15,7 +15,7 @@ Method (our choice, stated as the issue asks):
    quasi-Newton method (:func:`bfgs`: box bounds by projection, steps of at most
    :data:`MAX_STEP` in ``x``, Armijo backtracking that also backs off from points that
    do not stabilise) with the analytic gradient of
-   :meth:`twin.design.objective.Problem.smooth`. ``p`` is raised in steps (``p gamma`` = 20, 60, 200, 600), so the
+   :meth:`twin.design.objective.Problem.smooth`. ``p`` is raised in steps (``p gamma`` = 20, 100, 500), so the
    smoothing error ``ln(N)/p`` falls below 1.3 % of gamma and each stage starts where the
    last one ended. Points that destabilise a design speed return ``inf``, so the line
    search backs off (the H-infinity norm is a barrier at the stability boundary);
@@ -38,7 +38,7 @@ import scipy.optimize as so
 from twin.design import structure as S
 from twin.design.objective import STABILITY_MARGIN, Problem
 
-P_SCHEDULE = (20.0, 60.0, 200.0, 600.0)
+P_SCHEDULE = (20.0, 100.0, 500.0)
 #: largest step of the quasi-Newton method in x (0.5: a factor 1.65 on a positive parameter)
 MAX_STEP = 0.5
 

@@ -96,7 +96,6 @@ class PlantModel:
             raise ValueError(f"{rig.source}: the design's unbalance input needs four unbalance planes "
                              f"(paper Fig. 9), the rig has {self.b_un.shape[1] // 2}")
         self.unbalance_kg_m = np.array([u.unbalance_kg_m for u in rig.rotor.unbalances])
-        self._ss_cache: dict[float, control.StateSpace] = {}
 
     # ------------------------------------------------------------ frequency domain --
     def plant_blocks(self, omega: float, s: np.ndarray):
@@ -180,26 +179,30 @@ class PlantModel:
         return FrequencyBlocks(s, P_zw, P_zu, P_yw, P_yu)
 
     # ------------------------------------------------------------ state space --
+    def _base(self):
+        """Realisations of :func:`twin.linear.plant` at 0 and 1 rad/s (same interconnection, same state order)."""
+        if not hasattr(self, "_p01"):
+            p0 = linear.plant(self.rig, speed_rad_s=0.0, bias_current_a=self.bias, mech=self.mech)
+            p1 = linear.plant(self.rig, speed_rad_s=1.0, bias_current_a=self.bias, mech=self.mech)
+            self._p01 = (p0, p1.A - p0.A)
+        return self._p01
+
     def plant_ss(self, omega: float) -> control.StateSpace:
-        """The physical plant of :func:`twin.linear.plant` (inputs ``f_un``, ``u_set``)."""
-        if omega not in self._ss_cache:
-            self._ss_cache[omega] = linear.plant(self.rig, speed_rad_s=omega, bias_current_a=self.bias,
-                                                 mech=self.mech)
-        return self._ss_cache[omega]
+        """The physical plant of :func:`twin.linear.plant` (inputs ``f_un``, ``u_set``) at ``omega`` rad/s.
+
+        Only the gyroscopic block depends on the speed, linearly: ``A(Omega) = A0 + Omega A1``.
+        """
+        p0, A1 = self._base()
+        return control.ss(p0.A + omega * A1, p0.B, p0.C, p0.D, inputs=p0.input_labels,
+                          outputs=p0.output_labels, name="plant")
 
     def loop_matrices(self):
-        """``(A0, A1, B, C)`` of the ``u_set -> y_sen, i_f`` plant with ``A(Omega) = A0 + Omega A1``.
-
-        Only the gyroscopic block depends on the speed, linearly; two realisations of
-        :func:`twin.linear.plant` (same interconnection, so the same state order) give it.
-        """
-        if not hasattr(self, "_loop"):
-            p0, p1 = self.plant_ss(0.0), self.plant_ss(1.0)
-            iu = [p0.input_labels.index(f"u_set[{i}]") for i in range(4)]
-            iy = ([p0.output_labels.index(f"y_sen[{i}]") for i in range(4)]
-                  + [p0.output_labels.index(f"i_f[{i}]") for i in range(4)])
-            self._loop = (p0.A, p1.A - p0.A, p0.B[:, iu], p0.C[iy])
-        return self._loop
+        """``(A0, A1, B, C)`` of the ``u_set -> y_sen, i_f`` plant, ``A(Omega) = A0 + Omega A1``."""
+        p0, A1 = self._base()
+        iu = [p0.input_labels.index(f"u_set[{i}]") for i in range(4)]
+        iy = ([p0.output_labels.index(f"y_sen[{i}]") for i in range(4)]
+              + [p0.output_labels.index(f"i_f[{i}]") for i in range(4)])
+        return p0.A, A1, p0.B[:, iu], p0.C[iy]
 
 
 def weighted_plant(pm: PlantModel, omega: float) -> control.StateSpace:

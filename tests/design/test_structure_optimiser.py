@@ -1,0 +1,113 @@
+"""The Fig. 10A parameterisation against the firmware's structure, gradients, and the optimiser."""
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from firmware_model.params import build_registers, load_params
+from twin.closedloop import controller, frequency_response
+from twin.design import optimize as O
+from twin.design import structure as S
+from twin.design.objective import Problem
+from twin.design.plant import PlantModel
+from twin.design.procedure import pid_start
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+@pytest.fixture(scope="module")
+def ps():
+    p = load_params(ROOT / "firmware_model" / "params" / "pid_runup_high_speed.toml")
+    return dataclasses.replace(
+        p, cpl_upper_from_lower=dataclasses.replace(p.cpl_upper_from_lower, kp_a_per_m=3e3, kd_a_s_per_m=-2.0,
+                                                    lowpass_hz=30.0),
+        cur_upper=dataclasses.replace(p.cur_upper, lowpass_enabled=True, lowpass_hz=800.0))
+
+
+def test_controller_response_equals_the_closed_loop_modules_controller(ps):
+    theta, st = S.from_params(ps)
+    f = np.array([0.5, 10.0, 100.0, 1000.0, 5000.0])
+    K = S.controller_response(theta, st, 2j * np.pi * f)
+    H = np.moveaxis(frequency_response(controller(ps), f, list(range(4)), list(range(8))), 2, 0)
+    assert np.abs(K - H).max() / np.abs(H).max() < 1e-10
+    A, B, C, D = S.controller_ss(theta, st)
+    assert A.shape == (22, 22)                     # 24 states, one current low-pass off
+    Hs = np.array([C @ np.linalg.solve(2j * np.pi * fk * np.eye(22) - A, B) + D for fk in f])
+    assert np.abs(Hs - K).max() / np.abs(K).max() < 1e-10
+
+
+def test_tustin_response_matches_the_firmware_float_reference_impulse(ps):
+    """The discrete K(z) is the firmware's: its DC-free part at 100 Hz vs the continuous one (Tustin warp small)."""
+    theta, st = S.from_params(ps)
+    s = 2j * np.pi * np.array([100.0, 1000.0])
+    Kc = S.controller_response(theta, st, s)
+    Kd = S.controller_response(theta, st, s, dt_s=25e-6)
+    rel = np.abs(Kd - Kc).max(axis=(1, 2)) / np.abs(Kc).max(axis=(1, 2))
+    assert rel[0] < 5e-3 and 5e-3 < rel[1] < 0.1    # pre-warped sections: exact corners, warped between
+
+
+def test_gradient_matches_finite_differences(ps):
+    theta, st = S.from_params(ps)
+    s = 2j * np.pi * np.array([3.0, 80.0, 700.0, 4000.0])
+    rng = np.random.default_rng(0)
+    M = rng.normal(size=(4, 4, 8)) + 1j * rng.normal(size=(4, 4, 8))
+    g = S.controller_gradient(theta, st, s, M)
+    x = S.to_x(theta)
+    for i in range(S.N_PARAMS):
+        if not st.active()[i]:
+            continue
+        h = 1e-6
+        xp, xm = x.copy(), x.copy()
+        xp[i] += h
+        xm[i] -= h
+        d = (S.controller_response(S.to_theta(xp), st, s) - S.controller_response(S.to_theta(xm), st, s)) / (2 * h)
+        fd = np.real(np.sum(M * d, axis=(1, 2)))
+        np.testing.assert_allclose(g[i], fd, rtol=1e-5, atol=1e-9 * np.abs(fd).max())
+
+
+def test_bounds_fit_the_firmware_registers():
+    st = S.Structure(4.3)
+    for bound in (S.LOWER, S.UPPER):
+        build_registers(S.to_params(bound, st, name="b"))   # raises if a coefficient does not fit
+    assert np.all(S.LOWER[[3, 4, 8, 9, 12, 15, 18, 21]] == 10.0)
+    assert S.LOWER[10] < 0 and S.LOWER[11] < 0 and S.LOWER[13] < 0 and S.LOWER[14] < 0
+
+
+@pytest.fixture(scope="module")
+def problem(reference_rig):
+    pm = PlantModel(reference_rig, 4.3)
+    theta, st = S.from_params(pid_start(4.3))
+    st = S.Structure(4.3, (True, True))
+    theta[[18, 21]] = 15000.0
+    return Problem(pm, [22_500.0], [22_500.0], st, theta=theta), theta
+
+
+def test_objective_gradient_matches_finite_differences(problem):
+    pr, theta = problem
+    x = S.to_x(theta)
+    f, g = pr.smooth(x, 30.0)
+    for i in (0, 2, 7, 11, 16, 19):
+        h = 1e-6
+        xp, xm = x.copy(), x.copy()
+        xp[i] += h
+        xm[i] -= h
+        assert g[i] == pytest.approx((pr.smooth(xp, 30.0)[0] - pr.smooth(xm, 30.0)[0]) / (2 * h), rel=1e-4, abs=1e-6)
+
+
+def test_optimiser_lowers_gamma_honours_bounds_and_is_deterministic(problem):
+    pr, theta = problem
+    x0 = S.to_x(theta)
+    g0 = pr.value(theta)
+    rng = np.random.default_rng(7)
+    starts = [("pid", x0), ("random1", O.random_start(x0, rng))]
+    res = O.run_starts(pr, starts, max_iter=12)
+    best = min(res, key=lambda r: r.gamma_grid)
+    assert best.gamma_grid < 0.5 * g0
+    lo, hi = np.array(S.x_bounds()).T
+    for r in res:
+        assert np.all(r.x >= lo - 1e-12) and np.all(r.x <= hi + 1e-12)
+        assert pr.stable(S.to_theta(r.x))
+    again = O.run_starts(pr, [("pid", x0), ("random1", O.random_start(x0, np.random.default_rng(7)))], max_iter=12)
+    for a, b in zip(res, again):
+        np.testing.assert_array_equal(a.x, b.x)

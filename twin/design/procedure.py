@@ -1,0 +1,254 @@
+"""One whole design (paper Sections 3.2-3.3): starts, the speed-set iteration of Eq. 23, checks.
+
+1. The starts: the PID (given, or the run-up PID scaled to the bias, see :func:`pid_start`)
+   and ``n`` random ones (:func:`twin.design.optimize.random_start`, one seeded generator).
+2. Speed sets: ``G = S = {0, 31,000 rpm}`` (standstill and the paper's overshoot margin,
+   always included). After each optimisation ``Gamma(Omega)`` is evaluated at 300 speeds
+   (:mod:`twin.design.gamma`): while ``Gamma_max > 1`` and ``Gamma_min <= 1``, or
+   ``Gamma_max <= 1`` but ``Gamma`` is not flat (``max/min > 1.01``), the worst speed joins
+   the set whose norm is the larger there and the design is optimised again from its last
+   result. It stops when ``Gamma_max <= 1`` and flat, when ``Gamma_min > 1`` (no
+   permissible controller: an infeasible bias is a result, not an error), or after
+   ``max_rounds``. ``--single-speed-rpm`` designs for ``G_zw`` at one speed only (the
+   paper's Fig. 10B example).
+3. A current low-pass whose cut-off ends above 10 kHz is switched off when that does not
+   raise gamma by more than 0.1 % (the paper's "the LP was turned off").
+4. The final gamma is the exact H-infinity norm of every included closed loop
+   (:func:`twin.design.lft.hinf_norm`); where it exceeds the grid value by more than
+   0.1 %, its peak frequency joins that system's grid and the design is polished again.
+5. The firmware's own controller: ``Gamma`` at the design speeds with the Tustin
+   realisation (:func:`twin.design.structure.controller_response` with ``dt_s``, below the
+   20 kHz Nyquist frequency) is reported beside the continuous one.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from firmware_model import formats as fm
+from firmware_model.params import PARAMS_DIR, ParameterSet, load_params
+from twin.design import optimize as O
+from twin.design import structure as S
+from twin.design.gamma import GammaCurve, gamma_curve
+from twin.design.lft import hinf_norm, lft
+from twin.design.objective import RPM, Problem, System, _Batch, system_blocks
+from twin.design.plant import N_W, N_Z, PlantModel, sensitivity_plant, weighted_plant
+
+FLATNESS = 1.01
+EXACT_TOLERANCE = 1e-3
+
+
+@dataclass
+class DesignResult:
+    """Everything a design produced (``to_json`` gives the ``N.design.json`` keys)."""
+    name: str
+    bias_current_a: float
+    params: ParameterSet
+    theta: np.ndarray
+    structure: S.Structure
+    feasible: bool
+    gamma: float
+    gamma_exact: float
+    curve: GammaCurve
+    speeds_G_rpm: list
+    speeds_S_rpm: list
+    starts: list
+    evaluations: int
+    wall_time_s: float
+    exact: list = field(default_factory=list)
+    tustin: dict = field(default_factory=dict)
+    rounds: list = field(default_factory=list)
+    stop_reason: str = ""
+
+    def to_json(self) -> dict:
+        def fin(a):
+            return [None if not np.isfinite(v) else float(v) for v in np.asarray(a, float)]
+        c = self.curve
+        return {
+            "name": self.name, "bias_current_a": self.bias_current_a, "feasible": self.feasible,
+            "gamma": self.gamma, "gamma_exact": self.gamma_exact,
+            "Gamma_max": None if not np.isfinite(c.Gamma_max) else c.Gamma_max,
+            "Gamma_min": None if not np.isfinite(c.Gamma_min) else c.Gamma_min,
+            "speeds_rpm": fin(c.speeds_rpm), "Gamma": fin(c.Gamma), "G_norm": fin(c.G_norm),
+            "S_weighted": fin(c.S_weighted), "S_weighted_upper": fin(c.S_weighted_channels[:, :2].max(axis=1)),
+            "S_weighted_lower": fin(c.S_weighted_channels[:, 2:].max(axis=1)),
+            "design_speeds_G_rpm": self.speeds_G_rpm, "design_speeds_S_rpm": self.speeds_S_rpm,
+            "starts": self.starts, "objective_evaluations": self.evaluations, "wall_time_s": self.wall_time_s,
+            "exact_norms": self.exact, "tustin": self.tustin, "rounds": self.rounds,
+            "stop_reason": self.stop_reason,
+            "parameters": {n: float(v) for n, v in zip(S.NAMES, self.theta)},
+            "current_lowpass_enabled": list(self.structure.current_lowpass),
+        }
+
+
+def pid_start(bias_a: float) -> ParameterSet:
+    """The run-up's 4.3 A PID with the position gains scaled by ``I_B / 4.3 A``.
+
+    ``k_x`` grows with ``I_B^2`` and ``k_i`` with ``I_B``, so the gain that holds the
+    negative stiffness, ``|k_x|/k_i``, grows with ``I_B``; the current loop is kept.
+    """
+    import dataclasses
+    ps = load_params(PARAMS_DIR / "pid_runup_high_speed.toml")
+    r = bias_a / ps.bias_current_a
+
+    def scale(p):
+        return dataclasses.replace(p, kp_a_per_m=p.kp_a_per_m * r, ki_a_per_m_s=max(p.ki_a_per_m_s * r, 1e3),
+                                   kd_a_s_per_m=p.kd_a_s_per_m * r)
+    return dataclasses.replace(ps, name="pid_start", bias_current_a=bias_a, command_limit_a=bias_a,
+                               pos_upper=scale(ps.pos_upper), pos_lower=scale(ps.pos_lower))
+
+
+def exact_norms(pm: PlantModel, problem: Problem, theta, st) -> list[dict]:
+    """Exact H-infinity norm of every included closed loop, with the grid value beside it."""
+    K = S.controller_ss(theta, st)
+    grid = problem.peaks(theta, st)
+    out = []
+    for sys, (g, fg) in zip(problem.systems, grid):
+        om = sys.speed_rpm * RPM
+        if sys.kind == "G":
+            G = lft(weighted_plant(pm, om), K, N_W, N_Z)
+        else:
+            G = lft(sensitivity_plant(pm, om), K, 4, 4)
+        e, fe = hinf_norm(G)
+        out.append({"kind": sys.kind, "speed_rpm": sys.speed_rpm, "grid": g, "grid_peak_hz": fg,
+                    "exact": e, "exact_peak_hz": fe})
+    return out
+
+
+def tustin_check(pm: PlantModel, problem: Problem, theta, st) -> dict:
+    """Largest norm over the design systems with the firmware's Tustin controller vs the continuous one."""
+    nyq = 0.5 / fm.DT_S
+    vals = {}
+    for dt in (None, fm.DT_S):
+        worst = 0.0
+        for sys in problem.systems:
+            f = sys.freqs_hz[sys.freqs_hz < nyq]
+            b = _Batch([System(sys.kind, sys.speed_rpm, f, system_blocks(pm, sys.kind, sys.speed_rpm, f))])
+            Kc = S.controller_response(theta, st, b.s, dt_s=dt)
+            Q = np.linalg.inv(np.eye(8)[None] - b.P_yu @ Kc)
+            H = b.P_zw + b.P_zu @ (Kc @ Q @ b.P_yw)
+            worst = max(worst, float(np.linalg.svd(H, compute_uv=False)[:, 0].max()))
+        vals["tustin" if dt else "continuous"] = worst
+    vals["relative_difference"] = vals["tustin"] / vals["continuous"] - 1.0
+    return vals
+
+
+def _lowpass_choice(problem: Problem, x, st):
+    """Switch off a current low-pass whose cut-off ended >= 10 kHz if gamma rises < 0.1 %."""
+    theta = S.to_theta(x)
+    base = problem.value(theta, st)
+    for which, k in enumerate(S.CURRENT_LP):
+        if st.current_lowpass[which] and theta[k] >= 10_000.0:
+            trial = S.with_lowpass(st, which, False)
+            if problem.value(theta, trial) <= base * 1.001:
+                st = trial
+                base = problem.value(theta, st)
+    return st
+
+
+def design(rig, bias_a: float, *, name: str, starts: int = 4, seed: int = 1,
+           start_params: ParameterSet | None = None, single_speed_rpm: float | None = None,
+           max_rounds: int = 8, max_iter: int = 60, log=print) -> DesignResult:
+    """A structured multi-speed H-infinity design at one bias current (see the module docstring)."""
+    t0 = time.perf_counter()
+    pm = PlantModel(rig, bias_a)
+    ps0 = start_params or pid_start(bias_a)
+    import dataclasses
+    ps0 = dataclasses.replace(ps0, bias_current_a=bias_a, command_limit_a=bias_a)
+    theta0, st = S.from_params(ps0)
+    st = S.Structure(bias_a, (True, True))          # the optimiser may use both current low-passes
+    if not ps0.cur_upper.lowpass_enabled:
+        theta0[S.CURRENT_LP[0]] = S.UPPER[S.CURRENT_LP[0]]
+    if not ps0.cur_lower.lowpass_enabled:
+        theta0[S.CURRENT_LP[1]] = S.UPPER[S.CURRENT_LP[1]]
+    rng = np.random.default_rng(seed)
+    x_pid = S.to_x(theta0)
+    start_list = [("pid", x_pid)] + [(f"random{k + 1}", O.random_start(x_pid, rng)) for k in range(starts)]
+    ov = 31_000.0
+    if single_speed_rpm is not None:
+        sets = {"G": [float(single_speed_rpm)], "S": []}
+    else:
+        sets = {"G": [0.0, ov], "S": [0.0, ov]}
+    problem = Problem(pm, sets["G"], sets["S"], st, theta=theta0)
+
+    def on_start(k, n, r):
+        log(f"  start {k}/{n} ({r.label}): "
+            + (f"gamma {r.gamma_grid:.4f}" if r.stabilised else "could not be stabilised")
+            + f", {r.evaluations} evaluations")
+
+    rounds, start_summary = [], []
+    x_best = None
+    stop = ""
+    for rnd in range(1, max_rounds + 1):
+        log(f"round {rnd}: G at {_fmt(sets['G'])} rpm, S at {_fmt(sets['S'])} rpm")
+        if x_best is None:
+            res = O.run_starts(problem, start_list, progress=on_start, max_iter=max_iter)
+            start_summary = [{"label": r.label, "stabilised": r.stabilised,
+                              "gamma": r.gamma_grid if np.isfinite(r.gamma_grid) else None,
+                              "evaluations": r.evaluations} for r in res]
+            ok = [r for r in res if r.stabilised]
+            if not ok:
+                stop = "no start could be stabilised"
+                log(f"  {stop}")
+                x_best = x_pid
+                break
+            x_best = min(ok, key=lambda r: r.gamma_grid).x
+        else:
+            x_best = O.minimise(problem, x_best, max_iter=max_iter)
+        gamma = problem.value(S.to_theta(x_best))
+        curve = gamma_curve(pm, S.to_theta(x_best), st)
+        rounds.append({"round": rnd, "G_rpm": list(sets["G"]), "S_rpm": list(sets["S"]), "gamma": gamma,
+                       "Gamma_max": curve.Gamma_max, "Gamma_min": curve.Gamma_min})
+        log(f"  gamma {gamma:.4f}; Gamma over 0-30,000 rpm {curve.Gamma_min:.4f} .. {curve.Gamma_max:.4f}")
+        if single_speed_rpm is not None:
+            stop = "single-speed design"
+            break
+        if curve.Gamma_min > 1.0:
+            stop = "Gamma_min > 1: no permissible controller found"
+            break
+        if curve.Gamma_max <= 1.0 and curve.Gamma_max <= FLATNESS * curve.Gamma_min:
+            stop = "Gamma_max <= 1 and flat"
+            break
+        k = int(np.argmax(curve.Gamma))
+        kind = "G" if curve.G_norm[k] >= curve.S_weighted[k] else "S"
+        worst = float(round(curve.speeds_rpm[k], 1))
+        if worst in sets[kind] or rnd == max_rounds:
+            stop = ("the worst speed is already a design speed" if worst in sets[kind]
+                    else f"{max_rounds} rounds")
+            break
+        sets[kind] = sorted(sets[kind] + [worst])
+        problem = Problem(pm, sets["G"], sets["S"], st, extra_hz=problem.extra, theta=S.to_theta(x_best))
+    log(f"stop: {stop}")
+    # current low-passes, exact norms, grid polish where the grid missed a peak
+    st = _lowpass_choice(problem, x_best, st)
+    problem.st = st
+    for polish in range(4):
+        exact = exact_norms(pm, problem, S.to_theta(x_best), st)
+        missed = [e for e in exact if e["exact"] > e["grid"] * (1 + EXACT_TOLERANCE)]
+        if not missed or polish == 3:
+            break
+        where = ", ".join(f"{e['exact_peak_hz']:.1f}" for e in missed)
+        log(f"  exact norm above the grid at {where} Hz: adding grid points, polishing")
+        for e in missed:
+            f = e["exact_peak_hz"]
+            problem.add_frequencies(e["kind"], e["speed_rpm"], f * (1 + np.linspace(-0.01, 0.01, 21)))
+        x_best = O.minimise(problem, x_best, max_iter=max_iter)
+    theta = S.to_theta(x_best)
+    gamma = problem.value(theta, st)
+    gamma_exact = max(e["exact"] for e in exact)
+    curve = gamma_curve(pm, theta, st)
+    tust = tustin_check(pm, problem, theta, st)
+    feasible = bool(curve.Gamma_max <= 1.0) if single_speed_rpm is None else bool(gamma <= 1.0)
+    ps = S.to_params(theta, st, name=name)
+    log(f"gamma {gamma:.4f} (grid), {gamma_exact:.4f} (exact); Gamma {curve.Gamma_min:.4f} .. "
+        f"{curve.Gamma_max:.4f}; Tustin controller {100 * tust['relative_difference']:+.2f} %; "
+        f"{'feasible' if feasible else 'not feasible'}")
+    return DesignResult(name, bias_a, ps, theta, st, feasible, float(gamma), float(gamma_exact), curve,
+                        list(problem.speeds["G"]), list(problem.speeds["S"]), start_summary,
+                        problem.evaluations, time.perf_counter() - t0, exact, tust, rounds, stop)
+
+
+def _fmt(v):
+    return "{" + ", ".join(f"{x:,.0f}" for x in v) + "}"

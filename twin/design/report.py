@@ -1,0 +1,126 @@
+"""What a design writes: the firmware parameter file, the JSON record, the Gamma figure; the sweep's figure.
+
+Files are written to a temporary name and renamed, so an interrupted run leaves no
+half-written result behind.
+"""
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+
+from firmware_model.params import ParameterSet
+from twin.design import structure as S
+
+
+def _atomic_write(path: Path, text: str) -> None:
+    tmp = path.with_name(path.name + ".part")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+def _num(v: float) -> str:
+    return f"{float(v):.7g}".replace("e+0", "e").replace("e+", "e")
+
+
+def params_toml(ps: ParameterSet, *, header: list[str]) -> str:
+    """A ``firmware_model/params`` TOML text of a parameter set (loads with ``load_params``)."""
+    def cpl_gain(v, scale):
+        return 0.0 if abs(v) < 1e-6 * scale else v     # a negligible coupling gain is off
+    lines = [f"# {h}" if h else "#" for h in header]
+    lines += [f'name = "{ps.name}"', f"bias_current_a = {_num(ps.bias_current_a)}", ""]
+    for tab, p, fig in (("position.upper", ps.pos_upper, "C_q,uu"), ("position.lower", ps.pos_lower, "C_q,ll")):
+        lines += [f"[{tab}]  # {fig}", f"kp_a_per_m = {_num(p.kp_a_per_m)}", f"ki_a_per_m_s = {_num(p.ki_a_per_m_s)}",
+                  f"kd_a_s_per_m = {_num(p.kd_a_s_per_m)}", f"d_lowpass_hz = {_num(p.d_lowpass_hz)}",
+                  f"lowpass_hz = {_num(p.lowpass_hz)}", ""]
+    for tab, p, fig in (("coupling.upper_from_lower", ps.cpl_upper_from_lower, "C_q,ul"),
+                        ("coupling.lower_from_upper", ps.cpl_lower_from_upper, "C_q,lu")):
+        lines += [f"[{tab}]  # {fig}", f"kp_a_per_m = {_num(cpl_gain(p.kp_a_per_m, 1e4))}",
+                  f"kd_a_s_per_m = {_num(cpl_gain(p.kd_a_s_per_m, 10.0))}", f"lowpass_hz = {_num(p.lowpass_hz)}", ""]
+    for tab, p, fig in (("current.upper", ps.cur_upper, "C_I,uu"), ("current.lower", ps.cur_lower, "C_I,ll")):
+        lines += [f"[{tab}]  # {fig}", f"kp_v_per_a = {_num(p.kp_v_per_a)}", f"ki_v_per_a_s = {_num(p.ki_v_per_a_s)}",
+                  f"lowpass_enabled = {'true' if p.lowpass_enabled else 'false'}"]
+        if p.lowpass_enabled:
+            lines.append(f"lowpass_hz = {_num(p.lowpass_hz)}")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def write_design(result, out_dir: Path, *, rig_source: str) -> dict[str, Path]:
+    """``N.toml``, ``N.design.json``, ``N.gamma.png`` of a :class:`twin.design.procedure.DesignResult`."""
+    out_dir = Path(out_dir)
+    n = result.name
+    paths = {"toml": out_dir / f"{n}.toml", "json": out_dir / f"{n}.design.json", "png": out_dir / f"{n}.gamma.png"}
+    G = ", ".join(f"{v:,.0f}" for v in result.speeds_G_rpm)
+    Sx = ", ".join(f"{v:,.0f}" for v in result.speeds_S_rpm)
+    header = [f"Structured multi-speed H-infinity design (twin design, paper Section 3) on {rig_source}.",
+              f"I_B = {result.bias_current_a:g} A; gamma = {result.gamma_exact:.4f} (exact H-inf norm), "
+              f"Gamma over 0-30,000 rpm {result.curve.Gamma_min:.4f} .. {result.curve.Gamma_max:.4f}; "
+              f"{'feasible' if result.feasible else 'NOT feasible (Gamma_max > 1)'}.",
+              f"Design speeds: G_zw at {{{G}}} rpm, W_S S at {{{Sx}}} rpm.",
+              f"Stop: {result.stop_reason}. {result.evaluations} objective evaluations, {result.wall_time_s:.0f} s.", ""]
+    _atomic_write(paths["toml"], params_toml(result.params, header=header))
+    _atomic_write(paths["json"], json.dumps(result.to_json(), indent=1))
+    plot_gamma(result.curve, paths["png"], G=result.speeds_G_rpm, S=result.speeds_S_rpm,
+               title=f"{n}: I_B = {result.bias_current_a:g} A, gamma = {result.gamma_exact:.3f}")
+    return paths
+
+
+def plot_gamma(curve, path: Path, *, G=(), S=(), title: str = "") -> None:
+    """``||G_zw||``, ``||W_S S_uu||``, ``||W_S S_ll||`` over speed (like the paper's Figs. 10B and 11B)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(figsize=(8, 4.2), dpi=110)
+    sp = curve.speeds_rpm
+    ax.semilogy(sp, curve.G_norm, lw=1.4, label=r"$\|G_{zw}(s,\Omega)\|_\infty$")
+    ax.semilogy(sp, curve.S_weighted_channels[:, :2].max(axis=1), lw=1.1,
+                label=r"$\|S_{uu}\|_\infty / 10^{0.6}$ (with $W_S$)")
+    ax.semilogy(sp, curve.S_weighted_channels[:, 2:].max(axis=1), lw=1.1,
+                label=r"$\|S_{ll}\|_\infty / 10^{0.6}$ (with $W_S$)")
+    ax.axhline(1.0, color="k", lw=0.8, ls="--")
+    for v in G:
+        ax.axvline(v, color="C0", lw=0.6, ls=":")
+    for v in S:
+        ax.axvline(v, color="C1", lw=0.6, ls="-.")
+    ax.set_xlim(0, max(31_500, sp.max()))
+    ax.set_xlabel("speed (rpm)   [dotted: G_zw design speeds, dash-dot: S design speeds]")
+    ax.set_ylabel("largest singular value")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8, loc="upper right")
+    ax.set_title(title, fontsize=10)
+    fig.tight_layout()
+    tmp = path.with_name(path.name + ".part.png")
+    fig.savefig(tmp)
+    plt.close(fig)
+    os.replace(tmp, path)
+
+
+def plot_sweep(bias, gamma, feasible, path: Path, *, title: str = "") -> None:
+    """Smallest gamma over the bias current (like the paper's Fig. 12)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    b, g, ok = (np.asarray(v) for v in (bias, gamma, feasible))
+    fig, ax = plt.subplots(figsize=(7, 4), dpi=110)
+    ax.plot(b, g, "-", color="0.6", lw=0.8)
+    ax.plot(b[ok], g[ok], "o", color="C2", ms=4, label="permissible (Gamma_max <= 1)")
+    ax.plot(b[~ok], g[~ok], "x", color="C3", ms=5, label="not permissible")
+    ax.axhline(1.0, color="k", lw=0.8, ls="--")
+    ax.set_xlabel("bias current I_B (A)")
+    ax.set_ylabel("gamma")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title(title, fontsize=10)
+    fig.tight_layout()
+    tmp = path.with_name(path.name + ".part.png")
+    fig.savefig(tmp)
+    plt.close(fig)
+    os.replace(tmp, path)
+
+
+def names_for(theta) -> dict:
+    """Parameter name -> value (for tables)."""
+    return {n: float(v) for n, v in zip(S.NAMES, theta)}

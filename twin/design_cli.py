@@ -1,0 +1,283 @@
+"""``twin design``, ``twin design sweep``, ``twin design bench``, ``twin gamma``: controller design (paper Section 3)."""
+from __future__ import annotations
+
+import argparse
+import json
+import socket
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from twin.errors import InputError
+
+USAGE = """twin design RIG --bias-a A --out DIR [--name N] [--starts 4] [--seed 1] [--start PARAMS] [--single-speed-rpm R]
+       twin design sweep RIG --bias-a FROM:TO:STEP --out DIR [--scheduler ADDRESS] [--workers N] [--starts 4] [--seed 1]
+       twin design bench [RIG]"""
+
+
+def _bias(text: str, option: str = "--bias-a") -> float:
+    from firmware_model.params import BIAS_MAX_A
+    try:
+        v = float(text)
+    except ValueError:
+        raise InputError("command line", option, f"{text!r} is not a number; expected a bias current in A") from None
+    if not 0.0 < v <= BIAS_MAX_A:
+        raise InputError("command line", option, f"{v!r} A is outside the allowed range (0, {BIAS_MAX_A:g}] A")
+    return v
+
+
+def bias_range(text: str) -> list[float]:
+    """``FROM:TO:STEP`` (A, inclusive) -> the bias currents; one value is allowed too."""
+    parts = text.split(":")
+    if len(parts) == 1:
+        return [_bias(parts[0])]
+    if len(parts) != 3:
+        raise InputError("command line", "--bias-a", f"{text!r}: expected FROM:TO:STEP in A, e.g. 1.5:6.5:0.1")
+    lo, hi = _bias(parts[0]), _bias(parts[1])
+    try:
+        step = float(parts[2])
+    except ValueError:
+        raise InputError("command line", "--bias-a", f"step {parts[2]!r} is not a number") from None
+    if not step > 0:
+        raise InputError("command line", "--bias-a", f"step {step!r} A must be > 0")
+    if hi < lo:
+        raise InputError("command line", "--bias-a", f"{text!r} is an inverted range (TO {hi!r} < FROM {lo!r})")
+    n = int(np.floor((hi - lo) / step + 1e-9)) + 1
+    return [round(lo + k * step, 9) for k in range(n)]
+
+
+def _design_rig(path: str):
+    """Load a rig and check that it can serve a design, before any output exists."""
+    from twin.rig import load_rig
+    rig = load_rig(path)
+    missing = [t for t, v in (("[amb]", rig.amb), ("[sensors]", rig.sensors), ("[amplifier]", rig.amplifier))
+               if v is None]
+    if missing:
+        raise InputError(path, ", ".join(missing), "a controller design needs a rig with magnetic bearings, "
+                         "sensors and amplifier (this rig has none of " + ", ".join(missing) + ")")
+    if len(rig.rotor.unbalances) != 4:
+        raise InputError(path, "rotor.unbalances", f"the design's unbalance input needs the four unbalance planes "
+                         f"of paper Fig. 9; the rig has {len(rig.rotor.unbalances)}")
+    return rig
+
+
+def _out_dir(text: str) -> Path:
+    if not text:
+        raise InputError("command line", "--out", "an output folder is required")
+    p = Path(text)
+    if p.exists() and not p.is_dir():
+        raise InputError("command line", "--out", f"{p} exists and is not a folder")
+    try:
+        p.mkdir(parents=True, exist_ok=True)
+        probe = p / ".write-test"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as exc:
+        raise InputError("command line", "--out", f"cannot write into {p}: {exc.strerror or exc}") from None
+    return p
+
+
+def _check_scheduler(address: str) -> None:
+    """Fail fast with a clear message when a scheduler address does not answer."""
+    host_port = address.split("://", 1)[-1]
+    host, _, port = host_port.rpartition(":")
+    try:
+        with socket.create_connection((host or "localhost", int(port)), timeout=5):
+            pass
+    except (OSError, ValueError) as exc:
+        raise InputError("command line", "--scheduler", f"no Dask scheduler answers at {address} ({exc}); "
+                         "start one with `dask scheduler` or leave --scheduler out for a local cluster") from None
+
+
+def _progress(prefix=""):
+    def show(*msg):
+        print(prefix + " ".join(str(m) for m in msg), file=sys.stderr, flush=True)
+    return show
+
+
+def _cmd_design(argv: list[str]) -> int:
+    p = argparse.ArgumentParser(prog="twin design", usage=USAGE)
+    p.add_argument("rig")
+    p.add_argument("--bias-a", required=True)
+    p.add_argument("--out", required=True)
+    p.add_argument("--name")
+    p.add_argument("--starts", type=int, default=4, help="random starts besides the PID (default 4)")
+    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--start", help="parameter file to start from instead of the scaled run-up PID")
+    p.add_argument("--single-speed-rpm", type=float, help="design for G_zw at this one speed only (paper Fig. 10B)")
+    a = p.parse_args(argv)
+    from firmware_model.params import load_params
+    from twin.design.procedure import design
+    from twin.design.report import write_design
+    from twin.design.sweep import bias_tag
+    bias = _bias(a.bias_a)
+    if a.starts < 0:
+        raise InputError("command line", "--starts", f"{a.starts} must be >= 0")
+    if a.single_speed_rpm is not None and not 0 <= a.single_speed_rpm <= 40_000:
+        raise InputError("command line", "--single-speed-rpm", f"{a.single_speed_rpm!r} outside 0 .. 40,000 rpm")
+    rig = _design_rig(a.rig)
+    start = load_params(a.start) if a.start else None
+    name = a.name or bias_tag(bias)
+    if "/" in name or name.startswith("."):
+        raise InputError("command line", "--name", f"{name!r} must be a plain file stem (no folders)")
+    out = _out_dir(a.out)
+    r = design(rig, bias, name=name, starts=a.starts, seed=a.seed, start_params=start,
+               single_speed_rpm=a.single_speed_rpm, log=_progress())
+    paths = write_design(r, out, rig_source=a.rig)
+    print(f"{name}: I_B {bias:g} A, gamma {r.gamma:.4f} (grid) / {r.gamma_exact:.4f} (exact), Gamma "
+          f"{r.curve.Gamma_min:.4f} .. {r.curve.Gamma_max:.4f}, {'feasible' if r.feasible else 'not feasible'}, "
+          f"{r.evaluations} evaluations, {r.wall_time_s:.0f} s")
+    print("wrote " + ", ".join(str(v) for v in paths.values()))
+    return 0
+
+
+def _cmd_sweep(argv: list[str]) -> int:
+    p = argparse.ArgumentParser(prog="twin design sweep", usage=USAGE)
+    p.add_argument("rig")
+    p.add_argument("--bias-a", required=True)
+    p.add_argument("--out", required=True)
+    p.add_argument("--scheduler", help="address of an existing Dask scheduler, e.g. tcp://host:8786")
+    p.add_argument("--workers", type=int, default=2, help="local worker processes (default 2)")
+    p.add_argument("--starts", type=int, default=4)
+    p.add_argument("--seed", type=int, default=1)
+    a = p.parse_args(argv)
+    from twin.design import sweep as SW
+    from twin.design.report import plot_sweep
+    biases = bias_range(a.bias_a)
+    if a.workers < 1:
+        raise InputError("command line", "--workers", f"{a.workers} must be >= 1")
+    rig = _design_rig(a.rig)
+    out = _out_dir(a.out)
+    if a.scheduler:
+        _check_scheduler(a.scheduler)
+    t0 = time.perf_counter()
+    todo, done = [], {}
+    for b in biases:
+        key = SW.design_key(rig.text, b, a.starts, a.seed)
+        c = SW.cached(out, b, key)
+        if c:
+            done[b] = c
+        else:
+            todo.append((SW.bias_tag(b), SW.design_task, (str(Path(a.rig).resolve()), b, str(out.resolve()),
+                                                             a.starts, a.seed)))
+    print(f"{len(biases)} designs, {len(done)} already done, {len(todo)} to run", file=sys.stderr)
+    if todo:
+        client, cluster = SW.client_for(a.scheduler, a.workers)
+        try:
+            def prog(k, n, label, r):
+                print(f"[{k}/{n}] {label}: gamma {r['gamma_exact']:.4f}, "
+                      f"{'feasible' if r['feasible'] else 'not feasible'} ({r['wall_time_s']:.0f} s)",
+                      file=sys.stderr, flush=True)
+            for r in SW.run_tasks(client, todo, progress=prog):
+                done[r["bias_current_a"]] = r
+        finally:
+            client.close()
+            if cluster is not None:
+                cluster.close()
+    rows = [done[b] for b in biases]
+    g = [r["gamma_exact"] for r in rows]
+    ok = [bool(r["feasible"]) for r in rows]
+    feas = [b for b, f in zip(biases, ok) if f]
+    res = {"rig": a.rig, "bias_current_a": biases, "gamma": g, "feasible": ok,
+           "Gamma_max": [r["Gamma_max"] for r in rows], "Gamma_min": [r["Gamma_min"] for r in rows],
+           "min_feasible_bias_a": min(feas) if feas else None, "max_feasible_bias_a": max(feas) if feas else None,
+           "best_bias_a": biases[int(np.argmin(g))], "wall_time_s": time.perf_counter() - t0}
+    (out / "sweep.json").write_text(json.dumps(res, indent=1))
+    plot_sweep(biases, g, ok, out / "sweep.png", title=f"smallest gamma over I_B ({Path(a.rig).name})")
+    print(f"permissible {res['min_feasible_bias_a']} .. {res['max_feasible_bias_a']} A, smallest gamma at "
+          f"{res['best_bias_a']} A; wrote {out / 'sweep.json'}, {out / 'sweep.png'}")
+    return 0
+
+
+def _cmd_bench(argv: list[str]) -> int:
+    p = argparse.ArgumentParser(prog="twin design bench", usage=USAGE)
+    p.add_argument("rig", nargs="?", default=str(Path(__file__).resolve().parents[1] / "scenarios" / "rigs" /
+                                                  "reference.toml"))
+    p.add_argument("--starts", type=int, default=4)
+    a = p.parse_args(argv)
+    from twin.design import structure as S
+    from twin.design.objective import Problem
+    from twin.design.procedure import design, pid_start
+    from twin.design.plant import PlantModel
+    rig = _design_rig(a.rig)
+    pm = PlantModel(rig, 4.3)
+    theta, st = S.from_params(pid_start(4.3))
+    pr = Problem(pm, [0, 9700, 21500, 31000], [0, 5500, 9700, 31000], st, theta=theta)
+    x = S.to_x(theta)
+    pr.smooth(x, 30.0)
+    t0 = time.perf_counter()
+    n = 20
+    for _ in range(n):
+        pr.smooth(x, 30.0)
+    dt = (time.perf_counter() - t0) / n
+    print(f"objective with gradient, 8 systems ({sum(len(s.freqs_hz) for s in pr.systems)} frequency points): "
+          f"{1 / dt:.1f} evaluations/s ({dt * 1e3:.0f} ms each)")
+    t0 = time.perf_counter()
+    r = design(rig, 4.3, name="bench", starts=a.starts, seed=1, log=lambda *m: None)
+    print(f"one 4.3 A multi-speed design, {a.starts} random starts + PID: {time.perf_counter() - t0:.0f} s, "
+          f"{r.evaluations} evaluations, gamma {r.gamma_exact:.4f}, {len(r.rounds)} rounds")
+    return 0
+
+
+def _cmd_design_dispatch(args) -> int:
+    argv = list(args.words)
+    if argv and argv[0] == "sweep":
+        return _cmd_sweep(argv[1:])
+    if argv and argv[0] == "bench":
+        return _cmd_bench(argv[1:])
+    return _cmd_design(argv)
+
+
+def _cmd_gamma(args) -> int:
+    from firmware_model.params import load_params
+    from twin.design import structure as S
+    from twin.design.gamma import gamma_curve
+    from twin.design.plant import PlantModel
+    from twin.design.report import plot_gamma
+    for opt, val in (("--json", args.json), ("--png", args.png)):
+        if val and not Path(val).resolve().parent.is_dir():
+            raise InputError("command line", opt, f"the folder of {val} does not exist")
+    rig = _design_rig(args.rig)
+    ps = load_params(args.params)
+    theta, st = S.from_params(ps)
+    pm = PlantModel(rig, ps.bias_current_a)
+    t0 = time.perf_counter()
+
+    def prog(k, n):
+        if k % 30 == 0 or k == n:
+            print(f"\r  Gamma: {k}/{n} speeds", end="" if k < n else "\n", file=sys.stderr, flush=True)
+    c = gamma_curve(pm, theta, st, progress=prog)
+    unstable = [float(v) for v, g in zip(c.speeds_rpm, c.Gamma) if not np.isfinite(g)]
+    print(f"{ps.name} at I_B {ps.bias_current_a:g} A: Gamma {c.Gamma_min:.4g} .. {c.Gamma_max:.4g}; "
+          f"||G_zw|| up to {np.max(c.G_norm):.4g}, ||W_S S_ii|| up to {np.max(c.S_weighted):.4g}"
+          + (f"; unstable at {len(unstable)} speeds from {unstable[0]:,.0f} rpm" if unstable else "")
+          + f" ({time.perf_counter() - t0:.0f} s)")
+    if args.json:
+        def fin(a):
+            return [None if not np.isfinite(v) else float(v) for v in np.asarray(a, float)]
+        Path(args.json).write_text(json.dumps({
+            "params": args.params, "bias_current_a": ps.bias_current_a, "speeds_rpm": fin(c.speeds_rpm),
+            "Gamma": fin(c.Gamma), "G_norm": fin(c.G_norm), "S_weighted": fin(c.S_weighted),
+            "Gamma_max": c.Gamma_max if np.isfinite(c.Gamma_max) else None,
+            "Gamma_min": c.Gamma_min if np.isfinite(c.Gamma_min) else None, "unstable_speeds_rpm": unstable},
+            indent=1))
+    if args.png:
+        plot_gamma(c, Path(args.png), title=f"{ps.name}: I_B = {ps.bias_current_a:g} A")
+    return 0
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``design`` and ``gamma``."""
+    d = sub.add_parser("design", help="structured multi-speed H-infinity controller design (paper Section 3)",
+                       usage=USAGE, description="Design a Fig. 10A controller for a bias current; "
+                       "`design sweep` for a range of bias currents (Fig. 12); `design bench` for timings.")
+    d.add_argument("words", nargs=argparse.REMAINDER, help="RIG and options, or `sweep ...` / `bench ...`")
+    d.set_defaults(func=_cmd_design_dispatch)
+    g = sub.add_parser("gamma", help="Gamma(Omega) of Eq. 23 for a parameter set over 0-30,000 rpm")
+    g.add_argument("rig")
+    g.add_argument("params")
+    g.add_argument("--json")
+    g.add_argument("--png")
+    g.set_defaults(func=_cmd_gamma)
