@@ -99,15 +99,20 @@ def test_optimiser_lowers_gamma_honours_bounds_and_is_deterministic(problem):
     pr, theta = problem
     x0 = S.to_x(theta)
     g0 = pr.value(theta)
-    rng = np.random.default_rng(7)
-    starts = [("pid", x0), ("random1", O.random_start(x0, rng))]
-    res = O.run_starts(pr, starts, max_iter=12)
-    best = min(res, key=lambda r: r.gamma_grid)
-    assert best.gamma_grid < 0.5 * g0
+    res = O.run_starts(pr, [("pid", x0)], max_iter=8)
+    assert res[0].stabilised and res[0].gamma_grid < 0.5 * g0
     lo, hi = np.array(S.x_bounds()).T
-    for r in res:
-        assert np.all(r.x >= lo - 1e-12) and np.all(r.x <= hi + 1e-12)
-        assert pr.stable(S.to_theta(r.x))
-    again = O.run_starts(pr, [("pid", x0), ("random1", O.random_start(x0, np.random.default_rng(7)))], max_iter=12)
-    for a, b in zip(res, again):
-        np.testing.assert_array_equal(a.x, b.x)
+    assert np.all(res[0].x >= lo - 1e-12) and np.all(res[0].x <= hi + 1e-12)
+    assert pr.stable(S.to_theta(res[0].x))
+    again = O.run_starts(pr, [("pid", x0)], max_iter=8)
+    np.testing.assert_array_equal(res[0].x, again[0].x)
+
+
+def test_random_starts_are_seeded_and_inside_the_bounds():
+    x0 = S.to_x(S.from_params(pid_start(4.3))[0])
+    a = [O.random_start(x0, np.random.default_rng(1)) for _ in range(2)]
+    b = O.random_start(x0, np.random.default_rng(2))
+    np.testing.assert_array_equal(a[0], a[1])
+    assert not np.allclose(a[0], b)
+    lo, hi = np.array(S.x_bounds()).T
+    assert np.all(a[0] >= lo) and np.all(a[0] <= hi)

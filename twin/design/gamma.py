@@ -5,7 +5,7 @@
 peak of ``sigma_max`` on the design grid (:func:`twin.design.objective.design_grid`),
 refined around the largest grid point by a finer local grid (the grid underestimates a
 peak by at most the refinement's spacing) and by points around every lightly damped
-open- and closed-loop pole (:func:`twin.design.objective.resonance_points`); a speed whose closed loop is not stable has
+closed-loop pole (:func:`twin.design.objective.resonance_points`); a speed whose closed loop is not stable has
 ``Gamma = inf``. The exact norm (:func:`twin.design.lft.hinf_norm`) is used for the design
 speeds, not here: 300 Hamiltonian evaluations would take minutes, the grid takes seconds.
 """
@@ -16,9 +16,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from twin.design import structure as S
-from twin.design.objective import (RPM, STABILITY_MARGIN, System, _Batch, design_grid, resonance_points,
-                                   system_blocks)
-from twin.design.lft import loop_matrix, spectral_abscissa
+from twin.design.objective import RPM, STABILITY_MARGIN, design_grid, resonance_points
+from twin.design.lft import loop_matrix
 from twin.design.plant import PlantModel
 
 SPEEDS_RPM = np.linspace(0.0, 30_000.0, 300)
@@ -45,27 +44,26 @@ class GammaCurve:
         return float(self.Gamma.min())
 
 
-def _peak(pm, kind, rpm, theta, st, extra, diag=False):
-    """Grid peak of one system at one speed, refined locally; ``diag``: per-channel ``|H_ii|`` peaks."""
-    f = design_grid(kind, rpm, extra)
+def _norms(pm, rpm, f, theta, st):
+    """``sigma_max(G_zw)`` (nf,) and ``|W_S S_ii|`` (nf, 4) at the frequencies ``f`` (one plant evaluation)."""
+    fb = pm.frequency_response(rpm * RPM, f)
+    K = S.controller_response(theta, st, fb.s)
+    Q = np.linalg.inv(np.eye(8)[None] - fb.P_yu @ K)
+    G = fb.P_zw + fb.P_zu @ (K @ (Q @ fb.P_yw))
+    ws = np.abs(pm.sensitivity_response(fb.P_yu, fb.s).P_zw[:, 0, 0])
+    sii = np.abs(np.einsum("kii->ki", Q[:, :4, :4])) * ws[:, None]
+    return np.linalg.svd(G, compute_uv=False)[:, 0], sii
 
-    def sig(freqs):
-        b = _Batch([System(kind, rpm, freqs, system_blocks(pm, kind, rpm, freqs))])
-        if not diag:
-            return b.values(theta, st)[0][:, None]
-        K = S.controller_response(theta, st, b.s)
-        Q = np.linalg.inv(np.eye(8)[None] - b.P_yu @ K)
-        H = b.P_zw + b.P_zu @ (K @ Q @ b.P_yw)
-        return np.abs(np.einsum("kii->ki", H))
 
-    v = sig(f)
-    out = np.empty(v.shape[1])
-    for c in range(v.shape[1]):
-        j = int(np.argmax(v[:, c]))
-        lo, hi = f[max(j - 1, 0)], f[min(j + 1, len(f) - 1)]
-        fine = np.geomspace(lo, hi, 17) if lo > 0 else np.linspace(lo, hi, 17)
-        out[c] = max(v[j, c], sig(fine)[:, c].max())
-    return out
+def _peaks(pm, rpm, theta, st, extra):
+    """Grid peaks of ``G_zw`` and of each ``W_S S_ii`` at one speed, refined around the largest points."""
+    f = design_grid("G", rpm, extra)
+    g, sii = _norms(pm, rpm, f, theta, st)
+    cols = np.column_stack([g, sii])
+    top = np.argmax(cols, axis=0)
+    fine = np.concatenate([np.geomspace(f[max(j - 1, 0)], f[min(j + 1, len(f) - 1)], 17) for j in top])
+    g2, s2 = _norms(pm, rpm, fine, theta, st)
+    return max(g.max(), g2.max()), np.maximum(sii.max(axis=0), s2.max(axis=0))
 
 
 def gamma_curve(pm: PlantModel, theta: np.ndarray, st: S.Structure, speeds_rpm=SPEEDS_RPM,
@@ -77,12 +75,9 @@ def gamma_curve(pm: PlantModel, theta: np.ndarray, st: S.Structure, speeds_rpm=S
     g = np.full(len(speeds), np.inf)
     sw = np.full((len(speeds), 4), np.inf)
     for k, rpm in enumerate(speeds):
-        A = A0 + rpm * RPM * A1
-        Acl = loop_matrix(A, B, C, *K)
-        if spectral_abscissa(Acl) < STABILITY_MARGIN:
-            extra = np.concatenate([resonance_points(A), resonance_points(Acl)])
-            g[k] = _peak(pm, "G", rpm, theta, st, extra)[0]
-            sw[k] = _peak(pm, "S", rpm, theta, st, extra, diag=True)
+        lam = np.linalg.eigvals(loop_matrix(A0 + rpm * RPM * A1, B, C, *K))
+        if lam.real.max() < STABILITY_MARGIN:
+            g[k], sw[k] = _peaks(pm, rpm, theta, st, resonance_points(lam))
         if progress:
             progress(k + 1, len(speeds))
     return GammaCurve(speeds, g, sw.max(axis=1), sw)

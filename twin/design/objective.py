@@ -36,14 +36,13 @@ BASE_GRID_HZ = np.geomspace(0.1, 30.0e3, int(round(40 * np.log10(30.0e3 / 0.1)))
 STABILITY_MARGIN = -1.0e-3
 
 
-def resonance_points(A: np.ndarray, *, zeta_max: float = 0.05, fmax_hz: float = 30.0e3) -> np.ndarray:
-    """Grid points (Hz) around every lightly damped pole of ``A``: ``f_d (1 + zeta k)``, k = -3..3.
+def resonance_points(lam: np.ndarray, *, zeta_max: float = 0.05, fmax_hz: float = 30.0e3) -> np.ndarray:
+    """Grid points (Hz) around every lightly damped pole ``lam``: ``f_d (1 + zeta k)``, k = -3..3.
 
     A pole with damping ``zeta`` has a resonance peak of relative half-power width ``~2 zeta``;
     a grid of fixed density misses a peak narrower than its spacing (the stator's housing
     tilt at 283 Hz has ``zeta ~ 1e-3``), these points put it on the grid.
     """
-    lam = np.linalg.eigvals(A)
     lam = lam[lam.imag > 0]
     wn = np.abs(lam)
     zeta = -lam.real / np.maximum(wn, 1e-30)
@@ -120,15 +119,23 @@ class Problem:
         self.speeds = {"G": sorted(set(float(v) for v in speeds_G_rpm)),
                        "S": sorted(set(float(v) for v in speeds_S_rpm))}
         self.A0, self.A1, self.B, self.C = pm.loop_matrices()
-        self.resonances = {}
+        self.resonances = {rpm: np.zeros(0) for rpm in self.stability_speeds_rpm}
+        self.refresh(theta)
+        self.evaluations = 0
+
+    def refresh(self, theta: np.ndarray | None) -> None:
+        """Add grid points at the lightly damped closed-loop poles of ``theta`` (open loop if None).
+
+        The optimiser moves the closed-loop resonances; a grid fixed at the start would let
+        it hide a peak between grid points, so every optimisation stage refreshes the grid.
+        """
         for rpm in self.stability_speeds_rpm:
             A = self.A0 + rpm * RPM * self.A1
-            pts = [resonance_points(A)]
             if theta is not None:
-                pts.append(resonance_points(loop_matrix(A, self.B, self.C, *S.controller_ss(theta, st))))
-            self.resonances[rpm] = np.concatenate(pts)
+                A = loop_matrix(A, self.B, self.C, *S.controller_ss(theta, self.st))
+            new = resonance_points(np.linalg.eigvals(A))
+            self.resonances[rpm] = np.unique(np.round(np.concatenate([self.resonances[rpm], new]), 6))
         self._build()
-        self.evaluations = 0
 
     def _build(self):
         self.systems = []

@@ -16,8 +16,10 @@ Method (our choice, stated as the issue asks):
    :data:`MAX_STEP` in ``x``, Armijo backtracking that also backs off from points that
    do not stabilise) with the analytic gradient of
    :meth:`twin.design.objective.Problem.smooth`. ``p`` is raised in steps (``p gamma`` = 20, 100, 500), so the
-   smoothing error ``ln(N)/p`` falls below 1.3 % of gamma and each stage starts where the
-   last one ended. Points that destabilise a design speed return ``inf``, so the line
+   smoothing error ``ln(N)/p`` falls below 1.6 % of gamma and each stage starts where the
+   last one ended; each stage first adds grid points at the current closed-loop
+   resonances (:meth:`twin.design.objective.Problem.refresh`), so the optimiser cannot
+   hide a peak between grid points. Points that destabilise a design speed return ``inf``, so the line
    search backs off (the H-infinity norm is a barrier at the stability boundary);
    scipy's L-BFGS-B cannot be used for this, its line search gives up at the first
    infinite value.
@@ -131,6 +133,8 @@ def minimise(problem: Problem, x0: np.ndarray, *, max_iter: int = 60) -> np.ndar
     lo, hi = (v[active] for v in np.array(S.x_bounds()).T)
     gamma = problem.value(S.to_theta(x))
     for c in P_SCHEDULE:
+        problem.refresh(S.to_theta(x))
+        gamma = problem.value(S.to_theta(x))
         p = c / gamma
 
         def fun(xa, p=p):
