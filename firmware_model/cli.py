@@ -3,8 +3,10 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from pathlib import Path
+
+from twin import checks
+from twin.errors import InputError
 
 
 def register(subparsers) -> None:
@@ -23,8 +25,8 @@ def register(subparsers) -> None:
                                   "parameter-set file (with --stimulus)")
     p.add_argument("--out", required=True, help="output directory")
     p.add_argument("--stimulus", choices=("synthetic", "synthetic_full_range"), default="synthetic")
-    p.add_argument("--ticks", type=int, default=4000)
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--ticks", type=checks.positive_int, default=4000, help="ticks (>= 1, default 4000)")
+    p.add_argument("--seed", type=checks.seed, default=0)
     p.add_argument("--force", action="store_true", help="overwrite a non-empty --out")
     p.set_defaults(func=_vectors)
 
@@ -34,8 +36,8 @@ def register(subparsers) -> None:
 
     p = sub.add_parser("verify", help="bit-exactness, fixed-vs-float error, saturation counts")
     p.add_argument("params", help="parameter-set TOML file")
-    p.add_argument("--ticks", type=int, default=20000)
-    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--ticks", type=checks.positive_int, default=20000, help="ticks (>= 1, default 20000)")
+    p.add_argument("--seed", type=checks.seed, default=1)
     p.add_argument("--json", dest="json_out", help="also write the report as JSON to this file")
     p.add_argument("--no-closed-loop", dest="closed_loop", action="store_false",
                    help="skip the closed-loop fixed-vs-float comparison on the twin (smoke scenario)")
@@ -67,7 +69,13 @@ def register_map(params_path) -> dict:
     return {"params": str(params_path), "name": rs.params.name, "nreg": len(rows), "registers": rows}
 
 
+def _check_json_out(args) -> None:
+    if args.json_out is not None:
+        checks.check_output_file(args.json_out, "--json", overwrite=True)
+
+
 def _registers(args) -> int:
+    _check_json_out(args)
     m = register_map(args.params)
     print(f"# register map of {m['name']} ({args.params}), {m['nreg']} int64 registers")
     print(f"{'idx':>3} {'name':<20} {'value':>16}  {'origin':<40} {'real':>14} {'rel err':>10}")
@@ -84,10 +92,13 @@ def _vectors(args) -> int:
     from firmware_model.stimulus import synthetic_adc
     from firmware_model.vectors import write_vectors
     import tomllib
+    out_dir = checks.check_output_dir(args.out, "--out")
+    if out_dir.exists() and any(out_dir.iterdir()) and not args.force:
+        raise InputError(str(out_dir), "--out", "folder is not empty; pass --force to overwrite its vector files")
     try:
-        is_scenario = "scenario" in tomllib.loads(Path(args.source).read_text())
-    except (OSError, tomllib.TOMLDecodeError):
-        is_scenario = False
+        is_scenario = "scenario" in tomllib.loads(checks.read_text(args.source, "SOURCE", kind="TOML"))
+    except tomllib.TOMLDecodeError:
+        is_scenario = False  # load_params names the TOML error
     if is_scenario:
         # closed-loop stimulus: the ADC codes the simulator produced while running the scenario
         from twin.sim.runner import record_adc
@@ -96,17 +107,14 @@ def _vectors(args) -> int:
         params = args.source
         adc = synthetic_adc(args.ticks, seed=args.seed, full_range=args.stimulus.endswith("full_range"))
         meta = {"stimulus": args.stimulus, "seed": args.seed, "ticks": args.ticks}
-    try:
-        out = write_vectors(args.out, params, adc, meta, force=args.force)
-    except FileExistsError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+    out = write_vectors(out_dir, params, adc, meta, force=args.force)
     print(f"wrote {len(adc)} ticks to {out}/header.json, {out}/vectors.csv")
     return 0
 
 
 def _check(args) -> int:
     from firmware_model.vectors import check_vectors
+    checks.check_input_dir(args.dir, "DIR", files=("header.json", "vectors.csv"))
     r = check_vectors(args.dir)
     if r.ok:
         print(f"OK: {r.ticks} ticks, every column matches the model")
@@ -118,6 +126,7 @@ def _check(args) -> int:
 
 def _verify(args) -> int:
     from firmware_model.verify import verify_params
+    _check_json_out(args)
     rep = verify_params(args.params, ticks=args.ticks, seed=args.seed)
     print(f"# verify {rep['name']} ({rep['params']}), {rep['ticks']} ticks synthetic, seed {rep['seed']}")
     for key in ("bit_exact", "bit_exact_full_range"):

@@ -24,6 +24,8 @@ from firmware_model import formats as fm
 from firmware_model import regmap as rm
 from firmware_model.kernel import fw_run, make_counters, make_state
 from firmware_model.params import build_registers, load_params, register_names
+from twin.checks import read_json, read_text
+from twin.errors import InputError
 
 FORMAT_NAME = "amb-twin-firmware-vectors"
 FORMAT_VERSION = 1
@@ -127,14 +129,22 @@ class CheckResult:
 def read_vectors(vec_dir) -> tuple[dict, np.ndarray]:
     """Read a vector set; returns ``(header, table int64 (N, ncol))``."""
     d = Path(vec_dir)
-    header = json.loads((d / "header.json").read_text())
-    if header.get("format") != FORMAT_NAME:
-        raise ValueError(f"{d}: not a {FORMAT_NAME} set")
-    with (d / "vectors.csv").open() as fh:
-        cols = fh.readline().strip().split(",")
-        table = np.loadtxt(fh, dtype=np.int64, delimiter=",", ndmin=2)
-    if cols != header["columns"]:
-        raise ValueError(f"{d}: CSV columns differ from header.json")
+    header = read_json(d / "header.json")
+    if not isinstance(header, dict) or header.get("format") != FORMAT_NAME:
+        raise InputError(str(d / "header.json"), "format", f"not a {FORMAT_NAME} header")
+    csv = d / "vectors.csv"
+    lines = read_text(csv, kind="CSV").splitlines()
+    if lines[0].strip().split(",") != header.get("columns"):
+        raise InputError(str(csv), "(header line)", "CSV columns differ from header.json")
+    if len(lines) < 2:
+        raise InputError(str(csv), "(file)", "no vector rows after the header line")
+    try:
+        table = np.loadtxt(lines[1:], dtype=np.int64, delimiter=",", ndmin=2)
+    except ValueError as exc:
+        raise InputError(str(csv), "(file)", f"not a table of integers: {exc}") from None
+    if table.shape[1] != len(header["columns"]):
+        raise InputError(str(csv), "(file)", f"rows hold {table.shape[1]} values, header.json names "
+                                             f"{len(header['columns'])} columns")
     return header, table
 
 

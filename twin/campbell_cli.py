@@ -7,24 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from twin import units
-from twin.errors import InputError
-
-
-def parse_speeds_rpm(text: str) -> np.ndarray:
-    """``start:stop:count`` or a comma list, in rpm; raises InputError on bad text."""
-    try:
-        if ":" in text:
-            a, b, n = text.split(":")
-            speeds = np.linspace(float(a), float(b), int(n))
-        else:
-            speeds = np.array([float(v) for v in text.split(",")])
-    except ValueError:
-        raise InputError("command line", "--speeds-rpm",
-                         f"{text!r} is not start:stop:count or a comma-separated list of rpm") from None
-    if speeds.size < 1 or np.any(speeds < 0) or not np.all(np.isfinite(speeds)):
-        raise InputError("command line", "--speeds-rpm", "speeds must be finite and >= 0 rpm")
-    return np.sort(speeds)
+from twin import checks, units
 
 
 def run_campbell(rig, speeds_rpm, *, amb_spring_n_per_m=None, with_stator=False, include_pmsm=False,
@@ -95,14 +78,15 @@ def _cmd(args) -> int:
     from twin.rig import load_rig
 
     rig = load_rig(args.rig)
-    if args.amb_as_springs is not None and args.amb_as_springs <= 0:
-        raise InputError("command line", "--amb-as-springs", "stiffness must be > 0 N/m")
-    speeds = parse_speeds_rpm(args.speeds_rpm)
+    speeds = args.speeds_rpm
+    for option, out in (("--json", args.json), ("--png", args.png)):
+        if out is not None:
+            checks.check_output_file(out, option, overwrite=True)
     if args.controller:
         from firmware_model.params import load_params
         from twin.closedloop import closed_loop_campbell
-        if not rig.is_full:
-            raise InputError(rig.source, "amb", "a closed-loop Campbell diagram needs a rig with [amb]")
+        from twin.rig import require_controlled_rig
+        require_controlled_rig(rig, "a closed-loop Campbell diagram (--controller)")
         ps = load_params(args.controller)
         res = closed_loop_campbell(rig, lambda rpm: ps, speeds, fmax_hz=args.fmax_hz)
     else:
@@ -128,14 +112,15 @@ def register(sub: argparse._SubParsersAction) -> None:
                        description="Damped natural frequencies with whirl direction and damping ratio over "
                                    "spin speed, tracked branches, the 1x line and the critical speeds.")
     p.add_argument("rig", help="rig file (TOML)")
-    p.add_argument("--amb-as-springs", type=float, metavar="N_PER_M",
+    p.add_argument("--amb-as-springs", type=checks.positive_float, metavar="N_PER_M",
                    help="replace each AMB by an isotropic spring (default: the rig's reduction "
                         "reference stiffness, 1e6 N/m for the reference rig)")
-    p.add_argument("--speeds-rpm", default="0:40000:81", help="start:stop:count or a comma list (rpm)")
+    p.add_argument("--speeds-rpm", type=checks.speeds_rpm, default="0:40000:81",
+                   help="start:stop:count or a comma list (rpm)")
     p.add_argument("--with-stator", action="store_true", help="couple the stator bodies")
     p.add_argument("--pmsm", action="store_true", help="include the PMSM's negative stiffness")
     p.add_argument("--full", action="store_true", help="use the full FE model, not the reduced one")
-    p.add_argument("--fmax-hz", type=float, default=2000.0, help="highest frequency reported (Hz)")
+    p.add_argument("--fmax-hz", type=checks.positive_float, default=2000.0, help="highest frequency reported (Hz, > 0)")
     p.add_argument("--controller", metavar="PARAMS",
                    help="closed-loop Campbell diagram: the rig's plant (Fig. 5, stator and PMSM included) with "
                         "this controller parameter set, rotor modes only")

@@ -37,9 +37,18 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of the ``twin`` console script; returns the exit code."""
+    """Entry point of the ``twin`` console script; returns the exit code.
+
+    The one place where user errors become exit status 2: a bad option
+    value (argparse, with the ``type=`` functions of :mod:`twin.checks`)
+    and every :class:`twin.errors.InputError` a command raises, printed as
+    one line ``error: <file>: <key>: <problem>`` without a traceback.
+    """
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # argparse has printed usage and the error (or the help)
+        return exc.code if isinstance(exc.code, int) else 2
     if not getattr(args, "func", None):
         parser.print_help()
         return 2

@@ -110,6 +110,53 @@ def max_real_pole(cl: control.StateSpace) -> float:
     return float(np.max(np.linalg.eigvals(cl.A).real))
 
 
+def first_unstable_speed(rig, ps, speeds_rpm) -> tuple[float, float] | None:
+    """First of ``speeds_rpm`` at which the linear closed loop with ``ps`` has a pole with ``Re >= 0``.
+
+    The plant is the Fig. 5 model with stator and PMSM at the set's bias
+    current (as :func:`closed_loop_campbell`). Returns ``(speed_rpm,
+    largest real part in 1/s)``, or ``None`` if the loop is stable at
+    every speed given.
+    """
+    from twin.linear import mechanics
+    mech = mechanics(rig, with_stator=True, bias_current_a=ps.bias_current_a, include_pmsm=True)
+    for rpm in speeds_rpm:
+        w = float(rpm) * np.pi / 30
+        P = plant(rig, speed_rad_s=w, bias_current_a=ps.bias_current_a, mech=mech)
+        re = max_real_pole(closed_loop(rig, ps, speed_rad_s=w, plant_sys=P))
+        if re >= 0:
+            return float(rpm), re
+    return None
+
+
+def require_levitation(rig, scn, *, speeds_per_set: int = 5) -> None:
+    """Refuse a scenario whose controller sets cannot levitate the rotor on the linear model.
+
+    Each set (the initial one and every switch's) is checked at
+    ``speeds_per_set`` evenly spaced speeds of the range the scenario runs
+    it over (:meth:`twin.scenario.Scenario.controller_speed_ranges`).
+
+    Raises
+    ------
+    InputError
+        Naming the parameter file, the failing speed and the largest
+        closed-loop pole real part.
+    """
+    from firmware_model.params import load_params
+    from twin.checks import num
+    from twin.errors import InputError
+    for ctrl, lo, hi in scn.controller_speed_ranges():
+        lo_rpm, hi_rpm = (round(w * 30 / np.pi, 6) for w in (lo, hi))
+        ps = load_params(ctrl)
+        bad = first_unstable_speed(rig, ps, np.unique(np.linspace(lo_rpm, hi_rpm, speeds_per_set)))
+        if bad is not None:
+            rpm, re = bad
+            raise InputError(str(ctrl), "(closed loop)",
+                             f"cannot levitate the rotor: the linear closed loop on rig {rig.name} is unstable at "
+                             f"{num(round(rpm, 3))} rpm (largest pole real part {re:+.3g} 1/s); scenario {scn.name} "
+                             f"uses this set from {num(lo_rpm)} to {num(hi_rpm)} rpm (pass --force to run anyway)")
+
+
 def frequency_response(sys: control.StateSpace, freqs_hz, rows, cols) -> np.ndarray:
     """``C (sI - A)^-1 B + D`` at ``s = j 2 pi f``, ``(len(rows), len(cols), nf)``, after balancing ``A``.
 

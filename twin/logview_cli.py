@@ -14,22 +14,12 @@ import argparse
 import time
 from pathlib import Path
 
+from twin import checks
 from twin.errors import InputError
-
-
-def _check_log(path: Path) -> None:
-    if not path.exists():
-        raise InputError(str(path), "LOG", "file does not exist")
-    with open(path, "rb") as f:
-        if f.read(8) != bytes([137, 77, 67, 65, 80, 48, 13, 10]):
-            raise InputError(str(path), "LOG", "not an MCAP file (bad magic)")
 
 
 def _window(args) -> tuple[float | None, float | None]:
     t0, t1 = args.t_from, args.t_to
-    for key, t in (("--from", t0), ("--to", t1)):
-        if t is not None and t < 0:
-            raise InputError("command line", key, f"must be >= 0 s, got {t}")
     if t0 is not None and t1 is not None and t1 <= t0:
         raise InputError("command line", "--to", f"must be after --from ({t0} s), got {t1} s")
     return t0, t1
@@ -40,13 +30,11 @@ def cmd_view(args) -> int:
     import rerun as rr
 
     from twin.runlog.blueprint import application_id, make_blueprint
-    from twin.runlog.reader import log_info
     from twin.runlog.replay import useful_chunks, view_stream
 
     path = Path(args.log)
-    _check_log(path)
+    info = checks.check_run_log(path)
     t0, t1 = _window(args)
-    info = log_info(path)
     if not info.complete:
         print(f"note: {path} is incomplete (the run did not finish cleanly); showing what was written")
     blueprint = make_blueprint(info.channel_objects(), info.limits())
@@ -74,11 +62,10 @@ def cmd_replay(args) -> int:
     from twin.runlog.replay import replay
 
     path = Path(args.log)
-    _check_log(path)
+    checks.check_run_log(path)
     t0, t1 = _window(args)
-    out = Path(args.rrd) if args.rrd else path.with_suffix(".rrd")
-    if out.exists() and not args.overwrite:
-        raise InputError(str(out), "--rrd", "exists; pass --overwrite to replace it")
+    out = checks.check_output_file(args.rrd if args.rrd else path.with_suffix(".rrd"), "--rrd",
+                                   overwrite=args.overwrite)
     replay(path, out, t_from=t0, t_to=t1)
     if args.spawn:
         import subprocess
@@ -93,18 +80,18 @@ def register(subparsers) -> None:
                               description=cmd_view.__doc__)
     p.add_argument("log", metavar="LOG", help="run log (.mcap)")
     p.add_argument("--web", action="store_true", help="serve the web viewer instead of the native one")
-    p.add_argument("--web-port", type=int, default=9090, help="port of the web viewer (default 9090)")
+    p.add_argument("--web-port", type=checks.port, default=9090, help="port of the web viewer (default 9090)")
     p.add_argument("--no-browser", action="store_true", help="with --web: do not open a browser")
-    p.add_argument("--from", dest="t_from", type=float, default=None, metavar="T", help="start time (s)")
-    p.add_argument("--to", dest="t_to", type=float, default=None, metavar="T", help="end time (s)")
+    p.add_argument("--from", dest="t_from", type=checks.nonnegative_float, default=None, metavar="T", help="start time (s)")
+    p.add_argument("--to", dest="t_to", type=checks.nonnegative_float, default=None, metavar="T", help="end time (s)")
     p.set_defaults(func=cmd_view)
 
     p = subparsers.add_parser("replay", help="turn a run log into a Rerun recording (.rrd) with richer views",
                               description=cmd_replay.__doc__)
     p.add_argument("log", metavar="LOG", help="run log (.mcap)")
     p.add_argument("--rrd", metavar="OUT", default=None, help="output recording (default LOG with .rrd)")
-    p.add_argument("--from", dest="t_from", type=float, default=None, metavar="T", help="start time (s)")
-    p.add_argument("--to", dest="t_to", type=float, default=None, metavar="T", help="end time (s)")
+    p.add_argument("--from", dest="t_from", type=checks.nonnegative_float, default=None, metavar="T", help="start time (s)")
+    p.add_argument("--to", dest="t_to", type=checks.nonnegative_float, default=None, metavar="T", help="end time (s)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing OUT")
     p.add_argument("--spawn", action="store_true", help="open the recording in the Rerun viewer afterwards")
     p.set_defaults(func=cmd_replay)

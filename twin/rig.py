@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from twin.checks import num, warn
 from twin.errors import InputError
 from twin.tomlread import Table, load_toml
 from twin import units
@@ -29,6 +30,36 @@ PAPER_LOCATIONS = {
     "pmsm_lower": 5, "amb_lower": 6, "sensor_lower": 7, "touchdown_lower": 8, "specimen": 9,
 }
 _Z_TOL_M = 1e-6
+
+#: what the closed-loop models and the simulator need beyond a plain rotor: tables, then rotor locations
+CONTROLLED_RIG_TABLES = ("amb", "sensors", "amplifier", "stator")
+CONTROLLED_RIG_LOCATIONS = ("sensor_upper", "touchdown_upper", "amb_upper", "amb_lower", "sensor_lower",
+                            "touchdown_lower", "specimen")
+
+#: plausible ranges for a high-speed AMB spindle (values outside get a warning, not an error):
+#: (low, high, the unit slip that usually explains a value outside)
+PLAUSIBLE_DENSITY = (1000.0, 22000.0, "CFRP 1600, steel 7850, tungsten 19300 kg/m3; "
+                                      "a density in g/cm3 written as kg/m3?")
+PLAUSIBLE_DIAMETER = (1e-3, 0.5, "a diameter in cm or mm written as m?")
+PLAUSIBLE_YOUNGS = (1e10, 6e11, "steel 2.1e11 Pa; a modulus in GPa or MPa written as Pa?")
+PLAUSIBLE_MASS = (0.0, 100.0, "a mass in g written as kg?")
+PLAUSIBLE_STATOR_MASS = (0.1, 5000.0, "a mass in g written as kg?")
+PLAUSIBLE_GAP = (1e-5, 3e-3, "a gap in mm written as m?")
+PLAUSIBLE_ROTOR_LENGTH_M = (0.02, 3.0)
+
+
+def require_controlled_rig(rig: "RigSpec", purpose: str) -> None:
+    """Raise :class:`InputError` unless ``rig`` has what the closed loop needs (AMBs, sensors, amplifier,
+    stator and the rotor locations of the paper's Fig. 2); ``purpose`` names the command."""
+    missing = [f"[{name}]" for name in CONTROLLED_RIG_TABLES if getattr(rig, name) is None]
+    if missing:
+        raise InputError(rig.source, ", ".join(missing),
+                         f"missing; {purpose} needs a rig with {', '.join(f'[{n}]' for n in CONTROLLED_RIG_TABLES)} "
+                         "(a plain rotor on linear supports serves twin campbell only)")
+    locs = [loc for loc in CONTROLLED_RIG_LOCATIONS if loc not in rig.rotor.locations]
+    if locs:
+        raise InputError(rig.source, "rotor.locations", f"{', '.join(locs)} missing; {purpose} needs "
+                                                        f"{', '.join(CONTROLLED_RIG_LOCATIONS)}")
 
 
 @dataclass(frozen=True)
@@ -184,7 +215,7 @@ def load_rig(path: str | Path) -> RigSpec:
     """Read and validate a rig file; raises :class:`InputError` on any problem."""
     path = Path(path)
     top = load_toml(path)
-    text = path.read_text()
+    text = top.text
     rig_t = top.table("rig", required=False)
     name = path.stem
     max_speed_rpm = 40000.0
@@ -242,7 +273,8 @@ def load_rig(path: str | Path) -> RigSpec:
             compute_s=amp_t.number("compute_s", lo=0, hi=1e-3),
         )
         if amplifier.max_mean_voltage_v > amplifier.supply_voltage_v:
-            raise amp_t.error("max_mean_voltage_v", f"must not exceed supply_voltage_v = {amplifier.supply_voltage_v:g}")
+            raise amp_t.error("max_mean_voltage_v",
+                              f"must not exceed supply_voltage_v = {num(amplifier.supply_voltage_v)}")
         if amplifier.acquisition_s + amplifier.compute_s >= 1.0 / amplifier.main_cycle_hz:
             raise amp_t.error("compute_s", "acquisition_s + compute_s must be shorter than one main cycle")
         amp_t.done()
@@ -261,7 +293,7 @@ def load_rig(path: str | Path) -> RigSpec:
             if td_t.has(key):
                 if loc not in rotor.locations:
                     raise td_t.error(key, f"rotor.locations.{loc} is not defined")
-                gaps[loc] = td_t.number(key, lo=0, lo_open=True, hi=0.05)
+                gaps[loc] = td_t.number(key, lo=0, lo_open=True, hi=0.05, plausible=PLAUSIBLE_GAP)
         td_t.done()
 
     red_t = top.table("reduction", required=False)
@@ -280,22 +312,25 @@ def load_rig(path: str | Path) -> RigSpec:
 def _read_element(t: Table) -> tuple[ElementSpec, int]:
     count = t.integer("count", lo=1, hi=1000, default=1)
     length = t.number("length_m", lo=0, lo_open=True, hi=10.0)
-    od = t.number("outer_diameter_m", lo=0, lo_open=True, hi=5.0)
+    od = t.number("outer_diameter_m", lo=0, lo_open=True, hi=5.0, plausible=PLAUSIBLE_DIAMETER)
     idm = t.number("inner_diameter_m", lo=0, hi=5.0)
     if idm >= od:
-        raise t.error("inner_diameter_m", f"{idm:g} must be smaller than outer_diameter_m = {od:g}")
-    e = t.number("youngs_modulus_pa", lo=1e6, hi=1e13)
+        raise t.error("inner_diameter_m", f"{num(idm)} must be smaller than outer_diameter_m = {num(od)}")
+    e = t.number("youngs_modulus_pa", lo=1e6, hi=1e13, plausible=PLAUSIBLE_YOUNGS)
     g = t.number("shear_modulus_pa", lo=1e5, hi=1e13)
     if g > e / 2.0 * (1 + 1e-7):
-        raise t.error("shear_modulus_pa", f"{g:g} implies Poisson's ratio E/(2G)-1 < 0; allowed <= E/2 = {e / 2:g}")
-    rho = t.number("density_kg_m3", lo=1.0, hi=30000.0)
+        raise t.error("shear_modulus_pa",
+                      f"{num(g)} implies Poisson's ratio E/(2G)-1 < 0; allowed <= E/2 = {num(e / 2)}")
+    rho = t.number("density_kg_m3", lo=1.0, hi=30000.0, plausible=PLAUSIBLE_DENSITY)
     add_mass = add_id = add_ip = 0.0
     if t.has("added_density_kg_m3") or t.has("added_outer_diameter_m") or t.has("added_inner_diameter_m"):
-        a_rho = t.number("added_density_kg_m3", lo=0, hi=30000.0)
-        a_od = t.number("added_outer_diameter_m", lo=0, lo_open=True, hi=5.0)
+        a_rho = t.number("added_density_kg_m3", lo=0, hi=30000.0,
+                         plausible=None if t.data.get("added_density_kg_m3") == 0 else PLAUSIBLE_DENSITY)
+        a_od = t.number("added_outer_diameter_m", lo=0, lo_open=True, hi=5.0, plausible=PLAUSIBLE_DIAMETER)
         a_id = t.number("added_inner_diameter_m", lo=0, hi=5.0)
         if a_id >= a_od:
-            raise t.error("added_inner_diameter_m", f"{a_id:g} must be smaller than added_outer_diameter_m = {a_od:g}")
+            raise t.error("added_inner_diameter_m",
+                          f"{num(a_id)} must be smaller than added_outer_diameter_m = {num(a_od)}")
         area = math.pi / 4 * (a_od**2 - a_id**2)
         i_d = math.pi / 64 * (a_od**4 - a_id**4)
         add_mass, add_id, add_ip = a_rho * area, a_rho * i_d, 2 * a_rho * i_d
@@ -312,7 +347,7 @@ def _node_of(t: Table, node_z: list[float], key_node="node", key_z="z_m") -> int
         z = t.number(key_z, lo=node_z[0] - _Z_TOL_M, hi=node_z[-1] + _Z_TOL_M)
         i = int(np.argmin(np.abs(np.asarray(node_z) - z)))
         if abs(node_z[i] - z) > _Z_TOL_M:
-            raise t.error(key_z, f"{z:g} m is not at a node; nearest nodes at "
+            raise t.error(key_z, f"{num(z)} m is not at a node; nearest nodes at "
                                  f"{node_z[max(i - 1, 0)]:.6g}, {node_z[i]:.6g}, {node_z[min(i + 1, n - 1)]:.6g} m")
         return i
     raise t.error(key_node, f"missing: give {key_node} (0..{n - 1}) or {key_z} (m)")
@@ -326,12 +361,17 @@ def _read_rotor(t: Table) -> RotorSpec:
     node_z = [0.0]
     for e in elements:
         node_z.append(node_z[-1] + e.length_m)
+    lo, hi = PLAUSIBLE_ROTOR_LENGTH_M
+    if not lo <= node_z[-1] <= hi:
+        warn(t.source, t.key("elements"), f"the rotor is {num(node_z[-1])} m long, implausible for this kind of "
+                                          f"machine; plausible [{num(lo)}, {num(hi)}] m (lengths in cm or mm "
+                                          "written as m?)")
 
     disks = []
     for dt in t.tables("disks", required=False):
         disks.append(DiskSpec(
             node=_node_of(dt, node_z),
-            mass_kg=dt.number("mass_kg", lo=0),
+            mass_kg=dt.number("mass_kg", lo=0, plausible=PLAUSIBLE_MASS),
             polar_inertia_kg_m2=dt.number("polar_inertia_kg_m2", lo=0),
             diametral_inertia_kg_m2=dt.number("diametral_inertia_kg_m2", lo=0),
             name=dt.string("name", default=""),
@@ -383,7 +423,7 @@ def _read_stator(t: Table, rotor: RotorSpec) -> StatorSpec:
     for bt in t.tables("bodies", min_count=1):
         bodies.append(StatorBodySpec(
             name=bt.string("name"),
-            mass_kg=bt.number("mass_kg", lo=0, lo_open=True, hi=1e6),
+            mass_kg=bt.number("mass_kg", lo=0, lo_open=True, hi=1e6, plausible=PLAUSIBLE_STATOR_MASS),
             transverse_inertia_kg_m2=bt.number("transverse_inertia_kg_m2", lo=0, lo_open=True, hi=1e6),
             cg_z_m=bt.number("cg_z_m", lo=-100, hi=100),
         ))

@@ -35,6 +35,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from twin import units
+from twin.checks import check_file_stem, num
 from twin.errors import InputError
 from twin.tomlread import Table, load_toml
 
@@ -103,6 +104,34 @@ class Scenario:
     def max_speed_rad_s(self) -> float:
         return max(max(s.omega0_rad_s, s.omega1_rad_s) for s in self.segments)
 
+    def speed_at(self, t_s: float) -> float:
+        """Spin speed (rad/s) of the profile at time ``t_s`` (held after the last step)."""
+        return _speed_at(self.segments, t_s)
+
+    def first_time_at_speed(self, w_rad_s: float) -> float | None:
+        """First time (s) at which the profile passes ``w_rad_s``; ``None`` if it never does."""
+        return _first_time_at_speed(self.segments, w_rad_s)
+
+    def switch_time_s(self, sw: Switch) -> float | None:
+        """Time (s) at which ``sw`` fires; ``None`` if never."""
+        return sw.at_time_s if sw.at_time_s is not None else self.first_time_at_speed(sw.at_speed_rad_s)
+
+    def controller_speed_ranges(self) -> list[tuple[Path, float, float]]:
+        """``(controller file, lowest, highest speed in rad/s)`` over each interval a set is in use.
+
+        The initial set runs from 0 s to the first switch, each switch's set
+        until the next one fires (switches in firing order), the last to the end.
+        """
+        fired = sorted((t, i) for i, sw in enumerate(self.switches) if (t := self.switch_time_s(sw)) is not None)
+        starts = [(0.0, self.controller)] + [(t, self.switches[i].controller) for t, i in fired]
+        out = []
+        for k, (ta, ctrl) in enumerate(starts):
+            tb = starts[k + 1][0] if k + 1 < len(starts) else self.duration_s
+            times = [ta, tb] + [s.t0_s for s in self.segments if ta < s.t0_s < tb]
+            w = [self.speed_at(t) for t in times]
+            out.append((ctrl, min(w), max(w)))
+        return out
+
 
 def _path(t: Table, key: str, base: Path) -> Path:
     rel = t.string(key)
@@ -125,7 +154,7 @@ def load_scenario(path: str | Path) -> Scenario:
     top = load_toml(path)
     base = path.resolve().parent
     sc = top.table("scenario")
-    name = sc.string("name", default=path.stem)
+    name = check_file_stem(sc.string("name", default=path.stem), str(path), "scenario.name")
     sc.string("description", default="")
     rig_path = _path(sc, "rig", base)
     controller = _path(sc, "controller", base)
@@ -133,15 +162,16 @@ def load_scenario(path: str | Path) -> Scenario:
     initial_rpm = sc.number("initial_speed_rpm", lo=0, hi=200000, default=0.0)
     sc.done()
 
-    from twin.rig import load_rig
+    from twin.rig import load_rig, require_controlled_rig
     rig = load_rig(rig_path)
+    require_controlled_rig(rig, "a scenario run")
     max_rpm = units.rad_s_to_rpm(rig.max_speed_rad_s)
 
     segments = []
     t0, w0 = 0.0, units.rpm_to_rad_s(initial_rpm)
     if initial_rpm > max_rpm:
         raise InputError(str(path), "scenario.initial_speed_rpm",
-                         f"{initial_rpm:g} exceeds the rig's max_speed_rpm; allowed [0, {max_rpm:g}]")
+                         f"{num(initial_rpm)} exceeds the rig's max_speed_rpm; allowed [0, {num(max_rpm)}]")
     steps = top.tables("speed", min_count=1)
     for st in steps:
         kind = st.string("kind", choices=("ramp", "hold"))
@@ -169,7 +199,7 @@ def load_scenario(path: str | Path) -> Scenario:
         n = cyc.integer("cycles", lo=1, hi=200000)
         cyc.done()
         if abs(w0 - lo_w) > 1e-9:
-            raise cyc.error("low_rpm", f"the speed steps end at {units.rad_s_to_rpm(w0):g} rpm; "
+            raise cyc.error("low_rpm", f"the speed steps end at {num(units.rad_s_to_rpm(w0))} rpm; "
                                        f"the cycle must start there")
         for _ in range(n):
             for dur, a, b in ((up, lo_w, hi_w), (hold_hi, hi_w, hi_w), (down, hi_w, lo_w), (hold_lo, lo_w, lo_w)):
@@ -177,22 +207,29 @@ def load_scenario(path: str | Path) -> Scenario:
                     segments.append(SpeedSegment(t0, dur, a, b))
                     t0 += dur
     if t0 > MAX_DURATION_S:
-        raise InputError(str(path), "speed", f"total duration {t0:g} s exceeds {MAX_DURATION_S:g} s")
+        raise InputError(str(path), "speed", f"total duration {num(t0)} s exceeds {num(MAX_DURATION_S)} s")
+    segments = tuple(segments)
 
     switches = []
     for sw in top.tables("switch", required=False):
-        at_t = sw.number("at_time_s", lo=0, hi=t0) if sw.has("at_time_s") else None
+        at_t = _before_end(sw, "at_time_s", t0) if sw.has("at_time_s") else None
         at_w = (units.rpm_to_rad_s(sw.number("at_speed_rpm", lo=0, hi=max_rpm))
                 if sw.has("at_speed_rpm") else None)
         if (at_t is None) == (at_w is None):
             raise sw.error("at_time_s", "give exactly one of at_time_s (s) or at_speed_rpm (rpm)")
+        if at_w is not None and _first_time_at_speed(segments, at_w) is None:
+            lo = min(min(s.omega0_rad_s, s.omega1_rad_s) for s in segments)
+            hi = max(max(s.omega0_rad_s, s.omega1_rad_s) for s in segments)
+            raise sw.error("at_speed_rpm", f"{num(units.rad_s_to_rpm(at_w))} rpm is never reached, so the switch "
+                                           f"never fires; the speed profile covers [{num(units.rad_s_to_rpm(lo))}, "
+                                           f"{num(units.rad_s_to_rpm(hi))}] rpm")
         switches.append(Switch(at_t, at_w, _path(sw, "controller", base)))
         sw.done()
 
     faults = []
     for ft in top.tables("fault", required=False):
         kind = ft.string("kind", choices=FAULT_KINDS)
-        at = ft.number("at_time_s", lo=0, hi=t0)
+        at = _before_end(ft, "at_time_s", t0)
         dur = ft.number("duration_s", lo=0, lo_open=True, hi=MAX_DURATION_S, default=math.inf) \
             if ft.has("duration_s") else math.inf
         kw = {}
@@ -226,7 +263,34 @@ def load_scenario(path: str | Path) -> Scenario:
     load_params(controller)
     for sw in switches:
         load_params(sw.controller)
-    return Scenario(name=name, source=path.resolve(), text=path.read_text(), rig_path=rig_path,
-                    controller=controller, seed=seed, segments=tuple(segments), switches=tuple(switches),
+    return Scenario(name=name, source=path.resolve(), text=top.text, rig_path=rig_path,
+                    controller=controller, seed=seed, segments=segments, switches=tuple(switches),
                     faults=tuple(faults), log=log, noise=noise, unbalance=unb, speed_cell_rpm=cell, envelope_window_s=env,
                     shape_rate_hz=shape)
+
+
+def _before_end(t: Table, key: str, end_s: float) -> float:
+    """A time (s) in ``[0, end_s)``: at or after the end of the run a switch or fault never fires."""
+    at = t.number(key, lo=0)
+    if at >= end_s:
+        raise t.error(key, f"{num(at)} s is not before the end of the run ({num(end_s)} s), so it never "
+                           f"fires; allowed [0, {num(end_s)})")
+    return at
+
+
+def _speed_at(segments, t_s: float) -> float:
+    for s in reversed(segments):
+        if t_s >= s.t0_s:
+            tau = min(t_s - s.t0_s, s.duration_s)
+            return s.omega0_rad_s + (s.omega1_rad_s - s.omega0_rad_s) * tau / s.duration_s
+    return segments[0].omega0_rad_s
+
+
+def _first_time_at_speed(segments, w: float) -> float | None:
+    for s in segments:
+        lo, hi = sorted((s.omega0_rad_s, s.omega1_rad_s))
+        if lo <= w <= hi:
+            if s.omega1_rad_s == s.omega0_rad_s:
+                return s.t0_s
+            return s.t0_s + (w - s.omega0_rad_s) / (s.omega1_rad_s - s.omega0_rad_s) * s.duration_s
+    return None

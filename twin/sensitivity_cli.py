@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from twin import checks
 from twin.errors import InputError
 
 
@@ -21,8 +22,9 @@ def sensitivity_curves(rig, ps, speeds_rpm, freqs_hz):
         cl = closed_loop(rig, ps, speed_rad_s=rpm * np.pi / 30)
         eig = np.linalg.eigvals(cl.A)
         if eig.real.max() >= 0:
-            raise InputError("command line", "speeds", f"the closed loop is unstable at {rpm:g} rpm "
-                                                       f"(pole at {eig.real.max():.3g} 1/s): no sensitivity")
+            raise InputError(ps.source, "(closed loop)", f"the linear closed loop on rig {rig.name} is unstable at "
+                                                         f"{checks.num(rpm)} rpm (largest pole real part "
+                                                         f"{eig.real.max():+.3g} 1/s): no sensitivity")
         out[k] = sensitivity(cl, freqs_hz)
     return out
 
@@ -54,13 +56,16 @@ def plot_sensitivity(freqs, curves, speeds, path: Path, *, title: str) -> None:
 
 def _cmd(args) -> int:
     from firmware_model.params import load_params
-    from twin.campbell_cli import parse_speeds_rpm
     from twin.closedloop import iso_zone
-    from twin.rig import load_rig
+    from twin.rig import load_rig, require_controlled_rig
 
     rig = load_rig(args.rig)
+    require_controlled_rig(rig, "twin sensitivity")
     ps = load_params(args.params)
-    speeds = parse_speeds_rpm(args.speeds_rpm)
+    speeds = args.speeds_rpm
+    for option, out in (("--json", args.json), ("--png", args.png)):
+        if out is not None:
+            checks.check_output_file(out, option, overwrite=True)
     freqs = np.logspace(0, np.log10(5000.0), 600)
     curves = sensitivity_curves(rig, ps, speeds, freqs)
     rows = []
@@ -92,7 +97,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                                    "ISO 14839-3 zones, per speed.")
     p.add_argument("rig", help="rig file (TOML)")
     p.add_argument("params", help="controller parameter set (firmware_model/params/*.toml)")
-    p.add_argument("--speeds-rpm", default="0,15000,30000", help="start:stop:count or a comma list (rpm)")
+    p.add_argument("--speeds-rpm", type=checks.speeds_rpm, default="0,15000,30000",
+                   help="start:stop:count or a comma list (rpm)")
     p.add_argument("--json", metavar="OUT")
     p.add_argument("--png", metavar="OUT")
     p.set_defaults(func=_cmd)

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from twin import units
+from twin import checks, units
 from twin.errors import InputError
 
 
@@ -86,31 +86,48 @@ def format_summary(s: dict) -> str:
     return "\n".join(lines)
 
 
+#: log size per simulated second (bytes), measured with twin bench (README "The simulator"); "overview"
+#: keeps only the 1 kHz view streams, taken as 1/40 of the full log
+LOG_BYTES_PER_S = {"full": 5.7e6, "overview": 5.7e6 / 40, "off": 0.0}
+#: summary JSON and envelope PNG (bytes, generous)
+OTHER_OUTPUT_BYTES = 2e6
+
+
+def run_outputs(out_dir: Path, stem: str, log: str) -> dict[str, Path]:
+    """Every file ``twin run`` writes into ``out_dir`` (the log and its blueprint only when logging)."""
+    exts = [("summary", ".summary.json"), ("png", ".envelope.png")]
+    if log != "off":
+        exts = [("mcap", ".mcap"), ("rbl", ".rbl")] + exts
+    return {k: out_dir / f"{stem}{ext}" for k, ext in exts}
+
+
 def _cmd_run(args) -> int:
     from twin.rig import load_rig
     from twin.scenario import load_scenario
     from twin.sim.logio import BlockLogger, open_log
     from twin.sim.runner import simulate, write_summary
 
+    out_dir = checks.check_output_dir(args.out, "--out")
     scn = load_scenario(args.scenario)
     if args.seed is not None:
-        if not 0 <= args.seed < 2**31:
-            raise InputError("command line", "--seed", "allowed 0 .. 2^31-1")
         scn = dataclasses.replace(scn, seed=args.seed)
     if args.log is not None:
         scn = dataclasses.replace(scn, log=args.log)
     rig = load_rig(scn.rig_path)
-    out_dir = Path(args.out)
     stem = f"{scn.name}" if args.seed is None else f"{scn.name}.seed{scn.seed}"
     if args.float_controller:
         stem += ".float"
-    paths = {k: out_dir / f"{stem}{ext}" for k, ext in
-             (("mcap", ".mcap"), ("summary", ".summary.json"), ("png", ".envelope.png"))}
-    existing = [str(p) for p in paths.values() if p.exists()]
-    if existing and not args.overwrite:
-        raise InputError("command line", "--out", f"{', '.join(existing)} exist; pass --overwrite or another --out")
+    paths = run_outputs(out_dir, stem, scn.log)
+    checks.check_new_outputs(paths.values(), "--out", overwrite=args.overwrite)
+    rate = LOG_BYTES_PER_S[scn.log]
+    checks.check_free_space(out_dir, rate * scn.duration_s + OTHER_OUTPUT_BYTES, "--out",
+                            what=f"this run ({checks.num(scn.duration_s)} s simulated"
+                                 + (f", log '{scn.log}' {rate / 1e6:.3g} MB per simulated s)" if rate else ", no log)"))
+    if not args.force:
+        from twin.closedloop import require_levitation
+        require_levitation(rig, scn)
     out_dir.mkdir(parents=True, exist_ok=True)
-    print(f"compiling {scn.name} ({scn.duration_s:g} s, rig {rig.name}) ...", file=sys.stderr)
+    print(f"compiling {scn.name} ({checks.num(scn.duration_s)} s, rig {rig.name}) ...", file=sys.stderr)
     if scn.log == "off":
         res = simulate(scn, rig=rig, progress=not args.quiet, float_controller=args.float_controller)
     else:
@@ -127,10 +144,15 @@ def _cmd_run(args) -> int:
         res.summary["log_close_s"] = time.perf_counter() - t0
         res.summary["log_path"] = str(paths["mcap"])
         res.summary["log_bytes"] = paths["mcap"].stat().st_size
-    write_summary(paths["summary"], res.summary)
-    plot_envelopes(res.envelope, res.summary, paths["png"], title=f"{scn.name}: envelopes over speed",
-                   sync_rpm=res.sync_rpm, sync_amp=res.sync_amp_m)
+    # the summary goes to the screen first: a failing write below cannot lose the run's result
     print(format_summary(res.summary))
+    try:
+        write_summary(paths["summary"], res.summary)
+        plot_envelopes(res.envelope, res.summary, paths["png"], title=f"{scn.name}: envelopes over speed",
+                       sync_rpm=res.sync_rpm, sync_amp=res.sync_amp_m)
+    except OSError as exc:
+        raise InputError(str(out_dir), "--out", f"writing the results failed ({exc.strerror}); "
+                                                "the summary is printed above") from None
     print(f"wrote {paths['summary']}, {paths['png']}" + (f", {paths['mcap']}" if scn.log != "off" else ""))
     return 0
 
@@ -152,11 +174,12 @@ def _cmd_bench(args) -> int:
     m = mdl.compile_model(rig, scn)
     print(f"compile (Python, once per run): {time.perf_counter() - t0:.2f} s; modal states {m.n_z}, "
           f"speed cells {m.cell_lam_re.shape[0]}")
-    ticks = int(round(args.seconds / m.dt_s))
+    ticks = max(1, int(round(args.seconds / m.dt_s)))
     for log_on in (False, True):
         d = make_data(m, scn.seed)
         out = make_block(m, BLOCK_TICKS, log_on=log_on, shapes_per_block=10)
-        tmp = tempfile.mkdtemp()
+        tmpdir = tempfile.TemporaryDirectory(prefix="twin-bench-")
+        tmp = tmpdir.name
         kn.run_ticks(m, d, 400, log_on, out)  # warm up (JIT from cache), the log writer's too
         if log_on:
             warm = open_log(Path(tmp) / "warmup.mcap", scn, rig, overwrite=True)
@@ -182,6 +205,7 @@ def _cmd_bench(args) -> int:
             writer.close()
             t_log += time.perf_counter() - a
             size = (Path(tmp) / "bench.mcap").stat().st_size
+        tmpdir.cleanup()
         total = t_kernel + t_log
         sim = ticks * m.dt_s
         print(f"logging {'on ' if log_on else 'off'}: {ticks / total:,.0f} steps/s, real-time factor "
@@ -199,9 +223,11 @@ def register(sub: argparse._SubParsersAction) -> None:
                                    "<name>.envelope.png into --out, and print the summary.")
     p.add_argument("scenario", help="scenario file (TOML)")
     p.add_argument("--out", default="logs", help="output folder (default: logs)")
-    p.add_argument("--seed", type=int, help="override the scenario's noise seed")
+    p.add_argument("--seed", type=checks.seed, help="override the scenario's noise seed (0 .. 2^31-1)")
     p.add_argument("--log", choices=("full", "off"), help="override the scenario's logging")
     p.add_argument("--overwrite", action="store_true", help="replace existing outputs of the same name")
+    p.add_argument("--force", action="store_true",
+                   help="run even if a controller set cannot levitate the rotor on the linear model")
     p.add_argument("--quiet", action="store_true", help="no progress line")
     p.add_argument("--float-controller", action="store_true",
                    help="run the float64 reference controller instead of the bit-exact fixed-point firmware")
@@ -209,5 +235,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     b = sub.add_parser("bench", help="benchmark the full-fidelity loop (steps/s, real-time factor)")
     b.add_argument("scenario", nargs="?", default=str(Path(__file__).resolve().parents[1] / "scenarios" /
                                                       "runup_0_30k.toml"))
-    b.add_argument("--seconds", type=float, default=10.0, help="simulated seconds per measurement (default 10)")
+    b.add_argument("--seconds", type=checks.positive_float, default=10.0,
+                   help="simulated seconds per measurement (> 0, default 10)")
     b.set_defaults(func=_cmd_bench)

@@ -13,26 +13,27 @@ import tomllib
 from pathlib import Path
 from typing import Any
 
+from twin.checks import num, read_text, warn
 from twin.errors import InputError
 
 
 def load_toml(path: str | Path) -> "Table":
-    """Parse ``path`` and return its top-level :class:`Table`.
+    """Parse ``path`` and return its top-level :class:`Table` (its text in ``Table.text``).
 
     Raises
     ------
     InputError
-        If the file is missing or is not valid TOML.
+        If the file is missing, a folder, empty, binary, not UTF-8 or not valid TOML.
     """
     path = Path(path)
+    text = read_text(path, kind="TOML")
     try:
-        with path.open("rb") as fh:
-            data = tomllib.load(fh)
-    except FileNotFoundError:
-        raise InputError(str(path), "(file)", "file not found") from None
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise InputError(str(path), "(file)", f"not valid TOML: {exc}") from None
-    return Table(data, str(path), "")
+    top = Table(data, str(path), "")
+    top.text = text
+    return top
 
 
 class Table:
@@ -53,6 +54,7 @@ class Table:
         self.source = source
         self.prefix = prefix
         self._used: set[str] = set()
+        self.text = ""  # the file's text (top-level table only)
 
     def key(self, name: str) -> str:
         """Dotted path of ``name`` inside the file."""
@@ -76,11 +78,15 @@ class Table:
         return name in self.data
 
     def number(self, name: str, *, lo: float | None = None, hi: float | None = None,
-               lo_open: bool = False, default: float | None = None) -> float:
+               lo_open: bool = False, default: float | None = None,
+               plausible: tuple[float, float, str] | None = None) -> float:
         """Read a real number and check ``lo <= value <= hi``.
 
         ``lo_open`` makes the lower bound strict (``value > lo``). Without a
-        default, the key is required.
+        default, the key is required. ``plausible = (p_lo, p_hi, hint)``
+        prints a warning (:func:`twin.checks.warn`) for a value that is
+        allowed but outside ``[p_lo, p_hi]``, the range of this kind of
+        machine, with ``hint`` (the likely unit slip).
         """
         rng = _range_text(lo, hi, lo_open)
         if name not in self.data:
@@ -97,7 +103,11 @@ class Table:
                or (lo is not None and (value <= lo if lo_open else value < lo))
                or (hi is not None and value > hi))
         if bad:
-            raise self.error(name, f"{value:g} is out of range; allowed {rng}")
+            raise self.error(name, f"{num(value)} is out of range; allowed {rng}")
+        if plausible is not None and not plausible[0] <= value <= plausible[1]:
+            warn(self.source, self.key(name), f"{num(value)} is allowed but implausible for this kind of machine; "
+                                              f"plausible [{num(plausible[0])}, {num(plausible[1])}]"
+                                              + (f" ({plausible[2]})" if plausible[2] else ""))
         return value
 
     def integer(self, name: str, *, lo: int | None = None, hi: int | None = None,
@@ -165,7 +175,7 @@ class Table:
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
                 raise self.error(f"{name}[{i}]", f"expected a number {rng}, got {v!r}")
             if (lo is not None and v < lo) or (hi is not None and v > hi):
-                raise self.error(f"{name}[{i}]", f"{v:g} is out of range; allowed {rng}")
+                raise self.error(f"{name}[{i}]", f"{num(v)} is out of range; allowed {rng}")
             out.append(float(v))
         return out
 
@@ -225,7 +235,7 @@ def _range_text(lo, hi, lo_open) -> str:
     if lo is None and hi is None:
         return "(any value)"
     if hi is None:
-        return f"({'>' if lo_open else '>='} {lo:g})"
+        return f"({'>' if lo_open else '>='} {num(lo)})"
     if lo is None:
-        return f"(<= {hi:g})"
-    return f"(in {'(' if lo_open else '['}{lo:g}, {hi:g}])"
+        return f"(<= {num(hi)})"
+    return f"(in {'(' if lo_open else '['}{num(lo)}, {num(hi)}])"

@@ -225,21 +225,7 @@ def _speed_profile(scn: Scenario, dt):
 
 def speed_at(scn: Scenario, t_s: float) -> float:
     """Spin speed (rad/s) of the scenario's profile at time ``t_s``."""
-    for s in reversed(scn.segments):
-        if t_s >= s.t0_s:
-            tau = min(t_s - s.t0_s, s.duration_s)
-            return s.omega0_rad_s + (s.omega1_rad_s - s.omega0_rad_s) * tau / s.duration_s
-    return scn.segments[0].omega0_rad_s
-
-
-def _first_time_at_speed(scn: Scenario, w: float) -> float | None:
-    for s in scn.segments:
-        lo, hi = sorted((s.omega0_rad_s, s.omega1_rad_s))
-        if lo <= w <= hi:
-            if s.omega1_rad_s == s.omega0_rad_s:
-                return s.t0_s
-            return s.t0_s + (w - s.omega0_rad_s) / (s.omega1_rad_s - s.omega0_rad_s) * s.duration_s
-    return None
+    return scn.speed_at(t_s)
 
 
 def compile_model(rig: RigSpec, scn: Scenario, *, n_cells_min: int = 1, float_controller: bool = False) -> SimModel:
@@ -310,7 +296,7 @@ def compile_model(rig: RigSpec, scn: Scenario, *, n_cells_min: int = 1, float_co
     coil_k = np.array([magnetics.coil_back_emf_constant_v_s_per_m(rig.amb, ib) for ib in bias])
     sw = []
     for i, s in enumerate(scn.switches, start=1):
-        t = s.at_time_s if s.at_time_s is not None else _first_time_at_speed(scn, s.at_speed_rad_s)
+        t = scn.switch_time_s(s)
         if t is not None:
             sw.append((int(math.ceil(t / dt - 1e-9)), i))
     sw.sort()
