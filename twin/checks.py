@@ -206,7 +206,8 @@ def check_new_outputs(paths, option: str, *, overwrite: bool) -> None:
     """Refuse if any of ``paths`` (every file a command will write) exists, unless ``overwrite``."""
     existing = [str(p) for p in paths if Path(p).exists()]
     if existing and not overwrite:
-        raise InputError("command line", option, f"{', '.join(existing)} exist(s); pass --overwrite or another {option}")
+        verb = "exists" if len(existing) == 1 else "exist"
+        raise InputError("command line", option, f"{', '.join(existing)} {verb}; pass --overwrite or another {option}")
     folders = [str(p) for p in paths if Path(p).is_dir()]
     if folders:
         raise InputError("command line", option, f"{', '.join(folders)} is a folder; cannot write a file there")

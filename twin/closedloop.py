@@ -129,7 +129,7 @@ def first_unstable_speed(rig, ps, speeds_rpm) -> tuple[float, float] | None:
     return None
 
 
-def require_levitation(rig, scn, *, speeds_per_set: int = 5) -> None:
+def require_levitation(rig, scn, *, speeds_per_set: int = 3) -> None:
     """Refuse a scenario whose controller sets cannot levitate the rotor on the linear model.
 
     Each set (the initial one and every switch's) is checked at

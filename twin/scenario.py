@@ -199,7 +199,7 @@ def load_scenario(path: str | Path) -> Scenario:
         n = cyc.integer("cycles", lo=1, hi=200000)
         cyc.done()
         if abs(w0 - lo_w) > 1e-9:
-            raise cyc.error("low_rpm", f"the speed steps end at {num(units.rad_s_to_rpm(w0))} rpm; "
+            raise cyc.error("low_rpm", f"the speed steps end at {_rpm_text(w0)} rpm; "
                                        f"the cycle must start there")
         for _ in range(n):
             for dur, a, b in ((up, lo_w, hi_w), (hold_hi, hi_w, hi_w), (down, hi_w, lo_w), (hold_lo, lo_w, lo_w)):
@@ -213,16 +213,15 @@ def load_scenario(path: str | Path) -> Scenario:
     switches = []
     for sw in top.tables("switch", required=False):
         at_t = _before_end(sw, "at_time_s", t0) if sw.has("at_time_s") else None
-        at_w = (units.rpm_to_rad_s(sw.number("at_speed_rpm", lo=0, hi=max_rpm))
-                if sw.has("at_speed_rpm") else None)
+        at_rpm = sw.number("at_speed_rpm", lo=0, hi=max_rpm) if sw.has("at_speed_rpm") else None
+        at_w = units.rpm_to_rad_s(at_rpm) if at_rpm is not None else None
         if (at_t is None) == (at_w is None):
             raise sw.error("at_time_s", "give exactly one of at_time_s (s) or at_speed_rpm (rpm)")
         if at_w is not None and _first_time_at_speed(segments, at_w) is None:
             lo = min(min(s.omega0_rad_s, s.omega1_rad_s) for s in segments)
             hi = max(max(s.omega0_rad_s, s.omega1_rad_s) for s in segments)
-            raise sw.error("at_speed_rpm", f"{num(units.rad_s_to_rpm(at_w))} rpm is never reached, so the switch "
-                                           f"never fires; the speed profile covers [{num(units.rad_s_to_rpm(lo))}, "
-                                           f"{num(units.rad_s_to_rpm(hi))}] rpm")
+            raise sw.error("at_speed_rpm", f"{num(at_rpm)} rpm is never reached, so the switch never fires; "
+                                           f"the speed profile covers [{_rpm_text(lo)}, {_rpm_text(hi)}] rpm")
         switches.append(Switch(at_t, at_w, _path(sw, "controller", base)))
         sw.done()
 
@@ -294,3 +293,8 @@ def _first_time_at_speed(segments, w: float) -> float | None:
                 return s.t0_s
             return s.t0_s + (w - s.omega0_rad_s) / (s.omega1_rad_s - s.omega0_rad_s) * s.duration_s
     return None
+
+
+def _rpm_text(w_rad_s: float) -> str:
+    """A speed in rpm for messages; rounded to 1e-6 rpm, which removes only the rpm -> rad/s round trip."""
+    return num(round(units.rad_s_to_rpm(w_rad_s), 6))
