@@ -136,6 +136,8 @@ class Scenario:
 def _path(t: Table, key: str, base: Path) -> Path:
     rel = t.string(key)
     p = (base / rel).resolve()
+    if p.is_dir():
+        raise t.error(key, f"{rel!r} is a folder (resolved to {p}); expected a file")
     if not p.is_file():
         raise t.error(key, f"file {rel!r} not found (resolved to {p})")
     return p

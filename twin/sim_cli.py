@@ -127,7 +127,8 @@ def _cmd_run(args) -> int:
         from twin.closedloop import require_levitation
         require_levitation(rig, scn)
     out_dir.mkdir(parents=True, exist_ok=True)
-    print(f"compiling {scn.name} ({checks.num(scn.duration_s)} s, rig {rig.name}) ...", file=sys.stderr)
+    log_mb = f", log about {rate * scn.duration_s / 1e6:.3g} MB" if rate else ""
+    print(f"compiling {scn.name} ({checks.num(scn.duration_s)} s, rig {rig.name}{log_mb}) ...", file=sys.stderr)
     if scn.log == "off":
         res = simulate(scn, rig=rig, progress=not args.quiet, float_controller=args.float_controller)
     else:

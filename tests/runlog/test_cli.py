@@ -36,8 +36,8 @@ def test_replay_window(run_log, tmp_path):
 
 
 @pytest.mark.parametrize("argv, message", [
-    (["replay", "/nonexistent/run.mcap"], "file does not exist"),
-    (["view", "/nonexistent/run.mcap"], "file does not exist"),
+    (["replay", "/nonexistent/run.mcap"], "file not found"),
+    (["view", "/nonexistent/run.mcap"], "file not found"),
     (["replay", __file__], "not an MCAP file"),
 ])
 def test_bad_input_is_a_clean_error(argv, message, capsys):
