@@ -300,3 +300,16 @@ def test_numbers_in_messages_read_back_exactly(value, text):
 def test_speed_type_accepts_ranges_and_lists():
     assert np.array_equal(checks.speeds_rpm("0:100:3"), [0.0, 50.0, 100.0])
     assert np.array_equal(checks.speeds_rpm("300,100"), [100.0, 300.0])
+
+
+def test_console_script_prints_one_line_without_traceback(tmp_path):
+    """The same path through a real process: ``python -m twin.cli`` exits 2 with one line on stderr."""
+    import subprocess
+    import sys
+    p = tmp_path / "s.toml"
+    p.write_bytes(b"\xff\xfe")
+    r = subprocess.run([sys.executable, "-m", "twin.cli", "campbell", str(p)], capture_output=True, text=True,
+                       timeout=120)
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    assert r.stderr.strip().splitlines() == [f"error: {p}: (file): not UTF-8 text (byte 0xff at offset 0); "
+                                             "expected a TOML file"]

@@ -248,62 +248,47 @@ def check_file_stem(name: str, source: str, key: str) -> str:
 
 # --- command-line values (argparse type= functions) --------------------------
 
-def _number(text: str, kind, expected: str):
+def _bounded(text: str, kind, expected: str, *, lo=None, hi=None, lo_open=False):
+    """Parse ``text`` as ``kind`` (float: finite) within the bounds; ArgumentTypeError naming ``expected``."""
     try:
         v = kind(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"{text!r} is not {expected}") from None
-    if kind is float and not np.isfinite(v):
-        raise argparse.ArgumentTypeError(f"{text!r} is not {expected}")
+    bad = ((kind is float and not np.isfinite(v)) or (lo is not None and (v <= lo if lo_open else v < lo))
+           or (hi is not None and v > hi))
+    if bad:
+        raise argparse.ArgumentTypeError(f"{num(v) if kind is float else v} is not allowed; expected {expected}")
     return v
 
 
 def positive_float(text: str) -> float:
     """A finite number > 0."""
-    v = _number(text, float, "a number > 0")
-    if v <= 0:
-        raise argparse.ArgumentTypeError(f"{num(v)} is not allowed; expected a number > 0")
-    return v
+    return _bounded(text, float, "a number > 0", lo=0, lo_open=True)
 
 
 def nonnegative_float(text: str) -> float:
     """A finite number >= 0."""
-    v = _number(text, float, "a number >= 0")
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"{num(v)} is not allowed; expected a number >= 0")
-    return v
+    return _bounded(text, float, "a number >= 0", lo=0)
 
 
 def positive_int(text: str) -> int:
     """An integer >= 1."""
-    v = _number(text, int, "an integer >= 1")
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"{v} is not allowed; expected an integer >= 1")
-    return v
+    return _bounded(text, int, "an integer >= 1", lo=1)
 
 
 def nonnegative_int(text: str) -> int:
     """An integer >= 0."""
-    v = _number(text, int, "an integer >= 0")
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"{v} is not allowed; expected an integer >= 0")
-    return v
+    return _bounded(text, int, "an integer >= 0", lo=0)
 
 
 def seed(text: str) -> int:
     """A noise seed, 0 .. 2^31-1."""
-    v = _number(text, int, "an integer in [0, 2147483647]")
-    if not 0 <= v < 2**31:
-        raise argparse.ArgumentTypeError(f"{v} is not allowed; expected an integer in [0, 2147483647]")
-    return v
+    return _bounded(text, int, "an integer in [0, 2147483647]", lo=0, hi=2**31 - 1)
 
 
 def port(text: str) -> int:
     """A TCP port, 1 .. 65535."""
-    v = _number(text, int, "a port number in [1, 65535]")
-    if not 1 <= v <= 65535:
-        raise argparse.ArgumentTypeError(f"{v} is not allowed; expected a port number in [1, 65535]")
-    return v
+    return _bounded(text, int, "a port number in [1, 65535]", lo=1, hi=65535)
 
 
 def speeds_rpm(text: str) -> np.ndarray:

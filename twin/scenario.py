@@ -219,7 +219,11 @@ def load_scenario(path: str | Path) -> Scenario:
         at_w = units.rpm_to_rad_s(at_rpm) if at_rpm is not None else None
         if (at_t is None) == (at_w is None):
             raise sw.error("at_time_s", "give exactly one of at_time_s (s) or at_speed_rpm (rpm)")
-        if at_w is not None and _first_time_at_speed(segments, at_w) is None:
+        t_at = _first_time_at_speed(segments, at_w) if at_w is not None else None
+        if at_w is not None and t_at is not None and t_at > t0 - 1e-6:  # the run has ended by then
+            raise sw.error("at_speed_rpm", f"{num(at_rpm)} rpm is reached only at the end of the run "
+                                           f"({num(t0)} s), so the switch never fires")
+        if at_w is not None and t_at is None:
             lo = min(min(s.omega0_rad_s, s.omega1_rad_s) for s in segments)
             hi = max(max(s.omega0_rad_s, s.omega1_rad_s) for s in segments)
             raise sw.error("at_speed_rpm", f"{num(at_rpm)} rpm is never reached, so the switch never fires; "

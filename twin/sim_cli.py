@@ -171,6 +171,8 @@ def _cmd_bench(args) -> int:
 
     scn = load_scenario(args.scenario)
     rig = load_rig(scn.rig_path)
+    checks.check_free_space(tempfile.gettempdir(), LOG_BYTES_PER_S["full"] * args.seconds + OTHER_OUTPUT_BYTES,
+                            "--seconds", what=f"the logging pass ({checks.num(args.seconds)} s, full log)")
     t0 = time.perf_counter()
     m = mdl.compile_model(rig, scn)
     print(f"compile (Python, once per run): {time.perf_counter() - t0:.2f} s; modal states {m.n_z}, "
