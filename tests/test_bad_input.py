@@ -307,9 +307,9 @@ def test_console_script_prints_one_line_without_traceback(tmp_path):
     import subprocess
     import sys
     p = tmp_path / "s.toml"
-    p.write_bytes(b"\xff\xfe")
+    p.write_bytes(b"\xe9t\xe9 = 1\n")  # Latin-1, not UTF-8
     r = subprocess.run([sys.executable, "-m", "twin.cli", "campbell", str(p)], capture_output=True, text=True,
                        timeout=120)
     assert r.returncode == 2 and "Traceback" not in r.stderr
-    assert r.stderr.strip().splitlines() == [f"error: {p}: (file): not UTF-8 text (byte 0xff at offset 0); "
+    assert r.stderr.strip().splitlines() == [f"error: {p}: (file): not UTF-8 text (byte 0xe9 at offset 0); "
                                              "expected a TOML file"]

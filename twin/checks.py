@@ -86,6 +86,10 @@ def read_text(path: str | Path, key: str = "(file)", *, kind: str = "text") -> s
     """
     p = check_input_file(path, key)
     data = p.read_bytes()
+    if data[:2] in (b"\xff\xfe", b"\xfe\xff"):
+        raise InputError(str(p), key, f"UTF-16 text; expected a {kind} file in UTF-8 (save it as UTF-8)")
+    if data.startswith(b"\xef\xbb\xbf"):  # UTF-8 byte-order mark, as some editors write it
+        data = data[3:]
     if b"\x00" in data:
         raise InputError(str(p), key, f"binary data (NUL bytes); expected a {kind} file")
     try:
