@@ -219,15 +219,8 @@ def load_scenario(path: str | Path) -> Scenario:
         at_w = units.rpm_to_rad_s(at_rpm) if at_rpm is not None else None
         if (at_t is None) == (at_w is None):
             raise sw.error("at_time_s", "give exactly one of at_time_s (s) or at_speed_rpm (rpm)")
-        t_at = _first_time_at_speed(segments, at_w) if at_w is not None else None
-        if at_w is not None and t_at is not None and t_at > t0 - 1e-6:  # the run has ended by then
-            raise sw.error("at_speed_rpm", f"{num(at_rpm)} rpm is reached only at the end of the run "
-                                           f"({num(t0)} s), so the switch never fires")
-        if at_w is not None and t_at is None:
-            lo = min(min(s.omega0_rad_s, s.omega1_rad_s) for s in segments)
-            hi = max(max(s.omega0_rad_s, s.omega1_rad_s) for s in segments)
-            raise sw.error("at_speed_rpm", f"{num(at_rpm)} rpm is never reached, so the switch never fires; "
-                                           f"the speed profile covers [{_rpm_text(lo)}, {_rpm_text(hi)}] rpm")
+        if at_rpm is not None:
+            _check_reached(sw, at_rpm, segments)
         switches.append(Switch(at_t, at_w, _path(sw, "controller", base)))
         sw.done()
 
@@ -281,6 +274,20 @@ def _before_end(t: Table, key: str, end_s: float) -> float:
         raise t.error(key, f"{num(at)} s is not before the end of the run ({num(end_s)} s), so it never "
                            f"fires; allowed [0, {num(end_s)})")
     return at
+
+
+def _check_reached(sw: Table, at_rpm: float, segments) -> None:
+    """A switch speed must be passed before the end of the run, or the switch never fires."""
+    t_at = _first_time_at_speed(segments, units.rpm_to_rad_s(at_rpm))
+    end = segments[-1].t0_s + segments[-1].duration_s
+    if t_at is None:
+        lo = min(min(s.omega0_rad_s, s.omega1_rad_s) for s in segments)
+        hi = max(max(s.omega0_rad_s, s.omega1_rad_s) for s in segments)
+        raise sw.error("at_speed_rpm", f"{num(at_rpm)} rpm is never reached, so the switch never fires; "
+                                       f"the speed profile covers [{_rpm_text(lo)}, {_rpm_text(hi)}] rpm")
+    if t_at > end - 1e-6:
+        raise sw.error("at_speed_rpm", f"{num(at_rpm)} rpm is reached only at the end of the run "
+                                       f"({num(end)} s), so the switch never fires")
 
 
 def _speed_at(segments, t_s: float) -> float:
