@@ -363,7 +363,7 @@ def _read_rotor(t: Table) -> RotorSpec:
         node_z.append(node_z[-1] + e.length_m)
     lo, hi = PLAUSIBLE_ROTOR_LENGTH_M
     if not lo <= node_z[-1] <= hi:
-        warn(t.source, t.key("elements"), f"the rotor is {num(node_z[-1])} m long, implausible for this kind of "
+        warn(t.source, t.key("elements"), f"the rotor is {num(round(node_z[-1], 9))} m long, implausible for this kind of "
                                           f"machine; plausible [{num(lo)}, {num(hi)}] m (lengths in cm or mm "
                                           "written as m?)")
 
