@@ -82,7 +82,8 @@ def register(subparsers) -> None:
     p.add_argument("--web", action="store_true", help="serve the web viewer instead of the native one")
     p.add_argument("--web-port", type=checks.port, default=9090, help="port of the web viewer (default 9090)")
     p.add_argument("--no-browser", action="store_true", help="with --web: do not open a browser")
-    p.add_argument("--from", dest="t_from", type=checks.nonnegative_float, default=None, metavar="T", help="start time (s)")
+    p.add_argument("--from", dest="t_from", type=checks.nonnegative_float, default=None, metavar="T",
+                   help="start time (s)")
     p.add_argument("--to", dest="t_to", type=checks.nonnegative_float, default=None, metavar="T", help="end time (s)")
     p.set_defaults(func=cmd_view)
 
@@ -90,7 +91,8 @@ def register(subparsers) -> None:
                               description=cmd_replay.__doc__)
     p.add_argument("log", metavar="LOG", help="run log (.mcap)")
     p.add_argument("--rrd", metavar="OUT", default=None, help="output recording (default LOG with .rrd)")
-    p.add_argument("--from", dest="t_from", type=checks.nonnegative_float, default=None, metavar="T", help="start time (s)")
+    p.add_argument("--from", dest="t_from", type=checks.nonnegative_float, default=None, metavar="T",
+                   help="start time (s)")
     p.add_argument("--to", dest="t_to", type=checks.nonnegative_float, default=None, metavar="T", help="end time (s)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing OUT")
     p.add_argument("--spawn", action="store_true", help="open the recording in the Rerun viewer afterwards")

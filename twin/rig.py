@@ -363,9 +363,9 @@ def _read_rotor(t: Table) -> RotorSpec:
         node_z.append(node_z[-1] + e.length_m)
     lo, hi = PLAUSIBLE_ROTOR_LENGTH_M
     if not lo <= node_z[-1] <= hi:
-        warn(t.source, t.key("elements"), f"the rotor is {num(round(node_z[-1], 9))} m long, implausible for this kind of "
-                                          f"machine; plausible [{num(lo)}, {num(hi)}] m (lengths in cm or mm "
-                                          "written as m?)")
+        warn(t.source, t.key("elements"), f"the rotor is {num(round(node_z[-1], 9))} m long, implausible for "
+                                          f"this kind of machine; plausible [{num(lo)}, {num(hi)}] m (lengths in "
+                                          "cm or mm written as m?)")
 
     disks = []
     for dt in t.tables("disks", required=False):
