@@ -19,6 +19,7 @@ _REGISTRARS = (
     "firmware_model.cli",
     "twin.logview_cli",
     "twin.design_cli",
+    "twin.batch_cli",
 )
 
 

@@ -107,7 +107,9 @@ def closed_loop(rig, ps, *, speed_rad_s: float, bias_current_a: float | None = N
 
 def max_real_pole(cl: control.StateSpace) -> float:
     """Largest real part of the closed-loop poles (1/s); negative means stable."""
-    return float(np.max(np.linalg.eigvals(cl.A).real))
+    import scipy.linalg as sla
+    # scipy's eigvals: numpy's takes ~100x longer on these badly scaled matrices (twin.design.lft.eigenvalues)
+    return float(np.max(sla.eigvals(cl.A, check_finite=False).real))
 
 
 def first_unstable_speed(rig, ps, speeds_rpm) -> tuple[float, float] | None:

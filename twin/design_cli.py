@@ -3,13 +3,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import socket
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
+from twin import checks
 from twin.errors import InputError
 
 USAGE = """twin design RIG --bias-a A --out DIR [--name N] [--starts 4] [--seed 1] [--start PARAMS] [--single-speed-rpm R]
@@ -50,45 +50,13 @@ def bias_range(text: str) -> list[float]:
 
 def _design_rig(path: str):
     """Load a rig and check that it can serve a design, before any output exists."""
-    from twin.rig import load_rig
+    from twin.rig import load_rig, require_controlled_rig
     rig = load_rig(path)
-    missing = [t for t, v in (("[amb]", rig.amb), ("[sensors]", rig.sensors), ("[amplifier]", rig.amplifier))
-               if v is None]
-    if missing:
-        raise InputError(path, ", ".join(missing), "a controller design needs a rig with magnetic bearings, "
-                         "sensors and amplifier (this rig has none of " + ", ".join(missing) + ")")
+    require_controlled_rig(rig, "a controller design")
     if len(rig.rotor.unbalances) != 4:
         raise InputError(path, "rotor.unbalances", f"the design's unbalance input needs the four unbalance planes "
                          f"of paper Fig. 9; the rig has {len(rig.rotor.unbalances)}")
     return rig
-
-
-def _out_dir(text: str) -> Path:
-    if not text:
-        raise InputError("command line", "--out", "an output folder is required")
-    p = Path(text)
-    if p.exists() and not p.is_dir():
-        raise InputError("command line", "--out", f"{p} exists and is not a folder")
-    try:
-        p.mkdir(parents=True, exist_ok=True)
-        probe = p / ".write-test"
-        probe.write_text("")
-        probe.unlink()
-    except OSError as exc:
-        raise InputError("command line", "--out", f"cannot write into {p}: {exc.strerror or exc}") from None
-    return p
-
-
-def _check_scheduler(address: str) -> None:
-    """Fail fast with a clear message when a scheduler address does not answer."""
-    host_port = address.split("://", 1)[-1]
-    host, _, port = host_port.rpartition(":")
-    try:
-        with socket.create_connection((host or "localhost", int(port)), timeout=5):
-            pass
-    except (OSError, ValueError) as exc:
-        raise InputError("command line", "--scheduler", f"no Dask scheduler answers at {address} ({exc}); "
-                         "start one with `dask scheduler` or leave --scheduler out for a local cluster") from None
 
 
 def _progress(prefix=""):
@@ -103,8 +71,9 @@ def _cmd_design(argv: list[str]) -> int:
     p.add_argument("--bias-a", required=True)
     p.add_argument("--out", required=True)
     p.add_argument("--name")
-    p.add_argument("--starts", type=int, default=4, help="random starts besides the PID (default 4)")
-    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--starts", type=checks.nonnegative_int, default=4, help="random starts besides the PID (default 4)")
+    p.add_argument("--seed", type=checks.seed, default=1)
+    p.add_argument("--overwrite", action="store_true", help="replace existing outputs of the same name")
     p.add_argument("--start", help="parameter file to start from instead of the scaled run-up PID")
     p.add_argument("--single-speed-rpm", type=float, help="design for G_zw at this one speed only (paper Fig. 10B)")
     a = p.parse_args(argv)
@@ -113,16 +82,15 @@ def _cmd_design(argv: list[str]) -> int:
     from twin.design.report import write_design
     from twin.design.sweep import bias_tag
     bias = _bias(a.bias_a)
-    if a.starts < 0:
-        raise InputError("command line", "--starts", f"{a.starts} must be >= 0")
     if a.single_speed_rpm is not None and not 0 <= a.single_speed_rpm <= 40_000:
         raise InputError("command line", "--single-speed-rpm", f"{a.single_speed_rpm!r} outside 0 .. 40,000 rpm")
     rig = _design_rig(a.rig)
     start = load_params(a.start) if a.start else None
-    name = a.name or bias_tag(bias)
-    if "/" in name or name.startswith("."):
-        raise InputError("command line", "--name", f"{name!r} must be a plain file stem (no folders)")
-    out = _out_dir(a.out)
+    name = checks.check_file_stem(a.name or bias_tag(bias), "command line", "--name")
+    out = checks.check_output_dir(a.out, "--out")
+    checks.check_new_outputs([out / f"{name}{ext}" for ext in (".toml", ".design.json", ".gamma.png")], "--out",
+                             overwrite=a.overwrite)
+    out.mkdir(parents=True, exist_ok=True)
     r = design(rig, bias, name=name, starts=a.starts, seed=a.seed, start_params=start,
                single_speed_rpm=a.single_speed_rpm, log=_progress())
     paths = write_design(r, out, rig_source=a.rig)
@@ -139,19 +107,19 @@ def _cmd_sweep(argv: list[str]) -> int:
     p.add_argument("--bias-a", required=True)
     p.add_argument("--out", required=True)
     p.add_argument("--scheduler", help="address of an existing Dask scheduler, e.g. tcp://host:8786")
-    p.add_argument("--workers", type=int, default=2, help="local worker processes (default 2)")
-    p.add_argument("--starts", type=int, default=4)
-    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--workers", type=checks.positive_int, default=2, help="local worker processes (default 2)")
+    p.add_argument("--starts", type=checks.nonnegative_int, default=4)
+    p.add_argument("--seed", type=checks.seed, default=1)
     a = p.parse_args(argv)
+    from twin import cluster
     from twin.design import sweep as SW
     from twin.design.report import plot_sweep
     biases = bias_range(a.bias_a)
-    if a.workers < 1:
-        raise InputError("command line", "--workers", f"{a.workers} must be >= 1")
     rig = _design_rig(a.rig)
-    out = _out_dir(a.out)
+    out = checks.check_output_dir(a.out, "--out")
+    out.mkdir(parents=True, exist_ok=True)
     if a.scheduler:
-        _check_scheduler(a.scheduler)
+        cluster.check_scheduler(a.scheduler)
     t0 = time.perf_counter()
     todo, done = [], {}
     for b in biases:
@@ -164,18 +132,18 @@ def _cmd_sweep(argv: list[str]) -> int:
                                                              a.starts, a.seed)))
     print(f"{len(biases)} designs, {len(done)} already done, {len(todo)} to run", file=sys.stderr)
     if todo:
-        client, cluster = SW.client_for(a.scheduler, a.workers)
+        client, local = cluster.client_for(a.scheduler, a.workers)
         try:
             def prog(k, n, label, r):
                 print(f"[{k}/{n}] {label}: gamma {r['gamma_exact']:.4f}, "
                       f"{'feasible' if r['feasible'] else 'not feasible'} ({r['wall_time_s']:.0f} s)",
                       file=sys.stderr, flush=True)
-            for r in SW.run_tasks(client, todo, progress=prog):
+            for r in cluster.run_tasks(client, todo, progress=prog):
                 done[r["bias_current_a"]] = r
         finally:
             client.close()
-            if cluster is not None:
-                cluster.close()
+            if local is not None:
+                local.close()
     rows = [done[b] for b in biases]
     g = [r["gamma_exact"] for r in rows]
     ok = [bool(r["feasible"]) for r in rows]
@@ -237,8 +205,8 @@ def _cmd_gamma(args) -> int:
     from twin.design.plant import PlantModel
     from twin.design.report import plot_gamma
     for opt, val in (("--json", args.json), ("--png", args.png)):
-        if val and not Path(val).resolve().parent.is_dir():
-            raise InputError("command line", opt, f"the folder of {val} does not exist")
+        if val:
+            checks.check_output_file(val, opt, overwrite=True)
     rig = _design_rig(args.rig)
     ps = load_params(args.params)
     theta, st = S.from_params(ps)

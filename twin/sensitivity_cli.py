@@ -20,7 +20,8 @@ def sensitivity_curves(rig, ps, speeds_rpm, freqs_hz):
     out = np.zeros((len(speeds_rpm), 4, len(freqs_hz)))
     for k, rpm in enumerate(speeds_rpm):
         cl = closed_loop(rig, ps, speed_rad_s=rpm * np.pi / 30)
-        eig = np.linalg.eigvals(cl.A)
+        import scipy.linalg as sla
+        eig = sla.eigvals(cl.A, check_finite=False)
         if eig.real.max() >= 0:
             raise InputError(ps.source, "(closed loop)", f"the linear closed loop on rig {rig.name} is unstable at "
                                                          f"{checks.num(rpm)} rpm (largest pole real part "

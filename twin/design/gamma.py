@@ -17,7 +17,7 @@ import numpy as np
 
 from twin.design import structure as S
 from twin.design.objective import RPM, STABILITY_MARGIN, design_grid, resonance_points
-from twin.design.lft import loop_matrix
+from twin.design.lft import eigenvalues, loop_matrix
 from twin.design.plant import PlantModel
 
 SPEEDS_RPM = np.linspace(0.0, 30_000.0, 300)
@@ -75,7 +75,7 @@ def gamma_curve(pm: PlantModel, theta: np.ndarray, st: S.Structure, speeds_rpm=S
     g = np.full(len(speeds), np.inf)
     sw = np.full((len(speeds), 4), np.inf)
     for k, rpm in enumerate(speeds):
-        lam = np.linalg.eigvals(loop_matrix(A0 + rpm * RPM * A1, B, C, *K))
+        lam = eigenvalues(loop_matrix(A0 + rpm * RPM * A1, B, C, *K))
         if lam.real.max() < STABILITY_MARGIN:
             g[k], sw[k] = _peaks(pm, rpm, theta, st, resonance_points(lam))
         if progress:

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from twin.design import structure as S
-from twin.design.lft import loop_matrix, spectral_abscissa
+from twin.design.lft import eigenvalues, loop_matrix, spectral_abscissa
 from twin.design.plant import FrequencyBlocks, PlantModel
 
 RPM = np.pi / 30.0
@@ -36,19 +36,20 @@ BASE_GRID_HZ = np.geomspace(0.1, 30.0e3, int(round(40 * np.log10(30.0e3 / 0.1)))
 STABILITY_MARGIN = -1.0e-3
 
 
-def resonance_points(lam: np.ndarray, *, zeta_max: float = 0.05, fmax_hz: float = 30.0e3) -> np.ndarray:
-    """Grid points (Hz) around every lightly damped pole ``lam``: ``f_d (1 + zeta k)``, k = -3..3.
+def resonance_points(lam: np.ndarray, *, zeta_max: float = 0.3, fmax_hz: float = 30.0e3) -> np.ndarray:
+    """Grid points (Hz) around every lightly damped pole ``lam``: ``f_d (1 + c k)``, ``c = min(zeta, 0.03)/2``, k = -6..6.
 
     A pole with damping ``zeta`` has a resonance peak of relative half-power width ``~2 zeta``;
     a grid of fixed density misses a peak narrower than its spacing (the stator's housing
-    tilt at 283 Hz has ``zeta ~ 1e-3``), these points put it on the grid.
+    tilt at 283 Hz has ``zeta ~ 1e-3``) and underestimates a broader one by a few per cent
+    (measured: 5 % at a 58 Hz rotor mode); these points put every such peak on the grid.
     """
     lam = lam[lam.imag > 0]
     wn = np.abs(lam)
     zeta = -lam.real / np.maximum(wn, 1e-30)
     keep = (zeta < zeta_max) & (lam.imag < 2 * np.pi * fmax_hz) & (lam.imag > 2 * np.pi * 0.05)
-    fd, z = lam.imag[keep] / (2 * np.pi), np.maximum(zeta[keep], 1e-6)
-    return (fd[:, None] * (1.0 + z[:, None] * np.arange(-3, 4)[None, :])).ravel()
+    fd, c = lam.imag[keep] / (2 * np.pi), 0.5 * np.clip(zeta[keep], 1e-6, 0.03)
+    return (fd[:, None] * (1.0 + c[:, None] * np.arange(-6, 7)[None, :])).ravel()
 
 
 def design_grid(kind: str, speed_rpm: float, extra_hz=()) -> np.ndarray:
@@ -133,7 +134,7 @@ class Problem:
             A = self.A0 + rpm * RPM * self.A1
             if theta is not None:
                 A = loop_matrix(A, self.B, self.C, *S.controller_ss(theta, self.st))
-            new = resonance_points(np.linalg.eigvals(A))
+            new = resonance_points(eigenvalues(A))
             self.resonances[rpm] = np.unique(np.round(np.concatenate([self.resonances[rpm], new]), 6))
         self._build()
 

@@ -126,9 +126,24 @@ def bfgs(fun, x0: np.ndarray, lo: np.ndarray, hi: np.ndarray, *, max_iter: int =
     return x, f
 
 
-def minimise(problem: Problem, x0: np.ndarray, *, max_iter: int = 60) -> np.ndarray:
-    """Minimise Eq. 22 from a stabilising ``x0`` (see the module docstring)."""
+def minimise(problem: Problem, x0: np.ndarray, *, max_iter: int = 60, cycles: int = 3) -> np.ndarray:
+    """Minimise Eq. 22 from a stabilising ``x0`` (see the module docstring).
+
+    The ``p`` schedule is run again from its start while a cycle still lowers gamma by more
+    than 1 % (a fresh, smoother stage lets the method leave a kink it was stuck in:
+    measured on the 22,500 rpm design, 1.27 after one cycle, 0.36 after two).
+    """
     x = x0.copy()
+    for _ in range(cycles):
+        before = problem.value(S.to_theta(x))
+        x = _schedule(problem, x, max_iter)
+        if problem.value(S.to_theta(x)) > 0.99 * before:
+            break
+    return x
+
+
+def _schedule(problem: Problem, x: np.ndarray, max_iter: int) -> np.ndarray:
+    """One pass of the ``p`` schedule."""
     active = problem.st.active()
     lo, hi = (v[active] for v in np.array(S.x_bounds()).T)
     gamma = problem.value(S.to_theta(x))

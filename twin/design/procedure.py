@@ -15,7 +15,9 @@
    raise gamma by more than 0.1 % (the paper's "the LP was turned off").
 4. The final gamma is the exact H-infinity norm of every included closed loop
    (:func:`twin.design.lft.hinf_norm`); where it exceeds the grid value by more than
-   0.1 %, its peak frequency joins that system's grid and the design is polished again.
+   0.1 %, its peak frequency joins that system's grid and the design is polished again
+   (three times at most; ``exact_confirmed`` says whether the last check agreed within
+   0.1 % without adding points).
 5. The firmware's own controller: ``Gamma`` at the design speeds with the Tustin
    realisation (:func:`twin.design.structure.controller_response` with ``dt_s``, below the
    20 kHz Nyquist frequency) is reported beside the continuous one.
@@ -31,7 +33,7 @@ from firmware_model import formats as fm
 from firmware_model.params import PARAMS_DIR, ParameterSet, load_params
 from twin.design import optimize as O
 from twin.design import structure as S
-from twin.design.gamma import GammaCurve, gamma_curve
+from twin.design.gamma import SPEEDS_RPM, GammaCurve, gamma_curve
 from twin.design.lft import hinf_norm, lft
 from twin.design.objective import RPM, Problem, System, _Batch, system_blocks
 from twin.design.plant import N_W, N_Z, PlantModel, sensitivity_plant, weighted_plant
@@ -61,6 +63,7 @@ class DesignResult:
     tustin: dict = field(default_factory=dict)
     rounds: list = field(default_factory=list)
     stop_reason: str = ""
+    exact_confirmed: bool = False
 
     def to_json(self) -> dict:
         def fin(a):
@@ -76,7 +79,7 @@ class DesignResult:
             "S_weighted_lower": fin(c.S_weighted_channels[:, 2:].max(axis=1)),
             "design_speeds_G_rpm": self.speeds_G_rpm, "design_speeds_S_rpm": self.speeds_S_rpm,
             "starts": self.starts, "objective_evaluations": self.evaluations, "wall_time_s": self.wall_time_s,
-            "exact_norms": self.exact, "tustin": self.tustin, "rounds": self.rounds,
+            "exact_norms": self.exact, "exact_confirmed": self.exact_confirmed, "tustin": self.tustin, "rounds": self.rounds,
             "stop_reason": self.stop_reason,
             "parameters": {n: float(v) for n, v in zip(S.NAMES, self.theta)},
             "current_lowpass_enabled": list(self.structure.current_lowpass),
@@ -150,8 +153,12 @@ def _lowpass_choice(problem: Problem, x, st):
 
 def design(rig, bias_a: float, *, name: str, starts: int = 4, seed: int = 1,
            start_params: ParameterSet | None = None, single_speed_rpm: float | None = None,
-           max_rounds: int = 8, max_iter: int = 60, log=print) -> DesignResult:
-    """A structured multi-speed H-infinity design at one bias current (see the module docstring)."""
+           max_rounds: int = 8, max_iter: int = 60, gamma_speeds_rpm=None, log=print) -> DesignResult:
+    """A structured multi-speed H-infinity design at one bias current (see the module docstring).
+
+    ``gamma_speeds_rpm`` replaces the 300 speeds of ``Gamma(Omega)`` (for quick looks and tests).
+    """
+    speeds_gamma = SPEEDS_RPM if gamma_speeds_rpm is None else np.asarray(gamma_speeds_rpm, float)
     t0 = time.perf_counter()
     pm = PlantModel(rig, bias_a)
     ps0 = start_params or pid_start(bias_a)
@@ -198,7 +205,7 @@ def design(rig, bias_a: float, *, name: str, starts: int = 4, seed: int = 1,
         else:
             x_best = O.minimise(problem, x_best, max_iter=max_iter)
         gamma = problem.value(S.to_theta(x_best))
-        curve = gamma_curve(pm, S.to_theta(x_best), st)
+        curve = gamma_curve(pm, S.to_theta(x_best), st, speeds_gamma)
         rounds.append({"round": rnd, "G_rpm": list(sets["G"]), "S_rpm": list(sets["S"]), "gamma": gamma,
                        "Gamma_max": curve.Gamma_max, "Gamma_min": curve.Gamma_min})
         log(f"  gamma {gamma:.4f}; Gamma over 0-30,000 rpm {curve.Gamma_min:.4f} .. {curve.Gamma_max:.4f}")
@@ -224,21 +231,25 @@ def design(rig, bias_a: float, *, name: str, starts: int = 4, seed: int = 1,
     # current low-passes, exact norms, grid polish where the grid missed a peak
     st = _lowpass_choice(problem, x_best, st)
     problem.st = st
+    confirmed = False
     for polish in range(4):
         exact = exact_norms(pm, problem, S.to_theta(x_best), st)
         missed = [e for e in exact if e["exact"] > e["grid"] * (1 + EXACT_TOLERANCE)]
-        if not missed or polish == 3:
+        confirmed = not missed
+        if confirmed:
             break
         where = ", ".join(f"{e['exact_peak_hz']:.1f}" for e in missed)
-        log(f"  exact norm above the grid at {where} Hz: adding grid points, polishing")
+        log(f"  exact norm above the grid at {where} Hz: adding grid points"
+            + (", polishing" if polish < 3 else ""))
         for e in missed:
             f = e["exact_peak_hz"]
             problem.add_frequencies(e["kind"], e["speed_rpm"], f * (1 + np.linspace(-0.01, 0.01, 21)))
-        x_best = O.minimise(problem, x_best, max_iter=max_iter)
+        if polish < 3:
+            x_best = O.minimise(problem, x_best, max_iter=max_iter)
     theta = S.to_theta(x_best)
     gamma = problem.value(theta, st)
     gamma_exact = max(e["exact"] for e in exact)
-    curve = gamma_curve(pm, theta, st)
+    curve = gamma_curve(pm, theta, st, speeds_gamma)
     tust = tustin_check(pm, problem, theta, st)
     feasible = bool(curve.Gamma_max <= 1.0) if single_speed_rpm is None else bool(gamma <= 1.0)
     ps = S.to_params(theta, st, name=name)
@@ -247,7 +258,7 @@ def design(rig, bias_a: float, *, name: str, starts: int = 4, seed: int = 1,
         f"{'feasible' if feasible else 'not feasible'}")
     return DesignResult(name, bias_a, ps, theta, st, feasible, float(gamma), float(gamma_exact), curve,
                         list(problem.speeds["G"]), list(problem.speeds["S"]), start_summary,
-                        problem.evaluations, time.perf_counter() - t0, exact, tust, rounds, stop)
+                        problem.evaluations, time.perf_counter() - t0, exact, tust, rounds, stop, confirmed)
 
 
 def _fmt(v):

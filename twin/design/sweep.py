@@ -1,13 +1,7 @@
-"""The minimum-bias sweep (paper Section 3.3, Fig. 12) and batches of twin runs, as Dask tasks.
+"""The minimum-bias sweep (paper Section 3.3, Fig. 12): one Dask task per design (:mod:`twin.cluster`).
 
-Every design (or run) is one task. By default the tasks run on a ``LocalCluster`` of
-worker processes on this machine (one thread each: the linear algebra is single-threaded
-on purpose, see :mod:`twin`); ``scheduler="tcp://host:8786"`` sends them to an existing
-cluster instead (start ``dask scheduler`` on one machine and ``dask worker tcp://host:8786``
-on each of the others, with amb-twin installed in the same version everywhere). A finished
-task's files are its cache: a rerun skips every design whose ``.design.json`` exists with
-the same inputs (rig text, bias, starts, seed), so an interrupted sweep resumes. A task
-whose worker dies is retried (``retries=2``).
+A finished task's files are its cache: a rerun skips every design whose ``.design.json`` exists with
+the same inputs (rig text, bias, starts, seed), so an interrupted sweep resumes.
 """
 from __future__ import annotations
 
@@ -59,32 +53,3 @@ def cached(out_dir: Path, bias_a: float, key: str) -> dict | None:
         return None
     return {k: d[k] for k in ("bias_current_a", "gamma", "gamma_exact", "feasible", "Gamma_max", "Gamma_min",
                               "wall_time_s", "cache_key")}
-
-
-def client_for(scheduler: str | None, workers: int):
-    """A Dask client: an existing scheduler, or a local cluster of ``workers`` processes."""
-    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-    from dask.distributed import Client, LocalCluster
-    if scheduler:
-        return Client(scheduler, timeout="10s"), None
-    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None)
-    return Client(cluster), cluster
-
-
-def run_tasks(client, tasks: list[tuple], *, progress=print) -> list:
-    """Submit ``(label, fn, args)`` tasks, report each as it finishes; results in submission order."""
-    from dask.distributed import as_completed
-    futs = {}
-    for label, fn, args in tasks:
-        futs[client.submit(fn, *args, key=f"{label}-{os.getpid()}", retries=2, pure=False)] = label
-    out = {}
-    for k, fut in enumerate(as_completed(futs), 1):
-        out[futs[fut]] = fut.result()
-        progress(k, len(futs), futs[fut], out[futs[fut]])
-    return [out[label] for label, _, _ in tasks]
-
-
-def run_task(scenario_path: str, out_dir: str, seed: int) -> dict:
-    """One twin run (``twin run SCENARIO --log off``) written to ``out_dir``; returns its summary."""
-    from twin.sim_cli import run_to_files
-    return run_to_files(scenario_path, out_dir, seed=seed)

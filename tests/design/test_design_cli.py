@@ -1,0 +1,53 @@
+"""twin design / design sweep / gamma: bad input is one clear line before any work; an infeasible bias is a result."""
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from twin.cli import main
+from twin.design.procedure import design
+from twin.design.report import write_design
+
+ROOT = Path(__file__).resolve().parents[2]
+RIG = str(ROOT / "scenarios" / "rigs" / "reference.toml")
+PLAIN = str(ROOT / "scenarios" / "rigs" / "examples" / "plain_rotor.toml")
+
+
+@pytest.mark.parametrize("argv, key, words", [
+    (["design", RIG, "--bias-a", "-1"], "--bias-a", "outside the allowed range (0, 9.5]"),
+    (["design", RIG, "--bias-a", "0"], "--bias-a", "outside the allowed range"),
+    (["design", RIG, "--bias-a", "abc"], "--bias-a", "not a number"),
+    (["design", PLAIN, "--bias-a", "4.3"], "[amb]", "a controller design needs"),
+    (["design", "sweep", RIG, "--bias-a", "3.0:2.0:0.1"], "--bias-a", "inverted range"),
+    (["design", "sweep", RIG, "--bias-a", "2.0:3.0:0"], "--bias-a", "must be > 0"),
+    (["design", "sweep", RIG, "--bias-a", "2.0:3.0"], "--bias-a", "expected FROM:TO:STEP"),
+    (["design", "sweep", RIG, "--bias-a", "2.0:2.2:0.1", "--scheduler", "tcp://127.0.0.1:9"], "--scheduler",
+     "no Dask scheduler answers"),
+    (["gamma", PLAIN, str(ROOT / "firmware_model" / "params" / "pid_runup_high_speed.toml")], "[amb]", "needs"),
+])
+def test_bad_input_is_one_line_and_leaves_nothing(tmp_path, capsys, argv, key, words):
+    out = tmp_path / "out"
+    code = main(argv + ["--out", str(out)] if argv[0] == "design" else argv)
+    err = capsys.readouterr().err
+    assert code == 2
+    assert key in err and words in err
+    assert "Traceback" not in err
+    assert not out.exists() or not any(out.iterdir())
+
+
+def test_an_infeasible_bias_is_a_result_not_an_error(reference_rig, tmp_path):
+    # 0.8 A cannot hold the rotor robustly: a quick design (no random start, few iterations, 4 speeds)
+    r = design(reference_rig, 0.8, name="opt_ib_0p8", starts=0, max_iter=3, max_rounds=1,
+               gamma_speeds_rpm=[0.0, 10_000.0, 20_000.0, 30_000.0], log=lambda *a: None)
+    assert not r.feasible and np.isfinite(r.gamma) and r.gamma > 1
+    paths = write_design(r, tmp_path, rig_source=RIG)
+    d = json.loads(paths["json"].read_text())
+    for key in ("bias_current_a", "feasible", "gamma", "gamma_exact", "Gamma_max", "Gamma_min", "speeds_rpm",
+                "Gamma", "G_norm", "S_weighted", "design_speeds_G_rpm", "design_speeds_S_rpm", "starts",
+                "objective_evaluations", "wall_time_s"):
+        assert key in d
+    assert d["feasible"] is False and d["design_speeds_G_rpm"] == [0.0, 31000.0]
+    assert abs(d["gamma_exact"] / d["gamma"] - 1) < 1e-3          # the exact norm confirms the grid
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["opt_ib_0p8.design.json", "opt_ib_0p8.gamma.png",
+                                                          "opt_ib_0p8.toml"]
