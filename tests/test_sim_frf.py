@@ -57,7 +57,7 @@ def _identify(m, f_hz, amp_v):
 @pytest.mark.parametrize("speed_rpm", [0.0, 15000.0])
 def test_kernel_matches_linear_plant_frequency_response(speed_rpm):
     scn = load_scenario(ROOT / "scenarios" / "faults" / "sensor_lost.toml")
-    scn = dataclasses.replace(scn, faults=(), noise=False, unbalance=False, speed_cell_rpm=100.0,
+    scn = dataclasses.replace(scn, faults=(), noise=False, runout=False, unbalance=False, speed_cell_rpm=100.0,
                               segments=(dataclasses.replace(scn.segments[0], omega0_rad_s=speed_rpm * np.pi / 30,
                                                             omega1_rad_s=speed_rpm * np.pi / 30),))
     rig = load_rig(scn.rig_path)

@@ -135,6 +135,10 @@ class AmbSpec:
     leakage_inductance_h : float
         Extra inductance of the control channel from leakage flux outside
         the network (H), added to the network's dpsi/dI_c.
+    bias_coil_resistance_ohm : float
+        R of the bearing's bias winding: the four horseshoe bias coils in
+        series on one bias amplifier (Ohm). Default: twice the control
+        channel's (same wire and turns, twice the coils) [est].
     """
 
     air_gap_m: float
@@ -147,8 +151,11 @@ class AmbSpec:
     force_derating: float
     control_coil_resistance_ohm: float
     leakage_inductance_h: float = 0.0
+    bias_coil_resistance_ohm: float = math.nan
 
     def __post_init__(self):
+        if math.isnan(self.bias_coil_resistance_ohm):
+            object.__setattr__(self, "bias_coil_resistance_ohm", 2.0 * self.control_coil_resistance_ohm)
         checks = (
             ("air_gap_m", self.air_gap_m > 0),
             ("pole_area_m2", self.pole_area_m2 > 0),
@@ -160,6 +167,7 @@ class AmbSpec:
             ("force_derating", 0 < self.force_derating <= 1),
             ("control_coil_resistance_ohm", self.control_coil_resistance_ohm >= 0),
             ("leakage_inductance_h", self.leakage_inductance_h >= 0),
+            ("bias_coil_resistance_ohm", self.bias_coil_resistance_ohm > 0),
         )
         for name, ok in checks:
             if not ok:
@@ -193,7 +201,7 @@ class AmbSpec:
         ``pole_half_angle_deg`` (converted to rad here), ``iron_path_length_m``,
         ``iron_relative_permeability``, ``saturation_flux_density_t``,
         ``force_derating``, ``control_coil_resistance_ohm``,
-        ``leakage_inductance_h``.
+        ``leakage_inductance_h``; optional ``bias_coil_resistance_ohm``.
 
         Raises
         ------
@@ -213,6 +221,8 @@ class AmbSpec:
             force_derating=t.number("force_derating", lo=0, hi=1, lo_open=True),
             control_coil_resistance_ohm=t.number("control_coil_resistance_ohm", lo=0, hi=100),
             leakage_inductance_h=t.number("leakage_inductance_h", lo=0, hi=1.0),
+            bias_coil_resistance_ohm=(t.number("bias_coil_resistance_ohm", lo=0, lo_open=True, hi=100)
+                                      if t.has("bias_coil_resistance_ohm") else math.nan),
         )
         t.done()
         return spec
@@ -757,3 +767,31 @@ def amb_max_force_n(spec_or_p, i_b: float) -> float:
         Force (N).
     """
     return amb_force_converged(_params(spec_or_p), 0.0, 0.0, i_b, 0.0, i_b)[0]
+
+
+def bias_flux_linkage_v_s(spec: AmbSpec, i_b: float) -> float:
+    """Flux linkage of a bearing's bias winding at the centre, no control current (V s).
+
+    The four horseshoe bias coils in series: ``psi_B = sum_p (N/2) s_p A B_p``
+    (PHYSICS.md 1.3, last line) from the network with iron and saturation.
+    ``psi_B / I_B`` is the bias winding's inductance (ideal bearing:
+    ``2 mu0 N^2 A / g0``, twice a control channel's). At the centre the bias
+    winding is decoupled from both control channels.
+
+    Parameters
+    ----------
+    spec : AmbSpec
+        The bearing.
+    i_b : float
+        Bias current (A).
+
+    Returns
+    -------
+    float
+        psi_B (V s).
+    """
+    p = compile_amb(spec)
+    b = np.zeros(AMB_NPOLE)
+    amb_pole_flux_density(p, 0.0, 0.0, 0.0, 0.0, float(i_b), b)
+    return float(p[AMB_TURNS_PER_POLE] * p[AMB_POLE_AREA_M2]
+                 * np.sum(p[AMB_POLE_SIGN:AMB_POLE_SIGN + AMB_NPOLE] * b))

@@ -136,6 +136,23 @@ class SensorSpec:
 
 
 @dataclass(frozen=True)
+class RunoutSpec:
+    """Runout of the two position-sensor targets: one geometric pattern per target (paper 3.1).
+
+    The target's radius deviation at body angle ``theta`` (rad, from the rotor's
+    zero mark) is ``r(theta) = sum_h a_h cos(h theta + beta_h)``, h = 1, 2, ...
+    (h = 1: eccentricity of the target; h >= 2: form errors and scratches). A
+    sensor at stator angle ``alpha`` (x: 0, y: pi/2) faces the body angle
+    ``alpha - phi`` (``phi`` the spin angle) and reads the rotor ``r(alpha - phi)``
+    closer, i.e. adds ``r(alpha - phi)`` to its displacement. The x and y sensors
+    of a plane thus see the same pattern a quarter turn apart.
+    """
+    amplitudes_m: tuple[float, ...]          # a_h, h = 1..n (m), both targets
+    upper_phases_rad: tuple[float, ...]      # beta_h of the upper target (rad)
+    lower_phases_rad: tuple[float, ...]      # beta_h of the lower target (rad)
+
+
+@dataclass(frozen=True)
 class AmplifierSpec:
     """PWM amplifier timing (paper Section 2.2)."""
     supply_voltage_v: float
@@ -165,6 +182,7 @@ class RigSpec:
     pmsm: object | None = None         # twin.pmsm.PmsmSpec
     sensors: SensorSpec | None = None
     amplifier: AmplifierSpec | None = None
+    runout: RunoutSpec | None = None
     touchdown_gaps_m: dict[str, float] = field(default_factory=dict)
     #: contact law of the touchdown bearings and the specimen catcher (PHYSICS.md 4)
     contact_stiffness_n_per_m: float = 1.0e8
@@ -247,6 +265,21 @@ def load_rig(path: str | Path) -> RigSpec:
             raise amp_t.error("compute_s", "acquisition_s + compute_s must be shorter than one main cycle")
         amp_t.done()
 
+    runout = None
+    ro_t = top.table("runout", required=False)
+    if ro_t is not None:
+        amps = tuple(ro_t.numbers("amplitudes_m", lo=0, hi=1e-4))
+        if not 1 <= len(amps) <= 12:
+            raise ro_t.error("amplitudes_m", f"{len(amps)} harmonics given; allowed 1..12 (h = 1, 2, ..., 12)")
+        phases = []
+        for key in ("upper_phases_deg", "lower_phases_deg"):
+            ph = ro_t.numbers(key, lo=-360, hi=360)
+            if len(ph) != len(amps):
+                raise ro_t.error(key, f"{len(ph)} values; must have one per harmonic of amplitudes_m ({len(amps)})")
+            phases.append(tuple(math.radians(v) for v in ph))
+        ro_t.done()
+        runout = RunoutSpec(amps, phases[0], phases[1])
+
     gaps: dict[str, float] = {}
     contact = {}
     td_t = top.table("touchdown", required=False)
@@ -273,7 +306,7 @@ def load_rig(path: str | Path) -> RigSpec:
     top.done()
     return RigSpec(name=name, source=str(path), text=text, rotor=rotor, supports=supports,
                    max_speed_rad_s=units.rpm_to_rad_s(max_speed_rpm), stator=stator, amb=amb,
-                   pmsm=pmsm, sensors=sensors, amplifier=amplifier, touchdown_gaps_m=gaps,
+                   pmsm=pmsm, sensors=sensors, amplifier=amplifier, runout=runout, touchdown_gaps_m=gaps,
                    reference_support_stiffness_n_per_m=k_ref, reduction_cutoff_hz=cutoff, **contact)
 
 

@@ -89,6 +89,7 @@ class Scenario:
     faults: tuple[Fault, ...] = ()
     log: str = "full"
     noise: bool = True
+    runout: bool = True
     unbalance: bool = True
     speed_cell_rpm: float = 10.0
     envelope_window_s: float = 0.01
@@ -210,10 +211,11 @@ def load_scenario(path: str | Path) -> Scenario:
 
     opt = top.table("simulation", required=False)
     # 10 rpm cells: halving them changes a run-up's peak deflections by < 0.1 % (tests/test_sim_runup.py)
-    log, noise, unb, cell, env, shape = "full", True, True, 10.0, 0.01, 100.0
+    log, noise, runout, unb, cell, env, shape = "full", True, True, True, 10.0, 0.01, 100.0
     if opt is not None:
         log = opt.string("log", choices=LOG_LEVELS, default=log)
         noise = opt.boolean("noise", default=noise)
+        runout = opt.boolean("runout", default=runout)
         unb = opt.boolean("unbalance", default=unb)
         cell = opt.number("speed_cell_rpm", lo=0.1, hi=1000.0, default=cell)
         env = opt.number("envelope_window_s", lo=1e-3, hi=10.0, default=env)
@@ -228,5 +230,5 @@ def load_scenario(path: str | Path) -> Scenario:
         load_params(sw.controller)
     return Scenario(name=name, source=path.resolve(), text=path.read_text(), rig_path=rig_path,
                     controller=controller, seed=seed, segments=tuple(segments), switches=tuple(switches),
-                    faults=tuple(faults), log=log, noise=noise, unbalance=unb, speed_cell_rpm=cell, envelope_window_s=env,
+                    faults=tuple(faults), log=log, noise=noise, runout=runout, unbalance=unb, speed_cell_rpm=cell, envelope_window_s=env,
                     shape_rate_hz=shape)

@@ -49,7 +49,8 @@ from twin.jitcache import invalidate_if_changed
 from twin.magnetics import amb_force
 from twin.sim import model as mdl
 from twin.sim.contact import contact_candidates, contact_forces
-from twin.sim.parts import centred_decays, gauss_pair, harmonics, profile_at, pwm_coil, runout, sensor_step
+from twin.sim.parts import (bias_slew_start, bias_slew_step, centred_decays, gauss_pair, harmonics, profile_at,
+                            pwm_coil, runout, sensor_step, trip_coil)
 
 # The tick loop compiled without reference counting: arrays that numba's inliner
 # hands to helpers otherwise get an atomic incref/decref pair per use, ~20 % of a
@@ -115,7 +116,7 @@ class SimData(NamedTuple):
     flags: np.ndarray         # (12,) int64 onset flags: contact 3, current limit 4, voltage limit 4, firmware counters 1
     stats: np.ndarray         # (NSTAT,)
     counts: np.ndarray        # (NCOUNT,) int64
-    sync_acc: np.ndarray      # (3, nsync) complex: synchronous response per speed bin (sensors u/l, specimen)
+    sync_acc: np.ndarray      # (len(SYNC_LOCATIONS), nsync) complex: synchronous response per speed bin
     sync_n: np.ndarray        # (nsync,) int64
     env_acc: np.ndarray       # (ENV_COLS,) running maxima of the envelope window
     duty: np.ndarray          # (4,) int64 duty codes of this tick
@@ -128,6 +129,8 @@ class SimData(NamedTuple):
     con_scratch: np.ndarray   # (3, 8) contact solver scratch
     x_scratch: np.ndarray     # (2 n_xi,) scratch for basis changes and shapes
     harm: np.ndarray          # (N_HARMONICS,) complex: e^{j h phi} of this tick
+    bias: np.ndarray          # (6,) bias in force (A) and its transition: from, to (A), start tick, tau_B (s), I_ss (A)
+    trip: np.ndarray          # (1,) int64 1 while the amplifiers are tripped (controller_off)
 
 
 class BlockOut(NamedTuple):
@@ -238,9 +241,11 @@ def run_ticks(m, d, nticks, log_on, out):
     pos_lsb, cur_lsb = m.pos_lsb_m, m.cur_lsb_a
     counts_per_cycle, duty_max = m.duty_counts_per_cycle, m.duty_max
     window_start, window = m.window_start_s, m.window_s
-    r_coil, tau_aa, k_ref = m.coil_r_ohm, m.aa_tau_s, m.k_ref_n_per_m
+    r_coil, tau_aa = m.coil_r_ohm, m.aa_tau_s
+    bank_first, bank_lo, bank_n, bank_k_ref, set_bank = m.bank_first, m.bank_lo, m.bank_n, m.bank_k_ref, m.set_bank
+    bias_r, psi_grid, psi_b = m.bias_r_ohm, m.bias_psi_grid_a, m.bias_psi_v_s
+    sync_rows = m.sync_rows
     float_ctrl = m.float_ctrl
-    ncell = m.cell_lam_re.shape[0]
     env_every = m.env_every_ticks
     abort_m = m.abort_deflection_m
     # --- state arrays
@@ -251,6 +256,7 @@ def run_ticks(m, d, nticks, log_on, out):
     rng, flags, stats, counts = d.rng, d.flags, d.stats, d.counts
     sync_acc, sync_n, env_acc, harm = d.sync_acc, d.sync_n, d.env_acc, d.harm
     race_omega, con_scratch = d.race_omega, d.con_scratch
+    bias, trip = d.bias, d.trip
     # --- block outputs
     events, nevents = out.events, out.nevents
     log_adc, log_f, log_defl, log_duty, log_speed = out.log_adc, out.log_f, out.log_defl, out.log_duty, out.log_speed
@@ -273,17 +279,20 @@ def run_ticks(m, d, nticks, log_on, out):
     s = d.set_idx[0]
     sw_pos = d.sw_pos[0]
     regs, fregs, edge = m.regs[s], m.fregs[s], m.set_pwm_edge[s]
+    bank = set_bank[s]
+    k_ref = bank_k_ref[bank]
     tick = d.tick[0]
     for kk in range(nticks):
         t = tick * dt
         # --- schedule: register set switches and faults
+        supply = m.supply_v
         while tick >= sw_tick[sw_pos]:
             s = sw_set[sw_pos]
             sw_pos += 1
             regs, fregs, edge = m.regs[s], m.fregs[s], m.set_pwm_edge[s]
             _event(events, nevents, tick, E_STEP, s, set_bias_a[s], counts)
-        i_b = set_bias_a[s]
-        supply = m.supply_v
+            if trip[0] == 0:
+                bias_slew_start(bias, tick, set_bias_a[s], supply, bias_r, psi_grid, psi_b)
         lost = -1
         ctrl_off = False
         frag_on = False
@@ -300,6 +309,14 @@ def run_ticks(m, d, nticks, log_on, out):
                     frag_on = True
                 else:
                     ctrl_off = True
+        # --- amplifier trip (controller_off) and restart: the bias amplifiers follow (parts.bias_slew_start)
+        if ctrl_off and trip[0] == 0:
+            trip[0] = 1
+            bias_slew_start(bias, tick, 0.0, supply, bias_r, psi_grid, psi_b)
+        elif trip[0] == 1 and not ctrl_off:
+            trip[0] = 0
+            bias_slew_start(bias, tick, set_bias_a[s], supply, bias_r, psi_grid, psi_b)
+        i_b = bias_slew_step(bias, tick, dt) if bias[0] != bias[2] else bias[0]
         # --- 1. sense: ADC codes of position and current
         for ch in range(4):
             v = pos_next[ch]
@@ -314,7 +331,15 @@ def run_ticks(m, d, nticks, log_on, out):
             code = int(round(ic / cur_lsb))
             adc[4 + ch] = min(max(code, -32768), 32767)
         # --- 2. firmware (bit-exact fixed point, or the float reference for comparison)
-        if float_ctrl:
+        if ctrl_off:
+            # tripped: the controller is held in reset (a restart starts from the reset state)
+            for q in range(fw_state.shape[0]):
+                fw_state[q] = 0
+                fw_fstate[q] = 0.0
+            for ch in range(4):
+                duty[ch] = 0
+                duty_f[ch] = 0.0
+        elif float_ctrl:
             float_step(fregs, fw_fstate, adc, duty_f)
             for ch in range(4):
                 duty[ch] = int(round(duty_f[ch]))
@@ -322,15 +347,25 @@ def run_ticks(m, d, nticks, log_on, out):
             fw_step(regs, fw_state, fw_counters, adc, duty)
             for ch in range(4):
                 duty_f[ch] = duty[ch]
-        if ctrl_off:
-            for ch in range(4):
-                duty[ch] = 0
-                duty_f[ch] = 0.0
         # --- 3. amplifier and coils over this cycle: means holds the mean currents (0:4),
         # ripples (4:8) and mean voltages (8:12) of this cycle
         l_h = set_coil_l_h[s]
         k_ind = set_coil_kind[s]
         for ch in range(4):
+            if ctrl_off:
+                # tripped bridge: the coil current freewheels into the DC link (parts.trip_coil)
+                i_end, i_avg, u_avg, y_end = trip_coil(coil_i[ch], cur_filt[ch], k_ind * y[mdl.Y_AMB_V + ch],
+                                                       supply, r_coil, l_h, dt, tau_aa)
+                means[ch] = i_avg
+                means[4 + ch] = abs(i_end - coil_i[ch])
+                means[8 + ch] = u_avg
+                if log_on:
+                    log_f[kk, LF_IC, ch] = coil_i[ch]
+                    log_f[kk, LF_RIPPLE, ch] = means[4 + ch]
+                    log_f[kk, LF_U, ch] = u_avg
+                coil_i[ch] = i_end
+                cur_filt[ch] = y_end
+                continue
             if inj_amp_v[ch] != 0.0:
                 # U_d: a test voltage added to the set voltage before the PWM (paper 3.1)
                 u_set = duty_f[ch] * supply / counts_per_cycle + inj_amp_v[ch] * math.sin(m.inj_omega_rad_s * t)
@@ -356,9 +391,16 @@ def run_ticks(m, d, nticks, log_on, out):
             cur_filt[ch] = y_end
         # --- 4. forces at the midpoint
         w_mid, alpha, phi_mid = profile_at(seg_tick0, seg_omega0, seg_alpha, seg_phi0, dt, tick, t + 0.5 * dt)
-        cnew = int(w_mid / m.cell_width_rad_s + 0.5)
-        if cnew > ncell - 1:
-            cnew = ncell - 1
+        nb = set_bank[s]
+        cnew = int(w_mid / m.cell_width_rad_s + 0.5) - bank_lo[nb]
+        if cnew > bank_n[nb] - 1:
+            cnew = bank_n[nb] - 1
+        if cnew < 0:
+            cnew = 0
+        cnew += bank_first[nb]
+        if nb != bank:
+            bank = nb
+            k_ref = bank_k_ref[bank]
         if cnew != c:
             _change_cell(m.cell_vd[c], m.cell_w[cnew], zr, zi, d.x_scratch)
             c = cnew
@@ -422,7 +464,7 @@ def run_ticks(m, d, nticks, log_on, out):
                 stats[S_U + ch] = uabs
             if uabs > env_acc[11 + ch]:
                 env_acc[11 + ch] = uabs
-            over = abs(means[ch]) > i_b
+            over = abs(means[ch]) > i_b and not ctrl_off
             if over:
                 counts[K_ILIM_T + ch] += 1
                 if flags[3 + ch] == 0:
@@ -479,9 +521,8 @@ def run_ticks(m, d, nticks, log_on, out):
         b = int(w1 / m.sync_bin_width_rad_s)
         if b < m.nsync:
             rot = complex(c1, -s1)
-            sync_acc[0, b] += complex(y[mdl.Y_SEN], y[mdl.Y_SEN + 1]) * rot
-            sync_acc[1, b] += complex(y[mdl.Y_SEN + 2], y[mdl.Y_SEN + 3]) * rot
-            sync_acc[2, b] += complex(y[mdl.Y_CON + 4], y[mdl.Y_CON + 5]) * rot
+            for r in range(sync_rows.shape[0]):
+                sync_acc[r, b] += complex(y[sync_rows[r]], y[sync_rows[r] + 1]) * rot
             sync_n[b] += 1
         # fixed-point overflow events (any counter moved this tick)
         tot = 0

@@ -63,7 +63,9 @@ CONTACT_LOCATIONS = ("touchdown_upper", "touchdown_lower", "specimen")
 F_SENSOR_LOST, F_SUPPLY_DIP, F_UNBALANCE_JUMP, F_CONTROLLER_OFF = 0, 1, 2, 3
 FAULT_CODE = {"sensor_lost": F_SENSOR_LOST, "supply_dip": F_SUPPLY_DIP,
               "unbalance_jump": F_UNBALANCE_JUMP, "controller_off": F_CONTROLLER_OFF}
-N_HARMONICS = 11   # runout harmonics 2x..12x
+N_HARMONICS = 12   # runout harmonics 1x..12x
+#: locations of the synchronous (1x) response, rows of SimData.sync_acc
+SYNC_LOCATIONS = ("upper_sensor", "lower_sensor", "specimen", "amb_upper", "amb_lower", "tdb_upper", "tdb_lower")
 
 
 class SimModel(NamedTuple):
@@ -72,8 +74,12 @@ class SimModel(NamedTuple):
     dt_s: float
     n_xi: int                     # model DOFs (reduced rotor + stator)
     n_z: int                      # modal states kept (one per conjugate pair)
-    # speed cells
+    # speed cells, in one bank per bias current in force (the reference stiffness k_x(I_B) differs)
     cell_width_rad_s: float
+    bank_first: np.ndarray        # (nbank,) int64 first cell of each bank in the cell arrays
+    bank_lo: np.ndarray           # (nbank,) int64 speed cell number (Omega / width) of that first cell
+    bank_n: np.ndarray            # (nbank,) int64 cells in the bank
+    bank_k_ref: np.ndarray        # (nbank,) reference AMB stiffness k_x(I_B) in the bank's mechanics (N/m, negative)
     cell_vd: np.ndarray           # (ncell, 2 n_xi, n_z) complex: x = Re(vd z)
     cell_w: np.ndarray            # (ncell, n_z, 2 n_xi) complex: z = w x
     cell_hcon: np.ndarray         # (ncell, 6, 6) contact compliance over one tick: dq_con(t+dt) per held contact force
@@ -92,13 +98,17 @@ class SimModel(NamedTuple):
     seg_phi0: np.ndarray          # (nseg,) rad, spin angle at the segment start
     # AMB and coils
     amb_p: np.ndarray             # (magnetics.AMB_NPARAM,) network parameters
-    k_ref_n_per_m: float          # linear reference stiffness in the mechanics (negative)
     coil_r_ohm: float
+    # bias winding (four horseshoe coils in series, one bias amplifier per bearing)
+    bias_r_ohm: float
+    bias_psi_grid_a: np.ndarray   # (npsi,) bias currents of the flux-linkage table (A)
+    bias_psi_v_s: np.ndarray      # (npsi,) bias flux linkage psi_B there (V s), network at the centre
     # controller sets and schedule
     regs: np.ndarray              # (nset, NREG) int64
     float_ctrl: bool              # run the float64 reference controller instead of the fixed point
     fregs: np.ndarray             # (nset, NREG) float64 registers of the float reference
     set_bias_a: np.ndarray        # (nset,) bias current of each set (A)
+    set_bank: np.ndarray          # (nset,) int64 speed-cell bank of each set
     set_coil_l_h: np.ndarray      # (nset,) control channel inductance at that bias (H)
     set_coil_kind: np.ndarray     # (nset,) back-EMF constant (V s/m)
     set_pwm_edge: np.ndarray      # (nset, 4) e^{-c R/L}, e^{-(dt-c) R/L}, e^{-c/tau_aa}, e^{-(dt-c)/tau_aa}; c = PWM window centre
@@ -120,7 +130,7 @@ class SimModel(NamedTuple):
     noise_on: bool
     pos_noise_m: float            # white position noise (RMS)
     cur_noise_a: float            # white current noise (RMS)
-    runout: np.ndarray            # (4, N_HARMONICS) complex: amplitude e^{j theta} of harmonic h=2..
+    runout: np.ndarray            # (4, N_HARMONICS) complex: c_h of harmonic h = 1.. per channel (parts.runout)
     # test inputs
     inj_amp_v: np.ndarray         # (4,) amplitude of a sinusoidal voltage injection per channel (V)
     inj_omega_rad_s: float        # its angular frequency
@@ -146,7 +156,8 @@ class SimModel(NamedTuple):
     shape_map: np.ndarray         # (2 nnodes, n_xi)
     shape_z_m: np.ndarray         # (nnodes,)
     env_every_ticks: int          # envelope window (ticks)
-    # synchronous response bins
+    # synchronous response bins (rows: SYNC_LOCATIONS)
+    sync_rows: np.ndarray         # (len(SYNC_LOCATIONS),) int64 output row of each location's x (y = x + 1)
     sync_bin_width_rad_s: float
     nsync: int
 
@@ -242,6 +253,62 @@ def _first_time_at_speed(scn: Scenario, w: float) -> float | None:
     return None
 
 
+def _switch_ticks(scn: Scenario, dt: float):
+    """Ticks at which the switches load their sets (speed switches: the first tick at that speed), ascending.
+
+    Returns ``(sw_tick, sw_set)``, each ``(nsw + 1,)`` int64 with a sentinel at the end.
+    """
+    sw = []
+    for i, s in enumerate(scn.switches, start=1):
+        t = s.at_time_s if s.at_time_s is not None else _first_time_at_speed(scn, s.at_speed_rad_s)
+        if t is not None:
+            sw.append((int(math.ceil(t / dt - 1e-9)), i))
+    sw.sort()
+    return (np.array([t for t, _ in sw] + [np.iinfo(np.int64).max], np.int64),
+            np.array([i for _, i in sw] + [0], np.int64))
+
+
+def _bank_ranges(scn: Scenario, dt: float, sw_tick, sw_set, set_bank, nbank: int, width: float, ncell: int):
+    """``[(lo, hi)]`` per bank: the speed cells the run visits while a set of that bank is in force.
+
+    With one bank, every cell (``0 .. ncell - 1``). Otherwise the profile's
+    speeds over each interval between switches, one cell of margin each side
+    (the kernel clamps to the bank's range; a bank never used gets one cell).
+    """
+    if nbank == 1:
+        return [(0, ncell - 1)]
+    t_end = scn.duration_s
+    bounds = [0.0] + [min(t * dt, t_end) for t in sw_tick[:-1]] + [t_end]
+    sets = [0] + [int(s) for s in sw_set[:-1]]
+    lo = [ncell] * nbank
+    hi = [-1] * nbank
+    for k, st in enumerate(sets):
+        a, b = bounds[k], bounds[k + 1]
+        ts = [a, b] + [s.t0_s for s in scn.segments if a < s.t0_s < b]
+        ws = [speed_at(scn, t) for t in ts]
+        bank = set_bank[st]
+        lo[bank] = min(lo[bank], max(0, int(math.floor(min(ws) / width + 0.5)) - 1))
+        hi[bank] = max(hi[bank], min(ncell - 1, int(math.floor(max(ws) / width + 0.5)) + 1))
+    return [(lo_b, hi_b) if hi_b >= lo_b else (0, 0) for lo_b, hi_b in zip(lo, hi)]
+
+
+def _runout_coefficients(ro) -> np.ndarray:
+    """``(4, N_HARMONICS)`` complex ``c_h = a_h e^{-j (beta_h + h alpha)}`` of :func:`twin.sim.parts.runout`.
+
+    Channels upper x, upper y, lower x, lower y; x sensors at ``alpha = 0``, y at
+    ``pi/2`` (:class:`twin.rig.RunoutSpec`).
+    """
+    c = np.zeros((4, N_HARMONICS), complex)
+    nh = min(len(ro.amplitudes_m), N_HARMONICS)
+    h = np.arange(1, nh + 1)
+    a = np.asarray(ro.amplitudes_m[:nh])
+    for plane, beta in ((0, ro.upper_phases_rad), (1, ro.lower_phases_rad)):
+        beta = np.asarray(beta[:nh])
+        for axis, alpha in ((0, 0.0), (1, 0.5 * math.pi)):
+            c[2 * plane + axis, :nh] = a * np.exp(-1j * (beta + h * alpha))
+    return c
+
+
 def compile_model(rig: RigSpec, scn: Scenario, *, n_cells_min: int = 1, float_controller: bool = False) -> SimModel:
     """Build the :class:`SimModel` of a run (seconds of Python; none of it per tick).
 
@@ -252,14 +319,14 @@ def compile_model(rig: RigSpec, scn: Scenario, *, n_cells_min: int = 1, float_co
     dt = fwf.DT_S
     sets = [scn.controller] + [sw.controller for sw in scn.switches]
     params = [load_params(p) for p in sets]
-    bias0 = params[0].bias_current_a
-    k_ref = magnetics.amb_linearisation(rig.amb, bias0)[1]
+    biases = sorted({p.bias_current_a for p in params}, key=[p.bias_current_a for p in params].index)
+    bank_k_ref = np.array([magnetics.amb_linearisation(rig.amb, ib)[1] for ib in biases])
+    k_ref = bank_k_ref[0]
 
     mech = mechanics(rig, with_stator=True, amb_spring_n_per_m=k_ref, include_pmsm=True, reduced=True,
                      residual=False)
     n = mech.M.shape[0]
     minv = np.linalg.inv(mech.M)
-    A0 = np.block([[np.zeros((n, n)), np.eye(n)], [-minv @ mech.K, -minv @ mech.D]])
     A1 = np.block([[np.zeros((n, n)), np.zeros((n, n))], [np.zeros((n, n)), -minv @ mech.G]])
 
     def rows(loc):
@@ -297,25 +364,37 @@ def compile_model(rig: RigSpec, scn: Scenario, *, n_cells_min: int = 1, float_co
 
     width = 2 * math.pi / 60 * scn.speed_cell_rpm
     ncell = max(n_cells_min, int(math.floor(scn.max_speed_rad_s / width + 0.5)) + 2)
-    omegas = np.arange(ncell) * width
-    omegas[0] = 1e-3 * width  # split the degenerate x/y pairs of standstill, well-conditioned V
-    cells = _cells(A0, A1, B, C, omegas, dt)
-
     seg_tick0, seg_w0, seg_alpha, seg_phi0 = _speed_profile(scn, dt)
+    sw_tick, sw_set = _switch_ticks(scn, dt)
+    set_bank = np.array([biases.index(p.bias_current_a) for p in params], np.int64)
+    ranges = _bank_ranges(scn, dt, sw_tick, sw_set, set_bank, len(biases), width, ncell)
+    # one bank of speed cells per bias: the mechanics carry k_ref = k_x(I_B) of that bias, so the
+    # held remainder f - k_ref dq of the AMB force stays small whichever bias is in force
+    banks = []
+    for b, (lo, hi) in enumerate(ranges):
+        d_k = (bank_k_ref[b] - k_ref) * sum(
+            (lambda sel: sel.T @ sel)(mech.relative(rig, loc)) for loc in CHANNEL_LOCATION.values())
+        A0 = np.block([[np.zeros((n, n)), np.eye(n)], [-minv @ (mech.K + d_k), -minv @ mech.D]])
+        omegas = np.arange(lo, hi + 1) * width
+        if lo == 0:
+            omegas[0] = 1e-3 * width  # split the degenerate x/y pairs of standstill, well-conditioned V
+        banks.append(_cells(A0, A1, B, C, omegas, dt))
+    ns = max(bk["lam"].shape[1] for bk in banks)
+    cells = {key: np.concatenate([np.pad(bk[key], [(0, 0)] + [(0, ns - bk["lam"].shape[1]) if ax == ax_z else (0, 0)
+                                                            for ax in range(1, bk[key].ndim)])
+                                  for bk in banks])
+             for key, ax_z in (("lam", 1), ("bz", 1), ("cz", 2), ("vd", 2), ("w", 1))}
+    bank_n = np.array([hi - lo + 1 for lo, hi in ranges], np.int64)
+    bank_first = np.concatenate([[0], np.cumsum(bank_n)[:-1]]).astype(np.int64)
+    bank_lo = np.array([lo for lo, _ in ranges], np.int64)
 
     # controller sets and switches (speed switches become the first tick at that speed)
     regs = np.vstack([build_registers(p).regs for p in params]).astype(np.int64)
     bias = np.array([p.bias_current_a for p in params])
     coil_l = np.array([magnetics.coil_inductance_h(rig.amb, ib) for ib in bias])
     coil_k = np.array([magnetics.coil_back_emf_constant_v_s_per_m(rig.amb, ib) for ib in bias])
-    sw = []
-    for i, s in enumerate(scn.switches, start=1):
-        t = s.at_time_s if s.at_time_s is not None else _first_time_at_speed(scn, s.at_speed_rad_s)
-        if t is not None:
-            sw.append((int(math.ceil(t / dt - 1e-9)), i))
-    sw.sort()
-    sw_tick = np.array([t for t, _ in sw] + [np.iinfo(np.int64).max], np.int64)
-    sw_set = np.array([i for _, i in sw] + [0], np.int64)
+    psi_grid = np.linspace(0.0, max(12.0, 1.5 * bias.max()), 241)
+    psi_b = np.array([magnetics.bias_flux_linkage_v_s(rig.amb, ib) for ib in psi_grid])
 
     amp = rig.amplifier
     sen = rig.sensors
@@ -330,11 +409,8 @@ def compile_model(rig: RigSpec, scn: Scenario, *, n_cells_min: int = 1, float_co
     e_t = _foh_matrices(Af, Bf, dt, dt)
     e_d = _foh_matrices(Af, Bf, dt - sen.delay_s, dt)
 
-    rng = np.random.default_rng(scn.seed)
-    h = np.arange(2, 2 + N_HARMONICS)
-    # runout from target scratches (paper 3.1): harmonics of the spin, ~1 um at 2x falling as 1/h
-    amp_h = sen.position_noise_m * 2.0 / h
-    runout = amp_h[None, :] * np.exp(1j * rng.uniform(0, 2 * math.pi, (4, N_HARMONICS)))
+    runout = _runout_coefficients(rig.runout) if (scn.runout and rig.runout is not None) \
+        else np.zeros((4, N_HARMONICS), complex)
 
     gaps = np.array([rig.touchdown_gaps_m.get(loc, 1.0) for loc in CONTACT_LOCATIONS])
     radius = []
@@ -369,7 +445,8 @@ def compile_model(rig: RigSpec, scn: Scenario, *, n_cells_min: int = 1, float_co
                           math.exp(-c_win / taus[2]), math.exp(-(dt - c_win) / taus[2])] for lh in coil_l])
     return SimModel(
         dt_s=dt, n_xi=n, n_z=cells["lam"].shape[1],
-        cell_width_rad_s=width, cell_vd=cells["vd"], cell_w=cells["w"],
+        cell_width_rad_s=width, bank_first=bank_first, bank_lo=bank_lo, bank_n=bank_n, bank_k_ref=bank_k_ref,
+        cell_vd=cells["vd"], cell_w=cells["w"],
         cell_lam_re=cells["lam"].real.copy(), cell_lam_im=cells["lam"].imag.copy(),
         cell_bzT_re=np.ascontiguousarray(cells["bz"].transpose(0, 2, 1).real),
         cell_bzT_im=np.ascontiguousarray(cells["bz"].transpose(0, 2, 1).imag),
@@ -377,10 +454,10 @@ def compile_model(rig: RigSpec, scn: Scenario, *, n_cells_min: int = 1, float_co
         cell_czT_im=np.ascontiguousarray(cells["cz"].transpose(0, 2, 1).imag),
         cell_hcon=np.einsum("crj,cjk->crk", cells["cz"][:, Y_CON:Y_CON + 6], cells["bz"][:, :, U_CONTACT:U_CONTACT + 6]).real.copy(),
         seg_tick0=seg_tick0, seg_omega0=seg_w0, seg_alpha=seg_alpha, seg_phi0=seg_phi0,
-        amb_p=magnetics.compile_amb(rig.amb), k_ref_n_per_m=float(k_ref),
-        coil_r_ohm=rig.amb.control_coil_resistance_ohm,
+        amb_p=magnetics.compile_amb(rig.amb), coil_r_ohm=rig.amb.control_coil_resistance_ohm,
+        bias_r_ohm=rig.amb.bias_coil_resistance_ohm, bias_psi_grid_a=psi_grid, bias_psi_v_s=psi_b,
         regs=regs, float_ctrl=bool(float_controller),
-        fregs=np.vstack([build_float_registers(p) for p in params]), set_bias_a=bias, set_coil_l_h=coil_l, set_coil_kind=coil_k, set_pwm_edge=pwm_edge,
+        fregs=np.vstack([build_float_registers(p) for p in params]), set_bias_a=bias, set_bank=set_bank, set_coil_l_h=coil_l, set_coil_kind=coil_k, set_pwm_edge=pwm_edge,
         sw_tick=sw_tick, sw_set=sw_set,
         supply_v=amp.supply_voltage_v, window_start_s=window_start, window_s=dt - window_start,
         duty_counts_per_cycle=fwf.COUNTS_PER_CYCLE, duty_max=fwf.DUTY_MAX,
@@ -397,6 +474,7 @@ def compile_model(rig: RigSpec, scn: Scenario, *, n_cells_min: int = 1, float_co
         abort_deflection_m=5.0 * max(float(gaps.max()), rig.amb.air_gap_m),
         bsat_count_t=0.9 * rig.amb.saturation_flux_density_t,
         env_every_ticks=max(1, int(round(scn.envelope_window_s / dt))), shape_map=shape_map, shape_z_m=np.asarray(rig.rotor.node_z_m),
+        sync_rows=np.array([Y_SEN, Y_SEN + 2, Y_CON + 4, Y_AMB, Y_AMB + 2, Y_CON, Y_CON + 2], np.int64),
         sync_bin_width_rad_s=2 * math.pi / 60 * 50.0,
         nsync=int(scn.max_speed_rad_s / (2 * math.pi / 60 * 50.0)) + 2,
     )

@@ -1,7 +1,8 @@
 """The kernel's per-tick part models besides mechanics, AMB, contacts and firmware.
 
-Amplifier and coil (PWM segments solved exactly), sensor chain with the
-fractional delay, target runout, measurement noise and the speed profile.
+Amplifier and coil (PWM segments solved exactly; the freewheel decay of a
+tripped bridge; the bias amplifier's slew), sensor chain with the fractional
+delay, target runout, measurement noise and the speed profile.
 Each is a small ``@njit(inline="always")`` function of arrays and scalars that
 :func:`twin.sim.kernel.run_ticks` composes once per 25 us main cycle.
 """
@@ -156,9 +157,9 @@ def sensor_step(sen_t, sen_d, s, ch, q_old, q_new):
 
 @njit(cache=True, inline="always")
 def harmonics(cos_phi, sin_phi, out):
-    """``out[k] = e^{j (k+2) phi}``: the spin harmonics 2x, 3x, ... of the runout model."""
+    """``out[k] = e^{j (k+1) phi}``: the spin harmonics 1x, 2x, ... of the runout model."""
     e1 = complex(cos_phi, sin_phi)
-    p = e1 * e1
+    p = e1
     for k in range(out.shape[0]):
         out[k] = p
         p *= e1
@@ -166,8 +167,106 @@ def harmonics(cos_phi, sin_phi, out):
 
 @njit(cache=True, inline="always")
 def runout(coef, ch, harm):
-    """Target runout (m) of sensor channel ``ch``: ``Re(sum c_h e^{j h phi})`` (scratches, paper 3.1)."""
+    """Target runout (m) read by sensor channel ``ch``: ``Re(sum_h c_h e^{j h phi})``, h = 1, 2, ...
+
+    ``coef`` (4, nh) holds ``c_h = a_h e^{-j (beta_h + h alpha)}`` for a target
+    pattern ``r(theta) = sum a_h cos(h theta + beta_h)`` seen by a sensor at
+    stator angle ``alpha`` (x: 0, y: pi/2): ``r(alpha - phi) = Re(sum c_h e^{j h phi})``
+    (:class:`twin.rig.RunoutSpec`; target scratches, paper 3.1).
+    """
     acc = 0.0
     for k in range(coef.shape[1]):
         acc += coef[ch, k].real * harm[k].real - coef[ch, k].imag * harm[k].imag
     return acc
+
+
+@njit(cache=True, inline="always")
+def trip_coil(i0, y0, e_emf, u_supply, r_ohm, l_h, dt, tau_f):
+    """Control coil of a tripped H-bridge over one tick: freewheeling into the DC link, then blocked.
+
+    With all four switches off the current commutates to the two diodes that
+    return it to the DC link, so the coil sees ``-sign(I) U_supply`` (diode drops
+    neglected): ``L I' = -sign(I0) U - R I - e``, i.e. ``I(t) = I_ss + (I0 - I_ss)
+    e^{-t/tau}`` with ``tau = L/R`` and ``I_ss = (-sign(I0) U - e)/R``, until the
+    current reaches 0 at ``t_0 = tau ln((I0 - I_ss)/(-I_ss))``; there the diodes
+    block and the current stays 0 (a back-EMF ``|e| < U`` cannot reopen them).
+    The anti-alias filter of the current measurement sees the current as linear
+    within the tick.
+
+    Returns
+    -------
+    i_end, i_mean, u_mean, y_end : float
+        Current at the tick end (A), its tick mean (A), the mean coil voltage (V),
+        the filtered current at the end (A).
+    """
+    if i0 == 0.0:
+        return 0.0, 0.0, 0.0, y0 * math.exp(-dt / tau_f)
+    sgn = 1.0 if i0 > 0.0 else -1.0
+    tau = l_h / r_ohm
+    iss = (-sgn * u_supply - e_emf) / r_ohm
+    i1 = iss + (i0 - iss) * math.exp(-dt / tau)
+    if sgn * i1 > 0.0:
+        integral = iss * dt + (i0 - iss) * tau * (1.0 - math.exp(-dt / tau))
+        t_on = dt
+    else:
+        t_on = tau * math.log((i0 - iss) / (-iss))
+        integral = iss * t_on + tau * i0
+        i1 = 0.0
+    slope = (i1 - i0) / dt
+    af = math.exp(-dt / tau_f)
+    y = i1 - tau_f * slope + (y0 - i0 + tau_f * slope) * af
+    return i1, integral / dt, -sgn * u_supply * t_on / dt, y
+
+
+@njit(cache=True, inline="always")
+def _interp_uniform(x, grid, values):
+    """Linear interpolation in a table on a uniform ``grid`` (clamped at its ends; allocates nothing)."""
+    n = grid.shape[0]
+    u = (x - grid[0]) / (grid[n - 1] - grid[0]) * (n - 1)
+    if u <= 0.0:
+        return values[0]
+    if u >= n - 1:
+        return values[n - 1]
+    k = int(u)
+    f = u - k
+    return values[k] + f * (values[k + 1] - values[k])
+
+
+@njit(cache=True, inline="always")
+def bias_slew_start(bias, tick, i_to, u_supply, r_ohm, psi_grid_a, psi_v_s):
+    """Start a bias transition from the present bias ``bias[0]`` to ``i_to`` (A) at ``tick``.
+
+    The bias amplifier (an asymmetric half bridge on the DC link) saturates its
+    current controller: the bias winding sees ``+-U_supply`` (``-U`` through the
+    two diodes when lowering, as in a trip) until the new set point is reached:
+    ``L_B I' = +-U - R_B I``, ``I(t) = I_ss + (I_from - I_ss) e^{-t/tau_B}``,
+    ``I_ss = +-U/R_B``, ``tau_B = L_B/R_B``. ``L_B`` is the chord inductance
+    ``(psi_B(I_from) - psi_B(I_to)) / (I_from - I_to)`` of the network's bias
+    flux linkage (saturation included), which makes the transition time exact
+    for the flux the amplifier has to move (``int U dt = Delta psi + R int I dt``).
+
+    ``bias`` (6,): present bias (A), from (A), to (A), start tick, tau_B (s), I_ss (A).
+    """
+    i_from = bias[0]
+    bias[1] = i_from
+    bias[2] = i_to
+    bias[3] = tick
+    if i_from == i_to:
+        return
+    l_chord = (_interp_uniform(i_from, psi_grid_a, psi_v_s) - _interp_uniform(i_to, psi_grid_a, psi_v_s)) / (i_from - i_to)
+    bias[4] = l_chord / r_ohm
+    bias[5] = (u_supply if i_to > i_from else -u_supply) / r_ohm
+
+
+@njit(cache=True, inline="always")
+def bias_slew_step(bias, tick, dt):
+    """Bias current (A) at ``tick`` of the transition :func:`bias_slew_start` began; ``bias[0]`` updated."""
+    i_from = bias[1]
+    i_to = bias[2]
+    t = (tick - bias[3]) * dt
+    iss = bias[5]
+    i = iss + (i_from - iss) * math.exp(-t / bias[4])
+    if (i - i_to) * (i_from - i_to) <= 0.0:
+        i = i_to
+    bias[0] = i
+    return i

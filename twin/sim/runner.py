@@ -40,11 +40,13 @@ def make_data(m: mdl.SimModel, seed: int) -> kn.SimData:
         coil_i=np.zeros(4), cur_filt=np.zeros(4), sen_s=np.zeros((4, 3)), sen_in=np.zeros(4),
         pos_next=np.zeros(4), fw_state=make_state(), fw_counters=make_counters(),
         rng=np.array([ss[0]], np.uint64), flags=np.zeros(12, np.int64), stats=np.zeros(kn.NSTAT),
-        counts=np.zeros(kn.NCOUNT, np.int64), sync_acc=np.zeros((3, m.nsync), complex),
+        counts=np.zeros(kn.NCOUNT, np.int64), sync_acc=np.zeros((len(mdl.SYNC_LOCATIONS), m.nsync), complex),
         sync_n=np.zeros(m.nsync, np.int64), env_acc=np.zeros(kn.ENV_COLS), duty=np.zeros(4, np.int64), duty_f=np.zeros(4),
         fw_fstate=np.zeros(make_state().shape[0]),
         adc=np.zeros(8, np.int64), u=np.zeros(mdl.NIN), cycle=np.zeros(12), race_omega=np.zeros(3),
-        con_scratch=np.zeros((3, 8)), x_scratch=np.zeros(2 * m.n_xi), harm=np.zeros(mdl.N_HARMONICS, complex))
+        con_scratch=np.zeros((3, 8)), x_scratch=np.zeros(2 * m.n_xi), harm=np.zeros(mdl.N_HARMONICS, complex),
+        bias=np.array([m.set_bias_a[0], m.set_bias_a[0], m.set_bias_a[0], 0.0, 1.0, 0.0]),
+        trip=np.zeros(1, np.int64))
     parts.harmonics(1.0, 0.0, d.harm)
     for ch in range(4):
         d.sen_in[ch] = parts.runout(m.runout, ch, d.harm)
@@ -69,7 +71,7 @@ class RunResult:
     summary: dict
     envelope: np.ndarray        # (nwin, ENV_COLS)
     sync_rpm: np.ndarray        # (nbin,) speed bins of the synchronous response
-    sync_amp_m: np.ndarray      # (3, nbin) 1x amplitude at upper sensor, lower sensor, specimen
+    sync_amp_m: np.ndarray      # (3, nbin) 1x amplitude at upper sensor, lower sensor, specimen (all: summary)
     events: list
     data: kn.SimData
     model: mdl.SimModel
@@ -78,16 +80,17 @@ class RunResult:
 def synchronous_response(m: mdl.SimModel, d: kn.SimData):
     """Forward synchronous (1x) response amplitude per 50 rpm speed bin.
 
-    The kernel demodulates ``x + j y`` with ``e^{-j phi}`` (phi the spin angle)
-    at the upper and lower sensors and the specimen; the mean over a bin is
-    the complex amplitude of the forward 1x orbit.
+    The kernel demodulates the relative deflection ``x + j y`` with ``e^{-j phi}``
+    (phi the spin angle) at the locations of :data:`twin.sim.model.SYNC_LOCATIONS`;
+    the mean over a bin is the complex amplitude of the forward 1x orbit (the
+    quantity :func:`twin.unbalance_response.unbalance_response` calls ``forward``).
 
     Returns
     -------
     speed_rpm : ndarray (nbin,)
         Bin centres of the bins the run visited.
-    amplitude_m : ndarray (3, nbin)
-        Upper sensor, lower sensor, specimen (m).
+    amplitude_m : ndarray (len(SYNC_LOCATIONS), nbin)
+        Upper sensor, lower sensor, specimen, upper and lower AMB, upper and lower touchdown bearing (m).
     """
     seen = d.sync_n > 0
     rpm = (np.arange(len(d.sync_n)) + 0.5) * units.rad_s_to_rpm(m.sync_bin_width_rad_s)
@@ -138,6 +141,7 @@ def summarise(scn: Scenario, rig: RigSpec, m: mdl.SimModel, d: kn.SimData, wall_
                 touchdown_lower=rig.touchdown_gaps_m.get("touchdown_lower", math.nan),
                 specimen=rig.touchdown_gaps_m.get("specimen", math.nan))
     sim_t = d.tick[0] * m.dt_s
+    sync_rpm, sync_amp = synchronous_response(m, d)
     volt_max = m.duty_max * m.supply_v / m.duty_counts_per_cycle
     defl = {f"node{n}_{loc}": float(d.stats[kn.S_DEFL + i]) for i, (n, loc) in
             enumerate(zip(PAPER_NODES, DEFLECTION_LOCATIONS))}
@@ -165,7 +169,9 @@ def summarise(scn: Scenario, rig: RigSpec, m: mdl.SimModel, d: kn.SimData, wall_
         "amb_max_flux_density_t": [float(d.stats[kn.S_B]), float(d.stats[kn.S_B + 1])],
         "amb_saturation_ticks": [int(d.counts[kn.K_SAT_T]), int(d.counts[kn.K_SAT_T + 1])],
         "fixed_point_counters": {n: int(v) for n, v in zip(COUNTER_NAMES, d.fw_counters)},
-        "critical_speeds_rpm": critical_speeds_from_sync(*synchronous_response(m, d)),
+        "critical_speeds_rpm": critical_speeds_from_sync(sync_rpm, sync_amp[:3]),
+        "synchronous_response_m": {"speeds_rpm": [float(v) for v in sync_rpm],
+                                   **{loc: [float(v) for v in a] for loc, a in zip(mdl.SYNC_LOCATIONS, sync_amp)}},
         "events_dropped": int(d.counts[kn.K_EV_DROP]),
         "aborted_at_s": (float((d.counts[kn.K_ABORT] - 1) * m.dt_s) if d.counts[kn.K_ABORT] else None),
     }
@@ -236,7 +242,7 @@ def simulate(scn: Scenario, *, rig: RigSpec | None = None, log_writer=None, prog
     wall = time.perf_counter() - t_wall
     env = np.vstack(env_rows) if env_rows else np.zeros((0, kn.ENV_COLS))
     sync_rpm, sync_amp = synchronous_response(m, d)
-    return RunResult(summarise(scn, rig, m, d, wall), env, sync_rpm, sync_amp, events, d, m)
+    return RunResult(summarise(scn, rig, m, d, wall), env, sync_rpm, sync_amp[:3], events, d, m)
 
 
 def write_summary(path: Path, summary: dict) -> None:
