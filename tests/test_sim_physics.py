@@ -159,11 +159,12 @@ def test_sensor_chain_matches_lowpasses_and_fractional_delay(smoke):
         np.testing.assert_allclose(out[n // 2:], expected, atol=tol)
 
 
-def test_open_loop_instability_matches_linear_plant(smoke):
-    """Controller off, coils shorted by the bridge: the rotor diverges at the plant's unstable pole."""
-    from twin.linear import plant
+def test_tripped_rotor_diverges_at_the_pmsm_only_unstable_pole(smoke):
+    """Amplifiers tripped from t = 0: once the bias has decayed (3.6 ms from 7.6 A) the AMBs exert no
+    force, and the rotor diverges at the unstable pole of the mechanics with the PMSM's negative stiffness."""
+    from twin.linear import mechanics
     scn, rig, m = smoke
-    scn0 = dataclasses.replace(scn, noise=False, unbalance=False)
+    scn0 = dataclasses.replace(scn, noise=False, runout=False, unbalance=False)
     m0 = mdl.compile_model(rig, dataclasses.replace(scn0, faults=(Fault("controller_off", 0.0, math.inf),)))
     d = make_data(m0, 0)
     x0 = np.zeros(2 * m0.n_xi)
@@ -172,15 +173,17 @@ def test_open_loop_instability_matches_linear_plant(smoke):
     z0 = m0.cell_w[0] @ x0
     d.zr[:], d.zi[:] = z0.real, z0.imag
     kn._outputs(m0.cell_czT_re[0], m0.cell_czT_im[0], d.zr, d.zi, d.y)
-    out = make_block(m0, 2000, log_on=True, shapes_per_block=1)
-    kn.run_ticks(m0, d, 2000, True, out)
+    n = 4000
+    out = make_block(m0, n, log_on=True, shapes_per_block=1)
+    kn.run_ticks(m0, d, n, True, out)
+    assert out.log_speed[200, 1] == 0.0  # the bias is gone after 5 ms
     r = np.abs(out.log_defl[:, 2])  # upper AMB, x
-    t = np.arange(2000) * m0.dt_s
-    # linear range (|dq| < 1 um = g0/400), after the faster stable transients have died out
-    sl = np.flatnonzero((r > 1e-9) & (r < 1e-6) & (t > 0.008))
+    t = np.arange(n) * m0.dt_s
+    # linear range (|dq| < 1 um), after the bias decay and the faster stable transients
+    sl = np.flatnonzero((r > 1e-10) & (r < 1e-6) & (t > 0.02))
     assert len(sl) > 200
     rate = np.polyfit(t[sl], np.log(r[sl]), 1)[0]
-    P = plant(rig, speed_rad_s=0.0, bias_current_a=m0.set_bias_a[0], residual=False)
-    p = P.poles()
-    p_max = p.real.max()
+    mech = mechanics(rig, with_stator=True, amb_spring_n_per_m=0.0, include_pmsm=True, reduced=True,
+                     residual=False)
+    p_max = np.linalg.eigvals(mech.state_matrix(0.0)).real.max()
     assert rate == pytest.approx(p_max, rel=0.03)

@@ -464,7 +464,7 @@ def compile_model(rig: RigSpec, scn: Scenario, *, n_cells_min: int = 1, float_co
         sen_t=np.column_stack([e_t[0], e_t[1], e_t[2]]), sen_d=np.concatenate([e_d[0][2], [e_d[1][2], e_d[2][2]]]),
         aa_tau_s=taus[2], pos_lsb_m=fwf.POSITION_LSB_M, cur_lsb_a=fwf.CURRENT_LSB_A,
         noise_on=bool(scn.noise), pos_noise_m=0.4 * sen.position_noise_m, cur_noise_a=sen.current_noise_a,
-        runout=runout if scn.noise else np.zeros_like(runout),
+        runout=runout,
         inj_amp_v=np.zeros(4), inj_omega_rad_s=0.0, unbalance_scale=1.0 if scn.unbalance else 0.0,
         con_gap_m=gaps, con_radius_m=np.array(radius), con_k=rig.contact_stiffness_n_per_m,
         con_c=rig.contact_damping_n_s_per_m, con_mu=rig.friction_coefficient,
