@@ -134,7 +134,7 @@ def test_reference_rig_meets_paper_fig3_targets(campbell_ref):
 
 
 def test_reduced_model_matches_full_model_below_2khz(reference):
-    """Paper 2.1: modes above 5 kHz dropped; reduced vs full within 0.5 % below 2 kHz, 0-40 krpm."""
+    """Paper 2.1: modes above 5 kHz dropped; reduced vs full within 0.1 % below 2 kHz, 0-40 krpm."""
     from twin.campbell import damped_modes
     from twin.linear import mechanics
 
@@ -153,7 +153,7 @@ def test_reduced_model_matches_full_model_below_2khz(reference):
             ff, fr = outs
             assert len(fr) >= len(ff)
             worst = max(worst, float(np.max(np.abs(fr[:len(ff)] / ff - 1))))
-    assert worst < 5e-3
+    assert worst < 1e-3  # measured 6.1e-4 (README: 0.06 %)
 
 
 def test_stator_has_mode_near_17000_rpm(reference):

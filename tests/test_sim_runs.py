@@ -58,6 +58,15 @@ def test_smoke_run_levitates_within_limits(smoke):
     assert all(v == 0 for v in s["touchdown_contacts"].values())
     assert max(s["max_abs_control_current_a"].values()) < 7.6
     assert s["sim_time_s"] == pytest.approx(0.3)
+    # the 1x response per 50 rpm bin at every location, the first three as in RunResult
+    sync = json.loads(json.dumps(s))["synchronous_response_m"]
+    assert list(sync) == ["speeds_rpm", *mdl.SYNC_LOCATIONS]
+    rpm = np.array(sync["speeds_rpm"])
+    assert np.all(np.diff(rpm) == 50.0) and rpm[0] == 25.0 and rpm[-1] == 3025.0  # the last tick is at 3,000 rpm
+    np.testing.assert_array_equal(rpm, res.sync_rpm)
+    for row, loc in enumerate(("upper_sensor", "lower_sensor", "specimen")):
+        np.testing.assert_array_equal(sync[loc], res.sync_amp_m[row])
+    assert all(len(sync[loc]) == len(rpm) and min(sync[loc]) > 0 for loc in mdl.SYNC_LOCATIONS)
 
 
 def test_controller_off_drops_rotor_on_touchdown_bearings(smoke):
@@ -70,9 +79,14 @@ def test_controller_off_drops_rotor_on_touchdown_bearings(smoke):
     assert s["touchdown_contacts"]["touchdown_upper"] > 0 and s["touchdown_contacts"]["touchdown_lower"] > 0
     kinds = {e[1] for e in res.events}
     assert {"fault", "touchdown_contact"} <= kinds
-    # the touchdown bearings catch the rotor: the AMB gap (0.4 mm) is never closed
+    # the touchdown bearings catch the rotor: the AMB gap (0.4 mm) is never closed, and the race
+    # penetrates by what a contact force of at most 2 kN (20 x the unbalance force at 15,000 rpm)
+    # compresses the contact stiffness: 2e3 / 1e8 N/m = 20 um
+    pen = 2e3 / rig.contact_stiffness_n_per_m
     assert s["max_abs_deflection_m"]["node3_amb_upper"] < 0.4e-3
-    assert s["max_abs_deflection_m"]["node2_touchdown_upper"] < 0.3e-3
+    for loc in ("touchdown_upper", "touchdown_lower"):
+        key = f"node{2 if loc.endswith('upper') else 8}_{loc}"
+        assert s["max_abs_deflection_m"][key] < rig.touchdown_gaps_m[loc] + pen, (key, s["max_abs_deflection_m"][key])
 
 
 def test_sensor_lost_is_logged_and_counted(smoke):
@@ -163,15 +177,18 @@ def test_vectors_recorded_from_a_scenario_are_bit_exact_in_the_oracle(tmp_path):
 
 
 def test_float_reference_controller_changes_little(smoke):
-    """Issue 4: swapping in the float reference changes the closed loop by a small amount."""
+    """Issue 4: swapping in the float reference changes the closed loop by a small amount.
+
+    Smoke scenario, same noise: peak deflections differ by 3e-4, peak currents by 5e-3 (measured; a peak
+    current is one sample of the noise the PID amplifies, so it moves more than the deflections)."""
     scn, rig, m = smoke
     fixed = simulate(scn, rig=rig, model=m, progress=False).summary
     flt = simulate(scn, rig=rig, progress=False, float_controller=True).summary
     assert flt["controller"].startswith("float") and fixed["controller"].startswith("fixed")
     for k, v in fixed["max_abs_deflection_m"].items():
-        assert flt["max_abs_deflection_m"][k] == pytest.approx(v, rel=0.05), k
+        assert flt["max_abs_deflection_m"][k] == pytest.approx(v, rel=2e-3), k
     for k, v in fixed["max_abs_control_current_a"].items():
-        assert flt["max_abs_control_current_a"][k] == pytest.approx(v, rel=0.10), k
+        assert flt["max_abs_control_current_a"][k] == pytest.approx(v, rel=1e-2), k
 
 
 def test_run_beyond_every_clearance_stops_with_a_clear_verdict():

@@ -102,3 +102,33 @@ def test_halving_the_speed_cell_changes_peaks_by_less_than_0p1_percent():
     # 15 nm ADC step: any perturbation of the numerics moves it by up to about one code
     lsb = fwf.POSITION_LSB_M
     assert np.all(np.abs(peaks[1] - peaks[0]) < 1e-3 * peaks[0] + 1.5 * lsb), (peaks, lsb)
+
+
+def test_first_critical_matches_the_linear_closed_loop_unbalance_response():
+    """The run-up's 1x response through the first critical vs the steady-state unbalance response of the
+    linear closed loop (twin/unbalance_response.py: plant of Fig. 5 + continuous controller), computed
+    independently: the specimen's peak within 3 % (measured 0.2 %), the summary's critical speed within
+    3 % of it, the amplitude along the sweep within 5 % of its peak at every location (measured 0.5 % at
+    the specimen's peak; up to 10 % of the local value where it is small, e.g. 40 nm at the lower sensor).
+
+    A 4 s ramp 600 -> 3,000 rpm suffices: the first mode (25 Hz, zeta 0.28) settles in ~25 ms, so the
+    ramp's lag is negligible. Noise and runout off: the 1x response is the unbalance's alone.
+    """
+    from twin.scenario import SpeedSegment
+    from twin.unbalance_response import peak_speed_rpm, scenario_schedule, unbalance_response
+    scn = load_scenario(ROOT / "scenarios" / "runup_0_30k.toml")
+    seg = SpeedSegment(0.0, 4.0, 600 * np.pi / 30, 3000 * np.pi / 30)
+    short = dataclasses.replace(scn, segments=(seg,), switches=(), noise=False, runout=False, log="off")
+    s = simulate(short, progress=False).summary
+    sync = s["synchronous_response_m"]
+    rpm = np.array(sync["speeds_rpm"])
+    sim = {"speeds_rpm": rpm, **{k: {"amplitude_m": np.array(v)} for k, v in sync.items() if k != "speeds_rpm"}}
+    lin = unbalance_response(load_rig(scn.rig_path), scenario_schedule(scn), rpm)
+    p_lin = peak_speed_rpm(lin, "specimen", lo_rpm=800, hi_rpm=2900)
+    p_sim = peak_speed_rpm(sim, "specimen", lo_rpm=800, hi_rpm=2900)
+    assert abs(p_sim / p_lin - 1) < 0.03, (p_sim, p_lin)
+    assert any(abs(c / p_lin - 1) < 0.03 for c in s["critical_speeds_rpm"]), (s["critical_speeds_rpm"], p_lin)
+    band = (rpm > 800) & (rpm < 2900)
+    for loc in ("specimen", "upper_sensor", "lower_sensor", "amb_upper", "amb_lower", "tdb_upper", "tdb_lower"):
+        ref = lin[loc]["amplitude_m"][band]
+        np.testing.assert_allclose(sim[loc]["amplitude_m"][band], ref, rtol=0, atol=0.05 * ref.max(), err_msg=loc)
