@@ -146,9 +146,10 @@ def test_bias_switch_slews_and_the_speed_cells_follow_the_bias(rig):
     g = m.bank_first[b] + c - m.bank_lo[b]
     mech = mechanics(rig, with_stator=True, amb_spring_n_per_m=magnetics.amb_linearisation(rig.amb, 4.3)[1],
                      include_pmsm=True, reduced=True, residual=False)
-    lam = np.exp(np.linalg.eigvals(mech.state_matrix(c * m.cell_width_rad_s)) * DT)
+    lam = np.exp(np.linalg.eigvals(mech.state_matrix(c * m.cell_width_rad_s)) * DT)  # conjugates included
     kept = m.cell_lam_re[g] + 1j * m.cell_lam_im[g]
     kept = kept[kept != 0]
-    assert len(kept) == m.n_z or len(kept) >= len(lam) // 2
+    eig = np.linalg.eigvals(mech.state_matrix(c * m.cell_width_rad_s))
+    assert len(kept) == np.sum(eig.imag >= 0)   # one per conjugate pair, every real one
     for z in kept:
         assert np.min(np.abs(lam - z)) < 1e-9

@@ -17,7 +17,19 @@ Order of one tick ``k`` (time ``t_k = k dt``), as in the hardware's main cycle
    force of both opposing coils from the mean current (never the
    linearisation), contact forces, unbalance ``m e (Omega^2, Omega')``.
 5. **integrate**: exact modal update of the mechanics (see ``model.py``).
-6. **outputs**, sensor chain update, statistics, logging.
+6. **outputs**, sensor chain update (relative position plus target runout),
+   synchronous response, statistics, logging.
+
+Bias and trips: a controller switch starts the bias amplifier's slew to the
+new set's bias (``+-U_supply`` across the bias winding, ~1.5 ms for 7.6 ->
+4.3 A; :func:`twin.sim.parts.bias_slew_start`) and moves the state to the
+speed cells built with that bias's ``k_x``. A ``controller_off`` fault is an
+amplifier trip: all bridges open, control currents freewheel into the DC link
+(:func:`twin.sim.parts.trip_coil`, ``tau = L/R`` = 35 ms towards ``-U/R``,
+zero after ``tau ln(1 + R |I| / U)``, < 0.5 ms), the bias windings likewise
+(2.2 ms from 4.3 A), the rotor falls into the catchers, and the controller is
+held in reset; when the fault ends the firmware restarts from its reset state
+and the bias slews back up.
 
 All arrays come preallocated; nothing is allocated per tick.
 

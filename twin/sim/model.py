@@ -3,9 +3,12 @@
 Everything here runs once, in Python, before the first tick:
 
 * **Mechanics** (rotor modally reduced, stator rigid bodies, PMSM negative
-  stiffness, and a reference AMB stiffness ``k_ref = k_x(I_B0) < 0`` so that
+  stiffness, and a reference AMB stiffness ``k_ref = k_x(I_B) < 0`` so that
   the held remainder of the AMB force is small) as ``x' = A(Omega) x + B u``
-  with ``x = [xi, xi']``. For every speed cell (width ``speed_cell_rpm``)
+  with ``x = [xi, xi']``. Each bias current of the scenario's controller sets
+  has its own bank of speed cells with its own ``k_ref``, over the speeds the
+  run visits while that bias is in force; a switch moves the state to the
+  other bank's basis (the same physical ``x``). For every speed cell (width ``speed_cell_rpm``)
   ``A`` is diagonalised, ``A = V Lambda V^-1``, and integrated exactly over
   one tick with the inputs held (zero-order hold, the exponential
   integrator): ``z_{k+1} = e^{Lambda dt} z_k + Lambda^-1 (e^{Lambda dt} - 1) V^-1 B u_k``.
@@ -22,6 +25,11 @@ Everything here runs once, in Python, before the first tick:
   rig's unbalance and a fragment that a fault may add).
 * **Outputs** ``y = C x``: relative deflection and velocity at the AMBs,
   the sensors and the contact locations.
+* **Runout** of the sensor targets (:class:`twin.rig.RunoutSpec`): one pattern
+  per target, the x and y sensors reading it a quarter turn apart, as
+  harmonic coefficients ``c_h`` per channel (:func:`_runout_coefficients`).
+* **Bias winding**: its flux linkage ``psi_B(I_B)`` from the network as a
+  table, for the bias amplifier's voltage-limited slew (:mod:`twin.sim.parts`).
 * **Sensor chain** (paper 2.3): analog 50 kHz, digital 10 kHz and
   anti-alias 5.6 kHz first-order low-passes in series, driven by the
   relative position as a first-order hold between ticks and integrated
