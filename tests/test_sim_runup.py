@@ -56,6 +56,28 @@ def test_runup_critical_speeds_lie_where_the_campbell_diagram_puts_them(runup):
     assert all(c < 6000 or abs(c - camp[2]) / camp[2] < 0.10 for c in found), (found, camp)
 
 
+def _runout_1x_peak_rpm(rig, ps, speed_rpm=600.0):
+    """Speed (rpm) at which the targets' 1x runout moves the rotor most at the upper sensor (linear loop).
+
+    The runout ``c_1`` (rig ``[runout]``, both targets) enters the sensors ahead of
+    the sensor chain ``G``; the relative deflection at the sensor is
+    ``y_sen / G`` of the closed loop at ``f = rpm / 60`` (speed held at
+    ``speed_rpm``: gyroscopics are negligible below 1,500 rpm); forward whirl part.
+    """
+    from twin.closedloop import closed_loop, frequency_response
+    from twin.linear import position_sensor_tf
+    from twin.sim.model import _runout_coefficients
+    cl = closed_loop(rig, ps, speed_rad_s=speed_rpm * np.pi / 30)
+    n_in = [cl.input_labels.index(f"n[{i}]") for i in range(4)]
+    y_sen = [cl.output_labels.index(f"y_sen[{i}]") for i in range(4)]
+    c1 = _runout_coefficients(rig.runout)[:, 0]
+    G = position_sensor_tf(rig.sensors)
+    rpm = np.arange(200.0, 1600.0, 10.0)
+    H = frequency_response(cl, rpm / 60, y_sen, n_in)
+    amp = [abs(0.5 * (d[0] + 1j * d[1])) for d in (H[:, :, k] @ c1 for k in range(len(rpm)))]
+    return float(rpm[int(np.argmax(amp))])
+
+
 def test_runup_critical_speeds_match_the_closed_loop_campbell_diagram(runup):
     """Against the Campbell diagram of the controlled rig (plant + the run-up's controller schedule).
 
@@ -63,7 +85,11 @@ def test_runup_critical_speeds_match_the_closed_loop_campbell_diagram(runup):
     closed-loop crossing: the low-speed modes are heavily damped by the PID
     (zeta ~ 0.1-0.3), which moves the peak of an unbalance response (force ~
     Omega^2) above the crossing by 1/sqrt(1 - 2 zeta^2), up to ~10 %, and the
-    300 s ramp passes them fast relative to their build-up.
+    300 s ramp passes them fast relative to their build-up. One more 1x source
+    is not the unbalance: the targets' 1x runout, which the loop follows with
+    the rotor, most near its low-frequency resonance (~9 Hz, |T| ~ 8 at the
+    upper sensor with the 7.6 A PID): that peak must lie within 20 % of the
+    linear loop's response to the runout (``-T G c_1`` at the upper sensor).
     """
     from firmware_model.params import load_params
     from twin.closedloop import closed_loop_campbell
@@ -76,8 +102,9 @@ def test_runup_critical_speeds_match_the_closed_loop_campbell_diagram(runup):
     amp = runup.sync_amp_m.max(axis=0)
     strongest = max(found, key=lambda c: amp[np.argmin(np.abs(runup.sync_rpm - c))])  # the largest 1x peak
     assert min(abs(strongest - k) / k for k in crit) < 0.05, (found, crit)
+    runout_peak = _runout_1x_peak_rpm(rig, lo)
     for c in found:
-        assert min(abs(c - k) / k for k in crit) < 0.20, (found, crit)
+        assert min(abs(c - k) / k for k in crit + [runout_peak]) < 0.20, (found, crit, runout_peak)
     # in the operating range only the stator's housing-tilt mode meets 1x, near 17,000 rpm (paper Section 4)
     in_range = [k for k in crit if 15000 <= k <= 30000]
     assert len(in_range) == 1 and abs(in_range[0] - 17000) < 500, crit
