@@ -300,6 +300,20 @@ def _bank_ranges(scn: Scenario, dt: float, sw_tick, sw_set, set_bank, nbank: int
     return [(lo_b, hi_b) if hi_b >= lo_b else (0, 0) for lo_b, hi_b in zip(lo, hi)]
 
 
+def _stack_banks(banks):
+    """Concatenate the banks' cell arrays (:func:`_cells`), padding the modal axis to the largest count."""
+    ns = max(bk["lam"].shape[1] for bk in banks)
+    out = {}
+    for key, axis in (("lam", 1), ("bz", 1), ("cz", 2), ("vd", 2), ("w", 1)):
+        parts_ = []
+        for bk in banks:
+            pad = [(0, 0)] * bk[key].ndim
+            pad[axis] = (0, ns - bk["lam"].shape[1])
+            parts_.append(np.pad(bk[key], pad))
+        out[key] = np.concatenate(parts_)
+    return out
+
+
 def _runout_coefficients(ro) -> np.ndarray:
     """``(4, N_HARMONICS)`` complex ``c_h = a_h e^{-j (beta_h + h alpha)}`` of :func:`twin.sim.parts.runout`.
 
@@ -380,18 +394,14 @@ def compile_model(rig: RigSpec, scn: Scenario, *, n_cells_min: int = 1, float_co
     # held remainder f - k_ref dq of the AMB force stays small whichever bias is in force
     banks = []
     for b, (lo, hi) in enumerate(ranges):
-        d_k = (bank_k_ref[b] - k_ref) * sum(
-            (lambda sel: sel.T @ sel)(mech.relative(rig, loc)) for loc in CHANNEL_LOCATION.values())
+        d_k = (bank_k_ref[b] - k_ref) * sum(r.T @ r for r in (mech.relative(rig, loc)
+                                                              for loc in CHANNEL_LOCATION.values()))
         A0 = np.block([[np.zeros((n, n)), np.eye(n)], [-minv @ (mech.K + d_k), -minv @ mech.D]])
         omegas = np.arange(lo, hi + 1) * width
         if lo == 0:
             omegas[0] = 1e-3 * width  # split the degenerate x/y pairs of standstill, well-conditioned V
         banks.append(_cells(A0, A1, B, C, omegas, dt))
-    ns = max(bk["lam"].shape[1] for bk in banks)
-    cells = {key: np.concatenate([np.pad(bk[key], [(0, 0)] + [(0, ns - bk["lam"].shape[1]) if ax == ax_z else (0, 0)
-                                                            for ax in range(1, bk[key].ndim)])
-                                  for bk in banks])
-             for key, ax_z in (("lam", 1), ("bz", 1), ("cz", 2), ("vd", 2), ("w", 1))}
+    cells = _stack_banks(banks)
     bank_n = np.array([hi - lo + 1 for lo, hi in ranges], np.int64)
     bank_first = np.concatenate([[0], np.cumsum(bank_n)[:-1]]).astype(np.int64)
     bank_lo = np.array([lo for lo, _ in ranges], np.int64)
