@@ -78,6 +78,12 @@ def test_bad_reference_rig_key_is_named(tmp_path):
     text = REFERENCE.read_text().replace("delay_s = 14.3e-6", "delay_us = 14.3")
     with pytest.raises(InputError, match=r"sensors\.delay_us: unknown key"):
         load_rig(_write(tmp_path, text))
+    text = REFERENCE.read_text().replace("upper_phases_deg = [306, ", "upper_phases_deg = [")
+    with pytest.raises(InputError, match=r"runout\.upper_phases_deg: 11 values; must have one per harmonic"):
+        load_rig(_write(tmp_path, text))
+    text = REFERENCE.read_text().replace("amplitudes_m = [0.15e-6,", "amplitudes_m = [0.15e-3,")
+    with pytest.raises(InputError, match=r"runout\.amplitudes_m"):
+        load_rig(_write(tmp_path, text))
 
 
 def test_missing_file_is_a_clear_error(tmp_path):
