@@ -1,17 +1,22 @@
 """``twin view`` and ``twin replay``: look at run logs in Rerun.
 
-``twin view LOG`` streams the log's view topics (not the full-rate blocks) into
-a Rerun viewer with the log's blueprint, the log time shown as a duration from
-the start of the run. ``--web`` serves the web viewer instead. ``twin replay
-LOG`` writes a Rerun recording with orbits, the 3D deflection shape, envelopes
-over speed and a Campbell map (see ``twin/runlog/replay.py``).
+``twin view LOG`` sends the log's view layer (``LOG.view.rrd``, see
+``twin/runlog/viewlayer.py``; written by ``twin run``, built here once for
+older logs) to a Rerun viewer: the whole run, decimated so that every peak is
+kept. ``--from/--to`` adds the full-rate data of a window. ``--web`` serves
+the web viewer and prints the address that loads the data. ``twin replay
+LOG`` writes a Rerun recording from the log's 1 kHz view topics with orbits,
+the 3D deflection shape, envelopes over speed and a Campbell map (see
+``twin/runlog/replay.py``).
 
 The raw log also opens without this module: ``rerun RUN.mcap RUN.rbl``.
 """
 from __future__ import annotations
 
 import argparse
+import sys
 import time
+import urllib.parse
 from pathlib import Path
 
 from twin.errors import InputError
@@ -35,13 +40,37 @@ def _window(args) -> tuple[float | None, float | None]:
     return t0, t1
 
 
-def cmd_view(args) -> int:
-    """Open a log in the Rerun viewer (or the web viewer with ``--web``)."""
-    import rerun as rr
+def view_layer_for(path: Path, *, rebuild: bool = False) -> Path:
+    """The log's view layer (``<stem>.view.rrd``), built once if it is missing or older than the log."""
+    from twin.runlog.viewlayer import build_view_layer, view_path
+    from twin.runlog.viewrrd import stored_blueprint_params
 
-    from twin.runlog.blueprint import application_id, make_blueprint
+    out = view_path(path)
+    if (rebuild or not out.exists() or out.stat().st_mtime < path.stat().st_mtime
+            or stored_blueprint_params(out) is None):
+        print(f"building the view layer {out.name} (once per log) ...", file=sys.stderr)
+        build_view_layer(path, out)
+    return out
+
+
+def web_address(web_port: int, grpc_uri: str) -> str:
+    """Address of the web viewer that loads the data from ``grpc_uri`` (not Rerun's welcome screen)."""
+    return f"http://localhost:{web_port}/?url={urllib.parse.quote(grpc_uri, safe='')}"
+
+
+def cmd_view(args) -> int:
+    """Open a log's view layer in the Rerun viewer (or the web viewer with ``--web``).
+
+    The whole run is shown from its view layer (built once beside the log);
+    ``--from/--to`` adds the full-rate data of that window in its own tab.
+    """
+    import rerun as rr
+    import rerun.chunk as rrc
+
+    from twin.runlog.blueprint import application_id
     from twin.runlog.reader import log_info
-    from twin.runlog.replay import useful_chunks, view_stream
+    from twin.runlog.viewblueprint import view_blueprint
+    from twin.runlog.viewrrd import send_full_window, stored_blueprint_params
 
     path = Path(args.log)
     _check_log(path)
@@ -49,23 +78,33 @@ def cmd_view(args) -> int:
     info = log_info(path)
     if not info.complete:
         print(f"note: {path} is incomplete (the run did not finish cleanly); showing what was written")
-    blueprint = make_blueprint(info.channel_objects(), info.limits())
-    rr.init(application_id(path), recording_id=f"{path.stem}-view")
+    rrd = view_layer_for(path, rebuild=args.rebuild)
+    tick = time.perf_counter()
+    extra = []
+    rec = rr.RecordingStream(application_id(path), recording_id=f"{path.stem}-view")
     if args.web:
-        uri = rr.serve_grpc(default_blueprint=blueprint)
-        rr.serve_web_viewer(connect_to=uri, open_browser=not args.no_browser, web_port=args.web_port)
+        uri = rec.serve_grpc(grpc_port=args.grpc_port, server_memory_limit="4GiB")
     else:
-        rr.spawn(default_blueprint=blueprint)
-    rr.send_chunks(useful_chunks(view_stream(path, t_from=t0, t_to=t1, indexed=info.indexed)))
-    rr.send_blueprint(blueprint)
+        rec.spawn(memory_limit="75%")
+    rec.send_chunks(rrc.RrdReader(str(rrd)).stream())
+    if t0 is not None or t1 is not None:
+        print(f"sending the full-rate data of {t0 or 0:g} .. {'the end' if t1 is None else f'{t1:g} s'}",
+              file=sys.stderr)
+        extra.append(send_full_window(rec, path, info, t0, t1))
+    rec.send_blueprint(view_blueprint(stored_blueprint_params(rrd), extra_tabs=extra))
+    rec.flush()
+    print(f"sent {rrd.name} ({rrd.stat().st_size / 1e6:.1f} MB) in {time.perf_counter() - tick:.1f} s",
+          file=sys.stderr)
     if args.web:
-        print(f"serving the web viewer on http://localhost:{args.web_port}  (Ctrl-C to stop)")
+        address = web_address(args.web_port, uri)
+        rr.serve_web_viewer(web_port=args.web_port, open_browser=not args.no_browser, connect_to=uri)
+        print(f"web viewer with the data: {address}  (Ctrl-C to stop)", flush=True)
         try:
             while True:
                 time.sleep(1)
         except KeyboardInterrupt:
             pass
-    rr.disconnect()
+    rec.disconnect()
     return 0
 
 
@@ -94,6 +133,8 @@ def register(subparsers) -> None:
     p.add_argument("log", metavar="LOG", help="run log (.mcap)")
     p.add_argument("--web", action="store_true", help="serve the web viewer instead of the native one")
     p.add_argument("--web-port", type=int, default=9090, help="port of the web viewer (default 9090)")
+    p.add_argument("--grpc-port", type=int, default=None, help="with --web: port of the data server (default 9876)")
+    p.add_argument("--rebuild", action="store_true", help="rebuild the view layer even if it is up to date")
     p.add_argument("--no-browser", action="store_true", help="with --web: do not open a browser")
     p.add_argument("--from", dest="t_from", type=float, default=None, metavar="T", help="start time (s)")
     p.add_argument("--to", dest="t_to", type=float, default=None, metavar="T", help="end time (s)")

@@ -105,7 +105,7 @@ def _cmd_run(args) -> int:
     if args.float_controller:
         stem += ".float"
     paths = {k: out_dir / f"{stem}{ext}" for k, ext in
-             (("mcap", ".mcap"), ("summary", ".summary.json"), ("png", ".envelope.png"))}
+             (("mcap", ".mcap"), ("summary", ".summary.json"), ("png", ".envelope.png"), ("view", ".view.rrd"))}
     existing = [str(p) for p in paths.values() if p.exists()]
     if existing and not args.overwrite:
         raise InputError("command line", "--out", f"{', '.join(existing)} exist; pass --overwrite or another --out")
@@ -128,10 +128,15 @@ def _cmd_run(args) -> int:
         res.summary["log_path"] = str(paths["mcap"])
         res.summary["log_bytes"] = paths["mcap"].stat().st_size
     write_summary(paths["summary"], res.summary)
+    if scn.log != "off":
+        from twin.runlog.viewlayer import build_view_layer
+        build_view_layer(paths["mcap"], paths["view"], summary=res.summary,
+                         progress=(lambda _: None) if args.quiet else None)
     plot_envelopes(res.envelope, res.summary, paths["png"], title=f"{scn.name}: envelopes over speed",
                    sync_rpm=res.sync_rpm, sync_amp=res.sync_amp_m)
     print(format_summary(res.summary))
-    print(f"wrote {paths['summary']}, {paths['png']}" + (f", {paths['mcap']}" if scn.log != "off" else ""))
+    print(f"wrote {paths['summary']}, {paths['png']}"
+          + (f", {paths['mcap']}, {paths['view']}" if scn.log != "off" else ""))
     return 0
 
 

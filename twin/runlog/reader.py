@@ -122,11 +122,12 @@ def log_info(path) -> LogInfo:
     return info
 
 
-def _messages(path, topics: set[str], end_ns: int | None = None):
+def _messages(path, topics: set[str], end_ns: int | None = None, start_ns: int | None = None):
     """Yield ``(topic, log_time, data)`` of ``topics``, in log-time order where indexed."""
     if _indexed(path):
         with open(path, "rb") as f:
-            for _, ch, msg in make_reader(f).iter_messages(topics=sorted(topics), ending_before=end_ns):
+            for _, ch, msg in make_reader(f).iter_messages(topics=sorted(topics), starting_at=start_ns,
+                                                           ending_before=end_ns):
                 yield ch.topic, msg.log_time, msg.data
         return
     ids: dict[int, str] = {}
@@ -135,7 +136,7 @@ def _messages(path, topics: set[str], end_ns: int | None = None):
         if isinstance(rec, Channel):
             ids[rec.id] = rec.topic
         elif isinstance(rec, Message) and ids.get(rec.channel_id) in topics:
-            if end_ns is None or rec.log_time < end_ns:
+            if (end_ns is None or rec.log_time < end_ns) and (start_ns is None or rec.log_time >= start_ns):
                 out.append((rec.log_time, ids[rec.channel_id], rec.data))
     out.sort(key=lambda r: r[0])
     for t, topic, data in out:
@@ -217,3 +218,49 @@ def read_shapes(path):
         x.append(list(s.x_m))
         y.append(list(s.y_m))
     return np.array(ticks, np.int64), np.array(z), np.array(x), np.array(y)
+
+
+#: longest block ``iter_blocks`` expects (10 s at 40 kHz; the simulator appends 0.1 s blocks)
+BLOCK_LOOKBACK_TICKS = 400_000
+
+
+def iter_blocks(path, channels, t_from: float | None = None, t_to: float | None = None):
+    """Read several full-rate channels block by block, in tick order.
+
+    Parameters
+    ----------
+    path : str or Path
+        The ``.mcap`` log.
+    channels : sequence of str
+        Channel names; every ``append`` of the writer logged one block of each.
+    t_from, t_to : float, optional
+        Time window (s from the start of the run), ``[t_from, t_to)``.
+
+    Yields
+    ------
+    first_tick : int
+        Tick of row 0 of the block.
+    arrays : dict of str to ndarray (n, nfields)
+        The block of every channel (SI unit, stored dtype), the same ``n`` for all.
+    """
+    info = log_info(path)
+    missing = [c for c in channels if c not in info.channels]
+    if missing:
+        raise KeyError(f"{path}: no channels {missing}; channels are {sorted(info.channels)}")
+    k0, k1 = _ticks(t_from, info.tick_ns), _ticks(t_to, info.tick_ns)
+    topics = {f"/full/{c}": c for c in channels}
+    # a block is stamped with its first tick: start up to BLOCK_LOOKBACK_TICKS before t_from
+    start_ns = None if k0 is None else max(0, k0 - BLOCK_LOOKBACK_TICKS) * info.tick_ns
+    pending: dict[int, dict[str, np.ndarray]] = {}
+    for topic, _, data in _messages(path, set(topics), None if k1 is None else k1 * info.tick_ns, start_ns):
+        b = schemas.Block.FromString(data)
+        a = np.frombuffer(b.data, np.dtype(b.dtype)).reshape(b.tick_count, b.field_count)
+        row = pending.setdefault(b.first_tick, {})
+        row[topics[topic]] = a
+        if len(row) < len(channels):
+            continue
+        del pending[b.first_tick]
+        lo = 0 if k0 is None else max(0, k0 - b.first_tick)
+        hi = b.tick_count if k1 is None else min(b.tick_count, k1 - b.first_tick)
+        if hi > lo:
+            yield b.first_tick + lo, {c: row[c][lo:hi] for c in channels}

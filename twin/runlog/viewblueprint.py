@@ -1,0 +1,107 @@
+"""Blueprint of a run's view layer: tabs that show a run without configuration.
+
+* **run**: radial deflection at the bearings and at the specimen (um), control
+  currents (A, +-I_B), coil voltages (V), speed (rpm), each with its y range
+  from the data and room at the top for the legend, milestones marked on every
+  plot; state lanes of the limit episodes and the event log below.
+* **orbits**: XY orbits at the upper and lower sensors (um, with rulers, the
+  air gap ring shown when the orbit comes within a third of it), the rotor
+  deflection shape and the speed.
+* **over speed**: peaks over speed and the Campbell map (images with axes).
+* **summary**: the run's Markdown summary, milestones and events.
+* **signals**: sensor positions, current ripple, duty codes, bias current.
+
+Limit series are separate entities: shown by default when within 3x of the
+data's peak, otherwise hidden (one click in the view's entity list shows them).
+"""
+from __future__ import annotations
+
+from twin.runlog.viewlayer import LOCATIONS, TIMELINE
+
+BEARINGS = ("tdb_upper", "amb_upper", "amb_lower", "tdb_lower")
+AXES = ("upper_x", "upper_y", "lower_x", "lower_y")
+
+
+def _plot(name: str, entities, limits, marker: str | None, ranges, visible, *, legend: bool = True):
+    import rerun.blueprint as rrb
+
+    contents = list(entities) + list(limits) + ([f"/markers/{marker}"] if marker else [])
+    overrides = {p: rrb.EntityBehavior(visible=False) for p in limits
+                 if not visible.get(p, visible.get(p.rsplit("/", 1)[0], False))}
+    key = marker
+    axis = rrb.ScalarAxis(range=ranges[key]) if key in ranges else None
+    return rrb.TimeSeriesView(name=name, origin="/", contents=contents, overrides=overrides or None, axis_y=axis,
+                              plot_legend=rrb.PlotLegend(corner="LeftTop", visible=legend))
+
+
+def run_tab(ranges, visible):
+    """The ``run`` tab."""
+    import rerun.blueprint as rrb
+
+    locs = {v[0] for v in LOCATIONS.values()}
+    bear = [b for b in BEARINGS if b in locs]
+    defl = _plot("radial deflection at the bearings [um]", [f"/plot/deflection/{b}" for b in bear],
+                 [f"/limits/deflection/{b}" for b in bear], "bearings", ranges, visible)
+    spec = _plot("radial deflection, specimen [um]", ["/plot/deflection/specimen"], ["/limits/deflection/specimen"],
+                 "specimen", ranges, visible)
+    cur = _plot("control current [A], limit +-I_B", [f"/plot/current/{a}" for a in AXES],
+                ["/limits/current/+I_B", "/limits/current/-I_B"], "current", ranges, visible)
+    volt = _plot("coil voltage [V], limit +-U_max", [f"/plot/voltage/{a}" for a in AXES],
+                 ["/limits/voltage/+U_max", "/limits/voltage/-U_max"], "voltage", ranges, visible)
+    speed = _plot("speed [rpm]", ["/plot/speed"], [], "speed", ranges, visible, legend=False)
+    lanes = rrb.StateTimelineView(name="limit episodes and bias", origin="/states")
+    events = rrb.TextLogView(name="events (episodes: start and end; milestones)", origin="/events")
+    return rrb.Vertical(rrb.Horizontal(defl, spec, column_shares=[3, 2]),
+                        rrb.Horizontal(cur, volt, speed, column_shares=[2, 2, 1]),
+                        rrb.Horizontal(lanes, events, column_shares=[1, 1]),
+                        row_shares=[3, 3, 2], name="run")
+
+
+def orbit_tab(ranges, visible, *, has_shapes: bool):
+    """The ``orbits`` tab."""
+    import rerun.blueprint as rrb
+
+    views = []
+    for side in ("upper", "lower"):
+        hidden = {} if visible.get(f"/orbit/{side}/air_gap") else {f"/orbit/{side}/air_gap":
+                                                                   rrb.EntityBehavior(visible=False)}
+        views.append(rrb.Spatial2DView(name=f"orbit at the {side} sensor [um] (x right, y down)",
+                                       origin=f"/orbit/{side}", overrides=hidden or None,
+                                       rulers=rrb.Rulers(True, name_x="x [um]", name_y="y [um]")))
+    right = []
+    if has_shapes:
+        right.append(rrb.Spatial3DView(name="deflection shape (x, y exaggerated)", origin="/shape"))
+    right.append(_plot("speed [rpm]", ["/plot/speed"], [], "speed", ranges, visible, legend=False))
+    return rrb.Horizontal(*views, rrb.Vertical(*right), name="orbits")
+
+
+def view_blueprint(params: dict, extra_tabs=()):
+    """Blueprint of a view layer (``extra_tabs``, e.g. a full-rate window, go last).
+
+    ``params``: ``ranges`` (y range per plot), ``visible`` (limit entities shown by
+    default), ``has_shapes``, ``has_campbell``; stored in the view layer (``/meta/view``)
+    so that ``twin view`` can add tabs to the same layout.
+    """
+    import rerun.blueprint as rrb
+
+    ranges = {k: tuple(v) for k, v in params["ranges"].items()}
+    visible = params["visible"]
+
+    figs = [rrb.Spatial2DView(name="peaks over speed", origin="/figures/over_speed")]
+    if params["has_campbell"]:
+        figs.append(rrb.Spatial2DView(name="Campbell map", origin="/figures/campbell"))
+    summary = rrb.Horizontal(
+        rrb.TextDocumentView(name="summary", origin="/summary"),
+        rrb.Vertical(rrb.TextLogView(name="milestones", origin="/milestones"),
+                     rrb.TextLogView(name="events", origin="/events")), name="summary")
+    signals = rrb.Grid(
+        _plot("sensor position [um]", [f"/plot/position/{a}" for a in AXES], [], "position", ranges, visible),
+        _plot("current ripple, peak-to-peak in a cycle [A]", [f"/plot/ripple/{a}" for a in AXES], [], "ripple",
+              ranges, visible),
+        _plot("duty code [counts]", [f"/plot/duty/{a}" for a in AXES], [], "duty", ranges, visible),
+        _plot("bias current I_B [A]", ["/plot/bias"], [], None, ranges, visible, legend=False),
+        name="signals")
+    tabs = [run_tab(ranges, visible), orbit_tab(ranges, visible, has_shapes=params["has_shapes"]),
+            rrb.Horizontal(*figs, name="over speed"), summary, signals, *extra_tabs]
+    return rrb.Blueprint(rrb.Tabs(*tabs, active_tab=0), rrb.TimePanel(timeline=TIMELINE),
+                         collapse_panels=False)

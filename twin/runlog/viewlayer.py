@@ -1,0 +1,366 @@
+"""The view layer of a run log: what an engineer looks at, small enough for a browser.
+
+``build_view_layer(LOG.mcap)`` reads the full-rate log once, block by block, and
+writes ``LOG.view.rrd`` beside it (a few tens of MB for the 300 s run-up
+instead of 1.7 GB); ``twin run`` does it at the end of every logged run and
+``twin view`` for a log that has none yet. The full-rate log is left as it is.
+
+What the layer holds (time line ``time``, a duration from the start of the run):
+
+* **envelopes** ``/plot/<quantity>/<name>``: for every window of ``W`` ticks
+  (``W`` = the run's ticks / ``TARGET_WINDOWS``, at least 1 ms) the minimum
+  and the maximum sample, each at its own tick, in time order (an
+  oscilloscope's peak detect). Every extreme of the full-rate log is in it
+  exactly, and with Rerun's ``MinMax`` aggregation no zoom level averages
+  a peak away. Radial deflection ``sqrt(x^2 + y^2)`` at the five rotor
+  locations (um), sensor positions (um), control currents (A), coil voltages
+  (V), current ripple (A), duty codes; each entity carries its ``unit``.
+* **limits** ``/limits/...``: air gaps (um), ``+-I_B`` (A), ``+-U_max`` (V) as
+  separate series, so that the y range follows the data.
+* ``/plot/speed`` (rpm, the last sample of each window) and ``/plot/bias``.
+* **orbits** ``/orbit/{upper,lower}/trace`` (um): every 0.1 s the last two
+  revolutions (5 ms .. 0.2 s) at the sensors, at most 200 points each;
+  ``/orbit/*/air_gap`` the AMB air gap as a ring.
+* **shapes** ``/shape/rotor``: rotor deflection along the shaft at 10 Hz (3D,
+  x and y exaggerated).
+* **events** ``/events`` (text log, limit episodes once at their start and
+  once at their end, see :mod:`twin.runlog.episodes`), ``/milestones`` (text
+  log), ``/states/...`` (state lanes) and ``/markers/<plot>`` (a point per
+  milestone at the top of each time plot).
+* **summary** ``/summary`` (Markdown) and ``/figures/{over_speed,campbell}``
+  (images with axes: peaks over speed and the Campbell map).
+"""
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from twin.runlog.episodes import HOLD_S, EpisodeTracker, Milestone, crossing_tick, fault_windows
+from twin.runlog.reader import iter_blocks, log_info, read_events, read_shapes
+
+TIMELINE = "time"
+#: windows per run: 2 samples each per series; ~40,000 points per plotted line
+TARGET_WINDOWS = 20_000
+MIN_WINDOW_TICKS = 40
+ORBIT_EVERY_S = 0.1
+ORBIT_POINTS = 200
+SHAPE_RATE_HZ = 10.0
+CAMPBELL_DECIMATION = 10
+
+#: the rotor locations of the logged deflection nodes (paper node numbers)
+LOCATIONS = {2: ("tdb_upper", "TDB upper"), 3: ("amb_upper", "AMB upper"), 6: ("amb_lower", "AMB lower"),
+             8: ("tdb_lower", "TDB lower"), 9: ("specimen", "specimen")}
+SUMMARY_KEYS = {2: "node2_touchdown_upper", 3: "node3_amb_upper", 6: "node6_amb_lower",
+                8: "node8_touchdown_lower", 9: "node9_specimen"}
+AXES = ("upper_x", "upper_y", "lower_x", "lower_y")
+AXIS_NAMES = ("upper x", "upper y", "lower x", "lower y")
+NEEDED = ("deflection", "sensor_position", "control_current", "coil_voltage", "current_ripple", "duty",
+          "speed", "bias_current")
+
+
+@dataclass(frozen=True)
+class Quantity:
+    """A plotted quantity: entity group, title, unit and how its columns come from a block."""
+
+    key: str          # entity group: /plot/<key>/<name>
+    title: str
+    unit: str
+    names: tuple[str, ...]
+    labels: tuple[str, ...]
+
+
+QUANTITIES = (
+    Quantity("deflection", "radial deflection", "um", tuple(v[0] for v in LOCATIONS.values()),
+             tuple(v[1] for v in LOCATIONS.values())),
+    Quantity("position", "sensor position", "um", AXES, AXIS_NAMES),
+    Quantity("current", "control current", "A", AXES, AXIS_NAMES),
+    Quantity("voltage", "coil voltage", "V", AXES, AXIS_NAMES),
+    Quantity("ripple", "current ripple (peak-to-peak in a cycle)", "A", AXES, AXIS_NAMES),
+    Quantity("duty", "duty code", "counts", AXES, AXIS_NAMES),
+)
+
+
+def view_path(log_path) -> Path:
+    """``<stem>.view.rrd`` beside the log."""
+    p = Path(log_path)
+    return p.with_name(p.stem + ".view.rrd")
+
+
+def _progress(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+@dataclass
+class ViewData:
+    """Everything the view layer shows, computed from one pass over the log (SI unless named)."""
+
+    tick_s: float
+    window_ticks: int
+    node_ids: tuple[int, ...]
+    #: per quantity key: ticks (nw, 2, ncol) and values (nw, 2, ncol) of [min-or-max first, second]
+    env_ticks: dict = field(default_factory=dict)
+    env_values: dict = field(default_factory=dict)
+    speed_ticks: np.ndarray | None = None
+    speed_rpm: np.ndarray | None = None
+    bias_ticks: list = field(default_factory=list)
+    bias_a: list = field(default_factory=list)
+    orbit_ticks: list = field(default_factory=list)
+    orbits: dict = field(default_factory=lambda: {"upper": [], "lower": []})   # (npts, 2) m
+    campbell_x: list = field(default_factory=list)
+    campbell_speed: list = field(default_factory=list)
+    episodes: list = field(default_factory=list)
+    milestones: list = field(default_factory=list)
+    end_tick: int = 0
+
+
+class _Collector:
+    """Consumes full-rate blocks in tick order and keeps the decimated view data."""
+
+    def __init__(self, tick_s: float, window: int, node_ids, gaps_m, duty_max: int):
+        self.d = ViewData(tick_s=tick_s, window_ticks=window, node_ids=tuple(node_ids))
+        self.w = window
+        self.gaps = np.array([gaps_m[n] for n in node_ids])
+        self.duty_max = duty_max
+        self.carry: dict[str, np.ndarray] | None = None
+        self.carry_tick = 0
+        self.parts: dict[str, list] = {q.key: [] for q in QUANTITIES}
+        self.speed_parts: list = []
+        hold = int(round(HOLD_S / tick_s))
+        self.volt = EpisodeTracker("voltage_limit", AXIS_NAMES, hold)
+        self.curr = EpisodeTracker("current_limit", AXIS_NAMES, hold)
+        self.touch = EpisodeTracker("touchdown_contact", [LOCATIONS[n][1] for n in node_ids], hold)
+        self.orbit_every = max(1, int(round(ORBIT_EVERY_S / tick_s)))
+        self.orbit_max = int(round(0.2 / tick_s))
+        self.tail = np.zeros((0, 4))
+        self.tail_tick = 0
+        self.next_orbit = self.orbit_every
+        self.last_bias = None
+
+    def add(self, first_tick: int, arrays: dict) -> None:
+        if self.carry is not None and len(self.carry["speed"]):
+            arrays = {k: np.concatenate([self.carry[k], arrays[k]]) for k in arrays}
+            first_tick = self.carry_tick
+        n = len(arrays["speed"]) // self.w * self.w
+        if n:
+            self._process(first_tick, {k: v[:n] for k, v in arrays.items()}, self.w)
+        self.carry = {k: v[n:] for k, v in arrays.items()}
+        self.carry_tick = first_tick + n
+
+    def finish(self) -> ViewData:
+        c = self.carry
+        if c is not None and len(c["speed"]):
+            self._process(self.carry_tick, c, len(c["speed"]))
+        d = self.d
+        for q in QUANTITIES:
+            if self.parts[q.key]:
+                d.env_ticks[q.key] = np.concatenate([p[0] for p in self.parts[q.key]])
+                d.env_values[q.key] = np.concatenate([p[1] for p in self.parts[q.key]])
+        if self.speed_parts:
+            d.speed_ticks = np.concatenate([p[0] for p in self.speed_parts])
+            d.speed_rpm = np.concatenate([p[1] for p in self.speed_parts])
+        d.episodes = self.volt.finish() + self.curr.finish() + self.touch.finish()
+        return d
+
+    def _columns(self, a: dict) -> dict[str, np.ndarray]:
+        defl = a["deflection"].astype(np.float64)
+        radial = np.hypot(defl[:, 0::2], defl[:, 1::2])
+        return {"deflection": radial * 1e6, "position": a["sensor_position"] * 1e6,
+                "current": a["control_current"].astype(np.float64), "voltage": a["coil_voltage"].astype(np.float64),
+                "ripple": a["current_ripple"].astype(np.float64), "duty": a["duty"].astype(np.float64)}
+
+    def _process(self, tick0: int, a: dict, w: int) -> None:
+        n = len(a["speed"])
+        nw = n // w
+        cols = self._columns(a)
+        base = tick0 + np.arange(nw)[:, None] * w
+        for key, v in cols.items():
+            r = v.reshape(nw, w, -1)
+            imin, imax = r.argmin(axis=1), r.argmax(axis=1)
+            vmin = np.take_along_axis(r, imin[:, None, :], 1)[:, 0]
+            vmax = np.take_along_axis(r, imax[:, None, :], 1)[:, 0]
+            first = imin <= imax
+            t = np.stack([np.where(first, imin, imax), np.where(first, imax, imin)], 1) + base[:, :, None]
+            val = np.stack([np.where(first, vmin, vmax), np.where(first, vmax, vmin)], 1)
+            self.parts[key].append((t.astype(np.int64), val))
+        omega = a["speed"][:, 0].astype(np.float64)
+        self.speed_parts.append((tick0 + np.arange(nw) * w + w - 1, omega[w - 1::w][:nw] * 60 / (2 * np.pi)))
+        # bias current: only where it changes
+        bias = a["bias_current"][:, 0].astype(np.float64)
+        changes = np.flatnonzero(np.diff(bias)) + 1
+        if self.last_bias is None or bias[0] != self.last_bias:
+            changes = np.concatenate([[0], changes])
+        for k in changes:
+            self.d.bias_ticks.append(tick0 + int(k))
+            self.d.bias_a.append(float(bias[k]))
+        self.last_bias = float(bias[-1])
+        # episodes
+        duty = a["duty"]
+        self.volt.add(tick0, np.abs(duty) >= self.duty_max, a["coil_voltage"])
+        ic = a["control_current"]
+        self.curr.add(tick0, np.abs(ic) > np.abs(bias)[:, None], ic)
+        rad = cols["deflection"] * 1e-6
+        self.touch.add(tick0, rad >= self.gaps[None, :], rad)
+        # Campbell input: block means of the upper x sensor (the STFT needs far less than 40 kHz)
+        q = CAMPBELL_DECIMATION
+        m = n // q * q
+        self.d.campbell_x.append(a["sensor_position"][:m, 0].astype(np.float64).reshape(-1, q).mean(1))
+        self.d.campbell_speed.append(omega[:m].reshape(-1, q).mean(1))
+        self._orbits(tick0, a["sensor_position"].astype(np.float64), omega)
+        self.d.end_tick = tick0 + n
+
+    def _orbits(self, tick0: int, pos: np.ndarray, omega: np.ndarray) -> None:
+        buf = np.concatenate([self.tail, pos])
+        buf0 = tick0 - len(self.tail)
+        end = tick0 + len(pos)
+        while self.next_orbit <= end:
+            t = self.next_orbit
+            w = abs(omega[min(t - tick0, len(omega)) - 1]) if t > tick0 else abs(omega[0])
+            rev = 2 * np.pi / w / self.d.tick_s if w > 0 else math.inf
+            length = int(min(max(2 * rev, 0.005 / self.d.tick_s), self.orbit_max))
+            seg = buf[max(0, t - length - buf0):t - buf0]
+            step = max(1, len(seg) // ORBIT_POINTS)
+            seg = seg[::step]
+            self.d.orbit_ticks.append(t)
+            self.d.orbits["upper"].append(seg[:, 0:2].copy())
+            self.d.orbits["lower"].append(seg[:, 2:4].copy())
+            self.next_orbit += self.orbit_every
+        self.tail = buf[-self.orbit_max:]
+
+
+def _window_ticks(info) -> int:
+    ticks = int(info.metadata.get("twin.run.end", {}).get("ticks", 0) or 0)
+    if not ticks:
+        return MIN_WINDOW_TICKS
+    return max(MIN_WINDOW_TICKS, int(math.ceil(ticks / TARGET_WINDOWS / MIN_WINDOW_TICKS)) * MIN_WINDOW_TICKS)
+
+
+def collect(path, *, summary: dict | None = None, progress: Callable[[str], None] = _progress) -> ViewData:
+    """Read a log once and return its :class:`ViewData` (envelopes, orbits, episodes, milestones)."""
+    from firmware_model.formats import DUTY_MAX
+    from twin.runlog.channels import AIR_GAP_M, DEFLECTION_NODES
+
+    info = log_info(path)
+    missing = [c for c in NEEDED if c not in info.channels]
+    if missing:
+        raise ValueError(f"{path}: the view layer needs channels {missing}, which the log does not have")
+    tick_s = info.tick_ns * 1e-9
+    gaps = dict(AIR_GAP_M)
+    for n, key in SUMMARY_KEYS.items():
+        if summary and key in summary.get("limits_m", {}):
+            gaps[n] = float(summary["limits_m"][key])
+    col = _Collector(tick_s, _window_ticks(info), DEFLECTION_NODES, gaps, DUTY_MAX)
+    t0 = time.perf_counter()
+    last = t0
+    for first, arrays in iter_blocks(path, NEEDED):
+        col.add(first, arrays)
+        now = time.perf_counter()
+        if now - last > 2.0:
+            last = now
+            progress(f"  view layer: {first * tick_s:7.1f} s of the run read ({now - t0:.0f} s)")
+    d = col.finish()
+    d.campbell_x = np.concatenate(d.campbell_x) if d.campbell_x else np.zeros(0)
+    d.campbell_speed = np.concatenate(d.campbell_speed) if d.campbell_speed else np.zeros(0)
+    events = read_events(path)
+    hold = int(round(HOLD_S / tick_s))
+    fx = EpisodeTracker("fixed_point_overflow", ["firmware"], hold)
+    ov = [e for e in events if e["kind"] == "fixed_point_overflow"]
+    fx.add_ticks(0, [e["tick"] for e in ov], [e["value"] for e in ov])
+    d.episodes = sorted(d.episodes + fx.finish(), key=lambda e: (e.start_tick, e.kind, e.where))
+    d.milestones = _milestones(d, events, info, summary)
+    return d
+
+
+def _milestones(d: ViewData, events: list, info, summary: dict | None) -> list[Milestone]:
+    tick_s = d.tick_s
+    out: list[Milestone] = []
+    steps = [e for e in events if e["kind"] == "scenario_step"]
+    for e in steps:
+        out.append(Milestone(e["tick"], "controller switch", e["text"] + _at_speed(d, e["tick"])))
+    for k in range(1, len(d.bias_ticks)):
+        t = d.bias_ticks[k]
+        if any(abs(t - e["tick"]) <= 40 for e in steps):
+            continue  # said by the switch
+        out.append(Milestone(t, "bias change", f"I_B {d.bias_a[k - 1]:g} A -> {d.bias_a[k]:g} A"
+                             + _at_speed(d, t)))
+    for c in (summary or {}).get("critical_speeds_rpm", []):
+        if d.speed_ticks is not None:
+            t = crossing_tick(d.speed_ticks, d.speed_rpm, c)
+            if t is not None:
+                out.append(Milestone(t, "critical speed", f"passing the critical speed {c:.0f} rpm "
+                                                          "(peak of the 1x response)"))
+    touch = [e for e in d.episodes if e.kind == "touchdown_contact"]
+    contacts = [e for e in events if e["kind"] == "touchdown_contact"]
+    if contacts:
+        out.append(Milestone(contacts[0]["tick"], "first touchdown", contacts[0]["text"]
+                             + _at_speed(d, contacts[0]["tick"])))
+    elif touch:
+        out.append(Milestone(touch[0].start_tick, "first touchdown",
+                             f"deflection at the clearance at {touch[0].where}" + _at_speed(d, touch[0].start_tick)))
+    faults = [e for e in events if e["kind"] == "fault"]
+    name = info.metadata.get("twin.run", {}).get("scenario", "")
+    toml = next((v.decode(errors="replace") for k, v in info.attachments.items()
+                 if k.endswith(".toml") and k.startswith(name)), None) if name else None
+    windows = fault_windows(toml)
+    for k, e in enumerate(faults):
+        out.append(Milestone(e["tick"], "fault start", e["text"]))
+        if k < len(windows) and math.isfinite(windows[k][2]):
+            t1 = e["tick"] + int(round(windows[k][2] / tick_s))
+            if t1 <= d.end_tick:
+                out.append(Milestone(t1, "fault end", e["text"].replace(" starts", " ends")))
+    out.sort(key=lambda m: m.tick)
+    return out
+
+
+def _at_speed(d: ViewData, tick: int) -> str:
+    if d.speed_ticks is None or not len(d.speed_ticks):
+        return ""
+    rpm = float(np.interp(tick, d.speed_ticks, d.speed_rpm))
+    return f" (at {tick * d.tick_s:.2f} s, {rpm:.0f} rpm)"
+
+
+def load_summary(log_path) -> dict | None:
+    """The run's ``<stem>.summary.json`` beside the log, if there is one."""
+    p = Path(log_path)
+    s = p.with_name(p.stem + ".summary.json")
+    if not s.exists():
+        return None
+    try:
+        return json.loads(s.read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def build_view_layer(path, out=None, *, summary: dict | None = None,
+                     progress: Callable[[str], None] | None = None) -> Path:
+    """Read ``path`` (a run log) and write its view layer (``<stem>.view.rrd``); return its path.
+
+    ``summary`` is the run summary (the ``twin run`` dict); by default the
+    ``<stem>.summary.json`` beside the log. The file is written to a temporary
+    name and renamed when complete.
+    """
+    from twin.runlog.viewrrd import write_rrd
+
+    progress = progress or _progress
+    path = Path(path)
+    out = Path(out) if out is not None else view_path(path)
+    summary = summary if summary is not None else load_summary(path)
+    t0 = time.perf_counter()
+    d = collect(path, summary=summary, progress=progress)
+    info = log_info(path)
+    shapes = read_shapes(path)
+    tmp = out.with_name(out.name + ".part")
+    try:
+        write_rrd(tmp, path, info, d, shapes, summary)
+        tmp.replace(out)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+    progress(f"wrote {out} ({out.stat().st_size / 1e6:.1f} MB) in {time.perf_counter() - t0:.1f} s")
+    return out

@@ -1,0 +1,166 @@
+"""The view layer's summary panel (Markdown) and its figures over speed (PNG with axes).
+
+Rerun plots against one time line at a time, so quantities over *speed* are
+drawn here with matplotlib and logged as images: they need no time-line
+switch and keep their axes. Peaks come from the view layer's min/max
+envelopes, which hold every extreme of the full-rate log.
+"""
+from __future__ import annotations
+
+import io
+
+import numpy as np
+
+from twin.runlog.episodes import EPISODE_TEXT
+from twin.runlog.viewlayer import LOCATIONS, ViewData
+
+SPEED_BIN_RPM = 100.0
+
+
+def _peaks(d: ViewData, key: str) -> np.ndarray:
+    """Largest |value| per column over the run."""
+    return np.max(np.abs(d.env_values[key]), axis=(0, 1))
+
+
+def summary_markdown(info, d: ViewData, summary: dict | None) -> str:
+    """Markdown of the run: scenario, verdict, peaks vs limits, critical speeds, switches, episodes."""
+    from twin.runlog.viewrrd import _gaps
+
+    run = info.metadata.get("twin.run", {})
+    ts = d.tick_s
+    lines = [f"# {run.get('scenario', 'run')}"]
+    dur = d.end_tick * ts
+    lines.append(f"rig **{run.get('rig', '?')}**, seed {run.get('seed', '?')}, {dur:.2f} s simulated"
+                 + ("" if info.complete else " — **log incomplete** (the run did not finish cleanly)"))
+    defl = _peaks(d, "deflection")
+    gaps = _gaps(d, summary)
+    over = [LOCATIONS[n][1] for n, p, g in zip(d.node_ids, defl * 1e-6, gaps) if p >= g]
+    if summary is not None:
+        ok = summary.get("within_limits")
+        verdict = "**within all limits**" if ok else "**NOT within the limits**"
+        if summary.get("aborted_at_s") is not None:
+            verdict += f" — run stopped at {summary['aborted_at_s']:.3f} s"
+    else:
+        verdict = "**within the clearances**" if not over else "**beyond a clearance**: " + ", ".join(over)
+        verdict += " (no summary file: verdict from the deflections only)"
+    lines += ["", f"Verdict: {verdict}", "", "| location | peak radial deflection (um) | clearance (um) | use |",
+              "|---|---:|---:|---:|"]
+    for n, p, g in zip(d.node_ids, defl, gaps):
+        lines.append(f"| {LOCATIONS[n][1]} | {p:.1f} | {g * 1e6:.0f} | {p / (g * 1e6):.0%} |")
+    ic = _peaks(d, "current")
+    u = _peaks(d, "voltage")
+    ib = ", ".join(f"{b:g}" for b in sorted(set(d.bias_a))) or "?"
+    lines += ["", "| axis | peak abs I_c (A) | peak abs U (V) |", "|---|---:|---:|"]
+    for k, name in enumerate(("upper x", "upper y", "lower x", "lower y")):
+        lines.append(f"| {name} | {ic[k]:.3f} | {u[k]:.2f} |")
+    lines.append(f"\nI_B: {ib} A")
+    crit = (summary or {}).get("critical_speeds_rpm")
+    lines.append("\n**Critical speeds** (peaks of the 1x response): "
+                 + (", ".join(f"{c:.0f} rpm" for c in crit) if crit else
+                    ("none found" if summary is not None else "not known (no summary file)")))
+    lines.append("\n**Milestones**\n")
+    lines += [f"- {m.tick * ts:.3f} s — {m.kind}: {m.text}" for m in d.milestones] or ["- none"]
+    lines.append("\n**Limit episodes** (gaps under 50 ms merged)\n")
+    kinds: dict[str, list] = {}
+    for ep in d.episodes:
+        kinds.setdefault(ep.kind, []).append(ep)
+    for kind, eps in kinds.items():
+        total = sum(e.end_tick - e.start_tick for e in eps) * ts
+        lines.append(f"- {EPISODE_TEXT[kind][0]}: {len(eps)} episodes, {total:.2f} s in all, first at "
+                     f"{eps[0].start_tick * ts:.2f} s")
+    if not kinds:
+        lines.append("- none")
+    return "\n".join(lines) + "\n"
+
+
+def _png(fig) -> bytes:
+    import matplotlib.pyplot as plt
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png")
+    plt.close(fig)
+    return buf.getvalue()
+
+
+def _figure(nrows: int, height: float):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt.subplots(nrows, 1, figsize=(9, height), dpi=100, sharex=True, squeeze=False)
+
+
+def over_speed(d: ViewData, key: str):
+    """Peak |value| per ``SPEED_BIN_RPM`` speed bin: ``(bin centres rpm (nb,), peaks (nb, ncol))``."""
+    t = d.env_ticks[key]
+    v = np.abs(d.env_values[key])
+    rpm = np.interp(t, d.speed_ticks, d.speed_rpm)  # (nw, 2, ncol): every sample at its own tick
+    b = np.floor(rpm / SPEED_BIN_RPM).astype(np.int64)
+    nb = int(b.max()) + 1
+    out = np.full((nb, v.shape[-1]), np.nan)
+    for j in range(v.shape[-1]):
+        np.fmax.at(out[:, j], b[..., j].ravel(), v[..., j].ravel())
+    keep = ~np.isnan(out[:, 0])
+    return (np.arange(nb)[keep] + 0.5) * SPEED_BIN_RPM, out[keep]
+
+
+def figure_over_speed(d: ViewData, summary: dict | None) -> bytes:
+    """PNG: peak radial deflection (bearings, specimen) and peak |I_c| over speed, critical speeds dashed."""
+    from twin.runlog.viewrrd import _gaps
+
+    fig, axs = _figure(3, 8.2)
+    axs = axs[:, 0]
+    rpm, defl = over_speed(d, "deflection")
+    gaps = _gaps(d, summary)
+    for j, n in enumerate(d.node_ids):
+        ax = axs[0] if LOCATIONS[n][0] != "specimen" else axs[1]
+        line, = ax.plot(rpm, defl[:, j], lw=0.9, label=f"{LOCATIONS[n][1]} (gap {gaps[j] * 1e6:.0f} um)")
+        if gaps[j] * 1e6 < 3 * np.max(defl[:, j]):
+            ax.axhline(gaps[j] * 1e6, color=line.get_color(), ls=":", lw=0.9)
+    axs[0].set_ylabel("peak radial\ndeflection (um)")
+    axs[1].set_ylabel("specimen peak\ndeflection (um)")
+    rpm_i, ic = over_speed(d, "current")
+    for k, name in enumerate(("upper x", "upper y", "lower x", "lower y")):
+        axs[2].plot(rpm_i, ic[:, k], lw=0.9, label=name)
+    axs[2].set_ylabel("peak |I_c| (A)")
+    for c in (summary or {}).get("critical_speeds_rpm", []):
+        for ax in axs:
+            ax.axvline(c, color="0.5", lw=0.8, ls="--")
+    axs[-1].set_xlabel("spin speed (rpm); dashed: critical speeds (1x response peaks); dotted: gaps")
+    for ax in axs:
+        ax.set_ylim(bottom=0)
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=7, ncol=3, loc="upper left", bbox_to_anchor=(0.0, 1.0), framealpha=0.8)
+        ax.margins(x=0.01)
+    axs[0].set_title("peaks over speed (from the full-rate extremes, 100 rpm bins)")
+    fig.tight_layout()
+    return _png(fig)
+
+
+def figure_campbell(d: ViewData, *, fmax_hz: float = 1000.0) -> bytes | None:
+    """PNG: Campbell map (STFT magnitude of the upper x sensor, dB) over speed with the 1x and 2x orders."""
+    from twin.runlog.replay import _stft_campbell
+    from twin.runlog.viewlayer import CAMPBELL_DECIMATION
+
+    x = d.campbell_x
+    if len(x) < 4096:
+        return None
+    fs = 1.0 / (d.tick_s * CAMPBELL_DECIMATION)
+    db, freq, edges = _stft_campbell(x, d.campbell_speed, fs, fmax_hz=fmax_hz)
+    fig, axs = _figure(1, 4.6)
+    ax = axs[0, 0]
+    top = float(np.max(db))
+    im = ax.imshow(db, origin="lower", aspect="auto", cmap="viridis", vmin=top - 60, vmax=top,
+                   extent=(edges[0], edges[-1], freq[0], freq[-1]))
+    rpm = np.linspace(edges[0], edges[-1], 50)
+    for order, col in ((1, "w"), (2, "orange")):
+        ax.plot(rpm, order * rpm / 60, color=col, lw=0.9, ls="--", label=f"{order}x")
+    ax.set_ylim(freq[0], freq[-1])
+    ax.set_xlabel("spin speed (rpm)")
+    ax.set_ylabel("frequency (Hz)")
+    ax.set_title("Campbell map: upper x sensor, STFT magnitude (dB re 1 m)")
+    ax.legend(loc="upper left", fontsize=8)
+    fig.colorbar(im, ax=ax, label="dB")
+    fig.tight_layout()
+    return _png(fig)
+
