@@ -14,9 +14,7 @@ The raw log also opens without this module: ``rerun RUN.mcap RUN.rbl``.
 from __future__ import annotations
 
 import argparse
-import sys
 import time
-import urllib.parse
 from pathlib import Path
 
 from twin.errors import InputError
@@ -40,24 +38,6 @@ def _window(args) -> tuple[float | None, float | None]:
     return t0, t1
 
 
-def view_layer_for(path: Path, *, rebuild: bool = False) -> Path:
-    """The log's view layer (``<stem>.view.rrd``), built once if it is missing or older than the log."""
-    from twin.runlog.viewlayer import build_view_layer, view_path
-    from twin.runlog.viewrrd import stored_blueprint_params
-
-    out = view_path(path)
-    if (rebuild or not out.exists() or out.stat().st_mtime < path.stat().st_mtime
-            or stored_blueprint_params(out) is None):
-        print(f"building the view layer {out.name} (once per log) ...", file=sys.stderr)
-        build_view_layer(path, out)
-    return out
-
-
-def web_address(web_port: int, grpc_uri: str) -> str:
-    """Address of the web viewer that loads the data from ``grpc_uri`` (not Rerun's welcome screen)."""
-    return f"http://localhost:{web_port}/?url={urllib.parse.quote(grpc_uri, safe='')}"
-
-
 def cmd_view(args) -> int:
     """Open a log's view layer in the Rerun viewer (or the web viewer with ``--web``).
 
@@ -65,46 +45,23 @@ def cmd_view(args) -> int:
     ``--from/--to`` adds the full-rate data of that window in its own tab.
     """
     import rerun as rr
-    import rerun.chunk as rrc
 
-    from twin.runlog.blueprint import application_id
-    from twin.runlog.reader import log_info
-    from twin.runlog.viewblueprint import view_blueprint
-    from twin.runlog.viewrrd import send_full_window, stored_blueprint_params
+    from twin.runlog.viewer import open_view, web_address
 
     path = Path(args.log)
     _check_log(path)
     t0, t1 = _window(args)
-    info = log_info(path)
-    if not info.complete:
-        print(f"note: {path} is incomplete (the run did not finish cleanly); showing what was written")
-    rrd = view_layer_for(path, rebuild=args.rebuild)
-    tick = time.perf_counter()
-    extra = []
-    rec = rr.RecordingStream(application_id(path), recording_id=f"{path.stem}-view")
+    session = open_view(path, web=args.web, t_from=t0, t_to=t1, grpc_port=args.grpc_port, rebuild=args.rebuild)
     if args.web:
-        uri = rec.serve_grpc(grpc_port=args.grpc_port, server_memory_limit="4GiB")
-    else:
-        rec.spawn(memory_limit="75%")
-    rec.send_chunks(rrc.RrdReader(str(rrd)).stream())
-    if t0 is not None or t1 is not None:
-        print(f"sending the full-rate data of {t0 or 0:g} .. {'the end' if t1 is None else f'{t1:g} s'}",
-              file=sys.stderr)
-        extra.append(send_full_window(rec, path, info, t0, t1))
-    rec.send_blueprint(view_blueprint(stored_blueprint_params(rrd), extra_tabs=extra))
-    rec.flush()
-    print(f"sent {rrd.name} ({rrd.stat().st_size / 1e6:.1f} MB) in {time.perf_counter() - tick:.1f} s",
-          file=sys.stderr)
-    if args.web:
-        address = web_address(args.web_port, uri)
-        rr.serve_web_viewer(web_port=args.web_port, open_browser=not args.no_browser, connect_to=uri)
-        print(f"web viewer with the data: {address}  (Ctrl-C to stop)", flush=True)
+        rr.serve_web_viewer(web_port=args.web_port, open_browser=not args.no_browser, connect_to=session.grpc_uri)
+        print(f"web viewer with the data: {web_address(args.web_port, session.grpc_uri)}  (Ctrl-C to stop)",
+              flush=True)
         try:
             while True:
                 time.sleep(1)
         except KeyboardInterrupt:
             pass
-    rec.disconnect()
+    session.rec.disconnect()
     return 0
 
 

@@ -4,9 +4,11 @@ An **episode** is a stretch of ticks in which a condition holds (the duty code
 at its limit, ``|I_c| > I_B``, a radial deflection at or beyond a clearance, the
 firmware's saturation counters moving), with gaps shorter than ``hold_ticks``
 merged into it. Near a critical speed the PWM duty touches its limit for one
-cycle in every few, and the kernel logs every such start (102,021 of them in
-the 300 s run-up); merged with a 50 ms hold they become a handful of
-episodes, each with its start, end, ticks at the condition and peak value.
+cycle now and then (0.5 % of the ticks of the 300 s run-up, in single ticks
+spread over minutes), and the kernel logs every such start (102,021 of them);
+merged with a 0.5 s hold they become 105 episodes on the four axes (757 to
+930 per axis with a 50 ms hold, 19 to 38 with 0.5 s), each with its start,
+end, ticks at the condition and peak value.
 
 A **milestone** is a moment that structures a run: controller switch, bias
 change, passage of a critical speed, first touchdown, fault start and end.
@@ -19,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 #: gaps shorter than this (s) do not end an episode
-HOLD_S = 0.05
+HOLD_S = 0.5
 
 
 @dataclass
@@ -132,9 +134,14 @@ def episode_lines(ep: Episode, tick_s: float) -> tuple[str, str]:
     what, unit, scale = EPISODE_TEXT[ep.kind]
     dur = (ep.end_tick - ep.start_tick) * tick_s
     start = f"{ep.where}: {what} starts"
-    end = (f"{ep.where}: {what} ends after {dur * 1e3:.1f} ms ({ep.ticks_on} ticks at the condition, "
-           f"peak {ep.peak * scale:.3g} {unit})")
+    share = ep.ticks_on / max(1, ep.end_tick - ep.start_tick)
+    end = (f"{ep.where}: {what} ends after {_duration(dur)} ({ep.ticks_on} ticks at the condition, {share:.1%} "
+           f"of the episode; peak {ep.peak * scale:.3g} {unit})")
     return start, end
+
+
+def _duration(t_s: float) -> str:
+    return f"{t_s * 1e3:.1f} ms" if t_s < 1 else f"{t_s:.2f} s"
 
 
 def fault_windows(scenario_toml: str | None) -> list[tuple[str, float, float]]:

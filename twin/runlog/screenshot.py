@@ -1,18 +1,22 @@
-"""Screenshot of a run log in Rerun's web viewer, taken with headless Chromium.
+"""Screenshots of a run log in Rerun's web viewer, taken with headless Chromium, timed, with its memory.
 
 Usage::
 
-    python -m twin.runlog.screenshot LOG.mcap --out shot.png [--wait 30] [--size 1600x1000]
+    python -m twin.runlog.screenshot LOG.mcap --view --out DIR [--wait 60]   # twin view LOG --web, every tab
+    python -m twin.runlog.screenshot LOG.mcap --out shot.png                 # the MCAP opened directly
+    python -m twin.runlog.screenshot LOG.rrd --out shot.png                  # a twin replay recording
 
-Serves Rerun's web viewer (``rerun --serve-web``) and the log's directory over
-HTTP (with a CORS header), opens the viewer in headless Chromium (Debian's
-``chromium``) with ``?url=<LOG.mcap>&url=<LOG.rbl>``, so the viewer's own MCAP
-importer reads the file exactly as a user opening it would, and saves a PNG
-after ``--wait`` seconds through the DevTools protocol (a minimal websocket
-client from the standard library, no extra dependency). A check for a person
-to run: look at the PNG to see the plots are there. Rendering is software
-(SwiftShader), so allow a minute or more on a busy machine. Every process it
-starts is stopped by its pid at the end.
+``--view`` does what ``twin view LOG --web`` does (same code, :mod:`twin.runlog.viewer`),
+opens the printed address in headless Chromium (Debian's ``chromium``), waits until
+the page is stable (two equal screenshots in a row), then makes each tab active in
+turn and saves its PNG. Without ``--view`` it serves Rerun's web viewer
+(``rerun --serve-web``) and the file's directory over HTTP (with a CORS header) and
+opens ``?url=<file>`` (plus ``<LOG.rbl>``), so the viewer's own importer reads the
+file exactly as a user opening it would. Both print a JSON report: seconds to a
+stable page and the browser's peak memory (PSS of all its processes). The
+DevTools protocol is spoken by a minimal websocket client from the standard
+library. Rendering is software (SwiftShader). Every process it starts is stopped
+by its pid at the end.
 """
 from __future__ import annotations
 
@@ -135,73 +139,218 @@ class _CorsHandler(http.server.SimpleHTTPRequestHandler):
         pass
 
 
-def screenshot(log: Path, out: Path, *, wait_s: float = 60.0, width: int = 1600, height: int = 1000,
-               chromium: str = "chromium", rerun: str | None = None) -> Path:
-    """Save a PNG of ``log`` (and its ``.rbl``) in Rerun's web viewer; return ``out``."""
+def _children(root: int) -> list[int]:
+    """``root`` and every process below it (from ``/proc``)."""
+    parent = {}
+    for d in os.listdir("/proc"):
+        if d.isdigit():
+            try:
+                with open(f"/proc/{d}/stat") as f:
+                    parent[int(d)] = int(f.read().rsplit(")", 1)[1].split()[1])
+            except (OSError, IndexError, ValueError):
+                pass
+    out, todo = [], [root]
+    while todo:
+        p = todo.pop()
+        out.append(p)
+        todo += [c for c, pp in parent.items() if pp == p]
+    return out
+
+
+def tree_memory_mb(root: int) -> float:
+    """Proportional set size (MB) of process ``root`` and its children: the memory they use, shared pages split."""
+    total = 0
+    for pid in _children(root):
+        try:
+            with open(f"/proc/{pid}/smaps_rollup") as f:
+                for line in f:
+                    if line.startswith("Pss:"):
+                        total += int(line.split()[1])
+                        break
+        except OSError:
+            pass
+    return total / 1024
+
+
+class Browser:
+    """Headless Chromium driven through the DevTools protocol; stopped (by pid) on ``close``."""
+
+    def __init__(self, *, width: int = 1600, height: int = 1000, chromium: str = "chromium"):
+        self.profile = tempfile.mkdtemp(prefix="twin-chromium-")
+        cdp_port = _free_port()
+        self.proc = subprocess.Popen([chromium, *CHROMIUM_FLAGS, f"--user-data-dir={self.profile}",
+                                      f"--remote-debugging-port={cdp_port}", f"--window-size={width},{height}",
+                                      "about:blank"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        self.peak_mb = 0.0
+        try:
+            targets = json.loads(_wait_http(f"http://127.0.0.1:{cdp_port}/json/list", 60))
+            page = next(t for t in targets if t.get("type") == "page")
+            self.ws = _WebSocket(page["webSocketDebuggerUrl"])
+            self.ws.call("Emulation.setDeviceMetricsOverride", width=width, height=height, deviceScaleFactor=1,
+                         mobile=False)
+        except BaseException:
+            self.close()
+            raise
+
+    def navigate(self, url: str) -> None:
+        self.ws.call("Page.navigate", url=url)
+
+    def memory_mb(self) -> float:
+        """Memory of the browser now (PSS of all its processes, MB); the peak is kept in ``peak_mb``."""
+        mb = tree_memory_mb(self.proc.pid)
+        self.peak_mb = max(self.peak_mb, mb)
+        return mb
+
+    def png(self) -> bytes:
+        data = base64.b64decode(self.ws.call("Page.captureScreenshot", format="png")["data"])
+        self.memory_mb()
+        return data
+
+    def wait_stable(self, timeout_s: float, *, every_s: float = 2.0, min_s: float = 4.0) -> tuple[bytes, float, bool]:
+        """Wait until two screenshots in a row are equal (the viewer has drawn everything it has).
+
+        Returns the last PNG, the seconds waited and whether it became stable within ``timeout_s``.
+        """
+        t0 = time.perf_counter()
+        time.sleep(min(min_s, timeout_s))
+        last = self.png()
+        while time.perf_counter() - t0 < timeout_s:
+            time.sleep(every_s)
+            now = self.png()
+            if now == last:
+                return now, time.perf_counter() - t0, True
+            last = now
+        return last, time.perf_counter() - t0, False
+
+    def close(self) -> None:
+        try:
+            self.ws.call("Browser.close")
+        except Exception:  # the browser may close the socket first, or never have opened it
+            pass
+        if self.proc.poll() is None:
+            self.proc.terminate()
+            try:
+                self.proc.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+        shutil.rmtree(self.profile, ignore_errors=True)
+
+
+def check_view(log: Path, out_dir: Path, *, budget_s: float = 60.0, width: int = 1600, height: int = 1000,
+               chromium: str = "chromium") -> dict:
+    """The ``twin view LOG --web`` check: load the view layer in headless Chromium, screenshot every tab.
+
+    Times from the start of ``twin view`` (building the view layer first if the
+    log has none, timed separately). Returns a report: seconds to the first
+    stable page, per tab, in all, and the browser's peak memory (MB).
+    """
+    import rerun as rr
+
+    from twin.runlog.viewer import open_view, view_layer_for, web_address
+
+    log = Path(log).resolve()
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    t_build = time.perf_counter()
+    view_layer_for(log)
+    report = {"log": str(log), "build_s": time.perf_counter() - t_build}
+    t0 = time.perf_counter()
+    session = open_view(log, web=True, grpc_port=_free_port())
+    web_port = _free_port()
+    rr.serve_web_viewer(web_port=web_port, open_browser=False, connect_to=session.grpc_uri)
+    report["address"] = web_address(web_port, session.grpc_uri)
+    browser = Browser(width=width, height=height, chromium=chromium)
+    try:
+        browser.navigate(report["address"] + "&renderer=webgl")
+        png, waited, stable = browser.wait_stable(budget_s)
+        report["ready_s"] = time.perf_counter() - t0
+        report["ready_stable"] = stable
+        tabs = []
+        for i, name in enumerate(session.tab_names()):
+            if i:
+                session.show_tab(i)
+                session.rec.flush()
+                png, waited, stable = browser.wait_stable(budget_s, min_s=2.0)
+            shot = out_dir / f"{log.stem}.tab{i}_{name.replace(' ', '_')}.png"
+            shot.write_bytes(png)
+            tabs.append({"tab": name, "png": str(shot), "stable": stable, "s": waited})
+        report["tabs"] = tabs
+        report["all_tabs_s"] = time.perf_counter() - t0
+        report["browser_peak_mb"] = browser.peak_mb
+        report["browser_end_mb"] = browser.memory_mb()
+    finally:
+        browser.close()
+        session.rec.disconnect()
+    return report
+
+
+def check_file(path: Path, out: Path, *, wait_s: float = 60.0, width: int = 1600, height: int = 1000,
+               chromium: str = "chromium", rerun: str | None = None) -> dict:
+    """Open a file (``.mcap`` with its ``.rbl``, or an ``.rrd``) in the web viewer as a user would; one PNG.
+
+    Serves Rerun's web viewer (``rerun --serve-web``) and the file's directory over
+    HTTP; the viewer's own importer reads the file from ``?url=``. Returns the
+    seconds to a stable page (or ``wait_s``), the browser's peak memory (MB) and the PNG.
+    """
     if rerun is None:
         from twin.runlog import rerun_cli
         rerun = rerun_cli()
-    log = Path(log).resolve()
+    log = Path(path).resolve()
     rbl = log.with_suffix(".rbl")
     # an .rrd (e.g. from twin replay) carries its own blueprint
     files = [log.name] + ([rbl.name] if log.suffix == ".mcap" and rbl.exists() else [])
-    web_port, grpc_port, cdp_port = _free_port(), _free_port(), _free_port()
-    procs: list[subprocess.Popen] = []
-    profile = tempfile.mkdtemp(prefix="twin-chromium-")
+    web_port, grpc_port = _free_port(), _free_port()
     files_http = http.server.ThreadingHTTPServer(
         ("127.0.0.1", 0), functools.partial(_CorsHandler, directory=str(log.parent)))
     threading.Thread(target=files_http.serve_forever, daemon=True).start()
+    viewer = subprocess.Popen([rerun, "--serve-web", "--web-viewer-port", str(web_port), "--port", str(grpc_port)],
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    browser = None
     try:
-        procs.append(subprocess.Popen([rerun, "--serve-web", "--web-viewer-port", str(web_port),
-                                       "--port", str(grpc_port)], stdout=subprocess.DEVNULL,
-                                      stderr=subprocess.DEVNULL))
         _wait_http(f"http://127.0.0.1:{web_port}/", 60)
-        procs.append(subprocess.Popen([chromium, *CHROMIUM_FLAGS, f"--user-data-dir={profile}",
-                                       f"--remote-debugging-port={cdp_port}", f"--window-size={width},{height}",
-                                       "about:blank"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
-        targets = json.loads(_wait_http(f"http://127.0.0.1:{cdp_port}/json/list", 60))
-        page = next(t for t in targets if t.get("type") == "page")
-        ws = _WebSocket(page["webSocketDebuggerUrl"])
-        ws.call("Emulation.setDeviceMetricsOverride", width=width, height=height, deviceScaleFactor=1, mobile=False)
+        browser = Browser(width=width, height=height, chromium=chromium)
         base = f"http://127.0.0.1:{files_http.server_address[1]}/"
         query = "&".join("url=" + urllib.parse.quote(base + urllib.parse.quote(f), safe="") for f in files)
-        ws.call("Page.navigate", url=f"http://127.0.0.1:{web_port}/?{query}&renderer=webgl")
-        time.sleep(wait_s)
-        png = base64.b64decode(ws.call("Page.captureScreenshot", format="png")["data"])
+        t0 = time.perf_counter()
+        browser.navigate(f"http://127.0.0.1:{web_port}/?{query}&renderer=webgl")
+        png, waited, stable = browser.wait_stable(wait_s, every_s=5.0)
         out = Path(out)
         out.parent.mkdir(parents=True, exist_ok=True)
         out.write_bytes(png)
-        try:
-            ws.call("Browser.close")
-        except Exception:  # the browser may close the socket first
-            pass
-        return out
+        return {"file": str(log), "ready_s": time.perf_counter() - t0, "stable": stable,
+                "browser_peak_mb": browser.peak_mb, "png": str(out)}
     finally:
+        if browser is not None:
+            browser.close()
         files_http.shutdown()
-        for p in reversed(procs):
-            if p.poll() is None:
-                p.terminate()
-                try:
-                    p.wait(timeout=10)
-                except subprocess.TimeoutExpired:
-                    p.kill()
-        shutil.rmtree(profile, ignore_errors=True)
+        if viewer.poll() is None:
+            viewer.terminate()
+            try:
+                viewer.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                viewer.kill()
 
 
 def main(argv: list[str] | None = None) -> int:
     """Command line entry point."""
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("log", type=Path, help="run log (.mcap) or recording (.rrd)")
-    p.add_argument("--out", type=Path, default=Path("shot.png"), help="PNG to write (default shot.png)")
-    p.add_argument("--wait", type=float, default=60.0, help="seconds to let the viewer load (default 60)")
+    p.add_argument("--view", action="store_true",
+                   help="check `twin view LOG --web`: every tab of the view layer, timed, with the browser's memory")
+    p.add_argument("--out", type=Path, default=Path("shot.png"),
+                   help="PNG to write (default shot.png); with --view the directory of the PNGs")
+    p.add_argument("--wait", type=float, default=60.0, help="seconds allowed for the viewer to load (default 60)")
     p.add_argument("--size", default="1600x1000", help="viewport WIDTHxHEIGHT (default 1600x1000)")
     args = p.parse_args(argv)
     if not args.log.exists():
         print(f"error: {args.log}: file does not exist", file=sys.stderr)
         return 2
     w, h = (int(v) for v in args.size.lower().split("x"))
-    out = screenshot(args.log, args.out, wait_s=args.wait, width=w, height=h)
-    print(f"wrote {out}")
+    if args.view:
+        report = check_view(args.log, args.out, budget_s=args.wait, width=w, height=h)
+    else:
+        report = check_file(args.log, args.out, wait_s=args.wait, width=w, height=h)
+    print(json.dumps(report, indent=1))
     return 0
 
 

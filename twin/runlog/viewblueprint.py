@@ -18,8 +18,22 @@ from __future__ import annotations
 
 from twin.runlog.viewlayer import LOCATIONS, TIMELINE
 
-BEARINGS = ("tdb_upper", "amb_upper", "amb_lower", "tdb_lower")
+BEARINGS = tuple(LOCATIONS[n][0] for n in (2, 3, 6, 8))
+SPECIMEN = LOCATIONS[9][0]
 AXES = ("upper_x", "upper_y", "lower_x", "lower_y")
+
+
+def _whole_run(end_s: float):
+    """x axis over the whole run.
+
+    Each plot has its own (``Independent``): a plot linked to the global range
+    follows the time cursor (the last 60 s of a streamed recording), not the run.
+    """
+    import rerun as rr
+    import rerun.blueprint as rrb
+
+    return rrb.TimeAxis(link="Independent", view_range=rr.TimeRange(
+        start=rr.TimeRangeBoundary.absolute(seconds=0.0), end=rr.TimeRangeBoundary.absolute(seconds=end_s)))
 
 
 def _plot(name: str, entities, limits, marker: str | None, ranges, visible, *, legend: bool = True):
@@ -31,26 +45,36 @@ def _plot(name: str, entities, limits, marker: str | None, ranges, visible, *, l
     key = marker
     axis = rrb.ScalarAxis(range=ranges[key]) if key in ranges else None
     return rrb.TimeSeriesView(name=name, origin="/", contents=contents, overrides=overrides or None, axis_y=axis,
-                              plot_legend=rrb.PlotLegend(corner="LeftTop", visible=legend))
+                              axis_x=_whole_run(ranges["end_s"]),
+                              plot_legend=rrb.PlotLegend(corner="RightTop", visible=legend))
+
+
+def _log_view(name: str, origin: str):
+    """A text log without the entity-path column (every row of a stream has the same)."""
+    import rerun.blueprint as rrb
+    from rerun.blueprint.encodings import TextLogColumn
+
+    cols = rrb.TextLogColumns(text_log_columns=[TextLogColumn("EntityPath", visible=False), TextLogColumn("LogLevel"),
+                                                TextLogColumn("Body")])
+    return rrb.TextLogView(name=name, origin=origin, columns=cols)
 
 
 def run_tab(ranges, visible):
     """The ``run`` tab."""
     import rerun.blueprint as rrb
 
-    locs = {v[0] for v in LOCATIONS.values()}
-    bear = [b for b in BEARINGS if b in locs]
-    defl = _plot("radial deflection at the bearings [um]", [f"/plot/deflection/{b}" for b in bear],
-                 [f"/limits/deflection/{b}" for b in bear], "bearings", ranges, visible)
-    spec = _plot("radial deflection, specimen [um]", ["/plot/deflection/specimen"], ["/limits/deflection/specimen"],
+    defl = _plot("radial deflection at the bearings [um]", [f"/plot/deflection/{b}" for b in BEARINGS],
+                 [f"/limits/deflection/{b}" for b in BEARINGS], "bearings", ranges, visible)
+    spec = _plot("radial deflection, specimen [um]", [f"/plot/deflection/{SPECIMEN}"],
+                 [f"/limits/deflection/{SPECIMEN}"],
                  "specimen", ranges, visible)
     cur = _plot("control current [A], limit +-I_B", [f"/plot/current/{a}" for a in AXES],
                 ["/limits/current/+I_B", "/limits/current/-I_B"], "current", ranges, visible)
     volt = _plot("coil voltage [V], limit +-U_max", [f"/plot/voltage/{a}" for a in AXES],
                  ["/limits/voltage/+U_max", "/limits/voltage/-U_max"], "voltage", ranges, visible)
     speed = _plot("speed [rpm]", ["/plot/speed"], [], "speed", ranges, visible, legend=False)
-    lanes = rrb.StateTimelineView(name="limit episodes and bias", origin="/states")
-    events = rrb.TextLogView(name="events (episodes: start and end; milestones)", origin="/events")
+    lanes = rrb.StateTimelineView(name="limit episodes and bias", origin="/states", time_view=_whole_run(ranges["end_s"]))
+    events = _log_view("events (episodes: start and end; milestones)", "/events")
     return rrb.Vertical(rrb.Horizontal(defl, spec, column_shares=[3, 2]),
                         rrb.Horizontal(cur, volt, speed, column_shares=[2, 2, 1]),
                         rrb.Horizontal(lanes, events, column_shares=[1, 1]),
@@ -65,17 +89,20 @@ def orbit_tab(ranges, visible, *, has_shapes: bool):
     for side in ("upper", "lower"):
         hidden = {} if visible.get(f"/orbit/{side}/air_gap") else {f"/orbit/{side}/air_gap":
                                                                    rrb.EntityBehavior(visible=False)}
-        views.append(rrb.Spatial2DView(name=f"orbit at the {side} sensor [um] (x right, y down)",
+        views.append(rrb.Spatial2DView(name=f"{side} orbit [um]: sensor blue, rotor at the AMB orange; y down",
                                        origin=f"/orbit/{side}", overrides=hidden or None,
                                        rulers=rrb.Rulers(True, name_x="x [um]", name_y="y [um]")))
     right = []
     if has_shapes:
         right.append(rrb.Spatial3DView(name="deflection shape (x, y exaggerated)", origin="/shape"))
     right.append(_plot("speed [rpm]", ["/plot/speed"], [], "speed", ranges, visible, legend=False))
-    return rrb.Horizontal(*views, rrb.Vertical(*right), name="orbits")
+    return rrb.Horizontal(*views, rrb.Vertical(*right), column_shares=[2, 2, 1.5], name="orbits")
 
 
-def view_blueprint(params: dict, extra_tabs=()):
+TAB_NAMES = ("run", "orbits", "over speed", "summary", "signals")
+
+
+def view_blueprint(params: dict, extra_tabs=(), active_tab: int = 0):
     """Blueprint of a view layer (``extra_tabs``, e.g. a full-rate window, go last).
 
     ``params``: ``ranges`` (y range per plot), ``visible`` (limit entities shown by
@@ -85,6 +112,7 @@ def view_blueprint(params: dict, extra_tabs=()):
     import rerun.blueprint as rrb
 
     ranges = {k: tuple(v) for k, v in params["ranges"].items()}
+    ranges["end_s"] = params["end_s"]
     visible = params["visible"]
 
     figs = [rrb.Spatial2DView(name="peaks over speed", origin="/figures/over_speed")]
@@ -92,8 +120,7 @@ def view_blueprint(params: dict, extra_tabs=()):
         figs.append(rrb.Spatial2DView(name="Campbell map", origin="/figures/campbell"))
     summary = rrb.Horizontal(
         rrb.TextDocumentView(name="summary", origin="/summary"),
-        rrb.Vertical(rrb.TextLogView(name="milestones", origin="/milestones"),
-                     rrb.TextLogView(name="events", origin="/events")), name="summary")
+        rrb.Vertical(_log_view("milestones", "/milestones"), _log_view("events", "/events")), name="summary")
     signals = rrb.Grid(
         _plot("sensor position [um]", [f"/plot/position/{a}" for a in AXES], [], "position", ranges, visible),
         _plot("current ripple, peak-to-peak in a cycle [A]", [f"/plot/ripple/{a}" for a in AXES], [], "ripple",
@@ -103,5 +130,6 @@ def view_blueprint(params: dict, extra_tabs=()):
         name="signals")
     tabs = [run_tab(ranges, visible), orbit_tab(ranges, visible, has_shapes=params["has_shapes"]),
             rrb.Horizontal(*figs, name="over speed"), summary, signals, *extra_tabs]
-    return rrb.Blueprint(rrb.Tabs(*tabs, active_tab=0), rrb.TimePanel(timeline=TIMELINE),
-                         collapse_panels=False)
+    assert [t.name for t in tabs[:len(TAB_NAMES)]] == list(TAB_NAMES)
+    return rrb.Blueprint(rrb.Tabs(*tabs, active_tab=active_tab), rrb.TimePanel(timeline=TIMELINE, state="collapsed"),
+                         rrb.BlueprintPanel(state="collapsed"), rrb.SelectionPanel(state="collapsed"))

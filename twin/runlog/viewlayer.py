@@ -18,9 +18,12 @@ What the layer holds (time line ``time``, a duration from the start of the run):
 * **limits** ``/limits/...``: air gaps (um), ``+-I_B`` (A), ``+-U_max`` (V) as
   separate series, so that the y range follows the data.
 * ``/plot/speed`` (rpm, the last sample of each window) and ``/plot/bias``.
-* **orbits** ``/orbit/{upper,lower}/trace`` (um): every 0.1 s the last two
-  revolutions (5 ms .. 0.2 s) at the sensors, at most 200 points each;
-  ``/orbit/*/air_gap`` the AMB air gap as a ring.
+* **orbits** ``/orbit/{upper,lower}/sensor`` (um): every 0.1 s the last two
+  revolutions (5 ms .. 0.2 s) at the position sensors (what the firmware
+  sees: with sensor noise and runout), at most 200 points each;
+  ``/orbit/*/rotor`` the rotor's deflection at the AMB node (3, 6) over the
+  same ticks (the model's truth, no sensor chain); ``/orbit/*/air_gap`` the
+  AMB air gap as a ring.
 * **shapes** ``/shape/rotor``: rotor deflection along the shaft at 10 Hz (3D,
   x and y exaggerated).
 * **events** ``/events`` (text log, limit episodes once at their start and
@@ -46,8 +49,8 @@ from twin.runlog.episodes import HOLD_S, EpisodeTracker, Milestone, crossing_tic
 from twin.runlog.reader import iter_blocks, log_info, read_events, read_shapes
 
 TIMELINE = "time"
-#: windows per run: 2 samples each per series; ~40,000 points per plotted line
-TARGET_WINDOWS = 20_000
+#: windows per run: 2 samples each per series; ~20,000 points per plotted line
+TARGET_WINDOWS = 10_000
 MIN_WINDOW_TICKS = 40
 ORBIT_EVERY_S = 0.1
 ORBIT_POINTS = 200
@@ -55,8 +58,9 @@ SHAPE_RATE_HZ = 10.0
 CAMPBELL_DECIMATION = 10
 
 #: the rotor locations of the logged deflection nodes (paper node numbers)
-LOCATIONS = {2: ("tdb_upper", "TDB upper"), 3: ("amb_upper", "AMB upper"), 6: ("amb_lower", "AMB lower"),
-             8: ("tdb_lower", "TDB lower"), 9: ("specimen", "specimen")}
+#: (entity name, display name); entity names start with the node, so that Rerun lists them along the shaft
+LOCATIONS = {2: ("n2_tdb_upper", "TDB upper"), 3: ("n3_amb_upper", "AMB upper"), 6: ("n6_amb_lower", "AMB lower"),
+             8: ("n8_tdb_lower", "TDB lower"), 9: ("n9_specimen", "specimen")}
 SUMMARY_KEYS = {2: "node2_touchdown_upper", 3: "node3_amb_upper", 6: "node6_amb_lower",
                 8: "node8_touchdown_lower", 9: "node9_specimen"}
 AXES = ("upper_x", "upper_y", "lower_x", "lower_y")
@@ -112,7 +116,8 @@ class ViewData:
     bias_ticks: list = field(default_factory=list)
     bias_a: list = field(default_factory=list)
     orbit_ticks: list = field(default_factory=list)
-    orbits: dict = field(default_factory=lambda: {"upper": [], "lower": []})   # (npts, 2) m
+    #: per "upper"/"lower" sensor and "upper_rotor"/"lower_rotor" (AMB node): strips (npts, 2) m
+    orbits: dict = field(default_factory=lambda: {"upper": [], "lower": [], "upper_rotor": [], "lower_rotor": []})
     campbell_x: list = field(default_factory=list)
     campbell_speed: list = field(default_factory=list)
     episodes: list = field(default_factory=list)
@@ -138,7 +143,7 @@ class _Collector:
         self.touch = EpisodeTracker("touchdown_contact", [LOCATIONS[n][1] for n in node_ids], hold)
         self.orbit_every = max(1, int(round(ORBIT_EVERY_S / tick_s)))
         self.orbit_max = int(round(0.2 / tick_s))
-        self.tail = np.zeros((0, 4))
+        self.tail = np.zeros((0, 8))
         self.tail_tick = 0
         self.next_orbit = self.orbit_every
         self.last_bias = None
@@ -212,7 +217,10 @@ class _Collector:
         m = n // q * q
         self.d.campbell_x.append(a["sensor_position"][:m, 0].astype(np.float64).reshape(-1, q).mean(1))
         self.d.campbell_speed.append(omega[:m].reshape(-1, q).mean(1))
-        self._orbits(tick0, a["sensor_position"].astype(np.float64), omega)
+        # sensor x, y upper and lower; deflection x, y at the AMB nodes 3 and 6 (columns 2, 3 and 4, 5)
+        amb = [2 * self.d.node_ids.index(n) + k for n in (3, 6) for k in (0, 1)]
+        self._orbits(tick0, np.hstack([a["sensor_position"].astype(np.float64),
+                                       a["deflection"][:, amb].astype(np.float64)]), omega)
         self.d.end_tick = tick0 + n
 
     def _orbits(self, tick0: int, pos: np.ndarray, omega: np.ndarray) -> None:
@@ -228,8 +236,8 @@ class _Collector:
             step = max(1, len(seg) // ORBIT_POINTS)
             seg = seg[::step]
             self.d.orbit_ticks.append(t)
-            self.d.orbits["upper"].append(seg[:, 0:2].copy())
-            self.d.orbits["lower"].append(seg[:, 2:4].copy())
+            for k, key in enumerate(("upper", "lower", "upper_rotor", "lower_rotor")):
+                self.d.orbits[key].append(seg[:, 2 * k:2 * k + 2].copy())
             self.next_orbit += self.orbit_every
         self.tail = buf[-self.orbit_max:]
 

@@ -11,7 +11,7 @@ import io
 
 import numpy as np
 
-from twin.runlog.episodes import EPISODE_TEXT
+from twin.runlog.episodes import EPISODE_TEXT, HOLD_S
 from twin.runlog.viewlayer import LOCATIONS, ViewData
 
 SPEED_BIN_RPM = 100.0
@@ -60,7 +60,7 @@ def summary_markdown(info, d: ViewData, summary: dict | None) -> str:
                     ("none found" if summary is not None else "not known (no summary file)")))
     lines.append("\n**Milestones**\n")
     lines += [f"- {m.tick * ts:.3f} s — {m.kind}: {m.text}" for m in d.milestones] or ["- none"]
-    lines.append("\n**Limit episodes** (gaps under 50 ms merged)\n")
+    lines.append(f"\n**Limit episodes** (gaps under {HOLD_S:g} s merged)\n")
     kinds: dict[str, list] = {}
     for ep in d.episodes:
         kinds.setdefault(ep.kind, []).append(ep)
@@ -113,7 +113,7 @@ def figure_over_speed(d: ViewData, summary: dict | None) -> bytes:
     rpm, defl = over_speed(d, "deflection")
     gaps = _gaps(d, summary)
     for j, n in enumerate(d.node_ids):
-        ax = axs[0] if LOCATIONS[n][0] != "specimen" else axs[1]
+        ax = axs[1] if n == 9 else axs[0]
         line, = ax.plot(rpm, defl[:, j], lw=0.9, label=f"{LOCATIONS[n][1]} (gap {gaps[j] * 1e6:.0f} um)")
         if gaps[j] * 1e6 < 3 * np.max(defl[:, j]):
             ax.axhline(gaps[j] * 1e6, color=line.get_color(), ls=":", lw=0.9)

@@ -18,9 +18,9 @@ from twin.runlog.episodes import episode_lines
 from twin.runlog.viewlayer import LOCATIONS, QUANTITIES, SHAPE_RATE_HZ, TIMELINE, ViewData
 
 #: bumped when the layout of the view layer changes; older layers are rebuilt by ``twin view``
-VIEW_LAYER_VERSION = 1
+VIEW_LAYER_VERSION = 4
 LIMIT_COLOR = (230, 40, 40)
-MARKER_COLOR = (250, 250, 250)
+MARKER_COLOR = (60, 60, 60)
 #: severity of each episode kind in the event log
 EPISODE_LEVEL = {"voltage_limit": "WARN", "current_limit": "WARN", "fixed_point_overflow": "WARN",
                  "touchdown_contact": "ERROR"}
@@ -42,30 +42,43 @@ def _series(rec, path: str, ticks, values, *, name: str, unit: str, quantity: st
     rec.send_columns(path, indexes=[_time(ticks, tick_s)], columns=rr.Scalars.columns(scalars=np.asarray(values, float)))
 
 
-def plot_ranges(d: ViewData, summary: dict | None) -> dict[str, tuple[float, float]]:
-    """y range of every time plot, from the data: ``(low, high)`` with room at the top for the legend."""
+#: a legend row's height as a share of a time plot's height (plots are about 230 px tall at 1600 x 1000)
+LEGEND_ROW = 0.085
+
+
+def plot_ranges(d: ViewData, legend_rows: dict[str, int], shown_limits: dict[str, list[float]]):
+    """y range of every time plot, from the data (and the limit lines shown): ``{plot: (low, high)}``.
+
+    The legend sits in the top-right corner; the range leaves it room above the
+    data of the last fifth of the run, so that it never covers a sample.
+    """
     out = {}
 
-    def rng(key, cols, *, zero=False):
+    def rng(plot, key, cols, *, zero=False):
         v = d.env_values[key][..., cols]
-        lo, hi = float(np.min(v)), float(np.max(v))
+        extra = shown_limits.get(plot, [])
+        lo, hi = min([float(np.min(v))] + extra), max([float(np.max(v))] + extra)
+        tail = v[int(0.8 * len(v)):]
+        hi_right = max([float(np.max(tail)) if tail.size else hi] + extra)
         if zero:
             lo = 0.0
         else:
             m = max(abs(lo), abs(hi))
-            lo, hi = -m, m
+            lo, hi, hi_right = -m, m, max(hi_right, -float(np.min(tail)) if tail.size else m)
         span = (hi - lo) or 1.0
-        return lo - 0.04 * span, hi + 0.45 * span
+        free = 1.0 - min(0.6, LEGEND_ROW * (legend_rows.get(plot, 0) + 0.5))
+        top = max(hi + 0.08 * span, lo + (hi_right - lo) / free)
+        return lo - (0.0 if zero else 0.04 * span), top
 
     if "deflection" in d.env_values:
-        out["bearings"] = rng("deflection", [0, 1, 2, 3], zero=True)
-        out["specimen"] = rng("deflection", [4], zero=True)
+        out["bearings"] = rng("bearings", "deflection", [0, 1, 2, 3], zero=True)
+        out["specimen"] = rng("specimen", "deflection", [4], zero=True)
     for key in ("position", "current", "voltage", "ripple", "duty"):
         if key in d.env_values:
-            out[key] = rng(key, [0, 1, 2, 3], zero=key == "ripple")
+            out[key] = rng(key, key, [0, 1, 2, 3], zero=key == "ripple")
     if d.speed_rpm is not None and len(d.speed_rpm):
         hi = float(np.max(d.speed_rpm)) or 1.0
-        out["speed"] = (-0.04 * hi, 1.25 * hi)
+        out["speed"] = (-0.04 * hi, 1.1 * hi)
     return out
 
 
@@ -85,8 +98,8 @@ def write_rrd(out, log_path, info, d: ViewData, shapes, summary: dict | None) ->
     rec = rr.RecordingStream(application_id(log_path), recording_id=f"{log_path.stem}-view")
     rec.save(str(out))
     end = d.end_tick
-    ranges = plot_ranges(d, summary)
     visible: dict[str, bool] = {}
+    shown: dict[str, list[float]] = {}
 
     # envelopes
     for q in QUANTITIES:
@@ -105,6 +118,8 @@ def write_rrd(out, log_path, info, d: ViewData, shapes, summary: dict | None) ->
                 quantity="radial clearance", color=PALETTE[j % len(PALETTE)], envelope=False, tick_s=ts, width=1.5)
         peak = float(np.max(d.env_values["deflection"][..., j]))
         visible[f"/limits/deflection/{key}"] = limit_visible(g_um, peak)
+        if visible[f"/limits/deflection/{key}"]:
+            shown.setdefault("specimen" if n == 9 else "bearings", []).append(g_um)
     if d.bias_ticks:
         bt = list(d.bias_ticks) + [end]
         ba = list(d.bias_a) + [d.bias_a[-1]]
@@ -114,6 +129,8 @@ def write_rrd(out, log_path, info, d: ViewData, shapes, summary: dict | None) ->
                     tick_s=ts, width=1.5, step=True)
         peak = float(np.max(np.abs(d.env_values["current"])))
         visible["/limits/current"] = limit_visible(max(d.bias_a), peak)
+        if visible["/limits/current"]:
+            shown["current"] = [max(d.bias_a), -max(d.bias_a)]
         _series(rec, "/plot/bias", bt, ba, name="I_B", unit="A", quantity="bias current", color=PALETTE[0],
                 envelope=False, tick_s=ts, step=True)
     u_max = _voltage_limit(summary)
@@ -122,7 +139,19 @@ def write_rrd(out, log_path, info, d: ViewData, shapes, summary: dict | None) ->
             _series(rec, f"/limits/voltage/{nm}", [0, end], [sign * u_max] * 2, name=nm, unit="V",
                     quantity="coil voltage at the duty limit", color=LIMIT_COLOR, envelope=False, tick_s=ts,
                     width=1.5)
-        visible["/limits/voltage"] = limit_visible(u_max, float(np.max(np.abs(d.env_values["voltage"]))))
+        # shown only if the voltage stays clear of it; at the limit the lines would just retrace the data
+        peak = float(np.max(np.abs(d.env_values["voltage"])))
+        visible["/limits/voltage"] = limit_visible(u_max, peak) and peak < 0.98 * u_max
+        if visible["/limits/voltage"]:
+            shown["voltage"] = [u_max, -u_max]
+    marker = 1 if d.milestones else 0
+    shown_gaps = [visible.get(f"/limits/deflection/{LOCATIONS[n][0]}", False) for n in d.node_ids]
+    rows = {"bearings": 4 + marker + sum(v for n, v in zip(d.node_ids, shown_gaps) if n != 9),
+            "specimen": 1 + marker + sum(v for n, v in zip(d.node_ids, shown_gaps) if n == 9),
+            "current": 4 + marker + 2 * visible.get("/limits/current", False),
+            "voltage": 4 + marker + 2 * visible.get("/limits/voltage", False),
+            "position": 4 + marker, "ripple": 4 + marker, "duty": 4 + marker}
+    ranges = plot_ranges(d, rows, shown)
     if d.speed_ticks is not None:
         _series(rec, "/plot/speed", d.speed_ticks, d.speed_rpm, name="speed", unit="rpm", quantity="spin speed",
                 color=PALETTE[0], envelope=False, tick_s=ts)
@@ -131,13 +160,17 @@ def write_rrd(out, log_path, info, d: ViewData, shapes, summary: dict | None) ->
     gap_amb = {"upper": gaps.get(3, 0.4e-3), "lower": gaps.get(6, 0.4e-3)}
     orbit_peak = {}
     for side in ("upper", "lower"):
-        strips = [o * 1e6 for o in d.orbits[side]]
-        if strips:
-            rec.send_columns(f"/orbit/{side}/trace", indexes=[_time(d.orbit_ticks, ts)],
+        for part, key, color in (("sensor", side, PALETTE[0]), ("rotor", f"{side}_rotor", PALETTE[1])):
+            strips = [o * 1e6 for o in d.orbits[key]]
+            if not strips:
+                continue
+            rec.send_columns(f"/orbit/{side}/{part}", indexes=[_time(d.orbit_ticks, ts)],
                              columns=rr.LineStrips2D.columns(strips=[[s] for s in strips],
-                                                             colors=[PALETTE[0]] * len(strips))
+                                                             colors=[color] * len(strips))
                              .partition([1] * len(strips)))
-            orbit_peak[side] = max(float(np.max(np.abs(s))) if len(s) else 0.0 for s in strips)
+            rec.log(f"/orbit/{side}/{part}", rr.AnyValues(unit="um"), static=True)
+            orbit_peak[side] = max(orbit_peak.get(side, 0.0),
+                                   max(float(np.max(np.abs(s))) if len(s) else 0.0 for s in strips))
         a = np.linspace(0, 2 * np.pi, 181)
         g = gap_amb[side] * 1e6
         rec.log(f"/orbit/{side}/air_gap", rr.LineStrips2D([np.stack([g * np.cos(a), g * np.sin(a)], 1)],
@@ -180,7 +213,7 @@ def write_rrd(out, log_path, info, d: ViewData, shapes, summary: dict | None) ->
         for plot, (lo, hi) in ranges.items():
             level = lo + (hi - lo) * 0.9
             rec.log(f"/markers/{plot}", rr.SeriesPoints(names=["milestone"], colors=[MARKER_COLOR], markers=["down"],
-                                                        marker_sizes=[5.0]), static=True)
+                                                        marker_sizes=[7.0]), static=True)
             rec.send_columns(f"/markers/{plot}", indexes=[_time(mt, ts)],
                              columns=rr.Scalars.columns(scalars=np.full(len(mt), level)))
     _states(rec, d, ts)
@@ -192,7 +225,7 @@ def write_rrd(out, log_path, info, d: ViewData, shapes, summary: dict | None) ->
     camp = figure_campbell(d)
     if camp is not None:
         rec.log("/figures/campbell", rr.EncodedImage(contents=camp, media_type="image/png"), static=True)
-    params = {"version": VIEW_LAYER_VERSION, "ranges": ranges, "visible": visible, "has_shapes": bool(len(st)), "has_campbell": camp is not None}
+    params = {"version": VIEW_LAYER_VERSION, "end_s": end * ts, "ranges": ranges, "visible": visible, "has_shapes": bool(len(st)), "has_campbell": camp is not None}
     rec.log("/meta/view", rr.AnyValues(blueprint_params=json.dumps(params)), static=True)
     rec.send_blueprint(view_blueprint(params))
     rec.flush()
