@@ -139,6 +139,7 @@ def test_cli_run_writes_summary_png_and_log_and_refuses_overwrite(tmp_path, caps
         assert key in s
     assert (out / "short.envelope.png").read_bytes()[:4] == b"\x89PNG"
     assert (out / "short.mcap").stat().st_size > 0
+    assert (out / "short.view.rrd").stat().st_size > 0  # the view layer, written at the end of the run
     assert main(["run", str(p), "--out", str(out), "--quiet"]) == 2  # never overwrite silently
     assert "exist" in capsys.readouterr().err
 

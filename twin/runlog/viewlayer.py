@@ -176,7 +176,7 @@ class _Collector:
     def _columns(self, a: dict) -> dict[str, np.ndarray]:
         defl = a["deflection"].astype(np.float64)
         radial = np.hypot(defl[:, 0::2], defl[:, 1::2])
-        return {"deflection": radial * 1e6, "position": a["sensor_position"] * 1e6,
+        return {"deflection": radial * 1e6, "position": a["sensor_position"].astype(np.float64) * 1e6,
                 "current": a["control_current"].astype(np.float64), "voltage": a["coil_voltage"].astype(np.float64),
                 "ripple": a["current_ripple"].astype(np.float64), "duty": a["duty"].astype(np.float64)}
 
@@ -242,10 +242,18 @@ class _Collector:
         self.tail = buf[-self.orbit_max:]
 
 
-def _window_ticks(info) -> int:
+#: bytes of a log per tick with the standard channels (1.71 GB / 12,000,000 ticks of the run-up)
+LOG_BYTES_PER_TICK = 142
+
+
+def _window_ticks(path, info) -> int:
+    """Ticks per envelope window: the run's ticks / TARGET_WINDOWS, a multiple of 40 (1 ms).
+
+    A log that was not closed has no tick count; its size gives an estimate.
+    """
     ticks = int(info.metadata.get("twin.run.end", {}).get("ticks", 0) or 0)
     if not ticks:
-        return MIN_WINDOW_TICKS
+        ticks = Path(path).stat().st_size // LOG_BYTES_PER_TICK
     return max(MIN_WINDOW_TICKS, int(math.ceil(ticks / TARGET_WINDOWS / MIN_WINDOW_TICKS)) * MIN_WINDOW_TICKS)
 
 
@@ -263,7 +271,7 @@ def collect(path, *, summary: dict | None = None, progress: Callable[[str], None
     for n, key in SUMMARY_KEYS.items():
         if summary and key in summary.get("limits_m", {}):
             gaps[n] = float(summary["limits_m"][key])
-    col = _Collector(tick_s, _window_ticks(info), DEFLECTION_NODES, gaps, DUTY_MAX)
+    col = _Collector(tick_s, _window_ticks(path, info), DEFLECTION_NODES, gaps, DUTY_MAX)
     t0 = time.perf_counter()
     last = t0
     for first, arrays in iter_blocks(path, NEEDED):

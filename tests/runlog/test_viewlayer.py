@@ -1,0 +1,144 @@
+"""The view layer (``LOG.view.rrd``), read back with Rerun's own loader (``rerun.chunk.RrdReader``).
+
+Reference values come from the arrays given to the writer (not from our reader).
+"""
+from __future__ import annotations
+
+import hashlib
+
+import numpy as np
+import pytest
+
+from tests.runlog.conftest import concat, write_run
+from twin.runlog.episodes import EpisodeTracker
+from twin.runlog.viewlayer import AXES, LOCATIONS, build_view_layer, view_path
+
+rrc = pytest.importorskip("rerun.chunk")
+
+AGGREGATION_MINMAX = 5  # rerun.components.AggregationPolicy.MinMax
+
+
+@pytest.fixture(scope="module")
+def view(tmp_path_factory):
+    """``(log path, given blocks, view layer path, {entity: {component: (times s, rows)}})``."""
+    path = tmp_path_factory.mktemp("view") / "run.mcap"
+    given = write_run(path, blocks=[1000] * 4 + [997, 43, 1960] + [1000] * 3)
+    digest = hashlib.sha256(path.read_bytes()).hexdigest()
+    out = build_view_layer(path, progress=lambda _: None)
+    assert hashlib.sha256(path.read_bytes()).hexdigest() == digest  # the full-rate log is left as it was
+    entities: dict[str, dict] = {}
+    for chunk in rrc.RrdReader(str(out)).stream():
+        rb = chunk.to_record_batch()
+        t = rb.column("time").cast("int64").to_numpy() * 1e-9 if "time" in rb.schema.names else None
+        comps = entities.setdefault(chunk.entity_path, {})
+        for name in rb.schema.names:
+            if name != "time":
+                old_t, old_rows = comps.get(name, (np.zeros(0), []))
+                comps[name] = (old_t if t is None else np.concatenate([old_t, t]),
+                               old_rows + rb.column(name).to_pylist())
+    return path, given, out, entities
+
+
+def _scalars(entities, path):
+    t, rows = entities[path]["Scalars:scalars"]
+    order = np.argsort(t, kind="stable")
+    return t[order], np.array([r[0] for r in rows])[order]
+
+
+def test_written_beside_the_log(view):
+    path, _, out, _ = view
+    assert out == view_path(path) == path.with_name("run.view.rrd")
+    reader = rrc.RrdReader(str(out))
+    assert reader.recordings() and reader.blueprints()  # data and its layout in one file
+
+
+def test_entities_names_units_aggregation(view):
+    _, _, _, ent = view
+    expect = {f"/plot/deflection/{key}": (label, "um") for key, label in LOCATIONS.values()}
+    expect.update({f"/plot/current/{a}": (a.replace("_", " "), "A") for a in AXES})
+    expect.update({f"/plot/voltage/{a}": (a.replace("_", " "), "V") for a in AXES})
+    expect.update({f"/plot/position/{a}": (a.replace("_", " "), "um") for a in AXES})
+    for path, (name, unit) in expect.items():
+        comps = ent[path]
+        assert comps["SeriesLines:names"][1][0] == [name], path
+        assert comps["SeriesLines:aggregation_policy"][1][0] == [AGGREGATION_MINMAX], path
+        assert comps["unit"][1][0] == [unit], path
+    assert ent["/plot/speed"]["unit"][1][0] == ["rpm"]
+    assert ent["/limits/deflection/n2_tdb_upper"]["Scalars:scalars"][1][0] == [200.0]  # um
+    for side in ("upper", "lower"):
+        assert "LineStrips2D:strips" in ent[f"/orbit/{side}/sensor"]
+        assert "LineStrips2D:strips" in ent[f"/orbit/{side}/rotor"]
+    for path in ("/events", "/milestones"):
+        assert "TextLog:text" in ent[path]
+    assert "TextDocument:text" in ent["/summary"]
+    assert "EncodedImage:blob" in ent["/figures/over_speed"]
+
+
+@pytest.mark.parametrize("node_index, key", list(enumerate(v[0] for v in LOCATIONS.values())))
+def test_deflection_extremes_equal_the_full_rate_data(view, node_index, key):
+    _, given, _, ent = view
+    ticks, defl = concat(given, "deflection")
+    radial = np.hypot(defl[:, 2 * node_index].astype(float), defl[:, 2 * node_index + 1].astype(float)) * 1e6
+    t, v = _scalars(ent, f"/plot/deflection/{key}")
+    assert v.max() == radial.max() and v.min() == radial.min()
+    # every sample is a full-rate sample at its own tick, and each 40-tick window's max and min are there
+    k = np.round(t / 25e-6).astype(int)
+    np.testing.assert_array_equal(v, radial[k])
+    w = 40
+    n = len(radial) // w * w
+    win_max = radial[:n].reshape(-1, w).max(axis=1)
+    win_min = radial[:n].reshape(-1, w).min(axis=1)
+    got_max = np.maximum.reduceat(v, np.searchsorted(k, np.arange(0, n, w)))[:len(win_max)]
+    got_min = np.minimum.reduceat(v, np.searchsorted(k, np.arange(0, n, w)))[:len(win_min)]
+    np.testing.assert_array_equal(got_max, win_max)
+    np.testing.assert_array_equal(got_min, win_min)
+
+
+@pytest.mark.parametrize("channel, key, scale", [("control_current", "current", 1.0),
+                                                 ("coil_voltage", "voltage", 1.0),
+                                                 ("sensor_position", "position", 1e6)])
+def test_signed_extremes_equal_the_full_rate_data(view, channel, key, scale):
+    _, given, _, ent = view
+    _, ref = concat(given, channel)
+    for j, axis in enumerate(AXES):
+        _, v = _scalars(ent, f"/plot/{key}/{axis}")
+        x = ref[:, j].astype(float) * scale
+        assert v.max() == x.max() and v.min() == x.min(), axis
+
+
+def test_milestones_and_episode_lines(view):
+    _, _, _, ent = view
+    text = ent["/milestones"]["TextLog:text"][1]
+    flat = [r[0] for r in text]
+    assert any(s.startswith("controller switch: ramp to 3000 rpm") for s in flat)
+    assert any(s.startswith("first touchdown: node 2 touches down") for s in flat)
+    doc = ent["/summary"]["TextDocument:text"][1][0][0]
+    assert "| TDB upper |" in doc and "Milestones" in doc
+
+
+def test_episodes_merge_short_gaps_across_blocks():
+    tr = EpisodeTracker("current_limit", ["upper x"], hold_ticks=15)
+    on = np.zeros((200, 1), bool)
+    on[10:21] = True   # 10..20
+    on[30] = True      # 9 ticks later: the same episode
+    on[100:106] = True  # 69 ticks later: a new one
+    val = np.arange(200.0)[:, None]
+    tr.add(0, on[:60], val[:60])   # block boundaries inside the gaps and episodes
+    tr.add(60, on[60:103], val[60:103])
+    tr.add(103, on[103:], val[103:])
+    eps = tr.finish()
+    assert [(e.start_tick, e.end_tick, e.ticks_on, e.peak) for e in eps] == [(10, 31, 12, 30.0), (100, 106, 6, 105.0)]
+
+
+def test_view_session_with_full_rate_window(view):
+    from twin.runlog.viewer import open_view, web_address
+
+    path, given, _, _ = view
+    s = open_view(path, web=True, t_from=0.1, t_to=0.15, grpc_port=0)
+    try:
+        assert s.grpc_uri.startswith("rerun+http://")
+        assert s.tab_names() == ["run", "orbits", "over speed", "summary", "signals", "full rate 0.1-0.15 s"]
+        s.show_tab(5)
+    finally:
+        s.rec.disconnect()
+    assert web_address(9090, s.grpc_uri).startswith("http://localhost:9090/?url=rerun%2Bhttp%3A%2F%2F")
