@@ -108,6 +108,8 @@ class ViewData:
     tick_s: float
     window_ticks: int
     node_ids: tuple[int, ...]
+    #: radial clearance of every node (m): the run summary's limits, else the channel defaults
+    gaps_m: tuple[float, ...] = ()
     #: per quantity key: ticks (nw, 2, ncol) and values (nw, 2, ncol) of [min-or-max first, second]
     env_ticks: dict = field(default_factory=dict)
     env_values: dict = field(default_factory=dict)
@@ -129,9 +131,10 @@ class _Collector:
     """Consumes full-rate blocks in tick order and keeps the decimated view data."""
 
     def __init__(self, tick_s: float, window: int, node_ids, gaps_m, duty_max: int):
-        self.d = ViewData(tick_s=tick_s, window_ticks=window, node_ids=tuple(node_ids))
-        self.w = window
         self.gaps = np.array([gaps_m[n] for n in node_ids])
+        self.d = ViewData(tick_s=tick_s, window_ticks=window, node_ids=tuple(node_ids),
+                          gaps_m=tuple(float(g) for g in self.gaps))
+        self.w = window
         self.duty_max = duty_max
         self.carry: dict[str, np.ndarray] | None = None
         self.carry_tick = 0

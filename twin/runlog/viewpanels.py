@@ -24,8 +24,6 @@ def _peaks(d: ViewData, key: str) -> np.ndarray:
 
 def summary_markdown(info, d: ViewData, summary: dict | None) -> str:
     """Markdown of the run: scenario, verdict, peaks vs limits, critical speeds, switches, episodes."""
-    from twin.runlog.viewrrd import _gaps
-
     run = info.metadata.get("twin.run", {})
     ts = d.tick_s
     lines = [f"# {run.get('scenario', 'run')}"]
@@ -33,7 +31,7 @@ def summary_markdown(info, d: ViewData, summary: dict | None) -> str:
     lines.append(f"rig **{run.get('rig', '?')}**, seed {run.get('seed', '?')}, {dur:.2f} s simulated"
                  + ("" if info.complete else " — **log incomplete** (the run did not finish cleanly)"))
     defl = _peaks(d, "deflection")
-    gaps = _gaps(d, summary)
+    gaps = d.gaps_m
     over = [LOCATIONS[n][1] for n, p, g in zip(d.node_ids, defl * 1e-6, gaps) if p >= g]
     if summary is not None:
         ok = summary.get("within_limits")
@@ -106,12 +104,10 @@ def over_speed(d: ViewData, key: str):
 
 def figure_over_speed(d: ViewData, summary: dict | None) -> bytes:
     """PNG: peak radial deflection (bearings, specimen) and peak |I_c| over speed, critical speeds dashed."""
-    from twin.runlog.viewrrd import _gaps
-
     fig, axs = _figure(3, 8.2)
     axs = axs[:, 0]
     rpm, defl = over_speed(d, "deflection")
-    gaps = _gaps(d, summary)
+    gaps = d.gaps_m
     for j, n in enumerate(d.node_ids):
         ax = axs[1] if n == 9 else axs[0]
         line, = ax.plot(rpm, defl[:, j], lw=0.9, label=f"{LOCATIONS[n][1]} (gap {gaps[j] * 1e6:.0f} um)")

@@ -94,14 +94,33 @@ def write_rrd(out, log_path, info, d: ViewData, shapes, summary: dict | None) ->
     from twin.runlog.viewblueprint import view_blueprint
     from twin.runlog.viewpanels import figure_campbell, figure_over_speed, summary_markdown
 
-    ts = d.tick_s
     rec = rr.RecordingStream(application_id(log_path), recording_id=f"{log_path.stem}-view")
     rec.save(str(out))
-    end = d.end_tick
+    gaps = dict(zip(d.node_ids, d.gaps_m))
+    visible, ranges = _write_plots(rec, d, gaps, summary)
+    visible.update(_write_orbits(rec, d, gaps))
+    has_shapes = _write_shapes(rec, shapes, d.tick_s)
+    _write_events(rec, d, ranges)
+    _states(rec, d, d.tick_s)
+    rec.log("/summary", rr.TextDocument(summary_markdown(info, d, summary), media_type="text/markdown"), static=True)
+    rec.log("/figures/over_speed", rr.EncodedImage(contents=figure_over_speed(d, summary), media_type="image/png"),
+            static=True)
+    camp = figure_campbell(d)
+    if camp is not None:
+        rec.log("/figures/campbell", rr.EncodedImage(contents=camp, media_type="image/png"), static=True)
+    params = {"version": VIEW_LAYER_VERSION, "end_s": d.end_tick * d.tick_s, "ranges": ranges, "visible": visible,
+              "has_shapes": has_shapes, "has_campbell": camp is not None}
+    rec.log("/meta/view", rr.AnyValues(blueprint_params=json.dumps(params)), static=True)
+    rec.send_blueprint(view_blueprint(params))
+    rec.flush()
+    rec.disconnect()
+
+
+def _write_plots(rec, d: ViewData, gaps: dict, summary: dict | None):
+    """Envelopes, limit lines (air gaps, +-I_B, +-U_max), speed and bias; return (limit visibility, y ranges)."""
+    ts, end = d.tick_s, d.end_tick
     visible: dict[str, bool] = {}
     shown: dict[str, list[float]] = {}
-
-    # envelopes
     for q in QUANTITIES:
         if q.key not in d.env_ticks:
             continue
@@ -109,15 +128,12 @@ def write_rrd(out, log_path, info, d: ViewData, shapes, summary: dict | None) ->
         for j, (name, label) in enumerate(zip(q.names, q.labels)):
             _series(rec, f"/plot/{q.key}/{name}", t[:, :, j].ravel(), v[:, :, j].ravel(), name=label, unit=q.unit,
                     quantity=q.title, color=PALETTE[j % len(PALETTE)], envelope=True, tick_s=ts)
-    # limits: air gaps, +-I_B, +-U_max
-    gaps = {n: g for n, g in zip(d.node_ids, _gaps(d, summary))}
     for j, n in enumerate(d.node_ids):
         key, label = LOCATIONS[n]
         g_um = gaps[n] * 1e6
         _series(rec, f"/limits/deflection/{key}", [0, end], [g_um, g_um], name=f"{label} clearance", unit="um",
                 quantity="radial clearance", color=PALETTE[j % len(PALETTE)], envelope=False, tick_s=ts, width=1.5)
-        peak = float(np.max(d.env_values["deflection"][..., j]))
-        visible[f"/limits/deflection/{key}"] = limit_visible(g_um, peak)
+        visible[f"/limits/deflection/{key}"] = limit_visible(g_um, float(np.max(d.env_values["deflection"][..., j])))
         if visible[f"/limits/deflection/{key}"]:
             shown.setdefault("specimen" if n == 9 else "bearings", []).append(g_um)
     if d.bias_ticks:
@@ -127,8 +143,7 @@ def write_rrd(out, log_path, info, d: ViewData, shapes, summary: dict | None) ->
             _series(rec, f"/limits/current/{nm}", bt, np.array(ba) * sign, name=nm, unit="A",
                     quantity="bias current (limit of the current command)", color=LIMIT_COLOR, envelope=False,
                     tick_s=ts, width=1.5, step=True)
-        peak = float(np.max(np.abs(d.env_values["current"])))
-        visible["/limits/current"] = limit_visible(max(d.bias_a), peak)
+        visible["/limits/current"] = limit_visible(max(d.bias_a), float(np.max(np.abs(d.env_values["current"]))))
         if visible["/limits/current"]:
             shown["current"] = [max(d.bias_a), -max(d.bias_a)]
         _series(rec, "/plot/bias", bt, ba, name="I_B", unit="A", quantity="bias current", color=PALETTE[0],
@@ -144,22 +159,28 @@ def write_rrd(out, log_path, info, d: ViewData, shapes, summary: dict | None) ->
         visible["/limits/voltage"] = limit_visible(u_max, peak) and peak < 0.98 * u_max
         if visible["/limits/voltage"]:
             shown["voltage"] = [u_max, -u_max]
-    marker = 1 if d.milestones else 0
-    shown_gaps = [visible.get(f"/limits/deflection/{LOCATIONS[n][0]}", False) for n in d.node_ids]
-    rows = {"bearings": 4 + marker + sum(v for n, v in zip(d.node_ids, shown_gaps) if n != 9),
-            "specimen": 1 + marker + sum(v for n, v in zip(d.node_ids, shown_gaps) if n == 9),
-            "current": 4 + marker + 2 * visible.get("/limits/current", False),
-            "voltage": 4 + marker + 2 * visible.get("/limits/voltage", False),
-            "position": 4 + marker, "ripple": 4 + marker, "duty": 4 + marker}
-    ranges = plot_ranges(d, rows, shown)
     if d.speed_ticks is not None:
         _series(rec, "/plot/speed", d.speed_ticks, d.speed_rpm, name="speed", unit="rpm", quantity="spin speed",
                 color=PALETTE[0], envelope=False, tick_s=ts)
+    marker = 1 if d.milestones else 0
+    shown_gaps = {n: visible[f"/limits/deflection/{LOCATIONS[n][0]}"] for n in d.node_ids}
+    legend_rows = {"bearings": 4 + marker + sum(v for n, v in shown_gaps.items() if n != 9),
+                   "specimen": 1 + marker + shown_gaps.get(9, False),
+                   "current": 4 + marker + 2 * visible.get("/limits/current", False),
+                   "voltage": 4 + marker + 2 * visible.get("/limits/voltage", False),
+                   "position": 4 + marker, "ripple": 4 + marker, "duty": 4 + marker}
+    return visible, plot_ranges(d, legend_rows, shown)
 
-    # orbits, air gap ring
+
+def _write_orbits(rec, d: ViewData, gaps: dict) -> dict[str, bool]:
+    """Sensor and rotor orbits (um) and the AMB air gap rings; return the rings' default visibility."""
+    import rerun as rr
+
+    ts = d.tick_s
+    visible = {}
     gap_amb = {"upper": gaps.get(3, 0.4e-3), "lower": gaps.get(6, 0.4e-3)}
-    orbit_peak = {}
     for side in ("upper", "lower"):
+        peak = 0.0
         for part, key, color in (("sensor", side, PALETTE[0]), ("rotor", f"{side}_rotor", PALETTE[1])):
             strips = [o * 1e6 for o in d.orbits[key]]
             if not strips:
@@ -169,31 +190,42 @@ def write_rrd(out, log_path, info, d: ViewData, shapes, summary: dict | None) ->
                                                              colors=[color] * len(strips))
                              .partition([1] * len(strips)))
             rec.log(f"/orbit/{side}/{part}", rr.AnyValues(unit="um"), static=True)
-            orbit_peak[side] = max(orbit_peak.get(side, 0.0),
-                                   max(float(np.max(np.abs(s))) if len(s) else 0.0 for s in strips))
+            peak = max([peak] + [float(np.max(np.abs(s))) for s in strips if len(s)])
         a = np.linspace(0, 2 * np.pi, 181)
         g = gap_amb[side] * 1e6
         rec.log(f"/orbit/{side}/air_gap", rr.LineStrips2D([np.stack([g * np.cos(a), g * np.sin(a)], 1)],
                                                           colors=[LIMIT_COLOR], labels=[f"air gap {g:.0f} um"]),
                 static=True)
-        visible[f"/orbit/{side}/air_gap"] = limit_visible(g, orbit_peak.get(side, 0.0))
+        visible[f"/orbit/{side}/air_gap"] = limit_visible(g, peak)
+    return visible
 
-    # deflection shapes (10 Hz)
+
+def _write_shapes(rec, shapes, ts: float) -> bool:
+    """Rotor deflection shapes at ``SHAPE_RATE_HZ`` as 3D strips (x, y exaggerated); False if there are none."""
+    import rerun as rr
+
     st, z, x, y = shapes
-    if len(st):
-        every = max(1, int(round(len(st) / max(1.0, (st[-1] - st[0]) * ts * SHAPE_RATE_HZ)))) if len(st) > 1 else 1
-        st, z, x, y = st[::every], z[::every], x[::every], y[::every]
-        length = float(np.ptp(z[0])) or 1.0
-        peak = float(np.max(np.hypot(x, y))) or 1.0
-        k = 0.1 * length / peak
-        pts = np.stack([x * k, y * k, z], axis=2)
-        rec.send_columns("/shape/rotor", indexes=[_time(st, ts)],
-                         columns=rr.LineStrips3D.columns(strips=[[p] for p in pts]).partition([1] * len(st)))
-        rec.log("/shape/axis", rr.LineStrips3D([[[0, 0, float(z[0].min())], [0, 0, float(z[0].max())]]],
-                                               colors=[(128, 128, 128)]), static=True)
-        rec.log("/shape/rotor", rr.AnyValues(exaggeration=k, unit="m (x, y exaggerated)"), static=True)
+    if not len(st):
+        return False
+    every = max(1, int(round(len(st) / max(1.0, (st[-1] - st[0]) * ts * SHAPE_RATE_HZ)))) if len(st) > 1 else 1
+    st, z, x, y = st[::every], z[::every], x[::every], y[::every]
+    length = float(np.ptp(z[0])) or 1.0
+    peak = float(np.max(np.hypot(x, y))) or 1.0
+    k = 0.1 * length / peak
+    pts = np.stack([x * k, y * k, z], axis=2)
+    rec.send_columns("/shape/rotor", indexes=[_time(st, ts)],
+                     columns=rr.LineStrips3D.columns(strips=[[p] for p in pts]).partition([1] * len(st)))
+    rec.log("/shape/axis", rr.LineStrips3D([[[0, 0, float(z[0].min())], [0, 0, float(z[0].max())]]],
+                                           colors=[(128, 128, 128)]), static=True)
+    rec.log("/shape/rotor", rr.AnyValues(exaggeration=k, unit="m (x, y exaggerated)"), static=True)
+    return True
 
-    # events: limit episodes once at their start and once at their end; milestones; state lanes
+
+def _write_events(rec, d: ViewData, ranges: dict) -> None:
+    """Episodes (a line at the start and one at the end), milestones, and a marker per milestone on every plot."""
+    import rerun as rr
+
+    ts = d.tick_s
     rows = []
     for ep in d.episodes:
         s, e = episode_lines(ep, ts)
@@ -205,31 +237,17 @@ def write_rrd(out, log_path, info, d: ViewData, shapes, summary: dict | None) ->
     if rows:
         rec.send_columns("/events", indexes=[_time([r[0] for r in rows], ts)],
                          columns=rr.TextLog.columns(text=[r[1] for r in rows], level=[r[2] for r in rows]))
-    if d.milestones:
-        mt = [m.tick for m in d.milestones]
-        rec.send_columns("/milestones", indexes=[_time(mt, ts)],
-                         columns=rr.TextLog.columns(text=[f"{m.kind}: {m.text}" for m in d.milestones],
-                                                    level=["INFO"] * len(mt)))
-        for plot, (lo, hi) in ranges.items():
-            level = lo + (hi - lo) * 0.9
-            rec.log(f"/markers/{plot}", rr.SeriesPoints(names=["milestone"], colors=[MARKER_COLOR], markers=["down"],
-                                                        marker_sizes=[7.0]), static=True)
-            rec.send_columns(f"/markers/{plot}", indexes=[_time(mt, ts)],
-                             columns=rr.Scalars.columns(scalars=np.full(len(mt), level)))
-    _states(rec, d, ts)
-
-    # summary and figures over speed
-    rec.log("/summary", rr.TextDocument(summary_markdown(info, d, summary), media_type="text/markdown"), static=True)
-    rec.log("/figures/over_speed", rr.EncodedImage(contents=figure_over_speed(d, summary), media_type="image/png"),
-            static=True)
-    camp = figure_campbell(d)
-    if camp is not None:
-        rec.log("/figures/campbell", rr.EncodedImage(contents=camp, media_type="image/png"), static=True)
-    params = {"version": VIEW_LAYER_VERSION, "end_s": end * ts, "ranges": ranges, "visible": visible, "has_shapes": bool(len(st)), "has_campbell": camp is not None}
-    rec.log("/meta/view", rr.AnyValues(blueprint_params=json.dumps(params)), static=True)
-    rec.send_blueprint(view_blueprint(params))
-    rec.flush()
-    rec.disconnect()
+    if not d.milestones:
+        return
+    mt = [m.tick for m in d.milestones]
+    rec.send_columns("/milestones", indexes=[_time(mt, ts)],
+                     columns=rr.TextLog.columns(text=[f"{m.kind}: {m.text}" for m in d.milestones],
+                                                level=["INFO"] * len(mt)))
+    for plot, (lo, hi) in ranges.items():
+        rec.log(f"/markers/{plot}", rr.SeriesPoints(names=["milestone"], colors=[MARKER_COLOR], markers=["down"],
+                                                    marker_sizes=[7.0]), static=True)
+        rec.send_columns(f"/markers/{plot}", indexes=[_time(mt, ts)],
+                         columns=rr.Scalars.columns(scalars=np.full(len(mt), lo + (hi - lo) * 0.9)))
 
 
 def _states(rec, d: ViewData, ts: float) -> None:
@@ -250,14 +268,6 @@ def _states(rec, d: ViewData, ts: float) -> None:
         items.sort(key=lambda r: r[0])
         rec.send_columns(path, indexes=[_time([t for t, _ in items], ts)],
                          columns=rr.StateChange.columns(state=[s for _, s in items]))
-
-
-def _gaps(d: ViewData, summary: dict | None) -> list[float]:
-    from twin.runlog.channels import AIR_GAP_M
-    from twin.runlog.viewlayer import SUMMARY_KEYS
-
-    lim = (summary or {}).get("limits_m", {})
-    return [float(lim.get(SUMMARY_KEYS[n], AIR_GAP_M[n])) for n in d.node_ids]
 
 
 def _voltage_limit(summary: dict | None) -> float | None:
