@@ -5,9 +5,8 @@
 older logs) to a Rerun viewer: the whole run, decimated so that every peak is
 kept. ``--from/--to`` adds the full-rate data of a window. ``--web`` serves
 the web viewer and prints the address that loads the data. ``twin replay
-LOG`` writes a Rerun recording from the log's 1 kHz view topics with orbits,
-the 3D deflection shape, envelopes over speed and a Campbell map (see
-``twin/runlog/replay.py``).
+LOG`` writes the same (view layer, optional window) as a self-contained
+Rerun recording (``twin/runlog/replay.py``).
 
 The raw log also opens without this module: ``rerun RUN.mcap RUN.rbl``.
 """
@@ -51,7 +50,7 @@ def cmd_view(args) -> int:
     path = Path(args.log)
     _check_log(path)
     t0, t1 = _window(args)
-    session = open_view(path, web=args.web, t_from=t0, t_to=t1, grpc_port=args.grpc_port, rebuild=args.rebuild)
+    session = open_view(path, sink="web" if args.web else "spawn", t_from=t0, t_to=t1, grpc_port=args.grpc_port, rebuild=args.rebuild)
     if args.web:
         rr.serve_web_viewer(web_port=args.web_port, open_browser=not args.no_browser, connect_to=session.grpc_uri)
         print(f"web viewer with the data: {web_address(args.web_port, session.grpc_uri)}  (Ctrl-C to stop)",
@@ -66,7 +65,7 @@ def cmd_view(args) -> int:
 
 
 def cmd_replay(args) -> int:
-    """Write a Rerun recording (.rrd) of a log with the richer replay views."""
+    """Write a self-contained Rerun recording (.rrd) of a log: its view layer, plus the full-rate window."""
     from twin.runlog.replay import replay
 
     path = Path(args.log)
@@ -93,16 +92,18 @@ def register(subparsers) -> None:
     p.add_argument("--grpc-port", type=int, default=None, help="with --web: port of the data server (default 9876)")
     p.add_argument("--rebuild", action="store_true", help="rebuild the view layer even if it is up to date")
     p.add_argument("--no-browser", action="store_true", help="with --web: do not open a browser")
-    p.add_argument("--from", dest="t_from", type=float, default=None, metavar="T", help="start time (s)")
-    p.add_argument("--to", dest="t_to", type=float, default=None, metavar="T", help="end time (s)")
+    p.add_argument("--from", dest="t_from", type=float, default=None, metavar="T",
+                   help="start of a full-rate window (s), sent besides the whole run")
+    p.add_argument("--to", dest="t_to", type=float, default=None, metavar="T", help="end of the full-rate window (s)")
     p.set_defaults(func=cmd_view)
 
-    p = subparsers.add_parser("replay", help="turn a run log into a Rerun recording (.rrd) with richer views",
+    p = subparsers.add_parser("replay", help="write a run log's view layer (+ a full-rate window) as a Rerun recording",
                               description=cmd_replay.__doc__)
     p.add_argument("log", metavar="LOG", help="run log (.mcap)")
     p.add_argument("--rrd", metavar="OUT", default=None, help="output recording (default LOG with .rrd)")
-    p.add_argument("--from", dest="t_from", type=float, default=None, metavar="T", help="start time (s)")
-    p.add_argument("--to", dest="t_to", type=float, default=None, metavar="T", help="end time (s)")
+    p.add_argument("--from", dest="t_from", type=float, default=None, metavar="T",
+                   help="start of the full-rate window (s)")
+    p.add_argument("--to", dest="t_to", type=float, default=None, metavar="T", help="end of the full-rate window (s)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing OUT")
     p.add_argument("--spawn", action="store_true", help="open the recording in the Rerun viewer afterwards")
     p.set_defaults(func=cmd_replay)

@@ -1,23 +1,24 @@
 """``twin replay`` and the CLI's handling of bad input."""
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 from twin.cli import main
 
 
-def test_replay_writes_richer_views(run_log, tmp_path, capsys):
+def test_replay_writes_the_view_layer(run_log, tmp_path, capsys):
     rrc = pytest.importorskip("rerun.chunk")
     path, _ = run_log
     out = tmp_path / "run.rrd"
     assert main(["replay", str(path), "--rrd", str(out)]) == 0
-    assert "[5/5]" in capsys.readouterr().err  # progress is shown
+    assert "wrote" in capsys.readouterr().err  # progress is shown
     entities = {c.entity_path for c in rrc.RrdReader(out).stream()}
-    for e in ("/replay/orbit/upper", "/replay/orbit/lower", "/replay/shape", "/replay/campbell/image",
-              "/replay/envelope/deflection/n2", "/replay/envelope/control_current",
-              "/view/deflection/n2/position", "/log"):
+    for e in ("/plot/deflection/n2_tdb_upper", "/plot/current/upper_x", "/orbit/upper/sensor", "/orbit/lower/rotor",
+              "/shape/rotor", "/summary", "/figures/over_speed", "/events"):
         assert e in entities, e
-    assert not any(e.startswith("/full/") for e in entities)  # full-rate blocks stay in the log
+    assert not any(e.startswith("/full/") for e in entities)  # full-rate data only for a window
+    assert rrc.RrdReader(out).blueprints()
     # an existing recording is not replaced silently
     assert main(["replay", str(path), "--rrd", str(out)]) == 2
     assert "exists" in capsys.readouterr().err
@@ -25,14 +26,19 @@ def test_replay_writes_richer_views(run_log, tmp_path, capsys):
 
 def test_replay_window(run_log, tmp_path):
     rrc = pytest.importorskip("rerun.chunk")
-    path, _ = run_log
+    path, given = run_log
     out = tmp_path / "w.rrd"
     assert main(["replay", str(path), "--rrd", str(out), "--from", "0.1", "--to", "0.2"]) == 0
-    times = []
+    times, rows = [], []
     for c in rrc.RrdReader(out).stream():
-        if c.entity_path == "/view/deflection/n2/position":
-            times.extend(c.to_record_batch().column("message_log_time").cast("int64").to_pylist())
-    assert times and min(times) >= 100_000_000 and max(times) < 200_000_000
+        if c.entity_path == "/full/control_current":
+            rb = c.to_record_batch()
+            if "Scalars:scalars" in rb.schema.names:
+                times.extend(rb.column("time").cast("int64").to_pylist())
+                rows.extend(rb.column("Scalars:scalars").to_pylist())
+    assert len(times) == 4000 and min(times) == 100_000_000 and max(times) == 199_975_000  # every tick
+    ref = np.concatenate([b["control_current"] for _, b in given])[4000:8000]
+    np.testing.assert_array_equal(np.array(rows)[np.argsort(times)], ref.astype(np.float64))  # exact
 
 
 @pytest.mark.parametrize("argv, message", [

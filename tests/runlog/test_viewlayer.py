@@ -134,7 +134,7 @@ def test_view_session_with_full_rate_window(view):
     from twin.runlog.viewer import open_view, web_address
 
     path, given, _, _ = view
-    s = open_view(path, web=True, t_from=0.1, t_to=0.15, grpc_port=0)
+    s = open_view(path, sink="web", t_from=0.1, t_to=0.15, grpc_port=0)
     try:
         assert s.grpc_uri.startswith("rerun+http://")
         assert s.tab_names() == ["run", "orbits", "over speed", "summary", "signals", "full rate 0.1-0.15 s"]

@@ -134,8 +134,8 @@ def episode_lines(ep: Episode, tick_s: float) -> tuple[str, str]:
     what, unit, scale = EPISODE_TEXT[ep.kind]
     dur = (ep.end_tick - ep.start_tick) * tick_s
     start = f"{ep.where}: {what} starts"
-    share = ep.ticks_on / max(1, ep.end_tick - ep.start_tick)
-    end = (f"{ep.where}: {what} ends after {_duration(dur)} ({ep.ticks_on} ticks at the condition, {share:.1%} "
+    share = 100 * ep.ticks_on / max(1, ep.end_tick - ep.start_tick)
+    end = (f"{ep.where}: {what} ends after {_duration(dur)} ({ep.ticks_on} ticks at the condition, {share:.2g} % "
            f"of the episode; peak {ep.peak * scale:.3g} {unit})")
     return start, end
 
@@ -160,6 +160,12 @@ def fault_windows(scenario_toml: str | None) -> list[tuple[str, float, float]]:
 
 
 def crossing_tick(ticks: np.ndarray, rpm: np.ndarray, level_rpm: float) -> int | None:
-    """First tick at which the speed reaches ``level_rpm`` (from below), or None."""
+    """First tick at which the speed reaches ``level_rpm`` (from below, linear between samples), or None."""
     above = np.flatnonzero(rpm >= level_rpm)
-    return int(ticks[above[0]]) if len(above) else None
+    if not len(above):
+        return None
+    k = int(above[0])
+    if k == 0 or rpm[k] == rpm[k - 1]:
+        return int(ticks[k])
+    f = (level_rpm - rpm[k - 1]) / (rpm[k] - rpm[k - 1])
+    return int(round(ticks[k - 1] + f * (ticks[k] - ticks[k - 1])))

@@ -237,7 +237,7 @@ class Browser:
 
 
 def check_view(log: Path, out_dir: Path, *, budget_s: float = 60.0, width: int = 1600, height: int = 1000,
-               chromium: str = "chromium") -> dict:
+               chromium: str = "chromium", t_from: float | None = None, t_to: float | None = None) -> dict:
     """The ``twin view LOG --web`` check: load the view layer in headless Chromium, screenshot every tab.
 
     Times from the start of ``twin view`` (building the view layer first if the
@@ -255,7 +255,7 @@ def check_view(log: Path, out_dir: Path, *, budget_s: float = 60.0, width: int =
     view_layer_for(log)
     report = {"log": str(log), "build_s": time.perf_counter() - t_build}
     t0 = time.perf_counter()
-    session = open_view(log, web=True, grpc_port=_free_port())
+    session = open_view(log, sink="web", grpc_port=_free_port(), t_from=t_from, t_to=t_to)
     web_port = _free_port()
     rr.serve_web_viewer(web_port=web_port, open_browser=False, connect_to=session.grpc_uri)
     report["address"] = web_address(web_port, session.grpc_uri)
@@ -341,13 +341,16 @@ def main(argv: list[str] | None = None) -> int:
                    help="PNG to write (default shot.png); with --view the directory of the PNGs")
     p.add_argument("--wait", type=float, default=60.0, help="seconds allowed for the viewer to load (default 60)")
     p.add_argument("--size", default="1600x1000", help="viewport WIDTHxHEIGHT (default 1600x1000)")
+    p.add_argument("--from", dest="t_from", type=float, default=None, help="with --view: full-rate window start (s)")
+    p.add_argument("--to", dest="t_to", type=float, default=None, help="with --view: full-rate window end (s)")
     args = p.parse_args(argv)
     if not args.log.exists():
         print(f"error: {args.log}: file does not exist", file=sys.stderr)
         return 2
     w, h = (int(v) for v in args.size.lower().split("x"))
     if args.view:
-        report = check_view(args.log, args.out, budget_s=args.wait, width=w, height=h)
+        report = check_view(args.log, args.out, budget_s=args.wait, width=w, height=h, t_from=args.t_from,
+                            t_to=args.t_to)
     else:
         report = check_file(args.log, args.out, wait_s=args.wait, width=w, height=h)
     print(json.dumps(report, indent=1))

@@ -1,6 +1,7 @@
 """Send a log's view layer to a Rerun viewer (native, or the web viewer through a gRPC server).
 
-Used by ``twin view`` and by the headless browser check (``twin.runlog.screenshot``).
+Used by ``twin view``, ``twin replay`` (to a file) and the headless browser check
+(``twin.runlog.screenshot``).
 """
 from __future__ import annotations
 
@@ -48,12 +49,12 @@ class ViewSession:
         return list(TAB_NAMES) + [t.name for t in self.extra_tabs]
 
 
-def open_view(path, *, web: bool, t_from: float | None = None, t_to: float | None = None,
+def open_view(path, *, sink, t_from: float | None = None, t_to: float | None = None,
               grpc_port: int | None = None, rebuild: bool = False) -> ViewSession:
     """Send the view layer of ``path`` (plus the full-rate window ``[t_from, t_to)`` if given).
 
-    With ``web`` the data go to a gRPC server of this process (``grpc_uri``), else to a
-    spawned native viewer.
+    ``sink``: ``"web"`` (a gRPC server of this process, ``grpc_uri``, for the web viewer),
+    ``"spawn"`` (a native viewer) or a path (an ``.rrd`` file).
     """
     import rerun as rr
     import rerun.chunk as rrc
@@ -71,10 +72,12 @@ def open_view(path, *, web: bool, t_from: float | None = None, t_to: float | Non
     tick = time.perf_counter()
     rec = rr.RecordingStream(application_id(path), recording_id=f"{path.stem}-view")
     uri = None
-    if web:
+    if sink == "web":
         uri = rec.serve_grpc(grpc_port=grpc_port, server_memory_limit="4GiB")
-    else:
+    elif sink == "spawn":
         rec.spawn(memory_limit="75%")
+    else:
+        rec.save(str(sink))
     rec.send_chunks(rrc.RrdReader(str(rrd)).stream())
     session = ViewSession(rec, stored_blueprint_params(rrd), grpc_uri=uri)
     if t_from is not None or t_to is not None:

@@ -27,6 +27,9 @@ def summary_markdown(info, d: ViewData, summary: dict | None) -> str:
     run = info.metadata.get("twin.run", {})
     ts = d.tick_s
     lines = [f"# {run.get('scenario', 'run')}"]
+    about = _scenario_description(info, run.get("scenario", ""))
+    if about:
+        lines.append(f"*{about}*\n")
     dur = d.end_tick * ts
     lines.append(f"rig **{run.get('rig', '?')}**, seed {run.get('seed', '?')}, {dur:.2f} s simulated"
                  + ("" if info.complete else " — **log incomplete** (the run did not finish cleanly)"))
@@ -69,6 +72,19 @@ def summary_markdown(info, d: ViewData, summary: dict | None) -> str:
     if not kinds:
         lines.append("- none")
     return "\n".join(lines) + "\n"
+
+
+def _scenario_description(info, name: str) -> str:
+    """``[scenario] description`` of the scenario file attached to the log, or ''."""
+    import tomllib
+
+    for key, data in info.attachments.items():
+        if name and key.startswith(name) and key.endswith(".toml"):
+            try:
+                return str(tomllib.loads(data.decode()).get("scenario", {}).get("description", ""))
+            except (UnicodeDecodeError, tomllib.TOMLDecodeError):
+                return ""
+    return ""
 
 
 def _png(fig) -> bytes:
@@ -133,16 +149,58 @@ def figure_over_speed(d: ViewData, summary: dict | None) -> bytes:
     return _png(fig)
 
 
+def stft_campbell(x: np.ndarray, speed_rad_s: np.ndarray, fs_hz: float, *, fmax_hz: float = 1000.0,
+                   nbins: int = 400):
+    """Campbell-style magnitude map.
+
+    Returns
+    -------
+    image : ndarray (nfreq, nbins)
+        Peak STFT magnitude (dB) per frequency (row, ascending) and speed bin (column).
+    freq_hz : ndarray (nfreq,)
+    rpm_edges : ndarray (nbins + 1,)
+    """
+    # decimate by block averaging to about 4 * fmax
+    q = max(1, int(fs_hz // (4 * fmax_hz)))
+    n = len(x) // q * q
+    xd = x[:n].reshape(-1, q).mean(axis=1)
+    sd = speed_rad_s[:n].reshape(-1, q).mean(axis=1)
+    fs = fs_hz / q
+    nseg = 2048 if len(xd) >= 4096 else max(16, 1 << int(np.log2(max(len(xd) // 2, 16))))
+    hop = nseg // 2
+    starts = np.arange(0, len(xd) - nseg + 1, hop)
+    win = np.hanning(nseg)
+    segs = np.stack([xd[s:s + nseg] for s in starts]) if len(starts) else np.zeros((0, nseg))
+    mag = np.abs(np.fft.rfft((segs - segs.mean(axis=1, keepdims=True)) * win, axis=1)) * 2 / win.sum()
+    freq = np.fft.rfftfreq(nseg, 1 / fs)
+    keep = freq <= fmax_hz
+    mag, freq = mag[:, keep], freq[keep]
+    rpm = np.array([sd[s:s + nseg].mean() for s in starts]) * 60 / (2 * np.pi)
+    lo, hi = (float(rpm.min()), float(rpm.max())) if len(rpm) else (0.0, 1.0)
+    hi = hi if hi > lo else lo + 1.0
+    edges = np.linspace(lo, hi, nbins + 1)
+    col = np.clip(np.searchsorted(edges, rpm, side="right") - 1, 0, nbins - 1)
+    img = np.full((len(freq), nbins), np.nan)
+    for j in range(len(rpm)):
+        img[:, col[j]] = np.fmax(img[:, col[j]], mag[j])
+    # fill empty speed bins from the nearest filled one
+    filled = np.where(~np.isnan(img[0]))[0] if len(freq) else np.array([], int)
+    if len(filled):
+        nearest = filled[np.abs(np.arange(nbins)[:, None] - filled[None, :]).argmin(axis=1)]
+        img = img[:, nearest]
+    db = 20 * np.log10(np.maximum(np.nan_to_num(img, nan=0.0), 1e-12))
+    return db, freq, edges
+
+
 def figure_campbell(d: ViewData, *, fmax_hz: float = 1000.0) -> bytes | None:
     """PNG: Campbell map (STFT magnitude of the upper x sensor, dB) over speed with the 1x and 2x orders."""
-    from twin.runlog.replay import _stft_campbell
     from twin.runlog.viewlayer import CAMPBELL_DECIMATION
 
     x = d.campbell_x
     if len(x) < 4096:
         return None
     fs = 1.0 / (d.tick_s * CAMPBELL_DECIMATION)
-    db, freq, edges = _stft_campbell(x, d.campbell_speed, fs, fmax_hz=fmax_hz)
+    db, freq, edges = stft_campbell(x, d.campbell_speed, fs, fmax_hz=fmax_hz)
     fig, axs = _figure(1, 4.6)
     ax = axs[0, 0]
     top = float(np.max(db))
