@@ -124,7 +124,7 @@ class EpisodeTracker:
 EPISODE_TEXT = {
     "voltage_limit": ("duty at its limit (coil voltage saturated)", "V", 1.0),
     "current_limit": ("|I_c| > I_B (current command limit)", "A", 1.0),
-    "touchdown_contact": ("deflection at the clearance (touchdown contact)", "um", 1e6),
+    "touchdown_contact": ("radial deflection at the clearance (contact)", "um", 1e6),
     "fixed_point_overflow": ("firmware saturation/overflow counters moving", "increments", 1.0),
 }
 

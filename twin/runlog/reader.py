@@ -201,23 +201,33 @@ def read_view(path, topic: str):
 
 def read_events(path) -> list[dict]:
     """Return every event as a dict with ``tick``, ``kind``, ``text``, ``value``."""
-    out = []
-    for _, _, data in _messages(path, {"/events"}):
-        e = schemas.Event.FromString(data)
-        out.append({"tick": e.tick, "kind": e.kind, "text": e.text, "value": e.value})
-    return out
+    return read_events_and_shapes(path, shapes=False)[0]
 
 
 def read_shapes(path):
     """Return the logged deflection shapes: ``(ticks (n,), z_m (n, nn), x_m (n, nn), y_m (n, nn))``."""
+    return read_events_and_shapes(path, events=False)[1]
+
+
+def read_events_and_shapes(path, *, events: bool = True, shapes: bool = True):
+    """Events (as :func:`read_events`) and shapes (as :func:`read_shapes`) in one pass over their chunks.
+
+    They share chunks with the text log, so reading both at once decompresses those chunks once.
+    """
+    out = []
     ticks, z, x, y = [], [], [], []
-    for _, _, data in _messages(path, {"/shape"}):
-        s = schemas.Shape.FromString(data)
-        ticks.append(s.tick)
-        z.append(list(s.z_m))
-        x.append(list(s.x_m))
-        y.append(list(s.y_m))
-    return np.array(ticks, np.int64), np.array(z), np.array(x), np.array(y)
+    topics = ({"/events"} if events else set()) | ({"/shape"} if shapes else set())
+    for topic, _, data in _messages(path, topics):
+        if topic == "/events":
+            e = schemas.Event.FromString(data)
+            out.append({"tick": e.tick, "kind": e.kind, "text": e.text, "value": e.value})
+        else:
+            s = schemas.Shape.FromString(data)
+            ticks.append(s.tick)
+            z.append(list(s.z_m))
+            x.append(list(s.x_m))
+            y.append(list(s.y_m))
+    return out, (np.array(ticks, np.int64), np.array(z), np.array(x), np.array(y))
 
 
 #: longest block ``iter_blocks`` expects (10 s at 40 kHz; the simulator appends 0.1 s blocks)

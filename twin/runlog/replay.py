@@ -40,19 +40,15 @@ def replay(path, out, *, t_from: float | None = None, t_to: float | None = None,
     """
     from twin.runlog.viewblueprint import TAB_NAMES
     from twin.runlog.viewer import open_view
+    from twin.runlog.viewlayer import written_atomically
 
     out = Path(out)
     t0 = time.perf_counter()
-    tmp = out.with_name(out.name + ".part")
-    try:
+    with written_atomically(out) as tmp:
         session = open_view(path, sink=tmp, t_from=t_from, t_to=t_to)
         if session.extra_tabs:
             session.show_tab(len(TAB_NAMES))
         session.rec.flush()
         session.rec.disconnect()
-        tmp.replace(out)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
     progress(f"wrote {out} ({out.stat().st_size / 1e6:.1f} MB) in {time.perf_counter() - t0:.1f} s")
     return out

@@ -18,9 +18,9 @@ What the layer holds (time line ``time``, a duration from the start of the run):
 * **limits** ``/limits/...``: air gaps (um), ``+-I_B`` (A), ``+-U_max`` (V) as
   separate series, so that the y range follows the data.
 * ``/plot/speed`` (rpm, the last sample of each window) and ``/plot/bias``.
-* **orbits** ``/orbit/{upper,lower}/sensor`` (um): every 0.1 s the last two
+* **orbits** ``/orbit/{upper,lower}/sensor`` (um): every 0.2 s the last two
   revolutions (5 ms .. 0.2 s) at the position sensors (what the firmware
-  sees: with sensor noise and runout), at most 200 points each;
+  sees: with sensor noise and runout), at most 150 points each;
   ``/orbit/*/rotor`` the rotor's deflection at the AMB node (3, 6) over the
   same ticks (the model's truth, no sensor chain); ``/orbit/*/air_gap`` the
   AMB air gap as a ring.
@@ -39,6 +39,7 @@ import json
 import math
 import sys
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
@@ -46,14 +47,15 @@ from typing import Callable
 import numpy as np
 
 from twin.runlog.episodes import HOLD_S, EpisodeTracker, Milestone, crossing_tick, fault_windows
-from twin.runlog.reader import iter_blocks, log_info, read_events, read_shapes
+from twin.runlog.reader import iter_blocks, log_info, read_events_and_shapes
 
 TIMELINE = "time"
 #: windows per run: 2 samples each per series; ~20,000 points per plotted line
 TARGET_WINDOWS = 10_000
 MIN_WINDOW_TICKS = 40
-ORBIT_EVERY_S = 0.1
-ORBIT_POINTS = 200
+ORBIT_EVERY_S = 0.2
+ORBIT_POINTS = 150
+ORBIT_MIN_S, ORBIT_MAX_S = 0.005, 0.2  # length of an orbit strip: two revolutions, within these
 SHAPE_RATE_HZ = 10.0
 CAMPBELL_DECIMATION = 10
 
@@ -145,9 +147,8 @@ class _Collector:
         self.curr = EpisodeTracker("current_limit", AXIS_NAMES, hold)
         self.touch = EpisodeTracker("touchdown_contact", [LOCATIONS[n][1] for n in node_ids], hold)
         self.orbit_every = max(1, int(round(ORBIT_EVERY_S / tick_s)))
-        self.orbit_max = int(round(0.2 / tick_s))
+        self.orbit_max = int(round(ORBIT_MAX_S / tick_s))
         self.tail = np.zeros((0, 8))
-        self.tail_tick = 0
         self.next_orbit = self.orbit_every
         self.last_bias = None
 
@@ -234,7 +235,7 @@ class _Collector:
             t = self.next_orbit
             w = abs(omega[min(t - tick0, len(omega)) - 1]) if t > tick0 else abs(omega[0])
             rev = 2 * np.pi / w / self.d.tick_s if w > 0 else math.inf
-            length = int(min(max(2 * rev, 0.005 / self.d.tick_s), self.orbit_max))
+            length = int(min(max(2 * rev, ORBIT_MIN_S / self.d.tick_s), self.orbit_max))
             seg = buf[max(0, t - length - buf0):t - buf0]
             step = max(1, len(seg) // ORBIT_POINTS)
             seg = seg[::step]
@@ -260,8 +261,12 @@ def _window_ticks(path, info) -> int:
     return max(MIN_WINDOW_TICKS, int(math.ceil(ticks / TARGET_WINDOWS / MIN_WINDOW_TICKS)) * MIN_WINDOW_TICKS)
 
 
-def collect(path, *, summary: dict | None = None, progress: Callable[[str], None] = _progress) -> ViewData:
-    """Read a log once and return its :class:`ViewData` (envelopes, orbits, episodes, milestones)."""
+def collect(path, *, summary: dict | None = None, progress: Callable[[str], None] = _progress,
+            events: list | None = None) -> ViewData:
+    """Read a log once and return its :class:`ViewData` (envelopes, orbits, episodes, milestones).
+
+    ``events``: the log's events if already read (:func:`twin.runlog.reader.read_events`).
+    """
     from firmware_model.formats import DUTY_MAX
     from twin.runlog.channels import AIR_GAP_M, DEFLECTION_NODES
 
@@ -286,7 +291,8 @@ def collect(path, *, summary: dict | None = None, progress: Callable[[str], None
     d = col.finish()
     d.campbell_x = np.concatenate(d.campbell_x) if d.campbell_x else np.zeros(0)
     d.campbell_speed = np.concatenate(d.campbell_speed) if d.campbell_speed else np.zeros(0)
-    events = read_events(path)
+    if events is None:
+        events = read_events_and_shapes(path, shapes=False)[0]
     hold = int(round(HOLD_S / tick_s))
     fx = EpisodeTracker("fixed_point_overflow", ["firmware"], hold)
     ov = [e for e in events if e["kind"] == "fixed_point_overflow"]
@@ -356,6 +362,18 @@ def load_summary(log_path) -> dict | None:
         return None
 
 
+@contextmanager
+def written_atomically(out: Path):
+    """Yield a temporary path beside ``out``; rename it to ``out`` if the block succeeds, else remove it."""
+    tmp = out.with_name(out.name + ".part")
+    try:
+        yield tmp
+        tmp.replace(out)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
 def build_view_layer(path, out=None, *, summary: dict | None = None,
                      progress: Callable[[str], None] | None = None) -> Path:
     """Read ``path`` (a run log) and write its view layer (``<stem>.view.rrd``); return its path.
@@ -371,15 +389,10 @@ def build_view_layer(path, out=None, *, summary: dict | None = None,
     out = Path(out) if out is not None else view_path(path)
     summary = summary if summary is not None else load_summary(path)
     t0 = time.perf_counter()
-    d = collect(path, summary=summary, progress=progress)
+    events, shapes = read_events_and_shapes(path)
+    d = collect(path, summary=summary, progress=progress, events=events)
     info = log_info(path)
-    shapes = read_shapes(path)
-    tmp = out.with_name(out.name + ".part")
-    try:
+    with written_atomically(out) as tmp:
         write_rrd(tmp, path, info, d, shapes, summary)
-        tmp.replace(out)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
     progress(f"wrote {out} ({out.stat().st_size / 1e6:.1f} MB) in {time.perf_counter() - t0:.1f} s")
     return out

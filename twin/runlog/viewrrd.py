@@ -18,7 +18,7 @@ from twin.runlog.episodes import episode_lines
 from twin.runlog.viewlayer import LOCATIONS, QUANTITIES, SHAPE_RATE_HZ, TIMELINE, ViewData
 
 #: bumped when the layout of the view layer changes; older layers are rebuilt by ``twin view``
-VIEW_LAYER_VERSION = 4
+VIEW_LAYER_VERSION = 6
 LIMIT_COLOR = (230, 40, 40)
 MARKER_COLOR = (60, 60, 60)
 #: severity of each episode kind in the event log
@@ -291,7 +291,7 @@ def _field_label(channel: str, f: str) -> str:
 
 
 #: view unit and scale of the full-rate channels (SI -> unit shown)
-FULL_UNITS = {"m": ("um", 1e6), "rad/s": ("rpm", 60 / (2 * np.pi))}
+FULL_UNITS = {"m": ("um", 1e6), "rad/s": ("rpm", 60 / (2 * np.pi)), "1": ("counts", 1.0)}
 
 
 def send_full_window(rec, log_path, info, t_from: float | None, t_to: float | None):
