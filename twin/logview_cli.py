@@ -50,7 +50,8 @@ def cmd_view(args) -> int:
     path = Path(args.log)
     _check_log(path)
     t0, t1 = _window(args)
-    session = open_view(path, sink="web" if args.web else "spawn", t_from=t0, t_to=t1, grpc_port=args.grpc_port, rebuild=args.rebuild)
+    session = open_view(path, sink="web" if args.web else "spawn", t_from=t0, t_to=t1, grpc_port=args.grpc_port,
+                        rebuild=args.rebuild)
     if args.web:
         rr.serve_web_viewer(web_port=args.web_port, open_browser=not args.no_browser, connect_to=session.grpc_uri)
         print(f"web viewer with the data: {web_address(args.web_port, session.grpc_uri)}  (Ctrl-C to stop)",

@@ -172,6 +172,20 @@ def tree_memory_mb(root: int) -> float:
     return total / 1024
 
 
+def tree_cpu_s(root: int) -> float:
+    """CPU seconds (user + system) used so far by process ``root`` and its living children."""
+    tick = os.sysconf("SC_CLK_TCK")
+    total = 0
+    for pid in _children(root):
+        try:
+            with open(f"/proc/{pid}/stat") as f:
+                fields = f.read().rsplit(")", 1)[1].split()
+            total += int(fields[11]) + int(fields[12])  # utime, stime (fields 14, 15 of stat)
+        except (OSError, IndexError, ValueError):
+            pass
+    return total / tick
+
+
 class Browser:
     """Headless Chromium driven through the DevTools protocol; stopped (by pid) on ``close``."""
 
@@ -200,6 +214,10 @@ class Browser:
         mb = tree_memory_mb(self.proc.pid)
         self.peak_mb = max(self.peak_mb, mb)
         return mb
+
+    def cpu_s(self) -> float:
+        """CPU seconds the browser has used (a figure that does not depend on the machine's other load)."""
+        return tree_cpu_s(self.proc.pid)
 
     def png(self) -> bytes:
         data = base64.b64decode(self.ws.call("Page.captureScreenshot", format="png")["data"])
@@ -262,20 +280,24 @@ def check_view(log: Path, out_dir: Path, *, budget_s: float = 60.0, width: int =
     browser = Browser(width=width, height=height, chromium=chromium)
     try:
         browser.navigate(report["address"] + "&renderer=webgl")
+        cpu0 = browser.cpu_s()
         png, waited, stable = browser.wait_stable(budget_s)
         report["ready_s"] = time.perf_counter() - t0
         report["ready_stable"] = stable
+        report["ready_browser_cpu_s"] = browser.cpu_s() - cpu0
         tabs = []
         for i, name in enumerate(session.tab_names()):
             if i:
                 session.show_tab(i)
                 session.rec.flush()
-                png, waited, stable = browser.wait_stable(budget_s, min_s=2.0)
+                png, waited, stable = browser.wait_stable(budget_s, every_s=1.5, min_s=1.0)
             shot = out_dir / f"{log.stem}.tab{i}_{name.replace(' ', '_')}.png"
             shot.write_bytes(png)
             tabs.append({"tab": name, "png": str(shot), "stable": stable, "s": waited})
         report["tabs"] = tabs
         report["all_tabs_s"] = time.perf_counter() - t0
+        report["all_tabs_browser_cpu_s"] = browser.cpu_s() - cpu0
+        report["load_average"] = os.getloadavg()[0]
         report["browser_peak_mb"] = browser.peak_mb
         report["browser_end_mb"] = browser.memory_mb()
     finally:
@@ -313,12 +335,14 @@ def check_file(path: Path, out: Path, *, wait_s: float = 60.0, width: int = 1600
         query = "&".join("url=" + urllib.parse.quote(base + urllib.parse.quote(f), safe="") for f in files)
         t0 = time.perf_counter()
         browser.navigate(f"http://127.0.0.1:{web_port}/?{query}&renderer=webgl")
+        cpu0 = browser.cpu_s()
         png, waited, stable = browser.wait_stable(wait_s, every_s=5.0)
+        cpu = browser.cpu_s() - cpu0
         out = Path(out)
         out.parent.mkdir(parents=True, exist_ok=True)
         out.write_bytes(png)
-        return {"file": str(log), "ready_s": time.perf_counter() - t0, "stable": stable,
-                "browser_peak_mb": browser.peak_mb, "png": str(out)}
+        return {"file": str(log), "ready_s": time.perf_counter() - t0, "stable": stable, "browser_cpu_s": cpu,
+                "browser_peak_mb": browser.peak_mb, "load_average": os.getloadavg()[0], "png": str(out)}
     finally:
         if browser is not None:
             browser.close()

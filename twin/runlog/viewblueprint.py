@@ -36,13 +36,13 @@ def _whole_run(end_s: float):
         start=rr.TimeRangeBoundary.absolute(seconds=0.0), end=rr.TimeRangeBoundary.absolute(seconds=end_s)))
 
 
-def _plot(name: str, entities, limits, marker: str | None, ranges, visible, *, legend: bool = True):
+def _plot(name: str, entities, limits, key: str | None, ranges, visible, *, legend: bool = True):
+    """A time plot over the whole run; ``key`` names its y range and its milestone markers (``/markers/<key>``)."""
     import rerun.blueprint as rrb
 
-    contents = list(entities) + list(limits) + ([f"/markers/{marker}"] if marker else [])
+    contents = list(entities) + list(limits) + ([f"/markers/{key}"] if key else [])
     overrides = {p: rrb.EntityBehavior(visible=False) for p in limits
                  if not visible.get(p, visible.get(p.rsplit("/", 1)[0], False))}
-    key = marker
     axis = rrb.ScalarAxis(range=ranges[key]) if key in ranges else None
     return rrb.TimeSeriesView(name=name, origin="/", contents=contents, overrides=overrides or None, axis_y=axis,
                               axis_x=_whole_run(ranges["end_s"]),
@@ -73,7 +73,8 @@ def run_tab(ranges, visible):
     volt = _plot("coil voltage [V], limit +-U_max", [f"/plot/voltage/{a}" for a in AXES],
                  ["/limits/voltage/+U_max", "/limits/voltage/-U_max"], "voltage", ranges, visible)
     speed = _plot("speed [rpm]", ["/plot/speed"], [], "speed", ranges, visible, legend=False)
-    lanes = rrb.StateTimelineView(name="limit episodes and bias", origin="/states", time_view=_whole_run(ranges["end_s"]))
+    lanes = rrb.StateTimelineView(name="limit episodes and bias", origin="/states",
+                                  time_view=_whole_run(ranges["end_s"]))
     events = _log_view("events (episodes: start and end; milestones)", "/events")
     return rrb.Vertical(rrb.Horizontal(defl, spec, column_shares=[3, 2]),
                         rrb.Horizontal(cur, volt, speed, column_shares=[2, 2, 1]),

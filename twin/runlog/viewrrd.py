@@ -39,7 +39,8 @@ def _series(rec, path: str, ticks, values, *, name: str, unit: str, quantity: st
                            aggregation_policy="MinMax" if envelope else None,
                            interpolation_mode="StepAfter" if step else None)
     rec.log(path, style, rr.AnyValues(unit=unit, quantity=quantity), static=True)
-    rec.send_columns(path, indexes=[_time(ticks, tick_s)], columns=rr.Scalars.columns(scalars=np.asarray(values, float)))
+    rec.send_columns(path, indexes=[_time(ticks, tick_s)],
+                     columns=rr.Scalars.columns(scalars=np.asarray(values, float)))
 
 
 #: a legend row's height as a share of a time plot's height (plots are about 230 px tall at 1600 x 1000)
