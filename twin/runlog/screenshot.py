@@ -298,6 +298,9 @@ def check_view(log: Path, out_dir: Path, *, budget_s: float = 60.0, width: int =
         report["all_tabs_s"] = time.perf_counter() - t0
         report["all_tabs_browser_cpu_s"] = browser.cpu_s() - cpu0
         report["load_average"] = os.getloadavg()[0]
+        cpu1 = browser.cpu_s()
+        time.sleep(10.0)
+        report["idle_browser_cpu_per_s"] = (browser.cpu_s() - cpu1) / 10.0  # redraws with nothing to do
         report["browser_peak_mb"] = browser.peak_mb
         report["browser_end_mb"] = browser.memory_mb()
     finally:

@@ -87,6 +87,12 @@ def _scenario_description(info, name: str) -> str:
     return ""
 
 
+def _color(k: int) -> tuple[float, float, float]:
+    """The k-th series color of the time plots (``blueprint.PALETTE``), for matplotlib."""
+    from twin.runlog.blueprint import PALETTE
+    return tuple(c / 255 for c in PALETTE[k % len(PALETTE)])
+
+
 def _png(fig) -> bytes:
     import matplotlib.pyplot as plt
 
@@ -126,14 +132,15 @@ def figure_over_speed(d: ViewData, summary: dict | None) -> bytes:
     gaps = d.gaps_m
     for j, n in enumerate(d.node_ids):
         ax = axs[1] if n == 9 else axs[0]
-        line, = ax.plot(rpm, defl[:, j], lw=0.9, label=f"{LOCATIONS[n][1]} (gap {gaps[j] * 1e6:.0f} um)")
+        line, = ax.plot(rpm, defl[:, j], lw=0.9, color=_color(j),
+                        label=f"{LOCATIONS[n][1]} (gap {gaps[j] * 1e6:.0f} um)")
         if gaps[j] * 1e6 < 3 * np.max(defl[:, j]):
             ax.axhline(gaps[j] * 1e6, color=line.get_color(), ls=":", lw=0.9)
     axs[0].set_ylabel("peak radial\ndeflection (um)")
     axs[1].set_ylabel("specimen peak\ndeflection (um)")
     rpm_i, ic = over_speed(d, "current")
     for k, name in enumerate(("upper x", "upper y", "lower x", "lower y")):
-        axs[2].plot(rpm_i, ic[:, k], lw=0.9, label=name)
+        axs[2].plot(rpm_i, ic[:, k], lw=0.9, color=_color(k), label=name)
     axs[2].set_ylabel("peak |I_c| (A)")
     for c in (summary or {}).get("critical_speeds_rpm", []):
         for ax in axs:

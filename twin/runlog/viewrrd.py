@@ -18,7 +18,7 @@ from twin.runlog.episodes import episode_lines
 from twin.runlog.viewlayer import LOCATIONS, QUANTITIES, SHAPE_RATE_HZ, TIMELINE, ViewData
 
 #: bumped when the layout of the view layer changes; older layers are rebuilt by ``twin view``
-VIEW_LAYER_VERSION = 6
+VIEW_LAYER_VERSION = 9
 LIMIT_COLOR = (230, 40, 40)
 MARKER_COLOR = (60, 60, 60)
 #: severity of each episode kind in the event log
