@@ -27,6 +27,7 @@ import http.server
 import json
 import os
 import shutil
+import signal
 import socket
 import struct
 import subprocess
@@ -157,6 +158,24 @@ def _children(root: int) -> list[int]:
     return out
 
 
+def _stop_tree(proc: subprocess.Popen) -> None:
+    """Stop ``proc`` and the processes it started (``.venv/bin/rerun`` runs the viewer binary as a child), by pid."""
+    pids = _children(proc.pid) if proc.poll() is None else []
+    for pid in reversed(pids):
+        try:
+            os.kill(pid, signal.SIGTERM)
+        except OSError:
+            pass
+    try:
+        proc.wait(timeout=10)
+    except subprocess.TimeoutExpired:
+        for pid in pids:
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except OSError:
+                pass
+
+
 def tree_memory_mb(root: int) -> float:
     """Proportional set size (MB) of process ``root`` and its children: the memory they use, shared pages split."""
     total = 0
@@ -245,12 +264,7 @@ class Browser:
             self.ws.call("Browser.close")
         except Exception:  # the browser may close the socket first, or never have opened it
             pass
-        if self.proc.poll() is None:
-            self.proc.terminate()
-            try:
-                self.proc.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
+        _stop_tree(self.proc)
         shutil.rmtree(self.profile, ignore_errors=True)
 
 
@@ -350,12 +364,7 @@ def check_file(path: Path, out: Path, *, wait_s: float = 60.0, width: int = 1600
         if browser is not None:
             browser.close()
         files_http.shutdown()
-        if viewer.poll() is None:
-            viewer.terminate()
-            try:
-                viewer.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                viewer.kill()
+        _stop_tree(viewer)
 
 
 def main(argv: list[str] | None = None) -> int:
