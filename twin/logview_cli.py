@@ -1,16 +1,17 @@
 """``twin view`` and ``twin replay``: look at run logs in Rerun.
 
-``twin view LOG`` streams the log's view topics (not the full-rate blocks) into
-a Rerun viewer with the log's blueprint, the log time shown as a duration from
-the start of the run. ``--web`` serves the web viewer instead. ``twin replay
-LOG`` writes a Rerun recording with orbits, the 3D deflection shape, envelopes
-over speed and a Campbell map (see ``twin/runlog/replay.py``).
+``twin view LOG`` sends the log's view layer (``LOG.view.rrd``, see
+``twin/runlog/viewlayer.py``; written by ``twin run``, built here once for
+older logs) to a Rerun viewer: the whole run, decimated so that every peak is
+kept. ``--from/--to`` adds the full-rate data of a window. ``--web`` serves
+the web viewer and prints the address that loads the data. ``twin replay
+LOG`` writes the same (view layer, optional window) as a self-contained
+Rerun recording (``twin/runlog/replay.py``).
 
 The raw log also opens without this module: ``rerun RUN.mcap RUN.rbl``.
 """
 from __future__ import annotations
 
-import argparse
 import time
 from pathlib import Path
 
@@ -26,39 +27,37 @@ def _window(args) -> tuple[float | None, float | None]:
 
 
 def cmd_view(args) -> int:
-    """Open a log in the Rerun viewer (or the web viewer with ``--web``)."""
+    """Open a log's view layer in the Rerun viewer (or the web viewer with ``--web``).
+
+    The whole run is shown from its view layer (built once beside the log);
+    ``--from/--to`` adds the full-rate data of that window in its own tab.
+    """
     import rerun as rr
 
-    from twin.runlog.blueprint import application_id, make_blueprint
-    from twin.runlog.replay import useful_chunks, view_stream
+    from twin.runlog.viewer import open_view, web_address
 
     path = Path(args.log)
     info = checks.check_run_log(path)
-    t0, t1 = _window(args)
     if not info.complete:
         print(f"note: {path} is incomplete (the run did not finish cleanly); showing what was written")
-    blueprint = make_blueprint(info.channel_objects(), info.limits())
-    rr.init(application_id(path), recording_id=f"{path.stem}-view")
+    t0, t1 = _window(args)
+    session = open_view(path, sink="web" if args.web else "spawn", t_from=t0, t_to=t1, grpc_port=args.grpc_port,
+                        rebuild=args.rebuild)
     if args.web:
-        uri = rr.serve_grpc(default_blueprint=blueprint)
-        rr.serve_web_viewer(connect_to=uri, open_browser=not args.no_browser, web_port=args.web_port)
-    else:
-        rr.spawn(default_blueprint=blueprint)
-    rr.send_chunks(useful_chunks(view_stream(path, t_from=t0, t_to=t1, indexed=info.indexed)))
-    rr.send_blueprint(blueprint)
-    if args.web:
-        print(f"serving the web viewer on http://localhost:{args.web_port}  (Ctrl-C to stop)")
+        rr.serve_web_viewer(web_port=args.web_port, open_browser=not args.no_browser, connect_to=session.grpc_uri)
+        print(f"web viewer with the data: {web_address(args.web_port, session.grpc_uri)}  (Ctrl-C to stop)",
+              flush=True)
         try:
             while True:
                 time.sleep(1)
         except KeyboardInterrupt:
             pass
-    rr.disconnect()
+    session.rec.disconnect()
     return 0
 
 
 def cmd_replay(args) -> int:
-    """Write a Rerun recording (.rrd) of a log with the richer replay views."""
+    """Write a self-contained Rerun recording (.rrd) of a log: its view layer, plus the full-rate window."""
     from twin.runlog.replay import replay
 
     path = Path(args.log)
@@ -81,19 +80,21 @@ def register(subparsers) -> None:
     p.add_argument("log", metavar="LOG", help="run log (.mcap)")
     p.add_argument("--web", action="store_true", help="serve the web viewer instead of the native one")
     p.add_argument("--web-port", type=checks.port, default=9090, help="port of the web viewer (default 9090)")
+    p.add_argument("--grpc-port", type=checks.port, default=None, help="with --web: port of the data server (default 9876)")
+    p.add_argument("--rebuild", action="store_true", help="rebuild the view layer even if it is up to date")
     p.add_argument("--no-browser", action="store_true", help="with --web: do not open a browser")
     p.add_argument("--from", dest="t_from", type=checks.nonnegative_float, default=None, metavar="T",
-                   help="start time (s)")
-    p.add_argument("--to", dest="t_to", type=checks.nonnegative_float, default=None, metavar="T", help="end time (s)")
+                   help="start of a full-rate window (s), sent besides the whole run")
+    p.add_argument("--to", dest="t_to", type=checks.nonnegative_float, default=None, metavar="T", help="end of the full-rate window (s)")
     p.set_defaults(func=cmd_view)
 
-    p = subparsers.add_parser("replay", help="turn a run log into a Rerun recording (.rrd) with richer views",
+    p = subparsers.add_parser("replay", help="write a run log's view layer (+ a full-rate window) as a Rerun recording",
                               description=cmd_replay.__doc__)
     p.add_argument("log", metavar="LOG", help="run log (.mcap)")
     p.add_argument("--rrd", metavar="OUT", default=None, help="output recording (default LOG with .rrd)")
     p.add_argument("--from", dest="t_from", type=checks.nonnegative_float, default=None, metavar="T",
-                   help="start time (s)")
-    p.add_argument("--to", dest="t_to", type=checks.nonnegative_float, default=None, metavar="T", help="end time (s)")
+                   help="start of the full-rate window (s)")
+    p.add_argument("--to", dest="t_to", type=checks.nonnegative_float, default=None, metavar="T", help="end of the full-rate window (s)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing OUT")
     p.add_argument("--spawn", action="store_true", help="open the recording in the Rerun viewer afterwards")
     p.set_defaults(func=cmd_replay)
