@@ -13,7 +13,7 @@ singular value at a point with singular vectors ``u, v`` is ``Re(u^H dH v)`` wit
 ``dH = L dK R``, ``L = P_zu (I - K P_yu)^-1``, ``R = Q P_yw`` (valid where the largest
 singular value is simple; Boyd & Barratt, *Linear Controller Design*, 1991, Ch. 14).
 
-The grids are logarithmic from 0.1 Hz to 30 kHz (40 points per decade) plus, for
+The grids are logarithmic from 0.1 Hz to 30 kHz (30 points per decade) plus, for
 ``G_zw`` at a speed, a dense band of +-3 % around the unbalance frequency; frequencies
 where the exact norm (:func:`twin.design.lft.hinf_norm`) found a peak the grid missed
 are added by :meth:`Problem.add_frequencies`. The frequency-domain values are only
@@ -31,13 +31,13 @@ from twin.design.lft import eigenvalues, loop_matrix, spectral_abscissa
 from twin.design.plant import FrequencyBlocks, PlantModel
 
 RPM = np.pi / 30.0
-BASE_GRID_HZ = np.geomspace(0.1, 30.0e3, int(round(40 * np.log10(30.0e3 / 0.1))) + 1)
+BASE_GRID_HZ = np.geomspace(0.1, 30.0e3, int(round(30 * np.log10(30.0e3 / 0.1))) + 1)
 #: a closed loop counts as stable when every pole has real part below this (1/s)
 STABILITY_MARGIN = -1.0e-3
 
 
-def resonance_points(lam: np.ndarray, *, zeta_max: float = 0.3, fmax_hz: float = 30.0e3) -> np.ndarray:
-    """Grid points (Hz) around every lightly damped pole ``lam``: ``f_d (1 + c k)``, ``c = min(zeta, 0.03)/2``, k = -6..6.
+def resonance_points(lam: np.ndarray, *, zeta_max: float = 0.15, fmax_hz: float = 20.0e3) -> np.ndarray:
+    """Grid points (Hz) around every lightly damped pole ``lam``: ``f_d (1 + c k)``, ``c = min(zeta, 0.03)/2``, k = -3..3.
 
     A pole with damping ``zeta`` has a resonance peak of relative half-power width ``~2 zeta``;
     a grid of fixed density misses a peak narrower than its spacing (the stator's housing
@@ -49,14 +49,14 @@ def resonance_points(lam: np.ndarray, *, zeta_max: float = 0.3, fmax_hz: float =
     zeta = -lam.real / np.maximum(wn, 1e-30)
     keep = (zeta < zeta_max) & (lam.imag < 2 * np.pi * fmax_hz) & (lam.imag > 2 * np.pi * 0.05)
     fd, c = lam.imag[keep] / (2 * np.pi), 0.5 * np.clip(zeta[keep], 1e-6, 0.03)
-    return (fd[:, None] * (1.0 + c[:, None] * np.arange(-6, 7)[None, :])).ravel()
+    return (fd[:, None] * (1.0 + c[:, None] * np.arange(-3, 4)[None, :])).ravel()
 
 
 def design_grid(kind: str, speed_rpm: float, extra_hz=()) -> np.ndarray:
     """Frequency grid (Hz) of one system: the base grid, the unbalance band, extra points."""
     parts = [BASE_GRID_HZ, np.asarray(extra_hz, float)]
     if kind == "G" and speed_rpm > 0:
-        parts.append(speed_rpm / 60.0 * (1.0 + np.linspace(-0.03, 0.03, 31)))
+        parts.append(speed_rpm / 60.0 * (1.0 + np.linspace(-0.03, 0.03, 21)))
     return np.unique(np.concatenate(parts))
 
 

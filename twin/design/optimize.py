@@ -126,7 +126,7 @@ def bfgs(fun, x0: np.ndarray, lo: np.ndarray, hi: np.ndarray, *, max_iter: int =
     return x, f
 
 
-def minimise(problem: Problem, x0: np.ndarray, *, max_iter: int = 60, cycles: int = 3) -> np.ndarray:
+def minimise(problem: Problem, x0: np.ndarray, *, max_iter: int = 40, cycles: int = 2) -> np.ndarray:
     """Minimise Eq. 22 from a stabilising ``x0`` (see the module docstring).
 
     The ``p`` schedule is run again from its start while a cycle still lowers gamma by more
@@ -178,7 +178,7 @@ def random_start(x_ref: np.ndarray, rng: np.random.Generator, *, spread: float =
 
 
 def run_starts(problem: Problem, starts: list[tuple[str, np.ndarray]], *, progress=None,
-               max_iter: int = 60) -> list[StartResult]:
+               max_iter: int = 40) -> list[StartResult]:
     """Stabilise and minimise from every start; results in the starts' order."""
     out = []
     for k, (label, x0) in enumerate(starts):

@@ -153,7 +153,7 @@ def _lowpass_choice(problem: Problem, x, st):
 
 def design(rig, bias_a: float, *, name: str, starts: int = 4, seed: int = 1,
            start_params: ParameterSet | None = None, single_speed_rpm: float | None = None,
-           max_rounds: int = 8, max_iter: int = 60, gamma_speeds_rpm=None, log=print) -> DesignResult:
+           max_rounds: int = 6, max_iter: int = 40, gamma_speeds_rpm=None, log=print) -> DesignResult:
     """A structured multi-speed H-infinity design at one bias current (see the module docstring).
 
     ``gamma_speeds_rpm`` replaces the 300 speeds of ``Gamma(Omega)`` (for quick looks and tests).
