@@ -15,6 +15,7 @@ import sys
 _REGISTRARS = (
     "twin.campbell_cli",
     "twin.sensitivity_cli",
+    "twin.calibrate_cli",
     "twin.sim_cli",
     "firmware_model.cli",
     "twin.logview_cli",

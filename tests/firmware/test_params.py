@@ -25,18 +25,19 @@ def _sub(pattern, repl, count=1):
     return out
 
 
+# the gain patterns match any value: the run-up gains are calibrated (twin calibrate) and change
 @pytest.mark.parametrize("pattern,repl,key,words", [
     (r"d_lowpass_hz = 2000.0", "d_lowpass_hz = 5.0", "position.upper.d_lowpass_hz", "out of range"),
     (r"lowpass_hz = 15000.0", "lowpass_hz = 19000.0", "position.upper.lowpass_hz", "out of range"),
-    (r"kd_a_s_per_m = 19.2", "kd_a_s_per_m = -24.0", "position.upper.kd_a_s_per_m", "out of range"),
-    (r"kp_a_per_m = 1.7e4", "kp_a_per_m = 0.0", "position.upper.kp_a_per_m", "out of range"),
+    (r"kd_a_s_per_m = [^#\n]*", "kd_a_s_per_m = -24.0 ", "position.upper.kd_a_s_per_m", "out of range"),
+    (r"kp_a_per_m = [^#\n]*", "kp_a_per_m = 0.0 ", "position.upper.kp_a_per_m", "out of range"),
     (r"ki_a_per_m_s = 5.0e4", "ki_a_per_m_s = 10.0", "position.upper.ki_a_per_m_s", "out of range"),
     (r"kp_v_per_a = 95.0", "kp_v_per_a = -95.0", "current.upper.kp_v_per_a", "out of range"),
     (r"bias_current_a = 4.3", "bias_current_a = 12.0", "bias_current_a", "out of range"),
-    (r"kp_a_per_m = 1.7e4", "kp_a_per_m = 1.0e8", "position.upper.kp_a_per_m", "does not fit"),
+    (r"kp_a_per_m = [^#\n]*", "kp_a_per_m = 1.0e8 ", "position.upper.kp_a_per_m", "does not fit"),
     (r"kp_v_per_a = 95.0", "kp_v_per_a = 1.0e-9", "current.upper.kp_v_per_a", "too small"),
     (r"lowpass_enabled = false", "lowpass_enabled = true", "current.upper.lowpass_hz", "missing"),
-    (r"kp_a_per_m = 1.7e4", "kp_a_per_m = 1.7e4\nkp_a_per_mm = 3", "position.upper.kp_a_per_mm",
+    (r"kp_a_per_m = [^#\n]*", "kp_a_per_m = 1.7e4\nkp_a_per_mm = 3 ", "position.upper.kp_a_per_mm",
      "unknown key"),
 ])
 def test_invalid_parameter_is_named(tmp_path, pattern, repl, key, words):
