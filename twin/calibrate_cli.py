@@ -21,6 +21,9 @@ def register(sub) -> None:
     p.add_argument("--report", type=Path, metavar="DIR",
                    help="write DIR/<name>.calibration.json and .md (default: beside --out)")
     p.add_argument("--evaluate", action="store_true", help="only evaluate the targets, fit nothing")
+    p.add_argument("--runup", type=Path, metavar="SCENARIO",
+                   help="afterwards simulate this run-up on the calibrated rig and compare its 1x peaks "
+                        "with the linear prediction (JSON + PNG beside the report)")
     p.add_argument("--max-evals", type=int, default=400, help="limit of model evaluations")
     p.set_defaults(func=_cmd)
 
@@ -58,11 +61,11 @@ def _cmd(args) -> int:
 
     print(f"calibrating {len(names)} tunables against {len(cal.targets)} targets ({cal.source})")
     fit = calibrate(setup, cal, max_evals=args.max_evals, evaluator=ev)
-    finish(cal, fit, ev, out=args.out, params_out=args.params_out, report_dir=args.report)
+    finish(cal, fit, ev, out=args.out, params_out=args.params_out, report_dir=args.report, runup=args.runup)
     return 0
 
 
-def finish(cal, fit, ev, *, out=None, params_out=None, report_dir=None) -> list[str]:
+def finish(cal, fit, ev, *, out=None, params_out=None, report_dir=None, runup=None) -> list[str]:
     """Write the calibrated files and reports of a fit, print the table; returns the unmet targets."""
     from firmware_model.params import load_params
     from twin.calibrate import report
@@ -108,6 +111,8 @@ def finish(cal, fit, ev, *, out=None, params_out=None, report_dir=None) -> list[
         notes.append("not met: " + ", ".join(unmet))
         print("not met: " + ", ".join(unmet))
     rep_dir = report_dir or (Path(out).parent if out is not None else None)
+    if runup is not None:
+        notes += _runup(runup, cal, after_setup, params_out, rep_dir)
     if rep_dir is not None:
         extra = {"max_real_pole_before": fit.poles_before, "max_real_pole_after": r_after.max_real_pole,
                  "cost_before": fit.cost_before, "cost_after": fit.cost_after, "evaluations": fit.nfev,
@@ -117,3 +122,32 @@ def finish(cal, fit, ev, *, out=None, params_out=None, report_dir=None) -> list[
     for p in files:
         print(f"wrote {p}")
     return unmet
+
+
+def _runup(scenario, cal, setup, params_out, rep_dir) -> list[str]:
+    """Simulate the run-up on the calibrated rig; print and return its 1x peaks against the linear ones."""
+    import json
+
+    from twin.calibrate import runup
+
+    swap = {}
+    if params_out is not None:
+        swap = {Path(ps.source).name: Path(ps.source) for ps in (setup.low, setup.high)}
+    print(f"simulating {scenario} on the calibrated rig ...")
+    cmp = runup.compare(scenario, rig=setup.rig, controllers=swap)
+    lines = ["run-up 1x peaks, simulated vs linear steady state (rpm, um):"]
+    for p in cmp["peaks"]:
+        lines.append(f"  {p['location']:13s} {p['band_rpm'][0]:6.0f}-{p['band_rpm'][1]:6.0f} rpm: "
+                     f"run-up {p['simulated_rpm']:7.0f} rpm {p['simulated_um']:7.2f} um | "
+                     f"linear {p['linear_rpm']:7.0f} rpm {p['linear_um']:7.2f} um")
+    lines.append(f"  run summary critical speeds (rpm): {cmp['summary']['critical_speeds_rpm']}")
+    print("\n".join(lines))
+    if rep_dir is not None:
+        Path(rep_dir).mkdir(parents=True, exist_ok=True)
+        js = Path(rep_dir) / f"{cal.name}.runup_1x.json"
+        js.write_text(json.dumps({k: v for k, v in cmp.items() if k != "summary"}
+                                 | {"critical_speeds_rpm": cmp["summary"]["critical_speeds_rpm"]}, indent=1))
+        png = js.with_suffix(".png")
+        runup.plot(cmp, png, title=f"{Path(scenario).name}: run-up 1x vs linear prediction")
+        print(f"wrote {js}\nwrote {png}")
+    return lines

@@ -17,6 +17,8 @@
     between it and higher ground (or the range end) on either side; the run
     summary's critical-speed detection (:func:`twin.sim.runner.critical_speeds_from_sync`)
     counts a peak of prominence >= 1.5;
+  - ``peak_share``: that peak over the location's largest 1x at any speed
+    (the run summary ignores peaks below 5 % of it);
   - ``max_peak_prominence``: the largest prominence of any interior local
     maximum in a range, over all locations, outside an optional excluded
     band ("no critical speed in the range" apart from a stator mode).
@@ -193,6 +195,9 @@ class Evaluator:
         if t.quantity == "peak_prominence":
             a = r.amp[t.location]
             return prominence(a, _peak_index(a, sel), lo, hi)
+        if t.quantity == "peak_share":
+            a = r.amp[t.location]
+            return float(a[_peak_index(a, sel)] / a.max())
         if t.quantity == "max_peak_prominence":
             best = 1.0
             for loc in LOCATIONS:

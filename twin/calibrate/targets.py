@@ -48,9 +48,12 @@ QUANTITIES = {
     "amplitude": (("location", "speed_rpm"), "um|A"),
     "amplitude_ratio_at_peak": (("location", "over", "peak_of", "range_rpm"), "-"),
     "peak_prominence": (("location", "range_rpm"), "-"),
+    "peak_share": (("location", "range_rpm"), "-"),
     "max_peak_prominence": (("range_rpm",), "-"),  # optional exclude_rpm = [a, b]
 }
 COMPARE = ("equal", "at_least", "at_most")
+#: a bound is fitted this many tolerances inside (see :meth:`Target.residual`)
+BOUND_MARGIN = 0.1
 #: tunable names (regular expressions) the calibration knows how to set
 TUNABLE_PATTERNS = (
     r"rotor\.modal_damping_ratios\[(\d+)\]",
@@ -95,19 +98,23 @@ class Target:
     exclude_rpm: tuple[float, float] | None = None
 
     def residual(self, metric: float) -> float:
-        """Weighted residual: ``(metric - value)/tolerance``, one-sided for the bounds."""
-        r = (metric - self.value) / self.tolerance
+        """Weighted residual: ``(metric - value)/tolerance``, one-sided for the bounds.
+
+        A bound is aimed at ``BOUND_MARGIN`` tolerances inside it, so that a
+        fit that ends on the bound still meets it once its values are rounded
+        for the files.
+        """
+        if self.compare == "equal":
+            return self.weight * (metric - self.value) / self.tolerance
         if self.compare == "at_least":
-            r = min(r, 0.0)
-        elif self.compare == "at_most":
-            r = max(r, 0.0)
-        return self.weight * r
+            return self.weight * min((metric - self.value) / self.tolerance - BOUND_MARGIN, 0.0)
+        return self.weight * max((metric - self.value) / self.tolerance + BOUND_MARGIN, 0.0)
 
     def met(self, metric: float) -> bool:
         """Within tolerance (equal) or on the right side of the bound."""
         if self.compare == "equal":
             return abs(metric - self.value) <= self.tolerance
-        return self.residual(metric) == 0.0
+        return metric >= self.value if self.compare == "at_least" else metric <= self.value
 
     def wanted(self) -> str:
         """The paper's value as text, e.g. ``1300 +- 65`` or ``>= 1``."""
