@@ -187,3 +187,33 @@ def test_rig_writer_changes_only_the_calibrated_lines(tmp_path, reference):
     assert len(changed) == 3 and len(text.splitlines()) == len(new.splitlines())
     old_gap = next(ln for ln in text.splitlines() if ln.startswith("air_gap_m")).split("=")[1].split("#")[0].strip()
     assert f"calibrated for S_lower_peak_0rpm (was {old_gap})" in new
+
+
+def test_cli_evaluates_and_fits_a_phase_and_writes_rig_and_reports(tmp_path, capsys):
+    """``twin calibrate``: --evaluate prints the table; a one-phase fit writes a loadable rig and the reports."""
+    from twin.cli import main
+    assert main(["calibrate", str(RIG), str(TARGETS), "--evaluate"]) == 0
+    out = capsys.readouterr().out
+    assert "S_lower_peak_0rpm" in out and "first_critical_rpm" in out
+    assert main(["calibrate", str(RIG), str(TARGETS), "--max-evals", "0"]) == 2
+    assert "--max-evals" in capsys.readouterr().err
+
+    rig = load_rig(RIG)
+    true_phase = math.degrees(rig.rotor.unbalances[3].phase_rad) + 40.0
+    setup = Setup(rig, load_params(PARAMS / "pid_runup_low_speed.toml"), load_params(PARAMS / "pid_runup_high_speed.toml"),
+                  6000.0)
+    text = HEAD + f'\n[[tunable]]\nname = "rotor.unbalances[3].phase_deg"\nlo = -360.0\nhi = 360.0\nreason = "test"\n' \
+        + '\n[[target]]\nname = "spec"\nquantity = "amplitude"\nlocation = "specimen"\nspeed_rpm = 12000.0\n' \
+          'compare = "equal"\nvalue = VALUE\ntolerance = 0.01\nsource = "synthetic"\n'
+    cal = load_calibration(_write(tmp_path, text.replace("VALUE", "1.0")))
+    ev = Evaluator(cal.targets, [u.name for u in cal.tunables])
+    value = ev.metrics(set_value(setup, "rotor.unbalances[3].phase_deg", true_phase))[0][0]
+    p = _write(tmp_path, text.replace("VALUE", f"{value:.6f}"))
+    out_rig = tmp_path / "rig.toml"
+    assert main(["calibrate", str(RIG), str(p), "--out", str(out_rig), "--max-evals", "20"]) == 0
+    got = load_rig(out_rig)
+    got_value = Evaluator(cal.targets, []).metrics(dc.replace(setup, rig=got))[0][0]
+    assert got_value == pytest.approx(value, abs=0.01)
+    assert (tmp_path / "t.calibration.json").is_file() and (tmp_path / "t.calibration.md").is_file()
+    assert "calibrated for spec" in out_rig.read_text()
+    assert not list(tmp_path.glob("*.part"))
