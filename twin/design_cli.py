@@ -13,7 +13,7 @@ from twin import checks
 from twin.errors import InputError
 
 USAGE = """twin design RIG --bias-a A --out DIR [--name N] [--starts 4] [--seed 1] [--start PARAMS] [--single-speed-rpm R]
-       twin design sweep RIG --bias-a FROM:TO:STEP --out DIR [--scheduler ADDRESS] [--workers N] [--starts 4] [--seed 1]
+       twin design sweep RIG --bias-a FROM:TO:STEP|A,B,.. --out DIR [--scheduler ADDRESS] [--workers N] [--starts 4] [--seed 1]
        twin design bench [RIG]"""
 
 
@@ -29,10 +29,13 @@ def _bias(text: str, option: str = "--bias-a") -> float:
 
 
 def bias_range(text: str) -> list[float]:
-    """``FROM:TO:STEP`` (A, inclusive) -> the bias currents; one value is allowed too."""
+    """``FROM:TO:STEP`` (A, inclusive) or a comma list ``2.4,2.6,3.0`` -> the bias currents."""
+    if "," in text or ":" not in text:
+        vals = [_bias(v.strip()) for v in text.split(",") if v.strip()]
+        if not vals:
+            raise InputError("command line", "--bias-a", "empty list; expected FROM:TO:STEP or A,B,...")
+        return vals
     parts = text.split(":")
-    if len(parts) == 1:
-        return [_bias(parts[0])]
     if len(parts) != 3:
         raise InputError("command line", "--bias-a", f"{text!r}: expected FROM:TO:STEP in A, e.g. 1.5:6.5:0.1")
     lo, hi = _bias(parts[0]), _bias(parts[1])

@@ -48,7 +48,7 @@ def params_toml(ps: ParameterSet, *, header: list[str]) -> str:
     return "\n".join(lines)
 
 
-def write_design(result, out_dir: Path, *, rig_source: str) -> dict[str, Path]:
+def write_design(result, out_dir: Path, *, rig_source: str, extra: dict | None = None) -> dict[str, Path]:
     """``N.toml``, ``N.design.json``, ``N.gamma.png`` of a :class:`twin.design.procedure.DesignResult`."""
     out_dir = Path(out_dir)
     n = result.name
@@ -62,7 +62,7 @@ def write_design(result, out_dir: Path, *, rig_source: str) -> dict[str, Path]:
               f"Design speeds: G_zw at {{{G}}} rpm, W_S S at {{{Sx}}} rpm.",
               f"Stop: {result.stop_reason}. {result.evaluations} objective evaluations, {result.wall_time_s:.0f} s.", ""]
     _atomic_write(paths["toml"], params_toml(result.params, header=header))
-    _atomic_write(paths["json"], json.dumps(result.to_json(), indent=1))
+    _atomic_write(paths["json"], json.dumps({**result.to_json(), "rig": rig_source, **(extra or {})}, indent=1))
     plot_gamma(result.curve, paths["png"], G=result.speeds_G_rpm, S=result.speeds_S_rpm,
                title=f"{n}: I_B = {result.bias_current_a:g} A, gamma = {result.gamma_exact:.3f}")
     return paths

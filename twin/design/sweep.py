@@ -31,11 +31,11 @@ def design_task(rig_path: str, bias_a: float, out_dir: str, starts: int, seed: i
     from twin.rig import load_rig
     rig = load_rig(rig_path)
     name = bias_tag(bias_a)
-    r = design(rig, bias_a, name=name, starts=starts, seed=seed, log=lambda *_: None)
-    write_design(r, Path(out_dir), rig_source=rig_path)
-    d = r.to_json()
-    d["cache_key"] = design_key(rig.text, bias_a, starts, seed)
-    Path(out_dir, f"{name}.design.json").write_text(json.dumps(d, indent=1))
+    with open(Path(out_dir, f"{name}.log"), "w") as fh:
+        r = design(rig, bias_a, name=name, starts=starts, seed=seed,
+                   log=lambda *m: (fh.write(" ".join(str(v) for v in m) + "\n"), fh.flush()))
+    write_design(r, Path(out_dir), rig_source=rig_path, extra={"cache_key": design_key(rig.text, bias_a, starts, seed)})
+    d = json.loads(Path(out_dir, f"{name}.design.json").read_text())
     return {k: d[k] for k in ("bias_current_a", "gamma", "gamma_exact", "feasible", "Gamma_max", "Gamma_min",
                               "wall_time_s", "cache_key")}
 
