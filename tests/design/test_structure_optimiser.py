@@ -74,13 +74,21 @@ def test_bounds_fit_the_firmware_registers():
     assert S.LOWER[10] < 0 and S.LOWER[11] < 0 and S.LOWER[13] < 0 and S.LOWER[14] < 0
 
 
-@pytest.fixture(scope="module")
-def problem(reference_rig):
-    pm = PlantModel(reference_rig, 4.3)
-    theta, st = S.from_params(pid_start(4.3))
+def _problem(pm):
+    theta, _ = S.from_params(pid_start(4.3))
     st = S.Structure(4.3, (True, True))
     theta[[18, 21]] = 15000.0
     return Problem(pm, [22_500.0], [22_500.0], st, theta=theta), theta
+
+
+@pytest.fixture(scope="module")
+def plant_43(reference_rig):
+    return PlantModel(reference_rig, 4.3)
+
+
+@pytest.fixture()
+def problem(plant_43):
+    return _problem(plant_43)
 
 
 def test_objective_gradient_matches_finite_differences(problem):
@@ -95,7 +103,7 @@ def test_objective_gradient_matches_finite_differences(problem):
         assert g[i] == pytest.approx((pr.smooth(xp, 30.0)[0] - pr.smooth(xm, 30.0)[0]) / (2 * h), rel=1e-4, abs=1e-6)
 
 
-def test_optimiser_lowers_gamma_honours_bounds_and_is_deterministic(problem):
+def test_optimiser_lowers_gamma_honours_bounds_and_is_deterministic(problem, plant_43):
     pr, theta = problem
     x0 = S.to_x(theta)
     g0 = pr.value(theta)
@@ -104,7 +112,8 @@ def test_optimiser_lowers_gamma_honours_bounds_and_is_deterministic(problem):
     lo, hi = np.array(S.x_bounds()).T
     assert np.all(res[0].x >= lo - 1e-12) and np.all(res[0].x <= hi + 1e-12)
     assert pr.stable(S.to_theta(res[0].x))
-    again = O.run_starts(pr, [("pid", x0)], max_iter=8)
+    pr2, _ = _problem(plant_43)              # the same inputs give the same design (the grid refreshes with x)
+    again = O.run_starts(pr2, [("pid", x0)], max_iter=8)
     np.testing.assert_array_equal(res[0].x, again[0].x)
 
 

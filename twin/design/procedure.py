@@ -71,7 +71,7 @@ class DesignResult:
         c = self.curve
         return {
             "name": self.name, "bias_current_a": self.bias_current_a, "feasible": self.feasible,
-            "gamma": self.gamma, "gamma_exact": self.gamma_exact,
+            "gamma": fin([self.gamma])[0], "gamma_exact": fin([self.gamma_exact])[0],
             "Gamma_max": None if not np.isfinite(c.Gamma_max) else c.Gamma_max,
             "Gamma_min": None if not np.isfinite(c.Gamma_min) else c.Gamma_min,
             "speeds_rpm": fin(c.speeds_rpm), "Gamma": fin(c.Gamma), "G_norm": fin(c.G_norm),
@@ -153,7 +153,8 @@ def _lowpass_choice(problem: Problem, x, st):
 
 def design(rig, bias_a: float, *, name: str, starts: int = 4, seed: int = 1,
            start_params: ParameterSet | None = None, single_speed_rpm: float | None = None,
-           max_rounds: int = 6, max_iter: int = 40, gamma_speeds_rpm=None, log=print) -> DesignResult:
+           max_rounds: int = 6, max_iter: int = 40, max_polish: int = 3, gamma_speeds_rpm=None,
+           log=print) -> DesignResult:
     """A structured multi-speed H-infinity design at one bias current (see the module docstring).
 
     ``gamma_speeds_rpm`` replaces the 300 speeds of ``Gamma(Omega)`` (for quick looks and tests).
@@ -173,7 +174,7 @@ def design(rig, bias_a: float, *, name: str, starts: int = 4, seed: int = 1,
     rng = np.random.default_rng(seed)
     x_pid = S.to_x(theta0)
     start_list = [("pid", x_pid)] + [(f"random{k + 1}", O.random_start(x_pid, rng)) for k in range(starts)]
-    ov = 31_000.0
+    ov = pm.spec.overshoot_speed_rpm
     if single_speed_rpm is not None:
         sets = {"G": [float(single_speed_rpm)], "S": []}
     else:
@@ -204,6 +205,7 @@ def design(rig, bias_a: float, *, name: str, starts: int = 4, seed: int = 1,
             x_best = min(ok, key=lambda r: r.gamma_grid).x
         else:
             x_best = O.minimise(problem, x_best, max_iter=max_iter)
+        x_best = _continue(problem, x_best, max_iter, log)
         gamma = problem.value(S.to_theta(x_best))
         curve = gamma_curve(pm, S.to_theta(x_best), st, speeds_gamma)
         rounds.append({"round": rnd, "G_rpm": list(sets["G"]), "S_rpm": list(sets["S"]), "gamma": gamma,
@@ -228,37 +230,57 @@ def design(rig, bias_a: float, *, name: str, starts: int = 4, seed: int = 1,
         sets[kind] = sorted(sets[kind] + [worst])
         problem = Problem(pm, sets["G"], sets["S"], st, extra_hz=problem.extra, theta=S.to_theta(x_best))
     log(f"stop: {stop}")
-    # current low-passes, exact norms, grid polish where the grid missed a peak
-    st = _lowpass_choice(problem, x_best, st)
-    problem.st = st
-    confirmed = False
-    for polish in range(4):
-        exact = exact_norms(pm, problem, S.to_theta(x_best), st)
-        missed = [e for e in exact if e["exact"] > e["grid"] * (1 + EXACT_TOLERANCE)]
-        confirmed = not missed
-        if confirmed:
-            break
-        where = ", ".join(f"{e['exact_peak_hz']:.1f}" for e in missed)
-        log(f"  exact norm above the grid at {where} Hz: adding grid points"
-            + (", polishing" if polish < 3 else ""))
-        for e in missed:
-            f = e["exact_peak_hz"]
-            problem.add_frequencies(e["kind"], e["speed_rpm"], f * (1 + np.linspace(-0.01, 0.01, 21)))
-        if polish < 3:
-            x_best = O.minimise(problem, x_best, max_iter=max_iter)
+    stabilised = problem.stable(S.to_theta(x_best))
+    exact, confirmed = [], False
+    if stabilised:
+        # current low-passes, exact norms, grid polish where the grid missed a peak
+        st = _lowpass_choice(problem, x_best, st)
+        problem.st = st
+        for polish in range(max_polish + 1):
+            exact = exact_norms(pm, problem, S.to_theta(x_best), st)
+            missed = [e for e in exact if e["exact"] > e["grid"] * (1 + EXACT_TOLERANCE)]
+            confirmed = not missed
+            if confirmed:
+                break
+            where = ", ".join(f"{e['exact_peak_hz']:.1f}" for e in missed)
+            log(f"  exact norm above the grid at {where} Hz: adding grid points"
+                + (", polishing" if polish < max_polish else ""))
+            for e in missed:
+                f = e["exact_peak_hz"]
+                problem.add_frequencies(e["kind"], e["speed_rpm"], f * (1 + np.linspace(-0.01, 0.01, 21)))
+            if polish < max_polish:
+                x_best = O.minimise(problem, x_best, max_iter=max_iter)
     theta = S.to_theta(x_best)
     gamma = problem.value(theta, st)
-    gamma_exact = max(e["exact"] for e in exact)
+    gamma_exact = max(e["exact"] for e in exact) if exact else np.inf
     curve = gamma_curve(pm, theta, st, speeds_gamma)
-    tust = tustin_check(pm, problem, theta, st)
+    tust = tustin_check(pm, problem, theta, st) if stabilised else {}
     feasible = bool(curve.Gamma_max <= 1.0) if single_speed_rpm is None else bool(gamma <= 1.0)
     ps = S.to_params(theta, st, name=name)
     log(f"gamma {gamma:.4f} (grid), {gamma_exact:.4f} (exact); Gamma {curve.Gamma_min:.4f} .. "
-        f"{curve.Gamma_max:.4f}; Tustin controller {100 * tust['relative_difference']:+.2f} %; "
+        f"{curve.Gamma_max:.4f}; Tustin controller {100 * tust.get('relative_difference', np.nan):+.2f} %; "
         f"{'feasible' if feasible else 'not feasible'}")
     return DesignResult(name, bias_a, ps, theta, st, feasible, float(gamma), float(gamma_exact), curve,
                         list(problem.speeds["G"]), list(problem.speeds["S"]), start_summary,
                         problem.evaluations, time.perf_counter() - t0, exact, tust, rounds, stop, confirmed)
+
+
+def _continue(problem: Problem, x, max_iter: int, log, *, max_runs: int = 4):
+    """Optimise again from the result while a run still lowers gamma by more than 1 %.
+
+    The paper's answer to ``Gamma_min > 1`` is to "repeat the optimization"; a nonsmooth
+    problem stalls at kinks that a fresh start of the smoothing schedule leaves (measured:
+    1.27 -> 0.36 -> 0.349 on three runs of the 22,500 rpm design).
+    """
+    g = problem.value(S.to_theta(x))
+    for _ in range(max_runs):
+        xn = O.minimise(problem, x, max_iter=max_iter)
+        gn = problem.value(S.to_theta(xn))
+        if gn > 0.99 * g:
+            return xn if gn < g else x
+        log(f"  optimised again: gamma {g:.4f} -> {gn:.4f}")
+        x, g = xn, gn
+    return x
 
 
 def _fmt(v):

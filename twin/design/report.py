@@ -12,12 +12,21 @@ from pathlib import Path
 import numpy as np
 
 from firmware_model.params import ParameterSet
-from twin.design import structure as S
 
 
 def _atomic_write(path: Path, text: str) -> None:
     tmp = path.with_name(path.name + ".part")
     tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+def _save(fig, path: Path) -> None:
+    """Save a figure under a temporary name, then rename it into place."""
+    import matplotlib.pyplot as plt
+    fig.tight_layout()
+    tmp = path.with_name(path.name + ".part.png")
+    fig.savefig(tmp)
+    plt.close(fig)
     os.replace(tmp, path)
 
 
@@ -91,11 +100,7 @@ def plot_gamma(curve, path: Path, *, G=(), S=(), title: str = "") -> None:
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8, loc="upper right")
     ax.set_title(title, fontsize=10)
-    fig.tight_layout()
-    tmp = path.with_name(path.name + ".part.png")
-    fig.savefig(tmp)
-    plt.close(fig)
-    os.replace(tmp, path)
+    _save(fig, path)
 
 
 def plot_sweep(bias, gamma, feasible, path: Path, *, title: str = "") -> None:
@@ -114,13 +119,4 @@ def plot_sweep(bias, gamma, feasible, path: Path, *, title: str = "") -> None:
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8)
     ax.set_title(title, fontsize=10)
-    fig.tight_layout()
-    tmp = path.with_name(path.name + ".part.png")
-    fig.savefig(tmp)
-    plt.close(fig)
-    os.replace(tmp, path)
-
-
-def names_for(theta) -> dict:
-    """Parameter name -> value (for tables)."""
-    return {n: float(v) for n, v in zip(S.NAMES, theta)}
+    _save(fig, path)

@@ -38,7 +38,7 @@ output to a fraction of what is allowed. Angular frequencies are
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import control
 import numpy as np
@@ -89,7 +89,6 @@ class DesignSpec:
     f_s2_hz: float = 1.5
     #: speed always included in both design sets (the paper's overshoot margin)
     overshoot_speed_rpm: float = 31_000.0
-    notes: dict = field(default_factory=dict)
 
 
 def w_dq(spec: DesignSpec) -> np.ndarray:

@@ -1,0 +1,40 @@
+"""The shipped optimised sets (firmware_model/params/opt_ib_*.toml): load, quantise, levitate the twin."""
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from firmware_model.params import build_registers, load_params
+from twin.closedloop import closed_loop, max_real_pole
+from twin.rig import load_rig
+
+ROOT = Path(__file__).resolve().parents[2]
+SHIPPED = ("opt_ib_2p4", "opt_ib_2p6", "opt_ib_3p0", "opt_ib_4p0", "opt_ib_4p3")
+
+
+@pytest.mark.parametrize("name", SHIPPED)
+def test_shipped_set_loads_quantises_and_is_stable_on_the_linear_loop(name):
+    path = ROOT / "firmware_model" / "params" / f"{name}.toml"
+    ps = load_params(path)
+    assert ps.bias_current_a == pytest.approx(float(name.split("_")[-1].replace("p", ".")))
+    regs = build_registers(ps)
+    assert max(abs(c.rel_error) for c in regs.coefficients.values()) < 1e-4
+    rig = load_rig(ROOT / "scenarios" / "rigs" / "reference.toml")
+    for rpm in (0.0, 15_000.0, 31_000.0):
+        assert max_real_pole(closed_loop(rig, ps, speed_rad_s=rpm * np.pi / 30)) < 0
+
+
+def test_an_optimised_set_levitates_the_twin_with_the_fixed_point_controller(tmp_path):
+    """The smoke scenario (0.3 s, levitation then 3,000 rpm) with opt_ib_2p4 in the bit-exact firmware."""
+    from twin.scenario import load_scenario
+    from twin.sim.runner import simulate
+    scn = load_scenario(ROOT / "scenarios" / "smoke.toml")
+    scn = dataclasses.replace(scn, controller=ROOT / "firmware_model" / "params" / "opt_ib_2p4.toml", log="off")
+    res = simulate(scn, rig=load_rig(scn.rig_path), progress=False)
+    s = res.summary
+    assert s.get("aborted_at_s") is None
+    for loc, v in s["max_abs_deflection_m"].items():
+        assert v < 0.25 * s["limits_m"][loc], loc
+    assert max(s["max_abs_control_current_a"].values()) < 2.4
+    assert all(v == 0 for v in s["touchdown_contacts"].values())
