@@ -13,7 +13,8 @@ singular value at a point with singular vectors ``u, v`` is ``Re(u^H dH v)`` wit
 ``dH = L dK R``, ``L = P_zu (I - K P_yu)^-1``, ``R = Q P_yw`` (valid where the largest
 singular value is simple; Boyd & Barratt, *Linear Controller Design*, 1991, Ch. 14).
 
-The grids are logarithmic from 0.1 Hz to 30 kHz (30 points per decade) plus, for
+The grids are logarithmic from 0.1 Hz to 30 kHz (30 points per decade), plus 1e-5, 1e-3
+and 0.01 Hz for the low-frequency end (``s = 0`` is a controller pole) plus, for
 ``G_zw`` at a speed, a dense band of +-3 % around the unbalance frequency; frequencies
 where the exact norm (:func:`twin.design.lft.hinf_norm`) found a peak the grid missed
 are added by :meth:`Problem.add_frequencies`. The frequency-domain values are only
@@ -31,7 +32,10 @@ from twin.design.lft import eigenvalues, loop_matrix, spectral_abscissa
 from twin.design.plant import FrequencyBlocks, PlantModel
 
 RPM = np.pi / 30.0
-BASE_GRID_HZ = np.geomspace(0.1, 30.0e3, int(round(30 * np.log10(30.0e3 / 0.1))) + 1)
+BASE_GRID_HZ = np.concatenate([[1e-5, 1e-3, 1e-2],
+                               np.geomspace(0.1, 30.0e3, int(round(30 * np.log10(30.0e3 / 0.1))) + 1)])
+#: the lowest grid frequency (Hz): ``s = 0`` itself is a pole of the controller (integrators)
+F_MIN_HZ = 1e-5
 #: a closed loop counts as stable when every pole has real part below this (1/s)
 STABILITY_MARGIN = -1.0e-3
 
@@ -149,7 +153,7 @@ class Problem:
 
     def add_frequencies(self, kind: str, speed_rpm: float, freqs_hz) -> None:
         """Add grid points to one system (where the exact norm found a peak between points)."""
-        self.extra.setdefault((kind, float(speed_rpm)), []).extend(float(f) for f in freqs_hz)
+        self.extra.setdefault((kind, float(speed_rpm)), []).extend(max(float(f), F_MIN_HZ) for f in freqs_hz)
         self._build()
 
     @property

@@ -247,7 +247,8 @@ def design(rig, bias_a: float, *, name: str, starts: int = 4, seed: int = 1,
                 + (", polishing" if polish < max_polish else ""))
             for e in missed:
                 f = e["exact_peak_hz"]
-                problem.add_frequencies(e["kind"], e["speed_rpm"], f * (1 + np.linspace(-0.01, 0.01, 21)))
+                pts = f * (1 + np.linspace(-0.01, 0.01, 21)) if f > 0.01 else np.geomspace(1e-5, 0.02, 12)
+                problem.add_frequencies(e["kind"], e["speed_rpm"], pts)
             if polish < max_polish:
                 x_best = O.minimise(problem, x_best, max_iter=max_iter)
     theta = S.to_theta(x_best)
