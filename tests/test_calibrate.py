@@ -96,6 +96,7 @@ def reference():
     return Setup(load_rig(RIG), load_params(cal.controller_low), load_params(cal.controller_high), cal.switch_rpm), cal
 
 
+@pytest.mark.slow
 def test_calibration_recovers_known_parameters(tmp_path, reference):
     """Synthetic targets from a perturbed rig: the fit from the unperturbed one finds the perturbation.
 

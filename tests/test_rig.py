@@ -183,10 +183,17 @@ def _unbalance_response(mech, rig, rpm, location):
 def test_unbalance_drives_forward_branch_at_critical_speeds(reference, campbell_ref):
     """The synchronous unbalance response peaks where forward branches cross 1x, not at backward crossings."""
     from twin.linear import mechanics
+    import dataclasses as dc
     mech = mechanics(reference, amb_spring_n_per_m=1e6)
     rpm = np.linspace(300, 16000, 400)
-    amp = np.array([_unbalance_response(mech, reference, r, "specimen")[0] for r in rpm])
-    peaks = [rpm[i] for i in range(1, len(rpm) - 1) if amp[i] > amp[i - 1] and amp[i] > amp[i + 1]]
+    # each unbalance plane on its own: the rig's phases are calibrated to the paper's PID run-up
+    # (twin calibrate) and leave the second mode almost unexcited at the specimen, which says
+    # nothing about where the forward branches cross 1x
+    peaks = []
+    for u in reference.rotor.unbalances:
+        one = dc.replace(reference, rotor=dc.replace(reference.rotor, unbalances=(u,)))
+        amp = np.array([_unbalance_response(mech, one, r, "specimen")[0] for r in rpm])
+        peaks += [rpm[i] for i in range(1, len(rpm) - 1) if amp[i] > amp[i - 1] and amp[i] > amp[i + 1]]
     crit = campbell_ref.critical_speeds_rpm
     for c in crit:
         assert min(abs(p - c) for p in peaks) < 0.04 * c, (c, peaks)

@@ -177,5 +177,9 @@ def closed_loop_campbell(rig, schedule, speeds_rpm, *, fmax_hz: float = 1000.0):
     n = mech.M.shape[0]
     pad = np.zeros((cx.shape[0], A0.shape[0] - n))
     Cx, Cy = np.hstack([cx, pad]), np.hstack([cy, pad])  # xi is the first block of the closed loop's state
+    # 3e-4: controller, filter and integrator modes stay below 1.2e-4 of the largest rotor share, the
+    # stator's housing tilt (283 Hz, excited at 17,000 rpm) has 7e-4 to 2e-3 depending on the gains
+    # (shares are normalised with the controller states); checked at 0-30,000 rpm with the run-up PID
+    # before and after its calibration (1e-3 lost the housing tilt for the calibrated gains)
     return campbell(A_at, np.asarray(speeds_rpm, float) * np.pi / 30, Cx, Cy, fmax_hz=fmax_hz,
-                    min_participation=1e-3)
+                    min_participation=3e-4)

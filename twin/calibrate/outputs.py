@@ -84,7 +84,7 @@ def check_runup(scenario, cal, setup, params_out, rep_dir) -> list[str]:
         Path(rep_dir).mkdir(parents=True, exist_ok=True)
         js = Path(rep_dir) / f"{cal.name}.runup_1x.json"
         js.write_text(json.dumps({k: v for k, v in cmp.items() if k != "summary"}
-                                 | {"critical_speeds_rpm": cmp["summary"]["critical_speeds_rpm"]}, indent=1))
+                                 | {"critical_speeds_rpm": cmp["summary"]["critical_speeds_rpm"]}))
         png = js.with_suffix(".png")
         runup.plot(cmp, png, title=f"{Path(scenario).name}: run-up 1x vs linear prediction")
         print(f"wrote {js}\nwrote {png}")

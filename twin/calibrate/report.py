@@ -37,19 +37,25 @@ def _fmt(v: float) -> str:
     return f"{v:.4g}"
 
 
+def _cells(target_rows: list[dict]) -> tuple[list[str], list[list[str]]]:
+    """Header and cell texts of the target table (with ``after`` columns when the rows have them)."""
+    has_after = "after" in target_rows[0]
+    when = "after" if has_after else "before"
+    head = ["target", "unit", "paper", "before"] + (["after"] if has_after else []) + ["residual", "met"]
+    body = [[r["target"], r["unit"], r["paper"], _fmt(r["before"])] + ([_fmt(r["after"])] if has_after else [])
+            + [f"{r['residual_' + when]:.2f}", "yes" if r["met_" + when] else "NO"] for r in target_rows]
+    return head, body
+
+
 def text_table(target_rows: list[dict], tun_rows: list[dict] | None = None) -> str:
     """Terminal table."""
-    has_after = "after" in target_rows[0]
-    head = f"{'target':44s} {'unit':>4s} {'paper':>16s} {'before':>10s}" + (
-        f" {'after':>10s} {'residual':>9s} met" if has_after else f" {'residual':>9s} met")
-    lines = [head, "-" * len(head)]
-    for r in target_rows:
-        if has_after:
-            lines.append(f"{r['target']:44s} {r['unit']:>4s} {r['paper']:>16s} {_fmt(r['before']):>10s} "
-                         f"{_fmt(r['after']):>10s} {r['residual_after']:9.2f} {'yes' if r['met_after'] else 'NO'}")
-        else:
-            lines.append(f"{r['target']:44s} {r['unit']:>4s} {r['paper']:>16s} {_fmt(r['before']):>10s} "
-                         f"{r['residual_before']:9.2f} {'yes' if r['met_before'] else 'NO'}")
+    head, body = _cells(target_rows)
+    width = [44, 4, 16] + [10] * (len(head) - 5) + [9, 3]
+
+    def line(cells):
+        return " ".join(c.ljust(w) if k == 0 else c.rjust(w) for k, (c, w) in enumerate(zip(cells, width)))
+
+    lines = [line(head), "-" * (sum(width) + len(width) - 1)] + [line(c) for c in body]
     if tun_rows:
         lines += ["", f"{'tunable':40s} {'bounds':>22s} {'before':>10s} {'after':>10s}  serves most", "-" * 100]
         for r in tun_rows:
@@ -61,16 +67,9 @@ def text_table(target_rows: list[dict], tun_rows: list[dict] | None = None) -> s
 def markdown(cal: Calibration, target_rows: list[dict], tun_rows: list[dict] | None, notes: list[str]) -> str:
     """Markdown report: targets with their sources, tunables, notes."""
     md = [f"# Calibration `{cal.name}`", "", f"Calibration file: `{cal.source}`", ""]
-    has_after = "after" in target_rows[0]
-    md += ["| target | paper | unit | before | " + ("after | residual | met |" if has_after else "residual | met |"),
-           "| --- | --- | --- | --- | " + ("--- | --- | --- |" if has_after else "--- | --- |")]
-    for r in target_rows:
-        if has_after:
-            md.append(f"| {r['target']} | {r['paper']} | {r['unit']} | {_fmt(r['before'])} | {_fmt(r['after'])} | "
-                      f"{r['residual_after']:.2f} | {'yes' if r['met_after'] else '**no**'} |")
-        else:
-            md.append(f"| {r['target']} | {r['paper']} | {r['unit']} | {_fmt(r['before'])} | "
-                      f"{r['residual_before']:.2f} | {'yes' if r['met_before'] else '**no**'} |")
+    head, body = _cells(target_rows)
+    md += ["| " + " | ".join(head) + " |", "|" + " --- |" * len(head)]
+    md += ["| " + " | ".join(c[:-1] + ["yes" if c[-1] == "yes" else "**no**"]) + " |" for c in body]
     md += ["", "Sources:", ""] + [f"- `{r['target']}`: {r['source']}" for r in target_rows]
     if tun_rows:
         md += ["", "| tunable | bounds | before | after | serves most | why tunable |", "| --- | --- | --- | --- | --- | --- |"]

@@ -98,6 +98,7 @@ def plot(cmp: dict, path: Path, *, title: str) -> None:
     ax.set_xlabel("speed (rpm)")
     ax.set_ylabel("forward 1x amplitude (um)")
     ax.set_yscale("log")
+    ax.set_ylim(bottom=0.05)  # below: noise and runout of the first revolutions, not unbalance response
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=7, ncol=2)
     ax.set_title(title)
