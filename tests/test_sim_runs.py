@@ -175,11 +175,14 @@ def test_float_reference_controller_changes_little(smoke):
 
 
 def test_run_beyond_every_clearance_stops_with_a_clear_verdict():
-    """A 2,000 g mm fragment at 15,000 rpm (5 kN) overwhelms the contact model: the run must stop, not
-    produce garbage, and the summary must say so."""
+    """A 4,000 g mm fragment at 15,000 rpm (10 kN) overwhelms the contact model: the run must stop, not
+    produce garbage, and the summary must say so.
+
+    (2,000 g mm did before the rig's calibration; with the calibrated modal damping the rotor rides it
+    out in the touchdown bearings, 0.4 mm at most, specimen 1.9 mm, for the 1 s of this test.)"""
     scn = load_scenario(ROOT / "scenarios" / "faults" / "unbalance_jump.toml")
     scn = dataclasses.replace(scn, log="off", segments=(dataclasses.replace(scn.segments[0], duration_s=1.0),),
-                              faults=(dataclasses.replace(scn.faults[0], at_time_s=0.05, unbalance_kg_m=2e-3),))
+                              faults=(dataclasses.replace(scn.faults[0], at_time_s=0.05, unbalance_kg_m=4e-3),))
     s = simulate(scn, progress=False).summary
     assert s["aborted_at_s"] is not None and 0.05 < s["aborted_at_s"] < 1.0
     assert not s["within_limits"]

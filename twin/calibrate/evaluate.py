@@ -128,6 +128,8 @@ class Evaluator:
         self._s_cache: dict = {}
 
     def _loops(self, setup: Setup):
+        # within one calibration only the tunables change the closed loop; the rotor's identity guards
+        # against an evaluator reused for another rig
         key = (tuple(get_value(setup, n) for n in self.names if not is_phase(n)), id(setup.rig.rotor.elements))
         hit = self._cache.get(key)
         if hit is None:
