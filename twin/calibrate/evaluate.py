@@ -32,6 +32,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.linalg as sla
 from threadpoolctl import threadpool_limits
 
 from twin.calibrate.model import Setup, get_value, is_phase
@@ -57,7 +58,6 @@ def _sensitivity_peak_db(loop, omega_rad_s: float, channel: int) -> float:
     b = cl.B[:, cl.input_labels.index(f"n[{channel}]")]
     row = cl.output_labels.index(f"y_meas[{channel}]")
     c, d = cl.C[row], cl.D[row, cl.input_labels.index(f"n[{channel}]")]
-    import scipy.linalg as sla
     Ab, (sc, _) = sla.matrix_balance(A, permute=False, separate=True)
     bb, cb = b / sc, c * sc
     eye = np.eye(A.shape[0])
