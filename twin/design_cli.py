@@ -79,6 +79,7 @@ def _cmd_design(argv: list[str]) -> int:
     p.add_argument("--overwrite", action="store_true", help="replace existing outputs of the same name")
     p.add_argument("--start", help="parameter file to start from instead of the scaled run-up PID")
     p.add_argument("--single-speed-rpm", type=float, help="design for G_zw at this one speed only (paper Fig. 10B)")
+    p.add_argument("--max-minutes", type=checks.positive_float, help="start no new round after this wall time")
     a = p.parse_args(argv)
     from firmware_model.params import load_params
     from twin.design.procedure import design
@@ -95,7 +96,8 @@ def _cmd_design(argv: list[str]) -> int:
                              overwrite=a.overwrite)
     out.mkdir(parents=True, exist_ok=True)
     r = design(rig, bias, name=name, starts=a.starts, seed=a.seed, start_params=start,
-               single_speed_rpm=a.single_speed_rpm, log=_progress())
+               single_speed_rpm=a.single_speed_rpm, log=_progress(),
+               time_budget_s=None if a.max_minutes is None else 60 * a.max_minutes)
     paths = write_design(r, out, rig_source=a.rig)
     print(f"{name}: I_B {bias:g} A, gamma {r.gamma:.4f} (grid) / {r.gamma_exact:.4f} (exact), Gamma "
           f"{r.curve.Gamma_min:.4f} .. {r.curve.Gamma_max:.4f}, {'feasible' if r.feasible else 'not feasible'}, "

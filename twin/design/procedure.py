@@ -154,11 +154,16 @@ def _lowpass_choice(problem: Problem, x, st):
 def design(rig, bias_a: float, *, name: str, starts: int = 4, seed: int = 1,
            start_params: ParameterSet | None = None, single_speed_rpm: float | None = None,
            max_rounds: int = 6, max_iter: int = 40, max_polish: int = 3, gamma_speeds_rpm=None,
-           log=print) -> DesignResult:
+           time_budget_s: float | None = None, log=print) -> DesignResult:
     """A structured multi-speed H-infinity design at one bias current (see the module docstring).
 
     ``gamma_speeds_rpm`` replaces the 300 speeds of ``Gamma(Omega)`` (for quick looks and tests).
+    ``time_budget_s``: no new round (and no repeated optimisation) starts after this wall time; the
+    design then finishes with the exact-norm check (``stop_reason`` says so).
     """
+    def over_budget():
+        return time_budget_s is not None and time.perf_counter() - t0 > time_budget_s
+
     speeds_gamma = SPEEDS_RPM if gamma_speeds_rpm is None else np.asarray(gamma_speeds_rpm, float)
     t0 = time.perf_counter()
     pm = PlantModel(rig, bias_a)
@@ -205,7 +210,8 @@ def design(rig, bias_a: float, *, name: str, starts: int = 4, seed: int = 1,
             x_best = min(ok, key=lambda r: r.gamma_grid).x
         else:
             x_best = O.minimise(problem, x_best, max_iter=max_iter)
-        x_best = _continue(problem, x_best, max_iter, log)
+        if not over_budget():
+            x_best = _continue(problem, x_best, max_iter, log)
         gamma = problem.value(S.to_theta(x_best))
         curve = gamma_curve(pm, S.to_theta(x_best), st, speeds_gamma)
         rounds.append({"round": rnd, "G_rpm": list(sets["G"]), "S_rpm": list(sets["S"]), "gamma": gamma,
@@ -219,6 +225,9 @@ def design(rig, bias_a: float, *, name: str, starts: int = 4, seed: int = 1,
             break
         if curve.Gamma_max <= 1.0 and curve.Gamma_max <= FLATNESS * curve.Gamma_min:
             stop = "Gamma_max <= 1 and flat"
+            break
+        if over_budget():
+            stop = f"time budget of {time_budget_s:.0f} s used (Gamma not yet flat)"
             break
         k = int(np.argmax(curve.Gamma))
         kind = "G" if curve.G_norm[k] >= curve.S_weighted[k] else "S"
@@ -249,7 +258,7 @@ def design(rig, bias_a: float, *, name: str, starts: int = 4, seed: int = 1,
                 f = e["exact_peak_hz"]
                 pts = f * (1 + np.linspace(-0.01, 0.01, 21)) if f > 0.01 else np.geomspace(1e-5, 0.02, 12)
                 problem.add_frequencies(e["kind"], e["speed_rpm"], pts)
-            if polish < max_polish:
+            if polish < max_polish and not over_budget():
                 x_best = O.minimise(problem, x_best, max_iter=max_iter)
     theta = S.to_theta(x_best)
     gamma = problem.value(theta, st)
