@@ -115,6 +115,8 @@ def _cmd_sweep(argv: list[str]) -> int:
     p.add_argument("--workers", type=checks.positive_int, default=2, help="local worker processes (default 2)")
     p.add_argument("--starts", type=checks.nonnegative_int, default=4)
     p.add_argument("--seed", type=checks.seed, default=1)
+    p.add_argument("--collect", action="store_true",
+                   help="run nothing: summarise the designs already in DIR (whatever their starts and seed)")
     a = p.parse_args(argv)
     from twin import cluster
     from twin.design import sweep as SW
@@ -129,7 +131,10 @@ def _cmd_sweep(argv: list[str]) -> int:
     todo, done = [], {}
     for b in biases:
         key = SW.design_key(rig.text, b, a.starts, a.seed)
-        c = SW.cached(out, b, key)
+        c = SW.cached(out, b, None if a.collect else key)
+        if a.collect and not c:
+            raise InputError(str(out), f"{SW.bias_tag(b)}.design.json", "missing or unreadable; --collect only "
+                             "summarises designs that exist")
         if c:
             done[b] = c
         else:
@@ -140,7 +145,7 @@ def _cmd_sweep(argv: list[str]) -> int:
         client, local = cluster.client_for(a.scheduler, a.workers)
         try:
             def prog(k, n, label, r):
-                print(f"[{k}/{n}] {label}: gamma {r['gamma_exact']:.4f}, "
+                print(f"[{k}/{n}] {label}: gamma {r['gamma_exact'] or float('inf'):.4f}, "
                       f"{'feasible' if r['feasible'] else 'not feasible'} ({r['wall_time_s']:.0f} s)",
                       file=sys.stderr, flush=True)
             for r in cluster.run_tasks(client, todo, progress=prog):
@@ -150,10 +155,11 @@ def _cmd_sweep(argv: list[str]) -> int:
             if local is not None:
                 local.close()
     rows = [done[b] for b in biases]
-    g = [r["gamma_exact"] for r in rows]
+    g = [np.inf if r["gamma_exact"] is None else r["gamma_exact"] for r in rows]
     ok = [bool(r["feasible"]) for r in rows]
     feas = [b for b, f in zip(biases, ok) if f]
-    res = {"rig": a.rig, "bias_current_a": biases, "gamma": g, "feasible": ok,
+    res = {"rig": a.rig, "bias_current_a": biases, "gamma": [v if np.isfinite(v) else None for v in g],
+           "feasible": ok,
            "Gamma_max": [r["Gamma_max"] for r in rows], "Gamma_min": [r["Gamma_min"] for r in rows],
            "min_feasible_bias_a": min(feas) if feas else None, "max_feasible_bias_a": max(feas) if feas else None,
            "best_bias_a": biases[int(np.argmin(g))], "wall_time_s": time.perf_counter() - t0}

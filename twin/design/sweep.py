@@ -12,8 +12,11 @@ from pathlib import Path
 
 
 def bias_tag(bias_a: float) -> str:
-    """``2.4 -> "opt_ib_2p4"`` (the file stem of that bias's design)."""
-    return "opt_ib_" + f"{bias_a:.2f}".rstrip("0").rstrip(".").replace(".", "p")
+    """``2.4 -> "opt_ib_2p4"``, ``4.0 -> "opt_ib_4p0"``, ``2.45 -> "opt_ib_2p45"`` (a design's file stem)."""
+    text = f"{bias_a:.2f}"
+    if text.endswith("0"):
+        text = text[:-1]
+    return "opt_ib_" + text.replace(".", "p")
 
 
 def design_key(rig_text: str, bias_a: float, starts: int, seed: int) -> str:
@@ -36,12 +39,12 @@ def design_task(rig_path: str, bias_a: float, out_dir: str, starts: int, seed: i
                    log=lambda *m: (fh.write(" ".join(str(v) for v in m) + "\n"), fh.flush()))
     write_design(r, Path(out_dir), rig_source=rig_path, extra={"cache_key": design_key(rig.text, bias_a, starts, seed)})
     d = json.loads(Path(out_dir, f"{name}.design.json").read_text())
-    return {k: d[k] for k in ("bias_current_a", "gamma", "gamma_exact", "feasible", "Gamma_max", "Gamma_min",
-                              "wall_time_s", "cache_key")}
+    return {k: d.get(k) for k in ("bias_current_a", "gamma", "gamma_exact", "feasible", "Gamma_max", "Gamma_min",
+                                  "wall_time_s", "cache_key")}
 
 
-def cached(out_dir: Path, bias_a: float, key: str) -> dict | None:
-    """The finished record of a design, if its files exist with the same inputs."""
+def cached(out_dir: Path, bias_a: float, key: str | None) -> dict | None:
+    """The finished record of a design, if its files exist with the same inputs (any inputs: ``key`` None)."""
     p = Path(out_dir, f"{bias_tag(bias_a)}.design.json")
     if not p.exists():
         return None
@@ -49,7 +52,7 @@ def cached(out_dir: Path, bias_a: float, key: str) -> dict | None:
         d = json.loads(p.read_text())
     except (OSError, ValueError):
         return None
-    if d.get("cache_key") != key:
+    if key is not None and d.get("cache_key") != key:
         return None
-    return {k: d[k] for k in ("bias_current_a", "gamma", "gamma_exact", "feasible", "Gamma_max", "Gamma_min",
-                              "wall_time_s", "cache_key")}
+    return {k: d.get(k) for k in ("bias_current_a", "gamma", "gamma_exact", "feasible", "Gamma_max", "Gamma_min",
+                                  "wall_time_s", "cache_key")}
