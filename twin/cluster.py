@@ -34,7 +34,7 @@ def client_for(scheduler: str | None, workers: int):
     from dask.distributed import Client, LocalCluster
     if scheduler:
         return Client(scheduler, timeout="10s"), None
-    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None)
+    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=":0")
     return Client(cluster), cluster
 
 
