@@ -61,6 +61,8 @@ def register_map(params_path) -> dict:
             row.update(origin=o, physical=val, unit=unit)
         elif i == rm.R_VERSION:
             row.update(origin="datapath version")
+        elif rm.R_TST_POS <= i < rm.R_TST_CUR + 4:
+            row.update(origin="test signal (excitation), written per tick by the host", format="s16 code")
         else:
             row.update(origin="shift of register %d" % (i - 1), format="u6 right shift")
         rows.append(row)

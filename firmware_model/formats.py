@@ -14,8 +14,11 @@ I/O (fixed, the simulator relies on these)
     displaced in +axis relative to the stator; positive control current
     produces force towards +axis.
 ``duty_out`` : int64 (4,)
-    Signed PWM compare value in FPGA clock counts, ``|duty| <= 2187``.
-    Mean coil voltage over the main cycle is ``duty / 2500 * 54 V``.
+    Signed PWM compare value in FPGA clock counts, ``|duty| <= duty_max``.
+    Mean coil voltage over the main cycle is ``duty / counts_per_cycle * supply``
+    (``duty / 2500 * 54 V`` for the paper's amplifier). The constants below
+    describe that amplifier; a rig's own ``[amplifier]`` overrides them
+    (``params.Amplifier``).
 
 Internal formats (structural, like bit widths in the HDL; not tunable)
 ----------------------------------------------------------------------

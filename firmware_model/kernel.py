@@ -29,6 +29,7 @@ FI = _fm.FRAC_I
 W_DATA = _fm.W_DATA
 W_SUM = _fm.W_SUM
 W_ACC = _fm.W_ACC
+W_ADC = _fm.ADC_BITS
 NCH = _fm.NCHANNEL
 NS = _rm.NSTATE_CH
 
@@ -151,15 +152,17 @@ def fw_step(regs, state, counters, adc_in, duty_out):
         int64 ``(NCOUNTER,)`` event counters; incremented in place.
     adc_in : numpy.ndarray
         int64 ``(8,)`` ADC codes: positions ``[ux, uy, lx, ly]`` then control
-        currents in the same order, each in [-32768, 32767].
+        currents in the same order, each in [-32768, 32767]. The test-signal
+        registers ``regs[R_TST_POS + ch]``, ``regs[R_TST_CUR + ch]`` are added
+        to them (saturated to s16, DATAPATH.md step 0).
     duty_out : numpy.ndarray
-        int64 ``(4,)`` output: PWM compare values (counts), ``|duty| <= 2187``.
+        int64 ``(4,)`` output: PWM compare values (counts), ``|duty| <= duty_max``.
     """
     for a in range(2):
         cu = a
         cl = a + 2
-        yu = adc_in[cu]
-        yl = adc_in[cl]
+        yu = sat_count(adc_in[cu] + regs[_rm.R_TST_POS + cu], W_ADC, counters, _rm.C_TST_SAT)
+        yl = sat_count(adc_in[cl] + regs[_rm.R_TST_POS + cl], W_ADC, counters, _rm.C_TST_SAT)
         # position controllers and couplings (all use last tick's y_prev)
         puu = _position_pid(regs, state, counters, cu, yu)
         pll = _position_pid(regs, state, counters, cl, yl)
@@ -175,7 +178,8 @@ def fw_step(regs, state, counters, adc_in, duty_out):
                                      counters, _rm.C_ICMD_CLAMP)
             state[ch * NS + _rm.S_PFLAG] = flag
             state[ch * NS + _rm.S_ICMD] = icmd
-            duty_out[ch] = _current_pi(regs, state, counters, ch, icmd, adc_in[4 + ch])
+            i_code = sat_count(adc_in[4 + ch] + regs[_rm.R_TST_CUR + ch], W_ADC, counters, _rm.C_TST_SAT)
+            duty_out[ch] = _current_pi(regs, state, counters, ch, icmd, i_code)
 
 
 @njit(cache=True)
@@ -197,6 +201,27 @@ def fw_run(regs, state, counters, adc_block, duty_block, trace):
     record = trace.shape[0] == n
     for k in range(n):
         fw_step(regs, state, counters, adc_block[k], duty_block[k])
+        if record:
+            for j in range(state.shape[0]):
+                trace[k, j] = state[j]
+
+
+@njit(cache=True)
+def fw_run_excited(regs, state, counters, adc_block, test_block, duty_block, trace):
+    """:func:`fw_run` with the test-signal registers written before every tick.
+
+    ``test_block`` int64 ``(N, 8)``: per tick the position then current test
+    signals (``R_TST_POS``, ``R_TST_CUR``), as a host writes them between
+    main cycles. ``regs`` is not modified (a copy is loaded).
+    """
+    r = regs.copy()
+    n = adc_block.shape[0]
+    record = trace.shape[0] == n
+    for k in range(n):
+        for j in range(4):
+            r[_rm.R_TST_POS + j] = test_block[k, j]
+            r[_rm.R_TST_CUR + j] = test_block[k, 4 + j]
+        fw_step(r, state, counters, adc_block[k], duty_block[k])
         if record:
             for j in range(state.shape[0]):
                 trace[k, j] = state[j]

@@ -97,6 +97,11 @@ class OracleController:
         adc = [int(a) for a in adc]
         for a in adc:
             _fits(a, fm.ADC_BITS, "adc")
+        # step 0: test signals added to the codes, the sums saturated to the ADC's s16
+        tests = [R(rm.R_TST_POS + ch) for ch in range(4)] + [R(rm.R_TST_CUR + ch) for ch in range(4)]
+        for t in tests:
+            _fits(t, fm.ADC_BITS, "test signal")
+        adc = [_saturate(a + t, fm.ADC_BITS, cn, rm.C_TST_SAT) for a, t in zip(adc, tests)]
         pid_out, cpl_out = [0] * 4, [0] * 4
         for ch in range(4):
             bear = 0 if ch < 2 else 1
@@ -172,10 +177,18 @@ class OracleController:
             _fits(v, fm.W_ACC, "state register")
         return duties
 
-    def run(self, adc_block, trace: bool = False):
-        """Run over ``(N, 8)`` codes; returns ``(duties (N,4) list, states (N,NSTATE) list)``."""
+    def run(self, adc_block, trace: bool = False, test_block=None):
+        """Run over ``(N, 8)`` codes; returns ``(duties (N,4) list, states (N,NSTATE) list)``.
+
+        ``test_block`` ``(N, 8)``, optional: the test-signal registers (positions,
+        then currents) written before each tick.
+        """
         duties, states = [], []
-        for row in adc_block:
+        for k, row in enumerate(adc_block):
+            if test_block is not None:
+                for j in range(4):
+                    self.regs[rm.R_TST_POS + j] = int(test_block[k][j])
+                    self.regs[rm.R_TST_CUR + j] = int(test_block[k][4 + j])
             duties.append(self.step(row))
             if trace:
                 states.append(list(self.state))

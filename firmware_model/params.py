@@ -35,6 +35,7 @@ import numpy as np
 
 from firmware_model import formats as fm
 from firmware_model import regmap as rm
+from firmware_model.regmap import register_names  # noqa: F401  (re-exported: part of this module's API)
 from twin.errors import InputError
 from twin.tomlread import Table, load_toml
 
@@ -92,6 +93,79 @@ class ParameterSet:
     def to_dict(self) -> dict:
         """Plain-dict view (for JSON)."""
         return asdict(self)
+
+
+@dataclass(frozen=True)
+class Amplifier:
+    """The PWM amplifier the firmware drives: what turns volts into duty counts and sets the tick.
+
+    The single source of these values is the rig's ``[amplifier]`` table
+    (:meth:`from_rig`); the defaults are the paper's amplifier (54 V, 40 kHz,
+    47.25 V mean at most, Section 2.2) for a parameter file checked on its own.
+    The FPGA clock (``formats.FPGA_CLOCK_HZ``) is structural: one main cycle
+    is ``counts_per_cycle`` clock counts, one duty count applies
+    ``supply / counts_per_cycle`` volts on average.
+    """
+    supply_voltage_v: float = fm.SUPPLY_VOLTAGE_V
+    main_cycle_hz: float = float(fm.MAIN_CYCLE_HZ)
+    max_mean_voltage_v: float = 47.25
+    source: str = "(default amplifier: paper Section 2.2)"
+
+    @classmethod
+    def from_rig(cls, amp, source: str) -> "Amplifier":
+        """From a rig's ``AmplifierSpec`` (``twin.rig``); checks it against the datapath's widths.
+
+        Raises
+        ------
+        InputError
+            Naming ``amplifier.<key>`` of ``source`` if the cycle is not a whole
+            number of FPGA clock counts or the duty limit does not fit its register.
+        """
+        a = cls(float(amp.supply_voltage_v), float(amp.main_cycle_hz), float(amp.max_mean_voltage_v), source)
+        a.check()
+        return a
+
+    @property
+    def counts_per_cycle(self) -> int:
+        """FPGA clock counts per main cycle (2500 at 100 MHz / 40 kHz)."""
+        return int(round(fm.FPGA_CLOCK_HZ / self.main_cycle_hz))
+
+    @property
+    def dt_s(self) -> float:
+        """Main cycle (tick), s."""
+        return 1.0 / self.main_cycle_hz
+
+    @property
+    def volt_per_count_v(self) -> float:
+        """Mean coil voltage per duty count, V (0.0216 V at 54 V / 2500)."""
+        return self.supply_voltage_v / self.counts_per_cycle
+
+    @property
+    def duty_max(self) -> int:
+        """Largest duty (counts): ``max_mean_voltage_v`` rounded down to a whole count (2187 for 47.25 V)."""
+        return int(math.floor(self.max_mean_voltage_v / self.volt_per_count_v + 1e-9))
+
+    @property
+    def voltage_max_v(self) -> float:
+        """Largest mean voltage the firmware sets, V (``duty_max`` counts)."""
+        return self.duty_max * self.volt_per_count_v
+
+    def check(self) -> None:
+        """Raise :class:`InputError` if the amplifier does not fit the datapath (see :meth:`from_rig`)."""
+        n = fm.FPGA_CLOCK_HZ / self.main_cycle_hz
+        if abs(n - round(n)) > 1e-6 * n:
+            raise InputError(self.source, "amplifier.main_cycle_hz",
+                             f"{self.main_cycle_hz!r} Hz is not a whole number of {fm.FPGA_CLOCK_HZ / 1e6:g} MHz "
+                             f"FPGA clock counts ({n:.6g}); use {fm.FPGA_CLOCK_HZ:g} / N Hz")
+        if not 1 <= self.duty_max <= rm.DUTY_LIMIT:
+            raise InputError(self.source, "amplifier.main_cycle_hz",
+                             f"{self.main_cycle_hz:g} Hz with max_mean_voltage_v = {self.max_mean_voltage_v:g} V of "
+                             f"supply_voltage_v = {self.supply_voltage_v:g} V gives a duty limit of "
+                             f"{self.duty_max} counts; the duty register allows 1..{rm.DUTY_LIMIT} "
+                             f"(main_cycle_hz >= {fm.FPGA_CLOCK_HZ / rm.DUTY_LIMIT:.0f} Hz at full voltage)")
+
+
+DEFAULT_AMPLIFIER = Amplifier()
 
 
 def _read_pos(t: Table) -> PositionPid:
@@ -262,8 +336,8 @@ class RegisterSet:
     limits: dict[int, tuple[str, float, str]] = field(default_factory=dict)
 
 
-def discrete_coefficients(ps: ParameterSet) -> dict[str, float]:
-    """Discrete (Tustin, pre-warped per section) coefficients in physical units.
+def discrete_coefficients(ps: ParameterSet, amp: Amplifier = DEFAULT_AMPLIFIER) -> dict[str, float]:
+    """Discrete (Tustin, pre-warped per section) coefficients in physical units, tick ``amp.dt_s``.
 
     Returns
     -------
@@ -273,22 +347,22 @@ def discrete_coefficients(ps: ParameterSet) -> dict[str, float]:
         ``cpl{c}.kdw``, ``cpl{c}.alpha``; ``cur{b}.kp`` (V/A), ``cur{b}.ki_t2`` (V/A),
         ``cur{b}.alpha``, ``cur{b}.lp_en``; ``icmd_max_a``. b, c = 0 upper, 1 lower.
     """
-    dt = fm.DT_S
+    dt = amp.dt_s
     d: dict[str, float] = {}
     for b, p in enumerate((ps.pos_upper, ps.pos_lower)):
         d[f"pos{b}.kp"] = p.kp_a_per_m
         d[f"pos{b}.ki_t2"] = p.ki_a_per_m_s * dt / 2
         d[f"pos{b}.kdw"] = p.kd_a_s_per_m * 2 * math.pi * p.d_lowpass_hz
-        d[f"pos{b}.alpha_d"] = tustin_alpha(p.d_lowpass_hz)
-        d[f"pos{b}.alpha_lp"] = tustin_alpha(p.lowpass_hz)
+        d[f"pos{b}.alpha_d"] = tustin_alpha(p.d_lowpass_hz, dt)
+        d[f"pos{b}.alpha_lp"] = tustin_alpha(p.lowpass_hz, dt)
     for c, p in enumerate((ps.cpl_upper_from_lower, ps.cpl_lower_from_upper)):
         d[f"cpl{c}.kp"] = p.kp_a_per_m
         d[f"cpl{c}.kdw"] = p.kd_a_s_per_m * 2 * math.pi * p.lowpass_hz
-        d[f"cpl{c}.alpha"] = tustin_alpha(p.lowpass_hz)
+        d[f"cpl{c}.alpha"] = tustin_alpha(p.lowpass_hz, dt)
     for b, p in enumerate((ps.cur_upper, ps.cur_lower)):
         d[f"cur{b}.kp"] = p.kp_v_per_a
         d[f"cur{b}.ki_t2"] = p.ki_v_per_a_s * dt / 2
-        d[f"cur{b}.alpha"] = tustin_alpha(p.lowpass_hz)
+        d[f"cur{b}.alpha"] = tustin_alpha(p.lowpass_hz, dt)
         d[f"cur{b}.lp_en"] = 1.0 if p.lowpass_enabled else 0.0
     d["icmd_max_a"] = ps.command_limit_a
     return d
@@ -296,13 +370,13 @@ def discrete_coefficients(ps: ParameterSet) -> dict[str, float]:
 
 # register value per physical unit, formats folded in (see DATAPATH.md)
 _P2I = fm.POSITION_LSB_M / fm.CURRENT_LSB_A          # current LSB per position code per (A/m)
-_I2U = fm.CURRENT_LSB_A / fm.VOLT_PER_COUNT_V        # duty count per current LSB per (V/A)
 G, GP, FI, FU = fm.GUARD_STATE, fm.GUARD_P_MUL, fm.FRAC_I, fm.FRAC_U
 
 
-def _coef_table(ps: ParameterSet):
+def _coef_table(ps: ParameterSet, amp: Amplifier):
     """(mantissa index, shift index, parameter key, physical value, unit, scale) rows."""
-    d = discrete_coefficients(ps)
+    d = discrete_coefficients(ps, amp)
+    _I2U = fm.CURRENT_LSB_A / amp.volt_per_count_v   # duty count per current LSB per (V/A)
     rows = []
     for b, tab in enumerate(("position.upper", "position.lower")):
         r = lambda off: rm.pos_reg(b, off)  # noqa: E731
@@ -337,8 +411,12 @@ def _coef_table(ps: ParameterSet):
     return rows, d
 
 
-def build_registers(ps: ParameterSet) -> RegisterSet:
-    """Quantise a parameter set into the FPGA register array.
+def build_registers(ps: ParameterSet, amp: Amplifier = DEFAULT_AMPLIFIER) -> RegisterSet:
+    """Quantise a parameter set into the FPGA register array for the amplifier ``amp``.
+
+    The tick (Tustin coefficients, ``Ki dt/2``), the volts per duty count
+    (current-loop gains) and the voltage and duty limits come from ``amp``
+    (the rig's ``[amplifier]``); the test-signal registers are 0.
 
     Returns
     -------
@@ -352,7 +430,7 @@ def build_registers(ps: ParameterSet) -> RegisterSet:
     """
     regs = np.zeros(rm.NREG, dtype=np.int64)
     regs[rm.R_VERSION] = rm.DATAPATH_VERSION
-    rows, d = _coef_table(ps)
+    rows, d = _coef_table(ps, amp)
     coefs: dict[int, Coefficient] = {}
     for im, if_, key, phys, unit, scale in rows:
         m, f = quantise(phys * scale, key=key, source=ps.source)
@@ -370,42 +448,17 @@ def build_registers(ps: ParameterSet) -> RegisterSet:
                                               "A, I-format floor(I/LSB*2^8)")
         limits[rm.lim_reg(b, rm.LIM_PINT)] = ("command_limit_a", ps.command_limit_a,
                                               "A, I-format << 16 (integrator)")
-    regs[rm.R_UMAX] = fm.DUTY_MAX << FU
-    regs[rm.R_CINT] = fm.DUTY_MAX << (FU + G)
-    regs[rm.R_DUTY] = fm.DUTY_MAX
-    limits[rm.R_UMAX] = ("(fixed) voltage limit", fm.VOLTAGE_MAX_V, "V, DUTY_MAX << 10")
-    limits[rm.R_CINT] = ("(fixed) voltage limit", fm.VOLTAGE_MAX_V, "V, DUTY_MAX << 26 (integrator)")
-    limits[rm.R_DUTY] = ("(fixed) duty limit", float(fm.DUTY_MAX), "counts")
+    amp.check()
+    regs[rm.R_UMAX] = amp.duty_max << FU
+    regs[rm.R_CINT] = amp.duty_max << (FU + G)
+    regs[rm.R_DUTY] = amp.duty_max
+    limits[rm.R_UMAX] = ("amplifier.max_mean_voltage_v", amp.voltage_max_v, "V, duty_max << 10")
+    limits[rm.R_CINT] = ("amplifier.max_mean_voltage_v", amp.voltage_max_v, "V, duty_max << 26 (integrator)")
+    limits[rm.R_DUTY] = ("amplifier.max_mean_voltage_v", float(amp.duty_max), "counts")
+    rm.check_registers(regs, ps.source)
     return RegisterSet(ps, regs, coefs, limits)
 
 
 def registers_from_file(path: str | Path) -> np.ndarray:
     """Shortcut: the int64 ``(NREG,)`` register array of a parameter file."""
     return build_registers(load_params(path)).regs
-
-
-def register_names() -> list[str]:
-    """Name of every register index (``NREG`` entries)."""
-    names = [""] * rm.NREG
-    names[rm.R_VERSION] = "version"
-    pos = ["kp_m", "kp_f", "ki_m", "ki_f", "kdw_m", "kdw_f", "alpha_d_m", "alpha_d_f",
-           "alpha_lp_m", "alpha_lp_f"]
-    for b, bn in enumerate(("uu", "ll")):
-        for off, n in enumerate(pos):
-            names[rm.pos_reg(b, off)] = f"Cq_{bn}.{n}"
-    cpl = ["kp_m", "kp_f", "kdw_m", "kdw_f", "alpha_m", "alpha_f"]
-    for c, cn in enumerate(("ul", "lu")):
-        for off, n in enumerate(cpl):
-            names[rm.cpl_reg(c, off)] = f"Cq_{cn}.{n}"
-    cur = ["kp_m", "kp_f", "ki_m", "ki_f", "alpha_m", "alpha_f", "lp_enable"]
-    for b, bn in enumerate(("uu", "ll")):
-        for off, n in enumerate(cur):
-            names[rm.cur_reg(b, off)] = f"CI_{bn}.{n}"
-    for b, bn in enumerate(("upper", "lower")):
-        names[rm.lim_reg(b, rm.LIM_ICMD)] = f"{bn}.icmd_max"
-        names[rm.lim_reg(b, rm.LIM_PINT)] = f"{bn}.pos_int_max"
-    names[rm.R_UMAX] = "u_max"
-    names[rm.R_CINT] = "cur_int_max"
-    names[rm.R_DUTY] = "duty_max"
-    assert all(names), "every register must be named"
-    return names

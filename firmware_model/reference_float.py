@@ -8,7 +8,9 @@ discretisation against the continuous transfer functions.
 ``fregs`` is a float64 ``(NREG,)`` array indexed like ``regs``: at each
 coefficient's mantissa index the *unquantised* discrete coefficient in
 physical units (see :func:`firmware_model.params.discrete_coefficients`),
-at the limit indices the limits in A or V. ``fstate`` is float64
+at the limit indices the limits in A or V, at ``R_VERSION`` the volts per
+duty count of the amplifier, at the test-signal indices the test signals in
+ADC codes (added to the codes, not saturated). ``fstate`` is float64
 ``(NSTATE,)`` with the integer state's layout, in physical units
 (positions m, currents A, voltages V, duty in counts, unrounded).
 """
@@ -19,18 +21,18 @@ from numba import njit
 
 from firmware_model import formats as _fm
 from firmware_model import regmap as _rm
-from firmware_model.params import ParameterSet, discrete_coefficients
+from firmware_model.params import DEFAULT_AMPLIFIER, Amplifier, ParameterSet, discrete_coefficients
 
 NS = _rm.NSTATE_CH
 LSB_P = _fm.POSITION_LSB_M
 LSB_I = _fm.CURRENT_LSB_A
-V_COUNT = _fm.VOLT_PER_COUNT_V
 
 
-def build_float_registers(ps: ParameterSet) -> np.ndarray:
-    """float64 ``(NREG,)`` coefficient/limit array of the float reference."""
-    d = discrete_coefficients(ps)
+def build_float_registers(ps: ParameterSet, amp: Amplifier = DEFAULT_AMPLIFIER) -> np.ndarray:
+    """float64 ``(NREG,)`` coefficient/limit array of the float reference for the amplifier ``amp``."""
+    d = discrete_coefficients(ps, amp)
     f = np.zeros(_rm.NREG)
+    f[_rm.R_VERSION] = amp.volt_per_count_v
     for b in range(2):
         f[_rm.pos_reg(b, _rm.PKP_M)] = d[f"pos{b}.kp"]
         f[_rm.pos_reg(b, _rm.PKI_M)] = d[f"pos{b}.ki_t2"]
@@ -46,9 +48,9 @@ def build_float_registers(ps: ParameterSet) -> np.ndarray:
         f[_rm.cur_reg(b, _rm.ILP_EN)] = d[f"cur{b}.lp_en"]
         f[_rm.lim_reg(b, _rm.LIM_ICMD)] = d["icmd_max_a"]
         f[_rm.lim_reg(b, _rm.LIM_PINT)] = d["icmd_max_a"]
-    f[_rm.R_UMAX] = _fm.VOLTAGE_MAX_V
-    f[_rm.R_CINT] = _fm.VOLTAGE_MAX_V
-    f[_rm.R_DUTY] = float(_fm.DUTY_MAX)
+    f[_rm.R_UMAX] = amp.voltage_max_v
+    f[_rm.R_CINT] = amp.voltage_max_v
+    f[_rm.R_DUTY] = float(amp.duty_max)
     return f
 
 
@@ -81,8 +83,9 @@ def float_step(fregs, fstate, adc_in, duty_out):
     adc_in : numpy.ndarray
         int64 ``(8,)`` ADC codes.
     duty_out : numpy.ndarray
-        float64 ``(4,)`` duty in counts (unrounded, clamped to +/-DUTY_MAX).
+        float64 ``(4,)`` duty in counts (unrounded, clamped to +/-duty_max).
     """
+    v_count = fregs[_rm.R_VERSION]
     # duty_out first collects each channel's position-stage sum C y (A): its own PID
     # output plus the coupling from the other bearing (no scratch arrays: no allocation)
     for ch in range(4):
@@ -90,7 +93,7 @@ def float_step(fregs, fstate, adc_in, duty_out):
     for ch in range(4):
         b = ch // 2
         o = ch * NS
-        y = adc_in[ch] * LSB_P
+        y = (adc_in[ch] + fregs[_rm.R_TST_POS + ch]) * LSB_P
         yp = fstate[o + _rm.S_Y_PREV]
         rb = _rm.R_POS + b * _rm.POS_STRIDE
         p = fregs[rb + _rm.PKP_M] * y
@@ -109,7 +112,7 @@ def float_step(fregs, fstate, adc_in, duty_out):
         lp = _lp(fstate, o + _rm.S_CLP, y, yp, fregs[rc + _rm.CA_M])
         duty_out[ch ^ 2] += fregs[rc + _rm.CKP_M] * lp + fregs[rc + _rm.CKDW_M] * (y - lp)
     for ch in range(4):
-        fstate[ch * NS + _rm.S_Y_PREV] = adc_in[ch] * LSB_P
+        fstate[ch * NS + _rm.S_Y_PREV] = (adc_in[ch] + fregs[_rm.R_TST_POS + ch]) * LSB_P
     for ch in range(4):
         b = ch // 2
         o = ch * NS
@@ -118,7 +121,7 @@ def float_step(fregs, fstate, adc_in, duty_out):
         fstate[o + _rm.S_PFLAG] = flag
         fstate[o + _rm.S_ICMD] = icmd
         rb = _rm.R_CUR + b * _rm.CUR_STRIDE
-        e = icmd - adc_in[4 + ch] * LSB_I
+        e = icmd - (adc_in[4 + ch] + fregs[_rm.R_TST_CUR + ch]) * LSB_I
         p = fregs[rb + _rm.IKP_M] * e
         inc = fregs[rb + _rm.IKI_M] * (e + fstate[o + _rm.S_E_PREV])
         fstate[o + _rm.S_E_PREV] = e
@@ -135,7 +138,7 @@ def float_step(fregs, fstate, adc_in, duty_out):
         u, uf = _clamp(u, fregs[_rm.R_UMAX])
         fstate[o + _rm.S_UFLAG] = uf
         fstate[o + _rm.S_U] = u
-        duty_out[ch] = u / V_COUNT
+        duty_out[ch] = u / v_count
         fstate[o + _rm.S_DUTY] = duty_out[ch]
 
 
@@ -150,5 +153,20 @@ def float_run(fregs, fstate, adc_block, duty_block, trace):
     record = trace.shape[0] == n
     for k in range(n):
         float_step(fregs, fstate, adc_block[k], duty_block[k])
+        if record:
+            trace[k, :] = fstate
+
+
+@njit(cache=True)
+def float_run_excited(fregs, fstate, adc_block, test_block, duty_block, trace):
+    """:func:`float_run` with the test signals ``test_block`` ``(N, 8)`` written before every tick."""
+    r = fregs.copy()
+    n = adc_block.shape[0]
+    record = trace.shape[0] == n
+    for k in range(n):
+        for j in range(4):
+            r[_rm.R_TST_POS + j] = test_block[k, j]
+            r[_rm.R_TST_CUR + j] = test_block[k, 4 + j]
+        float_step(r, fstate, adc_block[k], duty_block[k])
         if record:
             trace[k, :] = fstate

@@ -8,6 +8,13 @@ that survives a tick, ``NSTATE_CH`` per channel, channel-major.
 ``counters`` (int64, ``(NCOUNTER,)``) counts saturation / clamp /
 anti-windup events per site, summed over channels.
 
+The test-signal registers (``R_TST_POS``, ``R_TST_CUR``) are the excitation
+input of a rig's FPGA: a host or signal generator writes them between ticks
+and the datapath adds them to the measured position and current codes
+(DATAPATH.md, step 0). :func:`register_ranges` gives every register's
+allowed contents (the width budget) and :func:`check_registers` enforces it
+wherever a register set enters the model.
+
 Bearing index b: 0 upper, 1 lower. Channel ch: 0 upper_x, 1 upper_y,
 2 lower_x, 3 lower_y; bearing of ch is ``ch // 2``; the same-axis
 channel of the other bearing is ``ch ^ 2``.
@@ -16,7 +23,7 @@ from __future__ import annotations
 
 # --- registers ----------------------------------------------------------------
 R_VERSION = 0                 # datapath format version, must equal DATAPATH_VERSION
-DATAPATH_VERSION = 1
+DATAPATH_VERSION = 2
 
 # position PID blocks C_q,uu (b=0) and C_q,ll (b=1)
 R_POS = 1
@@ -51,7 +58,11 @@ LIM_PINT = 1                  # |position integrator| limit, I-format << GUARD_S
 R_UMAX = 51                   # |U| limit, U-format (DUTY_MAX << FRAC_U)
 R_CINT = 52                   # |current integrator| limit, U-format << GUARD_STATE
 R_DUTY = 53                   # |duty| limit, counts
-NREG = 54
+
+# test signals (excitation), s16 codes added to the ADC codes, per channel ch
+R_TST_POS = 54                # 4: added to the position codes [ux, uy, lx, ly]
+R_TST_CUR = 58                # 4: added to the current codes
+NREG = 62
 
 # --- state (per channel) --------------------------------------------------------
 S_Y_PREV = 0      # position code of the previous tick (P, Q16.0)
@@ -93,11 +104,12 @@ C_ILP_SAT = 12     # U-domain low-pass difference saturated
 C_U_CLAMP = 13     # set voltage clamped at +/-DUTY_MAX counts
 C_DUTY_CLAMP = 14  # duty clamp (never active when R_UMAX = R_DUTY << FRAC_U)
 C_STATE_SAT = 15   # a state register saturated at 48 bit (only with unstable registers)
-NCOUNTER = 16
+C_TST_SAT = 16     # ADC code + test signal saturated to s16
+NCOUNTER = 17
 COUNTER_NAMES = ("pdiff_sat", "dop_sat", "pos_sum_sat", "pos_int_clamp", "pos_aw_freeze",
                  "pos_lp_diff_sat", "cmd_sum_sat", "i_cmd_clamp", "err_sat", "cur_int_clamp",
                  "cur_aw_freeze", "cur_sum_sat", "cur_lp_diff_sat", "u_clamp", "duty_clamp",
-                 "state_sat")
+                 "state_sat", "test_signal_sat")
 
 
 def pos_reg(b: int, off: int) -> int:
@@ -120,6 +132,113 @@ def lim_reg(b: int, off: int) -> int:
     return R_LIM + b * LIM_STRIDE + off
 
 
+def register_names() -> list[str]:
+    """Name of every register index (``NREG`` entries)."""
+    from firmware_model.formats import CHANNEL_NAMES
+    names = [""] * NREG
+    names[R_VERSION] = "version"
+    pos = ["kp_m", "kp_f", "ki_m", "ki_f", "kdw_m", "kdw_f", "alpha_d_m", "alpha_d_f",
+           "alpha_lp_m", "alpha_lp_f"]
+    for b, bn in enumerate(("uu", "ll")):
+        for off, n in enumerate(pos):
+            names[pos_reg(b, off)] = f"Cq_{bn}.{n}"
+    cpl = ["kp_m", "kp_f", "kdw_m", "kdw_f", "alpha_m", "alpha_f"]
+    for c, cn in enumerate(("ul", "lu")):
+        for off, n in enumerate(cpl):
+            names[cpl_reg(c, off)] = f"Cq_{cn}.{n}"
+    cur = ["kp_m", "kp_f", "ki_m", "ki_f", "alpha_m", "alpha_f", "lp_enable"]
+    for b, bn in enumerate(("uu", "ll")):
+        for off, n in enumerate(cur):
+            names[cur_reg(b, off)] = f"CI_{bn}.{n}"
+    for b, bn in enumerate(("upper", "lower")):
+        names[lim_reg(b, LIM_ICMD)] = f"{bn}.icmd_max"
+        names[lim_reg(b, LIM_PINT)] = f"{bn}.pos_int_max"
+    names[R_UMAX] = "u_max"
+    names[R_CINT] = "cur_int_max"
+    names[R_DUTY] = "duty_max"
+    for ch, cn in enumerate(CHANNEL_NAMES):
+        names[R_TST_POS + ch] = f"test_pos.{cn}"
+        names[R_TST_CUR + ch] = f"test_cur.{cn}"
+    assert all(names), "every register must be named"
+    return names
+
+
+def _signed(bits: int) -> tuple[int, int]:
+    return -(1 << (bits - 1)), (1 << (bits - 1)) - 1
+
+
+#: largest ``icmd_max``: the current error ``e = I* - (i << 8)`` then stays in s26
+#: (``|i << 8| <= 2^23``), so the pre-adder sum ``e + e_prev`` fits the 27-bit port
+ICMD_MAX_LIMIT = (1 << 25) - (1 << 23) - 1
+#: largest integrator limit: a clamped integrator then stays in s48
+INT_MAX_LIMIT = (1 << 47) - 1
+#: largest ``u_max``: the set voltage register ``u_set`` is s27
+UMAX_LIMIT = (1 << 26) - 1
+#: largest ``duty_max``: the duty register is s16
+DUTY_LIMIT = (1 << 15) - 1
+
+
+def register_ranges() -> list[tuple[int, int]]:
+    """Allowed contents ``(lo, hi)`` of every register (DATAPATH.md, "Register widths").
+
+    Inside these ranges every intermediate of the datapath keeps the width
+    budget (operands s27, coefficients s18, products below 2^43, states s48)
+    for any ADC codes and any state that itself is inside :func:`state_ranges`.
+    """
+    from firmware_model import formats as f
+    r = [(0, 0)] * NREG
+    r[R_VERSION] = (DATAPATH_VERSION, DATAPATH_VERSION)
+    mant, shift = _signed(f.W_COEF), (0, f.COEF_SHIFT_MAX)
+    for base, stride, npair in ((R_POS, POS_STRIDE, 5), (R_CPL, CPL_STRIDE, 3), (R_CUR, CUR_STRIDE, 3)):
+        for blk in range(2):
+            for k in range(npair):
+                r[base + blk * stride + 2 * k] = mant
+                r[base + blk * stride + 2 * k + 1] = shift
+    for b in range(2):
+        r[cur_reg(b, ILP_EN)] = (0, 1)
+        r[lim_reg(b, LIM_ICMD)] = (0, ICMD_MAX_LIMIT)
+        r[lim_reg(b, LIM_PINT)] = (0, INT_MAX_LIMIT)
+    r[R_UMAX] = (0, UMAX_LIMIT)
+    r[R_CINT] = (0, INT_MAX_LIMIT)
+    r[R_DUTY] = (0, DUTY_LIMIT)
+    for ch in range(4):
+        r[R_TST_POS + ch] = _signed(f.ADC_BITS)
+        r[R_TST_CUR + ch] = _signed(f.ADC_BITS)
+    return r
+
+
+def state_ranges() -> list[tuple[int, int]]:
+    """Allowed contents ``(lo, hi)`` of every state register (the widths of :func:`state_formats`)."""
+    from firmware_model import formats as f
+    acc, flag = _signed(f.W_ACC), (-1, 1)
+    per = [_signed(f.ADC_BITS), acc, acc, _signed(f.W_SUM), acc, acc, flag, _signed(f.W_SUM),
+           acc, _signed(f.W_SUM), acc, flag, _signed(f.W_SUM), _signed(f.W_DATA), _signed(16)]
+    return per * 4
+
+
+def _check(values, ranges, names, source: str, what: str) -> None:
+    from twin.errors import InputError
+    vals = list(values)
+    if len(vals) != len(ranges):
+        raise InputError(source, what, f"has {len(vals)} entries, the datapath (version {DATAPATH_VERSION}) "
+                                       f"has {len(ranges)}")
+    for i, (v, (lo, hi), name) in enumerate(zip(vals, ranges, names)):
+        if not isinstance(v, int) and not (hasattr(v, "dtype") and v.dtype.kind in "iu"):
+            raise InputError(source, f"{what}[{i}] ({name})", f"{v!r} is not an integer")
+        if not lo <= int(v) <= hi:
+            raise InputError(source, f"{what}[{i}] ({name})", f"{int(v)} outside the allowed range [{lo}, {hi}]")
+
+
+def check_registers(regs, source: str, what: str = "registers") -> None:
+    """Raise :class:`twin.errors.InputError` naming file, register and range if a register is out of range."""
+    _check(regs, register_ranges(), register_names(), source, what)
+
+
+def check_state(state, source: str, what: str = "initial_state") -> None:
+    """Raise :class:`twin.errors.InputError` if a state register is outside its width."""
+    _check(state, state_ranges(), state_names(), source, what)
+
+
 def state_names() -> list[str]:
     """Names of all ``NSTATE`` state registers, ``'<channel>.<register>'``."""
     from firmware_model.formats import CHANNEL_NAMES
@@ -138,12 +257,12 @@ def state_formats() -> list[str]:
         f"s48, current LSB * 2^-{f.FRAC_I + g}",
         f"s48, position code * 2^-{g}",
         "s2, -1/0/+1",
-        f"s{f.W_DATA}, current LSB * 2^-{f.FRAC_I}",
+        f"s{f.W_SUM}, current LSB * 2^-{f.FRAC_I}",
         f"s48, duty count * 2^-{f.FRAC_U + g}",
         f"s{f.W_SUM}, duty count * 2^-{f.FRAC_U}",
         f"s48, duty count * 2^-{f.FRAC_U + g}",
         "s2, -1/0/+1",
-        f"s{f.W_DATA}, current LSB * 2^-{f.FRAC_I}",
+        f"s{f.W_SUM}, current LSB * 2^-{f.FRAC_I}",
         f"s{f.W_DATA}, duty count * 2^-{f.FRAC_U}",
-        "s13, duty count",
+        "s16, duty count",
     ]

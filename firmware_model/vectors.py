@@ -24,6 +24,7 @@ from firmware_model import formats as fm
 from firmware_model import regmap as rm
 from firmware_model.kernel import fw_run, make_counters, make_state
 from firmware_model.params import build_registers, load_params, register_names
+from twin.errors import InputError
 
 FORMAT_NAME = "amb-twin-firmware-vectors"
 FORMAT_VERSION = 1
@@ -90,7 +91,7 @@ def write_vectors(out_dir, params_path, adc_codes: np.ndarray, meta: dict, *,
         "columns": columns(),
         "column_formats": {"tick": "tick index, 25 us each",
                            **{c: "s16 ADC code" for c in ADC_COLUMNS},
-                           **{c: "s13 PWM compare, FPGA counts (100 MHz), |duty| <= 2187"
+                           **{c: "s16 PWM compare, FPGA counts (100 MHz), |duty| <= duty_max"
                               for c in DUTY_COLUMNS},
                            **{n_: fmts[i % rm.NSTATE_CH] for i, n_ in enumerate(rm.state_names())}},
         "state_columns_are": "state registers after the tick",
@@ -146,10 +147,20 @@ def check_vectors(vec_dir) -> CheckResult:
     format can be checked directly.
     """
     header, table = read_vectors(vec_dir)
+    src = str(Path(vec_dir) / "header.json")
+    if header.get("datapath_version") != rm.DATAPATH_VERSION:
+        raise InputError(src, "datapath_version", f"{header.get('datapath_version')!r}: this model implements "
+                                                  f"datapath version {rm.DATAPATH_VERSION} (DATAPATH.md)")
+    rm.check_registers(header.get("registers", []), src)
+    rm.check_state(header.get("initial_state", []), src)
     n = table.shape[0]
     regs = np.array(header["registers"], dtype=np.int64)
     state = np.array(header["initial_state"], dtype=np.int64)
     adc = np.ascontiguousarray(table[:, 1:1 + fm.NADC])
+    if adc.size and (adc.min() < fm.ADC_MIN or adc.max() > fm.ADC_MAX):
+        k, j = np.argwhere((adc < fm.ADC_MIN) | (adc > fm.ADC_MAX))[0]
+        raise InputError(str(Path(vec_dir) / "vectors.csv"), f"tick {int(table[k, 0])}, {ADC_COLUMNS[j]}",
+                         f"{int(adc[k, j])} outside the s16 ADC range [{fm.ADC_MIN}, {fm.ADC_MAX}]")
     duty = np.zeros((n, fm.NCHANNEL), np.int64)
     trace = np.zeros((n, rm.NSTATE), np.int64)
     fw_run(regs, state, make_counters(), adc, duty, trace)

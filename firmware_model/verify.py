@@ -12,7 +12,7 @@ import numpy as np
 
 from firmware_model import formats as fm
 from firmware_model import regmap as rm
-from firmware_model.kernel import fw_run, make_counters, make_state
+from firmware_model.kernel import fw_run, fw_run_excited, make_counters, make_state
 from firmware_model.oracle import OracleController
 from firmware_model.params import ParameterSet, build_registers, load_params
 from firmware_model.reference_float import build_float_registers, float_run
@@ -54,16 +54,24 @@ def compare_fixed_float(ps: ParameterSet, adc: np.ndarray) -> dict:
     return res
 
 
-def bit_exact(regs: np.ndarray, adc: np.ndarray, state0: np.ndarray | None = None) -> dict:
-    """Kernel vs oracle over ``adc``: mismatching duties, states and counters."""
+def bit_exact(regs: np.ndarray, adc: np.ndarray, state0: np.ndarray | None = None,
+              test: np.ndarray | None = None) -> dict:
+    """Kernel vs oracle over ``adc``: mismatching duties, states and counters.
+
+    ``test`` int64 ``(N, 8)``, optional: test signals written into the
+    test-signal registers before each tick (the excitation input).
+    """
     n = adc.shape[0]
     st = make_state() if state0 is None else state0.copy()
     ct = make_counters()
     duty = np.zeros((n, 4), np.int64)
     tr = np.zeros((n, rm.NSTATE), np.int64)
     oc = OracleController(regs, None if state0 is None else list(state0))
-    fw_run(regs, st, ct, adc, duty, tr)
-    od, os_ = oc.run(adc, trace=True)
+    if test is None:
+        fw_run(regs, st, ct, adc, duty, tr)
+    else:
+        fw_run_excited(regs, st, ct, adc, np.ascontiguousarray(test, dtype=np.int64), duty, tr)
+    od, os_ = oc.run(adc, trace=True, test_block=test)
     return {"ticks": n, "duty_mismatches": int((np.array(od) != duty).sum()),
             "state_mismatches": int((np.array(os_) != tr).sum()),
             "counter_mismatches": int((np.array(oc.counters) != ct).sum()),

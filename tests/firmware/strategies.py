@@ -39,31 +39,41 @@ def parameter_sets():
         st.floats(0.5, 9.5), st.floats(0.1, 1.0), pos, pos, cpl, cpl, cur, cur)
 
 
-def raw_register_sets():
-    """Arbitrary register contents inside the register widths (also unstable ones)."""
-    m = st.integers(-(1 << 17), (1 << 17) - 1)
-    f = st.integers(0, fm.COEF_SHIFT_MAX)
+def _in_range(lo, hi, typical=None):
+    """Integers over ``[lo, hi]``, its ends, and optionally a typical sub-range."""
+    opts = [st.integers(lo, hi), st.sampled_from(sorted({lo, hi, max(lo, min(hi, 0)), max(lo, min(hi, 1))}))]
+    if typical is not None:
+        opts.append(st.integers(*typical))
+    return st.one_of(*opts)
 
-    def build(ms, fs, en, icmd, seed):
-        regs = np.zeros(rm.NREG, np.int64)
-        regs[rm.R_VERSION] = rm.DATAPATH_VERSION
-        idx_m = ([rm.pos_reg(b, o) for b in range(2) for o in range(0, 10, 2)]
-                 + [rm.cpl_reg(c, o) for c in range(2) for o in range(0, 6, 2)]
-                 + [rm.cur_reg(b, o) for b in range(2) for o in range(0, 6, 2)])
-        for i, (mi, fi) in zip(idx_m, zip(ms, fs)):
-            regs[i], regs[i + 1] = mi, fi
-        for b in range(2):
-            regs[rm.cur_reg(b, rm.ILP_EN)] = en[b]
-            regs[rm.lim_reg(b, rm.LIM_ICMD)] = icmd[b]
-            regs[rm.lim_reg(b, rm.LIM_PINT)] = icmd[b] << fm.GUARD_STATE
-        regs[rm.R_UMAX] = fm.DUTY_MAX << fm.FRAC_U
-        regs[rm.R_CINT] = fm.DUTY_MAX << (fm.FRAC_U + fm.GUARD_STATE)
-        regs[rm.R_DUTY] = fm.DUTY_MAX
-        return regs
-    return st.builds(build, st.lists(m, min_size=22, max_size=22), st.lists(f, min_size=22, max_size=22),
-                     st.lists(st.integers(0, 1), min_size=2, max_size=2),
-                     st.lists(st.integers(1, int(9.5 / fm.CURRENT_LSB_A) << fm.FRAC_I),
-                              min_size=2, max_size=2), st.just(0))
+
+def raw_register_sets():
+    """Arbitrary register contents over the whole allowed range of every register (also unstable sets).
+
+    Every register is drawn from ``regmap.register_ranges()`` (DATAPATH.md section 4), its ends
+    included: limits up to 2^47 - 1, ``icmd_max`` up to 30 A, test signals over s16. Limits also
+    come from the shipped sets' sizes so that not every example sits at a clamp.
+    """
+    ranges = rm.register_ranges()
+    icmd_typ = (1, int(9.5 / fm.CURRENT_LSB_A) << fm.FRAC_I)
+    typical = {rm.R_UMAX: (1, fm.DUTY_MAX << fm.FRAC_U), rm.R_CINT: (1, fm.DUTY_MAX << (fm.FRAC_U + fm.GUARD_STATE)),
+               rm.R_DUTY: (1, fm.DUTY_MAX)}
+    for b in range(2):
+        typical[rm.lim_reg(b, rm.LIM_ICMD)] = icmd_typ
+        typical[rm.lim_reg(b, rm.LIM_PINT)] = (1, icmd_typ[1] << fm.GUARD_STATE)
+    for ch in range(4):
+        typical[rm.R_TST_POS + ch] = (-400, 400)
+        typical[rm.R_TST_CUR + ch] = (-400, 400)
+    regs = [_in_range(lo, hi, typical.get(i)) for i, (lo, hi) in enumerate(ranges)]
+    return st.tuples(*regs).map(lambda r: np.array(r, dtype=np.int64))
+
+
+def excitation_blocks(n: int):
+    """int64 (n, 8) test-signal blocks over s16 (mostly small excitation, some full range)."""
+    code = st.one_of(st.integers(fm.ADC_MIN, fm.ADC_MAX), st.integers(-300, 300),
+                     st.sampled_from([fm.ADC_MIN, fm.ADC_MAX, 0]))
+    return st.lists(st.lists(code, min_size=8, max_size=8), min_size=n, max_size=n).map(
+        lambda rows: np.array(rows, dtype=np.int64))
 
 
 def replace(ps: ParameterSet, **kw) -> ParameterSet:

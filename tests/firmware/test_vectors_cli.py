@@ -53,7 +53,7 @@ def test_registers_and_verify_cli(tmp_path, capsys):
     js = tmp_path / "r.json"
     assert main(["firmware", "registers", HI, "--json", str(js)]) == 0
     m = json.loads(js.read_text())
-    assert m["nreg"] == 54 and sum("rel_error" in r for r in m["registers"]) == 22
+    assert m["nreg"] == 62 and sum("rel_error" in r for r in m["registers"]) == 22
     vj = tmp_path / "v.json"
     assert main(["firmware", "verify", HI, "--ticks", "1500", "--json", str(vj)]) == 0
     rep = json.loads(vj.read_text())
