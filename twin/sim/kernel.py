@@ -44,6 +44,7 @@ from numba.core.options import DefaultOptions
 
 import firmware_model
 from firmware_model.kernel import fw_step
+from firmware_model.regmap import R_TST_CUR, R_TST_POS
 from firmware_model.reference_float import float_step
 from twin.jitcache import invalidate_if_changed
 from twin.magnetics import amb_force
@@ -110,6 +111,8 @@ class SimData(NamedTuple):
     sen_in: np.ndarray        # (4,) chain input at t_k (m)
     pos_next: np.ndarray      # (4,) chain output at t_k - delay (m)
     fw_state: np.ndarray      # (NSTATE,) int64
+    fw_regs: np.ndarray       # (NREG,) int64 the register set loaded (a copy: the test signals are written into it)
+    fw_fregs: np.ndarray      # (NREG,) float64 the same for the float reference
     fw_counters: np.ndarray   # (NCOUNTER,) int64
     rng: np.ndarray           # (1,) uint64 splitmix64 state
     flags: np.ndarray         # (12,) int64 onset flags: contact 3, current limit 4, voltage limit 4, firmware counters 1
@@ -207,6 +210,24 @@ def _add_input(bzT_re, bzT_im, r, value, zr, zi):
         zi[j] += bzT_im[r, j] * value
 
 
+@njit(cache=True)
+def _load_set(regs, fregs, fw_regs, fw_fregs):
+    """Load register set ``regs`` (and the float reference's ``fregs``) into the firmware's registers."""
+    for i in range(regs.shape[0]):
+        fw_regs[i] = regs[i]
+        fw_fregs[i] = fregs[i]
+
+
+@njit(cache=True, inline="always")
+def _write_test_signals(exc, row, fw_regs, fw_fregs):
+    """Test-signal registers of this tick: ``exc[row]`` (positions, then currents; ADC codes)."""
+    for j in range(4):
+        fw_regs[R_TST_POS + j] = exc[row, j]
+        fw_regs[R_TST_CUR + j] = exc[row, 4 + j]
+        fw_fregs[R_TST_POS + j] = exc[row, j]
+        fw_fregs[R_TST_CUR + j] = exc[row, 4 + j]
+
+
 @njit(cache=True, **_NO_REFCOUNT)
 def run_ticks(m, d, nticks, log_on, out):
     """Advance the run by ``nticks`` main cycles, writing logs/envelopes/events into ``out``.
@@ -272,7 +293,10 @@ def run_ticks(m, d, nticks, log_on, out):
     hcon = m.cell_hcon[c]
     s = d.set_idx[0]
     sw_pos = d.sw_pos[0]
-    regs, fregs, edge = m.regs[s], m.fregs[s], m.set_pwm_edge[s]
+    fw_regs, fw_fregs = d.fw_regs, d.fw_fregs
+    _load_set(m.regs[s], m.fregs[s], fw_regs, fw_fregs)
+    edge = m.set_pwm_edge[s]
+    exc_on, exc = m.exc_on, m.exc_codes
     tick = d.tick[0]
     for kk in range(nticks):
         t = tick * dt
@@ -280,7 +304,8 @@ def run_ticks(m, d, nticks, log_on, out):
         while tick >= sw_tick[sw_pos]:
             s = sw_set[sw_pos]
             sw_pos += 1
-            regs, fregs, edge = m.regs[s], m.fregs[s], m.set_pwm_edge[s]
+            _load_set(m.regs[s], m.fregs[s], fw_regs, fw_fregs)
+            edge = m.set_pwm_edge[s]
             _event(events, nevents, tick, E_STEP, s, set_bias_a[s], counts)
         i_b = set_bias_a[s]
         supply = m.supply_v
@@ -313,13 +338,16 @@ def run_ticks(m, d, nticks, log_on, out):
             adc[ch] = 0 if ch == lost else code
             code = int(round(ic / cur_lsb))
             adc[4 + ch] = min(max(code, -32768), 32767)
-        # --- 2. firmware (bit-exact fixed point, or the float reference for comparison)
+        # --- 2. firmware (bit-exact fixed point, or the float reference for comparison), with
+        # the excitation written into its test-signal registers
+        if exc_on:
+            _write_test_signals(exc, tick % exc.shape[0], fw_regs, fw_fregs)
         if float_ctrl:
-            float_step(fregs, fw_fstate, adc, duty_f)
+            float_step(fw_fregs, fw_fstate, adc, duty_f)
             for ch in range(4):
                 duty[ch] = int(round(duty_f[ch]))
         else:
-            fw_step(regs, fw_state, fw_counters, adc, duty)
+            fw_step(fw_regs, fw_state, fw_counters, adc, duty)
             for ch in range(4):
                 duty_f[ch] = duty[ch]
         if ctrl_off:

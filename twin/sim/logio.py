@@ -16,14 +16,15 @@ def open_log(path: Path, scn: Scenario, rig: RigSpec, *, overwrite: bool):
     from twin.runlog import RunLogWriter, standard_channels, standard_limits
 
     # software versions and the git revision are recorded by the writer itself (twin.run metadata)
+    tick_ns = int(round(1e9 / rig.amplifier.main_cycle_hz))  # the rig's main cycle (25,000 ns at 40 kHz)
     meta = {
         "scenario": scn.name, "rig": rig.name, "seed": str(scn.seed), "python": platform.python_version(),
-        "tick_s": "25e-6", "time": "log_time = tick x 25,000 ns from the start of the run",
+        "tick_s": f"{tick_ns * 1e-9:.9g}", "time": f"log_time = tick x {tick_ns:,} ns from the start of the run",
     }
     attachments = {Path(scn.source).name: scn.text.encode(), Path(rig.source).name: rig.text.encode()}
     for p in {scn.controller, *(s.controller for s in scn.switches)}:
         attachments[Path(p).name] = Path(p).read_bytes()
-    return RunLogWriter(path, channels=standard_channels(), metadata=meta, attachments=attachments,
+    return RunLogWriter(path, channels=standard_channels(), tick_ns=tick_ns, metadata=meta, attachments=attachments,
                         overwrite=overwrite, limits=standard_limits())
 
 

@@ -38,7 +38,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from firmware_model import formats as fwf
-from firmware_model.params import build_registers, load_params
+from firmware_model.params import Amplifier, build_registers, load_params
 from firmware_model.reference_float import build_float_registers
 from twin import magnetics
 from twin.linear import CHANNEL_LOCATION, SENSOR_LOCATION, mechanics
@@ -124,6 +124,10 @@ class SimModel(NamedTuple):
     # test inputs
     inj_amp_v: np.ndarray         # (4,) amplitude of a sinusoidal voltage injection per channel (V)
     inj_omega_rad_s: float        # its angular frequency
+    # excitation through the firmware's test-signal registers (DATAPATH.md step 0): row
+    # tick % n_exc is written before each tick (positions, then currents; ADC codes)
+    exc_on: bool                  # False: the registers stay 0 and the kernel skips the writes
+    exc_codes: np.ndarray         # (n_exc, 8) int64
     unbalance_scale: float        # 1 with the rig's unbalance, 0 without
     # contacts
     con_gap_m: np.ndarray         # (3,)
@@ -249,7 +253,10 @@ def compile_model(rig: RigSpec, scn: Scenario, *, n_cells_min: int = 1, float_co
     float64 reference (same structure and discretisation), to measure what
     the quantisation changes in closed loop.
     """
-    dt = fwf.DT_S
+    # the rig's amplifier is the one source of tick, volts per duty count and duty limit:
+    # the firmware's registers, the PWM below and the linear plant all take them from it
+    fw_amp = Amplifier.from_rig(rig.amplifier, rig.source)
+    dt = fw_amp.dt_s
     sets = [scn.controller] + [sw.controller for sw in scn.switches]
     params = [load_params(p) for p in sets]
     bias0 = params[0].bias_current_a
@@ -304,7 +311,7 @@ def compile_model(rig: RigSpec, scn: Scenario, *, n_cells_min: int = 1, float_co
     seg_tick0, seg_w0, seg_alpha, seg_phi0 = _speed_profile(scn, dt)
 
     # controller sets and switches (speed switches become the first tick at that speed)
-    regs = np.vstack([build_registers(p).regs for p in params]).astype(np.int64)
+    regs = np.vstack([build_registers(p, fw_amp).regs for p in params]).astype(np.int64)
     bias = np.array([p.bias_current_a for p in params])
     coil_l = np.array([magnetics.coil_inductance_h(rig.amb, ib) for ib in bias])
     coil_k = np.array([magnetics.coil_back_emf_constant_v_s_per_m(rig.amb, ib) for ib in bias])
@@ -380,15 +387,16 @@ def compile_model(rig: RigSpec, scn: Scenario, *, n_cells_min: int = 1, float_co
         amb_p=magnetics.compile_amb(rig.amb), k_ref_n_per_m=float(k_ref),
         coil_r_ohm=rig.amb.control_coil_resistance_ohm,
         regs=regs, float_ctrl=bool(float_controller),
-        fregs=np.vstack([build_float_registers(p) for p in params]), set_bias_a=bias, set_coil_l_h=coil_l, set_coil_kind=coil_k, set_pwm_edge=pwm_edge,
+        fregs=np.vstack([build_float_registers(p, fw_amp) for p in params]), set_bias_a=bias, set_coil_l_h=coil_l, set_coil_kind=coil_k, set_pwm_edge=pwm_edge,
         sw_tick=sw_tick, sw_set=sw_set,
         supply_v=amp.supply_voltage_v, window_start_s=window_start, window_s=dt - window_start,
-        duty_counts_per_cycle=fwf.COUNTS_PER_CYCLE, duty_max=fwf.DUTY_MAX,
+        duty_counts_per_cycle=fw_amp.counts_per_cycle, duty_max=fw_amp.duty_max,
         sen_t=np.column_stack([e_t[0], e_t[1], e_t[2]]), sen_d=np.concatenate([e_d[0][2], [e_d[1][2], e_d[2][2]]]),
         aa_tau_s=taus[2], pos_lsb_m=fwf.POSITION_LSB_M, cur_lsb_a=fwf.CURRENT_LSB_A,
         noise_on=bool(scn.noise), pos_noise_m=0.4 * sen.position_noise_m, cur_noise_a=sen.current_noise_a,
         runout=runout if scn.noise else np.zeros_like(runout),
-        inj_amp_v=np.zeros(4), inj_omega_rad_s=0.0, unbalance_scale=1.0 if scn.unbalance else 0.0,
+        inj_amp_v=np.zeros(4), inj_omega_rad_s=0.0, exc_on=False, exc_codes=np.zeros((1, 8), np.int64),
+        unbalance_scale=1.0 if scn.unbalance else 0.0,
         con_gap_m=gaps, con_radius_m=np.array(radius), con_k=rig.contact_stiffness_n_per_m,
         con_c=rig.contact_damping_n_s_per_m, con_mu=rig.friction_coefficient,
         con_race_inertia=np.array([rig.touchdown_race_inertia_kg_m2, rig.touchdown_race_inertia_kg_m2, 0.0]),

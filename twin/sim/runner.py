@@ -39,6 +39,7 @@ def make_data(m: mdl.SimModel, seed: int) -> kn.SimData:
         sw_pos=np.zeros(1, np.int64), zr=np.zeros(m.n_z), zi=np.zeros(m.n_z), y=np.zeros(mdl.NOUT),
         coil_i=np.zeros(4), cur_filt=np.zeros(4), sen_s=np.zeros((4, 3)), sen_in=np.zeros(4),
         pos_next=np.zeros(4), fw_state=make_state(), fw_counters=make_counters(),
+        fw_regs=m.regs[0].copy(), fw_fregs=m.fregs[0].copy(),
         rng=np.array([ss[0]], np.uint64), flags=np.zeros(12, np.int64), stats=np.zeros(kn.NSTAT),
         counts=np.zeros(kn.NCOUNT, np.int64), sync_acc=np.zeros((3, m.nsync), complex),
         sync_n=np.zeros(m.nsync, np.int64), env_acc=np.zeros(kn.ENV_COLS), duty=np.zeros(4, np.int64), duty_f=np.zeros(4),
@@ -294,10 +295,10 @@ def closed_loop_fixed_vs_float(params_path, *, scenario_path=None, seconds: floa
     scn = load_scenario(scn_path)
     scn = dataclasses.replace(scn, controller=Path(params_path).resolve(), switches=())
     rig = load_rig(scn.rig_path)
-    n = min(int(round(seconds / 25e-6)), int(round(scn.duration_s / 25e-6)))
     runs = {}
     for flt in (False, True):
         m = mdl.compile_model(rig, scn, float_controller=flt)
+        n = min(int(round(seconds / m.dt_s)), int(round(scn.duration_s / m.dt_s)))
         d = make_data(m, scn.seed)
         out = make_block(m, n, log_on=True, shapes_per_block=1)
         kn.run_ticks(m, d, n, True, out)
