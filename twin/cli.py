@@ -18,6 +18,7 @@ _REGISTRARS = (
     "twin.sim_cli",
     "firmware_model.cli",
     "twin.logview_cli",
+    "twin.measure_cli",
 )
 
 

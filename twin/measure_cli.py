@@ -1,0 +1,171 @@
+"""``twin measure ...``: measurements on the running twin, made as on the rig.
+
+``twin measure sensitivity SCENARIO --out DIR``: ``S_ii`` from noise and
+stepped-sine excitation through the firmware's test-signal registers
+(paper Eq. 7, Fig. 6); ``twin measure campbell LOG --png OUT``: the measured
+Campbell diagram of the upper sensor from a run-up log (Fig. 7B).
+"""
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+from twin.errors import InputError
+from twin.scenario import CHANNELS
+
+
+def _out_dir(text: str, option: str = "--out") -> Path:
+    """An output folder that exists or can be made, and is writable (checked before any work)."""
+    if not text:
+        raise InputError("command line", option, "empty path; give an output folder")
+    out = Path(text)
+    if out.exists() and not out.is_dir():
+        raise InputError("command line", option, f"{out} is a file, not a folder")
+    probe = out
+    while not probe.exists():
+        probe = probe.parent
+    if not os.access(probe, os.W_OK):
+        raise InputError("command line", option, f"{probe} is not writable")
+    return out
+
+
+def _out_file(text: str, option: str, suffix: str) -> Path:
+    if not text:
+        raise InputError("command line", option, "empty path")
+    p = Path(text)
+    if p.is_dir():
+        raise InputError("command line", option, f"{p} is a folder; give a {suffix} file name")
+    if not p.parent.is_dir():
+        raise InputError("command line", option, f"folder {p.parent} does not exist")
+    if not os.access(p.parent, os.W_OK):
+        raise InputError("command line", option, f"{p.parent} is not writable")
+    return p
+
+
+def _positive(value: float, option: str, *, lo: float = 0.0, hi: float = float("inf")) -> float:
+    if not (lo < value <= hi):
+        raise InputError("command line", option, f"{value!r}: expected > {lo:g}" + ("" if hi == float("inf")
+                                                                                  else f" and <= {hi:g}"))
+    return value
+
+
+def _cmd_sensitivity(args) -> int:
+    import numpy as np
+
+    from twin.campbell_cli import parse_speeds_rpm
+    from twin.measure import sensitivity as sens
+    from twin.rig import load_rig
+    from twin.scenario import load_scenario
+
+    scn = load_scenario(args.scenario)
+    rig = load_rig(scn.rig_path)
+    if not rig.is_full or rig.amplifier is None or rig.sensors is None or rig.stator is None:
+        raise InputError(str(rig.source), "[amb], [sensors], [amplifier], [stator]",
+                         "the sensitivity measurement runs the full twin; this rig lacks one of these tables")
+    channels = [c.strip() for c in args.channel.split(",")] if args.channel else list(CHANNELS)
+    for c in channels:
+        if c not in CHANNELS:
+            raise InputError("command line", "--channel", f"{c!r}: expected a comma list of {', '.join(CHANNELS)}")
+    speeds = parse_speeds_rpm(args.speed_rpm)
+    _positive(args.seconds, "--seconds", hi=600.0)
+    _positive(args.amplitude_um, "--amplitude-um", hi=50.0)
+    params = None
+    if args.params:
+        from firmware_model.params import load_params
+        load_params(args.params)  # validated before any work
+        params = Path(args.params).resolve()
+    if "/" in scn.name or "\\" in scn.name or scn.name in ("", ".", ".."):
+        raise InputError(str(scn.source), "scenario.name", f"{scn.name!r} is used as a file name; no path parts")
+    out = _out_dir(args.out)
+    paths = {"json": out / f"{scn.name}.sensitivity.json", "png": out / f"{scn.name}.sensitivity.png"}
+    existing = [str(p) for p in paths.values() if p.exists()]
+    if existing and not args.overwrite:
+        raise InputError("command line", "--out", f"{', '.join(existing)} exist; pass --overwrite or another --out")
+    results = []
+    for rpm in speeds:
+        print(f"measuring S_ii at {rpm:,.0f} rpm ({args.excitation}, {', '.join(channels)}) ...")
+        m = sens.measure(rig, scn, speed_rpm=float(rpm), channels=channels, excitation=args.excitation,
+                         amplitude_m=args.amplitude_um * 1e-6, seconds=args.seconds, controller=params,
+                         progress=not args.quiet)
+        results.append(m)
+        for name, c in m.channels.items():
+            good = c.coherence > sens.COHERENCE_MIN
+            err = np.abs(c.measured_db - c.analytic_db)[good]
+            share = c.voltage_limit_ticks / max(c.ticks, 1)
+            print(f"  {name}: peak {c.peak_db():5.1f} dB measured, {c.analytic_db.max():5.1f} dB linear model; "
+                  f"coherence > {sens.COHERENCE_MIN:g} at {100 * good.mean():.0f} % of the points, where "
+                  f"|measured - model| <= {err.max(initial=0.0):.2f} dB; {c.sine_db.size} sine points; "
+                  f"{100 * share:.1f} % of the ticks at the voltage limit")
+    out.mkdir(parents=True, exist_ok=True)
+    doc = {"scenario": str(scn.source), "rig": str(rig.source), "excitation": args.excitation,
+           "note": "S_ii = (y_i + n_i)/n_i (paper Eq. 7): noise/sine through the firmware's test-signal register "
+                   "of channel i, H1 estimate with coherence (scipy.signal), 1/24-octave bands; analytic_db from "
+                   "the linear closed loop (twin.closedloop)",
+           "measurements": [m.to_json() for m in results]}
+    if len(results) == 1:
+        doc.update(results[0].to_json())  # a single speed: frequency_hz and channels at the top level too
+    tmp = paths["json"].with_suffix(".json.part")
+    tmp.write_text(json.dumps(doc, indent=1))
+    tmp.replace(paths["json"])
+    sens.plot(results, paths["png"], title=f"{scn.name}: sensitivity measured on the twin (Eq. 7) and linear model")
+    print(f"wrote {paths['json']}, {paths['png']}")
+    return 0
+
+
+def _cmd_campbell(args) -> int:
+    from twin.measure import campbell as mc
+    png = _out_file(args.png, "--png", ".png")
+    if png.exists() and not args.overwrite:
+        raise InputError("command line", "--png", f"{png} exists; pass --overwrite or another name")
+    _positive(args.window_s, "--window-s", hi=60.0)
+    _positive(args.fmax, "--fmax", hi=20000.0)
+    if args.model_speeds < 0:
+        raise InputError("command line", "--model-speeds", f"{args.model_speeds}: expected >= 0 (0: no model lines)")
+    res = mc.measured_campbell(args.log, window_s=args.window_s, fmax_hz=args.fmax, channel=args.channel)
+    model = mc.model_lines(args.log, res, n_speeds=args.model_speeds, fmax_hz=args.fmax) if args.model_speeds else None
+    mc.plot(res, model, png, cut_um=args.cut_um)
+    print(f"{res.amplitude_m.shape[0]} windows of {args.window_s:g} s from {res.speed_rpm.min():,.0f} to "
+          f"{res.speed_rpm.max():,.0f} rpm; largest amplitude {res.amplitude_m.max() * 1e6:.2f} um "
+          f"(colour cut off at {args.cut_um:g} um)")
+    print(f"wrote {png}")
+    return 0
+
+
+def register(sub) -> None:
+    """Add ``twin measure sensitivity`` and ``twin measure campbell``."""
+    p = sub.add_parser("measure", help="measurements on the running twin, as on the rig (sensitivity, Campbell)",
+                       description=__doc__.splitlines()[0])
+    msub = p.add_subparsers(dest="measure_command", metavar="MEASUREMENT", required=True)
+    s = msub.add_parser("sensitivity", help="S_ii from noise / sine excitation on the nonlinear fixed-point twin",
+                        description="The paper's Eq. 7 on the twin: noise (or sines) added to the measured position "
+                                    "through the firmware's test-signal registers at a held speed, S_ii from "
+                                    "cross spectra with coherence, stepped sines below 100 Hz where the noise "
+                                    "coherence is low, against the linear closed loop. Writes "
+                                    "DIR/<name>.sensitivity.json and .png (like Fig. 6).")
+    s.add_argument("scenario", help="scenario file (TOML): rig, noise options, controller set per speed")
+    s.add_argument("--out", required=True, help="output folder")
+    s.add_argument("--excitation", choices=("noise", "sine"), default="noise",
+                   help="noise (plus sine points below 100 Hz where its coherence is low; default) or sines only")
+    s.add_argument("--channel", help=f"comma list of {', '.join(CHANNELS)} (default all)")
+    s.add_argument("--speed-rpm", default="0,15000", help="held speeds, comma list or start:stop:count (default 0,15000)")
+    s.add_argument("--params", help="controller parameter set to use (default: the scenario's set at each speed)")
+    s.add_argument("--seconds", type=float, default=16.0, help="noise record per channel and speed (s, default 16)")
+    s.add_argument("--amplitude-um", type=float, default=1.0, help="noise RMS / sine RMS at the sensor (um, default 1)")
+    s.add_argument("--overwrite", action="store_true", help="replace existing outputs")
+    s.add_argument("--quiet", action="store_true", help="no progress line")
+    s.set_defaults(func=_cmd_sensitivity)
+    c = msub.add_parser("campbell", help="measured Campbell diagram of the upper sensor from a run-up log (Fig. 7B)",
+                        description="Spectrogram of the upper sensor's signal over speed from a run log, colour "
+                                    "cut off at 1 um, with the closed-loop model's eigenfrequencies dashed on top "
+                                    "(rig and controller sets from the log's attachments).")
+    c.add_argument("log", help="run log (.mcap) of a run-up")
+    c.add_argument("--png", required=True, help="output figure")
+    c.add_argument("--channel", choices=("upper_x", "upper_y", "lower_x", "lower_y"), default="upper_x",
+                   help="sensor channel (default upper_x)")
+    c.add_argument("--window-s", type=float, default=0.2, help="spectrogram window (s, default 0.2: 5 Hz resolution)")
+    c.add_argument("--fmax", type=float, default=1000.0, help="largest frequency shown (Hz, default 1000)")
+    c.add_argument("--cut-um", type=float, default=1.0, help="colour scale cut-off (um, default 1)")
+    c.add_argument("--model-speeds", type=int, default=40, help="speeds of the closed-loop model lines (0: none)")
+    c.add_argument("--overwrite", action="store_true", help="replace an existing figure")
+    c.set_defaults(func=_cmd_campbell)
