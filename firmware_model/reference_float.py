@@ -156,17 +156,3 @@ def float_run(fregs, fstate, adc_block, duty_block, trace):
         if record:
             trace[k, :] = fstate
 
-
-@njit(cache=True)
-def float_run_excited(fregs, fstate, adc_block, test_block, duty_block, trace):
-    """:func:`float_run` with the test signals ``test_block`` ``(N, 8)`` written before every tick."""
-    r = fregs.copy()
-    n = adc_block.shape[0]
-    record = trace.shape[0] == n
-    for k in range(n):
-        for j in range(4):
-            r[_rm.R_TST_POS + j] = test_block[k, j]
-            r[_rm.R_TST_CUR + j] = test_block[k, 4 + j]
-        float_step(r, fstate, adc_block[k], duty_block[k])
-        if record:
-            trace[k, :] = fstate

@@ -145,3 +145,20 @@ def test_fixed_float_error_on_synthetic_stimulus_is_small_in_rms(params_path):
     rep = compare_fixed_float(load_params(params_path), synthetic_adc(8000, seed=2))
     for ch in fm.CHANNEL_NAMES:
         assert rep["duty_lsb"][ch]["rms"] < 0.5
+
+
+def test_float_reference_adds_the_test_signals_to_the_codes(params_path):
+    # DATAPATH.md step 0 in the float reference: a test signal is the same as that offset on the ADC codes
+    ps = load_params(params_path)
+    adc = synthetic_adc(600, seed=21) // 8
+    off = np.array([25, -7, 3, 90, -11, 0, 4, 30], np.int64)
+    runs = []
+    for codes, test in ((adc + off, np.zeros(8)), (adc, off.astype(float))):
+        fregs = build_float_registers(ps)
+        fregs[rm.R_TST_POS:rm.R_TST_POS + 4] = test[:4]
+        fregs[rm.R_TST_CUR:rm.R_TST_CUR + 4] = test[4:]
+        duty, tr = np.zeros((600, 4)), np.zeros((600, rm.NSTATE))
+        float_run(fregs, np.zeros(rm.NSTATE), codes, duty, tr)
+        runs.append((duty, tr))
+    assert np.array_equal(runs[0][0], runs[1][0]) and np.array_equal(runs[0][1], runs[1][1])
+    assert np.abs(runs[0][0]).max() > 0

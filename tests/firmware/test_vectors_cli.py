@@ -71,3 +71,24 @@ def test_bad_params_cli_names_key(tmp_path, capsys):
         "d_lowpass_hz = 2000.0", "d_lowpass_hz = 1.0", 1))
     assert main(["firmware", "registers", str(p)]) == 2
     assert "position.upper.d_lowpass_hz" in capsys.readouterr().err
+
+
+def test_check_refuses_registers_outside_their_range(tmp_path, capsys):
+    # an RTL dump whose header carries a register the datapath's width budget does not cover
+    out = tmp_path / "vec"
+    assert main(["firmware", "vectors", HI, "--out", str(out), "--ticks", "20"]) == 0
+    header = json.loads((out / "header.json").read_text())
+    for idx, value, needle in ((47, 1 << 25, "registers[47] (upper.icmd_max): 33554432 outside the allowed range "
+                                              "[0, 25165823]"),
+                               (0, 1, "registers[0] (version)")):
+        bad = dict(header, registers=list(header["registers"]))
+        bad["registers"][idx] = value
+        (out / "header.json").write_text(json.dumps(bad))
+        capsys.readouterr()
+        assert main(["firmware", "check", str(out)]) == 2
+        err = capsys.readouterr().err
+        assert str(out / "header.json") in err and needle in err and "Traceback" not in err, err
+    bad = dict(header, datapath_version=1)
+    (out / "header.json").write_text(json.dumps(bad))
+    assert main(["firmware", "check", str(out)]) == 2
+    assert "datapath_version: 1: this model implements datapath version 2" in capsys.readouterr().err

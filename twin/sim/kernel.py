@@ -6,7 +6,10 @@ Order of one tick ``k`` (time ``t_k = k dt``), as in the hardware's main cycle
 1. **sense**: the ADC samples the position chain's output (the chain's value
    at ``t_k - 14.3 us``, computed exactly last tick) and the anti-aliased
    control current; white noise; quantisation to the firmware's int16 codes.
-2. **firmware**: ``firmware_model.fw_step`` turns the codes into duty codes.
+2. **firmware**: ``firmware_model.fw_step`` turns the codes into duty codes; with
+   ``m.exc_on`` the excitation row ``tick % n_exc`` of ``m.exc_codes`` is first
+   written into its test-signal registers (DATAPATH.md step 0), as a rig's host
+   writes its FPGA's registers between main cycles.
 3. **amplifier + coils**: the H-bridge is off during acquisition and
    computation (3 us), then applies ``+-U_supply`` for ``|duty|`` clock
    counts centred in the remaining 22 us window (mean delay 14 us, paper
