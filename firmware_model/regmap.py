@@ -179,10 +179,10 @@ DUTY_LIMIT = (1 << 15) - 1
 
 
 def register_ranges() -> list[tuple[int, int]]:
-    """Allowed contents ``(lo, hi)`` of every register (DATAPATH.md, "Register widths").
+    """Allowed contents ``(lo, hi)`` of every register (DATAPATH.md section 4).
 
     Inside these ranges every intermediate of the datapath keeps the width
-    budget (operands s27, coefficients s18, products below 2^43, states s48)
+    budget (operands s27, coefficients s18, products at most 2^43, states s48)
     for any ADC codes and any state that itself is inside :func:`state_ranges`.
     """
     from firmware_model import formats as f

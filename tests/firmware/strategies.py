@@ -76,6 +76,12 @@ def excitation_blocks(n: int):
         lambda rows: np.array(rows, dtype=np.int64))
 
 
+def states():
+    """Arbitrary initial states over every state register's width (``regmap.state_ranges()``)."""
+    return st.tuples(*[_in_range(lo, hi) for lo, hi in rm.state_ranges()]).map(
+        lambda r: np.array(r, dtype=np.int64))
+
+
 def replace(ps: ParameterSet, **kw) -> ParameterSet:
     """dataclasses.replace for the frozen parameter set."""
     return dataclasses.replace(ps, **kw)

@@ -15,11 +15,11 @@ from firmware_model.verify import bit_exact
 
 from twin.errors import InputError
 
-from .strategies import adc_blocks, excitation_blocks, parameter_sets, raw_register_sets
+from .strategies import adc_blocks, excitation_blocks, parameter_sets, raw_register_sets, states
 
 
-def _assert_same(regs, adc, test=None):
-    r = bit_exact(regs, adc, test=test)
+def _assert_same(regs, adc, test=None, state0=None):
+    r = bit_exact(regs, adc, state0, test=test)
     assert (r["duty_mismatches"], r["state_mismatches"], r["counter_mismatches"]) == (0, 0, 0), r
 
 
@@ -40,6 +40,14 @@ def test_bit_exact_raw_registers_full_range(regs, adc):
 def test_bit_exact_raw_registers_with_excitation(regs, adc, data):
     # the test-signal registers rewritten every tick, over their whole s16 range
     _assert_same(regs, adc, data.draw(excitation_blocks(adc.shape[0])))
+
+
+@settings(max_examples=60)
+@given(raw_register_sets(), states(), adc_blocks(max_ticks=20))
+def test_bit_exact_from_arbitrary_initial_state(regs, state0, adc):
+    # a vector header's initial_state may hold anything inside the state widths (regmap.check_state)
+    rm.check_state(state0, "(hypothesis)")
+    _assert_same(regs, adc, state0=state0)
 
 
 def test_bit_exact_shipped_sets_with_excitation(params_path):
