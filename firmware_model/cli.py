@@ -90,16 +90,23 @@ def _vectors(args) -> int:
         is_scenario = "scenario" in tomllib.loads(Path(args.source).read_text())
     except (OSError, tomllib.TOMLDecodeError):
         is_scenario = False
+    from firmware_model.params import DEFAULT_AMPLIFIER, Amplifier
+    amp = DEFAULT_AMPLIFIER
     if is_scenario:
-        # closed-loop stimulus: the ADC codes the simulator produced while running the scenario
+        # closed-loop stimulus: the ADC codes the simulator produced while running the scenario,
+        # and the registers compiled for that scenario's rig's amplifier (as the simulator did)
+        from twin.rig import load_rig
+        from twin.scenario import load_scenario
         from twin.sim.runner import record_adc
+        rig = load_rig(load_scenario(args.source).rig_path)
+        amp = Amplifier.from_rig(rig.amplifier, rig.source)
         adc, params, meta = record_adc(args.source, ticks=args.ticks)
     else:
         params = args.source
         adc = synthetic_adc(args.ticks, seed=args.seed, full_range=args.stimulus.endswith("full_range"))
         meta = {"stimulus": args.stimulus, "seed": args.seed, "ticks": args.ticks}
     try:
-        out = write_vectors(args.out, params, adc, meta, force=args.force)
+        out = write_vectors(args.out, params, adc, meta, force=args.force, amp=amp)
     except FileExistsError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -23,7 +23,7 @@ import numpy as np
 from firmware_model import formats as fm
 from firmware_model import regmap as rm
 from firmware_model.kernel import fw_run, make_counters, make_state
-from firmware_model.params import build_registers, load_params, register_names
+from firmware_model.params import DEFAULT_AMPLIFIER, Amplifier, build_registers, load_params, register_names
 from twin.errors import InputError
 
 FORMAT_NAME = "amb-twin-firmware-vectors"
@@ -38,7 +38,8 @@ def columns() -> list[str]:
 
 
 def write_vectors(out_dir, params_path, adc_codes: np.ndarray, meta: dict, *,
-                  force: bool = False, initial_state: np.ndarray | None = None) -> Path:
+                  force: bool = False, initial_state: np.ndarray | None = None,
+                  amp: Amplifier = DEFAULT_AMPLIFIER) -> Path:
     """Run the fixed-point model over ADC codes and write a vector set.
 
     Parameters
@@ -55,6 +56,9 @@ def write_vectors(out_dir, params_path, adc_codes: np.ndarray, meta: dict, *,
         Overwrite the files of a non-empty directory.
     initial_state : numpy.ndarray, optional
         int64 ``(NSTATE,)`` state before tick 0 (zeros by default).
+    amp : Amplifier
+        The amplifier the registers are compiled for (tick, volts per count, duty
+        limit); recorded in the header as ``amplifier``.
 
     Returns
     -------
@@ -70,7 +74,7 @@ def write_vectors(out_dir, params_path, adc_codes: np.ndarray, meta: dict, *,
     if out.exists() and any(out.iterdir()) and not force:
         raise FileExistsError(f"{out} is not empty (use --force to overwrite)")
     out.mkdir(parents=True, exist_ok=True)
-    rs = build_registers(load_params(params_path))
+    rs = build_registers(load_params(params_path), amp)
     adc = np.ascontiguousarray(adc_codes, dtype=np.int64)
     if adc.ndim != 2 or adc.shape[1] != fm.NADC:
         raise ValueError(f"adc_codes must be (N, {fm.NADC}), got {adc.shape}")
@@ -89,13 +93,16 @@ def write_vectors(out_dir, params_path, adc_codes: np.ndarray, meta: dict, *,
         "format": FORMAT_NAME, "format_version": FORMAT_VERSION,
         "datapath_version": rm.DATAPATH_VERSION, "ticks": n,
         "columns": columns(),
-        "column_formats": {"tick": "tick index, 25 us each",
+        "column_formats": {"tick": f"tick index, {amp.dt_s * 1e6:g} us each",
                            **{c: "s16 ADC code" for c in ADC_COLUMNS},
                            **{c: "s16 PWM compare, FPGA counts (100 MHz), |duty| <= duty_max"
                               for c in DUTY_COLUMNS},
                            **{n_: fmts[i % rm.NSTATE_CH] for i, n_ in enumerate(rm.state_names())}},
         "state_columns_are": "state registers after the tick",
         "registers": [int(r) for r in rs.regs],
+        "amplifier": {"supply_voltage_v": amp.supply_voltage_v, "main_cycle_hz": amp.main_cycle_hz,
+                      "max_mean_voltage_v": amp.max_mean_voltage_v, "counts_per_cycle": amp.counts_per_cycle,
+                      "duty_max": amp.duty_max},
         "register_names": register_names(),
         "initial_state": [int(s) for s in state0],
         "counters_final": dict(zip(rm.COUNTER_NAMES, map(int, counters))),

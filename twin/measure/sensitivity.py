@@ -88,8 +88,8 @@ class SensitivityMeasurement:
 
     def to_json(self) -> dict:
         """JSON form (dB, Hz; per channel ``measured_db``, ``coherence``, ``analytic_db``, ``peak_db``)."""
-        def lst(a):
-            return [round(float(v), 5) for v in a]
+        def lst(a):  # JSON has no NaN: a point not measured (sine-only runs) is null
+            return [round(float(v), 5) if np.isfinite(v) else None for v in a]
         chans = {}
         for name, c in self.channels.items():
             chans[name] = {
@@ -255,8 +255,8 @@ def _sine_grid(bins: np.ndarray, freqs: np.ndarray, coherence: np.ndarray, excit
 
 def measure(rig, scn: Scenario, *, speed_rpm: float, channels=CHANNELS, excitation: str = "noise",
             amplitude_m: float = 1.0e-6, seconds: float = 16.0, settle_s: float = 1.0,
-            controller: Path | None = None, seed: int | None = None, progress: bool = True,
-            freqs_out: np.ndarray | None = None) -> SensitivityMeasurement:
+            controller: Path | None = None, seed: int | None = None,
+            progress: bool = True) -> SensitivityMeasurement:
     """Measure ``|S_ii|`` of ``channels`` on the twin at a held speed.
 
     Parameters
@@ -282,11 +282,14 @@ def measure(rig, scn: Scenario, *, speed_rpm: float, channels=CHANNELS, excitati
         Dropped start of every run.
     """
     from firmware_model.params import load_params
-    from twin.closedloop import closed_loop
+    from twin.closedloop import closed_loop, max_real_pole
     from twin.sim import model as mdl
 
     if excitation not in ("noise", "sine"):
         raise InputError("command line", "--excitation", f"{excitation!r}: expected noise or sine")
+    if not 0.0 <= units.rpm_to_rad_s(speed_rpm) <= rig.max_speed_rad_s:
+        raise InputError("command line", "--speed-rpm", f"{speed_rpm:g} rpm outside the rig's range "
+                                                         f"[0, {units.rad_s_to_rpm(rig.max_speed_rad_s):g}] rpm")
     run_s = settle_s + seconds
     hs = held_scenario(scn, speed_rpm, run_s, controller)
     model = mdl.compile_model(rig, hs)
@@ -300,6 +303,10 @@ def measure(rig, scn: Scenario, *, speed_rpm: float, channels=CHANNELS, excitati
     amp_codes = amplitude_m / fwf.POSITION_LSB_M
     rng = np.random.default_rng(seed + 1000)
     cl = closed_loop(rig, ps, speed_rad_s=units.rpm_to_rad_s(speed_rpm))
+    if max_real_pole(cl) >= 0.0:
+        raise InputError(str(hs.controller), "(parameter set)", f"the linear closed loop is unstable at {speed_rpm:g} rpm "
+                                                                f"(pole at {max_real_pole(cl):.3g} 1/s): no sensitivity "
+                                                                "to measure")
     bins = np.fft.rfftfreq(NPERSEG, 1.0 / fs)
     freqs = _banded(bins, np.ones(bins.size), np.ones(bins.size, complex), np.ones(bins.size))[0]
     analytic = analytic_sensitivity_db(cl, freqs)
