@@ -92,10 +92,12 @@ def _cmd_sensitivity(args) -> int:
         for name, c in m.channels.items():
             good = c.coherence > sens.COHERENCE_MIN
             err = np.abs(c.measured_db - c.analytic_db)[good]
+            serr = np.abs(c.sine_db - c.sine_analytic_db)
             share = c.voltage_limit_ticks / max(c.ticks, 1)
+            noise = (f"noise coherence > {sens.COHERENCE_MIN:g} at {100 * good.mean():.0f} % of the points, where "
+                     f"|measured - model| <= {err.max(initial=0.0):.2f} dB; " if args.excitation == "noise" else "")
             print(f"  {name}: peak {c.peak_db():5.1f} dB measured, {c.analytic_db.max():5.1f} dB linear model; "
-                  f"coherence > {sens.COHERENCE_MIN:g} at {100 * good.mean():.0f} % of the points, where "
-                  f"|measured - model| <= {err.max(initial=0.0):.2f} dB; {c.sine_db.size} sine points; "
+                  f"{noise}{c.sine_db.size} sine points within {serr.max(initial=0.0):.2f} dB; "
                   f"{100 * share:.1f} % of the ticks at the voltage limit")
     out.mkdir(parents=True, exist_ok=True)
     doc = {"scenario": str(scn.source), "rig": str(rig.source), "excitation": args.excitation,
