@@ -122,17 +122,19 @@ def test_measure_sensitivity_cli(tmp_path, capsys):
     base = ["measure", "sensitivity", str(RUNUP), "--out", str(out), "--speed-rpm", "0", "--quiet"]
     for argv, needle in ((base + ["--channel", "upper_x"], "exist; pass --overwrite"),
                          (base + ["--channel", "upper_z", "--overwrite"], "--channel: 'upper_z'"),
-                         (base + ["--seconds", "0", "--overwrite"], "--seconds: 0.0: expected > 0"),
                          (base + ["--seconds", "1", "--overwrite"], "--seconds: 1 s is too short")):
         capsys.readouterr()
         rc = main(argv)
         err = capsys.readouterr().err
         assert rc == 2 and needle in err and "Traceback" not in err, err
         assert sorted(p.name for p in out.iterdir()) == before
+    assert main(base + ["--seconds", "0", "--overwrite"]) == 2          # argparse names the option
+    assert "argument --seconds: 0 is not allowed; expected a number > 0" in capsys.readouterr().err
     afile = tmp_path / "file"
     afile.write_text("x")
     assert main(["measure", "sensitivity", str(RUNUP), "--out", str(afile), "--quiet"]) == 2
-    assert "is a file, not a folder" in capsys.readouterr().err
+    assert "is a file; expected a folder" in capsys.readouterr().err
+    assert sorted(p.name for p in out.iterdir()) == before
 
 
 def test_measured_campbell_of_a_short_run(tmp_path, capsys):

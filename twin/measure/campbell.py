@@ -40,14 +40,10 @@ class MeasuredCampbell:
 
 
 def _read(log, channel: str):
-    from twin.runlog.reader import log_info, read_log
+    from twin.checks import check_run_log
+    from twin.runlog.reader import read_log
     path = Path(log)
-    if not path.is_file():
-        raise InputError(str(path), "log", "not a file")
-    try:
-        info = log_info(path)
-    except Exception as exc:  # not an MCAP file at all
-        raise InputError(str(path), "log", f"cannot be read as a run log (MCAP): {exc}") from None
+    info = check_run_log(path, "LOG")
     for need in ("sensor_position", "speed"):
         if need not in info.channels:
             raise InputError(str(path), f"channel {need}", "missing: a full-rate log of `twin run` is needed "
