@@ -78,6 +78,12 @@ def test_bad_reference_rig_key_is_named(tmp_path):
     text = REFERENCE.read_text().replace("delay_s = 14.3e-6", "delay_us = 14.3")
     with pytest.raises(InputError, match=r"sensors\.delay_us: unknown key"):
         load_rig(_write(tmp_path, text))
+    text = REFERENCE.read_text().replace("upper_phases_deg = [306, ", "upper_phases_deg = [")
+    with pytest.raises(InputError, match=r"runout\.upper_phases_deg: 11 values; must have one per harmonic"):
+        load_rig(_write(tmp_path, text))
+    text = REFERENCE.read_text().replace("amplitudes_m = [0.15e-6,", "amplitudes_m = [0.15e-3,")
+    with pytest.raises(InputError, match=r"runout\.amplitudes_m"):
+        load_rig(_write(tmp_path, text))
 
 
 def test_missing_file_is_a_clear_error(tmp_path):
@@ -134,7 +140,7 @@ def test_reference_rig_meets_paper_fig3_targets(campbell_ref):
 
 
 def test_reduced_model_matches_full_model_below_2khz(reference):
-    """Paper 2.1: modes above 5 kHz dropped; reduced vs full within 0.5 % below 2 kHz, 0-40 krpm."""
+    """Paper 2.1: modes above 5 kHz dropped; reduced vs full within 0.1 % below 2 kHz, 0-40 krpm."""
     from twin.campbell import damped_modes
     from twin.linear import mechanics
 
@@ -153,7 +159,7 @@ def test_reduced_model_matches_full_model_below_2khz(reference):
             ff, fr = outs
             assert len(fr) >= len(ff)
             worst = max(worst, float(np.max(np.abs(fr[:len(ff)] / ff - 1))))
-    assert worst < 5e-3
+    assert worst < 1e-3  # measured 6.1e-4 (README: 0.06 %)
 
 
 def test_stator_has_mode_near_17000_rpm(reference):

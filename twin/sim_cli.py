@@ -97,7 +97,7 @@ def run_outputs(out_dir: Path, stem: str, log: str) -> dict[str, Path]:
     """Every file ``twin run`` writes into ``out_dir`` (the log and its blueprint only when logging)."""
     exts = [("summary", ".summary.json"), ("png", ".envelope.png")]
     if log != "off":
-        exts = [("mcap", ".mcap"), ("rbl", ".rbl")] + exts
+        exts = [("mcap", ".mcap"), ("rbl", ".rbl"), ("view", ".view.rrd")] + exts
     return {k: out_dir / f"{stem}{ext}" for k, ext in exts}
 
 
@@ -149,12 +149,17 @@ def _cmd_run(args) -> int:
     print(format_summary(res.summary))
     try:
         write_summary(paths["summary"], res.summary)
+        if scn.log != "off":
+            from twin.runlog.viewlayer import build_view_layer
+            build_view_layer(paths["mcap"], paths["view"], summary=res.summary,
+                             progress=(lambda _: None) if args.quiet else None)
         plot_envelopes(res.envelope, res.summary, paths["png"], title=f"{scn.name}: envelopes over speed",
                        sync_rpm=res.sync_rpm, sync_amp=res.sync_amp_m)
     except OSError as exc:
         raise InputError(str(out_dir), "--out", f"writing the results failed ({exc.strerror}); "
                                                 "the summary is printed above") from None
-    print(f"wrote {paths['summary']}, {paths['png']}" + (f", {paths['mcap']}" if scn.log != "off" else ""))
+    print(f"wrote {paths['summary']}, {paths['png']}"
+          + (f", {paths['mcap']}, {paths['view']}" if scn.log != "off" else ""))
     return 0
 
 

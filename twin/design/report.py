@@ -12,12 +12,21 @@ from pathlib import Path
 import numpy as np
 
 from firmware_model.params import ParameterSet
-from twin.design import structure as S
 
 
 def _atomic_write(path: Path, text: str) -> None:
     tmp = path.with_name(path.name + ".part")
     tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+def _save(fig, path: Path) -> None:
+    """Save a figure under a temporary name, then rename it into place."""
+    import matplotlib.pyplot as plt
+    fig.tight_layout()
+    tmp = path.with_name(path.name + ".part.png")
+    fig.savefig(tmp)
+    plt.close(fig)
     os.replace(tmp, path)
 
 
@@ -48,7 +57,7 @@ def params_toml(ps: ParameterSet, *, header: list[str]) -> str:
     return "\n".join(lines)
 
 
-def write_design(result, out_dir: Path, *, rig_source: str) -> dict[str, Path]:
+def write_design(result, out_dir: Path, *, rig_source: str, extra: dict | None = None) -> dict[str, Path]:
     """``N.toml``, ``N.design.json``, ``N.gamma.png`` of a :class:`twin.design.procedure.DesignResult`."""
     out_dir = Path(out_dir)
     n = result.name
@@ -62,7 +71,7 @@ def write_design(result, out_dir: Path, *, rig_source: str) -> dict[str, Path]:
               f"Design speeds: G_zw at {{{G}}} rpm, W_S S at {{{Sx}}} rpm.",
               f"Stop: {result.stop_reason}. {result.evaluations} objective evaluations, {result.wall_time_s:.0f} s.", ""]
     _atomic_write(paths["toml"], params_toml(result.params, header=header))
-    _atomic_write(paths["json"], json.dumps(result.to_json(), indent=1))
+    _atomic_write(paths["json"], json.dumps({**result.to_json(), "rig": rig_source, **(extra or {})}, indent=1))
     plot_gamma(result.curve, paths["png"], G=result.speeds_G_rpm, S=result.speeds_S_rpm,
                title=f"{n}: I_B = {result.bias_current_a:g} A, gamma = {result.gamma_exact:.3f}")
     return paths
@@ -91,11 +100,7 @@ def plot_gamma(curve, path: Path, *, G=(), S=(), title: str = "") -> None:
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8, loc="upper right")
     ax.set_title(title, fontsize=10)
-    fig.tight_layout()
-    tmp = path.with_name(path.name + ".part.png")
-    fig.savefig(tmp)
-    plt.close(fig)
-    os.replace(tmp, path)
+    _save(fig, path)
 
 
 def plot_sweep(bias, gamma, feasible, path: Path, *, title: str = "") -> None:
@@ -114,13 +119,4 @@ def plot_sweep(bias, gamma, feasible, path: Path, *, title: str = "") -> None:
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8)
     ax.set_title(title, fontsize=10)
-    fig.tight_layout()
-    tmp = path.with_name(path.name + ".part.png")
-    fig.savefig(tmp)
-    plt.close(fig)
-    os.replace(tmp, path)
-
-
-def names_for(theta) -> dict:
-    """Parameter name -> value (for tables)."""
-    return {n: float(v) for n, v in zip(S.NAMES, theta)}
+    _save(fig, path)
