@@ -241,15 +241,23 @@ def band_limited_noise(rng, n: int, fs: float) -> np.ndarray:
     return x / np.std(x)
 
 
-def _sine_grid(bins: np.ndarray, freqs: np.ndarray, coherence: np.ndarray, excitation: str) -> np.ndarray:
-    """Sine frequencies, each on a Welch bin: below 100 Hz where the noise coherence is low, or a log grid."""
+def _sine_grid(bins: np.ndarray, freqs: np.ndarray, coherence: np.ndarray, excitation: str,
+               measured_db: np.ndarray, analytic_db: np.ndarray) -> np.ndarray:
+    """Sine frequencies, each on a Welch bin.
+
+    Noise mode: below 100 Hz where the noise coherence is low, log-spaced, plus the
+    peaks of the (noisy) noise estimate and of the linear model in that range (where an
+    experimenter would place a sine: on the expected resonance). Sine mode: a log grid.
+    """
     if excitation == "sine":
-        want = np.geomspace(2 * FMIN_HZ, 2000.0, 14)
+        want = list(np.geomspace(2 * FMIN_HZ, 2000.0, 14))
     else:
-        low = freqs[(freqs <= SINE_FMAX_HZ) & (coherence <= COHERENCE_MIN)]
+        sel = (freqs <= SINE_FMAX_HZ) & (coherence <= COHERENCE_MIN)
+        low = freqs[sel]
         if low.size == 0:
             return low
-        want = np.geomspace(low.min(), low.max(), min(N_SINE_MAX, low.size))
+        want = list(np.geomspace(low.min(), low.max(), min(N_SINE_MAX, low.size)))
+        want += [low[int(np.nanargmax(measured_db[sel]))], low[int(np.argmax(analytic_db[sel]))]]
     return np.unique(bins[[int(np.argmin(np.abs(bins - w))) for w in want]])
 
 
@@ -323,7 +331,7 @@ def measure(rig, scn: Scenario, *, speed_rpm: float, channels=CHANNELS, excitati
             res.measured_db = 20 * np.log10(np.abs(h))
             res.coherence = coh
             res.voltage_limit_ticks, res.current_limit_ticks, res.ticks = ulim, ilim, n_tot
-        fsine = _sine_grid(bins, freqs, res.coherence, excitation)
+        fsine = _sine_grid(bins, freqs, res.coherence, excitation, res.measured_db, res.analytic_db)
         sdb, scoh = [], []
         n_sine = settle + max(4 * NPERSEG, int(round(0.25 * seconds * fs)))
         t = np.arange(n_sine) / fs
