@@ -74,12 +74,13 @@ def test_pid_matches_per_section_tustin_and_continuous():
     s = 2j * np.pi * FREQS
     cont = (p.kp_a_per_m + p.ki_a_per_m_s / s + p.kd_a_s_per_m * s / (1 + s / wd)) / (1 + s / wl)
     # Tustin's frequency warping and the sections' different pre-warp points: the figures
-    # DATAPATH.md quotes (magnitude -0.55 % / -0.32 %, complex 0.67 % / 3.57 % at 200 Hz / 1 kHz)
+    # DATAPATH.md quotes (magnitude -0.16 % / -0.25 %, complex 0.46 % / 3.44 % at 200 Hz / 1 kHz,
+    # the calibrated high-speed set; re-quote them there when the shipped set is re-tuned)
     assert np.allclose(got[:2], cont[:2], rtol=0.02)
     mag = np.abs(got[1:3]) / np.abs(cont[1:3]) - 1
     cplx = np.abs(got[1:3] / cont[1:3] - 1)
-    assert np.allclose(100 * mag, [-0.55, -0.32], atol=0.01), mag
-    assert np.allclose(100 * cplx, [0.67, 3.57], atol=0.01), cplx
+    assert np.allclose(100 * mag, [-0.16, -0.25], atol=0.01), mag
+    assert np.allclose(100 * cplx, [0.46, 3.44], atol=0.01), cplx
     dcorner = _freq(dsec, [p.d_lowpass_hz])[0]
     sc = 2j * np.pi * p.d_lowpass_hz
     assert abs(dcorner - p.kd_a_s_per_m * sc / (1 + sc / wd)) < 1e-9 * abs(dcorner)
