@@ -16,7 +16,9 @@ nonlinear fixed-point twin runs at a held speed, and
   coherence ``|P_ny|^2 / (P_nn P_yy)``. The spectra are summed over
   1/24-octave bands before the ratios are taken (frequency smoothing, same
   reference sec. 11.5: the random error of ``|H|`` falls with the square root
-  of the bins in a band; below ~85 Hz a band is one bin). Sensor
+  of the bins in a band; below ~85 Hz a band is one bin); at a held speed the
+  bins under the spin harmonics (unbalance, target runout: lines, not noise)
+  are left out. Sensor
   noise, target runout and unbalance responses enter ``y`` uncorrelated with
   ``n`` and lower the coherence, most at low frequency where ``|S_ii|`` is
   small: the paper's "low coherence below 100 Hz".
@@ -175,10 +177,26 @@ def _spectra(n: np.ndarray, y: np.ndarray, fs: float):
     return f, pnn, pny, pyy
 
 
-def _banded(f, pnn, pny, pyy):
+def spin_harmonic_mask(f: np.ndarray, speed_rpm: float, fs: float) -> np.ndarray:
+    """True for Welch bins clear of the spin harmonics ``k Omega`` (k >= 1).
+
+    Unbalance and target runout put deterministic lines there; they are not
+    noise and do not average out of the H1 estimate, so the bins under a
+    line's Hann main lobe (+-2 bins) are left out of the bands.
+    """
+    keep = np.ones(f.size, bool)
+    f1 = speed_rpm / 60.0
+    if f1 <= 0.0:
+        return keep
+    width = 2.0 * fs / NPERSEG
+    k = np.round(f / f1)
+    return ~((k >= 1) & (np.abs(f - k * f1) <= width))
+
+
+def _banded(f, pnn, pny, pyy, mask=None):
     """Band centres, H1 and coherence from band sums of the spectra (bands that hold a bin)."""
     b = band_index(f)
-    keep = b >= 0
+    keep = b >= 0 if mask is None else (b >= 0) & mask
     bands, inv = np.unique(b[keep], return_inverse=True)
     def tot(x):
         return np.bincount(inv, weights=x[keep].real, minlength=bands.size) + (
@@ -188,9 +206,9 @@ def _banded(f, pnn, pny, pyy):
     return fc, sny / snn, np.abs(sny) ** 2 / (snn * syy)
 
 
-def _h1(n: np.ndarray, y: np.ndarray, fs: float):
-    """H1 estimate ``P_ny / P_nn`` and coherence on the banded grid."""
-    return _banded(*_spectra(n, y, fs))
+def _h1(n: np.ndarray, y: np.ndarray, fs: float, mask=None):
+    """H1 estimate ``P_ny / P_nn`` and coherence on the banded grid (bins where ``mask``)."""
+    return _banded(*_spectra(n, y, fs), mask)
 
 
 def _h1_at(n: np.ndarray, y: np.ndarray, fs: float, f_hz: float):
@@ -316,7 +334,8 @@ def measure(rig, scn: Scenario, *, speed_rpm: float, channels=CHANNELS, excitati
                                                                 f"(pole at {max_real_pole(cl):.3g} 1/s): no sensitivity "
                                                                 "to measure")
     bins = np.fft.rfftfreq(NPERSEG, 1.0 / fs)
-    freqs = _banded(bins, np.ones(bins.size), np.ones(bins.size, complex), np.ones(bins.size))[0]
+    mask = spin_harmonic_mask(bins, speed_rpm, fs)
+    freqs = _banded(bins, np.ones(bins.size), np.ones(bins.size, complex), np.ones(bins.size), mask)[0]
     analytic = analytic_sensitivity_db(cl, freqs)
     results = {}
     for name in channels:
@@ -327,7 +346,7 @@ def measure(rig, scn: Scenario, *, speed_rpm: float, channels=CHANNELS, excitati
             exc = np.zeros((n_tot, 8), np.int64)
             exc[:, ch] = np.round(amp_codes * band_limited_noise(rng, n_tot, fs))
             ymeas, ulim, ilim = _run(model, seed, exc, ch, f"{speed_rpm:g} rpm {name} noise" if progress else None)
-            _, h, coh = _h1(exc[settle:, ch].astype(float), ymeas[settle:].astype(float), fs)
+            _, h, coh = _h1(exc[settle:, ch].astype(float), ymeas[settle:].astype(float), fs, mask)
             res.measured_db = 20 * np.log10(np.abs(h))
             res.coherence = coh
             res.voltage_limit_ticks, res.current_limit_ticks, res.ticks = ulim, ilim, n_tot
