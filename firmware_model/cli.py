@@ -63,6 +63,8 @@ def register_map(params_path) -> dict:
             row.update(origin=o, physical=val, unit=unit)
         elif i == rm.R_VERSION:
             row.update(origin="datapath version")
+        elif rm.R_TST_POS <= i < rm.R_TST_CUR + 4:
+            row.update(origin="test signal (excitation), written per tick by the host", format="s16 code")
         else:
             row.update(origin="shift of register %d" % (i - 1), format="u6 right shift")
         rows.append(row)
@@ -99,15 +101,22 @@ def _vectors(args) -> int:
         is_scenario = "scenario" in tomllib.loads(checks.read_text(args.source, "SOURCE", kind="TOML"))
     except tomllib.TOMLDecodeError:
         is_scenario = False  # load_params names the TOML error
+    from firmware_model.params import DEFAULT_AMPLIFIER, Amplifier
+    amp = DEFAULT_AMPLIFIER
     if is_scenario:
-        # closed-loop stimulus: the ADC codes the simulator produced while running the scenario
+        # closed-loop stimulus: the ADC codes the simulator produced while running the scenario,
+        # and the registers compiled for that scenario's rig's amplifier (as the simulator did)
+        from twin.rig import load_rig
+        from twin.scenario import load_scenario
         from twin.sim.runner import record_adc
+        rig = load_rig(load_scenario(args.source).rig_path)
+        amp = Amplifier.from_rig(rig.amplifier, rig.source)
         adc, params, meta = record_adc(args.source, ticks=args.ticks)
     else:
         params = args.source
         adc = synthetic_adc(args.ticks, seed=args.seed, full_range=args.stimulus.endswith("full_range"))
         meta = {"stimulus": args.stimulus, "seed": args.seed, "ticks": args.ticks}
-    out = write_vectors(out_dir, params, adc, meta, force=args.force)
+    out = write_vectors(out_dir, params, adc, meta, force=args.force, amp=amp)
     print(f"wrote {len(adc)} ticks to {out}/header.json, {out}/vectors.csv")
     return 0
 

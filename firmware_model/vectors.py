@@ -23,7 +23,7 @@ import numpy as np
 from firmware_model import formats as fm
 from firmware_model import regmap as rm
 from firmware_model.kernel import fw_run, make_counters, make_state
-from firmware_model.params import build_registers, load_params, register_names
+from firmware_model.params import DEFAULT_AMPLIFIER, Amplifier, build_registers, load_params, register_names
 from twin.checks import read_json, read_text
 from twin.errors import InputError
 
@@ -39,7 +39,8 @@ def columns() -> list[str]:
 
 
 def write_vectors(out_dir, params_path, adc_codes: np.ndarray, meta: dict, *,
-                  force: bool = False, initial_state: np.ndarray | None = None) -> Path:
+                  force: bool = False, initial_state: np.ndarray | None = None,
+                  amp: Amplifier = DEFAULT_AMPLIFIER) -> Path:
     """Run the fixed-point model over ADC codes and write a vector set.
 
     Parameters
@@ -56,6 +57,9 @@ def write_vectors(out_dir, params_path, adc_codes: np.ndarray, meta: dict, *,
         Overwrite the files of a non-empty directory.
     initial_state : numpy.ndarray, optional
         int64 ``(NSTATE,)`` state before tick 0 (zeros by default).
+    amp : Amplifier
+        The amplifier the registers are compiled for (tick, volts per count, duty
+        limit); recorded in the header as ``amplifier``.
 
     Returns
     -------
@@ -71,7 +75,7 @@ def write_vectors(out_dir, params_path, adc_codes: np.ndarray, meta: dict, *,
     if out.exists() and any(out.iterdir()) and not force:
         raise FileExistsError(f"{out} is not empty (use --force to overwrite)")
     out.mkdir(parents=True, exist_ok=True)
-    rs = build_registers(load_params(params_path))
+    rs = build_registers(load_params(params_path), amp)
     adc = np.ascontiguousarray(adc_codes, dtype=np.int64)
     if adc.ndim != 2 or adc.shape[1] != fm.NADC:
         raise ValueError(f"adc_codes must be (N, {fm.NADC}), got {adc.shape}")
@@ -90,13 +94,16 @@ def write_vectors(out_dir, params_path, adc_codes: np.ndarray, meta: dict, *,
         "format": FORMAT_NAME, "format_version": FORMAT_VERSION,
         "datapath_version": rm.DATAPATH_VERSION, "ticks": n,
         "columns": columns(),
-        "column_formats": {"tick": "tick index, 25 us each",
+        "column_formats": {"tick": f"tick index, {amp.dt_s * 1e6:g} us each",
                            **{c: "s16 ADC code" for c in ADC_COLUMNS},
-                           **{c: "s13 PWM compare, FPGA counts (100 MHz), |duty| <= 2187"
+                           **{c: "s16 PWM compare, FPGA counts (100 MHz), |duty| <= duty_max"
                               for c in DUTY_COLUMNS},
                            **{n_: fmts[i % rm.NSTATE_CH] for i, n_ in enumerate(rm.state_names())}},
         "state_columns_are": "state registers after the tick",
         "registers": [int(r) for r in rs.regs],
+        "amplifier": {"supply_voltage_v": amp.supply_voltage_v, "main_cycle_hz": amp.main_cycle_hz,
+                      "max_mean_voltage_v": amp.max_mean_voltage_v, "counts_per_cycle": amp.counts_per_cycle,
+                      "duty_max": amp.duty_max},
         "register_names": register_names(),
         "initial_state": [int(s) for s in state0],
         "counters_final": dict(zip(rm.COUNTER_NAMES, map(int, counters))),
@@ -156,10 +163,20 @@ def check_vectors(vec_dir) -> CheckResult:
     format can be checked directly.
     """
     header, table = read_vectors(vec_dir)
+    src = str(Path(vec_dir) / "header.json")
+    if header.get("datapath_version") != rm.DATAPATH_VERSION:
+        raise InputError(src, "datapath_version", f"{header.get('datapath_version')!r}: this model implements "
+                                                  f"datapath version {rm.DATAPATH_VERSION} (DATAPATH.md)")
+    rm.check_registers(header.get("registers", []), src)
+    rm.check_state(header.get("initial_state", []), src)
     n = table.shape[0]
     regs = np.array(header["registers"], dtype=np.int64)
     state = np.array(header["initial_state"], dtype=np.int64)
     adc = np.ascontiguousarray(table[:, 1:1 + fm.NADC])
+    if adc.size and (adc.min() < fm.ADC_MIN or adc.max() > fm.ADC_MAX):
+        k, j = np.argwhere((adc < fm.ADC_MIN) | (adc > fm.ADC_MAX))[0]
+        raise InputError(str(Path(vec_dir) / "vectors.csv"), f"tick {int(table[k, 0])}, {ADC_COLUMNS[j]}",
+                         f"{int(adc[k, j])} outside the s16 ADC range [{fm.ADC_MIN}, {fm.ADC_MAX}]")
     duty = np.zeros((n, fm.NCHANNEL), np.int64)
     trace = np.zeros((n, rm.NSTATE), np.int64)
     fw_run(regs, state, make_counters(), adc, duty, trace)

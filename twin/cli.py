@@ -21,6 +21,7 @@ _REGISTRARS = (
     "twin.logview_cli",
     "twin.design_cli",
     "twin.batch_cli",
+    "twin.measure_cli",
 )
 
 

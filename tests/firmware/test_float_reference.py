@@ -73,10 +73,14 @@ def test_pid_matches_per_section_tustin_and_continuous():
     # continuous C(jw): close at low frequency, and exact at the pre-warped D corner
     s = 2j * np.pi * FREQS
     cont = (p.kp_a_per_m + p.ki_a_per_m_s / s + p.kd_a_s_per_m * s / (1 + s / wd)) / (1 + s / wl)
-    # (Tustin's frequency warping and the sections' different pre-warp points leave a
-    # few per cent at 1 kHz: measured 1.1 % at 200 Hz, 3.4 % magnitude at 1 kHz)
+    # Tustin's frequency warping and the sections' different pre-warp points: the figures
+    # DATAPATH.md quotes (magnitude -0.16 % / -0.25 %, complex 0.46 % / 3.44 % at 200 Hz / 1 kHz,
+    # the calibrated high-speed set; re-quote them there when the shipped set is re-tuned)
     assert np.allclose(got[:2], cont[:2], rtol=0.02)
-    assert abs(abs(got[2]) / abs(cont[2]) - 1) < 0.05
+    mag = np.abs(got[1:3]) / np.abs(cont[1:3]) - 1
+    cplx = np.abs(got[1:3] / cont[1:3] - 1)
+    assert np.allclose(100 * mag, [-0.16, -0.25], atol=0.01), mag
+    assert np.allclose(100 * cplx, [0.46, 3.44], atol=0.01), cplx
     dcorner = _freq(dsec, [p.d_lowpass_hz])[0]
     sc = 2j * np.pi * p.d_lowpass_hz
     assert abs(dcorner - p.kd_a_s_per_m * sc / (1 + sc / wd)) < 1e-9 * abs(dcorner)
@@ -142,3 +146,20 @@ def test_fixed_float_error_on_synthetic_stimulus_is_small_in_rms(params_path):
     rep = compare_fixed_float(load_params(params_path), synthetic_adc(8000, seed=2))
     for ch in fm.CHANNEL_NAMES:
         assert rep["duty_lsb"][ch]["rms"] < 0.5
+
+
+def test_float_reference_adds_the_test_signals_to_the_codes(params_path):
+    # DATAPATH.md step 0 in the float reference: a test signal is the same as that offset on the ADC codes
+    ps = load_params(params_path)
+    adc = synthetic_adc(600, seed=21) // 8
+    off = np.array([25, -7, 3, 90, -11, 0, 4, 30], np.int64)
+    runs = []
+    for codes, test in ((adc + off, np.zeros(8)), (adc, off.astype(float))):
+        fregs = build_float_registers(ps)
+        fregs[rm.R_TST_POS:rm.R_TST_POS + 4] = test[:4]
+        fregs[rm.R_TST_CUR:rm.R_TST_CUR + 4] = test[4:]
+        duty, tr = np.zeros((600, 4)), np.zeros((600, rm.NSTATE))
+        float_run(fregs, np.zeros(rm.NSTATE), codes, duty, tr)
+        runs.append((duty, tr))
+    assert np.array_equal(runs[0][0], runs[1][0]) and np.array_equal(runs[0][1], runs[1][1])
+    assert np.abs(runs[0][0]).max() > 0

@@ -6,7 +6,10 @@ Order of one tick ``k`` (time ``t_k = k dt``), as in the hardware's main cycle
 1. **sense**: the ADC samples the position chain's output (the chain's value
    at ``t_k - 14.3 us``, computed exactly last tick) and the anti-aliased
    control current; white noise; quantisation to the firmware's int16 codes.
-2. **firmware**: ``firmware_model.fw_step`` turns the codes into duty codes.
+2. **firmware**: ``firmware_model.fw_step`` turns the codes into duty codes; with
+   ``m.exc_on`` the excitation row ``tick % n_exc`` of ``m.exc_codes`` is first
+   written into its test-signal registers (DATAPATH.md step 0), as a rig's host
+   writes its FPGA's registers between main cycles.
 3. **amplifier + coils**: the H-bridge is off during acquisition and
    computation (3 us), then applies ``+-U_supply`` for ``|duty|`` clock
    counts centred in the remaining 22 us window (mean delay 14 us, paper
@@ -56,6 +59,7 @@ from numba.core.options import DefaultOptions
 
 import firmware_model
 from firmware_model.kernel import fw_step
+from firmware_model.regmap import R_TST_CUR, R_TST_POS
 from firmware_model.reference_float import float_step
 from twin.jitcache import invalidate_if_changed
 from twin.magnetics import amb_force
@@ -123,6 +127,8 @@ class SimData(NamedTuple):
     sen_in: np.ndarray        # (4,) chain input at t_k (m)
     pos_next: np.ndarray      # (4,) chain output at t_k - delay (m)
     fw_state: np.ndarray      # (NSTATE,) int64
+    fw_regs: np.ndarray       # (NREG,) int64 the register set loaded (a copy: the test signals are written into it)
+    fw_fregs: np.ndarray      # (NREG,) float64 the same for the float reference
     fw_counters: np.ndarray   # (NCOUNTER,) int64
     rng: np.ndarray           # (1,) uint64 splitmix64 state
     flags: np.ndarray         # (12,) int64 onset flags: contact 3, current limit 4, voltage limit 4, firmware counters 1
@@ -222,6 +228,24 @@ def _add_input(bzT_re, bzT_im, r, value, zr, zi):
         zi[j] += bzT_im[r, j] * value
 
 
+@njit(cache=True)
+def _load_set(regs, fregs, fw_regs, fw_fregs):
+    """Load register set ``regs`` (and the float reference's ``fregs``) into the firmware's registers."""
+    for i in range(regs.shape[0]):
+        fw_regs[i] = regs[i]
+        fw_fregs[i] = fregs[i]
+
+
+@njit(cache=True, inline="always")
+def _write_test_signals(exc, row, fw_regs, fw_fregs):
+    """Test-signal registers of this tick: ``exc[row]`` (positions, then currents; ADC codes)."""
+    for j in range(4):
+        fw_regs[R_TST_POS + j] = exc[row, j]
+        fw_regs[R_TST_CUR + j] = exc[row, 4 + j]
+        fw_fregs[R_TST_POS + j] = exc[row, j]
+        fw_fregs[R_TST_CUR + j] = exc[row, 4 + j]
+
+
 @njit(cache=True, **_NO_REFCOUNT)
 def run_ticks(m, d, nticks, log_on, out):
     """Advance the run by ``nticks`` main cycles, writing logs/envelopes/events into ``out``.
@@ -290,7 +314,10 @@ def run_ticks(m, d, nticks, log_on, out):
     hcon = m.cell_hcon[c]
     s = d.set_idx[0]
     sw_pos = d.sw_pos[0]
-    regs, fregs, edge = m.regs[s], m.fregs[s], m.set_pwm_edge[s]
+    fw_regs, fw_fregs = d.fw_regs, d.fw_fregs
+    _load_set(m.regs[s], m.fregs[s], fw_regs, fw_fregs)
+    edge = m.set_pwm_edge[s]
+    exc_on, exc = m.exc_on, m.exc_codes
     bank = set_bank[s]
     k_ref = bank_k_ref[bank]
     tick = d.tick[0]
@@ -301,7 +328,8 @@ def run_ticks(m, d, nticks, log_on, out):
         while tick >= sw_tick[sw_pos]:
             s = sw_set[sw_pos]
             sw_pos += 1
-            regs, fregs, edge = m.regs[s], m.fregs[s], m.set_pwm_edge[s]
+            _load_set(m.regs[s], m.fregs[s], fw_regs, fw_fregs)
+            edge = m.set_pwm_edge[s]
             _event(events, nevents, tick, E_STEP, s, set_bias_a[s], counts)
             if trip[0] == 0:
                 bias_slew_start(bias, tick, set_bias_a[s], supply, bias_r, psi_grid, psi_b)
@@ -342,7 +370,10 @@ def run_ticks(m, d, nticks, log_on, out):
             adc[ch] = 0 if ch == lost else code
             code = int(round(ic / cur_lsb))
             adc[4 + ch] = min(max(code, -32768), 32767)
-        # --- 2. firmware (bit-exact fixed point, or the float reference for comparison)
+        # --- 2. firmware (bit-exact fixed point, or the float reference for comparison), with
+        # the excitation written into its test-signal registers
+        if exc_on:
+            _write_test_signals(exc, tick % exc.shape[0], fw_regs, fw_fregs)
         if ctrl_off:
             # tripped: the controller is held in reset (a restart starts from the reset state)
             for q in range(fw_state.shape[0]):
@@ -352,11 +383,11 @@ def run_ticks(m, d, nticks, log_on, out):
                 duty[ch] = 0
                 duty_f[ch] = 0.0
         elif float_ctrl:
-            float_step(fregs, fw_fstate, adc, duty_f)
+            float_step(fw_fregs, fw_fstate, adc, duty_f)
             for ch in range(4):
                 duty[ch] = int(round(duty_f[ch]))
         else:
-            fw_step(regs, fw_state, fw_counters, adc, duty)
+            fw_step(fw_regs, fw_state, fw_counters, adc, duty)
             for ch in range(4):
                 duty_f[ch] = duty[ch]
         # --- 3. amplifier and coils over this cycle: means holds the mean currents (0:4),
