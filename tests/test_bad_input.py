@@ -8,6 +8,7 @@ before and after (a refused command leaves it exactly as it was).
 from __future__ import annotations
 
 import shutil
+import re
 from pathlib import Path
 
 import numpy as np
@@ -170,8 +171,12 @@ def _existing_blueprint(t):
 
 
 def _cannot_levitate(t):
-    p = scenario(t, to_rpm=30000.0, dur=1.0)
-    return ["run", str(p), "--out", str(t / "out")], [str(LOW), "cannot levitate", "unstable at 30000 rpm",
+    # the run-up PID with a tenth of its proportional gain: k_i Kp no longer beats the negative stiffness
+    weak = t / "weak.toml"
+    weak.write_text(re.sub(r"kp_a_per_m = ([0-9.e+]+)", lambda m: f"kp_a_per_m = {float(m.group(1)) / 10:g}",
+                           Path(LOW).read_text()))
+    p = scenario(t, ctl=weak, to_rpm=30000.0, dur=1.0)
+    return ["run", str(p), "--out", str(t / "out")], [str(weak), "cannot levitate", "unstable at 0 rpm",
                                                       "from 0 to 30000 rpm", "--force"]
 
 

@@ -242,10 +242,12 @@ def test_plant_structure_dc_gain_and_unstable_poles(reference):
     from twin.linear import plant, mechanics
     P = plant(reference, speed_rad_s=0.0, bias_current_a=4.3)
     assert P.ninputs == 12 and P.noutputs == 22
-    # at DC the coil is a resistor: i_c = u_set / R (no motion-induced voltage)
-    H0 = P(0j)
+    # at DC the coil is a resistor: i_c = u_set / R (no motion-induced voltage); evaluated balanced
+    # (P(0j) on this unbalanced realisation loses ~5 digits since the calibration's softer AMB)
+    from twin.closedloop import frequency_response
+    H0 = frequency_response(P, [0.0], list(range(10, 14)), list(range(8, 12)))[:, :, 0]
     R = reference.amb.control_coil_resistance_ohm
-    np.testing.assert_allclose(H0[10:14, 8:12], np.eye(4) / R, atol=1e-9)
+    np.testing.assert_allclose(H0, np.eye(4) / R, atol=1e-9)
     # open loop unstable: real pole pairs of the negative stiffness, as in the mechanics alone
     poles = P.poles()
     unstable = np.sort(poles[poles.real > 1e-3].real)

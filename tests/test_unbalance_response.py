@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from firmware_model.params import load_params
-from twin.closedloop import closed_loop
+from twin.closedloop import closed_loop, frequency_response
 from twin.linear import plant
 from twin.rig import load_rig
 from twin.scenario import load_scenario
@@ -33,7 +33,7 @@ def test_matches_python_control_evaluation_of_the_closed_loop_built_at_that_spee
         cl = closed_loop(rig, ps, speed_rad_s=w, plant_sys=plant(rig, speed_rad_s=w, bias_current_a=ps.bias_current_a))
         rows = [cl.output_labels.index(f"dq[{i}]") for i in (8, 9)]
         cols = [cl.input_labels.index(f"f_un[{i}]") for i in range(8)]
-        H = np.asarray(cl(1j * w))[np.ix_(rows, cols)]
+        H = frequency_response(cl, [rpm / 60], rows, cols)[:, :, 0]   # balanced: cl(s) loses digits here
         ref = H @ unbalance_forces(rig, w)
         np.testing.assert_allclose([r["specimen"]["x"][k], r["specimen"]["y"][k]], ref, rtol=1e-5)
 

@@ -62,6 +62,10 @@ def lft(P: control.StateSpace, K, n_w: int, n_z: int) -> control.StateSpace:
 def hinf_norm(G: control.StateSpace, *, tol: float = 1e-7) -> tuple[float, float]:
     """``(||G||_inf, peak frequency in Hz)``, exact (Hamiltonian bisection, SLICOT AB13DD).
 
+    If AB13DD's eigenvalue iteration does not converge (it happened once in a design, on a
+    152-state loop with entries over 30 decades), the realisation is balanced (a diagonal
+    similarity, ``scipy.linalg.matrix_balance``: same transfer function) and tried again.
+
     Raises
     ------
     ValueError
@@ -70,5 +74,10 @@ def hinf_norm(G: control.StateSpace, *, tol: float = 1e-7) -> tuple[float, float
     alpha = spectral_abscissa(G.A)
     if alpha >= 0:
         raise ValueError(f"the closed loop is unstable (pole with real part {alpha:.3g} 1/s)")
-    gpeak, wpeak = control.linfnorm(G, tol)
+    try:
+        gpeak, wpeak = control.linfnorm(G, tol)
+    except Exception:   # AB13DD's QZ step can fail to converge on these badly scaled loops: balance, retry
+        A, (sc, _) = sla.matrix_balance(G.A, permute=False, separate=True)
+        Gb = control.ss(A, G.B / sc[:, None], G.C * sc[None, :], G.D)
+        gpeak, wpeak = control.linfnorm(Gb, tol)
     return float(gpeak), float(wpeak) / (2 * np.pi)
