@@ -29,7 +29,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from firmware_model import formats as fm
 from firmware_model.params import PARAMS_DIR, ParameterSet, load_params
 from twin.design import optimize as O
 from twin.design import structure as S
@@ -122,9 +121,10 @@ def exact_norms(pm: PlantModel, problem: Problem, theta, st) -> list[dict]:
 
 def tustin_check(pm: PlantModel, problem: Problem, theta, st) -> dict:
     """Largest norm over the design systems with the firmware's Tustin controller vs the continuous one."""
-    nyq = 0.5 / fm.DT_S
+    tick = 1.0 / pm.rig.amplifier.main_cycle_hz          # the firmware's tick is the rig's main cycle
+    nyq = 0.5 / tick
     vals = {}
-    for dt in (None, fm.DT_S):
+    for dt in (None, tick):
         worst = 0.0
         for sys in problem.systems:
             f = sys.freqs_hz[sys.freqs_hz < nyq]
