@@ -140,13 +140,13 @@ def test_first_critical_matches_the_linear_closed_loop_unbalance_response():
     3 % of it, the amplitude along the sweep within 5 % of its peak at every location (measured 0.5 % at
     the specimen's peak; up to 10 % of the local value where it is small, e.g. 40 nm at the lower sensor).
 
-    A 4 s ramp 600 -> 3,000 rpm suffices: the first mode (25 Hz, zeta 0.28) settles in ~25 ms, so the
-    ramp's lag is negligible. Noise and runout off: the 1x response is the unbalance's alone.
+    A 12 s ramp 600 -> 3,000 rpm (with the calibrated rig's broad first critical a 4 s ramp put the
+    peak 3.2 % late; its lag and the 50 rpm bins' interpolation both shrink with a slower ramp). Noise and runout off: the 1x response is the unbalance's alone.
     """
     from twin.scenario import SpeedSegment
     from twin.unbalance_response import peak_speed_rpm, scenario_schedule, unbalance_response
     scn = load_scenario(ROOT / "scenarios" / "runup_0_30k.toml")
-    seg = SpeedSegment(0.0, 4.0, 600 * np.pi / 30, 3000 * np.pi / 30)
+    seg = SpeedSegment(0.0, 12.0, 600 * np.pi / 30, 3000 * np.pi / 30)
     short = dataclasses.replace(scn, segments=(seg,), switches=(), noise=False, runout=False, log="off")
     s = simulate(short, progress=False).summary
     sync = s["synchronous_response_m"]

@@ -37,10 +37,12 @@ def test_bad_input_is_one_line_and_leaves_nothing(tmp_path, capsys, argv, key, w
 
 
 def test_an_infeasible_bias_is_a_result_not_an_error(reference_rig, tmp_path):
-    # 0.8 A cannot hold the rotor robustly: a quick design (no random start, few iterations, 4 speeds)
+    # 0.8 A cannot hold the rotor robustly: a quick design (no random start, few iterations, 4 speeds);
+    # on the calibrated rig the scaled PID start cannot even be stabilised there (gamma inf, JSON null)
     r = design(reference_rig, 0.8, name="opt_ib_0p8", starts=0, max_iter=3, max_rounds=1, max_polish=0,
                gamma_speeds_rpm=[0.0, 10_000.0, 20_000.0, 30_000.0], log=lambda *a: None)
-    assert not r.feasible and np.isfinite(r.gamma) and r.gamma > 1
+    assert not r.feasible
+    assert r.gamma > 1 and (np.isfinite(r.gamma) or r.stop_reason == "no start could be stabilised")
     paths = write_design(r, tmp_path, rig_source=RIG)
     d = json.loads(paths["json"].read_text())
     for key in ("bias_current_a", "feasible", "gamma", "gamma_exact", "Gamma_max", "Gamma_min", "speeds_rpm",
@@ -48,6 +50,9 @@ def test_an_infeasible_bias_is_a_result_not_an_error(reference_rig, tmp_path):
                 "objective_evaluations", "wall_time_s"):
         assert key in d
     assert d["feasible"] is False and d["design_speeds_G_rpm"] == [0.0, 31000.0]
-    assert d["gamma_exact"] >= d["gamma"] * (1 - 1e-9)             # a grid never exceeds the exact norm
+    if d["gamma"] is not None:
+        assert d["gamma_exact"] >= d["gamma"] * (1 - 1e-9)         # a grid never exceeds the exact norm
+    else:
+        assert d["gamma_exact"] is None and d["stop_reason"] == "no start could be stabilised"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["opt_ib_0p8.design.json", "opt_ib_0p8.gamma.png",
                                                           "opt_ib_0p8.toml"]
