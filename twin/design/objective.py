@@ -92,9 +92,12 @@ class _Batch:
             self.s, self.P_zw, self.P_zu = cat("s"), cat("P_zw"), cat("P_zu")
             self.P_yw, self.P_yu = cat("P_yw"), cat("P_yu")
 
-    def values(self, theta, st):
-        """``sigma_max`` per point and the intermediate products :meth:`gradient` needs."""
-        K = S.controller_response(theta, st, self.s)
+    def values(self, theta, st, *, dt_s: float | None = None):
+        """``sigma_max`` per point and the intermediate products :meth:`gradient` needs.
+
+        ``dt_s``: with the firmware's Tustin controller at that tick instead of the continuous one.
+        """
+        K = S.controller_response(theta, st, self.s, dt_s=dt_s)
         Q = np.linalg.inv(np.eye(8)[None] - self.P_yu @ K)
         R = Q @ self.P_yw
         H = self.P_zw + self.P_zu @ (K @ R)

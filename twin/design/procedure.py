@@ -129,10 +129,7 @@ def tustin_check(pm: PlantModel, problem: Problem, theta, st) -> dict:
         for sys in problem.systems:
             f = sys.freqs_hz[sys.freqs_hz < nyq]
             b = _Batch([System(sys.kind, sys.speed_rpm, f, system_blocks(pm, sys.kind, sys.speed_rpm, f))])
-            Kc = S.controller_response(theta, st, b.s, dt_s=dt)
-            Q = np.linalg.inv(np.eye(8)[None] - b.P_yu @ Kc)
-            H = b.P_zw + b.P_zu @ (Kc @ Q @ b.P_yw)
-            worst = max(worst, float(np.linalg.svd(H, compute_uv=False)[:, 0].max()))
+            worst = max(worst, float(b.values(theta, st, dt_s=dt)[0].max()))
         vals["tustin" if dt else "continuous"] = worst
     vals["relative_difference"] = vals["tustin"] / vals["continuous"] - 1.0
     return vals
