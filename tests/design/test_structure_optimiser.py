@@ -47,12 +47,13 @@ def test_tustin_response_matches_the_firmware_float_reference_impulse(ps):
     assert rel[0] < 5e-3 and 5e-3 < rel[1] < 0.1    # pre-warped sections: exact corners, warped between
 
 
-def test_gradient_matches_finite_differences(ps):
+@pytest.mark.parametrize("dt_s", [None, 25e-6], ids=["continuous", "tustin"])
+def test_gradient_matches_finite_differences(ps, dt_s):
     theta, st = S.from_params(ps)
     s = 2j * np.pi * np.array([3.0, 80.0, 700.0, 4000.0])
     rng = np.random.default_rng(0)
     M = rng.normal(size=(4, 4, 8)) + 1j * rng.normal(size=(4, 4, 8))
-    g = S.controller_gradient(theta, st, s, M)
+    g = S.controller_gradient(theta, st, s, M, dt_s=dt_s)
     x = S.to_x(theta)
     for i in range(S.N_PARAMS):
         if not st.active()[i]:
@@ -61,9 +62,12 @@ def test_gradient_matches_finite_differences(ps):
         xp, xm = x.copy(), x.copy()
         xp[i] += h
         xm[i] -= h
-        d = (S.controller_response(S.to_theta(xp), st, s) - S.controller_response(S.to_theta(xm), st, s)) / (2 * h)
+        d = (S.controller_response(S.to_theta(xp), st, s, dt_s=dt_s)
+             - S.controller_response(S.to_theta(xm), st, s, dt_s=dt_s)) / (2 * h)
         fd = np.real(np.sum(M * d, axis=(1, 2)))
-        np.testing.assert_allclose(g[i], fd, rtol=1e-5, atol=1e-9 * np.abs(fd).max())
+        # the Tustin D term at 3 Hz is a difference of nearly equal numbers (1 - lp, z^-1 ~ 1):
+        # both sides keep about 1e-8 of the largest element there
+        np.testing.assert_allclose(g[i], fd, rtol=1e-5, atol=(1e-9 if dt_s is None else 1e-8) * np.abs(fd).max())
 
 
 def test_bounds_fit_the_firmware_registers():

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from twin.design import structure as S
-from twin.design.objective import RPM, STABILITY_MARGIN, design_grid, resonance_points
+from twin.design.objective import RPM, STABILITY_MARGIN, design_grid, resonance_points, sigma_max
 from twin.design.lft import eigenvalues, loop_matrix
 from twin.design.plant import PlantModel
 
@@ -52,7 +52,7 @@ def _norms(pm, rpm, f, theta, st):
     G = fb.P_zw + fb.P_zu @ (K @ (Q @ fb.P_yw))
     ws = np.abs(pm.sensitivity_response(fb.P_yu, fb.s).P_zw[:, 0, 0])
     sii = np.abs(np.einsum("kii->ki", Q[:, :4, :4])) * ws[:, None]
-    return np.linalg.svd(G, compute_uv=False)[:, 0], sii
+    return sigma_max(G), sii
 
 
 def _peaks(pm, rpm, theta, st, extra):

@@ -41,6 +41,9 @@ from twin.design import structure as S
 from twin.design.objective import STABILITY_MARGIN, Problem
 
 P_SCHEDULE = (20.0, 100.0, 500.0)
+#: the short pass every start gets before only the best ones are minimised in full (:func:`run_starts`)
+SCREEN_SCHEDULE = (20.0, 100.0)
+SCREEN_ITER = 15
 #: largest step of the quasi-Newton method in x (0.5: a factor 1.65 on a positive parameter)
 MAX_STEP = 0.5
 
@@ -54,6 +57,8 @@ class StartResult:
     gamma_grid: float
     evaluations: int
     stabilised: bool
+    gamma_screen: float = np.inf
+    refined: bool = False
 
 
 def stabilise(problem: Problem, x0: np.ndarray, *, max_iter: int = 40) -> np.ndarray | None:
@@ -142,12 +147,12 @@ def minimise(problem: Problem, x0: np.ndarray, *, max_iter: int = 40, cycles: in
     return x
 
 
-def _schedule(problem: Problem, x: np.ndarray, max_iter: int) -> np.ndarray:
+def _schedule(problem: Problem, x: np.ndarray, max_iter: int, schedule=P_SCHEDULE) -> np.ndarray:
     """One pass of the ``p`` schedule."""
     active = problem.st.active()
     lo, hi = (v[active] for v in np.array(S.x_bounds()).T)
     gamma = problem.value(S.to_theta(x))
-    for c in P_SCHEDULE:
+    for c in schedule:
         problem.refresh(S.to_theta(x))
         gamma = problem.value(S.to_theta(x))
         p = c / gamma
@@ -161,6 +166,7 @@ def _schedule(problem: Problem, x: np.ndarray, max_iter: int) -> np.ndarray:
         xa, _ = bfgs(fun, x[active], lo, hi, max_iter=max_iter)
         xn = x.copy()
         xn[active] = xa
+        problem.refresh(S.to_theta(xn))          # the result's own resonances: no peak hidden between points
         gn = problem.value(S.to_theta(xn))
         if gn <= gamma:
             x, gamma = xn, gn
@@ -178,17 +184,37 @@ def random_start(x_ref: np.ndarray, rng: np.random.Generator, *, spread: float =
 
 
 def run_starts(problem: Problem, starts: list[tuple[str, np.ndarray]], *, progress=None,
-               max_iter: int = 40) -> list[StartResult]:
-    """Stabilise and minimise from every start; results in the starts' order."""
-    out = []
-    for k, (label, x0) in enumerate(starts):
+               max_iter: int = 40, keep: int = 2) -> list[StartResult]:
+    """Stabilise every start and minimise the best ``keep`` of them; results in the starts' order.
+
+    With more than ``keep`` starts, every stabilised start first gets a short pass
+    (:data:`SCREEN_SCHEDULE`, :data:`SCREEN_ITER` iterations per stage, about a fifth of a
+    full minimisation) and only the ``keep`` lowest continue: a multistart with early
+    pruning. ``progress(done, total, result)`` after every pass.
+    """
+    screen = len(starts) > keep
+    total = len(starts) + (min(keep, len(starts)) if screen else 0)
+    out, done = [], 0
+    for label, x0 in starts:
         e0 = problem.evaluations
         xs = stabilise(problem, x0)
         if xs is None:
             out.append(StartResult(label, x0, x0, np.inf, problem.evaluations - e0, False))
         else:
-            x = minimise(problem, xs, max_iter=max_iter)
-            out.append(StartResult(label, x0, x, problem.value(S.to_theta(x)), problem.evaluations - e0, True))
+            x = _schedule(problem, xs, SCREEN_ITER, SCREEN_SCHEDULE) if screen else minimise(problem, xs, max_iter=max_iter)
+            g = problem.value(S.to_theta(x))
+            out.append(StartResult(label, x0, x, g, problem.evaluations - e0, True, g, not screen))
+        done += 1
         if progress:
-            progress(k + 1, len(starts), out[-1])
+            progress(done, total, out[-1])
+    if screen:
+        for r in sorted((r for r in out if r.stabilised), key=lambda r: r.gamma_grid)[:keep]:
+            e0 = problem.evaluations
+            r.x = minimise(problem, r.x, max_iter=max_iter)
+            r.gamma_grid = problem.value(S.to_theta(r.x))
+            r.evaluations += problem.evaluations - e0
+            r.refined = True
+            done += 1
+            if progress:
+                progress(done, total, r)
     return out

@@ -1,7 +1,9 @@
 """One whole design (paper Sections 3.2-3.3): starts, the speed-set iteration of Eq. 23, checks.
 
 1. The starts: the PID (given, or the run-up PID scaled to the bias, see :func:`pid_start`)
-   and ``n`` random ones (:func:`twin.design.optimize.random_start`, one seeded generator).
+   and ``n`` random ones (:func:`twin.design.optimize.random_start`, one seeded generator);
+   every start gets a short pass, the best two are minimised in full
+   (:func:`twin.design.optimize.run_starts`).
 2. Speed sets: ``G = S = {0, 31,000 rpm}`` (standstill and the paper's overshoot margin,
    always included). After each optimisation ``Gamma(Omega)`` is evaluated at 300 speeds
    (:mod:`twin.design.gamma`): while ``Gamma_max > 1`` and ``Gamma_min <= 1``, or
@@ -24,6 +26,7 @@
 """
 from __future__ import annotations
 
+import copy
 import time
 from dataclasses import dataclass, field
 
@@ -34,11 +37,14 @@ from twin.design import optimize as O
 from twin.design import structure as S
 from twin.design.gamma import SPEEDS_RPM, GammaCurve, gamma_curve
 from twin.design.lft import hinf_norm, lft
-from twin.design.objective import RPM, Problem, System, _Batch, system_blocks
+from twin.design.objective import F_MIN_HZ, RPM, Problem, System, _Batch, system_blocks
 from twin.design.plant import N_W, N_Z, PlantModel, sensitivity_plant, weighted_plant
 
 FLATNESS = 1.01
 EXACT_TOLERANCE = 1e-3
+#: largest difference of gamma between the firmware's Tustin controller and the continuous one
+#: that the design accepts without taking the Tustin loops into Eq. 22 (the issue's 0.5 %)
+TUSTIN_TOLERANCE = 5e-3
 
 
 @dataclass
@@ -103,11 +109,12 @@ def pid_start(bias_a: float) -> ParameterSet:
 
 
 def exact_norms(pm: PlantModel, problem: Problem, theta, st) -> list[dict]:
-    """Exact H-infinity norm of every included closed loop, with the grid value beside it."""
+    """Exact H-infinity norm of every included continuous closed loop, with the grid value beside it."""
     K = S.controller_ss(theta, st)
-    grid = problem.peaks(theta, st)
     out = []
-    for sys, (g, fg) in zip(problem.systems, grid):
+    for sys, (g, fg) in zip(problem.systems, problem.peaks(theta, st)):
+        if sys.dt_s is not None:
+            continue
         om = sys.speed_rpm * RPM
         if sys.kind == "G":
             G = lft(weighted_plant(pm, om), K, N_W, N_Z)
@@ -120,18 +127,27 @@ def exact_norms(pm: PlantModel, problem: Problem, theta, st) -> list[dict]:
 
 
 def tustin_check(pm: PlantModel, problem: Problem, theta, st) -> dict:
-    """Largest norm over the design systems with the firmware's Tustin controller vs the continuous one."""
+    """Largest norm over the design systems with the firmware's Tustin controller vs the continuous one.
+
+    The Tustin loops are evaluated on the design grids below the 20 kHz Nyquist frequency,
+    each refined around its largest point (as :mod:`twin.design.gamma` does); the
+    continuous value is the grid value of Eq. 22 (the exact norms are beside it).
+    """
     tick = 1.0 / pm.rig.amplifier.main_cycle_hz          # the firmware's tick is the rig's main cycle
-    nyq = 0.5 / tick
-    vals = {}
-    for dt in (None, tick):
-        worst = 0.0
-        for sys in problem.systems:
-            f = sys.freqs_hz[sys.freqs_hz < nyq]
-            b = _Batch([System(sys.kind, sys.speed_rpm, f, system_blocks(pm, sys.kind, sys.speed_rpm, f))])
-            worst = max(worst, float(b.values(theta, st, dt_s=dt)[0].max()))
-        vals["tustin" if dt else "continuous"] = worst
+    pr = copy.copy(problem)
+    pr.include_firmware_controller(tick)
+    vals = {"continuous": 0.0, "tustin": 0.0}
+    for sys, (g, f) in zip(pr.systems, pr.peaks(theta, st)):
+        if sys.dt_s is not None:
+            j = int(np.searchsorted(sys.freqs_hz, f))
+            lo, hi = sys.freqs_hz[max(j - 1, 0)], sys.freqs_hz[min(j + 1, len(sys.freqs_hz) - 1)]
+            fine = np.geomspace(max(lo, F_MIN_HZ), hi, 33)
+            b = _Batch([System(sys.kind, sys.speed_rpm, fine, system_blocks(pm, sys.kind, sys.speed_rpm, fine), tick)])
+            g = max(g, float(b.values(theta, st)[0].max()))
+        key = "continuous" if sys.dt_s is None else "tustin"
+        vals[key] = max(vals[key], g)
     vals["relative_difference"] = vals["tustin"] / vals["continuous"] - 1.0
+    vals["in_objective"] = problem.firmware_dt_s is not None
     return vals
 
 
@@ -184,7 +200,7 @@ def design(rig, bias_a: float, *, name: str, starts: int = 4, seed: int = 1,
     problem = Problem(pm, sets["G"], sets["S"], st, theta=theta0)
 
     def on_start(k, n, r):
-        log(f"  start {k}/{n} ({r.label}): "
+        log(f"  pass {k}/{n} ({r.label}{', minimised' if r.refined else ', short pass'}): "
             + (f"gamma {r.gamma_grid:.4f}" if r.stabilised else "could not be stabilised")
             + f", {r.evaluations} evaluations")
 
@@ -197,7 +213,8 @@ def design(rig, bias_a: float, *, name: str, starts: int = 4, seed: int = 1,
             res = O.run_starts(problem, start_list, progress=on_start, max_iter=max_iter)
             start_summary = [{"label": r.label, "stabilised": r.stabilised,
                               "gamma": r.gamma_grid if np.isfinite(r.gamma_grid) else None,
-                              "evaluations": r.evaluations} for r in res]
+                              "gamma_short_pass": r.gamma_screen if np.isfinite(r.gamma_screen) else None,
+                              "minimised": r.refined, "evaluations": r.evaluations} for r in res]
             ok = [r for r in res if r.stabilised]
             if not ok:
                 stop = "no start could be stabilised"
@@ -237,31 +254,15 @@ def design(rig, bias_a: float, *, name: str, starts: int = 4, seed: int = 1,
         problem = Problem(pm, sets["G"], sets["S"], st, extra_hz=problem.extra, theta=S.to_theta(x_best))
     log(f"stop: {stop}")
     stabilised = problem.stable(S.to_theta(x_best))
-    exact, confirmed = [], False
+    exact, confirmed, tust = [], False, {}
     if stabilised:
-        # current low-passes, exact norms, grid polish where the grid missed a peak
         st = _lowpass_choice(problem, x_best, st)
         problem.st = st
-        for polish in range(max_polish + 1):
-            exact = exact_norms(pm, problem, S.to_theta(x_best), st)
-            missed = [e for e in exact if e["exact"] > e["grid"] * (1 + EXACT_TOLERANCE)]
-            confirmed = not missed
-            if confirmed:
-                break
-            where = ", ".join(f"{e['exact_peak_hz']:.1f}" for e in missed)
-            log(f"  exact norm above the grid at {where} Hz: adding grid points"
-                + (", polishing" if polish < max_polish else ""))
-            for e in missed:
-                f = e["exact_peak_hz"]
-                pts = f * (1 + np.linspace(-0.01, 0.01, 21)) if f > 0.01 else np.geomspace(1e-5, 0.02, 12)
-                problem.add_frequencies(e["kind"], e["speed_rpm"], pts)
-            if polish < max_polish and not over_budget():
-                x_best = O.minimise(problem, x_best, max_iter=max_iter)
+        x_best, exact, confirmed, tust = _finish(pm, problem, x_best, st, max_polish, max_iter, over_budget, log)
     theta = S.to_theta(x_best)
     gamma = problem.value(theta, st)
     gamma_exact = max(e["exact"] for e in exact) if exact else np.inf
     curve = gamma_curve(pm, theta, st, speeds_gamma)
-    tust = tustin_check(pm, problem, theta, st) if stabilised else {}
     feasible = bool(curve.Gamma_max <= 1.0) if single_speed_rpm is None else bool(gamma <= 1.0)
     ps = S.to_params(theta, st, name=name)
     log(f"gamma {gamma:.4f} (grid), {gamma_exact:.4f} (exact); Gamma {curve.Gamma_min:.4f} .. "
@@ -272,7 +273,42 @@ def design(rig, bias_a: float, *, name: str, starts: int = 4, seed: int = 1,
                         problem.evaluations, time.perf_counter() - t0, exact, tust, rounds, stop, confirmed)
 
 
-def _continue(problem: Problem, x, max_iter: int, log, *, max_runs: int = 4):
+def _finish(pm, problem: Problem, x, st, max_polish: int, max_iter: int, over_budget, log):
+    """Exact norms and the firmware's controller: polish until both agree with the grid.
+
+    Each pass: the exact norm of every continuous loop (a peak the grid missed by more than
+    0.1 % joins that system's grid) and the Tustin check (above :data:`TUSTIN_TOLERANCE`,
+    the Tustin loops join Eq. 22); if either changed the problem, minimise again (at most
+    ``max_polish`` times). Returns ``x, exact, exact_confirmed, tustin``.
+    """
+    for polish in range(max_polish + 1):
+        theta = S.to_theta(x)
+        exact = exact_norms(pm, problem, theta, st)
+        missed = [e for e in exact if e["exact"] > e["grid"] * (1 + EXACT_TOLERANCE)]
+        tust = tustin_check(pm, problem, theta, st)
+        confirmed = not missed
+        firmware = tust["relative_difference"] > TUSTIN_TOLERANCE and problem.firmware_dt_s is None
+        if confirmed and not firmware:
+            break
+        if missed:
+            log("  exact norm above the grid at " + ", ".join(f"{e['exact_peak_hz']:.1f}" for e in missed)
+                + " Hz: adding grid points")
+        for e in missed:
+            f = e["exact_peak_hz"]
+            pts = f * (1 + np.linspace(-0.01, 0.01, 21)) if f > 0.01 else np.geomspace(1e-5, 0.02, 12)
+            problem.add_frequencies(e["kind"], e["speed_rpm"], pts)
+        if firmware:
+            log(f"  the firmware's Tustin controller is {100 * tust['relative_difference']:+.2f} %: "
+                "its loops join the objective")
+            problem.include_firmware_controller(1.0 / pm.rig.amplifier.main_cycle_hz)
+        if polish == max_polish or over_budget():
+            break
+        log("  polishing")
+        x = O.minimise(problem, x, max_iter=max_iter)
+    return x, exact, confirmed, tust
+
+
+def _continue(problem: Problem, x, max_iter: int, log, *, max_runs: int = 2):
     """Optimise again from the result while a run still lowers gamma by more than 1 %.
 
     The paper's answer to ``Gamma_min > 1`` is to "repeat the optimization"; a nonsmooth

@@ -222,13 +222,15 @@ def controller_response(theta: np.ndarray, st: Structure, s: np.ndarray, *, dt_s
     return K
 
 
-def controller_gradient(theta: np.ndarray, st: Structure, s: np.ndarray, M: np.ndarray) -> np.ndarray:
+def controller_gradient(theta: np.ndarray, st: Structure, s: np.ndarray, M: np.ndarray, *,
+                        dt_s: float | None = None) -> np.ndarray:
     """``Re sum_ab M_ab dK_ab/dx_i`` for every parameter: ``(22, nf)``.
 
     ``M`` (nf, 4, 8) is the sensitivity of a real scalar to ``K`` (``d phi = Re sum M dK``);
-    derivatives are with respect to the optimiser variables ``x`` (see :func:`to_x`).
+    derivatives are with respect to the optimiser variables ``x`` (see :func:`to_x`);
+    ``dt_s``: of the Tustin realisation (as :func:`controller_response`).
     """
-    b = _blocks(theta, st, _Sections(s, None))
+    b = _blocks(theta, st, _Sections(s, dt_s))
     ciu, cil = b["iu"][0], b["il"][0]
     g = np.zeros((N_PARAMS, M.shape[0]))
     ax = (0, 1)
