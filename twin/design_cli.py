@@ -145,7 +145,7 @@ def _cmd_sweep(argv: list[str]) -> int:
         client, local = cluster.client_for(a.scheduler, a.workers)
         try:
             def prog(k, n, label, r):
-                print(f"[{k}/{n}] {label}: gamma {r['gamma_exact'] or float('inf'):.4f}, "
+                print(f"[{k}/{n}] {label}: gamma {max(r['gamma'] or np.inf, r['gamma_exact'] or np.inf):.4f}, "
                       f"{'feasible' if r['feasible'] else 'not feasible'} ({r['wall_time_s']:.0f} s)",
                       file=sys.stderr, flush=True)
             for r in cluster.run_tasks(client, todo, progress=prog):
@@ -155,7 +155,9 @@ def _cmd_sweep(argv: list[str]) -> int:
             if local is not None:
                 local.close()
     rows = [done[b] for b in biases]
-    g = [np.inf if r["gamma_exact"] is None else r["gamma_exact"] for r in rows]
+    # the larger of the exact norm (continuous loops) and the grid value (which holds the firmware's Tustin loops)
+    g = [np.inf if r["gamma_exact"] is None or r["gamma"] is None else max(r["gamma"], r["gamma_exact"])
+         for r in rows]
     ok = [bool(r["feasible"]) for r in rows]
     feas = [b for b, f in zip(biases, ok) if f]
     res = {"rig": a.rig, "bias_current_a": biases, "gamma": [v if np.isfinite(v) else None for v in g],

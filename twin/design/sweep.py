@@ -20,9 +20,11 @@ def bias_tag(bias_a: float) -> str:
 
 
 def design_key(rig_text: str, bias_a: float, starts: int, seed: int) -> str:
-    """Cache key of one design task."""
+    """Cache key of one design task: its inputs and the source of the design package (a changed method reruns)."""
     h = hashlib.sha256(rig_text.encode())
-    h.update(f"{bias_a:.6f}|{starts}|{seed}|design-v1".encode())
+    h.update(f"{bias_a:.6f}|{starts}|{seed}".encode())
+    for src in sorted(Path(__file__).parent.glob("*.py")):
+        h.update(src.read_bytes())
     return h.hexdigest()[:16]
 
 
