@@ -115,6 +115,8 @@ def _cmd_sweep(argv: list[str]) -> int:
     p.add_argument("--workers", type=checks.positive_int, default=2, help="local worker processes (default 2)")
     p.add_argument("--starts", type=checks.nonnegative_int, default=4)
     p.add_argument("--seed", type=checks.seed, default=1)
+    p.add_argument("--max-minutes", type=checks.positive_float,
+                   help="per design: start no new start, round or repeated optimisation after this wall time")
     p.add_argument("--collect", action="store_true",
                    help="run nothing: summarise the designs already in DIR (whatever their starts and seed)")
     a = p.parse_args(argv)
@@ -130,7 +132,7 @@ def _cmd_sweep(argv: list[str]) -> int:
     t0 = time.perf_counter()
     todo, done = [], {}
     for b in biases:
-        key = SW.design_key(rig.text, b, a.starts, a.seed)
+        key = SW.design_key(rig.text, b, a.starts, a.seed, a.max_minutes)
         c = SW.cached(out, b, None if a.collect else key)
         if a.collect and not c:
             raise InputError(str(out), f"{SW.bias_tag(b)}.design.json", "missing or unreadable; --collect only "
@@ -139,7 +141,7 @@ def _cmd_sweep(argv: list[str]) -> int:
             done[b] = c
         else:
             todo.append((SW.bias_tag(b), SW.design_task, (str(Path(a.rig).resolve()), b, str(out.resolve()),
-                                                             a.starts, a.seed)))
+                                                             a.starts, a.seed, a.max_minutes)))
     print(f"{len(biases)} designs, {len(done)} already done, {len(todo)} to run", file=sys.stderr)
     if todo:
         client, local = cluster.client_for(a.scheduler, a.workers)
@@ -176,29 +178,36 @@ def _cmd_bench(argv: list[str]) -> int:
     p = argparse.ArgumentParser(prog="twin design bench", usage=USAGE)
     p.add_argument("rig", nargs="?", default=str(Path(__file__).resolve().parents[1] / "scenarios" / "rigs" /
                                                   "reference.toml"))
-    p.add_argument("--starts", type=int, default=4)
+    p.add_argument("--starts", type=checks.nonnegative_int, default=4)
     a = p.parse_args(argv)
+    from firmware_model.params import PARAMS_DIR, load_params
     from twin.design import structure as S
     from twin.design.objective import Problem
-    from twin.design.procedure import design, pid_start
+    from twin.design.procedure import design
     from twin.design.plant import PlantModel
     rig = _design_rig(a.rig)
     pm = PlantModel(rig, 4.3)
-    theta, st = S.from_params(pid_start(4.3))
+    theta, st = S.from_params(load_params(PARAMS_DIR / "opt_ib_4p3.toml"))     # a designed set: flat sigma
     pr = Problem(pm, [0, 9700, 21500, 31000], [0, 5500, 9700, 31000], st, theta=theta)
     x = S.to_x(theta)
-    pr.smooth(x, 30.0)
-    t0 = time.perf_counter()
-    n = 20
-    for _ in range(n):
-        pr.smooth(x, 30.0)
-    dt = (time.perf_counter() - t0) / n
-    print(f"objective with gradient, 8 systems ({sum(len(s.freqs_hz) for s in pr.systems)} frequency points): "
-          f"{1 / dt:.1f} evaluations/s ({dt * 1e3:.0f} ms each)")
+    npts = sum(len(s.freqs_hz) for s in pr.systems)
+    for c in (20.0, 500.0):
+        p = c / pr.value(theta)
+        pr.smooth(x, p)
+        t0 = time.perf_counter()
+        n = 20
+        for _ in range(n):
+            pr.smooth(x, p)
+        dt = (time.perf_counter() - t0) / n
+        print(f"objective with gradient, paper's 8 systems ({npts} frequency points), sharpness {c:.0f}/gamma: "
+              f"{1 / dt:.1f} evaluations/s ({dt * 1e3:.0f} ms each)", flush=True)
     t0 = time.perf_counter()
     r = design(rig, 4.3, name="bench", starts=a.starts, seed=1, log=lambda *m: None)
-    print(f"one 4.3 A multi-speed design, {a.starts} random starts + PID: {time.perf_counter() - t0:.0f} s, "
-          f"{r.evaluations} evaluations, gamma {r.gamma_exact:.4f}, {len(r.rounds)} rounds")
+    t = time.perf_counter() - t0
+    print(f"one 4.3 A multi-speed design, PID + {a.starts} random starts: {t:.0f} s "
+          f"(target 120 s), {r.evaluations} evaluations, gamma {r.gamma_exact:.4f}, {len(r.rounds)} rounds")
+    print(f"the 1.5-6.5 A sweep (51 designs) on 2 workers at this pace: about {51 * t / 2 / 60:.0f} min "
+          "(target 30 min; low biases take longer, see the README for a measured sweep)")
     return 0
 
 

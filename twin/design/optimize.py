@@ -44,6 +44,8 @@ P_SCHEDULE = (20.0, 100.0, 500.0)
 #: the short pass every start gets before only the best ones are minimised in full (:func:`run_starts`)
 SCREEN_SCHEDULE = (20.0, 100.0)
 SCREEN_ITER = 15
+#: a polish starts from a converged design: the sharper stages only
+POLISH_SCHEDULE = (100.0, 500.0)
 #: largest step of the quasi-Newton method in x (0.5: a factor 1.65 on a positive parameter)
 MAX_STEP = 0.5
 
@@ -59,10 +61,15 @@ class StartResult:
     stabilised: bool
     gamma_screen: float = np.inf
     refined: bool = False
+    skipped: bool = False
 
 
-def stabilise(problem: Problem, x0: np.ndarray, *, max_iter: int = 40) -> np.ndarray | None:
-    """A stabilising ``x`` near ``x0``, or None."""
+def stabilise(problem: Problem, x0: np.ndarray, *, max_iter: int = 40, max_fun: int = 600) -> np.ndarray | None:
+    """A stabilising ``x`` near ``x0``, or None (after at most ``max_fun`` abscissa evaluations).
+
+    Measured at 1.5 A: a random start that cannot be stabilised used 5,359 evaluations
+    (a fifth of that design's time) without ``max_fun``.
+    """
     if problem.stable(S.to_theta(x0)):
         return x0
     target = 2.0 * STABILITY_MARGIN
@@ -76,7 +83,7 @@ def stabilise(problem: Problem, x0: np.ndarray, *, max_iter: int = 40) -> np.nda
 
     bounds = [b for b, a in zip(S.x_bounds(), active) if a]
     res = so.minimize(fun, x0[active], method="L-BFGS-B", bounds=bounds,
-                      options={"maxiter": max_iter, "eps": 1e-4})
+                      options={"maxiter": max_iter, "maxfun": max_fun, "eps": 1e-4})
     x = x0.copy()
     x[active] = res.x
     return x if problem.stable(S.to_theta(x)) else None
@@ -141,14 +148,14 @@ def minimise(problem: Problem, x0: np.ndarray, *, max_iter: int = 40, cycles: in
     x = x0.copy()
     for _ in range(cycles):
         before = problem.value(S.to_theta(x))
-        x = _schedule(problem, x, max_iter)
+        x = schedule_pass(problem, x, max_iter)
         if problem.value(S.to_theta(x)) > 0.99 * before:
             break
     return x
 
 
-def _schedule(problem: Problem, x: np.ndarray, max_iter: int, schedule=P_SCHEDULE) -> np.ndarray:
-    """One pass of the ``p`` schedule."""
+def schedule_pass(problem: Problem, x: np.ndarray, max_iter: int, schedule=P_SCHEDULE) -> np.ndarray:
+    """One pass of a ``p`` schedule (:data:`P_SCHEDULE`, or a shorter one for a short pass or a polish)."""
     active = problem.st.active()
     lo, hi = (v[active] for v in np.array(S.x_bounds()).T)
     gamma = problem.value(S.to_theta(x))
@@ -184,31 +191,38 @@ def random_start(x_ref: np.ndarray, rng: np.random.Generator, *, spread: float =
 
 
 def run_starts(problem: Problem, starts: list[tuple[str, np.ndarray]], *, progress=None,
-               max_iter: int = 40, keep: int = 2) -> list[StartResult]:
+               max_iter: int = 40, keep: int = 2, over_budget=lambda: False) -> list[StartResult]:
     """Stabilise every start and minimise the best ``keep`` of them; results in the starts' order.
 
     With more than ``keep`` starts, every stabilised start first gets a short pass
     (:data:`SCREEN_SCHEDULE`, :data:`SCREEN_ITER` iterations per stage, about a fifth of a
     full minimisation) and only the ``keep`` lowest continue: a multistart with early
-    pruning. ``progress(done, total, result)`` after every pass.
+    pruning. Once ``over_budget()``, the remaining starts are skipped (``skipped``) and only
+    the best one is minimised. ``progress(done, total, result)`` after every pass.
     """
     screen = len(starts) > keep
     total = len(starts) + (min(keep, len(starts)) if screen else 0)
     out, done = [], 0
     for label, x0 in starts:
+        if out and over_budget():
+            out.append(StartResult(label, x0, x0, np.inf, 0, False, skipped=True))
+            continue
         e0 = problem.evaluations
         xs = stabilise(problem, x0)
         if xs is None:
             out.append(StartResult(label, x0, x0, np.inf, problem.evaluations - e0, False))
         else:
-            x = _schedule(problem, xs, SCREEN_ITER, SCREEN_SCHEDULE) if screen else minimise(problem, xs, max_iter=max_iter)
+            x = schedule_pass(problem, xs, SCREEN_ITER, SCREEN_SCHEDULE) if screen else minimise(problem, xs, max_iter=max_iter)
             g = problem.value(S.to_theta(x))
             out.append(StartResult(label, x0, x, g, problem.evaluations - e0, True, g, not screen))
         done += 1
         if progress:
             progress(done, total, out[-1])
     if screen:
-        for r in sorted((r for r in out if r.stabilised), key=lambda r: r.gamma_grid)[:keep]:
+        ranked = sorted((r for r in out if r.stabilised), key=lambda r: r.gamma_grid)
+        for k, r in enumerate(ranked[:keep]):
+            if k and over_budget():
+                break
             e0 = problem.evaluations
             r.x = minimise(problem, r.x, max_iter=max_iter)
             r.gamma_grid = problem.value(S.to_theta(r.x))

@@ -171,7 +171,7 @@ def design(rig, bias_a: float, *, name: str, starts: int = 4, seed: int = 1,
     """A structured multi-speed H-infinity design at one bias current (see the module docstring).
 
     ``gamma_speeds_rpm`` replaces the 300 speeds of ``Gamma(Omega)`` (for quick looks and tests).
-    ``time_budget_s``: no new round (and no repeated optimisation) starts after this wall time; the
+    ``time_budget_s``: no new start, round or repeated optimisation begins after this wall time; the
     design then finishes with the exact-norm check (``stop_reason`` says so).
     """
     def over_budget():
@@ -210,12 +210,15 @@ def design(rig, bias_a: float, *, name: str, starts: int = 4, seed: int = 1,
     for rnd in range(1, max_rounds + 1):
         log(f"round {rnd}: G at {_fmt(sets['G'])} rpm, S at {_fmt(sets['S'])} rpm")
         if x_best is None:
-            res = O.run_starts(problem, start_list, progress=on_start, max_iter=max_iter)
+            res = O.run_starts(problem, start_list, progress=on_start, max_iter=max_iter, over_budget=over_budget)
             start_summary = [{"label": r.label, "stabilised": r.stabilised,
                               "gamma": r.gamma_grid if np.isfinite(r.gamma_grid) else None,
                               "gamma_short_pass": r.gamma_screen if np.isfinite(r.gamma_screen) else None,
-                              "minimised": r.refined, "evaluations": r.evaluations} for r in res]
+                              "minimised": r.refined, "skipped_time_budget": r.skipped,
+                              "evaluations": r.evaluations} for r in res]
             ok = [r for r in res if r.stabilised]
+            if any(r.skipped for r in res):
+                log(f"  time budget of {time_budget_s:.0f} s used: {sum(r.skipped for r in res)} starts skipped")
             if not ok:
                 stop = "no start could be stabilised"
                 log(f"  {stop}")
@@ -304,7 +307,7 @@ def _finish(pm, problem: Problem, x, st, max_polish: int, max_iter: int, over_bu
         if polish == max_polish or over_budget():
             break
         log("  polishing")
-        x = O.minimise(problem, x, max_iter=max_iter)
+        x = O.schedule_pass(problem, x, max_iter, O.POLISH_SCHEDULE)
     return x, exact, confirmed, tust
 
 

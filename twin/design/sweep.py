@@ -19,16 +19,27 @@ def bias_tag(bias_a: float) -> str:
     return "opt_ib_" + text.replace(".", "p")
 
 
-def design_key(rig_text: str, bias_a: float, starts: int, seed: int) -> str:
-    """Cache key of one design task: its inputs and the source of the design package (a changed method reruns)."""
-    h = hashlib.sha256(rig_text.encode())
-    h.update(f"{bias_a:.6f}|{starts}|{seed}".encode())
+def _source_digest() -> bytes:
+    h = hashlib.sha256()
     for src in sorted(Path(__file__).parent.glob("*.py")):
         h.update(src.read_bytes())
+    return h.digest()
+
+
+#: the design package's source as imported (a worker's key stays that of the code it runs)
+SOURCE_DIGEST = _source_digest()
+
+
+def design_key(rig_text: str, bias_a: float, starts: int, seed: int, max_minutes: float | None = None) -> str:
+    """Cache key of one design task: its inputs and the source of the design package (a changed method reruns)."""
+    h = hashlib.sha256(rig_text.encode())
+    h.update(f"{bias_a:.6f}|{starts}|{seed}|{max_minutes}".encode())
+    h.update(SOURCE_DIGEST)
     return h.hexdigest()[:16]
 
 
-def design_task(rig_path: str, bias_a: float, out_dir: str, starts: int, seed: int) -> dict:
+def design_task(rig_path: str, bias_a: float, out_dir: str, starts: int, seed: int,
+                max_minutes: float | None = None) -> dict:
     """One design, written to ``out_dir``; returns the record (runs on a worker)."""
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     from twin.design.procedure import design
@@ -38,8 +49,9 @@ def design_task(rig_path: str, bias_a: float, out_dir: str, starts: int, seed: i
     name = bias_tag(bias_a)
     with open(Path(out_dir, f"{name}.log"), "w") as fh:
         r = design(rig, bias_a, name=name, starts=starts, seed=seed,
-                   log=lambda *m: (fh.write(" ".join(str(v) for v in m) + "\n"), fh.flush()))
-    write_design(r, Path(out_dir), rig_source=rig_path, extra={"cache_key": design_key(rig.text, bias_a, starts, seed)})
+                   time_budget_s=None if max_minutes is None else 60.0 * max_minutes, log=lambda *m: (fh.write(" ".join(str(v) for v in m) + "\n"), fh.flush()))
+    write_design(r, Path(out_dir), rig_source=rig_path,
+                 extra={"cache_key": design_key(rig.text, bias_a, starts, seed, max_minutes)})
     d = json.loads(Path(out_dir, f"{name}.design.json").read_text())
     return {k: d.get(k) for k in ("bias_current_a", "gamma", "gamma_exact", "feasible", "Gamma_max", "Gamma_min",
                                   "wall_time_s", "cache_key")}
