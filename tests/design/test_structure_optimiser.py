@@ -9,7 +9,7 @@ from firmware_model.params import build_registers, load_params
 from twin.closedloop import controller, frequency_response
 from twin.design import optimize as O
 from twin.design import structure as S
-from twin.design.objective import Problem
+from twin.design.objective import Problem, sigma_max, top_singular_vectors
 from twin.design.plant import PlantModel
 from twin.design.procedure import pid_start
 
@@ -95,8 +95,13 @@ def problem(plant_43):
     return _problem(plant_43)
 
 
-def test_objective_gradient_matches_finite_differences(problem):
+@pytest.mark.parametrize("firmware", [False, True], ids=["continuous", "with-tustin-loops"])
+def test_objective_gradient_matches_finite_differences(problem, firmware):
     pr, theta = problem
+    if firmware:
+        pr.include_firmware_controller(25e-6)
+        assert {s.dt_s for s in pr.systems} == {None, 25e-6}
+        assert all(s.freqs_hz.max() < 20e3 for s in pr.systems if s.dt_s)
     x = S.to_x(theta)
     f, g = pr.smooth(x, 30.0)
     for i in (0, 2, 7, 11, 16, 19):
@@ -105,6 +110,38 @@ def test_objective_gradient_matches_finite_differences(problem):
         xp[i] += h
         xm[i] -= h
         assert g[i] == pytest.approx((pr.smooth(xp, 30.0)[0] - pr.smooth(xm, 30.0)[0]) / (2 * h), rel=1e-4, abs=1e-6)
+
+
+def test_largest_singular_value_and_vectors_equal_numpys_svd():
+    rng = np.random.default_rng(3)
+    H = rng.normal(size=(40, 18, 20)) + 1j * rng.normal(size=(40, 18, 20))
+    H[:5, :, :] = 0.0
+    for k in range(5):             # a double largest singular value, as x/y symmetry gives at standstill
+        U, _ = np.linalg.qr(rng.normal(size=(18, 18)) + 1j * rng.normal(size=(18, 18)))
+        V, _ = np.linalg.qr(rng.normal(size=(20, 20)) + 1j * rng.normal(size=(20, 20)))
+        H[k] = (U[:, :18] * np.r_[3.0, 3.0, np.linspace(2, 0.1, 16)]) @ V[:, :18].conj().T
+    sv = np.linalg.svd(H, compute_uv=False)
+    sig = sigma_max(H)
+    np.testing.assert_allclose(sig, sv[:, 0], rtol=1e-12)
+    np.testing.assert_allclose(sigma_max(H.conj().transpose(0, 2, 1)), sv[:, 0], rtol=1e-12)
+    u, v = top_singular_vectors(H, sig)
+    np.testing.assert_allclose(np.linalg.norm(u, axis=1), 1.0, rtol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(v, axis=1), 1.0, rtol=1e-9)
+    np.testing.assert_allclose(np.einsum("kzw,kw->kz", H, v), sig[:, None] * u, atol=1e-9 * sig.max())
+
+
+def test_screened_smooth_maximum_equals_the_full_log_sum_exp(problem):
+    """Points left out by the Frobenius bound change the smoothed maximum by < 3e-4 relatively."""
+    pr, theta = problem
+    x = S.to_x(theta)
+    for c in (20.0, 500.0):
+        p = c / pr.value(theta)
+        f, _ = pr.smooth(x, p)
+        sig = np.concatenate([b.values(theta, pr.st)[0] for b in pr.batches])
+        m = sig.max()
+        full = m + np.log(np.exp(p * (sig - m)).sum()) / p
+        assert f == pytest.approx(full, rel=3e-4)
+        assert f >= m
 
 
 def test_optimiser_lowers_gamma_honours_bounds_and_is_deterministic(problem, plant_43):
