@@ -38,3 +38,30 @@ def test_an_optimised_set_levitates_the_twin_with_the_fixed_point_controller(tmp
         assert v < 0.25 * s["limits_m"][loc], loc
     assert max(s["max_abs_control_current_a"].values()) < 2.4
     assert all(v == 0 for v in s["touchdown_contacts"].values())
+
+
+def test_gamma_curve_agrees_with_exact_norms_of_the_state_space_loops():
+    """``Gamma(Omega)``'s grid norms (twin/design/gamma.py) against SLICOT's exact norms of the LFTs.
+
+    ``G_zw`` and each ``W_S S_ii`` are built as python-control ``StateSpace`` (Eq. 10 and
+    Fig. 11A) and their H-infinity norms computed by AB13DD; the grid plus its local
+    refinement may fall short of the exact peak by its spacing, never exceed it.
+    """
+    from twin.design import structure as S
+    from twin.design.gamma import gamma_curve
+    from twin.design.lft import hinf_norm, lft
+    from twin.design.plant import N_W, N_Z, PlantModel, sensitivity_plant, weighted_plant
+    ps = load_params(ROOT / "firmware_model" / "params" / "opt_ib_4p3.toml")
+    theta, st = S.from_params(ps)
+    pm = PlantModel(load_rig(ROOT / "scenarios" / "rigs" / "reference.toml"), ps.bias_current_a)
+    speeds = [0.0, 18_000.0]
+    curve = gamma_curve(pm, theta, st, speeds)
+    K = S.controller_ss(theta, st)
+    for k, rpm in enumerate(speeds):
+        om = rpm * np.pi / 30
+        g_exact = hinf_norm(lft(weighted_plant(pm, om), K, N_W, N_Z))[0]
+        assert g_exact * (1 - 5e-3) <= curve.G_norm[k] <= g_exact * (1 + 1e-6)
+        WS = lft(sensitivity_plant(pm, om), K, 4, 4)
+        for i in (0, 2):
+            s_exact = hinf_norm(WS[i, i])[0]
+            assert s_exact * (1 - 5e-3) <= curve.S_weighted_channels[k, i] <= s_exact * (1 + 1e-6)

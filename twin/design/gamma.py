@@ -16,7 +16,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from twin.design import structure as S
-from twin.design.objective import RPM, STABILITY_MARGIN, design_grid, resonance_points, sigma_max
+from twin.design import weights as W
+from twin.design.objective import RPM, STABILITY_MARGIN, Batch, System, design_grid, resonance_points
 from twin.design.lft import eigenvalues, loop_matrix
 from twin.design.plant import PlantModel
 
@@ -47,12 +48,9 @@ class GammaCurve:
 def _norms(pm, rpm, f, theta, st):
     """``sigma_max(G_zw)`` (nf,) and ``|W_S S_ii|`` (nf, 4) at the frequencies ``f`` (one plant evaluation)."""
     fb = pm.frequency_response(rpm * RPM, f)
-    K = S.controller_response(theta, st, fb.s)
-    Q = np.linalg.inv(np.eye(8)[None] - fb.P_yu @ K)
-    G = fb.P_zw + fb.P_zu @ (K @ (Q @ fb.P_yw))
-    ws = np.abs(pm.sensitivity_response(fb.P_yu, fb.s).P_zw[:, 0, 0])
-    sii = np.abs(np.einsum("kii->ki", Q[:, :4, :4])) * ws[:, None]
-    return sigma_max(G), sii
+    sig, (_, Q, _, _) = Batch([System("G", rpm, np.asarray(f, float), fb)]).values(theta, st)
+    ws = np.abs(W.w_sensitivity(pm.spec).at(fb.s))
+    return sig, np.abs(np.einsum("kii->ki", Q[:, :4, :4])) * ws[:, None]
 
 
 def _peaks(pm, rpm, theta, st, extra):

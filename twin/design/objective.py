@@ -88,7 +88,7 @@ def system_blocks(pm: PlantModel, kind: str, speed_rpm: float, freqs_hz: np.ndar
     return fb if kind == "G" else pm.sensitivity_response(fb.P_yu, fb.s)
 
 
-class _Batch:
+class Batch:
     """All systems of one kind and controller realisation stacked along the frequency axis."""
 
     def __init__(self, systems: list[System]):
@@ -210,7 +210,7 @@ class Problem:
         groups = {}
         for sys in self.systems:
             groups.setdefault((sys.kind, sys.dt_s), []).append(sys)
-        self.batches = [_Batch(g) for g in groups.values()]
+        self.batches = [Batch(g) for g in groups.values()]
         self.systems = [sys for g in groups.values() for sys in g]
 
     def include_firmware_controller(self, dt_s: float | None) -> None:

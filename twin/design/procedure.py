@@ -37,7 +37,7 @@ from twin.design import optimize as O
 from twin.design import structure as S
 from twin.design.gamma import SPEEDS_RPM, GammaCurve, gamma_curve
 from twin.design.lft import hinf_norm, lft
-from twin.design.objective import F_MIN_HZ, RPM, Problem, System, _Batch, system_blocks
+from twin.design.objective import F_MIN_HZ, RPM, Problem, System, Batch, system_blocks
 from twin.design.plant import N_W, N_Z, PlantModel, sensitivity_plant, weighted_plant
 
 FLATNESS = 1.01
@@ -142,7 +142,7 @@ def tustin_check(pm: PlantModel, problem: Problem, theta, st) -> dict:
             j = int(np.searchsorted(sys.freqs_hz, f))
             lo, hi = sys.freqs_hz[max(j - 1, 0)], sys.freqs_hz[min(j + 1, len(sys.freqs_hz) - 1)]
             fine = np.geomspace(max(lo, F_MIN_HZ), hi, 33)
-            b = _Batch([System(sys.kind, sys.speed_rpm, fine, system_blocks(pm, sys.kind, sys.speed_rpm, fine), tick)])
+            b = Batch([System(sys.kind, sys.speed_rpm, fine, system_blocks(pm, sys.kind, sys.speed_rpm, fine), tick)])
             g = max(g, float(b.values(theta, st)[0].max()))
         key = "continuous" if sys.dt_s is None else "tustin"
         vals[key] = max(vals[key], g)
