@@ -18,11 +18,16 @@
 4. The final gamma is the exact H-infinity norm of every included closed loop
    (:func:`twin.design.lft.hinf_norm`); where it exceeds the grid value by more than
    0.1 %, its peak frequency joins that system's grid and the design is polished again
-   (three times at most; ``exact_confirmed`` says whether the last check agreed within
-   0.1 % without adding points).
-5. The firmware's own controller: ``Gamma`` at the design speeds with the Tustin
+   (the sharp stages only; three times at most; ``exact_confirmed`` says whether the last
+   check agreed within 0.1 % without adding points).
+5. The firmware's own controller: the largest norm over the design systems with its Tustin
    realisation (:func:`twin.design.structure.controller_response` with ``dt_s``, below the
-   20 kHz Nyquist frequency) is reported beside the continuous one.
+   20 kHz Nyquist frequency, refined around each peak) is compared with the continuous
+   one (:func:`tustin_check`). Where they differ by more than 0.5 %, the Tustin loops join
+   Eq. 22 beside the continuous ones and the design is polished, so gamma bounds both
+   (``tustin.in_objective``). The exact algorithm needs a rational transfer function, so
+   it confirms the continuous loops; the Tustin loops (``K(e^{j w T})``) are confirmed on
+   the refined grid.
 """
 from __future__ import annotations
 
