@@ -12,11 +12,11 @@ from firmware_model.params import load_params
 from twin.calibrate.evaluate import Evaluator
 from twin.calibrate.fit import calibrate
 from twin.calibrate.model import Setup, get_value, set_value
-from twin.calibrate.response import unbalance_response
 from twin.calibrate.targets import load_calibration
 from twin.calibrate.write import rig_text
 from twin.errors import InputError
 from twin.rig import load_rig
+from twin.unbalance_response import unbalance_response
 
 ROOT = Path(__file__).resolve().parents[1]
 RIG = ROOT / "scenarios" / "rigs" / "reference.toml"
@@ -164,7 +164,7 @@ def test_unbalance_response_matches_a_direct_solve(reference):
             f[2 * p] = u.unbalance_kg_m * w ** 2 * np.exp(1j * u.phase_rad)
             f[2 * p + 1] = -1j * f[2 * p]
         x, y = H @ f
-        assert r["specimen"][k] == pytest.approx(abs(x + 1j * y) / 2, rel=1e-6)
+        assert r["specimen"]["amplitude_m"][k] == pytest.approx(abs(x + 1j * y) / 2, rel=1e-6)
 
 
 def test_rig_writer_changes_only_the_calibrated_lines(tmp_path, reference):

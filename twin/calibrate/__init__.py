@@ -6,10 +6,11 @@ Modules, in the order a calibration uses them:
   and priors, targets with value, tolerance, weight and source), validated;
 * :mod:`~twin.calibrate.model`: the :class:`~twin.calibrate.model.Setup`
   (rig + low/high-speed controller sets) and how a named tunable changes it;
-* :mod:`~twin.calibrate.response`: the linear closed loop's steady-state
-  unbalance response over speed as influence coefficients per unbalance plane;
 * :mod:`~twin.calibrate.evaluate`: the model value of every target quantity
-  (sensitivity peaks, 1x peaks, amplitudes, ratios, prominences) and stability;
+  (sensitivity peaks, 1x peaks, amplitudes, ratios, prominences) and stability,
+  the 1x ones from the linear closed loop's steady-state unbalance response as
+  influence coefficients per unbalance plane (:mod:`twin.unbalance_response`,
+  shared with the run-up check and the tests of the simulator);
 * :mod:`~twin.calibrate.fit`: ``scipy.optimize.least_squares`` over the
   tunables (phases first from several starts, then everything);
 * :mod:`~twin.calibrate.write`, :mod:`~twin.calibrate.report`,

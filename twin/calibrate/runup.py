@@ -3,20 +3,19 @@
 The simulator demodulates the forward 1x orbit at the upper and lower
 sensors and the specimen per 50 rpm bin (:func:`twin.sim.runner.synchronous_response`);
 the linear prediction is the closed loop's steady-state unbalance response
-(:mod:`twin.calibrate.response`) with the scenario's controller schedule
-(speed switches only). They differ by what the linear model leaves out:
-the ramp (a 300 s run-up passes a damped critical quasi-statically, but not
+(:mod:`twin.unbalance_response`) with the scenario's controller schedule
+(:func:`~twin.unbalance_response.scenario_schedule`). They differ by what the
+linear model leaves out: the ramp (a 300 s run-up passes a damped critical quasi-statically, but not
 exactly), the fixed-point controller and PWM, the nonlinear AMB force, noise
 and runout, and the static residual vectors of the reduction.
 """
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
 
-from twin.calibrate.response import unbalance_response
+from twin.unbalance_response import scenario_schedule, unbalance_response
 
 #: the simulator's 1x signals, in its order
 SIM_LOCATIONS = ("upper_sensor", "lower_sensor", "specimen")
@@ -44,7 +43,6 @@ def compare(scenario_path: str | Path, *, rig=None, controllers: dict | None = N
     """
     import dataclasses as dc
 
-    from firmware_model.params import load_params
     from twin.rig import load_rig
     from twin.scenario import load_scenario
     from twin.sim.runner import simulate
@@ -59,25 +57,16 @@ def compare(scenario_path: str | Path, *, rig=None, controllers: dict | None = N
     scn = dc.replace(scn, log="off", controller=use(scn.controller),
                      switches=tuple(dc.replace(sw, controller=use(sw.controller)) for sw in scn.switches))
     res = simulate(scn, rig=rig, progress=progress)
-    sets = [(0.0, load_params(scn.controller))]
-    for sw in scn.switches:
-        if sw.at_speed_rad_s is not None:
-            sets.append((sw.at_speed_rad_s * 30 / math.pi, load_params(sw.controller)))
-    sets.sort(key=lambda p: p[0])
-
-    def schedule(rpm):
-        return [ps for s, ps in sets if rpm >= s][-1]
-
     speeds = res.sync_rpm
-    lin = unbalance_response(rig, schedule, speeds)
+    lin = unbalance_response(rig, scenario_schedule(scn), speeds)
     out = {"scenario": str(scenario_path), "speeds_rpm": speeds.tolist(), "simulated_m": {}, "linear_m": {},
            "peaks": [], "summary": res.summary}
     for i, loc in enumerate(SIM_LOCATIONS):
         out["simulated_m"][loc] = res.sync_amp_m[i].tolist()
-        out["linear_m"][loc] = lin[loc].tolist()
+        out["linear_m"][loc] = lin[loc]["amplitude_m"].tolist()
         for lo, hi in bands_rpm:
             s_rpm, s_a = _peak(speeds, res.sync_amp_m[i], lo, hi)
-            l_rpm, l_a = _peak(speeds, lin[loc], lo, hi)
+            l_rpm, l_a = _peak(speeds, lin[loc]["amplitude_m"], lo, hi)
             out["peaks"].append({"location": loc, "band_rpm": [lo, hi], "simulated_rpm": s_rpm,
                                  "simulated_um": s_a * 1e6, "linear_rpm": l_rpm, "linear_um": l_a * 1e6})
     return out

@@ -28,6 +28,11 @@ A calibration file is hand-written TOML (``scenarios/calibration/*.toml``)::
     weight = 1.0                 # optional
     source = "paper Section 2.4, Fig. 7A: first critical speed passed at 1300 rpm"
 
+Locations (``location``, ``over``, ``peak_of``) are those of
+:data:`twin.unbalance_response.LOCATIONS` (the run summary's names plus
+``current_upper``, ``current_lower``); the rig's ``touchdown_upper`` and
+``touchdown_lower`` are accepted for ``tdb_upper`` and ``tdb_lower``.
+
 Every key is checked before anything is computed; a bad file raises
 :class:`twin.errors.InputError` naming the file, the key and the allowed range.
 """
@@ -37,9 +42,9 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
-from twin.calibrate.response import LOCATIONS
 from twin.errors import InputError
 from twin.tomlread import Table, load_toml
+from twin.unbalance_response import LOCATION_ALIASES, LOCATIONS
 
 #: quantity -> (required keys besides the common ones, unit shown in tables)
 QUANTITIES = {
@@ -150,7 +155,8 @@ def _read_target(t: Table, max_rpm: float) -> Target:
     kw = {}
     for key in QUANTITIES[quantity][0]:
         if key in ("location", "over", "peak_of"):
-            kw[key] = t.string(key, choices=LOCATIONS)
+            loc = t.string(key, choices=LOCATIONS + tuple(LOCATION_ALIASES))
+            kw[key] = LOCATION_ALIASES.get(loc, loc)
         elif key == "range_rpm":
             kw[key] = _range(t, key, max_rpm)
         elif key == "speed_rpm":
