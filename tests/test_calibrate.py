@@ -16,7 +16,6 @@ from twin.calibrate.targets import load_calibration
 from twin.calibrate.write import rig_text
 from twin.errors import InputError
 from twin.rig import load_rig
-from twin.unbalance_response import unbalance_response
 
 ROOT = Path(__file__).resolve().parents[1]
 RIG = ROOT / "scenarios" / "rigs" / "reference.toml"
@@ -84,6 +83,13 @@ def test_bad_targets_file_names_file_key_and_range(tmp_path, edit, key, words):
     assert str(p) in msg and key in msg and words in msg, msg
 
 
+def test_touchdown_locations_take_the_rigs_name_or_the_run_summarys(tmp_path):
+    """``touchdown_upper`` (the rig's name) and ``tdb_upper`` (the run summary's) are one location."""
+    for name in ("touchdown_upper", "tdb_upper"):
+        p = _write(tmp_path, HEAD + TUNABLE + TARGET.replace('location = "specimen"', f'location = "{name}"'))
+        assert load_calibration(p).targets[0].location == "tdb_upper"
+
+
 def test_missing_controller_file_is_named(tmp_path):
     p = _write(tmp_path, HEAD.replace("pid_runup_low_speed.toml", "nope.toml") + TUNABLE + TARGET)
     with pytest.raises(InputError, match="controller_low.*not found"):
@@ -145,26 +151,6 @@ def test_calibrated_reference_rig_meets_its_targets(reference):
     unmet = [(t.name, round(m, 3), t.wanted()) for t, m in zip(cal.targets, metrics) if not t.met(m)]
     assert not unmet, unmet
     assert max(resp.max_real_pole.values()) < 0
-
-
-def test_unbalance_response_matches_a_direct_solve(reference):
-    """Influence coefficients x unbalances = the closed loop's response to the summed rotating forces."""
-    from twin.closedloop import closed_loop, frequency_response
-    setup, _ = reference
-    rig = setup.rig
-    r = unbalance_response(rig, setup.controller_at, [1500.0, 12000.0])
-    for k, rpm in enumerate((1500.0, 12000.0)):
-        w = rpm * math.pi / 30
-        cl = closed_loop(rig, setup.controller_at(rpm), speed_rad_s=w)
-        ins = [cl.input_labels.index(f"f_un[{i}]") for i in range(8)]
-        outs = [cl.output_labels.index(f"dq[{i}]") for i in (8, 9)]  # specimen x, y
-        H = frequency_response(cl, [w / (2 * math.pi)], outs, ins)[:, :, 0]
-        f = np.zeros(8, complex)
-        for p, u in enumerate(rig.rotor.unbalances):
-            f[2 * p] = u.unbalance_kg_m * w ** 2 * np.exp(1j * u.phase_rad)
-            f[2 * p + 1] = -1j * f[2 * p]
-        x, y = H @ f
-        assert r["specimen"]["amplitude_m"][k] == pytest.approx(abs(x + 1j * y) / 2, rel=1e-6)
 
 
 def test_rig_writer_changes_only_the_calibrated_lines(tmp_path, reference):

@@ -9,7 +9,8 @@ from twin.closedloop import closed_loop, frequency_response
 from twin.linear import plant
 from twin.rig import load_rig
 from twin.scenario import load_scenario
-from twin.unbalance_response import peak_speed_rpm, scenario_schedule, unbalance_forces, unbalance_response
+from twin.unbalance_response import (CURRENTS, DEFLECTIONS, LOCATION_ALIASES, LOCATIONS, loop_at_bias, peak_speed_rpm,
+                                     scenario_schedule, unbalance_forces, unbalance_response)
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -20,22 +21,53 @@ def rig():
 
 
 def test_matches_python_control_evaluation_of_the_closed_loop_built_at_that_speed(rig):
-    """The affine-in-speed evaluation equals python-control's ``C (sI - A)^-1 B`` of a loop built per speed.
+    """The affine-in-speed, balanced evaluation equals python-control's ``C (sI - A)^-1 B`` of a loop built per speed.
 
-    ``dq[8], dq[9]`` are the specimen's x and y; the forcing is the rig's
-    unbalance as the phasors of :func:`unbalance_forces`.
+    With the run-up's schedule (7.6 A set below 6,000 rpm, 4.3 A above):
+    ``dq[8], dq[9]`` are the specimen's x and y, ``dq[0], dq[1]`` the upper
+    touchdown bearing's, ``i_c`` the control currents; the forcing is the
+    rig's unbalance as the phasors of :func:`unbalance_forces`.
     """
-    ps = load_params(ROOT / "firmware_model" / "params" / "pid_runup_high_speed.toml")
-    speeds = np.array([1700.0, 12000.0])
-    r = unbalance_response(rig, ps, speeds)
+    sched = scenario_schedule(load_scenario(ROOT / "scenarios" / "runup_0_30k.toml"))
+    speeds = np.array([1500.0, 1700.0, 12000.0])
+    r = unbalance_response(rig, sched, speeds)
+    outputs = {"specimen": ("dq[8]", "dq[9]"), "tdb_upper": ("dq[0]", "dq[1]"),
+               "current_upper": ("i_c[0]", "i_c[1]"), "current_lower": ("i_c[2]", "i_c[3]")}
     for k, rpm in enumerate(speeds):
         w = rpm * np.pi / 30
+        ps = sched(rpm)
         cl = closed_loop(rig, ps, speed_rad_s=w, plant_sys=plant(rig, speed_rad_s=w, bias_current_a=ps.bias_current_a))
-        rows = [cl.output_labels.index(f"dq[{i}]") for i in (8, 9)]
         cols = [cl.input_labels.index(f"f_un[{i}]") for i in range(8)]
-        H = frequency_response(cl, [rpm / 60], rows, cols)[:, :, 0]   # balanced: cl(s) loses digits here
-        ref = H @ unbalance_forces(rig, w)
-        np.testing.assert_allclose([r["specimen"]["x"][k], r["specimen"]["y"][k]], ref, rtol=1e-5)
+        for loc, (ox, oy) in outputs.items():
+            rows = [cl.output_labels.index(ox), cl.output_labels.index(oy)]
+            H = frequency_response(cl, [rpm / 60], rows, cols)[:, :, 0]   # balanced: cl(s) loses digits here
+            x, y = H @ unbalance_forces(rig, w)
+            np.testing.assert_allclose([r[loc]["x"][k], r[loc]["y"][k]], [x, y], rtol=1e-5, err_msg=loc)
+            np.testing.assert_allclose(r[loc]["forward"][k], (x + 1j * y) / 2, rtol=1e-5, err_msg=loc)
+    assert np.all(r["current_upper"]["amplitude_a"] > 0) and "amplitude_m" not in r["current_upper"]
+
+
+def test_closed_loop_is_affine_in_speed_through_the_gyroscopic_block(rig):
+    """``A0 + Omega Ag`` of :func:`loop_at_bias` is the closed loop python-control builds at ``Omega``.
+
+    ``Ag`` is only the mechanics' ``-M^-1 G``: a speed dependence anywhere
+    else in the plant or the controller would show here.
+    """
+    ps = load_params(ROOT / "firmware_model" / "params" / "pid_runup_high_speed.toml")
+    lp = loop_at_bias(rig, ps)
+    for rpm in (3000.0, 30000.0):
+        w = rpm * np.pi / 30
+        dA = closed_loop(rig, ps, speed_rad_s=w).A - lp.A0   # entries of A reach 3e10 1/s: compare the change
+        assert np.abs(dA).max() > 100.0                     # the gyroscopic terms are there (310 1/s at 3,000 rpm)
+        np.testing.assert_allclose(w * lp.Ag, dA, rtol=1e-9, atol=1e-9)
+
+
+def test_location_names_are_the_run_summarys():
+    """The deflections carry the run summary's names (``synchronous_response_m``); aliases map onto them."""
+    from twin.sim.model import SYNC_LOCATIONS
+    assert tuple(DEFLECTIONS) == SYNC_LOCATIONS
+    assert set(LOCATIONS) == set(SYNC_LOCATIONS) | set(CURRENTS)
+    assert all(DEFLECTIONS[name] == alias for alias, name in LOCATION_ALIASES.items())
 
 
 def test_isotropic_rig_whirls_forward_only_and_the_schedule_switches_the_bias(rig):
