@@ -42,8 +42,8 @@ def test_matches_python_control_evaluation_of_the_closed_loop_built_at_that_spee
             rows = [cl.output_labels.index(ox), cl.output_labels.index(oy)]
             H = frequency_response(cl, [rpm / 60], rows, cols)[:, :, 0]   # balanced: cl(s) loses digits here
             x, y = H @ unbalance_forces(rig, w)
-            np.testing.assert_allclose([r[loc]["x"][k], r[loc]["y"][k]], [x, y], rtol=1e-5, err_msg=loc)
-            np.testing.assert_allclose(r[loc]["forward"][k], (x + 1j * y) / 2, rtol=1e-5, err_msg=loc)
+            np.testing.assert_allclose([r[loc]["x"][k], r[loc]["y"][k]], [x, y], rtol=1e-9, err_msg=loc)
+            np.testing.assert_allclose(r[loc]["forward"][k], (x + 1j * y) / 2, rtol=1e-9, err_msg=loc)
     assert np.all(r["current_upper"]["amplitude_a"] > 0) and "amplitude_m" not in r["current_upper"]
 
 

@@ -5,9 +5,10 @@ sensors and the specimen per 50 rpm bin (:func:`twin.sim.runner.synchronous_resp
 the linear prediction is the closed loop's steady-state unbalance response
 (:mod:`twin.unbalance_response`) with the scenario's controller schedule
 (:func:`~twin.unbalance_response.scenario_schedule`). They differ by what the
-linear model leaves out: the ramp (a 300 s run-up passes a damped critical quasi-statically, but not
-exactly), the fixed-point controller and PWM, the nonlinear AMB force, noise
-and runout, and the static residual vectors of the reduction.
+linear model leaves out: the ramp (a 300 s run-up passes a damped critical
+quasi-statically, but not exactly), the fixed-point controller and PWM, the
+nonlinear AMB force, noise and runout, and the static residual vectors of the
+reduction.
 """
 from __future__ import annotations
 
