@@ -114,6 +114,9 @@ def plot_sweep(bias, gamma, feasible, path: Path, *, title: str = "") -> None:
     ax.plot(b[ok], g[ok], "o", color="C2", ms=4, label="permissible (Gamma_max <= 1)")
     ax.plot(b[~ok], g[~ok], "x", color="C3", ms=5, label="not permissible")
     ax.axhline(1.0, color="k", lw=0.8, ls="--")
+    fin = g[np.isfinite(g)]
+    if len(fin) and fin.max() > 5.0 * max(fin.min(), 1e-12):
+        ax.set_yscale("log")          # the lowest biases are orders of magnitude off: keep the minimum readable
     ax.set_xlabel("bias current I_B (A)")
     ax.set_ylabel("gamma")
     ax.grid(True, alpha=0.3)
