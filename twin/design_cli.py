@@ -13,7 +13,9 @@ from twin import checks
 from twin.errors import InputError
 
 USAGE = """twin design RIG --bias-a A --out DIR [--name N] [--starts 4] [--seed 1] [--start PARAMS] [--single-speed-rpm R]
+                  [--resume DESIGN_JSON] [--max-minutes M] [--overwrite]
        twin design sweep RIG --bias-a FROM:TO:STEP|A,B,.. --out DIR [--scheduler ADDRESS] [--workers N] [--starts 4] [--seed 1]
+                  [--max-minutes M] [--collect]
        twin design bench [RIG]"""
 
 
@@ -74,12 +76,15 @@ def _cmd_design(argv: list[str]) -> int:
     p.add_argument("--bias-a", required=True)
     p.add_argument("--out", required=True)
     p.add_argument("--name")
-    p.add_argument("--starts", type=checks.nonnegative_int, default=4, help="random starts besides the PID (default 4)")
+    p.add_argument("--starts", type=checks.nonnegative_int,
+                   help="random starts besides the PID (default 4; 0 with --resume)")
     p.add_argument("--seed", type=checks.seed, default=1)
     p.add_argument("--overwrite", action="store_true", help="replace existing outputs of the same name")
     p.add_argument("--start", help="parameter file to start from instead of the scaled run-up PID")
     p.add_argument("--single-speed-rpm", type=float, help="design for G_zw at this one speed only (paper Fig. 10B)")
     p.add_argument("--max-minutes", type=checks.positive_float, help="start no new round after this wall time")
+    p.add_argument("--resume", metavar="DESIGN_JSON",
+                   help="continue an earlier design (its N.design.json): its parameters and design speeds")
     a = p.parse_args(argv)
     from firmware_model.params import load_params
     from twin.design.procedure import design
@@ -90,20 +95,47 @@ def _cmd_design(argv: list[str]) -> int:
         raise InputError("command line", "--single-speed-rpm", f"{a.single_speed_rpm!r} outside 0 .. 40,000 rpm")
     rig = _design_rig(a.rig)
     start = load_params(a.start) if a.start else None
+    speeds = None
+    if a.resume:
+        if a.start or a.single_speed_rpm is not None:
+            raise InputError("command line", "--resume", "cannot be combined with --start or --single-speed-rpm")
+        start, speeds = _resumed(a.resume, bias)
+    starts = a.starts if a.starts is not None else (0 if a.resume else 4)
     name = checks.check_file_stem(a.name or bias_tag(bias), "command line", "--name")
     out = checks.check_output_dir(a.out, "--out")
     checks.check_new_outputs([out / f"{name}{ext}" for ext in (".toml", ".design.json", ".gamma.png")], "--out",
                              overwrite=a.overwrite)
     out.mkdir(parents=True, exist_ok=True)
-    r = design(rig, bias, name=name, starts=a.starts, seed=a.seed, start_params=start,
-               single_speed_rpm=a.single_speed_rpm, log=_progress(),
+    r = design(rig, bias, name=name, starts=starts, seed=a.seed, start_params=start,
+               single_speed_rpm=a.single_speed_rpm, log=_progress(), design_speeds=speeds,
                time_budget_s=None if a.max_minutes is None else 60 * a.max_minutes)
-    paths = write_design(r, out, rig_source=a.rig)
+    paths = write_design(r, out, rig_source=a.rig, extra={"resumed_from": a.resume} if a.resume else None)
     print(f"{name}: I_B {bias:g} A, gamma {r.gamma:.4f} (grid) / {r.gamma_exact:.4f} (exact), Gamma "
           f"{r.curve.Gamma_min:.4f} .. {r.curve.Gamma_max:.4f}, {'feasible' if r.feasible else 'not feasible'}, "
           f"{r.evaluations} evaluations, {r.wall_time_s:.0f} s")
     print("wrote " + ", ".join(str(v) for v in paths.values()))
     return 0
+
+
+def _resumed(path: str, bias: float):
+    """Parameters and design speeds of an earlier design's JSON, checked before anything runs."""
+    from twin.design import structure as S
+    d = checks.read_json(path, "--resume")
+    if not isinstance(d, dict) or not isinstance(d.get("parameters"), dict):
+        raise InputError(path, "parameters", "missing: not a design file written by `twin design`")
+    if d.get("bias_current_a") is None or abs(float(d["bias_current_a"]) - bias) > 1e-9:
+        raise InputError(path, "bias_current_a", f"{d.get('bias_current_a')!r} A, but --bias-a is {bias:g} A")
+    missing = [n for n in S.NAMES if not isinstance(d["parameters"].get(n), (int, float))]
+    if missing:
+        raise InputError(path, "parameters", f"missing or not a number: {', '.join(missing)}")
+    lp = d.get("current_lowpass_enabled", [True, True])
+    speeds = {k: d.get(f"design_speeds_{k}_rpm") for k in ("G", "S")}
+    for k, v in speeds.items():
+        if not isinstance(v, list) or not all(isinstance(x, (int, float)) and 0 <= x <= 40_000 for x in v):
+            raise InputError(path, f"design_speeds_{k}_rpm", "a list of speeds in 0 .. 40,000 rpm")
+    theta = np.array([float(d["parameters"][n]) for n in S.NAMES])
+    st = S.Structure(bias, (bool(lp[0]), bool(lp[1])))
+    return S.to_params(theta, st, name="resumed"), speeds
 
 
 def _cmd_sweep(argv: list[str]) -> int:

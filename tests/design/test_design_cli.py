@@ -25,6 +25,12 @@ PLAIN = str(ROOT / "scenarios" / "rigs" / "examples" / "plain_rotor.toml")
     (["design", "sweep", RIG, "--bias-a", "2.0:2.2:0.1", "--scheduler", "tcp://127.0.0.1:9"], "--scheduler",
      "no Dask scheduler answers"),
     (["gamma", PLAIN, str(ROOT / "firmware_model" / "params" / "pid_runup_high_speed.toml")], "[amb]", "needs"),
+    (["design", RIG, "--bias-a", "4.0", "--resume", str(ROOT / "docs" / "design" / "opt_ib_4p3.design.json")],
+     "bias_current_a", "but --bias-a is 4 A"),
+    (["design", RIG, "--bias-a", "4.3", "--resume", str(ROOT / "docs" / "design" / "sweep.json")],
+     "parameters", "not a design file"),
+    (["design", RIG, "--bias-a", "4.3", "--resume", str(ROOT / "docs" / "design" / "opt_ib_4p3.design.json"),
+      "--single-speed-rpm", "22500"], "--resume", "cannot be combined"),
 ])
 def test_bad_input_is_one_line_and_leaves_nothing(tmp_path, capsys, argv, key, words):
     out = tmp_path / "out"
@@ -56,3 +62,16 @@ def test_an_infeasible_bias_is_a_result_not_an_error(reference_rig, tmp_path):
         assert d["gamma_exact"] is None and d["stop_reason"] == "no start could be stabilised"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["opt_ib_0p8.design.json", "opt_ib_0p8.gamma.png",
                                                           "opt_ib_0p8.toml"]
+
+
+def test_resume_takes_the_earlier_designs_parameters_and_speed_sets():
+    from firmware_model.params import load_params
+    from twin.design import structure as S
+    from twin.design_cli import _resumed
+    path = ROOT / "docs" / "design" / "opt_ib_4p3.design.json"
+    d = json.loads(path.read_text())
+    ps, speeds = _resumed(str(path), 4.3)
+    assert speeds == {"G": d["design_speeds_G_rpm"], "S": d["design_speeds_S_rpm"]}
+    shipped, _ = S.from_params(load_params(ROOT / "docs" / "design" / "opt_ib_4p3.toml"))
+    theta, _ = S.from_params(ps)
+    np.testing.assert_allclose(theta, shipped, rtol=1e-6)

@@ -172,10 +172,13 @@ def _lowpass_choice(problem: Problem, x, st):
 def design(rig, bias_a: float, *, name: str, starts: int = 4, seed: int = 1,
            start_params: ParameterSet | None = None, single_speed_rpm: float | None = None,
            max_rounds: int = 6, max_iter: int = 40, max_polish: int = 3, gamma_speeds_rpm=None,
-           time_budget_s: float | None = None, log=print) -> DesignResult:
+           time_budget_s: float | None = None, design_speeds: dict | None = None,
+           log=print) -> DesignResult:
     """A structured multi-speed H-infinity design at one bias current (see the module docstring).
 
     ``gamma_speeds_rpm`` replaces the 300 speeds of ``Gamma(Omega)`` (for quick looks and tests).
+    ``design_speeds``: ``{"G": [...], "S": [...]}`` (rpm) to begin the speed-set iteration with,
+    e.g. those of an earlier design continued from its result (``twin design --resume``).
     ``time_budget_s``: no new start, round or repeated optimisation begins after this wall time; the
     design then finishes with the exact-norm check (``stop_reason`` says so).
     """
@@ -200,6 +203,8 @@ def design(rig, bias_a: float, *, name: str, starts: int = 4, seed: int = 1,
     ov = pm.spec.overshoot_speed_rpm
     if single_speed_rpm is not None:
         sets = {"G": [float(single_speed_rpm)], "S": []}
+    elif design_speeds is not None:
+        sets = {k: sorted(set(float(v) for v in design_speeds[k]) | {0.0, ov}) for k in ("G", "S")}
     else:
         sets = {"G": [0.0, ov], "S": [0.0, ov]}
     problem = Problem(pm, sets["G"], sets["S"], st, theta=theta0)

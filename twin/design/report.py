@@ -65,7 +65,8 @@ def write_design(result, out_dir: Path, *, rig_source: str, extra: dict | None =
     G = ", ".join(f"{v:,.0f}" for v in result.speeds_G_rpm)
     Sx = ", ".join(f"{v:,.0f}" for v in result.speeds_S_rpm)
     header = [f"Structured multi-speed H-infinity design (twin design, paper Section 3) on {rig_source}.",
-              f"I_B = {result.bias_current_a:g} A; gamma = {result.gamma_exact:.4f} (exact H-inf norm), "
+              f"I_B = {result.bias_current_a:g} A; gamma = {result.gamma_exact:.4f} (exact H-inf norm of the continuous "
+              f"loops), {result.tustin.get('tustin', float('nan')):.4f} with the firmware's Tustin controller (grid), "
               f"Gamma over 0-30,000 rpm {result.curve.Gamma_min:.4f} .. {result.curve.Gamma_max:.4f}; "
               f"{'feasible' if result.feasible else 'NOT feasible (Gamma_max > 1)'}.",
               f"Design speeds: G_zw at {{{G}}} rpm, W_S S at {{{Sx}}} rpm.",
