@@ -169,9 +169,10 @@ class Problem:
     """Eq. 22 for one bias current and the speed sets ``G`` and ``S`` (rpm)."""
 
     def __init__(self, pm: PlantModel, speeds_G_rpm, speeds_S_rpm, st: S.Structure,
-                 extra_hz: dict | None = None, theta: np.ndarray | None = None):
+                 extra_hz: dict | None = None, theta: np.ndarray | None = None,
+                 firmware_dt_s: float | None = None):
         self.pm, self.st = pm, st
-        self.firmware_dt_s = None
+        self.firmware_dt_s = firmware_dt_s
         self.extra = {} if extra_hz is None else {k: list(v) for k, v in extra_hz.items()}
         self.speeds = {"G": sorted(set(float(v) for v in speeds_G_rpm)),
                        "S": sorted(set(float(v) for v in speeds_S_rpm))}

@@ -13,9 +13,11 @@
    permissible controller: an infeasible bias is a result, not an error), or after
    ``max_rounds``. ``--single-speed-rpm`` designs for ``G_zw`` at one speed only (the
    paper's Fig. 10B example).
-3. A current low-pass whose cut-off ends above 10 kHz is switched off when that does not
-   raise gamma by more than 0.1 % (the paper's "the LP was turned off").
-4. The final gamma is the exact H-infinity norm of every included closed loop
+3. A current low-pass whose cut-off ends above 10 kHz is switched off at the end when that
+   does not raise gamma by more than 0.1 % (the paper's "the LP was turned off").
+4. The exact norms: every round ends with the checks of 4. and 5. before ``Gamma(Omega)``
+   decides, so the stop rule judges the controller that is shipped. Gamma is confirmed by
+   the exact H-infinity norm of every included closed loop
    (:func:`twin.design.lft.hinf_norm`); where it exceeds the grid value by more than
    0.1 %, its peak frequency joins that system's grid and the design is polished again
    (the sharp stages only; three times at most; ``exact_confirmed`` says whether the last
@@ -217,6 +219,8 @@ def design(rig, bias_a: float, *, name: str, starts: int = 4, seed: int = 1,
     rounds, start_summary = [], []
     x_best = None
     stop = ""
+    exact, confirmed, tust = [], False, {}
+    curve = None
     for rnd in range(1, max_rounds + 1):
         log(f"round {rnd}: G at {_fmt(sets['G'])} rpm, S at {_fmt(sets['S'])} rpm")
         if x_best is None:
@@ -239,6 +243,8 @@ def design(rig, bias_a: float, *, name: str, starts: int = 4, seed: int = 1,
             x_best = O.minimise(problem, x_best, max_iter=max_iter)
         if not over_budget():
             x_best = _continue(problem, x_best, max_iter, log)
+        if problem.stable(S.to_theta(x_best)):
+            x_best, exact, confirmed, tust = _finish(pm, problem, x_best, st, max_polish, max_iter, over_budget, log)
         gamma = problem.value(S.to_theta(x_best))
         curve = gamma_curve(pm, S.to_theta(x_best), st, speeds_gamma)
         rounds.append({"round": rnd, "G_rpm": list(sets["G"]), "S_rpm": list(sets["S"]), "gamma": gamma,
@@ -264,18 +270,22 @@ def design(rig, bias_a: float, *, name: str, starts: int = 4, seed: int = 1,
                     else f"{max_rounds} rounds")
             break
         sets[kind] = sorted(sets[kind] + [worst])
-        problem = Problem(pm, sets["G"], sets["S"], st, extra_hz=problem.extra, theta=S.to_theta(x_best))
+        problem = Problem(pm, sets["G"], sets["S"], st, extra_hz=problem.extra, theta=S.to_theta(x_best),
+                          firmware_dt_s=problem.firmware_dt_s)
     log(f"stop: {stop}")
     stabilised = problem.stable(S.to_theta(x_best))
-    exact, confirmed, tust = [], False, {}
     if stabilised:
-        st = _lowpass_choice(problem, x_best, st)
-        problem.st = st
-        x_best, exact, confirmed, tust = _finish(pm, problem, x_best, st, max_polish, max_iter, over_budget, log)
+        lp = _lowpass_choice(problem, x_best, st)
+        if lp != st:
+            st = problem.st = lp
+            log(f"  current low-pass switched off (upper, lower: {not lp.current_lowpass[0]}, {not lp.current_lowpass[1]})")
+            x_best, exact, confirmed, tust = _finish(pm, problem, x_best, st, max_polish, max_iter, over_budget, log)
+            curve = gamma_curve(pm, S.to_theta(x_best), st, speeds_gamma)
     theta = S.to_theta(x_best)
+    if curve is None:                                # no start could be stabilised
+        curve = gamma_curve(pm, theta, st, speeds_gamma)
     gamma = problem.value(theta, st)
     gamma_exact = max(e["exact"] for e in exact) if exact else np.inf
-    curve = gamma_curve(pm, theta, st, speeds_gamma)
     feasible = bool(curve.Gamma_max <= 1.0) if single_speed_rpm is None else bool(gamma <= 1.0)
     ps = S.to_params(theta, st, name=name)
     log(f"gamma {gamma:.4f} (grid), {gamma_exact:.4f} (exact); Gamma {curve.Gamma_min:.4f} .. "
