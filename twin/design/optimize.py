@@ -25,7 +25,9 @@ Method (our choice, stated as the issue asks):
    infinite value.
 3. **Several starts**: the given start (the PID) and ``n`` random ones (log-normal
    perturbations of the positive parameters, small couplings of either sign), all from
-   one ``numpy`` generator seeded by the user, so a design is reproducible.
+   one ``numpy`` generator seeded by the user, so a design is reproducible. Each gets a
+   short pass and the best two are minimised in full (:func:`run_starts`; a multistart
+   with early pruning: the full minimisation is 80 % of a start's cost).
 
 The result's gamma on the grid is then confirmed by the exact norm in
 :mod:`twin.design.procedure`.
