@@ -151,7 +151,11 @@ def _cmd_sweep(argv: list[str]) -> int:
                    help="per design: start no new start, round or repeated optimisation after this wall time")
     p.add_argument("--collect", action="store_true",
                    help="run nothing: summarise the designs already in DIR (whatever their starts and seed)")
+    p.add_argument("--refine", action="store_true",
+                   help="then redesign every bias whose neighbour is >= 1 %% better, from the neighbour's set")
     a = p.parse_args(argv)
+    if a.collect and a.refine:
+        raise InputError("command line", "--refine", "runs designs; it cannot be combined with --collect")
     from twin import cluster
     from twin.design import sweep as SW
     from twin.design.report import plot_sweep
@@ -175,30 +179,42 @@ def _cmd_sweep(argv: list[str]) -> int:
             todo.append((SW.bias_tag(b), SW.design_task, (str(Path(a.rig).resolve()), b, str(out.resolve()),
                                                              a.starts, a.seed, a.max_minutes)))
     print(f"{len(biases)} designs, {len(done)} already done, {len(todo)} to run", file=sys.stderr)
-    if todo:
-        client, local = cluster.client_for(a.scheduler, a.workers)
-        try:
-            def prog(k, n, label, r):
-                print(f"[{k}/{n}] {label}: gamma {max(r['gamma'] or np.inf, r['gamma_exact'] or np.inf):.4f}, "
-                      f"{'feasible' if r['feasible'] else 'not feasible'} ({r['wall_time_s']:.0f} s)",
-                      file=sys.stderr, flush=True)
+
+    def prog(k, n, label, r):
+        print(f"[{k}/{n}] {label}: gamma {SW.certified_gamma(r):.4f}, "
+              f"{'feasible' if r['feasible'] else 'not feasible'} ({r['wall_time_s']:.0f} s)"
+              + ("" if "refined" not in r else ", refined" if r["refined"] else ", kept"),
+              file=sys.stderr, flush=True)
+
+    client = local = None
+    try:
+        if todo:
+            client, local = cluster.client_for(a.scheduler, a.workers)
             for r in cluster.run_tasks(client, todo, progress=prog):
                 done[r["bias_current_a"]] = r
-        finally:
+        plan = SW.refine_plan(biases, done) if a.refine else []
+        if plan:
+            print(f"refining {len(plan)} designs from a better neighbour", file=sys.stderr)
+            client, local = (client, local) if client else cluster.client_for(a.scheduler, a.workers)
+            tasks = [(SW.bias_tag(b), SW.refine_task, (str(Path(a.rig).resolve()), b, str(out.resolve()), nb,
+                                                         a.max_minutes)) for b, nb in plan]
+            for r in cluster.run_tasks(client, tasks, progress=prog):
+                done[r["bias_current_a"]] = r
+    finally:
+        if client is not None:
             client.close()
-            if local is not None:
-                local.close()
+        if local is not None:
+            local.close()
     rows = [done[b] for b in biases]
-    # the larger of the exact norm (continuous loops) and the grid value (which holds the firmware's Tustin loops)
-    g = [np.inf if r["gamma_exact"] is None or r["gamma"] is None else max(r["gamma"], r["gamma_exact"])
-         for r in rows]
+    g = [SW.certified_gamma(r) for r in rows]
     ok = [bool(r["feasible"]) for r in rows]
     feas = [b for b, f in zip(biases, ok) if f]
     res = {"rig": a.rig, "bias_current_a": biases, "gamma": [v if np.isfinite(v) else None for v in g],
            "feasible": ok,
            "Gamma_max": [r["Gamma_max"] for r in rows], "Gamma_min": [r["Gamma_min"] for r in rows],
            "min_feasible_bias_a": min(feas) if feas else None, "max_feasible_bias_a": max(feas) if feas else None,
-           "best_bias_a": biases[int(np.argmin(g))], "wall_time_s": time.perf_counter() - t0}
+           "best_bias_a": biases[int(np.argmin(g))], "wall_time_s": time.perf_counter() - t0,
+           "refined_from": {str(b): r["refined_from"] for b, r in zip(biases, rows) if r.get("refined_from")}}
     (out / "sweep.json").write_text(json.dumps(res, indent=1))
     plot_sweep(biases, g, ok, out / "sweep.png", title=f"smallest gamma over I_B ({Path(a.rig).name})")
     print(f"permissible {res['min_feasible_bias_a']} .. {res['max_feasible_bias_a']} A, smallest gamma at "

@@ -24,6 +24,7 @@ PLAIN = str(ROOT / "scenarios" / "rigs" / "examples" / "plain_rotor.toml")
     (["design", "sweep", RIG, "--bias-a", "2.0:3.0"], "--bias-a", "expected FROM:TO:STEP"),
     (["design", "sweep", RIG, "--bias-a", "2.0:2.2:0.1", "--scheduler", "tcp://127.0.0.1:9"], "--scheduler",
      "no Dask scheduler answers"),
+    (["design", "sweep", RIG, "--bias-a", "2.0:2.2:0.1", "--collect", "--refine"], "--refine", "cannot be combined"),
     (["gamma", PLAIN, str(ROOT / "firmware_model" / "params" / "pid_runup_high_speed.toml")], "[amb]", "needs"),
     (["design", RIG, "--bias-a", "4.0", "--resume", str(ROOT / "docs" / "design" / "opt_ib_4p3.design.json")],
      "bias_current_a", "but --bias-a is 4 A"),
@@ -75,3 +76,12 @@ def test_resume_takes_the_earlier_designs_parameters_and_speed_sets():
     shipped, _ = S.from_params(load_params(ROOT / "docs" / "design" / "opt_ib_4p3.toml"))
     theta, _ = S.from_params(ps)
     np.testing.assert_allclose(theta, shipped, rtol=1e-6)
+
+
+def test_refine_plan_picks_the_better_neighbour_by_at_least_one_percent():
+    from twin.design.sweep import certified_gamma, refine_plan
+    g = {2.9: 1.20, 3.0: 1.09, 3.1: 1.17, 3.2: 1.14, 3.3: 1.005, 3.4: 1.009}
+    rec = {b: {"gamma": v, "gamma_exact": v * (1 - 1e-4)} for b, v in g.items()}
+    rec[2.9]["gamma_exact"] = None                       # a design without an exact norm counts as infinite
+    assert certified_gamma(rec[2.9]) == np.inf and certified_gamma(rec[3.0]) == 1.09
+    assert refine_plan(sorted(g), rec) == [(2.9, 3.0), (3.1, 3.0), (3.2, 3.3)]

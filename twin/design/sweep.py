@@ -1,7 +1,13 @@
 """The minimum-bias sweep (paper Section 3.3, Fig. 12): one Dask task per design (:mod:`twin.cluster`).
 
 A finished task's files are its cache: a rerun skips every design whose ``.design.json`` exists with
-the same inputs (rig text, bias, starts, seed), so an interrupted sweep resumes.
+the same inputs (rig text, bias, starts, seed, time budget, source), so an interrupted sweep resumes.
+
+``--refine``: the designs are local optima of a nonconvex problem, so neighbouring biases can land
+in different ones (measured: gamma 1.09, 1.17, 1.14, 1.01 at 3.0, 3.1, 3.2, 3.3 A). One pass of
+continuation over the bias (:func:`refine_plan`, :func:`refine_task`) redesigns every bias whose
+neighbour reached a gamma at least 1 % lower, starting from the neighbour's set, and keeps the
+better of the two designs.
 """
 from __future__ import annotations
 
@@ -9,6 +15,11 @@ import hashlib
 import json
 import os
 from pathlib import Path
+
+
+#: what a sweep keeps of each design
+RECORD_KEYS = ("bias_current_a", "gamma", "gamma_exact", "feasible", "Gamma_max", "Gamma_min", "wall_time_s",
+               "cache_key", "refined_from")
 
 
 def bias_tag(bias_a: float) -> str:
@@ -49,12 +60,63 @@ def design_task(rig_path: str, bias_a: float, out_dir: str, starts: int, seed: i
     name = bias_tag(bias_a)
     with open(Path(out_dir, f"{name}.log"), "w") as fh:
         r = design(rig, bias_a, name=name, starts=starts, seed=seed,
-                   time_budget_s=None if max_minutes is None else 60.0 * max_minutes, log=lambda *m: (fh.write(" ".join(str(v) for v in m) + "\n"), fh.flush()))
+                   time_budget_s=None if max_minutes is None else 60.0 * max_minutes, log=_to_file(fh))
     write_design(r, Path(out_dir), rig_source=rig_path,
                  extra={"cache_key": design_key(rig.text, bias_a, starts, seed, max_minutes)})
-    d = json.loads(Path(out_dir, f"{name}.design.json").read_text())
-    return {k: d.get(k) for k in ("bias_current_a", "gamma", "gamma_exact", "feasible", "Gamma_max", "Gamma_min",
-                                  "wall_time_s", "cache_key")}
+    return cached(Path(out_dir), bias_a, None)
+
+
+def _to_file(fh):
+    """A design's ``log`` callable writing its progress lines to ``fh``."""
+    def log(*msg):
+        fh.write(" ".join(str(v) for v in msg) + "\n")
+        fh.flush()
+    return log
+
+
+def certified_gamma(record: dict) -> float:
+    """The larger of the exact norm (continuous loops) and the grid value (which holds the Tustin loops)."""
+    if record.get("gamma") is None or record.get("gamma_exact") is None:
+        return float("inf")
+    return max(float(record["gamma"]), float(record["gamma_exact"]))
+
+
+def refine_plan(biases: list[float], records: dict, *, gain: float = 0.99) -> list[tuple[float, float]]:
+    """``(bias, neighbour)`` pairs: the neighbour in ``biases`` with the lower gamma, if below ``gain`` x its own."""
+    plan = []
+    for k, b in enumerate(biases):
+        own = certified_gamma(records[b])
+        nbs = [biases[j] for j in (k - 1, k + 1) if 0 <= j < len(biases)]
+        if not nbs:
+            continue
+        nb = min(nbs, key=lambda v: certified_gamma(records[v]))
+        if certified_gamma(records[nb]) < gain * own:
+            plan.append((b, nb))
+    return plan
+
+
+def refine_task(rig_path: str, bias_a: float, out_dir: str, neighbour_a: float, max_minutes: float | None) -> dict:
+    """Redesign at ``bias_a`` from the neighbour's set (no random starts); keep whichever design is better."""
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    from firmware_model.params import load_params
+    from twin.design.procedure import design
+    from twin.design.report import write_design
+    from twin.rig import load_rig
+    rig = load_rig(rig_path)
+    name = bias_tag(bias_a)
+    old = json.loads(Path(out_dir, f"{name}.design.json").read_text())
+    start = load_params(Path(out_dir, f"{bias_tag(neighbour_a)}.toml"))
+    with open(Path(out_dir, f"{name}.refine.log"), "w") as fh:
+        r = design(rig, bias_a, name=name, starts=0, start_params=start,
+                   time_budget_s=None if max_minutes is None else 60.0 * max_minutes, log=_to_file(fh))
+    new = {"gamma": r.gamma, "gamma_exact": r.gamma_exact}
+    better = certified_gamma(new) < certified_gamma(old)
+    if better:
+        write_design(r, Path(out_dir), rig_source=rig_path,
+                     extra={"cache_key": old.get("cache_key"), "refined_from": bias_tag(neighbour_a)})
+    rec = cached(Path(out_dir), bias_a, None)
+    rec["refined"] = better
+    return rec
 
 
 def cached(out_dir: Path, bias_a: float, key: str | None) -> dict | None:
@@ -68,5 +130,4 @@ def cached(out_dir: Path, bias_a: float, key: str | None) -> dict | None:
         return None
     if key is not None and d.get("cache_key") != key:
         return None
-    return {k: d.get(k) for k in ("bias_current_a", "gamma", "gamma_exact", "feasible", "Gamma_max", "Gamma_min",
-                                  "wall_time_s", "cache_key")}
+    return {k: d.get(k) for k in RECORD_KEYS}
