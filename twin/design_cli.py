@@ -150,12 +150,10 @@ def _cmd_sweep(argv: list[str]) -> int:
     p.add_argument("--max-minutes", type=checks.positive_float,
                    help="per design: start no new start, round or repeated optimisation after this wall time")
     p.add_argument("--collect", action="store_true",
-                   help="run nothing: summarise the designs already in DIR (whatever their starts and seed)")
+                   help="design nothing new: take the designs already in DIR (whatever their inputs)")
     p.add_argument("--refine", action="store_true",
                    help="then redesign every bias whose neighbour is >= 1 %% better, from the neighbour's set")
     a = p.parse_args(argv)
-    if a.collect and a.refine:
-        raise InputError("command line", "--refine", "runs designs; it cannot be combined with --collect")
     from twin import cluster
     from twin.design import sweep as SW
     from twin.design.report import plot_sweep
