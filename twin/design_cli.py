@@ -15,7 +15,7 @@ from twin.errors import InputError
 USAGE = """twin design RIG --bias-a A --out DIR [--name N] [--starts 4] [--seed 1] [--start PARAMS] [--single-speed-rpm R]
                   [--resume DESIGN_JSON] [--max-minutes M] [--overwrite]
        twin design sweep RIG --bias-a FROM:TO:STEP|A,B,.. --out DIR [--scheduler ADDRESS] [--workers N] [--starts 4] [--seed 1]
-                  [--max-minutes M] [--collect]
+                  [--max-minutes M] [--collect] [--refine]
        twin design bench [RIG]"""
 
 
