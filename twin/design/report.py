@@ -109,15 +109,23 @@ def plot_sweep(bias, gamma, feasible, path: Path, *, title: str = "") -> None:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    b, g, ok = (np.asarray(v) for v in (bias, gamma, feasible))
+    b, g, ok = (np.asarray(v, float) for v in (bias, gamma, feasible))
+    ok = ok.astype(bool)
     fig, ax = plt.subplots(figsize=(7, 4), dpi=110)
-    ax.plot(b, g, "-", color="0.6", lw=0.8)
-    ax.plot(b[ok], g[ok], "o", color="C2", ms=4, label="permissible (Gamma_max <= 1)")
-    ax.plot(b[~ok], g[~ok], "x", color="C3", ms=5, label="not permissible")
+    fin = np.isfinite(g)
+    top = max(1.5, float(np.nanmin(np.where(fin, g, np.nan))) * 1.5) if fin.any() else 1.5
+    off = ~fin | (g > top)                  # the lowest biases are orders of magnitude off: mark them at the edge
+    gc = np.where(off, top, g)
+    ax.plot(b, gc, "-", color="0.6", lw=0.8)
+    ax.plot(b[ok & ~off], g[ok & ~off], "o", color="C2", ms=4, label="permissible (Gamma_max <= 1)")
+    ax.plot(b[~ok & ~off], g[~ok & ~off], "x", color="C3", ms=5, label="not permissible")
+    if off.any():
+        ax.plot(b[off], gc[off], "^", color="C3", ms=5, label=f"not permissible, gamma > {top:.2f} (value above)")
+        for bi, gi in zip(b[off], g[off]):
+            ax.annotate("inf" if not np.isfinite(gi) else f"{gi:.3g}", (bi, top), textcoords="offset points",
+                        xytext=(0, 4), ha="center", fontsize=6, rotation=90)
+        ax.set_ylim(top=top * 1.12)
     ax.axhline(1.0, color="k", lw=0.8, ls="--")
-    fin = g[np.isfinite(g)]
-    if len(fin) and fin.max() > 5.0 * max(fin.min(), 1e-12):
-        ax.set_yscale("log")          # the lowest biases are orders of magnitude off: keep the minimum readable
     ax.set_xlabel("bias current I_B (A)")
     ax.set_ylabel("gamma")
     ax.grid(True, alpha=0.3)
