@@ -201,7 +201,8 @@ def design(rig, bias_a: float, *, name: str, starts: int = 4, seed: int = 1,
         theta0[S.CURRENT_LP[1]] = S.UPPER[S.CURRENT_LP[1]]
     rng = np.random.default_rng(seed)
     x_pid = S.to_x(theta0)
-    start_list = [("pid", x_pid)] + [(f"random{k + 1}", O.random_start(x_pid, rng)) for k in range(starts)]
+    first = "pid" if start_params is None else "given"      # the scaled run-up PID, or --start / --resume
+    start_list = [(first, x_pid)] + [(f"random{k + 1}", O.random_start(x_pid, rng)) for k in range(starts)]
     ov = pm.spec.overshoot_speed_rpm
     if single_speed_rpm is not None:
         sets = {"G": [float(single_speed_rpm)], "S": []}
