@@ -133,6 +133,11 @@ def exact_norms(pm: PlantModel, problem: Problem, theta, st) -> list[dict]:
     return out
 
 
+def firmware_tick_s(pm: PlantModel) -> float:
+    """The firmware controller's sample time (s): the rig's main PWM cycle."""
+    return 1.0 / pm.rig.amplifier.main_cycle_hz
+
+
 def tustin_check(pm: PlantModel, problem: Problem, theta, st) -> dict:
     """Largest norm over the design systems with the firmware's Tustin controller vs the continuous one.
 
@@ -140,7 +145,7 @@ def tustin_check(pm: PlantModel, problem: Problem, theta, st) -> dict:
     each refined around its largest point (as :mod:`twin.design.gamma` does); the
     continuous value is the grid value of Eq. 22 (the exact norms are beside it).
     """
-    tick = 1.0 / pm.rig.amplifier.main_cycle_hz          # the firmware's tick is the rig's main cycle
+    tick = firmware_tick_s(pm)
     pr = copy.copy(problem)
     pr.include_firmware_controller(tick)
     vals = {"continuous": 0.0, "tustin": 0.0}
@@ -324,7 +329,7 @@ def _finish(pm, problem: Problem, x, st, max_polish: int, max_iter: int, over_bu
         if firmware:
             log(f"  the firmware's Tustin controller is {100 * tust['relative_difference']:+.2f} %: "
                 "its loops join the objective")
-            problem.include_firmware_controller(1.0 / pm.rig.amplifier.main_cycle_hz)
+            problem.include_firmware_controller(firmware_tick_s(pm))
         if polish == max_polish or over_budget():
             break
         log("  polishing")
