@@ -1,0 +1,152 @@
+// C harness around the Verilated amb_ctrl, compiled into a shared library that Python loads
+// with ctypes (firmware_model/rtl_sim.py). Every call runs whole ticks (or host accesses) in C++;
+// Python never drives a clock. All values are int64, as in firmware_model.
+#include "Vamb_ctrl.h"
+#include "verilated.h"
+
+#include <cstdint>
+
+namespace {
+
+struct Rtl {
+    VerilatedContext* ctx;
+    Vamb_ctrl* m;
+    int64_t cycles;          // clocks since creation
+    int64_t last_tick;       // clocks from start to done of the last tick
+};
+
+inline void clock(Rtl* h) {
+    h->m->clk = 0;
+    h->m->eval();
+    h->m->clk = 1;
+    h->m->eval();
+    h->cycles++;
+}
+
+inline int64_t sx48(uint64_t v) {
+    v &= 0xFFFFFFFFFFFFull;
+    return (v & 0x800000000000ull) ? static_cast<int64_t>(v | 0xFFFF000000000000ull)
+                                   : static_cast<int64_t>(v);
+}
+
+inline void write(Rtl* h, int addr, int64_t v) {
+    h->m->host_we = 1;
+    h->m->host_addr = static_cast<uint8_t>(addr);
+    h->m->host_wdata = static_cast<uint64_t>(v) & 0xFFFFFFFFFFFFull;
+    clock(h);
+    h->m->host_we = 0;
+}
+
+inline int64_t read(Rtl* h, int addr) {
+    h->m->host_addr = static_cast<uint8_t>(addr);
+    h->m->eval();
+    return sx48(h->m->host_rdata);
+}
+
+// one tick: ADC codes in, duties out; returns the clocks from the start edge to done
+inline int64_t tick(Rtl* h, const int64_t* adc, int64_t* duty) {
+    for (int w = 0; w < 4; ++w) {
+        uint32_t lo = static_cast<uint32_t>(adc[2 * w]) & 0xFFFFu;
+        uint32_t hi = static_cast<uint32_t>(adc[2 * w + 1]) & 0xFFFFu;
+        h->m->adc[w] = lo | (hi << 16);
+    }
+    h->m->start = 1;
+    clock(h);
+    h->m->start = 0;
+    int64_t n = 1;
+    while (!h->m->done) {
+        clock(h);
+        if (++n > 100000) return -1;   // never: the schedule is fixed
+    }
+    uint64_t d = h->m->duty;
+    for (int ch = 0; ch < 4; ++ch) duty[ch] = static_cast<int16_t>((d >> (16 * ch)) & 0xFFFFu);
+    h->last_tick = n;
+    return n;
+}
+
+}  // namespace
+
+extern "C" {
+
+// address map (amb_ctrl.v)
+static const int A_STATE = 0x40, A_CNT = 0x80, NREG = 62, NSTATE_CH = 15, NCNT = 17;
+static const int R_TST = 54;
+
+void* rtl_new() {
+    Rtl* h = new Rtl;
+    h->ctx = new VerilatedContext;
+    h->m = new Vamb_ctrl(h->ctx);
+    h->cycles = 0;
+    h->last_tick = 0;
+    h->m->host_we = 0;
+    h->m->start = 0;
+    h->m->rst = 1;
+    clock(h);
+    clock(h);
+    h->m->rst = 0;
+    return h;
+}
+
+void rtl_free(void* p) {
+    Rtl* h = static_cast<Rtl*>(p);
+    h->m->final();
+    delete h->m;
+    delete h->ctx;
+    delete h;
+}
+
+void rtl_write(void* p, int64_t addr, int64_t v) { write(static_cast<Rtl*>(p), static_cast<int>(addr), v); }
+
+int64_t rtl_read(void* p, int64_t addr) { return read(static_cast<Rtl*>(p), static_cast<int>(addr)); }
+
+int64_t rtl_cycles(void* p) { return static_cast<Rtl*>(p)->cycles; }
+
+// registers (NREG, index 0 is the read-only version and is skipped), state (60), counters (17)
+void rtl_load(void* p, const int64_t* regs, const int64_t* state, const int64_t* counters) {
+    Rtl* h = static_cast<Rtl*>(p);
+    if (regs)
+        for (int i = 1; i < NREG; ++i) write(h, i, regs[i]);
+    if (state)
+        for (int ch = 0; ch < 4; ++ch)
+            for (int w = 0; w < NSTATE_CH; ++w) write(h, A_STATE + 16 * ch + w, state[ch * NSTATE_CH + w]);
+    if (counters)
+        for (int k = 0; k < NCNT; ++k) write(h, A_CNT + k, counters[k]);
+}
+
+// read back registers (NREG), state (60) and counters (17); any pointer may be null
+void rtl_dump(void* p, int64_t* regs, int64_t* state, int64_t* counters) {
+    Rtl* h = static_cast<Rtl*>(p);
+    if (regs)
+        for (int i = 0; i < NREG; ++i) regs[i] = read(h, i);
+    if (state)
+        for (int ch = 0; ch < 4; ++ch)
+            for (int w = 0; w < NSTATE_CH; ++w) state[ch * NSTATE_CH + w] = read(h, A_STATE + 16 * ch + w);
+    if (counters)
+        for (int k = 0; k < NCNT; ++k) counters[k] = read(h, A_CNT + k);
+}
+
+// one tick (the co-simulation calls this from numba through its address)
+int64_t rtl_tick(void* p, const int64_t* adc, int64_t* duty) { return tick(static_cast<Rtl*>(p), adc, duty); }
+
+// n ticks: adc (n, 8); test (n, 8) test signals written before each tick, or null;
+// duty (n, 4) out; trace (n, 60) state after each tick, or null.
+// Returns the largest clock count from start to done, -1 if a tick never finished.
+int64_t rtl_run(void* p, int64_t n, const int64_t* adc, const int64_t* test, int64_t* duty,
+                int64_t* trace) {
+    Rtl* h = static_cast<Rtl*>(p);
+    int64_t worst = 0;
+    for (int64_t t = 0; t < n; ++t) {
+        if (test)
+            for (int j = 0; j < 8; ++j) write(h, R_TST + j, test[8 * t + j]);
+        int64_t c = tick(h, adc + 8 * t, duty + 4 * t);
+        if (c < 0) return -1;
+        if (c > worst) worst = c;
+        if (trace)
+            for (int ch = 0; ch < 4; ++ch)
+                for (int w = 0; w < NSTATE_CH; ++w)
+                    trace[60 * t + ch * NSTATE_CH + w] = read(h, A_STATE + 16 * ch + w);
+    }
+    return worst;
+}
+
+}  // extern "C"
