@@ -1,4 +1,5 @@
-"""``twin firmware ...``: register map, test-bench vectors, vector check, verification."""
+"""``twin firmware ...``: register map, test-bench vectors, vector check, verification; the RTL's commands
+(:mod:`firmware_model.rtl.cli`)."""
 from __future__ import annotations
 
 import argparse
@@ -42,6 +43,9 @@ def register(subparsers) -> None:
     p.add_argument("--no-closed-loop", dest="closed_loop", action="store_false",
                    help="skip the closed-loop fixed-vs-float comparison on the twin (smoke scenario)")
     p.set_defaults(func=_verify)
+
+    from firmware_model.rtl.cli import register as register_rtl
+    register_rtl(sub)
 
 
 def register_map(params_path) -> dict:

@@ -89,10 +89,18 @@ def write_vectors(out_dir, params_path, adc_codes: np.ndarray, meta: dict, *,
     trace = np.zeros((n, rm.NSTATE), np.int64)
     fw_run(rs.regs, state, counters, adc, duty, trace)
     table = np.hstack([np.arange(n, dtype=np.int64)[:, None], adc, duty, trace])
+    header = make_header(rs.regs, state0, counters, amp, str(params_path), rs.params.name, meta)
+    write_table(out, header, table)
+    return out
+
+
+def make_header(regs, initial_state, counters, amp: Amplifier, params_file: str, params_name: str,
+                meta: dict) -> dict:
+    """The ``header.json`` of a vector set (DATAPATH.md section 6) as a dict."""
     fmts = rm.state_formats()
-    header = {
+    return {
         "format": FORMAT_NAME, "format_version": FORMAT_VERSION,
-        "datapath_version": rm.DATAPATH_VERSION, "ticks": n,
+        "datapath_version": rm.DATAPATH_VERSION, "ticks": None,
         "columns": columns(),
         "column_formats": {"tick": f"tick index, {amp.dt_s * 1e6:g} us each",
                            **{c: "s16 ADC code" for c in ADC_COLUMNS},
@@ -100,21 +108,26 @@ def write_vectors(out_dir, params_path, adc_codes: np.ndarray, meta: dict, *,
                               for c in DUTY_COLUMNS},
                            **{n_: fmts[i % rm.NSTATE_CH] for i, n_ in enumerate(rm.state_names())}},
         "state_columns_are": "state registers after the tick",
-        "registers": [int(r) for r in rs.regs],
+        "registers": [int(r) for r in regs],
         "amplifier": {"supply_voltage_v": amp.supply_voltage_v, "main_cycle_hz": amp.main_cycle_hz,
                       "max_mean_voltage_v": amp.max_mean_voltage_v, "counts_per_cycle": amp.counts_per_cycle,
                       "duty_max": amp.duty_max},
         "register_names": register_names(),
-        "initial_state": [int(s) for s in state0],
+        "initial_state": [int(s) for s in initial_state],
         "counters_final": dict(zip(rm.COUNTER_NAMES, map(int, counters))),
-        "params_file": str(params_path), "params_name": rs.params.name,
+        "params_file": params_file, "params_name": params_name,
         "meta": meta,
     }
+
+
+def write_table(out_dir, header: dict, table: np.ndarray) -> None:
+    """Write ``header.json`` (``ticks`` set from ``table``) and ``vectors.csv`` into ``out_dir``."""
+    out = Path(out_dir)
+    header = dict(header, ticks=int(table.shape[0]))
     (out / "header.json").write_text(json.dumps(header, indent=1) + "\n")
     with (out / "vectors.csv").open("w") as fh:
         fh.write(",".join(columns()) + "\n")
         np.savetxt(fh, table, fmt="%d", delimiter=",")
-    return out
 
 
 @dataclass
@@ -155,12 +168,12 @@ def read_vectors(vec_dir) -> tuple[dict, np.ndarray]:
     return header, table
 
 
-def check_vectors(vec_dir) -> CheckResult:
-    """Re-run the model on a vector set's ADC codes and compare every column.
+def load_checked(vec_dir) -> tuple[dict, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Read a vector set and check it before any work: ``(header, table, regs, initial_state, adc)``.
 
-    The registers and initial state are taken from ``header.json`` (what
-    the RTL was loaded with), so a dump from an RTL simulation in the same
-    format can be checked directly.
+    Refuses (:class:`twin.errors.InputError`, naming file, entry and range) another datapath
+    version, registers or an initial state outside their allowed ranges (DATAPATH.md
+    sections 4, 5) and ADC codes outside s16.
     """
     header, table = read_vectors(vec_dir)
     src = str(Path(vec_dir) / "header.json")
@@ -169,7 +182,6 @@ def check_vectors(vec_dir) -> CheckResult:
                                                   f"datapath version {rm.DATAPATH_VERSION} (DATAPATH.md)")
     rm.check_registers(header.get("registers", []), src)
     rm.check_state(header.get("initial_state", []), src)
-    n = table.shape[0]
     regs = np.array(header["registers"], dtype=np.int64)
     state = np.array(header["initial_state"], dtype=np.int64)
     adc = np.ascontiguousarray(table[:, 1:1 + fm.NADC])
@@ -177,6 +189,18 @@ def check_vectors(vec_dir) -> CheckResult:
         k, j = np.argwhere((adc < fm.ADC_MIN) | (adc > fm.ADC_MAX))[0]
         raise InputError(str(Path(vec_dir) / "vectors.csv"), f"tick {int(table[k, 0])}, {ADC_COLUMNS[j]}",
                          f"{int(adc[k, j])} outside the s16 ADC range [{fm.ADC_MIN}, {fm.ADC_MAX}]")
+    return header, table, regs, state, adc
+
+
+def check_vectors(vec_dir) -> CheckResult:
+    """Re-run the model on a vector set's ADC codes and compare every column.
+
+    The registers and initial state are taken from ``header.json`` (what
+    the RTL was loaded with), so a dump from an RTL simulation in the same
+    format can be checked directly.
+    """
+    header, table, regs, state, adc = load_checked(vec_dir)
+    n = table.shape[0]
     duty = np.zeros((n, fm.NCHANNEL), np.int64)
     trace = np.zeros((n, rm.NSTATE), np.int64)
     fw_run(regs, state, make_counters(), adc, duty, trace)
