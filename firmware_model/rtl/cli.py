@@ -35,6 +35,8 @@ def register(sub) -> None:
     p.add_argument("--out", required=True, help="output directory (report.json, report.txt, logs)")
     p.add_argument("--pnr", action="store_true", help="also synthesise for ECP5 and place and route with "
                                                      "nextpnr-ecp5 for a maximum clock")
+    p.add_argument("--quick", action="store_true", help="stop after DSP mapping: DSP count and latch check "
+                                                       "only (about 20 s)")
     p.add_argument("--force", action="store_true", help="overwrite a non-empty --out")
     p.set_defaults(func=_synth)
 
@@ -94,7 +96,7 @@ def _synth(args) -> int:
     from firmware_model.rtl.synth import find_tools, print_report, synthesise
     find_tools(pnr=args.pnr)
     out = _out_dir(args)
-    rep = synthesise(out, pnr=args.pnr, progress=True)
+    rep = synthesise(out, pnr=args.pnr, quick=args.quick, progress=True)
     print_report(rep)
     return 0 if rep["ok"] else 1
 

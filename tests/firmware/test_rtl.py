@@ -134,3 +134,18 @@ def test_missing_simulator_or_compiler_is_one_line(tmp_path, capsys, monkeypatch
         err = capsys.readouterr().err
         assert needle in err and len(err.strip().splitlines()) == 1, err
         assert not out.exists()
+
+
+@pytest.mark.slow
+def test_synthesis_maps_dsp_and_infers_no_latch(tmp_path, capsys):
+    """One Yosys run (synth_xilinx -family xcup up to DSP mapping, about 20-30 s once the WebAssembly
+    tool is compiled; its first use on a machine compiles it, 1-2 min)."""
+    out = tmp_path / "syn"
+    assert main(["firmware", "synth", "--out", str(out), "--quick"]) == 0
+    rep = json.loads((out / "report.json").read_text())
+    assert rep["ok"] and rep["tick_cycles"] == TICK_CYCLES
+    x = rep["xcup"]
+    assert x["dsp48e2"] >= 1 and x["latch"] == 0
+    assert x["cells"].get("DSP48E2", 0) == x["dsp48e2"]
+    assert not any("dlatch" in k or k.startswith("LD") for k in x["cells"])
+    assert "DSP48E2 1" in capsys.readouterr().out
