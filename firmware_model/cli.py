@@ -106,8 +106,8 @@ def _vectors(args) -> int:
     if is_scenario:
         # closed-loop stimulus: the ADC codes the simulator produced while running the scenario,
         # and the registers compiled for that scenario's rig's amplifier (as the simulator did)
-        from twin.rig import load_rig
-        from twin.scenario import load_scenario
+        from twin.inputs.rig import load_rig
+        from twin.inputs.scenario import load_scenario
         from twin.sim.runner import record_adc
         rig = load_rig(load_scenario(args.source).rig_path)
         amp = Amplifier.from_rig(rig.amplifier, rig.source)

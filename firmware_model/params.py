@@ -37,7 +37,7 @@ from firmware_model import formats as fm
 from firmware_model import regmap as rm
 from firmware_model.regmap import register_names  # noqa: F401  (re-exported: part of this module's API)
 from twin.errors import InputError
-from twin.tomlread import Table, load_toml
+from twin.inputs.tomlread import Table, load_toml
 
 LOWPASS_MIN_HZ = 10.0
 LOWPASS_MAX_HZ = 15_000.0
@@ -113,7 +113,7 @@ class Amplifier:
 
     @classmethod
     def from_rig(cls, amp, source: str) -> "Amplifier":
-        """From a rig's ``AmplifierSpec`` (``twin.rig``); checks it against the datapath's widths.
+        """From a rig's ``AmplifierSpec`` (``twin.inputs.rig``); checks it against the datapath's widths.
 
         Raises
         ------

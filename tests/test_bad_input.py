@@ -155,7 +155,33 @@ def _disk_space(t):
     if shutil.disk_usage(t).free > need:
         pytest.skip("more than 1.71 TB free")
     p = scenario(t, to_rpm=0.0, dur=300000.0)
-    return ["run", str(p), "--out", str(t / "out")], [str(t / "out"), "--out", "1.71 TB", "5.7 MB per simulated s"]
+    # an implausible run length is named as the likely cause: the scenario's step, not only --out
+    return ["run", str(p), "--out", str(t / "out")], [str(p), "speed[0].duration_s", "1.71 TB", str(t / "out"),
+                                                      "milliseconds written as seconds"]
+
+
+def _disk_mass_overflows(t):
+    rig = t / "heavy.toml"
+    text = REF.read_text()
+    i = text.index("mass_kg = 1.3")  # the first disk of the reference rig
+    rig.write_text(text[:i] + "mass_kg = 1e308" + text[i + len("mass_kg = 1.3"):])
+    out = t / "c.json"
+    return ["campbell", str(rig), "--json", str(out)], [str(rig), "rotor.disks[0].mass_kg", "10000"]
+
+
+def _mcap_cut_inside_its_first_block(t):
+    log = mcap_log(t)
+    cut = t / "half.mcap"
+    cut.write_bytes(log.read_bytes()[:log.stat().st_size // 2])
+    log.unlink()
+    return ["replay", str(cut), "--rrd", str(t / "half.rrd")], [str(cut), "LOG", "truncated", "nothing to show"]
+
+
+def _mcap_cut_measure_campbell(t):
+    argv, _ = _mcap_cut_inside_its_first_block(t)
+    cut = argv[1]
+    return (["measure", "campbell", cut, "--png", str(t / "c.png"), "--model-speeds", "0"],
+            [cut, "LOG", "truncated", "nothing to measure"])
 
 
 def _name_escapes_out(t):
@@ -235,6 +261,9 @@ REFUSED = {
     "output: --out not writable, --log off": _out_unwritable_log_off,
     "output: --json into a missing folder": _json_into_missing_folder,
     "output: disk space for the log": _disk_space,
+    "rig: disk mass 1e308 overflows the matrices (campbell)": _disk_mass_overflows,
+    "file: MCAP cut at half of its first block (replay)": _mcap_cut_inside_its_first_block,
+    "file: MCAP cut at half of its first block (measure campbell)": _mcap_cut_measure_campbell,
     "name: scenario name with ../": _name_escapes_out,
     "name: existing .rbl is not overwritten": _existing_blueprint,
     "nonsense: controller cannot levitate": _cannot_levitate,
@@ -291,7 +320,7 @@ def test_force_runs_a_controller_set_that_fails_the_levitation_check(tmp_path, c
 
 
 def test_shipped_plain_rotor_is_plausible(capsys):
-    from twin.rig import load_rig
+    from twin.inputs.rig import load_rig
     load_rig(PLAIN)
     assert "warning" not in capsys.readouterr().err
 

@@ -15,7 +15,7 @@ from twin.calibrate.model import Setup, get_value, set_value
 from twin.calibrate.targets import load_calibration
 from twin.calibrate.write import rig_text
 from twin.errors import InputError
-from twin.rig import load_rig
+from twin.inputs.rig import load_rig
 
 ROOT = Path(__file__).resolve().parents[1]
 RIG = ROOT / "scenarios" / "rigs" / "reference.toml"

@@ -5,9 +5,9 @@ import numpy as np
 import pytest
 
 from firmware_model.params import load_params
-from twin.closedloop import closed_loop, controller, frequency_response, iso_zone, max_real_pole
-from twin.linear import plant
-from twin.rig import load_rig
+from twin.analysis.closedloop import closed_loop, controller, frequency_response, iso_zone, max_real_pole
+from twin.analysis.linear import plant
+from twin.inputs.rig import load_rig
 
 ROOT = Path(__file__).resolve().parents[1]
 

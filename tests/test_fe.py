@@ -3,8 +3,8 @@ import numpy as np
 import scipy.linalg as sla
 from scipy.optimize import brentq
 
-from twin import fe
-from twin.structure import plane_modes
+from twin.rotor import fe
+from twin.rotor.structure import plane_modes
 
 E, G_SHEAR, RHO = 2.11e11, 8.12e10, 7810.0
 
@@ -105,7 +105,7 @@ def test_plane_modes_are_mass_normalised_pairs():
 
 def test_spinning_disk_splits_forward_up_backward_down():
     """Overhung disk (Ip > Id): forward conical branch rises with speed, backward falls."""
-    from twin.campbell import campbell, state_matrix
+    from twin.analysis.campbell import campbell, state_matrix
 
     M, K, G = _beam(0.3, 0.03, 0.0, 10)
     md, gd = fe.disk_matrices(5.0, 0.05, 0.03)

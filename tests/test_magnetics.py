@@ -5,15 +5,12 @@ import numpy as np
 import pytest
 
 from twin.errors import InputError
-from twin.magnetics import (
-    AMB_NPARAM, MU0, AmbSpec, amb_flux_linkage, amb_force, amb_force_converged,
-    amb_force_constant_n_m2_per_a2, amb_ideal_current_gain_n_per_a,
-    amb_ideal_stiffness_n_per_m, amb_linearisation, amb_max_force_n,
-    amb_max_force_saturated_n, amb_max_force_unsaturated_n, amb_network_stiffness_n_per_m,
-    amb_pole_flux_density, coil_back_emf_constant_v_s_per_m, coil_inductance_h, compile_amb,
-)
-from twin.pmsm import PmsmSpec, pmsm_airgap_flux_density_t, pmsm_negative_stiffness_n_per_m
-from twin.tomlread import Table
+from twin.magnetics.coil import coil_back_emf_constant_v_s_per_m, coil_inductance_h
+from twin.magnetics.linearise import amb_force_constant_n_m2_per_a2, amb_ideal_current_gain_n_per_a, amb_ideal_stiffness_n_per_m, amb_linearisation, amb_max_force_n, amb_max_force_saturated_n, amb_max_force_unsaturated_n, amb_network_stiffness_n_per_m
+from twin.magnetics.network import amb_flux_linkage, amb_force, amb_force_converged, amb_pole_flux_density
+from twin.magnetics.spec import AMB_NPARAM, MU0, AmbSpec, compile_amb
+from twin.magnetics.pmsm import PmsmSpec, pmsm_airgap_flux_density_t, pmsm_negative_stiffness_n_per_m
+from twin.inputs.tomlread import Table
 
 G0 = 0.4e-3
 A = 6e-4

@@ -2,7 +2,7 @@
 
 * ``S_ii`` measured on the nonlinear fixed-point twin (noise and sines through the
   firmware's test-signal registers, scipy's spectral estimates) against the linear
-  closed loop of python-control (``twin.closedloop``): within 1 dB wherever the
+  closed loop of python-control (``twin.analysis.closedloop``): within 1 dB wherever the
   coherence is above 0.9 (issue 10).
 * A rig with another supply and main cycle (48 V, 50 kHz): the firmware takes both
   from the rig, so the simulation still agrees with that rig's own linear model;
@@ -20,8 +20,8 @@ import pytest
 
 from twin.cli import main
 from twin.measure import sensitivity as sens
-from twin.rig import load_rig
-from twin.scenario import load_scenario
+from twin.inputs.rig import load_rig
+from twin.inputs.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 RUNUP = ROOT / "scenarios" / "runup_0_30k.toml"
@@ -199,3 +199,17 @@ speed_cell_rpm = 50.0
     capsys.readouterr()
     assert main(["measure", "campbell", str(bad), "--png", str(tmp_path / "b.png")]) == 2
     assert "empty.mcap" in capsys.readouterr().err
+
+
+def test_one_channel_sensitivity_figure_keeps_its_title_inside():
+    """The one-panel figure of `twin measure sensitivity` used to cut a long title at both edges."""
+    from twin.measure.sensitivity import ChannelResult, SensitivityMeasurement, figure
+
+    f = np.logspace(0, 3, 50)
+    ch = ChannelResult(measured_db=np.zeros(50), coherence=np.ones(50), analytic_db=np.zeros(50))
+    mm = SensitivityMeasurement(0.0, "p.toml", 4.3, "noise", 1e-6, f, {"upper_x": ch})
+    fig = figure([mm], title="runup_0_30k: sensitivity measured on the twin (Eq. 7) and linear model, "
+                             "pid_runup_high_speed at I_B = 4.3 A")
+    fig.canvas.draw()
+    box = fig._suptitle.get_window_extent()
+    assert box.x0 >= 0 and box.x1 <= fig.bbox.x1 and box.y1 <= fig.bbox.y1

@@ -6,7 +6,7 @@ import pytest
 import scipy.linalg as sla
 
 from twin.errors import InputError
-from twin.rig import load_rig
+from twin.inputs.rig import load_rig
 
 ROOT = Path(__file__).resolve().parents[1]
 REFERENCE = ROOT / "scenarios" / "rigs" / "reference.toml"
@@ -106,7 +106,7 @@ def test_reference_rig_locations_and_unbalance(reference):
 
 @pytest.fixture(scope="module")
 def campbell_ref(reference):
-    from twin.campbell_cli import run_campbell
+    from twin.analysis.campbell import run_campbell
     return run_campbell(reference, np.linspace(0, 40000, 41), amb_spring_n_per_m=1e6)
 
 
@@ -141,8 +141,8 @@ def test_reference_rig_meets_paper_fig3_targets(campbell_ref):
 
 def test_reduced_model_matches_full_model_below_2khz(reference):
     """Paper 2.1: modes above 5 kHz dropped; reduced vs full within 0.1 % below 2 kHz, 0-40 krpm."""
-    from twin.campbell import damped_modes
-    from twin.linear import mechanics
+    from twin.analysis.campbell import damped_modes
+    from twin.analysis.linear import mechanics
 
     worst = 0.0
     for k_amb in (1e6, 2e5, 5e6):  # the basis must stay valid when the support stiffness changes
@@ -164,7 +164,7 @@ def test_reduced_model_matches_full_model_below_2khz(reference):
 
 def test_stator_has_mode_near_17000_rpm(reference):
     """Paper Section 4: a stator eigenfrequency is excited at 17,000 rpm (283 Hz)."""
-    from twin.structure import stator_matrices
+    from twin.rotor.structure import stator_matrices
     M, K, _ = stator_matrices(reference.stator)
     f = np.sqrt(np.abs(sla.eigh(K, M, eigvals_only=True))) / (2 * np.pi)
     assert np.any(np.abs(f / (17000 / 60) - 1) < 0.03)
@@ -188,7 +188,7 @@ def _unbalance_response(mech, rig, rpm, location):
 
 def test_unbalance_drives_forward_branch_at_critical_speeds(reference, campbell_ref):
     """The synchronous unbalance response peaks where forward branches cross 1x, not at backward crossings."""
-    from twin.linear import mechanics
+    from twin.analysis.linear import mechanics
     import dataclasses as dc
     mech = mechanics(reference, amb_spring_n_per_m=1e6)
     rpm = np.linspace(300, 16000, 400)
@@ -209,7 +209,7 @@ def test_unbalance_drives_forward_branch_at_critical_speeds(reference, campbell_
 
 
 def test_plain_rotor_campbell_uses_only_named_damping():
-    from twin.campbell_cli import run_campbell
+    from twin.analysis.campbell import run_campbell
     rig = load_rig(PLAIN)
     res = run_campbell(rig, [0.0, 10000.0])
     assert not rig.is_full
@@ -239,12 +239,12 @@ def test_campbell_cli_json_and_png(tmp_path):
 
 
 def test_plant_structure_dc_gain_and_unstable_poles(reference):
-    from twin.linear import plant, mechanics
+    from twin.analysis.linear import plant, mechanics
     P = plant(reference, speed_rad_s=0.0, bias_current_a=4.3)
     assert P.ninputs == 12 and P.noutputs == 22
     # at DC the coil is a resistor: i_c = u_set / R (no motion-induced voltage); evaluated balanced
     # (P(0j) on this unbalanced realisation loses ~5 digits since the calibration's softer AMB)
-    from twin.closedloop import frequency_response
+    from twin.analysis.closedloop import frequency_response
     H0 = frequency_response(P, [0.0], list(range(10, 14)), list(range(8, 12)))[:, :, 0]
     R = reference.amb.control_coil_resistance_ohm
     np.testing.assert_allclose(H0, np.eye(4) / R, atol=1e-9)
@@ -262,7 +262,7 @@ def test_plant_structure_dc_gain_and_unstable_poles(reference):
 
 
 def test_sensor_chain_phase_matches_delays_and_lowpasses(reference):
-    from twin.linear import position_sensor_tf
+    from twin.analysis.linear import position_sensor_tf
     s = reference.sensors
     tf = position_sensor_tf(s)
     for f in (10.0, 100.0, 1000.0, 3000.0):

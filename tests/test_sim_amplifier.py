@@ -7,11 +7,13 @@ import numpy as np
 import pytest
 
 from firmware_model.kernel import make_state
-from twin import magnetics
-from twin.linear import mechanics
-from twin.rig import load_rig
-from twin.scenario import load_scenario
+from twin.magnetics.coil import bias_flux_linkage_v_s
+from twin.magnetics.linearise import amb_linearisation
+from twin.analysis.linear import mechanics
+from twin.inputs.rig import load_rig
+from twin.inputs.scenario import load_scenario
 from twin.sim import kernel as kn
+from twin.sim import state
 from twin.sim import model as mdl
 from twin.sim import parts
 from twin.sim.runner import make_block, make_data
@@ -70,9 +72,9 @@ def trip_run(rig):
     t0, t1 = int(m.fault_tick0[0]), int(m.fault_tick1[0])
     out = make_block(m, t1, log_on=True, shapes_per_block=1)
     kn.run_ticks(m, d, t1, True, out)
-    first = dict(i_b=out.log_speed[:t1, 1].copy(), ic=out.log_f[:t1, kn.LF_IC].copy(),
+    first = dict(i_b=out.log_speed[:t1, 1].copy(), ic=out.log_f[:t1, state.LF_IC].copy(),
                  defl=out.log_defl[:t1].copy(), fw_state=d.fw_state.copy(), fw_fstate=d.fw_fstate.copy(),
-                 contacts=d.counts[kn.K_CON_ON:kn.K_CON_ON + 3].copy())
+                 contacts=d.counts[state.K_CON_ON:state.K_CON_ON + 3].copy())
     n2 = int(round(0.3 / DT)) - t1
     out2 = make_block(m, n2, log_on=True, shapes_per_block=1)
     kn.run_ticks(m, d, n2, True, out2)
@@ -87,7 +89,7 @@ def test_trip_decays_bias_and_control_currents_and_drops_the_rotor(rig, trip_run
     # the bias winding discharges into the DC link: closed form with the chord inductance psi_B(I_B)/I_B
     t = (np.arange(t0, t1) - t0) * DT
     exact, t_end, tau = _bias_closed_form(t, ib0, 0.0, m.supply_v, rig.amb.bias_coil_resistance_ohm,
-                                          lambda i: magnetics.bias_flux_linkage_v_s(rig.amb, i))
+                                          lambda i: bias_flux_linkage_v_s(rig.amb, i))
     np.testing.assert_allclose(i_b[t0:t1], exact, atol=1e-9)
     assert 1.5e-3 < t_end < 3e-3 and 0.02 < tau < 0.05   # 2.2 ms from 4.3 A; tau_B = 33 ms
     # control currents: 0 within t_0 = tau_c ln(1 + R |I_c| / U) (< 0.5 ms for |I_c| < 1.5 A; back-EMF aside)
@@ -109,7 +111,7 @@ def test_restart_starts_from_the_reset_state_and_ramps_the_bias_up(rig, trip_run
     n = 400
     t = np.arange(n) * DT
     exact, t_end, _ = _bias_closed_form(t, 0.0, m.set_bias_a[0], m.supply_v, rig.amb.bias_coil_resistance_ohm,
-                                        lambda i: magnetics.bias_flux_linkage_v_s(rig.amb, i))
+                                        lambda i: bias_flux_linkage_v_s(rig.amb, i))
     np.testing.assert_allclose(out2.log_speed[:n, 1], exact, atol=1e-9)
     assert t_end < 3e-3
 
@@ -125,7 +127,7 @@ def test_bias_switch_slews_and_the_speed_cells_follow_the_bias(rig):
     biases = m.set_bias_a
     assert list(biases) == [7.6, 4.3]
     for s, ib in enumerate(biases):
-        assert m.bank_k_ref[m.set_bank[s]] == pytest.approx(magnetics.amb_linearisation(rig.amb, ib)[1], rel=1e-12)
+        assert m.bank_k_ref[m.set_bank[s]] == pytest.approx(amb_linearisation(rig.amb, ib)[1], rel=1e-12)
     d = make_data(m, scn.seed)
     n = int(round(0.1 / DT))
     out = make_block(m, n, log_on=True, shapes_per_block=1)
@@ -135,7 +137,7 @@ def test_bias_switch_slews_and_the_speed_cells_follow_the_bias(rig):
     assert np.all(i_b[:t_sw] == 7.6)
     t = (np.arange(t_sw, n) - t_sw) * DT
     exact, t_end, _ = _bias_closed_form(t, 7.6, 4.3, m.supply_v, rig.amb.bias_coil_resistance_ohm,
-                                        lambda i: magnetics.bias_flux_linkage_v_s(rig.amb, i))
+                                        lambda i: bias_flux_linkage_v_s(rig.amb, i))
     np.testing.assert_allclose(i_b[t_sw:], exact, atol=1e-9)
     assert 1e-3 < t_end < 2.5e-3 and i_b[-1] == 4.3
     # the run ends in the 4.3 A bank
@@ -144,7 +146,7 @@ def test_bias_switch_slews_and_the_speed_cells_follow_the_bias(rig):
     # that bank's cell at 6,100 rpm vs e^{lambda dt} of the mechanics with k_x(4.3 A), built independently
     c = int(round(w1 / m.cell_width_rad_s))
     g = m.bank_first[b] + c - m.bank_lo[b]
-    mech = mechanics(rig, with_stator=True, amb_spring_n_per_m=magnetics.amb_linearisation(rig.amb, 4.3)[1],
+    mech = mechanics(rig, with_stator=True, amb_spring_n_per_m=amb_linearisation(rig.amb, 4.3)[1],
                      include_pmsm=True, reduced=True, residual=False)
     lam = np.exp(np.linalg.eigvals(mech.state_matrix(c * m.cell_width_rad_s)) * DT)  # conjugates included
     kept = m.cell_lam_re[g] + 1j * m.cell_lam_im[g]

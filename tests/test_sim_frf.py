@@ -6,7 +6,7 @@ controller keeps the rotor levitated. From the applied voltages ``U`` and
 the responses ``Y`` (relative AMB deflections, control currents) at the
 injection frequency, the plant is ``P = Y U^-1`` (four experiments make
 ``U`` square), independent of the controller. It must match
-``twin.linear.plant`` (python-control) within 2 % in magnitude and 3 degrees
+``twin.analysis.linear.plant`` (python-control) within 2 % in magnitude and 3 degrees
 in phase from 10 Hz to 2 kHz.
 """
 import dataclasses
@@ -15,10 +15,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from twin.linear import plant
-from twin.rig import load_rig
-from twin.scenario import load_scenario
+from twin.analysis.linear import plant
+from twin.inputs.rig import load_rig
+from twin.inputs.scenario import load_scenario
 from twin.sim import kernel as kn
+from twin.sim import state
 from twin.sim import model as mdl
 from twin.sim.runner import make_block, make_data
 
@@ -43,8 +44,8 @@ def _identify(m, f_hz, amp_v):
         kn.run_ticks(mm, d, settle + n_meas, True, out)
         sl = slice(settle, settle + n_meas)
         t = np.arange(settle, settle + n_meas) * m.dt_s
-        u = out.log_f[sl, kn.LF_U, :]  # applied mean voltage per cycle, injection included
-        y = np.hstack([out.log_defl[sl, 2:6], out.log_f[sl, kn.LF_IC, :]])
+        u = out.log_f[sl, state.LF_U, :]  # applied mean voltage per cycle, injection included
+        y = np.hstack([out.log_defl[sl, 2:6], out.log_f[sl, state.LF_IC, :]])
         # least squares: sinusoid at w plus a quadratic for the slow closed-loop transients
         tn = (t - t[0]) / (t[-1] - t[0])
         basis = np.column_stack([np.cos(w * t), np.sin(w * t), np.ones_like(t), tn, tn**2])

@@ -8,9 +8,10 @@ import pytest
 import scipy.linalg as sla
 from scipy.integrate import solve_ivp
 
-from twin.rig import load_rig
-from twin.scenario import Fault, load_scenario
+from twin.inputs.rig import load_rig
+from twin.inputs.scenario import Fault, load_scenario
 from twin.sim import kernel as kn
+from twin.sim import state
 from twin.sim import model as mdl
 from twin.sim import parts
 from twin.sim.runner import make_block, make_data
@@ -26,11 +27,11 @@ def smoke():
 
 
 def _continuous_A(rig, scn, omega):
-    """The continuous mechanics the model diagonalised, rebuilt from twin.linear."""
-    from twin import magnetics
-    from twin.linear import mechanics
+    """The continuous mechanics the model diagonalised, rebuilt from twin.analysis.linear."""
+    from twin.magnetics.linearise import amb_linearisation
+    from twin.analysis.linear import mechanics
     from firmware_model.params import load_params
-    k_ref = magnetics.amb_linearisation(rig.amb, load_params(scn.controller).bias_current_a)[1]
+    k_ref = amb_linearisation(rig.amb, load_params(scn.controller).bias_current_a)[1]
     mech = mechanics(rig, with_stator=True, amb_spring_n_per_m=k_ref, include_pmsm=True, reduced=True,
                      residual=False)
     return mech.state_matrix(omega)
@@ -162,7 +163,7 @@ def test_sensor_chain_matches_lowpasses_and_fractional_delay(smoke):
 def test_tripped_rotor_diverges_at_the_pmsm_only_unstable_pole(smoke):
     """Amplifiers tripped from t = 0: once the bias has decayed (3.6 ms from 7.6 A) the AMBs exert no
     force, and the rotor diverges at the unstable pole of the mechanics with the PMSM's negative stiffness."""
-    from twin.linear import mechanics
+    from twin.analysis.linear import mechanics
     scn, rig, m = smoke
     scn0 = dataclasses.replace(scn, noise=False, runout=False, unbalance=False)
     m0 = mdl.compile_model(rig, dataclasses.replace(scn0, faults=(Fault("controller_off", 0.0, math.inf),)))
@@ -172,7 +173,7 @@ def test_tripped_rotor_diverges_at_the_pmsm_only_unstable_pole(smoke):
                                                        np.zeros(m0.shape_z_m.size)], rcond=None)[0]
     z0 = m0.cell_w[0] @ x0
     d.zr[:], d.zi[:] = z0.real, z0.imag
-    kn._outputs(m0.cell_czT_re[0], m0.cell_czT_im[0], d.zr, d.zi, d.y)
+    state._outputs(m0.cell_czT_re[0], m0.cell_czT_im[0], d.zr, d.zi, d.y)
     n = 4000
     out = make_block(m0, n, log_on=True, shapes_per_block=1)
     kn.run_ticks(m0, d, n, True, out)

@@ -7,11 +7,12 @@ import numpy as np
 import pytest
 
 from firmware_model.params import load_params
-from twin.closedloop import closed_loop, frequency_response
-from twin.linear import position_sensor_tf
-from twin.rig import load_rig
-from twin.scenario import SpeedSegment, load_scenario
+from twin.analysis.closedloop import closed_loop, frequency_response
+from twin.analysis.linear import position_sensor_tf
+from twin.inputs.rig import load_rig
+from twin.inputs.scenario import SpeedSegment, load_scenario
 from twin.sim import kernel as kn
+from twin.sim import state
 from twin.sim import model as mdl
 from twin.sim import parts
 from twin.sim.runner import make_block, make_data
@@ -50,7 +51,7 @@ def _held_run(rig, *, runout: bool):
     n = int(round(1.5 / DT))
     out = make_block(m, n, log_on=True, shapes_per_block=1)
     kn.run_ticks(m, d, n, True, out)
-    return m, out.log_f[:n, kn.LF_POS].copy()
+    return m, out.log_f[:n, state.LF_POS].copy()
 
 
 def _harmonics(pos, hmax=12):

@@ -7,9 +7,10 @@ import numpy as np
 import pytest
 
 from twin.errors import InputError
-from twin.rig import load_rig
-from twin.scenario import load_scenario
+from twin.inputs.rig import load_rig
+from twin.inputs.scenario import load_scenario
 from twin.sim import kernel as kn
+from twin.sim import state
 from twin.sim import model as mdl
 from twin.sim.runner import make_block, make_data, simulate
 
@@ -41,7 +42,7 @@ def test_same_seed_is_bit_identical_and_chunking_changes_nothing(smoke):
     d2, a2 = _run(m, 11, [3000])
     d3, a3 = _run(m, 11, [1, 999, 1234, 766])
     for x, y in ((d1, d2), (d1, d3)):
-        for f in kn.SimData._fields:
+        for f in state.SimData._fields:
             np.testing.assert_array_equal(getattr(x, f), getattr(y, f), err_msg=f)
     for p, q in zip(a1, a3):
         np.testing.assert_array_equal(p, q)
@@ -67,6 +68,8 @@ def test_smoke_run_levitates_within_limits(smoke):
     for row, loc in enumerate(("upper_sensor", "lower_sensor", "specimen")):
         np.testing.assert_array_equal(sync[loc], res.sync_amp_m[row])
     assert all(len(sync[loc]) == len(rpm) and min(sync[loc]) > 0 for loc in mdl.SYNC_LOCATIONS)
+    # 0.3 s to 3,000 rpm dwells 5 ms (< 0.25 revolution) per 50 rpm bin: no 1x estimate, no critical speed
+    assert s["critical_speeds_rpm"] == []
 
 
 def test_controller_off_drops_rotor_on_touchdown_bearings(smoke):
@@ -100,7 +103,7 @@ def test_sensor_lost_is_logged_and_counted(smoke):
     kn.run_ticks(m, d, 4000, True, out)
     lost = out.log_adc[2000:, 0]
     assert np.all(lost == 0) and np.any(out.log_adc[:2000, 0] != 0)
-    assert any(out.events[i, 1] == kn.E_FAULT for i in range(out.nevents[0]))
+    assert any(out.events[i, 1] == state.E_FAULT for i in range(out.nevents[0]))
 
 
 GOOD = """

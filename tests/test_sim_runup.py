@@ -10,8 +10,8 @@ import pytest
 
 from firmware_model import formats as fwf
 
-from twin.rig import load_rig
-from twin.scenario import load_scenario
+from twin.inputs.rig import load_rig
+from twin.inputs.scenario import load_scenario
 from twin.sim.runner import simulate
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -46,7 +46,7 @@ def test_runup_critical_speeds_lie_where_the_campbell_diagram_puts_them(runup):
     PID's frequency-dependent stiffness; they must lie below 6,000 rpm.
     None may lie in the operating range 15,000-30,000 rpm.
     """
-    from twin.campbell_cli import run_campbell
+    from twin.analysis.campbell import run_campbell
     rig = load_rig(ROOT / "scenarios" / "rigs" / "reference.toml")
     camp = run_campbell(rig, np.linspace(0, 30000, 61), amb_spring_n_per_m=1e6).critical_speeds_rpm
     found = runup.summary["critical_speeds_rpm"]
@@ -64,8 +64,8 @@ def _runout_1x_peak_rpm(rig, ps, speed_rpm=600.0):
     ``y_sen / G`` of the closed loop at ``f = rpm / 60`` (speed held at
     ``speed_rpm``: gyroscopics are negligible below 1,500 rpm); forward whirl part.
     """
-    from twin.closedloop import closed_loop, frequency_response
-    from twin.linear import position_sensor_tf
+    from twin.analysis.closedloop import closed_loop, frequency_response
+    from twin.analysis.linear import position_sensor_tf
     from twin.sim.model import _runout_coefficients
     cl = closed_loop(rig, ps, speed_rad_s=speed_rpm * np.pi / 30)
     n_in = [cl.input_labels.index(f"n[{i}]") for i in range(4)]
@@ -92,7 +92,7 @@ def test_runup_critical_speeds_match_the_closed_loop_campbell_diagram(runup):
     linear loop's response to the runout (``-T G c_1`` at the upper sensor).
     """
     from firmware_model.params import load_params
-    from twin.closedloop import closed_loop_campbell
+    from twin.analysis.closedloop import closed_loop_campbell
     rig = load_rig(ROOT / "scenarios" / "rigs" / "reference.toml")
     lo = load_params(ROOT / "firmware_model" / "params" / "pid_runup_low_speed.toml")
     hi = load_params(ROOT / "firmware_model" / "params" / "pid_runup_high_speed.toml")
@@ -135,7 +135,7 @@ def test_halving_the_speed_cell_changes_peaks_by_less_than_0p1_percent():
 
 def test_first_critical_matches_the_linear_closed_loop_unbalance_response():
     """The run-up's 1x response through the first critical vs the steady-state unbalance response of the
-    linear closed loop (twin/unbalance_response.py: plant of Fig. 5 + continuous controller), computed
+    linear closed loop (twin/analysis/unbalance_response.py: plant of Fig. 5 + continuous controller), computed
     independently: the specimen's peak within 3 % (measured 0.2 %), the summary's critical speed within
     3 % of it, the amplitude along the sweep within 5 % of its peak at every location (measured 0.5 % at
     the specimen's peak; up to 10 % of the local value where it is small, e.g. 40 nm at the lower sensor).
@@ -143,8 +143,8 @@ def test_first_critical_matches_the_linear_closed_loop_unbalance_response():
     A 12 s ramp 600 -> 3,000 rpm (with the calibrated rig's broad first critical a 4 s ramp put the
     peak 3.2 % late; its lag and the 50 rpm bins' interpolation both shrink with a slower ramp). Noise and runout off: the 1x response is the unbalance's alone.
     """
-    from twin.scenario import SpeedSegment
-    from twin.unbalance_response import peak_speed_rpm, scenario_schedule, unbalance_response
+    from twin.inputs.scenario import SpeedSegment
+    from twin.analysis.unbalance_response import peak_speed_rpm, scenario_schedule, unbalance_response
     scn = load_scenario(ROOT / "scenarios" / "runup_0_30k.toml")
     seg = SpeedSegment(0.0, 12.0, 600 * np.pi / 30, 3000 * np.pi / 30)
     short = dataclasses.replace(scn, segments=(seg,), switches=(), noise=False, runout=False, log="off")

@@ -1,15 +1,15 @@
-"""Steady-state unbalance response of the linear closed loop (twin/unbalance_response.py)."""
+"""Steady-state unbalance response of the linear closed loop (twin/analysis/unbalance_response.py)."""
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from firmware_model.params import load_params
-from twin.closedloop import closed_loop, frequency_response
-from twin.linear import plant
-from twin.rig import load_rig
-from twin.scenario import load_scenario
-from twin.unbalance_response import (CURRENTS, DEFLECTIONS, LOCATION_ALIASES, LOCATIONS, loop_at_bias, peak_speed_rpm,
+from twin.analysis.closedloop import closed_loop, frequency_response
+from twin.analysis.linear import plant
+from twin.inputs.rig import load_rig
+from twin.inputs.scenario import load_scenario
+from twin.analysis.unbalance_response import (CURRENTS, DEFLECTIONS, LOCATION_ALIASES, LOCATIONS, loop_at_bias, peak_speed_rpm,
                                      scenario_schedule, unbalance_forces, unbalance_response)
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -224,11 +224,12 @@ def check_free_space(folder: str | Path, need_bytes: float, option: str, *, what
         p = p.parent
     free = shutil.disk_usage(p).free
     if need_bytes > free:
-        raise InputError(str(folder), option, f"{what} needs about {_bytes(need_bytes)}, but only "
-                                              f"{_bytes(free)} are free there")
+        raise InputError(str(folder), option, f"{what} needs about {bytes_text(need_bytes)}, but only "
+                                              f"{bytes_text(free)} are free there")
 
 
-def _bytes(n: float) -> str:
+def bytes_text(n: float) -> str:
+    """A byte count for messages: ``1.71 TB``, ``5.7 MB``."""
     for unit, scale in (("TB", 1e12), ("GB", 1e9), ("MB", 1e6), ("kB", 1e3)):
         if n >= scale:
             return f"{n / scale:.3g} {unit}"

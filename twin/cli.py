@@ -13,15 +13,14 @@ import sys
 
 # modules that contribute subcommands, in the order `twin --help` lists them
 _REGISTRARS = (
-    "twin.campbell_cli",
-    "twin.sensitivity_cli",
-    "twin.calibrate_cli",
-    "twin.sim_cli",
+    "twin.analysis.cli",
+    "twin.calibrate.cli",
+    "twin.sim.cli",
     "firmware_model.cli",
-    "twin.logview_cli",
-    "twin.design_cli",
-    "twin.batch_cli",
-    "twin.measure_cli",
+    "twin.runlog.cli",
+    "twin.design.cli",
+    "twin.batch.cli",
+    "twin.measure.cli",
 )
 
 

@@ -2,7 +2,7 @@ from pathlib import Path
 
 import pytest
 
-from twin.rig import load_rig
+from twin.inputs.rig import load_rig
 
 ROOT = Path(__file__).resolve().parents[2]
 

@@ -69,7 +69,7 @@ def test_an_infeasible_bias_is_a_result_not_an_error(reference_rig, tmp_path):
 def test_resume_takes_the_earlier_designs_parameters_and_speed_sets():
     from firmware_model.params import load_params
     from twin.design import structure as S
-    from twin.design_cli import _resumed
+    from twin.design.cli import _resumed
     path = ROOT / "docs" / "design" / "opt_ib_4p3.design.json"
     d = json.loads(path.read_text())
     ps, speeds = _resumed(str(path), 4.3)

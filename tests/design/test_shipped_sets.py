@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from firmware_model.params import build_registers, load_params
-from twin.closedloop import closed_loop, max_real_pole
-from twin.rig import load_rig
+from twin.analysis.closedloop import closed_loop, max_real_pole
+from twin.inputs.rig import load_rig
 
 ROOT = Path(__file__).resolve().parents[2]
 SHIPPED = ("opt_ib_2p4", "opt_ib_2p6", "opt_ib_3p0", "opt_ib_4p0", "opt_ib_4p3")
@@ -27,7 +27,7 @@ def test_shipped_set_loads_quantises_and_is_stable_on_the_linear_loop(name):
 
 def test_an_optimised_set_levitates_the_twin_with_the_fixed_point_controller(tmp_path):
     """The smoke scenario (0.3 s, levitation then 3,000 rpm) with opt_ib_2p4 in the bit-exact firmware."""
-    from twin.scenario import load_scenario
+    from twin.inputs.scenario import load_scenario
     from twin.sim.runner import simulate
     scn = load_scenario(ROOT / "scenarios" / "smoke.toml")
     scn = dataclasses.replace(scn, controller=ROOT / "firmware_model" / "params" / "opt_ib_2p4.toml", log="off")

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from firmware_model.params import build_registers, load_params
-from twin.closedloop import controller, frequency_response
+from twin.analysis.closedloop import controller, frequency_response
 from twin.design import optimize as O
 from twin.design import structure as S
 from twin.design.objective import Problem, sigma_max, top_singular_vectors

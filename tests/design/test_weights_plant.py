@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from twin.closedloop import frequency_response
+from twin.analysis.closedloop import frequency_response
 from twin.design import weights as W
 from twin.design.plant import PlantModel, sensitivity_plant, weighted_plant
 

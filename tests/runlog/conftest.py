@@ -12,13 +12,14 @@ NBLOCKS = 12
 ODD_BLOCKS = (997, 43, 1960)  # block lengths that do not line up with the 40-tick view windows
 
 
-def write_run(path, *, blocks=None, duration_s=0.5, events=True):
+def write_run(path, *, blocks=None, duration_s=0.5, events=True, **writer_options):
     """Write a synthetic run; return the blocks given to the writer (copies)."""
     given = []
     sizes = blocks or [BLOCK] * NBLOCKS
     with RunLogWriter(path, channels=standard_channels(), limits=standard_limits(),
                       metadata={"seed": "7", "scenario": "runup"},
-                      attachments={"scenario.toml": b"[[step]]\nkind = \"ramp\"\n", "rig.toml": b"name = \"rig\"\n"}) as w:
+                      attachments={"scenario.toml": b"[[step]]\nkind = \"ramp\"\n", "rig.toml": b"name = \"rig\"\n"},
+                      **writer_options) as w:
         tick = 0
         for n in sizes:
             b = runup_block(tick, n, duration_s=duration_s, top_rpm=3000.0)

@@ -55,3 +55,21 @@ def test_bad_window_is_a_clean_error(run_log, capsys):
     path, _ = run_log
     assert main(["replay", str(path), "--from", "2", "--to", "1"]) == 2
     assert "--to" in capsys.readouterr().err
+
+
+def test_replay_of_a_log_cut_at_half_shows_what_is_complete(tmp_path, capsys):
+    """A crashed copy, cut at half its size: the complete blocks are replayed, the file is named incomplete."""
+    from tests.runlog.conftest import write_run
+    from twin.cli import main
+
+    log = tmp_path / "full.mcap"
+    write_run(log, blocks=[1000] * 8, chunk_bytes=1 << 12)  # a chunk per block: the cut keeps complete blocks
+    log.with_suffix(".rbl").unlink()
+    cut = tmp_path / "half.mcap"
+    cut.write_bytes(log.read_bytes()[:log.stat().st_size // 2])
+    out = tmp_path / "half.rrd"
+    assert main(["replay", str(cut), "--rrd", str(out)]) == 0
+    err = capsys.readouterr()
+    assert f"{cut} is incomplete" in err.out + err.err
+    assert out.stat().st_size > 10_000
+    assert not list(tmp_path.glob("*.part"))

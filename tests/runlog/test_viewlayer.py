@@ -5,13 +5,15 @@ Reference values come from the arrays given to the writer (not from our reader).
 from __future__ import annotations
 
 import hashlib
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
 from tests.runlog.conftest import concat, write_run
 from twin.runlog.episodes import EpisodeTracker
-from twin.runlog.viewlayer import AXES, LOCATIONS, build_view_layer, view_path
+from twin.runlog.viewdata import AXES, LOCATIONS
+from twin.runlog.viewlayer import build_view_layer, view_path
 
 rrc = pytest.importorskip("rerun.chunk")
 
@@ -142,3 +144,34 @@ def test_view_session_with_full_rate_window(view):
     finally:
         s.rec.disconnect()
     assert web_address(9090, s.grpc_uri).startswith("http://localhost:9090/?url=rerun%2Bhttp%3A%2F%2F")
+
+
+def test_a_bias_slew_is_one_milestone_with_from_to_and_duration():
+    """The bias amplifier's 1.5 ms slew changes I_B every tick: one milestone and one lane change, not 60."""
+    from twin.runlog.viewdata import ViewData, bias_transitions
+    from twin.runlog.viewlayer import _milestones
+
+    d = ViewData(tick_s=25e-6, window_ticks=40, node_ids=(2, 3, 6, 8, 9))
+    slew = np.linspace(7.6, 4.3, 61)[1:]
+    d.bias_ticks = [0] + list(range(1000, 1060)) + [90_000]
+    d.bias_a = [7.6] + list(slew) + [7.6]
+    d.speed_ticks, d.speed_rpm = np.array([0, 100_000]), np.array([0.0, 10_000.0])
+    assert bias_transitions(d) == [(1000, 1059, 7.6, slew[-1]), (90_000, 90_000, slew[-1], 7.6)]
+    info = SimpleNamespace(metadata={}, attachments={})
+    ms = [m for m in _milestones(d, [], info, None) if m.kind == "bias change"]
+    assert len(ms) == 2
+    assert ms[0].tick == 1000 and "I_B 7.6 A -> 4.3 A in 1.50 ms" in ms[0].text
+
+
+def test_coil_voltage_plot_keeps_the_legend_headroom_small():
+    """A coil voltage at its 47 V limit with a five-row legend: the axis ends near the limit, not at 130 V."""
+    from twin.runlog.viewdata import ViewData
+    from twin.runlog.viewrrd import LEGEND_MAX_SHARE, plot_ranges
+
+    d = ViewData(tick_s=25e-6, window_ticks=40, node_ids=(2, 3, 6, 8, 9))
+    v = np.full((100, 2, 4), 47.24)
+    v[:, 1] = -47.24
+    d.env_values["voltage"] = v
+    lo, hi = plot_ranges(d, {"voltage": 5}, {"voltage": [47.25, -47.25]})["voltage"]
+    assert hi <= lo + (47.25 - lo) / (1 - LEGEND_MAX_SHARE) + 1e-9
+    assert 47.25 < hi < 75.0 and lo < -47.25

@@ -9,7 +9,7 @@ Modules, in the order a calibration uses them:
 * :mod:`~twin.calibrate.evaluate`: the model value of every target quantity
   (sensitivity peaks, 1x peaks, amplitudes, ratios, prominences) and stability,
   the 1x ones from the linear closed loop's steady-state unbalance response as
-  influence coefficients per unbalance plane (:mod:`twin.unbalance_response`,
+  influence coefficients per unbalance plane (:mod:`twin.analysis.unbalance_response`,
   shared with the run-up check and the tests of the simulator);
 * :mod:`~twin.calibrate.fit`: ``scipy.optimize.least_squares`` over the
   tunables (phases first from several starts, then everything);

@@ -1,10 +1,10 @@
 """The model's value of every target quantity, from the linear closed loop (no time simulation).
 
 * ``sensitivity_peak_db``: peak over frequency of ``|S_ii(j w)|`` (paper Eq. 7,
-  :mod:`twin.closedloop`) of one controller set at one speed, on a log grid
+  :mod:`twin.analysis.closedloop`) of one controller set at one speed, on a log grid
   1 Hz - 3 kHz refined around the maximum.
 * 1x quantities: the steady-state forward unbalance response over speed
-  (:mod:`twin.unbalance_response`) with the run-up's controller schedule,
+  (:mod:`twin.analysis.unbalance_response`) with the run-up's controller schedule,
   on a 20 rpm grid below the switch speed and 100 rpm above it.
 
   - ``peak_speed_rpm``: speed of the largest local maximum of a location's 1x
@@ -36,7 +36,7 @@ import scipy.linalg as sla
 from threadpoolctl import threadpool_limits
 
 from twin.calibrate.model import Setup, get_value, is_phase
-from twin.unbalance_response import CURRENTS, LOCATIONS, influence_coefficients, loop_at_bias
+from twin.analysis.unbalance_response import CURRENTS, LOCATIONS, influence_coefficients, loop_at_bias
 
 LOW_STEP_RPM = 20.0
 HIGH_STEP_RPM = 100.0

@@ -1,6 +1,6 @@
 """The calibrated object: a rig with its run-up controller pair, and how a tunable changes it.
 
-A :class:`Setup` is the rig (:class:`twin.rig.RigSpec`) with the two decentral
+A :class:`Setup` is the rig (:class:`twin.inputs.rig.RigSpec`) with the two decentral
 PID sets of the paper's run-up (below / above the switch speed). Tunables are
 read and written by name (``twin.calibrate.targets.TUNABLE_PATTERNS``) in the
 units of their file keys (m, deg, A/m, ...); the specs stay frozen, a change

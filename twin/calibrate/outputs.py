@@ -8,7 +8,7 @@ from firmware_model.params import load_params
 from twin.calibrate import report
 from twin.calibrate.model import Setup
 from twin.calibrate.write import params_text, rig_text, rounded, tied_kd_text, write_all
-from twin.rig import load_rig
+from twin.inputs.rig import load_rig
 
 
 def finish(cal, fit, ev, *, out=None, params_out=None, report_dir=None, runup=None) -> list[str]:

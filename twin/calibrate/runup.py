@@ -3,8 +3,8 @@
 The simulator demodulates the forward 1x orbit at the upper and lower
 sensors and the specimen per 50 rpm bin (:func:`twin.sim.runner.synchronous_response`);
 the linear prediction is the closed loop's steady-state unbalance response
-(:mod:`twin.unbalance_response`) with the scenario's controller schedule
-(:func:`~twin.unbalance_response.scenario_schedule`). They differ by what the
+(:mod:`twin.analysis.unbalance_response`) with the scenario's controller schedule
+(:func:`~twin.analysis.unbalance_response.scenario_schedule`). They differ by what the
 linear model leaves out: the ramp (a 300 s run-up passes a damped critical
 quasi-statically, but not exactly), the fixed-point controller and PWM, the
 nonlinear AMB force, noise and runout, and the static residual vectors of the
@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from twin.unbalance_response import scenario_schedule, unbalance_response
+from twin.analysis.unbalance_response import scenario_schedule, unbalance_response
 
 #: the simulator's 1x signals, in its order
 SIM_LOCATIONS = ("upper_sensor", "lower_sensor", "specimen")
@@ -44,8 +44,8 @@ def compare(scenario_path: str | Path, *, rig=None, controllers: dict | None = N
     """
     import dataclasses as dc
 
-    from twin.rig import load_rig
-    from twin.scenario import load_scenario
+    from twin.inputs.rig import load_rig
+    from twin.inputs.scenario import load_scenario
     from twin.sim.runner import simulate
 
     scn = load_scenario(scenario_path)

@@ -29,7 +29,7 @@ A calibration file is hand-written TOML (``scenarios/calibration/*.toml``)::
     source = "paper Section 2.4, Fig. 7A: first critical speed passed at 1300 rpm"
 
 Locations (``location``, ``over``, ``peak_of``) are those of
-:data:`twin.unbalance_response.LOCATIONS` (the run summary's names plus
+:data:`twin.analysis.unbalance_response.LOCATIONS` (the run summary's names plus
 ``current_upper``, ``current_lower``); the rig's ``touchdown_upper`` and
 ``touchdown_lower`` are accepted for ``tdb_upper`` and ``tdb_lower``.
 
@@ -43,8 +43,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from twin.errors import InputError
-from twin.tomlread import Table, load_toml
-from twin.unbalance_response import LOCATION_ALIASES, LOCATIONS
+from twin.inputs.tomlread import Table, load_toml
+from twin.analysis.unbalance_response import LOCATION_ALIASES, LOCATIONS
 
 #: quantity -> (required keys besides the common ones, unit shown in tables)
 QUANTITIES = {

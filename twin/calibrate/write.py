@@ -13,7 +13,7 @@ import re
 from pathlib import Path
 
 from firmware_model.params import load_params
-from twin.rig import load_rig
+from twin.inputs.rig import load_rig
 
 _HEADER = re.compile(r"^\s*\[\[?\s*([^\]]+?)\s*\]\]?\s*(#.*)?$")
 

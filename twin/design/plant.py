@@ -15,7 +15,7 @@ Signals (SI before weighting, dimensionless after):
 (Eq. 20).
 
 :class:`PlantModel` holds, per bias current, the linear mechanics and couplings of
-:func:`twin.linear.plant`; :meth:`PlantModel.frequency_response` evaluates the plant's
+:func:`twin.analysis.linear.plant`; :meth:`PlantModel.frequency_response` evaluates the plant's
 blocks at any speed and frequencies from the second-order mechanics directly
 (``Z(s) = M s^2 + (D + Omega G) s + K``, one complex solve per frequency), which is what
 makes the design fast; :func:`weighted_plant` and :func:`sensitivity_plant` build the
@@ -29,9 +29,11 @@ from dataclasses import dataclass
 import control
 import numpy as np
 
-from twin import linear, magnetics
+from twin.analysis import linear
+from twin.magnetics.coil import coil_back_emf_constant_v_s_per_m, coil_inductance_h
+from twin.magnetics.linearise import amb_linearisation
 from twin.design import weights as W
-from twin.rig import RigSpec
+from twin.inputs.rig import RigSpec
 
 N_W, N_U, N_Z, N_Y = 20, 4, 18, 8
 W_NAMES = ([f"w_fun[{i}]" for i in range(8)] + [f"w_ud[{i}]" for i in range(4)]
@@ -79,9 +81,9 @@ class PlantModel:
         self.rig, self.bias, self.spec = rig, float(bias_current_a), spec or W.DesignSpec()
         self.mech = linear.mechanics(rig, with_stator=True, bias_current_a=self.bias, include_pmsm=True)
         amb = rig.amb
-        self.k_i = magnetics.amb_linearisation(amb, self.bias)[0]
-        self.L = magnetics.coil_inductance_h(amb, self.bias)
-        self.k_ind = magnetics.coil_back_emf_constant_v_s_per_m(amb, self.bias)
+        self.k_i = amb_linearisation(amb, self.bias)[0]
+        self.L = coil_inductance_h(amb, self.bias)
+        self.k_ind = coil_back_emf_constant_v_s_per_m(amb, self.bias)
         self.R = amb.control_coil_resistance_ohm
         self.u_max = rig.amplifier.max_mean_voltage_v
         m = self.mech
@@ -180,7 +182,7 @@ class PlantModel:
 
     # ------------------------------------------------------------ state space --
     def _base(self):
-        """Realisations of :func:`twin.linear.plant` at 0 and 1 rad/s (same interconnection, same state order)."""
+        """Realisations of :func:`twin.analysis.linear.plant` at 0 and 1 rad/s (same interconnection, same state order)."""
         if not hasattr(self, "_p01"):
             p0 = linear.plant(self.rig, speed_rad_s=0.0, bias_current_a=self.bias, mech=self.mech)
             p1 = linear.plant(self.rig, speed_rad_s=1.0, bias_current_a=self.bias, mech=self.mech)
@@ -188,7 +190,7 @@ class PlantModel:
         return self._p01
 
     def plant_ss(self, omega: float) -> control.StateSpace:
-        """The physical plant of :func:`twin.linear.plant` (inputs ``f_un``, ``u_set``) at ``omega`` rad/s.
+        """The physical plant of :func:`twin.analysis.linear.plant` (inputs ``f_un``, ``u_set``) at ``omega`` rad/s.
 
         Only the gyroscopic block depends on the speed, linearly: ``A(Omega) = A0 + Omega A1``.
         """

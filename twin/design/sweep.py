@@ -1,4 +1,4 @@
-"""The minimum-bias sweep (paper Section 3.3, Fig. 12): one Dask task per design (:mod:`twin.cluster`).
+"""The minimum-bias sweep (paper Section 3.3, Fig. 12): one Dask task per design (:mod:`twin.batch.cluster`).
 
 A finished task's files are its cache: a rerun skips every design whose ``.design.json`` exists with
 the same inputs (rig text, bias, starts, seed, time budget, source), so an interrupted sweep resumes.
@@ -55,7 +55,7 @@ def design_task(rig_path: str, bias_a: float, out_dir: str, starts: int, seed: i
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     from twin.design.procedure import design
     from twin.design.report import write_design
-    from twin.rig import load_rig
+    from twin.inputs.rig import load_rig
     rig = load_rig(rig_path)
     name = bias_tag(bias_a)
     with open(Path(out_dir, f"{name}.log"), "w") as fh:
@@ -101,7 +101,7 @@ def refine_task(rig_path: str, bias_a: float, out_dir: str, neighbour_a: float, 
     from firmware_model.params import load_params
     from twin.design.procedure import design
     from twin.design.report import write_design
-    from twin.rig import load_rig
+    from twin.inputs.rig import load_rig
     rig = load_rig(rig_path)
     name = bias_tag(bias_a)
     old = json.loads(Path(out_dir, f"{name}.design.json").read_text())

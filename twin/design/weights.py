@@ -71,7 +71,7 @@ class FirstOrderWeight:
 class DesignSpec:
     """Every number of the paper's weighted plant (Section 3.1-3.2); SI units.
 
-    ``dq_max_m`` is in the order of :data:`twin.linear.DEFLECTION_LOCATIONS`.
+    ``dq_max_m`` is in the order of :data:`twin.analysis.linear.DEFLECTION_LOCATIONS`.
     """
     k_dq: float = 1.25
     dq_max_m: tuple[float, ...] = (0.2e-3, 0.4e-3, 0.4e-3, 0.2e-3, 2.0e-3)

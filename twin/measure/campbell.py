@@ -10,7 +10,7 @@ relative deflection, noise and target runout included, as on the rig) is cut
 into windows of ``window_s`` (Hann, 50 % overlap); each window gives the
 single-sided amplitude spectrum ``A(f) = 2 |X(f)| / sum(w)`` (the amplitude of a
 sinusoid exactly on a bin) and the mean speed of the window. The model lines
-are the closed-loop rotor modes of :func:`twin.closedloop.closed_loop_campbell`
+are the closed-loop rotor modes of :func:`twin.analysis.closedloop.closed_loop_campbell`
 with the controller set in force at each speed, rig and sets taken from the
 log's own attachments.
 """
@@ -40,7 +40,7 @@ class MeasuredCampbell:
 
 
 def _read(log, channel: str):
-    from twin.checks import check_run_log
+    from twin.checks import check_run_log, warn
     from twin.runlog.reader import read_log
     path = Path(log)
     info = check_run_log(path, "LOG")
@@ -50,9 +50,18 @@ def _read(log, channel: str):
                                                          "(log = \"full\")")
     _, pos = read_log(path, "sensor_position")
     _, spd = read_log(path, "speed")
+    # a truncated log (a crashed copy) holds each channel up to its own last complete chunk:
+    # keep the ticks both channels have
+    n = min(len(pos), len(spd))
+    if n == 0:
+        raise InputError(str(path), "LOG", f"truncated: the file ({path.stat().st_size:,} bytes) ends before the "
+                                           "first complete block of sensor_position and speed; nothing to measure")
+    if not info.complete or n < max(len(pos), len(spd)):
+        warn(str(path), "LOG", f"truncated or not closed by its writer: measuring the first "
+                               f"{n * info.tick_ns * 1e-9:.3f} s, in which both channels are complete")
     fields = info.channels["sensor_position"]["fields"]
     col = fields.index(channel) if channel in fields else CHANNELS.index(channel)
-    return info, pos[:, col].astype(float), spd[:, 0].astype(float)
+    return info, pos[:n, col].astype(float), spd[:n, 0].astype(float)
 
 
 def measured_campbell(log, *, window_s: float = 0.2, fmax_hz: float = 1000.0,
@@ -84,7 +93,7 @@ def measured_campbell(log, *, window_s: float = 0.2, fmax_hz: float = 1000.0,
 def _attached_schedule(log):
     """Rig and ``schedule(speed_rpm) -> ParameterSet`` from the log's attachments (the files the run used)."""
     from firmware_model.params import load_params
-    from twin.rig import load_rig
+    from twin.inputs.rig import load_rig
     from twin.runlog.reader import log_info
     info = log_info(log)
     att = info.attachments
@@ -110,8 +119,8 @@ def _attached_schedule(log):
 
 
 def model_lines(log, meas: MeasuredCampbell, *, n_speeds: int = 40, fmax_hz: float = 1000.0):
-    """Closed-loop rotor eigenfrequencies over the log's speed range (``twin.campbell.CampbellResult``)."""
-    from twin.closedloop import closed_loop_campbell
+    """Closed-loop rotor eigenfrequencies over the log's speed range (``twin.analysis.campbell.CampbellResult``)."""
+    from twin.analysis.closedloop import closed_loop_campbell
     rig, schedule = _attached_schedule(log)
     speeds = np.linspace(max(meas.speed_rpm.min(), 0.0), meas.speed_rpm.max(), n_speeds)
     return closed_loop_campbell(rig, schedule, speeds, fmax_hz=fmax_hz)

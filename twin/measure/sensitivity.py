@@ -26,7 +26,7 @@ nonlinear fixed-point twin runs at a held speed, and
   same channel; the same H1 estimate at the sine's bin (the sine lies
   exactly on a bin of the noise grid), coherence almost one.
 
-``analytic_db`` is ``|S_ii|`` of the linear closed loop (``twin.closedloop``:
+``analytic_db`` is ``|S_ii|`` of the linear closed loop (``twin.analysis.closedloop``:
 the linearised plant with the controller in continuous form) at the same
 speed and bias. Rotor at the held speed from the start, centred; the first
 ``settle_s`` are dropped (the integrators' slow poles).
@@ -46,7 +46,7 @@ from scipy import signal
 from firmware_model import formats as fwf
 from twin import units
 from twin.errors import InputError
-from twin.scenario import CHANNELS, Scenario, SpeedSegment
+from twin.inputs.scenario import CHANNELS, Scenario, SpeedSegment
 
 NPERSEG = 1 << 14          # Welch segment: 0.41 s at 40 kHz, 2.44 Hz resolution
 BANDS_PER_OCTAVE = 24      # output grid: Welch bins summed in 1/24-octave bands (one bin each below ~85 Hz)
@@ -136,6 +136,7 @@ def held_scenario(scn: Scenario, speed_rpm: float, seconds: float, controller: P
 def _run(model, seed: int, exc: np.ndarray, ch: int, progress: str | None):
     """Run the model with the test-signal sequence ``exc`` ``(n, 8)``; return ``y + n`` of channel ``ch`` (codes)."""
     from twin.sim import kernel as kn
+    from twin.sim import state
     from twin.sim.runner import BLOCK_TICKS, make_block, make_data
     m = model._replace(exc_on=True, exc_codes=np.ascontiguousarray(exc, dtype=np.int64))
     d = make_data(m, seed)
@@ -147,7 +148,7 @@ def _run(model, seed: int, exc: np.ndarray, ch: int, progress: str | None):
     while done < n:
         k = min(BLOCK_TICKS, n - done)
         kn.run_ticks(m, d, k, True, out)
-        if d.counts[kn.K_ABORT]:
+        if d.counts[state.K_ABORT]:
             raise RuntimeError("the rotor left every clearance during the sensitivity measurement "
                                "(excitation too large?)")
         y[done:done + k] = out.log_adc[:k, ch]
@@ -158,7 +159,7 @@ def _run(model, seed: int, exc: np.ndarray, ch: int, progress: str | None):
     if progress:
         print("\r" + " " * 60 + "\r", end="", file=sys.stderr, flush=True)
     ymeas = np.clip(y + exc[:, ch], fwf.ADC_MIN, fwf.ADC_MAX)  # what the firmware sees (step 0)
-    return ymeas, int(d.counts[kn.K_ULIM_T + ch]), int(d.counts[kn.K_ILIM_T + ch])
+    return ymeas, int(d.counts[state.K_ULIM_T + ch]), int(d.counts[state.K_ILIM_T + ch])
 
 
 def band_index(f: np.ndarray) -> np.ndarray:
@@ -223,13 +224,13 @@ def analytic_sensitivity_db(cl, freqs_hz: np.ndarray) -> np.ndarray:
 
     ``C (jw - A)^-1 B`` as ``(C V) diag(1/(jw - lambda)) (V^-1 B)``: one
     ``O(n^3)`` decomposition instead of a solve per frequency. Checked against
-    :func:`twin.closedloop.sensitivity` (a solve per frequency) at five
+    :func:`twin.analysis.closedloop.sensitivity` (a solve per frequency) at five
     frequencies; if they differ by more than 1e-6 dB (an ill-conditioned
     eigenbasis) that function is used throughout.
     """
     import scipy.linalg as sla
 
-    from twin.closedloop import sensitivity
+    from twin.analysis.closedloop import sensitivity
     n_in = [cl.input_labels.index(f"n[{i}]") for i in range(4)]
     y_out = [cl.output_labels.index(f"y_meas[{i}]") for i in range(4)]
     A, (sc, _) = sla.matrix_balance(cl.A, permute=False, separate=True)
@@ -308,7 +309,7 @@ def measure(rig, scn: Scenario, *, speed_rpm: float, channels=CHANNELS, excitati
         Dropped start of every run.
     """
     from firmware_model.params import load_params
-    from twin.closedloop import closed_loop, max_real_pole
+    from twin.analysis.closedloop import closed_loop, max_real_pole
     from twin.sim import model as mdl
 
     if excitation not in ("noise", "sine"):
@@ -376,13 +377,25 @@ def measure(rig, scn: Scenario, *, speed_rpm: float, channels=CHANNELS, excitati
 
 def plot(meas: list[SensitivityMeasurement], path: Path, *, title: str) -> None:
     """Figure like the paper's Fig. 6: measured noise line, sine points "x", analytic line; one panel per channel."""
+    import matplotlib.pyplot as plt
+
+    fig = figure(meas, title=title)
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def figure(meas: list[SensitivityMeasurement], *, title: str):
+    """The figure of :func:`plot` (a matplotlib ``Figure``); the title is wrapped to the figure's width."""
+    import textwrap
+
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from twin.closedloop import ISO_14839_ZONES_DB
+    from twin.analysis.closedloop import ISO_14839_ZONES_DB
     names = list(meas[0].channels)
-    fig, axs = plt.subplots(len(meas), len(names), figsize=(4.2 * len(names), 3.6 * len(meas)), dpi=110,
+    width_in = max(6.0, 4.2 * len(names))  # one channel: wide enough for its legend and a two-line title
+    fig, axs = plt.subplots(len(meas), len(names), figsize=(width_in, 3.6 * len(meas) + 0.3), dpi=110,
                             sharex=True, sharey=True, squeeze=False)
     for r, mm in enumerate(meas):
         for c, name in enumerate(names):
@@ -405,7 +418,7 @@ def plot(meas: list[SensitivityMeasurement], path: Path, *, title: str) -> None:
                 ax.set_ylabel("|S_ii| (dB)")
     axs[0, 0].legend(fontsize=7, loc="lower right")
     axs[0, 0].set_ylim(-25, 25)
-    fig.suptitle(title, fontsize=9)
+    # about 13 characters of 9 pt text per inch of figure width
+    fig.suptitle("\n".join(textwrap.wrap(title, width=int(11 * width_in))), fontsize=9)
     fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
+    return fig

@@ -2,7 +2,7 @@
 
 The simulator writes a log with :class:`RunLogWriter` (one ``append`` per block
 of ticks); analysis reads it back with :func:`read_log`; ``twin view`` and
-``twin replay`` (``twin/logview_cli.py``) show it in Rerun. See
+``twin replay`` (``twin/runlog/cli.py``) show it in Rerun. See
 ``twin/runlog/writer.py`` for the topics and schemas.
 """
 from twin.runlog.channels import AIR_GAP_M, standard_channels, standard_limits

@@ -16,7 +16,7 @@ data's peak, otherwise hidden (one click in the view's entity list shows them).
 """
 from __future__ import annotations
 
-from twin.runlog.viewlayer import LOCATIONS, TIMELINE
+from twin.runlog.viewdata import LOCATIONS, TIMELINE
 
 BEARINGS = tuple(LOCATIONS[n][0] for n in (2, 3, 6, 8))
 SPECIMEN = LOCATIONS[9][0]

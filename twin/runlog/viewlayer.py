@@ -40,57 +40,17 @@ import math
 import sys
 import time
 from contextlib import contextmanager
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
 import numpy as np
 
+from twin.errors import InputError
 from twin.runlog.episodes import HOLD_S, EpisodeTracker, Milestone, crossing_tick, fault_windows
 from twin.runlog.reader import iter_blocks, log_info, read_events_and_shapes
-
-TIMELINE = "time"
-#: windows per run: 2 samples each per series; ~20,000 points per plotted line
-TARGET_WINDOWS = 10_000
-MIN_WINDOW_TICKS = 40
-ORBIT_EVERY_S = 0.2
-ORBIT_POINTS = 150
-ORBIT_MIN_S, ORBIT_MAX_S = 0.005, 0.2  # length of an orbit strip: two revolutions, within these
-SHAPE_RATE_HZ = 10.0
-CAMPBELL_DECIMATION = 10
-
-#: the rotor locations of the logged deflection nodes (paper node numbers)
-#: (entity name, display name); entity names start with the node, so that Rerun lists them along the shaft
-LOCATIONS = {2: ("n2_tdb_upper", "TDB upper"), 3: ("n3_amb_upper", "AMB upper"), 6: ("n6_amb_lower", "AMB lower"),
-             8: ("n8_tdb_lower", "TDB lower"), 9: ("n9_specimen", "specimen")}
-SUMMARY_KEYS = {2: "node2_touchdown_upper", 3: "node3_amb_upper", 6: "node6_amb_lower",
-                8: "node8_touchdown_lower", 9: "node9_specimen"}
-AXES = ("upper_x", "upper_y", "lower_x", "lower_y")
-AXIS_NAMES = ("upper x", "upper y", "lower x", "lower y")
-NEEDED = ("deflection", "sensor_position", "control_current", "coil_voltage", "current_ripple", "duty",
-          "speed", "bias_current")
-
-
-@dataclass(frozen=True)
-class Quantity:
-    """A plotted quantity: entity group, title, unit and how its columns come from a block."""
-
-    key: str          # entity group: /plot/<key>/<name>
-    title: str
-    unit: str
-    names: tuple[str, ...]
-    labels: tuple[str, ...]
-
-
-QUANTITIES = (
-    Quantity("deflection", "radial deflection", "um", tuple(v[0] for v in LOCATIONS.values()),
-             tuple(v[1] for v in LOCATIONS.values())),
-    Quantity("position", "sensor position", "um", AXES, AXIS_NAMES),
-    Quantity("current", "control current", "A", AXES, AXIS_NAMES),
-    Quantity("voltage", "coil voltage", "V", AXES, AXIS_NAMES),
-    Quantity("ripple", "current ripple (peak-to-peak in a cycle)", "A", AXES, AXIS_NAMES),
-    Quantity("duty", "duty code", "counts", AXES, AXIS_NAMES),
-)
+from twin.runlog.viewdata import (AXIS_NAMES, CAMPBELL_DECIMATION, LOCATIONS, MIN_WINDOW_TICKS, NEEDED, ORBIT_EVERY_S,
+                                  ORBIT_MAX_S, ORBIT_MIN_S, ORBIT_POINTS, QUANTITIES, SUMMARY_KEYS, TARGET_WINDOWS,
+                                  ViewData, bias_transitions)
 
 
 def view_path(log_path) -> Path:
@@ -102,31 +62,6 @@ def view_path(log_path) -> Path:
 def _progress(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
 
-
-@dataclass
-class ViewData:
-    """Everything the view layer shows, computed from one pass over the log (SI unless named)."""
-
-    tick_s: float
-    window_ticks: int
-    node_ids: tuple[int, ...]
-    #: radial clearance of every node (m): the run summary's limits, else the channel defaults
-    gaps_m: tuple[float, ...] = ()
-    #: per quantity key: ticks (nw, 2, ncol) and values (nw, 2, ncol) of [min-or-max first, second]
-    env_ticks: dict = field(default_factory=dict)
-    env_values: dict = field(default_factory=dict)
-    speed_ticks: np.ndarray | None = None
-    speed_rpm: np.ndarray | None = None
-    bias_ticks: list = field(default_factory=list)
-    bias_a: list = field(default_factory=list)
-    orbit_ticks: list = field(default_factory=list)
-    #: per "upper"/"lower" sensor and "upper_rotor"/"lower_rotor" (AMB node): strips (npts, 2) m
-    orbits: dict = field(default_factory=lambda: {"upper": [], "lower": [], "upper_rotor": [], "lower_rotor": []})
-    campbell_x: list = field(default_factory=list)
-    campbell_speed: list = field(default_factory=list)
-    episodes: list = field(default_factory=list)
-    milestones: list = field(default_factory=list)
-    end_tick: int = 0
 
 
 class _Collector:
@@ -282,12 +217,17 @@ def collect(path, *, summary: dict | None = None, progress: Callable[[str], None
     col = _Collector(tick_s, _window_ticks(path, info), DEFLECTION_NODES, gaps, DUTY_MAX)
     t0 = time.perf_counter()
     last = t0
+    nblocks = 0
     for first, arrays in iter_blocks(path, NEEDED):
         col.add(first, arrays)
+        nblocks += 1
         now = time.perf_counter()
         if now - last > 2.0:
             last = now
             progress(f"  view layer: {first * tick_s:7.1f} s of the run read ({now - t0:.0f} s)")
+    if not nblocks:
+        raise InputError(str(path), "LOG", f"truncated: the file ({Path(path).stat().st_size:,} bytes) ends before "
+                                           "the first block in which every channel was logged; nothing to show")
     d = col.finish()
     d.campbell_x = np.concatenate(d.campbell_x) if d.campbell_x else np.zeros(0)
     d.campbell_speed = np.concatenate(d.campbell_speed) if d.campbell_speed else np.zeros(0)
@@ -308,12 +248,9 @@ def _milestones(d: ViewData, events: list, info, summary: dict | None) -> list[M
     steps = [e for e in events if e["kind"] == "scenario_step"]
     for e in steps:
         out.append(Milestone(e["tick"], "controller switch", e["text"] + _at_speed(d, e["tick"])))
-    for k in range(1, len(d.bias_ticks)):
-        t = d.bias_ticks[k]
-        if any(abs(t - e["tick"]) <= 40 for e in steps):
-            continue  # said by the switch
-        out.append(Milestone(t, "bias change", f"I_B {d.bias_a[k - 1]:g} A -> {d.bias_a[k]:g} A"
-                             + _at_speed(d, t)))
+    for t0, t1, b0, b1 in bias_transitions(d):
+        ms = (t1 - t0 + 1) * tick_s * 1e3
+        out.append(Milestone(t0, "bias change", f"I_B {b0:.4g} A -> {b1:.4g} A in {ms:.2f} ms" + _at_speed(d, t0)))
     for c in (summary or {}).get("critical_speeds_rpm", []):
         if d.speed_ticks is not None:
             t = crossing_tick(d.speed_ticks, d.speed_rpm, c)

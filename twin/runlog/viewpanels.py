@@ -12,7 +12,7 @@ import io
 import numpy as np
 
 from twin.runlog.episodes import EPISODE_TEXT, HOLD_S
-from twin.runlog.viewlayer import LOCATIONS, ViewData
+from twin.runlog.viewdata import LOCATIONS, ViewData
 
 SPEED_BIN_RPM = 100.0
 
@@ -201,7 +201,7 @@ def stft_campbell(x: np.ndarray, speed_rad_s: np.ndarray, fs_hz: float, *, fmax_
 
 def figure_campbell(d: ViewData, *, fmax_hz: float = 1000.0) -> bytes | None:
     """PNG: Campbell map (STFT magnitude of the upper x sensor, dB) over speed with the 1x and 2x orders."""
-    from twin.runlog.viewlayer import CAMPBELL_DECIMATION
+    from twin.runlog.viewdata import CAMPBELL_DECIMATION
 
     x = d.campbell_x
     if len(x) < 4096:

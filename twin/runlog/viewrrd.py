@@ -15,7 +15,7 @@ import numpy as np
 
 from twin.runlog.blueprint import PALETTE, application_id
 from twin.runlog.episodes import episode_lines
-from twin.runlog.viewlayer import LOCATIONS, QUANTITIES, SHAPE_RATE_HZ, TIMELINE, ViewData
+from twin.runlog.viewdata import LOCATIONS, QUANTITIES, SHAPE_RATE_HZ, TIMELINE, ViewData, bias_transitions
 
 #: bumped when the layout of the view layer changes; older layers are rebuilt by ``twin view``
 VIEW_LAYER_VERSION = 9
@@ -45,13 +45,17 @@ def _series(rec, path: str, ticks, values, *, name: str, unit: str, quantity: st
 
 #: a legend row's height as a share of a time plot's height (plots are about 230 px tall at 1600 x 1000)
 LEGEND_ROW = 0.085
+#: at most this share of a plot's height is kept free above the data for the legend: a five-row
+#: legend over a coil voltage at its 47 V limit would otherwise stretch the axis to 130 V and
+#: squeeze the data into the lower half; above the cap the legend may cover the last samples
+LEGEND_MAX_SHARE = 0.2
 
 
 def plot_ranges(d: ViewData, legend_rows: dict[str, int], shown_limits: dict[str, list[float]]):
     """y range of every time plot, from the data (and the limit lines shown): ``{plot: (low, high)}``.
 
     The legend sits in the top-right corner; the range leaves it room above the
-    data of the last fifth of the run, so that it never covers a sample.
+    data of the last fifth of the run, at most ``LEGEND_MAX_SHARE`` of the plot.
     """
     out = {}
 
@@ -67,7 +71,7 @@ def plot_ranges(d: ViewData, legend_rows: dict[str, int], shown_limits: dict[str
             m = max(abs(lo), abs(hi))
             lo, hi, hi_right = -m, m, max(hi_right, -float(np.min(tail)) if tail.size else m)
         span = (hi - lo) or 1.0
-        free = 1.0 - min(0.6, LEGEND_ROW * (legend_rows.get(plot, 0) + 0.5))
+        free = 1.0 - min(LEGEND_MAX_SHARE, LEGEND_ROW * (legend_rows.get(plot, 0) + 0.5))
         top = max(hi + 0.08 * span, lo + (hi_right - lo) / free)
         return lo - (0.0 if zero else 0.04 * span), top
 
@@ -257,7 +261,9 @@ def _states(rec, d: ViewData, ts: float) -> None:
 
     lanes: dict[str, list[tuple[int, str]]] = {}
     if d.bias_ticks:
-        lanes["/states/bias"] = [(t, f"I_B {b:g} A") for t, b in zip(d.bias_ticks, d.bias_a)]
+        lanes["/states/bias"] = [(d.bias_ticks[0], f"I_B {d.bias_a[0]:.4g} A")]
+        for t0, t1, b0, b1 in bias_transitions(d):
+            lanes["/states/bias"] += [(t0, f"I_B {b0:.4g} -> {b1:.4g} A"), (t1 + 1, f"I_B {b1:.4g} A")]
     for ep in d.episodes:
         key = f"/states/{ep.kind}/{ep.where.replace(' ', '_')}"
         lanes.setdefault(key, [])
@@ -284,7 +290,7 @@ def _voltage_limit(summary: dict | None) -> float | None:
 
 #: display names of the full-rate fields (channel fields -> what they are)
 def _field_label(channel: str, f: str) -> str:
-    from twin.runlog.viewlayer import LOCATIONS as locs
+    from twin.runlog.viewdata import LOCATIONS as locs
     if channel == "deflection" and f.startswith("n"):
         node, axis = f[1:].split("_")
         return f"{locs[int(node)][1]} {axis}" if int(node) in locs else f

@@ -6,9 +6,9 @@ from pathlib import Path
 
 import numpy as np
 
-from twin.rig import RigSpec
-from twin.scenario import Scenario
-from twin.sim import kernel as kn
+from twin.inputs.rig import RigSpec
+from twin.inputs.scenario import Scenario
+from twin.sim import state
 
 
 def open_log(path: Path, scn: Scenario, rig: RigSpec, *, overwrite: bool):
@@ -34,14 +34,14 @@ class BlockLogger:
     def __init__(self, writer):
         self.w = writer
 
-    def __call__(self, out: kn.BlockOut, first: int, n: int, m) -> None:
+    def __call__(self, out: state.BlockOut, first: int, n: int, m) -> None:
         f = out.log_f[:n]
         self.w.append(first, {
             "sensor_adc": out.log_adc[:n].astype(np.int16),
-            "sensor_position": f[:, kn.LF_POS, :].astype(np.float32),
-            "control_current": f[:, kn.LF_IC, :].astype(np.float32),
-            "current_ripple": f[:, kn.LF_RIPPLE, :].astype(np.float32),
-            "coil_voltage": f[:, kn.LF_U, :].astype(np.float32),
+            "sensor_position": f[:, state.LF_POS, :].astype(np.float32),
+            "control_current": f[:, state.LF_IC, :].astype(np.float32),
+            "current_ripple": f[:, state.LF_RIPPLE, :].astype(np.float32),
+            "coil_voltage": f[:, state.LF_U, :].astype(np.float32),
             "duty": out.log_duty[:n].astype(np.int16),
             "deflection": out.log_defl[:n].astype(np.float32),
             "speed": out.log_speed[:n, 0:1].astype(np.float64),
@@ -52,7 +52,7 @@ class BlockLogger:
             q = m.shape_map @ out.shape_xi[k]
             self.w.shape(int(out.shape_tick[k]), m.shape_z_m, q[:nn], q[nn:])
         for row in out.events[:out.nevents[0]]:
-            kind = kn.EVENT_NAMES[int(row[1])]
+            kind = state.EVENT_NAMES[int(row[1])]
             self.w.event(int(row[0]), kind, _event_text(kind, int(row[2]), float(row[3])), float(row[3]))
 
 

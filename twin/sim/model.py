@@ -25,7 +25,7 @@ Everything here runs once, in Python, before the first tick:
   rig's unbalance and a fragment that a fault may add).
 * **Outputs** ``y = C x``: relative deflection and velocity at the AMBs,
   the sensors and the contact locations.
-* **Runout** of the sensor targets (:class:`twin.rig.RunoutSpec`): one pattern
+* **Runout** of the sensor targets (:class:`twin.inputs.rig.RunoutSpec`): one pattern
   per target, the x and y sensors reading it a quarter turn apart, as
   harmonic coefficients ``c_h`` per channel (:func:`_runout_coefficients`).
 * **Bias winding**: its flux linkage ``psi_B(I_B)`` from the network as a
@@ -48,10 +48,12 @@ import scipy.linalg as sla
 from firmware_model import formats as fwf
 from firmware_model.params import Amplifier, build_registers, load_params
 from firmware_model.reference_float import build_float_registers
-from twin import magnetics
-from twin.linear import CHANNEL_LOCATION, SENSOR_LOCATION, mechanics
-from twin.rig import RigSpec
-from twin.scenario import Scenario
+from twin.magnetics.coil import bias_flux_linkage_v_s, coil_back_emf_constant_v_s_per_m, coil_inductance_h
+from twin.magnetics.linearise import amb_linearisation
+from twin.magnetics.spec import compile_amb
+from twin.analysis.linear import CHANNEL_LOCATION, SENSOR_LOCATION, mechanics
+from twin.inputs.rig import RigSpec
+from twin.inputs.scenario import Scenario
 
 # input columns
 U_AMB = 0          # 4: AMB force remainder, channels upper_x, upper_y, lower_x, lower_y (N)
@@ -105,7 +107,7 @@ class SimModel(NamedTuple):
     seg_alpha: np.ndarray         # (nseg,) rad/s^2
     seg_phi0: np.ndarray          # (nseg,) rad, spin angle at the segment start
     # AMB and coils
-    amb_p: np.ndarray             # (magnetics.AMB_NPARAM,) network parameters
+    amb_p: np.ndarray             # (AMB_NPARAM,) network parameters
     coil_r_ohm: float
     # bias winding (four horseshoe coils in series, one bias amplifier per bearing)
     bias_r_ohm: float
@@ -308,7 +310,7 @@ def _runout_coefficients(ro) -> np.ndarray:
     """``(4, N_HARMONICS)`` complex ``c_h = a_h e^{-j (beta_h + h alpha)}`` of :func:`twin.sim.parts.runout`.
 
     Channels upper x, upper y, lower x, lower y; x sensors at ``alpha = 0``, y at
-    ``pi/2`` (:class:`twin.rig.RunoutSpec`).
+    ``pi/2`` (:class:`twin.inputs.rig.RunoutSpec`).
     """
     c = np.zeros((4, N_HARMONICS), complex)
     nh = min(len(ro.amplitudes_m), N_HARMONICS)
@@ -335,7 +337,7 @@ def compile_model(rig: RigSpec, scn: Scenario, *, n_cells_min: int = 1, float_co
     sets = [scn.controller] + [sw.controller for sw in scn.switches]
     params = [load_params(p) for p in sets]
     biases = sorted({p.bias_current_a for p in params}, key=[p.bias_current_a for p in params].index)
-    bank_k_ref = np.array([magnetics.amb_linearisation(rig.amb, ib)[1] for ib in biases])
+    bank_k_ref = np.array([amb_linearisation(rig.amb, ib)[1] for ib in biases])
     k_ref = bank_k_ref[0]
 
     mech = mechanics(rig, with_stator=True, amb_spring_n_per_m=k_ref, include_pmsm=True, reduced=True,
@@ -402,10 +404,10 @@ def compile_model(rig: RigSpec, scn: Scenario, *, n_cells_min: int = 1, float_co
     # controller sets and switches (speed switches become the first tick at that speed)
     regs = np.vstack([build_registers(p, fw_amp).regs for p in params]).astype(np.int64)
     bias = np.array([p.bias_current_a for p in params])
-    coil_l = np.array([magnetics.coil_inductance_h(rig.amb, ib) for ib in bias])
-    coil_k = np.array([magnetics.coil_back_emf_constant_v_s_per_m(rig.amb, ib) for ib in bias])
+    coil_l = np.array([coil_inductance_h(rig.amb, ib) for ib in bias])
+    coil_k = np.array([coil_back_emf_constant_v_s_per_m(rig.amb, ib) for ib in bias])
     psi_grid = np.linspace(0.0, max(12.0, 1.5 * bias.max()), 241)
-    psi_b = np.array([magnetics.bias_flux_linkage_v_s(rig.amb, ib) for ib in psi_grid])
+    psi_b = np.array([bias_flux_linkage_v_s(rig.amb, ib) for ib in psi_grid])
 
     amp = rig.amplifier
     sen = rig.sensors
@@ -438,7 +440,7 @@ def compile_model(rig: RigSpec, scn: Scenario, *, n_cells_min: int = 1, float_co
         fc.append(f.channel)
         fv.append(f.supply_voltage_v if f.kind == "supply_dip" else 0.0)
 
-    from twin.structure import body_point_selector, node_selector
+    from twin.rotor.structure import body_point_selector, node_selector
     st = rig.stator
     names = [bd.name for bd in st.bodies]
     ib = names.index(st.default_body)
@@ -465,7 +467,7 @@ def compile_model(rig: RigSpec, scn: Scenario, *, n_cells_min: int = 1, float_co
         cell_czT_im=np.ascontiguousarray(cells["cz"].transpose(0, 2, 1).imag),
         cell_hcon=np.einsum("crj,cjk->crk", cells["cz"][:, Y_CON:Y_CON + 6], cells["bz"][:, :, U_CONTACT:U_CONTACT + 6]).real.copy(),
         seg_tick0=seg_tick0, seg_omega0=seg_w0, seg_alpha=seg_alpha, seg_phi0=seg_phi0,
-        amb_p=magnetics.compile_amb(rig.amb), coil_r_ohm=rig.amb.control_coil_resistance_ohm,
+        amb_p=compile_amb(rig.amb), coil_r_ohm=rig.amb.control_coil_resistance_ohm,
         bias_r_ohm=rig.amb.bias_coil_resistance_ohm, bias_psi_grid_a=psi_grid, bias_psi_v_s=psi_b,
         regs=regs, float_ctrl=bool(float_controller),
         fregs=np.vstack([build_float_registers(p, fw_amp) for p in params]), set_bias_a=bias, set_bank=set_bank, set_coil_l_h=coil_l, set_coil_kind=coil_k, set_pwm_edge=pwm_edge,

@@ -172,7 +172,7 @@ def runout(coef, ch, harm):
     ``coef`` (4, nh) holds ``c_h = a_h e^{-j (beta_h + h alpha)}`` for a target
     pattern ``r(theta) = sum a_h cos(h theta + beta_h)`` seen by a sensor at
     stator angle ``alpha`` (x: 0, y: pi/2): ``r(alpha - phi) = Re(sum c_h e^{j h phi})``
-    (:class:`twin.rig.RunoutSpec`; target scratches, paper 3.1).
+    (:class:`twin.inputs.rig.RunoutSpec`; target scratches, paper 3.1).
     """
     acc = 0.0
     for k in range(coef.shape[1]):

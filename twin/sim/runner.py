@@ -19,9 +19,10 @@ import numpy as np
 from firmware_model.kernel import make_counters, make_state
 from firmware_model.regmap import COUNTER_NAMES
 from twin import units
-from twin.rig import RigSpec, load_rig
-from twin.scenario import Scenario
+from twin.inputs.rig import RigSpec, load_rig
+from twin.inputs.scenario import Scenario
 from twin.sim import kernel as kn
+from twin.sim import state
 from twin.sim import model as mdl
 from twin.sim import parts
 
@@ -31,18 +32,18 @@ PAPER_NODES = (2, 3, 6, 8, 9)
 CHANNELS = ("upper_x", "upper_y", "lower_x", "lower_y")
 
 
-def make_data(m: mdl.SimModel, seed: int) -> kn.SimData:
+def make_data(m: mdl.SimModel, seed: int) -> state.SimData:
     """Allocate the run state: rotor centred and at rest, coils at zero control current."""
     ss = np.random.SeedSequence(seed).generate_state(2, np.uint64)
-    d = kn.SimData(
+    d = state.SimData(
         tick=np.zeros(1, np.int64), cell=np.zeros(1, np.int64), set_idx=np.zeros(1, np.int64),
         sw_pos=np.zeros(1, np.int64), zr=np.zeros(m.n_z), zi=np.zeros(m.n_z), y=np.zeros(mdl.NOUT),
         coil_i=np.zeros(4), cur_filt=np.zeros(4), sen_s=np.zeros((4, 3)), sen_in=np.zeros(4),
         pos_next=np.zeros(4), fw_state=make_state(), fw_counters=make_counters(),
         fw_regs=m.regs[0].copy(), fw_fregs=m.fregs[0].copy(),
-        rng=np.array([ss[0]], np.uint64), flags=np.zeros(12, np.int64), stats=np.zeros(kn.NSTAT),
-        counts=np.zeros(kn.NCOUNT, np.int64), sync_acc=np.zeros((len(mdl.SYNC_LOCATIONS), m.nsync), complex),
-        sync_n=np.zeros(m.nsync, np.int64), env_acc=np.zeros(kn.ENV_COLS), duty=np.zeros(4, np.int64), duty_f=np.zeros(4),
+        rng=np.array([ss[0]], np.uint64), flags=np.zeros(12, np.int64), stats=np.zeros(state.NSTAT),
+        counts=np.zeros(state.NCOUNT, np.int64), sync_acc=np.zeros((len(mdl.SYNC_LOCATIONS), m.nsync), complex),
+        sync_n=np.zeros(m.nsync, np.int64), env_acc=np.zeros(state.ENV_COLS), duty=np.zeros(4, np.int64), duty_f=np.zeros(4),
         fw_fstate=np.zeros(make_state().shape[0]),
         adc=np.zeros(8, np.int64), u=np.zeros(mdl.NIN), cycle=np.zeros(12), race_omega=np.zeros(3),
         con_scratch=np.zeros((3, 8)), x_scratch=np.zeros(2 * m.n_xi), harm=np.zeros(mdl.N_HARMONICS, complex),
@@ -54,13 +55,13 @@ def make_data(m: mdl.SimModel, seed: int) -> kn.SimData:
     return d
 
 
-def make_block(m: mdl.SimModel, n: int, *, log_on: bool, shapes_per_block: int) -> kn.BlockOut:
+def make_block(m: mdl.SimModel, n: int, *, log_on: bool, shapes_per_block: int) -> state.BlockOut:
     """Preallocate one block's outputs."""
     nl = n if log_on else 0
     nwin = n // m.env_every_ticks + 1
-    return kn.BlockOut(
-        log_adc=np.zeros((nl, 8), np.int64), log_f=np.zeros((nl, kn.NLOGF, 4)), log_defl=np.zeros((nl, 10)),
-        log_duty=np.zeros((nl, 4), np.int64), log_speed=np.zeros((nl, 2)), env=np.zeros((nwin, kn.ENV_COLS)),
+    return state.BlockOut(
+        log_adc=np.zeros((nl, 8), np.int64), log_f=np.zeros((nl, state.NLOGF, 4)), log_defl=np.zeros((nl, 10)),
+        log_duty=np.zeros((nl, 4), np.int64), log_speed=np.zeros((nl, 2)), env=np.zeros((nwin, state.ENV_COLS)),
         shape_xi=np.zeros((shapes_per_block, m.n_xi)), shape_tick=np.zeros(shapes_per_block, np.int64),
         events=np.zeros((4096, 4)), nevents=np.zeros(1, np.int64), nshape=np.zeros(1, np.int64),
         nenv=np.zeros(1, np.int64))
@@ -74,17 +75,17 @@ class RunResult:
     sync_rpm: np.ndarray        # (nbin,) speed bins of the synchronous response
     sync_amp_m: np.ndarray      # (3, nbin) 1x amplitude at upper sensor, lower sensor, specimen (all: summary)
     events: list
-    data: kn.SimData
+    data: state.SimData
     model: mdl.SimModel
 
 
-def synchronous_response(m: mdl.SimModel, d: kn.SimData):
+def synchronous_response(m: mdl.SimModel, d: state.SimData):
     """Forward synchronous (1x) response amplitude per 50 rpm speed bin.
 
     The kernel demodulates the relative deflection ``x + j y`` with ``e^{-j phi}``
     (phi the spin angle) at the locations of :data:`twin.sim.model.SYNC_LOCATIONS`;
     the mean over a bin is the complex amplitude of the forward 1x orbit (the
-    quantity :func:`twin.unbalance_response.unbalance_response` calls ``forward``).
+    quantity :func:`twin.analysis.unbalance_response.unbalance_response` calls ``forward``).
 
     Returns
     -------
@@ -97,6 +98,19 @@ def synchronous_response(m: mdl.SimModel, d: kn.SimData):
     rpm = (np.arange(len(d.sync_n)) + 0.5) * units.rad_s_to_rpm(m.sync_bin_width_rad_s)
     amp = np.abs(d.sync_acc[:, seen]) / d.sync_n[seen]
     return rpm[seen], amp
+
+
+#: a speed bin's 1x phasor averages y e^{-j phi} over the ticks spent in it; with less than a few
+#: revolutions there it is dominated by the non-synchronous response (a 0.3 s ramp to 3,000 rpm
+#: spends 5 ms, 0.1 revolution, per 50 rpm bin at 1,000 rpm); the 300 s run-up spends 5 at 650 rpm
+MIN_SYNC_REVOLUTIONS = 3.0
+
+
+def sync_revolutions(m: mdl.SimModel, d: state.SimData) -> np.ndarray:
+    """Revolutions of dwell per visited speed bin (the bins of :func:`synchronous_response`)."""
+    seen = d.sync_n > 0
+    rev_s = (np.arange(len(d.sync_n)) + 0.5) * m.sync_bin_width_rad_s / (2 * np.pi)
+    return (d.sync_n * m.dt_s * rev_s)[seen]
 
 
 def critical_speeds_from_sync(speed_rpm: np.ndarray, amp: np.ndarray, *, min_rpm: float = 300.0,
@@ -135,7 +149,7 @@ def critical_speeds_from_sync(speed_rpm: np.ndarray, amp: np.ndarray, *, min_rpm
     return merged
 
 
-def summarise(scn: Scenario, rig: RigSpec, m: mdl.SimModel, d: kn.SimData, wall_s: float) -> dict:
+def summarise(scn: Scenario, rig: RigSpec, m: mdl.SimModel, d: state.SimData, wall_s: float) -> dict:
     """The run summary (the issue's keys; SI values, speeds in rpm)."""
     gaps = dict(touchdown_upper=rig.touchdown_gaps_m.get("touchdown_upper", math.nan),
                 amb_upper=rig.amb.air_gap_m, amb_lower=rig.amb.air_gap_m,
@@ -143,8 +157,9 @@ def summarise(scn: Scenario, rig: RigSpec, m: mdl.SimModel, d: kn.SimData, wall_
                 specimen=rig.touchdown_gaps_m.get("specimen", math.nan))
     sim_t = d.tick[0] * m.dt_s
     sync_rpm, sync_amp = synchronous_response(m, d)
+    dwell_ok = sync_revolutions(m, d) >= MIN_SYNC_REVOLUTIONS
     volt_max = m.duty_max * m.supply_v / m.duty_counts_per_cycle
-    defl = {f"node{n}_{loc}": float(d.stats[kn.S_DEFL + i]) for i, (n, loc) in
+    defl = {f"node{n}_{loc}": float(d.stats[state.S_DEFL + i]) for i, (n, loc) in
             enumerate(zip(PAPER_NODES, DEFLECTION_LOCATIONS))}
     limits = {f"node{n}_{loc}": float(gaps[loc]) for n, loc in zip(PAPER_NODES, DEFLECTION_LOCATIONS)}
     return {
@@ -158,29 +173,31 @@ def summarise(scn: Scenario, rig: RigSpec, m: mdl.SimModel, d: kn.SimData, wall_
         "max_abs_deflection_m": defl,
         "deflection_note": "radial relative deflection sqrt(x^2 + y^2), rotor minus stator",
         "limits_m": limits,
-        "within_limits": bool(all(defl[k] < limits[k] for k in defl)) and not d.counts[kn.K_ABORT],
-        "max_abs_control_current_a": {c: float(d.stats[kn.S_IC + i]) for i, c in enumerate(CHANNELS)},
+        "within_limits": bool(all(defl[k] < limits[k] for k in defl)) and not d.counts[state.K_ABORT],
+        "max_abs_control_current_a": {c: float(d.stats[state.S_IC + i]) for i, c in enumerate(CHANNELS)},
         "bias_current_a": sorted({float(b) for b in m.set_bias_a}),
-        "max_abs_voltage_v": {c: float(d.stats[kn.S_U + i]) for i, c in enumerate(CHANNELS)},
-        "voltage_use": {c: float(d.stats[kn.S_U + i] / volt_max) for i, c in enumerate(CHANNELS)},
-        "voltage_limit_ticks": {c: int(d.counts[kn.K_ULIM_T + i]) for i, c in enumerate(CHANNELS)},
-        "current_limit_ticks": {c: int(d.counts[kn.K_ILIM_T + i]) for i, c in enumerate(CHANNELS)},
-        "touchdown_contacts": {loc: int(d.counts[kn.K_CON_ON + i]) for i, loc in enumerate(mdl.CONTACT_LOCATIONS)},
-        "touchdown_contact_ticks": {loc: int(d.counts[kn.K_CON_T + i]) for i, loc in enumerate(mdl.CONTACT_LOCATIONS)},
-        "amb_max_flux_density_t": [float(d.stats[kn.S_B]), float(d.stats[kn.S_B + 1])],
-        "amb_saturation_ticks": [int(d.counts[kn.K_SAT_T]), int(d.counts[kn.K_SAT_T + 1])],
+        "max_abs_voltage_v": {c: float(d.stats[state.S_U + i]) for i, c in enumerate(CHANNELS)},
+        "voltage_use": {c: float(d.stats[state.S_U + i] / volt_max) for i, c in enumerate(CHANNELS)},
+        "voltage_limit_ticks": {c: int(d.counts[state.K_ULIM_T + i]) for i, c in enumerate(CHANNELS)},
+        "current_limit_ticks": {c: int(d.counts[state.K_ILIM_T + i]) for i, c in enumerate(CHANNELS)},
+        "touchdown_contacts": {loc: int(d.counts[state.K_CON_ON + i]) for i, loc in enumerate(mdl.CONTACT_LOCATIONS)},
+        "touchdown_contact_ticks": {loc: int(d.counts[state.K_CON_T + i]) for i, loc in enumerate(mdl.CONTACT_LOCATIONS)},
+        "amb_max_flux_density_t": [float(d.stats[state.S_B]), float(d.stats[state.S_B + 1])],
+        "amb_saturation_ticks": [int(d.counts[state.K_SAT_T]), int(d.counts[state.K_SAT_T + 1])],
         "fixed_point_counters": {n: int(v) for n, v in zip(COUNTER_NAMES, d.fw_counters)},
-        "critical_speeds_rpm": critical_speeds_from_sync(sync_rpm, sync_amp[:3]),
+        "critical_speeds_rpm": critical_speeds_from_sync(sync_rpm[dwell_ok], sync_amp[:3, dwell_ok]),
+        "critical_speeds_note": f"peaks of the 1x response over speed bins with at least {MIN_SYNC_REVOLUTIONS:g} "
+                                "revolutions of dwell (a bin passed faster holds no synchronous estimate)",
         "synchronous_response_m": {"speeds_rpm": [float(v) for v in sync_rpm],
                                    **{loc: [float(v) for v in a] for loc, a in zip(mdl.SYNC_LOCATIONS, sync_amp)}},
-        "events_dropped": int(d.counts[kn.K_EV_DROP]),
-        "aborted_at_s": (float((d.counts[kn.K_ABORT] - 1) * m.dt_s) if d.counts[kn.K_ABORT] else None),
+        "events_dropped": int(d.counts[state.K_EV_DROP]),
+        "aborted_at_s": (float((d.counts[state.K_ABORT] - 1) * m.dt_s) if d.counts[state.K_ABORT] else None),
     }
 
 
 def simulate(scn: Scenario, *, rig: RigSpec | None = None, log_writer=None, progress=True,
              max_ticks: int | None = None, block_ticks: int = BLOCK_TICKS, model: mdl.SimModel | None = None,
-             data: kn.SimData | None = None, float_controller: bool = False) -> RunResult:
+             data: state.SimData | None = None, float_controller: bool = False) -> RunResult:
     """Run a scenario to its end (or ``max_ticks``), returning summary, envelope and events.
 
     Parameters
@@ -217,12 +234,12 @@ def simulate(scn: Scenario, *, rig: RigSpec | None = None, log_writer=None, prog
         kn.run_ticks(m, d, n, log_on, out)
         env_rows.append(out.env[:out.nenv[0]].copy())
         for row in out.events[:out.nevents[0]]:
-            events.append((int(row[0]), kn.EVENT_NAMES[int(row[1])], int(row[2]), float(row[3])))
-        if d.counts[kn.K_ABORT]:
+            events.append((int(row[0]), state.EVENT_NAMES[int(row[1])], int(row[2]), float(row[3])))
+        if d.counts[state.K_ABORT]:
             n = int(d.tick[0]) - first  # the block ended early
         if log_writer is not None:
             log_writer(out, first, n, m)
-        if d.counts[kn.K_ABORT]:
+        if d.counts[state.K_ABORT]:
             print(f"\nrun stopped at {d.tick[0] * m.dt_s:.4f} s: a relative deflection exceeded "
                   f"{m.abort_deflection_m * 1e3:.1f} mm (beyond every clearance of the rig; the contact model "
                   "cannot represent this), or the state was not finite", file=sys.stderr)
@@ -241,7 +258,7 @@ def simulate(scn: Scenario, *, rig: RigSpec | None = None, log_writer=None, prog
     if progress:
         print(file=sys.stderr)
     wall = time.perf_counter() - t_wall
-    env = np.vstack(env_rows) if env_rows else np.zeros((0, kn.ENV_COLS))
+    env = np.vstack(env_rows) if env_rows else np.zeros((0, state.ENV_COLS))
     sync_rpm, sync_amp = synchronous_response(m, d)
     return RunResult(summarise(scn, rig, m, d, wall), env, sync_rpm, sync_amp[:3], events, d, m)
 
@@ -267,7 +284,7 @@ def record_adc(scenario_path, *, ticks: int) -> tuple[np.ndarray, Path, dict]:
     meta : dict
         Provenance for the vector header.
     """
-    from twin.scenario import load_scenario
+    from twin.inputs.scenario import load_scenario
     scn = load_scenario(scenario_path)
     rig = load_rig(scn.rig_path)
     m = mdl.compile_model(rig, scn)
@@ -296,7 +313,7 @@ def closed_loop_fixed_vs_float(params_path, *, scenario_path=None, seconds: floa
     """
     import dataclasses
 
-    from twin.scenario import load_scenario
+    from twin.inputs.scenario import load_scenario
     scn_path = Path(scenario_path) if scenario_path else Path(__file__).resolve().parents[2] / "scenarios" / "smoke.toml"
     scn = load_scenario(scn_path)
     scn = dataclasses.replace(scn, controller=Path(params_path).resolve(), switches=())
@@ -308,7 +325,7 @@ def closed_loop_fixed_vs_float(params_path, *, scenario_path=None, seconds: floa
         d = make_data(m, scn.seed)
         out = make_block(m, n, log_on=True, shapes_per_block=1)
         kn.run_ticks(m, d, n, True, out)
-        runs[flt] = (out.log_defl[:n].copy(), out.log_f[:n, kn.LF_IC].copy())
+        runs[flt] = (out.log_defl[:n].copy(), out.log_f[:n, state.LF_IC].copy())
     (dfx, icx), (dfl, icl) = runs[False], runs[True]
     radial = lambda a: np.hypot(a[:, 0::2], a[:, 1::2])  # noqa: E731
     return {

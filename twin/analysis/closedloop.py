@@ -17,8 +17,11 @@ from __future__ import annotations
 
 import control
 import numpy as np
+import scipy.linalg as sla
 
-from twin.linear import plant
+from twin.analysis.linear import plant
+from twin.checks import num
+from twin.errors import InputError
 
 #: ISO 14839-3 zone limits on the peak sensitivity (dB): A/B, B/C, C/D
 ISO_14839_ZONES_DB = (9.5, 12.0, 14.0)
@@ -107,7 +110,6 @@ def closed_loop(rig, ps, *, speed_rad_s: float, bias_current_a: float | None = N
 
 def max_real_pole(cl: control.StateSpace) -> float:
     """Largest real part of the closed-loop poles (1/s); negative means stable."""
-    import scipy.linalg as sla
     # scipy's eigvals: numpy's takes ~100x longer on these badly scaled matrices (twin.design.lft.eigenvalues)
     return float(np.max(sla.eigvals(cl.A, check_finite=False).real))
 
@@ -120,7 +122,7 @@ def first_unstable_speed(rig, ps, speeds_rpm) -> tuple[float, float] | None:
     largest real part in 1/s)``, or ``None`` if the loop is stable at
     every speed given.
     """
-    from twin.linear import mechanics
+    from twin.analysis.linear import mechanics
     mech = mechanics(rig, with_stator=True, bias_current_a=ps.bias_current_a, include_pmsm=True)
     for rpm in speeds_rpm:
         w = float(rpm) * np.pi / 30
@@ -136,7 +138,7 @@ def require_levitation(rig, scn, *, speeds_per_set: int = 3) -> None:
 
     Each set (the initial one and every switch's) is checked at
     ``speeds_per_set`` evenly spaced speeds of the range the scenario runs
-    it over (:meth:`twin.scenario.Scenario.controller_speed_ranges`).
+    it over (:meth:`twin.inputs.scenario.Scenario.controller_speed_ranges`).
 
     Raises
     ------
@@ -145,8 +147,6 @@ def require_levitation(rig, scn, *, speeds_per_set: int = 3) -> None:
         closed-loop pole real part.
     """
     from firmware_model.params import load_params
-    from twin.checks import num
-    from twin.errors import InputError
     for ctrl, lo, hi in scn.controller_speed_ranges():
         lo_rpm, hi_rpm = (round(w * 30 / np.pi, 6) for w in (lo, hi))
         ps = load_params(ctrl)
@@ -166,7 +166,6 @@ def frequency_response(sys: control.StateSpace, freqs_hz, rows, cols) -> np.ndar
     time constants; diagonal balancing (``scipy.linalg.matrix_balance``)
     keeps the evaluation accurate where an unbalanced realization loses digits.
     """
-    import scipy.linalg as sla
     Ab, (sc, _) = sla.matrix_balance(sys.A, permute=False, separate=True)
     Bb = sys.B[:, cols] / sc[:, None]
     Cb = sys.C[rows] * sc[None, :]
@@ -205,11 +204,11 @@ def closed_loop_campbell(rig, schedule, speeds_rpm, *, fmax_hz: float = 1000.0):
 
     Returns
     -------
-    twin.campbell.CampbellResult
+    twin.analysis.campbell.CampbellResult
         Rotor modes only (controller and filter modes have no rotor participation and are left out).
     """
-    from twin.campbell import campbell
-    from twin.linear import mechanics
+    from twin.analysis.campbell import campbell
+    from twin.analysis.linear import mechanics
     mechs = {}
 
     def A_at(w):
@@ -232,3 +231,20 @@ def closed_loop_campbell(rig, schedule, speeds_rpm, *, fmax_hz: float = 1000.0):
     # before and after its calibration (1e-3 lost the housing tilt for the calibrated gains)
     return campbell(A_at, np.asarray(speeds_rpm, float) * np.pi / 30, Cx, Cy, fmax_hz=fmax_hz,
                     min_participation=3e-4)
+
+
+def sensitivity_curves(rig, ps, speeds_rpm, freqs_hz):
+    """``|S_ii(j w)|`` (dB) per speed and channel: noise on the measured position -> measured position.
+
+    Returns ``(nspeed, 4, nfreq)`` in dB (paper Eq. 7).
+    """
+    out = np.zeros((len(speeds_rpm), 4, len(freqs_hz)))
+    for k, rpm in enumerate(speeds_rpm):
+        cl = closed_loop(rig, ps, speed_rad_s=rpm * np.pi / 30)
+        eig = sla.eigvals(cl.A, check_finite=False)
+        if eig.real.max() >= 0:
+            raise InputError(ps.source, "(closed loop)", f"the linear closed loop on rig {rig.name} is unstable at "
+                                                         f"{num(rpm)} rpm (largest pole real part "
+                                                         f"{eig.real.max():+.3g} 1/s): no sensitivity")
+        out[k] = sensitivity(cl, freqs_hz)
+    return out

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg as sla
 
-from twin.structure import plane_modes
+from twin.rotor.structure import plane_modes
 
 
 @dataclass(frozen=True)

@@ -155,3 +155,24 @@ def critical_speeds(speeds_rad_s, branches_hz, whirls):
                 t = g[k] / (g[k] - g[k + 1])
                 out.append(float(units.rad_s_to_rpm(speeds_rad_s[k] + t * (speeds_rad_s[k + 1] - speeds_rad_s[k]))))
     return sorted(out)
+
+
+def run_campbell(rig, speeds_rpm, *, amb_spring_n_per_m=None, with_stator=False, include_pmsm=False,
+                 reduced=True, fmax_hz=2000.0):
+    """Campbell analysis of a rig with its AMBs as springs (or its linear supports).
+
+    Returns
+    -------
+    twin.analysis.campbell.CampbellResult
+    """
+    from twin.analysis.linear import mechanics
+
+    if rig.is_full and amb_spring_n_per_m is None:
+        amb_spring_n_per_m = rig.reference_support_stiffness_n_per_m
+    mech = mechanics(rig, with_stator=with_stator, amb_spring_n_per_m=amb_spring_n_per_m if rig.is_full else None,
+                     include_pmsm=include_pmsm, reduced=reduced)
+    cx, cy = mech.rotor_translations()
+    cx = np.hstack([cx, np.zeros_like(cx)])
+    cy = np.hstack([cy, np.zeros_like(cy)])
+    return campbell(mech.state_matrix, units.rpm_to_rad_s(np.asarray(speeds_rpm, float)), cx, cy,
+                    fmax_hz=fmax_hz)

@@ -31,7 +31,7 @@ def run_task(scenario_path: str, out_dir: str, seed: int | None, log: str) -> di
         code = main(argv)
     if code != 0:
         raise RuntimeError(f"twin run {scenario_path} failed: {buf.getvalue().strip().splitlines()[-1:]}")
-    from twin.scenario import load_scenario
+    from twin.inputs.scenario import load_scenario
     return headline(summary_path(Path(out_dir), load_scenario(scenario_path).name, seed))
 
 

@@ -21,8 +21,9 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg as sla
 
-from twin import fe
-from twin.rig import RigSpec, RotorSpec, StatorSpec
+from twin.errors import InputError
+from twin.inputs.rig import RigSpec, RotorSpec, StatorSpec
+from twin.rotor import fe
 
 
 @dataclass(frozen=True)
@@ -228,13 +229,29 @@ def reference_support_stiffness(rig: RigSpec, n_rotor: int) -> np.ndarray:
     return support_matrices(rig, n_rotor)[0]
 
 
+def _check_finite(rig: RigSpec, part: str, **mats: np.ndarray) -> None:
+    """Refuse matrices that overflowed or lost their scale before any eigen-solve sees them.
+
+    Every entry must be finite and below 1e200 in magnitude (a rotor's largest stiffness
+    entry is about 1e12 N/m, its largest mass 1e4 kg); the reader's limits keep single
+    values inside, this catches combinations that still overflow.
+    """
+    for name, a in mats.items():
+        if not np.all(np.isfinite(a)) or (a.size and np.max(np.abs(a)) > 1e200):
+            raise InputError(rig.source, part, f"the {name} matrix assembled from this table is not finite or "
+                                               f"beyond 1e200 (largest |entry| {np.nanmax(np.abs(a)):.3g}); check "
+                                               "masses, inertias, moduli and lengths for a unit slip")
+
+
 def build_structure(rig: RigSpec, *, with_stator: bool = True) -> Structure:
     """Rotor (and stator) full-order matrices, without bearings, AMBs or PMSM."""
     Mr, Kr, Gr = rotor_matrices(rig.rotor)
+    _check_finite(rig, "rotor", mass=Mr, stiffness=Kr, gyroscopic=Gr)
     Dr = rotor_damping(rig, Mr, Kr)
     if not with_stator or rig.stator is None:
         return Structure(Mr, Kr, Dr, Gr, Mr.shape[0], np.asarray(rig.rotor.node_z_m), ())
     Ms, Ks, Ds = stator_matrices(rig.stator)
+    _check_finite(rig, "stator", mass=Ms, stiffness=Ks, damping=Ds)
     M = sla.block_diag(Mr, Ms)
     K = sla.block_diag(Kr, Ks)
     D = sla.block_diag(Dr, Ds)

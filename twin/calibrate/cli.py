@@ -37,8 +37,8 @@ def _cmd(args) -> int:
     from twin.calibrate.outputs import finish
     from twin.calibrate.targets import load_calibration
     from twin.errors import InputError
-    from twin.rig import load_rig
-    from twin.scenario import load_scenario
+    from twin.inputs.rig import load_rig
+    from twin.inputs.scenario import load_scenario
 
     rig = load_rig(args.rig)
     if not rig.is_full:

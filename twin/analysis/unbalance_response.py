@@ -7,9 +7,9 @@ phasors (``f(t) = Re(F e^{j Omega t})``)::
 
     F_x = u_j Omega^2,   F_y = -j u_j Omega^2
 
-The closed loop (plant of the paper's Fig. 5 from :func:`twin.linear.plant`,
-the controller of :func:`twin.closedloop.controller` at the bias of the
-parameter set in force at that speed, :func:`twin.closedloop.closed_loop`)
+The closed loop (plant of the paper's Fig. 5 from :func:`twin.analysis.linear.plant`,
+the controller of :func:`twin.analysis.closedloop.controller` at the bias of the
+parameter set in force at that speed, :func:`twin.analysis.closedloop.closed_loop`)
 answers with the state phasor ``X = (j Omega I - A(Omega))^-1 B F``; any
 relative deflection ``d = S xi`` (rotor minus stator, m) follows as
 ``D = S X``, the AMB control currents (A) as ``C_i X``. This is the classic
@@ -39,7 +39,7 @@ How it is computed:
 * the loop mixes metres, volts and amperes over many decades (entries of
   ``A`` from 1e-3 to 3e10 1/s), so every solve is done on the diagonally
   balanced matrix ``T^-1 A T`` (``scipy.linalg.matrix_balance``, as
-  :func:`twin.closedloop.frequency_response`); ``T`` is that of ``A0``, once
+  :func:`twin.analysis.closedloop.frequency_response`); ``T`` is that of ``A0``, once
   per set: on the reference rig the result is within 3e-14 of balancing at
   every speed, where the unbalanced solve is off by up to 2e-11.
 
@@ -57,8 +57,8 @@ from typing import Callable
 import numpy as np
 import scipy.linalg as sla
 
-from twin.closedloop import closed_loop
-from twin.linear import DEFLECTION_LOCATIONS, mechanics, plant
+from twin.analysis.closedloop import closed_loop
+from twin.analysis.linear import DEFLECTION_LOCATIONS, mechanics, plant
 
 #: relative-deflection outputs: name in the result (the run summary's) -> rig location
 DEFLECTIONS = {

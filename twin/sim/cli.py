@@ -101,9 +101,43 @@ def run_outputs(out_dir: Path, stem: str, log: str) -> dict[str, Path]:
     return {k: out_dir / f"{stem}{ext}" for k, ext in exts}
 
 
+#: wall time per simulated second on the 2-core development machine (27x real time, README)
+WALL_S_PER_SIM_S = 1.0 / 27.0
+
+
+def _check_run_length(scn, source: str, out_dir: Path, rate: float) -> None:
+    """Warn on an implausibly long run and refuse one whose log does not fit, naming the likely cause.
+
+    A scenario step of 300,000 s (milliseconds written as seconds) is allowed by the scenario
+    reader but means 83 h simulated, about 3 h of wall time and 1.7 TB of full-rate log: the
+    warning (also with ``--log off``) and the disk-space error name the scenario's longest
+    step, not only ``--out``.
+    """
+    from twin.inputs.scenario import PLAUSIBLE_RUN_S
+    key, longest = scn.longest_step
+    cause = (f"; the longest step is {key} = {checks.num(longest)} s (milliseconds written as seconds?)"
+             if key else "")
+    if scn.duration_s > PLAUSIBLE_RUN_S:
+        checks.warn(str(source), key or "speed",
+                    f"the run simulates {checks.num(scn.duration_s)} s ({scn.duration_s / 3600:.3g} h), about "
+                    f"{scn.duration_s * WALL_S_PER_SIM_S / 3600:.2g} h of wall time{cause}")
+    need = rate * scn.duration_s + OTHER_OUTPUT_BYTES
+    try:
+        checks.check_free_space(out_dir, need, "--out",
+                                what=f"this run ({checks.num(scn.duration_s)} s simulated"
+                                     + (f", log '{scn.log}' {rate / 1e6:.3g} MB per simulated s)" if rate
+                                        else ", no log)"))
+    except InputError as exc:
+        if scn.duration_s <= PLAUSIBLE_RUN_S:
+            raise
+        raise InputError(str(source), key or "speed",
+                         f"{checks.num(scn.duration_s)} s simulated need about {checks.bytes_text(need)} of log in "
+                         f"--out {out_dir}, more than is free there{cause}; shorten the run or use --log off") from exc
+
+
 def _cmd_run(args) -> int:
-    from twin.rig import load_rig
-    from twin.scenario import load_scenario
+    from twin.inputs.rig import load_rig
+    from twin.inputs.scenario import load_scenario
     from twin.sim.logio import BlockLogger, open_log
     from twin.sim.runner import simulate, write_summary
 
@@ -120,11 +154,9 @@ def _cmd_run(args) -> int:
     paths = run_outputs(out_dir, stem, scn.log)
     checks.check_new_outputs(paths.values(), "--out", overwrite=args.overwrite)
     rate = LOG_BYTES_PER_S[scn.log]
-    checks.check_free_space(out_dir, rate * scn.duration_s + OTHER_OUTPUT_BYTES, "--out",
-                            what=f"this run ({checks.num(scn.duration_s)} s simulated"
-                                 + (f", log '{scn.log}' {rate / 1e6:.3g} MB per simulated s)" if rate else ", no log)"))
+    _check_run_length(scn, args.scenario, out_dir, rate)
     if not args.force:
-        from twin.closedloop import require_levitation
+        from twin.analysis.closedloop import require_levitation
         require_levitation(rig, scn)
     out_dir.mkdir(parents=True, exist_ok=True)
     log_mb = f", log about {rate * scn.duration_s / 1e6:.3g} MB" if rate else ""
@@ -167,8 +199,8 @@ def _cmd_bench(args) -> int:
     """Benchmark the full loop (prints figures; it asserts nothing)."""
     import tempfile
 
-    from twin.rig import load_rig
-    from twin.scenario import load_scenario
+    from twin.inputs.rig import load_rig
+    from twin.inputs.scenario import load_scenario
     from twin.sim import kernel as kn
     from twin.sim import model as mdl
     from twin.sim.logio import BlockLogger, open_log

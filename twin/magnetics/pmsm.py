@@ -9,8 +9,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from twin.magnetics import MU0
-from twin.tomlread import Table
+from twin.magnetics.spec import MU0
+from twin.inputs.tomlread import Table
 
 
 @dataclass(frozen=True)

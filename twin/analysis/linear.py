@@ -29,11 +29,12 @@ import control
 import numpy as np
 import scipy.linalg as sla
 
-from twin import magnetics
-from twin.modal import rotor_basis
-from twin.pmsm import pmsm_negative_stiffness_n_per_m
-from twin.rig import RigSpec
-from twin.structure import (build_structure, node_selector, reference_support_stiffness,
+from twin.magnetics.coil import coil_back_emf_constant_v_s_per_m, coil_inductance_h
+from twin.magnetics.linearise import amb_linearisation
+from twin.rotor.modal import rotor_basis
+from twin.magnetics.pmsm import pmsm_negative_stiffness_n_per_m
+from twin.inputs.rig import RigSpec
+from twin.rotor.structure import (build_structure, node_selector, reference_support_stiffness,
                             relative_selector, support_matrices)
 
 #: AMB control channels, in the firmware's order
@@ -105,7 +106,7 @@ def mechanics(rig: RigSpec, *, with_stator: bool = False, amb_spring_n_per_m: fl
     include_pmsm : bool
         Add the PMSM's negative stiffness (paper Eqs. 4-6).
     reduced : bool
-        Modal reduction of the rotor (:mod:`twin.modal`), else the full FE model.
+        Modal reduction of the rotor (:mod:`twin.rotor.modal`), else the full FE model.
     residual : bool
         Add the static residual vectors to the reduction basis. The simulator
         leaves them out: their Ritz frequencies (7-27 kHz) lie above the 20 kHz
@@ -132,7 +133,7 @@ def mechanics(rig: RigSpec, *, with_stator: bool = False, amb_spring_n_per_m: fl
         if amb_spring_n_per_m is not None:
             k_amb = amb_spring_n_per_m
         elif bias_current_a is not None:
-            k_amb = magnetics.amb_linearisation(rig.amb, bias_current_a)[1]
+            k_amb = amb_linearisation(rig.amb, bias_current_a)[1]
         else:
             k_amb = 0.0
         for loc in CHANNEL_LOCATION.values():
@@ -150,7 +151,7 @@ def mechanics(rig: RigSpec, *, with_stator: bool = False, amb_spring_n_per_m: fl
 
 def reduction_matrix(rig: RigSpec, n_phys: int, *, residual: bool = True) -> np.ndarray:
     """``T`` (n_phys, n_red): rotor reduction basis, stator DOFs kept as they are."""
-    from twin.structure import rotor_matrices
+    from twin.rotor.structure import rotor_matrices
     Mr, Kr, _ = rotor_matrices(rig.rotor)
     k_ref = Kr + reference_support_stiffness(rig, Mr.shape[0])
     loc = rig.rotor.locations
@@ -204,9 +205,9 @@ def plant(rig: RigSpec, *, speed_rad_s: float, bias_current_a: float, with_stato
     if mech is None:
         mech = mechanics(rig, with_stator=with_stator, bias_current_a=bias_current_a,
                          include_pmsm=include_pmsm, reduced=reduced, residual=residual)
-    k_i, _ = magnetics.amb_linearisation(rig.amb, bias_current_a)
-    L = magnetics.coil_inductance_h(rig.amb, bias_current_a)
-    k_ind = magnetics.coil_back_emf_constant_v_s_per_m(rig.amb, bias_current_a)
+    k_i, _ = amb_linearisation(rig.amb, bias_current_a)
+    L = coil_inductance_h(rig.amb, bias_current_a)
+    k_ind = coil_back_emf_constant_v_s_per_m(rig.amb, bias_current_a)
     R = rig.amb.control_coil_resistance_ohm
     n = mech.M.shape[0]
     minv = np.linalg.inv(mech.M)

@@ -12,8 +12,8 @@ from twin.errors import InputError
 
 
 def _cmd_sweep(args) -> int:
-    from twin import batch, cluster
-    from twin.scenario import load_scenario
+    from twin.batch import cluster, runs
+    from twin.inputs.scenario import load_scenario
     out = checks.check_output_dir(args.out, "--out")
     scns = [load_scenario(p) for p in args.scenarios]      # every file valid before any run starts
     names = [s.name for s in scns]
@@ -25,11 +25,11 @@ def _cmd_sweep(args) -> int:
     out.mkdir(parents=True, exist_ok=True)
     todo, done = [], {}
     for path, scn in zip(args.scenarios, scns):
-        sp = batch.summary_path(out, scn.name, args.seed)
+        sp = runs.summary_path(out, scn.name, args.seed)
         if sp.exists():
-            done[scn.name] = batch.headline(sp)
+            done[scn.name] = runs.headline(sp)
         else:
-            todo.append((scn.name, batch.run_task, (str(Path(path).resolve()), str(out.resolve()), args.seed,
+            todo.append((scn.name, runs.run_task, (str(Path(path).resolve()), str(out.resolve()), args.seed,
                                                     args.log)))
     print(f"{len(scns)} runs, {len(done)} already done, {len(todo)} to run", file=sys.stderr)
     t0 = time.perf_counter()

@@ -37,13 +37,18 @@ from pathlib import Path
 from twin import units
 from twin.checks import check_file_stem, num
 from twin.errors import InputError
-from twin.tomlread import Table, load_toml
+from twin.inputs.tomlread import Table, load_toml
 
 CHANNELS = ("upper_x", "upper_y", "lower_x", "lower_y")
 FAULT_KINDS = ("sensor_lost", "supply_dip", "unbalance_jump", "controller_off")
 LOG_LEVELS = ("full", "overview", "off")
 #: longest run a scenario may ask for (s): a fatigue test of 10,000 cycles of 24 s
 MAX_DURATION_S = 3.0e5
+#: one speed step longer than an hour, or a run longer than PLAUSIBLE_RUN_S, is allowed but
+#: warned about: at 40 kHz it takes hours of wall time (and TB of log); the usual cause is a
+#: duration in ms written as s
+PLAUSIBLE_STEP_S = (1e-4, 3600.0, "a duration in ms written as s?")
+PLAUSIBLE_RUN_S = 3600.0
 
 
 @dataclass(frozen=True)
@@ -95,6 +100,8 @@ class Scenario:
     speed_cell_rpm: float = 10.0
     envelope_window_s: float = 0.01
     shape_rate_hz: float = 100.0
+    #: the longest speed step: its key (``speed[i].duration_s`` or ``cycle.*``) and duration (s)
+    longest_step: tuple[str, float] = ("", 0.0)
 
     @property
     def duration_s(self) -> float:
@@ -165,7 +172,7 @@ def load_scenario(path: str | Path) -> Scenario:
     initial_rpm = sc.number("initial_speed_rpm", lo=0, hi=200000, default=0.0)
     sc.done()
 
-    from twin.rig import load_rig, require_controlled_rig
+    from twin.inputs.rig import load_rig, require_controlled_rig
     rig = load_rig(rig_path)
     require_controlled_rig(rig, "a scenario run")
     max_rpm = units.rad_s_to_rpm(rig.max_speed_rad_s)
@@ -176,9 +183,12 @@ def load_scenario(path: str | Path) -> Scenario:
         raise InputError(str(path), "scenario.initial_speed_rpm",
                          f"{num(initial_rpm)} exceeds the rig's max_speed_rpm; allowed [0, {num(max_rpm)}]")
     steps = top.tables("speed", min_count=1)
+    longest = ("", 0.0)
     for st in steps:
         kind = st.string("kind", choices=("ramp", "hold"))
-        dur = st.number("duration_s", lo=0, lo_open=True, hi=MAX_DURATION_S)
+        dur = st.number("duration_s", lo=0, lo_open=True, hi=MAX_DURATION_S, plausible=PLAUSIBLE_STEP_S)
+        if dur > longest[1]:
+            longest = (st.key("duration_s"), dur)
         repeat = st.integer("repeat", lo=1, hi=100000, default=1) if kind == "hold" else 1
         if kind == "ramp":
             to_rpm = st.number("to_rpm", lo=0, hi=max_rpm)
@@ -266,8 +276,7 @@ def load_scenario(path: str | Path) -> Scenario:
     return Scenario(name=name, source=path.resolve(), text=top.text, rig_path=rig_path,
                     controller=controller, seed=seed, segments=tuple(segments), switches=tuple(switches),
                     faults=tuple(faults), log=log, noise=noise, runout=runout, unbalance=unb, speed_cell_rpm=cell,
-                    envelope_window_s=env,
-                    shape_rate_hz=shape)
+                    envelope_window_s=env, shape_rate_hz=shape, longest_step=longest)
 
 
 def _before_end(t: Table, key: str, end_s: float) -> float:

@@ -12,15 +12,15 @@ from pathlib import Path
 
 from twin import checks
 from twin.errors import InputError
-from twin.scenario import CHANNELS
+from twin.inputs.scenario import CHANNELS
 
 
 def _cmd_sensitivity(args) -> int:
     import numpy as np
 
     from twin.measure import sensitivity as sens
-    from twin.rig import load_rig, require_controlled_rig
-    from twin.scenario import load_scenario
+    from twin.inputs.rig import load_rig, require_controlled_rig
+    from twin.inputs.scenario import load_scenario
 
     out = checks.check_output_dir(args.out, "--out")
     scn = load_scenario(args.scenario)
@@ -59,7 +59,7 @@ def _cmd_sensitivity(args) -> int:
     doc = {"scenario": str(scn.source), "rig": str(rig.source), "excitation": args.excitation,
            "note": "S_ii = (y_i + n_i)/n_i (paper Eq. 7): noise/sine through the firmware's test-signal register "
                    "of channel i, H1 estimate with coherence (scipy.signal), 1/24-octave bands; analytic_db from "
-                   "the linear closed loop (twin.closedloop)",
+                   "the linear closed loop (twin.analysis.closedloop)",
            "measurements": [m.to_json() for m in results]}
     if len(results) == 1:
         doc.update(results[0].to_json())  # a single speed: frequency_hz and channels at the top level too

@@ -21,7 +21,7 @@ import numpy as np
 
 from twin.checks import num, warn
 from twin.errors import InputError
-from twin.tomlread import Table, load_toml
+from twin.inputs.tomlread import Table, load_toml
 from twin import units
 
 #: names of the paper's Fig. 2 locations and their node labels there
@@ -44,6 +44,10 @@ PLAUSIBLE_DIAMETER = (1e-3, 0.5, "a diameter in cm or mm written as m?")
 PLAUSIBLE_YOUNGS = (1e10, 6e11, "steel 2.1e11 Pa; a modulus in GPa or MPa written as Pa?")
 PLAUSIBLE_MASS = (0.0, 100.0, "a mass in g written as kg?")
 PLAUSIBLE_STATOR_MASS = (0.1, 5000.0, "a mass in g written as kg?")
+# hard limits of a lumped disk: beyond them the mass matrix is no longer a rotor's (1e308 kg
+# overflows the assembly and the eigen-solver fails); a 10 t disk of 1 m radius has 5e3 kg m2
+MAX_DISK_MASS_KG = 1e4
+MAX_DISK_INERTIA_KG_M2 = 1e4
 PLAUSIBLE_GAP = (1e-5, 3e-3, "a gap in mm written as m?")
 PLAUSIBLE_ROTOR_LENGTH_M = (0.02, 3.0)
 
@@ -209,8 +213,8 @@ class RigSpec:
     supports: tuple[SupportSpec, ...]
     max_speed_rad_s: float
     stator: StatorSpec | None = None
-    amb: object | None = None          # twin.magnetics.AmbSpec
-    pmsm: object | None = None         # twin.pmsm.PmsmSpec
+    amb: object | None = None          # twin.magnetics.spec.AmbSpec
+    pmsm: object | None = None         # twin.magnetics.pmsm.PmsmSpec
     sensors: SensorSpec | None = None
     amplifier: AmplifierSpec | None = None
     runout: RunoutSpec | None = None
@@ -254,14 +258,14 @@ def load_rig(path: str | Path) -> RigSpec:
     amb = pmsm = None
     amb_t = top.table("amb", required=False)
     if amb_t is not None:
-        from twin.magnetics import AmbSpec
+        from twin.magnetics.spec import AmbSpec
         amb = AmbSpec.from_table(amb_t)
         for loc in ("amb_upper", "amb_lower"):
             if loc not in rotor.locations:
                 raise InputError(str(path), f"rotor.locations.{loc}", "required when [amb] is given")
     pmsm_t = top.table("pmsm", required=False)
     if pmsm_t is not None:
-        from twin.pmsm import PmsmSpec
+        from twin.magnetics.pmsm import PmsmSpec
         pmsm = PmsmSpec.from_table(pmsm_t)
         for loc in ("pmsm_upper", "pmsm_lower"):
             if loc not in rotor.locations:
@@ -404,9 +408,9 @@ def _read_rotor(t: Table) -> RotorSpec:
     for dt in t.tables("disks", required=False):
         disks.append(DiskSpec(
             node=_node_of(dt, node_z),
-            mass_kg=dt.number("mass_kg", lo=0, plausible=PLAUSIBLE_MASS),
-            polar_inertia_kg_m2=dt.number("polar_inertia_kg_m2", lo=0),
-            diametral_inertia_kg_m2=dt.number("diametral_inertia_kg_m2", lo=0),
+            mass_kg=dt.number("mass_kg", lo=0, hi=MAX_DISK_MASS_KG, plausible=PLAUSIBLE_MASS),
+            polar_inertia_kg_m2=dt.number("polar_inertia_kg_m2", lo=0, hi=MAX_DISK_INERTIA_KG_M2),
+            diametral_inertia_kg_m2=dt.number("diametral_inertia_kg_m2", lo=0, hi=MAX_DISK_INERTIA_KG_M2),
             name=dt.string("name", default=""),
         ))
         dt.done()

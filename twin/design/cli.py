@@ -55,7 +55,7 @@ def bias_range(text: str) -> list[float]:
 
 def _design_rig(path: str):
     """Load a rig and check that it can serve a design, before any output exists."""
-    from twin.rig import load_rig, require_controlled_rig
+    from twin.inputs.rig import load_rig, require_controlled_rig
     rig = load_rig(path)
     require_controlled_rig(rig, "a controller design")
     if len(rig.rotor.unbalances) != 4:
@@ -154,7 +154,7 @@ def _cmd_sweep(argv: list[str]) -> int:
     p.add_argument("--refine", action="store_true",
                    help="then redesign every bias whose neighbour is >= 1 %% better, from the neighbour's set")
     a = p.parse_args(argv)
-    from twin import cluster
+    from twin.batch import cluster
     from twin.design import sweep as SW
     from twin.design.report import plot_sweep
     biases = bias_range(a.bias_a)

@@ -1,0 +1,1 @@
+"""The rotor and stator structure: Timoshenko finite elements, lumped bodies, modal reduction."""
