@@ -13,6 +13,8 @@ struct Rtl {
     Vamb_ctrl* m;
     int64_t cycles;          // clocks since creation
     int64_t last_tick;       // clocks from start to done of the last tick
+    int64_t shadow[62];      // registers as last written (rtl_fw_step writes only what changed)
+    bool in_reset;           // rtl_fw_step mode 1 has cleared the state
 };
 
 inline void clock(Rtl* h) {
@@ -78,6 +80,8 @@ void* rtl_new() {
     h->m = new Vamb_ctrl(h->ctx);
     h->cycles = 0;
     h->last_tick = 0;
+    h->in_reset = false;
+    for (int i = 0; i < 62; ++i) h->shadow[i] = 0;
     h->m->host_we = 0;
     h->m->start = 0;
     h->m->rst = 1;
@@ -105,7 +109,10 @@ int64_t rtl_cycles(void* p) { return static_cast<Rtl*>(p)->cycles; }
 void rtl_load(void* p, const int64_t* regs, const int64_t* state, const int64_t* counters) {
     Rtl* h = static_cast<Rtl*>(p);
     if (regs)
-        for (int i = 1; i < NREG; ++i) write(h, i, regs[i]);
+        for (int i = 1; i < NREG; ++i) {
+            write(h, i, regs[i]);
+            h->shadow[i] = regs[i];
+        }
     if (state)
         for (int ch = 0; ch < 4; ++ch)
             for (int w = 0; w < NSTATE_CH; ++w) write(h, A_STATE + 16 * ch + w, state[ch * NSTATE_CH + w]);
@@ -127,6 +134,32 @@ void rtl_dump(void* p, int64_t* regs, int64_t* state, int64_t* counters) {
 
 // one tick (the co-simulation calls this from numba through its address)
 int64_t rtl_tick(void* p, const int64_t* adc, int64_t* duty) { return tick(static_cast<Rtl*>(p), adc, duty); }
+
+// The simulator's external-controller hook (twin/sim/extctrl.py), all arguments int64:
+// mode 0: write the registers that differ from the last ones written (register-set switches,
+// test signals), run one tick, duties out, the 17 counters read back; mode 1: held in reset
+// (amplifier trip), the state cleared once per episode.
+int64_t rtl_fw_step(int64_t p, int64_t mode, int64_t regs_p, int64_t adc_p, int64_t duty_p, int64_t cnt_p) {
+    Rtl* h = reinterpret_cast<Rtl*>(p);
+    if (mode == 1) {
+        if (!h->in_reset)
+            for (int ch = 0; ch < 4; ++ch)
+                for (int w = 0; w < NSTATE_CH; ++w) write(h, A_STATE + 16 * ch + w, 0);
+        h->in_reset = true;
+        return 0;
+    }
+    h->in_reset = false;
+    const int64_t* regs = reinterpret_cast<const int64_t*>(regs_p);
+    for (int i = 1; i < NREG; ++i)
+        if (regs[i] != h->shadow[i]) {
+            write(h, i, regs[i]);
+            h->shadow[i] = regs[i];
+        }
+    int64_t c = tick(h, reinterpret_cast<const int64_t*>(adc_p), reinterpret_cast<int64_t*>(duty_p));
+    int64_t* cnt = reinterpret_cast<int64_t*>(cnt_p);
+    for (int k = 0; k < NCNT; ++k) cnt[k] = read(h, A_CNT + k);
+    return c;
+}
 
 // n ticks: adc (n, 8); test (n, 8) test signals written before each tick, or null;
 // duty (n, 4) out; trace (n, 60) state after each tick, or null.

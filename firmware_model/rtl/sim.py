@@ -164,6 +164,8 @@ def load_library(progress: bool = False) -> ctypes.CDLL:
         lib.rtl_dump.argtypes = [P, P, P, P]
         lib.rtl_tick.argtypes = [P, P, P]
         lib.rtl_tick.restype = I
+        lib.rtl_fw_step.argtypes = [I] * 6
+        lib.rtl_fw_step.restype = I
         lib.rtl_run.argtypes = [P, I, P, P, P, P]
         lib.rtl_run.restype = I
         _LIBS[path] = lib
@@ -248,9 +250,9 @@ class RtlController:
             raise RuntimeError("the RTL never raised done")
         return duty, tr, int(cyc)
 
-    def tick_function(self) -> tuple[int, int]:
-        """``(address of rtl_tick, handle)``: ``rtl_tick(handle, int64* adc8, int64* duty4) -> cycles``."""
-        return ctypes.cast(self.lib.rtl_tick, ctypes.c_void_p).value, int(self.handle)
+    def controller_hook(self) -> np.ndarray:
+        """``[address of rtl_fw_step, handle]`` for ``SimData.ext_ctrl`` (``twin.sim.extctrl``)."""
+        return np.array([ctypes.cast(self.lib.rtl_fw_step, ctypes.c_void_p).value, int(self.handle)], np.int64)
 
     def close(self) -> None:
         """Free the simulated instance."""

@@ -21,6 +21,7 @@ from twin.cli import main
 from .conftest import DATA_DIR, PARAMS_DIR
 
 HI = str(PARAMS_DIR / "pid_runup_high_speed.toml")
+SMOKE = str(PARAMS_DIR.parents[1] / "scenarios" / "smoke.toml")
 LO = str(PARAMS_DIR / "pid_runup_low_speed.toml")
 
 
@@ -149,3 +150,18 @@ def test_synthesis_maps_dsp_and_infers_no_latch(tmp_path, capsys):
     assert x["cells"].get("DSP48E2", 0) == x["dsp48e2"]
     assert not any("dlatch" in k or k.startswith("LD") for k in x["cells"])
     assert "DSP48E2 1" in capsys.readouterr().out
+
+
+def test_cosim_smoke_duty_codes_identical_to_numba(rtl_lib, tmp_path, capsys):
+    """The twin's plant with the RTL as controller: every duty code of the smoke scenario (0.3 s,
+    12,000 ticks, levitation and a ramp to 3,000 rpm) equals the numba controller's run."""
+    js = tmp_path / "cosim.json"
+    assert main(["firmware", "cosim", SMOKE, "--compare", "--json", str(js)]) == 0
+    rep = json.loads(js.read_text())
+    assert rep["ticks"] == 12000 and rep["duty_identical"] and rep["duty_mismatches"] == 0
+    assert rep["counters_identical"]
+    assert rep["summary"]["within_limits"] and rep["summary"]["controller"].startswith("RTL")
+    assert rep["rtl_clocks_per_tick"] >= TICK_CYCLES
+    out = capsys.readouterr().out
+    assert "duty codes and counters identical to the numba controller over 12000 ticks" in out
+    assert "max radial deflection" in out

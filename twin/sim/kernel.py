@@ -6,7 +6,8 @@ Order of one tick ``k`` (time ``t_k = k dt``), as in the hardware's main cycle
 1. **sense**: the ADC samples the position chain's output (the chain's value
    at ``t_k - 14.3 us``, computed exactly last tick) and the anti-aliased
    control current; white noise; quantisation to the firmware's int16 codes.
-2. **firmware**: ``firmware_model.fw_step`` turns the codes into duty codes; with
+2. **firmware**: ``firmware_model.fw_step`` (or an external controller,
+   ``twin.sim.extctrl``, e.g. the RTL) turns the codes into duty codes; with
    ``m.exc_on`` the excitation row ``tick % n_exc`` of ``m.exc_codes`` is first
    written into its test-signal registers (DATAPATH.md step 0), as a rig's host
    writes its FPGA's registers between main cycles.
@@ -62,6 +63,7 @@ from twin.jitcache import invalidate_if_changed
 from twin.magnetics.network import amb_force
 from twin.sim import model as mdl
 from twin.sim.contact import contact_candidates, contact_forces
+from twin.sim.extctrl import call_controller
 from twin.sim.state import (DEFL_ROWS, ENV_COLS, E_CONTACT, E_CURRENT_LIMIT, E_FAULT, E_OVERFLOW, E_STEP, E_VOLTAGE_LIMIT,
                             K_ABORT, K_CON_ON, K_CON_T, K_ILIM_ON, K_ILIM_T, K_SAT_T, K_ULIM_T, LF_IC, LF_POS,
                             LF_RIPPLE, LF_U, S_B, S_DEFL, S_IC, S_U, _add_input, _change_cell,
@@ -83,7 +85,7 @@ _FW = Path(firmware_model.__file__).resolve().parent
 invalidate_if_changed(__file__, [str(f) for f in (
     _FW / "kernel.py", _FW / "fixed.py", _FW / "formats.py", _FW / "regmap.py", _FW / "reference_float.py",
     _HERE.parent / "magnetics" / "network.py", _HERE.parent / "magnetics" / "spec.py",
-    _HERE / "contact.py", _HERE / "model.py", _HERE / "parts.py", _HERE / "state.py")])
+    _HERE / "contact.py", _HERE / "model.py", _HERE / "parts.py", _HERE / "state.py", _HERE / "extctrl.py")])
 
 
 @njit(cache=True, **_NO_REFCOUNT)
@@ -133,6 +135,8 @@ def run_ticks(m, d, nticks, log_on, out):
     sync_acc, sync_n, env_acc, harm = d.sync_acc, d.sync_n, d.env_acc, d.harm
     race_omega, con_scratch = d.race_omega, d.con_scratch
     bias, trip = d.bias, d.trip
+    # an external controller (twin.sim.extctrl; the RTL under Verilator) in place of fw_step
+    ext_fn, ext_h = d.ext_ctrl[0], d.ext_ctrl[1]
     # --- block outputs
     events, nevents = out.events, out.nevents
     log_adc, log_f, log_defl, log_duty, log_speed = out.log_adc, out.log_f, out.log_defl, out.log_duty, out.log_speed
@@ -222,6 +226,14 @@ def run_ticks(m, d, nticks, log_on, out):
             for ch in range(4):
                 duty[ch] = 0
                 duty_f[ch] = 0.0
+            if ext_fn != 0:
+                call_controller(ext_fn, ext_h, 1, fw_regs.ctypes.data, adc.ctypes.data, duty.ctypes.data,
+                                fw_counters.ctypes.data)
+        elif ext_fn != 0:
+            call_controller(ext_fn, ext_h, 0, fw_regs.ctypes.data, adc.ctypes.data, duty.ctypes.data,
+                            fw_counters.ctypes.data)
+            for ch in range(4):
+                duty_f[ch] = duty[ch]
         elif float_ctrl:
             float_step(fw_fregs, fw_fstate, adc, duty_f)
             for ch in range(4):

@@ -48,7 +48,7 @@ def make_data(m: mdl.SimModel, seed: int) -> state.SimData:
         adc=np.zeros(8, np.int64), u=np.zeros(mdl.NIN), cycle=np.zeros(12), race_omega=np.zeros(3),
         con_scratch=np.zeros((3, 8)), x_scratch=np.zeros(2 * m.n_xi), harm=np.zeros(mdl.N_HARMONICS, complex),
         bias=np.array([m.set_bias_a[0], m.set_bias_a[0], m.set_bias_a[0], 0.0, 1.0, 0.0]),
-        trip=np.zeros(1, np.int64))
+        trip=np.zeros(1, np.int64), ext_ctrl=np.zeros(2, np.int64))
     parts.harmonics(1.0, 0.0, d.harm)
     for ch in range(4):
         d.sen_in[ch] = parts.runout(m.runout, ch, d.harm)

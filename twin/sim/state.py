@@ -79,6 +79,7 @@ class SimData(NamedTuple):
     harm: np.ndarray          # (N_HARMONICS,) complex: e^{j h phi} of this tick
     bias: np.ndarray          # (6,) bias in force (A) and its transition: from, to (A), start tick, tau_B (s), I_ss (A)
     trip: np.ndarray          # (1,) int64 1 while the amplifiers are tripped (controller_off)
+    ext_ctrl: np.ndarray      # (2,) int64 external controller [step function address, handle]; 0: fw_step (extctrl.py)
 
 
 class BlockOut(NamedTuple):
