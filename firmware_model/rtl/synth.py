@@ -107,7 +107,7 @@ def _ecp5(out: Path, yosys: str, nextpnr: str) -> dict:
     cells = _cells(stat)
     rep = out / "ecp5_pnr.json"
     res = subprocess.run([nextpnr, *ECP5_DEVICE, "--json", str(js), "--freq", "100", "--report", str(rep),
-                          "--threads", "1", "-l", str(out / "ecp5_nextpnr.log"), "-q"],
+                          "--threads", "1", "--timing-allow-fail", "-l", str(out / "ecp5_nextpnr.log"), "-q"],
                          capture_output=True, text=True)
     if res.returncode != 0:
         tail = (res.stdout + res.stderr).strip().splitlines()[-10:]
@@ -115,7 +115,8 @@ def _ecp5(out: Path, yosys: str, nextpnr: str) -> dict:
     pnr = json.loads(rep.read_text())
     fmax = {k: v.get("achieved") for k, v in pnr.get("fmax", {}).items()}
     util = {k: v.get("used") for k, v in pnr.get("utilization", {}).items() if v.get("used")}
-    return {"device": "LFE5U-85F CABGA756", "fmax_mhz": min(fmax.values()) if fmax else None,
+    fmax_v = [v for v in fmax.values() if v is not None]
+    return {"device": "LFE5U-85F CABGA756", "fmax_mhz": min(fmax_v) if fmax_v else None,
             "fmax_by_clock": fmax, "utilization": util,
             "mult18": cells.get("MULT18X18D", 0), "lut4": cells.get("LUT4", 0),
             "ff": sum(v for k, v in cells.items() if k.startswith("TRELLIS_FF")),
