@@ -48,7 +48,10 @@ def find_tools(pnr: bool = False) -> dict:
 
 
 def _yosys(yosys: str, script: str, log: Path) -> None:
-    res = subprocess.run([yosys, "-q", "-l", str(log), "-p", script], capture_output=True, text=True)
+    # the WebAssembly tools may write only below their working directory: run in the output
+    # directory with relative output names
+    res = subprocess.run([yosys, "-q", "-l", log.name, "-p", script], capture_output=True, text=True,
+                         cwd=log.parent)
     if res.returncode != 0:
         tail = (res.stdout + res.stderr).strip().splitlines()[-10:]
         raise RuntimeError("yosys failed:\n" + "\n".join(tail))
@@ -87,7 +90,7 @@ def synth_xilinx(out: Path, yosys: str, *, quick: bool = False) -> dict:
     log = out / "xcup_yosys.log"
     run = " -run :coarse" if quick else ""
     script = (f"read_verilog {RTL_SOURCE}; synth_xilinx -family xcup -top {TOP} -flatten{run}; "
-              f"tee -q -o {stat} stat -json")
+              f"tee -q -o {stat.name} stat -json")
     t0 = time.perf_counter()
     _yosys(yosys, script, log)
     cells = _cells(stat)
@@ -103,12 +106,13 @@ def synth_xilinx(out: Path, yosys: str, *, quick: bool = False) -> dict:
 def _ecp5(out: Path, yosys: str, nextpnr: str) -> dict:
     log, js, stat = out / "ecp5_yosys.log", out / "ecp5.json", out / "ecp5_stat.json"
     t0 = time.perf_counter()
-    _yosys(yosys, f"read_verilog {RTL_SOURCE}; synth_ecp5 -top {TOP} -json {js}; tee -q -o {stat} stat -json", log)
+    _yosys(yosys, f"read_verilog {RTL_SOURCE}; synth_ecp5 -top {TOP} -json {js.name}; tee -q -o {stat.name} stat -json",
+           log)
     cells = _cells(stat)
     rep = out / "ecp5_pnr.json"
-    res = subprocess.run([nextpnr, *ECP5_DEVICE, "--json", str(js), "--freq", "100", "--report", str(rep),
-                          "--threads", "1", "--timing-allow-fail", "-l", str(out / "ecp5_nextpnr.log"), "-q"],
-                         capture_output=True, text=True)
+    res = subprocess.run([nextpnr, *ECP5_DEVICE, "--json", js.name, "--freq", "100", "--report", rep.name,
+                          "--threads", "1", "--timing-allow-fail", "-l", "ecp5_nextpnr.log", "-q"],
+                         capture_output=True, text=True, cwd=out)
     if res.returncode != 0:
         tail = (res.stdout + res.stderr).strip().splitlines()[-10:]
         raise RuntimeError("nextpnr-ecp5 failed:\n" + "\n".join(tail))
@@ -126,7 +130,7 @@ def _ecp5(out: Path, yosys: str, nextpnr: str) -> dict:
 def synthesise(out_dir, *, pnr: bool = False, quick: bool = False, progress: bool = False) -> dict:
     """Run the flows into ``out_dir``; writes ``report.json`` and ``report.txt``, returns the report."""
     tools = find_tools(pnr)
-    out = Path(out_dir)
+    out = Path(out_dir).resolve()
     out.mkdir(parents=True, exist_ok=True)
     if progress:
         print("yosys synth_xilinx -family xcup ... (first use compiles the tool, minutes)", file=sys.stderr,
