@@ -21,4 +21,4 @@ RTL_SOURCE = RTL_DIR / "amb_ctrl.v"
 #: the C++ harness compiled with the Verilated model
 HARNESS_SOURCE = RTL_DIR / "harness.cpp"
 #: clocks from the rising edge that samples ``start`` to the one after which ``done`` is high
-TICK_CYCLES = 109
+TICK_CYCLES = 182

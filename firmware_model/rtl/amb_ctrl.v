@@ -5,7 +5,7 @@
 // 17 event counters updated, `done` set. One shared 27x18 -> 45 bit multiplier (one DSP48E2:
 // registered A/B, M/P registers) runs the tick's 44 products; a variable round-half-up shifter
 // and a 50-bit ALU do every saturation, clamp and alignment of DATAPATH.md section 2-3.
-// Schedule and timing: DATAPATH.md section 7 (TICK_CYCLES = 108 clocks from start to done).
+// Schedule and timing: DATAPATH.md section 7 (182 clocks per tick from the start edge to done).
 //
 // Host port (one clock per write, writes ignored while busy or while start is taken):
 //   0x00        version (read-only, reads 2)
@@ -93,14 +93,19 @@ module amb_ctrl (
     reg signed [15:0] y_r  [0:3];      // position code + test signal (step 0)
     reg signed [15:0] ic_r [0:3];      // current code + test signal
     reg signed [W-1:0] cpl_r [0:3];    // coupling output fed by channel ch (I-format)
-    reg signed [W-1:0] t_p, t_c, t_v, t_s, t_e, t_hp;
+    reg signed [W-1:0] t_p, t_c, t_v, t_s, t_e, t_hp, t_d;   // products and sums kept between steps
+    reg signed [W-1:0] r_a, r_b;       // aligned state words (shr_round(., 7 | 10 | 16)), one step ahead
+    reg signed [W-1:0] r_ys;           // pre-adder y + y_prev
+    reg signed [W-1:0] r_s1, r_s2;     // raw sums, saturated or clamped in the next step
+    reg                r_frz;          // anti-windup decision for the next step
+    reg [NCNT*4-1:0]   cinc_r;         // counter increments, added one clock later
 
     // ---------------------------------------------------------------- sequencer
-    localparam [1:0] PH_IDLE = 2'd0, PH_A = 2'd1, PH_B = 2'd2;
-    localparam [3:0] KA_LAST = 4'd11, KB_LAST = 4'd14;
+    localparam [1:0] PH_IDLE = 2'd0, PH_A = 2'd1, PH_B = 2'd2, PH_END = 2'd3;
+    localparam [4:0] KA_LAST = 5'd18, KB_LAST = 5'd25;
     reg [1:0] phase;
     reg [1:0] ch;
-    reg [3:0] k;
+    reg [4:0] k;
     assign busy = (phase != PH_IDLE);
     assign duty = {s_duty[3], s_duty[2], s_duty[1], s_duty[0]};
 
@@ -214,14 +219,17 @@ module amb_ctrl (
         we_iv, we_ilp, we_u, we_duty;
     reg signed [W-1:0] n_dlp, n_clp, n_pint, n_plp, n_cpl, n_icmd, n_iint, n_ilp, n_u, n_duty;
     reg signed [1:0]   n_pflag, n_uflag;
-    reg                we_tp, we_tc, we_tv, we_ts, we_te, we_thp;
-    reg signed [W-1:0] n_t;          // value for the working register written this clock
-    reg signed [W-1:0] x1, x2;       // ALU intermediates
-    reg                frz;
+    // working registers
+    reg we_tp, we_tc, we_tv, we_ts, we_te, we_thp, we_td, we_ra, we_rb, we_ys, we_s1, we_s2, we_frz;
+    reg signed [W-1:0] n_t, n_ra, n_rb, n_s1, n_s2;
+    reg                n_frz;
+    reg signed [W-1:0] x1;           // ALU intermediate
     reg signed [W-1:0] n_hp;
     reg [63:0]         y_in, i_in;   // step 0 results (sat16 of code + test signal)
     integer j;
 
+    // Every clock does at most one add/subtract and one compare (saturation or clamp) in series;
+    // the multiplier's result `mres` of an issue in step s is read in step s + 3.
     always @* begin
         mul_go = 1'b0; mul_a = ZERO; mul_c = 5'd0; cinc = {NCNT*4{1'b0}};
         we_dlp = 1'b0; we_clp = 1'b0; we_pint = 1'b0; we_plp = 1'b0; we_pv = 1'b0;
@@ -229,159 +237,213 @@ module amb_ctrl (
         we_iv = 1'b0; we_ilp = 1'b0; we_u = 1'b0; we_duty = 1'b0;
         n_dlp = ZERO; n_clp = ZERO; n_pint = ZERO; n_plp = ZERO; n_cpl = ZERO; n_icmd = ZERO;
         n_iint = ZERO; n_ilp = ZERO; n_u = ZERO; n_duty = ZERO; n_pflag = 2'sd0; n_uflag = 2'sd0;
-        we_tp = 1'b0; we_tc = 1'b0; we_tv = 1'b0; we_ts = 1'b0; we_te = 1'b0; we_thp = 1'b0;
-        n_t = ZERO; x1 = ZERO; x2 = ZERO; frz = 1'b0; n_hp = ZERO;
+        we_tp = 1'b0; we_tc = 1'b0; we_tv = 1'b0; we_ts = 1'b0; we_te = 1'b0; we_thp = 1'b0; we_td = 1'b0;
+        we_ra = 1'b0; we_rb = 1'b0; we_ys = 1'b0; we_s1 = 1'b0; we_s2 = 1'b0; we_frz = 1'b0;
+        n_t = ZERO; n_ra = ZERO; n_rb = ZERO; n_s1 = ZERO; n_s2 = ZERO; n_frz = 1'b0;
+        x1 = ZERO; n_hp = ZERO;
         y_in = 64'd0; i_in = 64'd0;
         if (phase == PH_IDLE) begin
             if (start) begin                           // step 0: test signals, counted
                 for (j = 0; j < 4; j = j + 1) begin
                     x1 = x16(adc[16*j +: 16]) + x16(tst[j]);
                     if (ovf(x1, 16)) cinc[C_TST*4 +: 4] = cinc[C_TST*4 +: 4] + 4'd1;
-                    x2 = sat(x1, 16);
-                    y_in[16*j +: 16] = x2[15:0];
+                    n_t = sat(x1, 16);
+                    y_in[16*j +: 16] = n_t[15:0];
                     x1 = x16(adc[16*(j+4) +: 16]) + x16(tst[j+4]);
                     if (ovf(x1, 16)) cinc[C_TST*4 +: 4] = cinc[C_TST*4 +: 4] + 4'd1;
-                    x2 = sat(x1, 16);
-                    i_in[16*j +: 16] = x2[15:0];
+                    n_t = sat(x1, 16);
+                    i_in[16*j +: 16] = n_t[15:0];
                 end
+                n_t = ZERO;
             end
         end else if (phase == PH_A) begin               // steps 1-5 for channel ch
             case (k)
-            4'd0: begin   // derivative low-pass difference -> alpha_d
-                x1 = ((yc + ypc) <<< 9) - (rsh(dlp, 7) <<< 1);
+            5'd0: begin   // align the low-pass states, pre-adder
+                we_ra = 1'b1; n_ra = rsh(dlp, 7);
+                we_rb = 1'b1; n_rb = rsh(clp, 7);
+                we_ys = 1'b1;
+            end
+            5'd1: begin   // derivative low-pass difference -> alpha_d
+                x1 = (r_ys <<< 9) - (r_a <<< 1);
                 if (ovf(x1, 27)) cinc[C_PDIFF*4 +: 4] = 4'd1;
                 mul_go = 1'b1; mul_a = sat(x1, 27); mul_c = pb + 5'd3;
             end
-            4'd1: begin   // coupling low-pass difference -> alpha
-                x1 = ((yc + ypc) <<< 9) - (rsh(clp, 7) <<< 1);
+            5'd2: begin   // coupling low-pass difference -> alpha
+                x1 = (r_ys <<< 9) - (r_b <<< 1);
                 if (ovf(x1, 27)) cinc[C_PDIFF*4 +: 4] = 4'd1;
                 mul_go = 1'b1; mul_a = sat(x1, 27); mul_c = cb + 5'd2;
             end
-            4'd2: begin   // P
+            5'd3: begin   // P
                 mul_go = 1'b1; mul_a = yc; mul_c = pb;
             end
-            4'd3: begin   // I increment (pre-adder y + y_prev); d_lp update
-                mul_go = 1'b1; mul_a = yc + ypc; mul_c = pb + 5'd1;
-                x1 = dlp + mres;
-                if (ovf(x1, 48)) cinc[C_STATE*4 +: 4] = 4'd1;
-                we_dlp = 1'b1; n_dlp = sat(x1, 48);
+            5'd4: begin   // I increment (pre-adder); d_lp + product
+                mul_go = 1'b1; mul_a = r_ys; mul_c = pb + 5'd1;
+                we_s1 = 1'b1; n_s1 = dlp + mres;
             end
-            4'd4: begin   // cpl_lp update; D operand -> kdw
-                x1 = clp + mres;
-                if (ovf(x1, 48)) cinc[C_STATE*4 +: 4] = 4'd1;
-                we_clp = 1'b1; n_clp = sat(x1, 48);
-                x2 = (yc <<< 9) - rsh(dlp, 7);
-                if (ovf(x2, 27)) cinc[C_DOP*4 +: 4] = 4'd1;
-                mul_go = 1'b1; mul_a = sat(x2, 27); mul_c = pb + 5'd2;
+            5'd5: begin   // d_lp saturated; cpl_lp + product
+                if (ovf(r_s1, 48)) cinc[C_STATE*4 +: 4] = 4'd1;
+                we_dlp = 1'b1; n_dlp = sat(r_s1, 48);
+                we_s2 = 1'b1; n_s2 = clp + mres;
             end
-            4'd5: begin   // p arrives; coupling high-pass (before lp's saturation) and lp -> ckp
+            5'd6: begin   // cpl_lp saturated; p; align d_lp
+                if (ovf(r_s2, 48)) cinc[C_STATE*4 +: 4] = 4'd1;
+                we_clp = 1'b1; n_clp = sat(r_s2, 48);
                 we_tp = 1'b1; n_t = mres;
-                x1 = rsh(clp, 7);
-                x2 = (yc <<< 9) - x1;
-                cinc[C_DOP*4 +: 4] = {3'd0, ovf(x2, 27)} + {3'd0, ovf(x1, 27)};
-                we_thp = 1'b1; n_hp = sat(x2, 27);
-                mul_go = 1'b1; mul_a = sat(x1, 27); mul_c = cb;
+                we_ra = 1'b1; n_ra = rsh(dlp, 7);
             end
-            4'd6: begin   // inc arrives: anti-windup, clamped integration; hp -> ckdw
-                frz = ((s_pflag[ch] > 2'sd0) && (mres < ZERO)) || ((s_pflag[ch] < 2'sd0) && (mres > ZERO));
-                if (frz) cinc[C_PAW*4 +: 4] = 4'd1;
+            5'd7: begin   // inc: integrator sum, anti-windup decision; D operand -> kdw; align cpl_lp
+                we_s1 = 1'b1; n_s1 = pint + mres;
+                we_frz = 1'b1;
+                n_frz = ((s_pflag[ch] > 2'sd0) && (mres < ZERO)) || ((s_pflag[ch] < 2'sd0) && (mres > ZERO));
+                x1 = (yc <<< 9) - r_a;
+                if (ovf(x1, 27)) cinc[C_DOP*4 +: 4] = 4'd1;
+                mul_go = 1'b1; mul_a = sat(x1, 27); mul_c = pb + 5'd2;
+                we_rb = 1'b1; n_rb = rsh(clp, 7);
+            end
+            5'd8: begin   // integrator clamped (or frozen); coupling high-pass (before lp's saturation), lp -> ckp
+                if (r_frz) cinc[C_PAW*4 +: 4] = 4'd1;
                 else begin
-                    x1 = pint + mres;
-                    if (clampdir(x1, lim_pint) != 2'sd0) cinc[C_PINT*4 +: 4] = 4'd1;
-                    we_pint = 1'b1; n_pint = clampv(x1, lim_pint);
+                    if (clampdir(r_s1, lim_pint) != 2'sd0) cinc[C_PINT*4 +: 4] = 4'd1;
+                    we_pint = 1'b1; n_pint = clampv(r_s1, lim_pint);
                 end
+                x1 = (yc <<< 9) - r_b;
+                cinc[C_DOP*4 +: 4] = {3'd0, ovf(x1, 27)} + {3'd0, ovf(r_b, 27)};
+                we_thp = 1'b1; n_hp = sat(x1, 27);
+                mul_go = 1'b1; mul_a = sat(r_b, 27); mul_c = cb;
+            end
+            5'd9: begin   // hp -> ckdw; align pos_int
                 mul_go = 1'b1; mul_a = t_hp; mul_c = cb + 5'd1;
+                we_ra = 1'b1; n_ra = rsh(pint, 16);
             end
-            4'd7: begin   // d arrives: PID sum
-                x1 = t_p + rsh(pint, 16) + mres;
-                if (ovf(x1, 26)) cinc[C_PSUM*4 +: 4] = 4'd1;
-                we_tv = 1'b1; n_t = sat(x1, 26);
+            5'd10: begin  // d; p + integrator
+                we_td = 1'b1; n_t = mres;
+                we_s1 = 1'b1; n_s1 = t_p + r_a;
             end
-            4'd8: begin   // ckp product arrives; output low-pass difference -> alpha_lp
+            5'd11: begin  // coupling P product; + d; align pos_lp
                 we_tc = 1'b1; n_t = mres;
-                x1 = t_v + x26(s_pvprev[ch]) - (rsh(plp, 16) <<< 1);
-                if (ovf(x1, 27)) cinc[C_PLP*4 +: 4] = 4'd1;
-                mul_go = 1'b1; mul_a = sat(x1, 27); mul_c = pb + 5'd4;
+                we_s1 = 1'b1; n_s1 = r_s1 + t_d;
+                we_rb = 1'b1; n_rb = rsh(plp, 16);
+            end
+            5'd12: begin  // coupling output; PID sum saturated
+                we_cpl = 1'b1; n_cpl = t_c + mres;
+                if (ovf(r_s1, 26)) cinc[C_PSUM*4 +: 4] = 4'd1;
+                we_tv = 1'b1; n_t = sat(r_s1, 26);
+            end
+            5'd13: begin  // v + v_prev
+                we_s2 = 1'b1; n_s2 = t_v + x26(s_pvprev[ch]);
                 we_pv = 1'b1;
             end
-            4'd9: begin   // ckdw product arrives: coupling output
-                we_cpl = 1'b1; n_cpl = t_c + mres;
+            5'd14: begin  // output low-pass difference -> alpha_lp
+                x1 = r_s2 - (r_b <<< 1);
+                if (ovf(x1, 27)) cinc[C_PLP*4 +: 4] = 4'd1;
+                mul_go = 1'b1; mul_a = sat(x1, 27); mul_c = pb + 5'd4;
             end
-            4'd11: begin  // pos_lp update; y_prev = y
-                x1 = plp + mres;
-                if (ovf(x1, 48)) cinc[C_STATE*4 +: 4] = 4'd1;
-                we_plp = 1'b1; n_plp = sat(x1, 48);
+            5'd17: begin  // pos_lp + product
+                we_s1 = 1'b1; n_s1 = plp + mres;
+            end
+            5'd18: begin  // pos_lp saturated; y_prev = y
+                if (ovf(r_s1, 48)) cinc[C_STATE*4 +: 4] = 4'd1;
+                we_plp = 1'b1; n_plp = sat(r_s1, 48);
                 we_yprev = 1'b1;
             end
             default: ;
             endcase
         end else if (phase == PH_B) begin               // steps 6-9 for channel ch
             case (k)
-            4'd0: begin   // position output + coupling of the other bearing
-                x1 = rsh(plp, 16) + cpl_r[ch ^ 2'd2];
-                if (ovf(x1, 27)) cinc[C_CMDSUM*4 +: 4] = 4'd1;
-                we_ts = 1'b1; n_t = sat(x1, 27);
+            5'd0: begin   // align pos_lp
+                we_ra = 1'b1; n_ra = rsh(plp, 16);
             end
-            4'd1: begin   // I* = clamp(-s), flag for next tick's anti-windup
-                x1 = -t_s;
-                if (clampdir(x1, lim_icmd) != 2'sd0) cinc[C_ICMD*4 +: 4] = 4'd1;
-                we_icmd = 1'b1; n_icmd = clampv(x1, lim_icmd); n_pflag = clampdir(x1, lim_icmd);
+            5'd1: begin   // + coupling of the other bearing
+                we_s1 = 1'b1; n_s1 = r_a + cpl_r[ch ^ 2'd2];
             end
-            4'd2: begin   // current error
-                x1 = x26(s_icmd[ch]) - (x16(ic_r[ch]) <<< 8);
-                if (ovf(x1, 27)) cinc[C_ERR*4 +: 4] = 4'd1;
-                we_te = 1'b1; n_t = sat(x1, 27);
+            5'd2: begin   // saturated
+                if (ovf(r_s1, 27)) cinc[C_CMDSUM*4 +: 4] = 4'd1;
+                we_ts = 1'b1; n_t = sat(r_s1, 27);
             end
-            4'd3: begin   // P
+            5'd3: begin   // -s
+                we_s1 = 1'b1; n_s1 = -t_s;
+            end
+            5'd4: begin   // I* = clamp(-s), flag for next tick's anti-windup
+                if (clampdir(r_s1, lim_icmd) != 2'sd0) cinc[C_ICMD*4 +: 4] = 4'd1;
+                we_icmd = 1'b1; n_icmd = clampv(r_s1, lim_icmd); n_pflag = clampdir(r_s1, lim_icmd);
+            end
+            5'd5: begin   // current error
+                we_s1 = 1'b1; n_s1 = x26(s_icmd[ch]) - (x16(ic_r[ch]) <<< 8);
+            end
+            5'd6: begin   // saturated
+                if (ovf(r_s1, 27)) cinc[C_ERR*4 +: 4] = 4'd1;
+                we_te = 1'b1; n_t = sat(r_s1, 27);
+            end
+            5'd7: begin   // P; pre-adder e + e_prev
                 mul_go = 1'b1; mul_a = t_e; mul_c = ib;
+                we_s1 = 1'b1; n_s1 = t_e + x26(s_eprev[ch]);
             end
-            4'd4: begin   // I increment (pre-adder e + e_prev)
-                mul_go = 1'b1; mul_a = t_e + x26(s_eprev[ch]); mul_c = ib + 5'd1;
+            5'd8: begin   // I increment
+                mul_go = 1'b1; mul_a = r_s1; mul_c = ib + 5'd1;
                 we_ev = 1'b1;
             end
-            4'd6: begin   // p arrives
+            5'd10: begin  // p
                 we_tp = 1'b1; n_t = mres;
             end
-            4'd7: begin   // inc arrives: anti-windup, clamped integration
-                frz = ((s_uflag[ch] > 2'sd0) && (mres > ZERO)) || ((s_uflag[ch] < 2'sd0) && (mres < ZERO));
-                if (frz) cinc[C_IAW*4 +: 4] = 4'd1;
+            5'd11: begin  // inc: integrator sum, anti-windup decision
+                we_s1 = 1'b1; n_s1 = iint + mres;
+                we_frz = 1'b1;
+                n_frz = ((s_uflag[ch] > 2'sd0) && (mres > ZERO)) || ((s_uflag[ch] < 2'sd0) && (mres < ZERO));
+            end
+            5'd12: begin  // integrator clamped (or frozen)
+                if (r_frz) cinc[C_IAW*4 +: 4] = 4'd1;
                 else begin
-                    x1 = iint + mres;
-                    if (clampdir(x1, lim_cint) != 2'sd0) cinc[C_IINT*4 +: 4] = 4'd1;
-                    we_iint = 1'b1; n_iint = clampv(x1, lim_cint);
+                    if (clampdir(r_s1, lim_cint) != 2'sd0) cinc[C_IINT*4 +: 4] = 4'd1;
+                    we_iint = 1'b1; n_iint = clampv(r_s1, lim_cint);
                 end
             end
-            4'd8: begin   // PI sum
-                x1 = t_p + rsh(iint, 16);
-                if (ovf(x1, 26)) cinc[C_ISUM*4 +: 4] = 4'd1;
-                we_tv = 1'b1; n_t = sat(x1, 26);
+            5'd13: begin  // align cur_int
+                we_ra = 1'b1; n_ra = rsh(iint, 16);
             end
-            4'd9: begin   // output low-pass difference -> alpha, or bypass
-                if (lp_on) begin
-                    x1 = t_v + x26(s_ivprev[ch]) - (rsh(ilp, 16) <<< 1);
-                    if (ovf(x1, 27)) cinc[C_ILP*4 +: 4] = 4'd1;
-                    mul_go = 1'b1; mul_a = sat(x1, 27); mul_c = ib + 5'd2;
-                end else begin
+            5'd14: begin  // PI sum
+                we_s1 = 1'b1; n_s1 = t_p + r_a;
+            end
+            5'd15: begin  // saturated; align cur_lp
+                if (ovf(r_s1, 26)) cinc[C_ISUM*4 +: 4] = 4'd1;
+                we_tv = 1'b1; n_t = sat(r_s1, 26);
+                we_rb = 1'b1; n_rb = rsh(ilp, 16);
+            end
+            5'd16: begin  // v + v_prev, or the bypass
+                we_s2 = 1'b1; n_s2 = t_v + x26(s_ivprev[ch]);
+                if (!lp_on) begin
                     we_ilp = 1'b1; n_ilp = t_v <<< 16;
                 end
                 we_iv = 1'b1;
             end
-            4'd12: begin  // cur_lp update
+            5'd17: begin  // output low-pass difference -> alpha
                 if (lp_on) begin
-                    x1 = ilp + mres;
-                    if (ovf(x1, 48)) cinc[C_STATE*4 +: 4] = 4'd1;
-                    we_ilp = 1'b1; n_ilp = sat(x1, 48);
+                    x1 = r_s2 - (r_b <<< 1);
+                    if (ovf(x1, 27)) cinc[C_ILP*4 +: 4] = 4'd1;
+                    mul_go = 1'b1; mul_a = sat(x1, 27); mul_c = ib + 5'd2;
                 end
             end
-            4'd13: begin  // set voltage, clamp flag
-                x1 = lp_on ? rsh(ilp, 16) : t_v;
-                if (clampdir(x1, lim_umax) != 2'sd0) cinc[C_UCL*4 +: 4] = 4'd1;
-                we_u = 1'b1; n_u = clampv(x1, lim_umax); n_uflag = clampdir(x1, lim_umax);
+            5'd20: begin  // cur_lp + product
+                we_s1 = 1'b1; n_s1 = ilp + mres;
             end
-            4'd14: begin  // duty
-                x1 = rsh(x27(s_u[ch]), 10);
-                if (clampdir(x1, lim_duty) != 2'sd0) cinc[C_DUTY*4 +: 4] = 4'd1;
-                we_duty = 1'b1; n_duty = clampv(x1, lim_duty);
+            5'd21: begin  // cur_lp saturated
+                if (lp_on) begin
+                    if (ovf(r_s1, 48)) cinc[C_STATE*4 +: 4] = 4'd1;
+                    we_ilp = 1'b1; n_ilp = sat(r_s1, 48);
+                end
+            end
+            5'd22: begin  // u
+                we_ra = 1'b1; n_ra = lp_on ? rsh(ilp, 16) : t_v;
+            end
+            5'd23: begin  // set voltage, clamp flag
+                if (clampdir(r_a, lim_umax) != 2'sd0) cinc[C_UCL*4 +: 4] = 4'd1;
+                we_u = 1'b1; n_u = clampv(r_a, lim_umax); n_uflag = clampdir(r_a, lim_umax);
+            end
+            5'd24: begin  // align u_set
+                we_ra = 1'b1; n_ra = rsh(x27(s_u[ch]), 10);
+            end
+            5'd25: begin  // duty
+                if (clampdir(r_a, lim_duty) != 2'sd0) cinc[C_DUTY*4 +: 4] = 4'd1;
+                we_duty = 1'b1; n_duty = clampv(r_a, lim_duty);
             end
             default: ;
             endcase
@@ -398,10 +460,11 @@ module amb_ctrl (
     integer q;
     always @(posedge clk) begin
         if (rst) begin
-            phase <= PH_IDLE; ch <= 2'd0; k <= 4'd0; done <= 1'b0;
+            phase <= PH_IDLE; ch <= 2'd0; k <= 5'd0; done <= 1'b0; cinc_r <= {NCNT*4{1'b0}};
             lpen <= 2'b00;
             ma <= 27'sd0; mb <= 18'sd0; mf0 <= 6'd0; mf1 <= 6'd0; prod <= 45'sd0; mres <= ZERO;
-            t_p <= ZERO; t_c <= ZERO; t_v <= ZERO; t_s <= ZERO; t_e <= ZERO; t_hp <= ZERO;
+            t_p <= ZERO; t_c <= ZERO; t_v <= ZERO; t_s <= ZERO; t_e <= ZERO; t_hp <= ZERO; t_d <= ZERO;
+            r_a <= ZERO; r_b <= ZERO; r_ys <= ZERO; r_s1 <= ZERO; r_s2 <= ZERO; r_frz <= 1'b0;
             for (q = 0; q < 22; q = q + 1) begin coef_m[q] <= 18'sd0; coef_f[q] <= 6'd0; end
             for (q = 0; q < 7; q = q + 1) lim[q] <= 48'sd0;
             for (q = 0; q < 8; q = q + 1) tst[q] <= 16'sd0;
@@ -422,7 +485,8 @@ module amb_ctrl (
             mf1 <= mf0;
             mres <= prod_rnd;
             // counters
-            for (q = 0; q < NCNT; q = q + 1) cnt[q] <= cnt[q] + {28'd0, cinc[q*4 +: 4]};
+            cinc_r <= cinc;
+            for (q = 0; q < NCNT; q = q + 1) cnt[q] <= cnt[q] + {28'd0, cinc_r[q*4 +: 4]};
             // sequencer
             case (phase)
             PH_IDLE: if (start) begin
@@ -430,16 +494,19 @@ module amb_ctrl (
                     y_r[q]  <= y_in[16*q +: 16];
                     ic_r[q] <= i_in[16*q +: 16];
                 end
-                phase <= PH_A; ch <= 2'd0; k <= 4'd0; done <= 1'b0;
+                phase <= PH_A; ch <= 2'd0; k <= 5'd0; done <= 1'b0;
             end
             PH_A: if (k == KA_LAST) begin
-                k <= 4'd0; ch <= ch + 2'd1;
+                k <= 5'd0; ch <= ch + 2'd1;
                 if (ch == 2'd3) phase <= PH_B;
-            end else k <= k + 4'd1;
-            default: if (k == KB_LAST) begin
-                k <= 4'd0; ch <= ch + 2'd1;
-                if (ch == 2'd3) begin phase <= PH_IDLE; done <= 1'b1; end
-            end else k <= k + 4'd1;
+            end else k <= k + 5'd1;
+            PH_B: if (k == KB_LAST) begin
+                k <= 5'd0; ch <= ch + 2'd1;
+                if (ch == 2'd3) phase <= PH_END;
+            end else k <= k + 5'd1;
+            default: begin           // PH_END: the last step's counter increments are added
+                phase <= PH_IDLE; done <= 1'b1;
+            end
             endcase
             // working registers
             if (we_tp) t_p <= n_t;
@@ -448,6 +515,13 @@ module amb_ctrl (
             if (we_ts) t_s <= n_t;
             if (we_te) t_e <= n_t;
             if (we_thp) t_hp <= n_hp;
+            if (we_td) t_d <= n_t;
+            if (we_ra) r_a <= n_ra;
+            if (we_rb) r_b <= n_rb;
+            if (we_ys) r_ys <= yc + ypc;
+            if (we_s1) r_s1 <= n_s1;
+            if (we_s2) r_s2 <= n_s2;
+            if (we_frz) r_frz <= n_frz;
             // state of channel ch
             if (we_dlp)   s_dlp[ch] <= n_dlp[47:0];
             if (we_clp)   s_clp[ch] <= n_clp[47:0];
