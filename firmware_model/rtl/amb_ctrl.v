@@ -49,11 +49,13 @@ module amb_ctrl (
     function ovf(input signed [W-1:0] v, input integer b);     // sat() clips
         ovf = (v > hi_of(b)) || (v < -hi_of(b) - ONE);
     endfunction
-    function signed [W-1:0] clampv(input signed [W-1:0] v, input signed [W-1:0] lim);
-        clampv = (v > lim) ? lim : ((v < -lim) ? -lim : v);
+    // symmetric clamp to [-lim, lim]; nlim = -lim is a register (written with lim), so that the
+    // clamp is two compares in parallel
+    function signed [W-1:0] clampv(input signed [W-1:0] v, input signed [W-1:0] lim, input signed [W-1:0] nlim);
+        clampv = (v > lim) ? lim : ((v < nlim) ? nlim : v);
     endfunction
-    function signed [1:0] clampdir(input signed [W-1:0] v, input signed [W-1:0] lim);
-        clampdir = (v > lim) ? 2'sd1 : ((v < -lim) ? -2'sd1 : 2'sd0);
+    function signed [1:0] clampdir(input signed [W-1:0] v, input signed [W-1:0] lim, input signed [W-1:0] nlim);
+        clampdir = (v > lim) ? 2'sd1 : ((v < nlim) ? -2'sd1 : 2'sd0);
     endfunction
     function signed [W-1:0] rsh(input signed [W-1:0] v, input integer n);  // shr_round, n >= 1
         rsh = (v + (ONE <<< (n - 1))) >>> n;
@@ -69,6 +71,7 @@ module amb_ctrl (
     reg        [1:0]  lpen;            // CI_uu/CI_ll.lp_enable
     reg signed [47:0] lim [0:6];       // icmd_max0, pos_int_max0, icmd_max1, pos_int_max1,
                                        // u_max, cur_int_max, duty_max (registers 47..53)
+    reg signed [47:0] nlim [0:6];      // their negatives
     reg signed [15:0] tst [0:7];       // test_pos[0..3], test_cur[0..3] (registers 54..61)
 
     // ---------------------------------------------------------------- state (section 5)
@@ -208,6 +211,11 @@ module amb_ctrl (
     wire signed [W-1:0] lim_umax = x48(lim[4]);
     wire signed [W-1:0] lim_cint = x48(lim[5]);
     wire signed [W-1:0] lim_duty = x48(lim[6]);
+    wire signed [W-1:0] nlim_icmd = x48(nlim[bb ? 2 : 0]);
+    wire signed [W-1:0] nlim_pint = x48(nlim[bb ? 3 : 1]);
+    wire signed [W-1:0] nlim_umax = x48(nlim[4]);
+    wire signed [W-1:0] nlim_cint = x48(nlim[5]);
+    wire signed [W-1:0] nlim_duty = x48(nlim[6]);
     wire                lp_on = lpen[bb];
 
     reg                mul_go;
@@ -303,8 +311,8 @@ module amb_ctrl (
             5'd8: begin   // integrator clamped (or frozen); coupling high-pass (before lp's saturation), lp -> ckp
                 if (r_frz) cinc[C_PAW*4 +: 4] = 4'd1;
                 else begin
-                    if (clampdir(r_s1, lim_pint) != 2'sd0) cinc[C_PINT*4 +: 4] = 4'd1;
-                    we_pint = 1'b1; n_pint = clampv(r_s1, lim_pint);
+                    if (clampdir(r_s1, lim_pint, nlim_pint) != 2'sd0) cinc[C_PINT*4 +: 4] = 4'd1;
+                    we_pint = 1'b1; n_pint = clampv(r_s1, lim_pint, nlim_pint);
                 end
                 x1 = (yc <<< 9) - r_b;
                 cinc[C_DOP*4 +: 4] = {3'd0, ovf(x1, 27)} + {3'd0, ovf(r_b, 27)};
@@ -364,8 +372,8 @@ module amb_ctrl (
                 we_s1 = 1'b1; n_s1 = -t_s;
             end
             5'd4: begin   // I* = clamp(-s), flag for next tick's anti-windup
-                if (clampdir(r_s1, lim_icmd) != 2'sd0) cinc[C_ICMD*4 +: 4] = 4'd1;
-                we_icmd = 1'b1; n_icmd = clampv(r_s1, lim_icmd); n_pflag = clampdir(r_s1, lim_icmd);
+                if (clampdir(r_s1, lim_icmd, nlim_icmd) != 2'sd0) cinc[C_ICMD*4 +: 4] = 4'd1;
+                we_icmd = 1'b1; n_icmd = clampv(r_s1, lim_icmd, nlim_icmd); n_pflag = clampdir(r_s1, lim_icmd, nlim_icmd);
             end
             5'd5: begin   // current error
                 we_s1 = 1'b1; n_s1 = x26(s_icmd[ch]) - (x16(ic_r[ch]) <<< 8);
@@ -393,8 +401,8 @@ module amb_ctrl (
             5'd12: begin  // integrator clamped (or frozen)
                 if (r_frz) cinc[C_IAW*4 +: 4] = 4'd1;
                 else begin
-                    if (clampdir(r_s1, lim_cint) != 2'sd0) cinc[C_IINT*4 +: 4] = 4'd1;
-                    we_iint = 1'b1; n_iint = clampv(r_s1, lim_cint);
+                    if (clampdir(r_s1, lim_cint, nlim_cint) != 2'sd0) cinc[C_IINT*4 +: 4] = 4'd1;
+                    we_iint = 1'b1; n_iint = clampv(r_s1, lim_cint, nlim_cint);
                 end
             end
             5'd13: begin  // align cur_int
@@ -435,15 +443,15 @@ module amb_ctrl (
                 we_ra = 1'b1; n_ra = lp_on ? rsh(ilp, 16) : t_v;
             end
             5'd23: begin  // set voltage, clamp flag
-                if (clampdir(r_a, lim_umax) != 2'sd0) cinc[C_UCL*4 +: 4] = 4'd1;
-                we_u = 1'b1; n_u = clampv(r_a, lim_umax); n_uflag = clampdir(r_a, lim_umax);
+                if (clampdir(r_a, lim_umax, nlim_umax) != 2'sd0) cinc[C_UCL*4 +: 4] = 4'd1;
+                we_u = 1'b1; n_u = clampv(r_a, lim_umax, nlim_umax); n_uflag = clampdir(r_a, lim_umax, nlim_umax);
             end
             5'd24: begin  // align u_set
                 we_ra = 1'b1; n_ra = rsh(x27(s_u[ch]), 10);
             end
             5'd25: begin  // duty
-                if (clampdir(r_a, lim_duty) != 2'sd0) cinc[C_DUTY*4 +: 4] = 4'd1;
-                we_duty = 1'b1; n_duty = clampv(r_a, lim_duty);
+                if (clampdir(r_a, lim_duty, nlim_duty) != 2'sd0) cinc[C_DUTY*4 +: 4] = 4'd1;
+                we_duty = 1'b1; n_duty = clampv(r_a, lim_duty, nlim_duty);
             end
             default: ;
             endcase
@@ -466,7 +474,7 @@ module amb_ctrl (
             t_p <= ZERO; t_c <= ZERO; t_v <= ZERO; t_s <= ZERO; t_e <= ZERO; t_hp <= ZERO; t_d <= ZERO;
             r_a <= ZERO; r_b <= ZERO; r_ys <= ZERO; r_s1 <= ZERO; r_s2 <= ZERO; r_frz <= 1'b0;
             for (q = 0; q < 22; q = q + 1) begin coef_m[q] <= 18'sd0; coef_f[q] <= 6'd0; end
-            for (q = 0; q < 7; q = q + 1) lim[q] <= 48'sd0;
+            for (q = 0; q < 7; q = q + 1) begin lim[q] <= 48'sd0; nlim[q] <= 48'sd0; end
             for (q = 0; q < 8; q = q + 1) tst[q] <= 16'sd0;
             for (q = 0; q < NCNT; q = q + 1) cnt[q] <= 32'd0;
             for (q = 0; q < 4; q = q + 1) begin
@@ -544,7 +552,7 @@ module amb_ctrl (
                         DK_M:    coef_m[di] <= host_wdata[17:0];
                         DK_F:    coef_f[di] <= host_wdata[5:0];
                         DK_LPEN: lpen[di[0]] <= host_wdata[0];
-                        DK_LIM:  lim[di[2:0]] <= host_wdata;
+                        DK_LIM:  begin lim[di[2:0]] <= host_wdata; nlim[di[2:0]] <= -host_wdata; end
                         DK_TST:  tst[di[2:0]] <= host_wdata[15:0];
                         default: ;
                     endcase
