@@ -335,6 +335,8 @@ def load_rig(path: str | Path) -> RigSpec:
         k_ref = red_t.number("reference_support_stiffness_n_per_m", lo=0, lo_open=True, hi=1e10, default=k_ref)
         cutoff = red_t.number("cutoff_hz", lo=100, hi=1e5, default=cutoff)
         red_t.done()
+    for extra in ("losses", "thermal"):   # read and checked by twin.thermal.params
+        top.table(extra, required=False)
     top.done()
     return RigSpec(name=name, source=str(path), text=text, rotor=rotor, supports=supports,
                    max_speed_rad_s=units.rpm_to_rad_s(max_speed_rpm), stator=stator, amb=amb,
