@@ -77,6 +77,19 @@ class Fault:
 
 
 @dataclass(frozen=True)
+class Cycle:
+    """A scenario's ``[cycle]``: ramp up, hold, ramp down, hold, ``cycles`` times from ``t0_s`` (SI)."""
+    low_rad_s: float
+    high_rad_s: float
+    ramp_up_s: float
+    hold_high_s: float
+    ramp_down_s: float
+    hold_low_s: float
+    cycles: int
+    t0_s: float
+
+
+@dataclass(frozen=True)
 class Scenario:
     """A validated scenario (SI)."""
     name: str
@@ -95,6 +108,7 @@ class Scenario:
     speed_cell_rpm: float = 10.0
     envelope_window_s: float = 0.01
     shape_rate_hz: float = 100.0
+    cycle: Cycle | None = None
 
     @property
     def duration_s(self) -> float:
@@ -191,6 +205,7 @@ def load_scenario(path: str | Path) -> Scenario:
             t0 += dur
         w0 = w1
     cyc = top.table("cycle", required=False)
+    cycle = None
     if cyc is not None:
         # fatigue cycling: ramp up, hold, ramp down, hold, repeated (paper Section 4)
         lo_w = units.rpm_to_rad_s(cyc.number("low_rpm", lo=0, hi=max_rpm))
@@ -204,6 +219,7 @@ def load_scenario(path: str | Path) -> Scenario:
         if abs(w0 - lo_w) > 1e-9:
             raise cyc.error("low_rpm", f"the speed steps end at {_rpm_text(w0)} rpm; "
                                        f"the cycle must start there")
+        cycle = Cycle(lo_w, hi_w, up, hold_hi, down, hold_lo, n, t0)
         for _ in range(n):
             for dur, a, b in ((up, lo_w, hi_w), (hold_hi, hi_w, hi_w), (down, hi_w, lo_w), (hold_lo, lo_w, lo_w)):
                 if dur > 0:
@@ -267,7 +283,7 @@ def load_scenario(path: str | Path) -> Scenario:
                     controller=controller, seed=seed, segments=tuple(segments), switches=tuple(switches),
                     faults=tuple(faults), log=log, noise=noise, runout=runout, unbalance=unb, speed_cell_rpm=cell,
                     envelope_window_s=env,
-                    shape_rate_hz=shape)
+                    shape_rate_hz=shape, cycle=cycle)
 
 
 def _before_end(t: Table, key: str, end_s: float) -> float:
