@@ -22,6 +22,7 @@ _REGISTRARS = (
     "twin.design_cli",
     "twin.batch_cli",
     "twin.measure_cli",
+    "twin.thermal.cli",
 )
 
 

@@ -1,0 +1,134 @@
+"""``twin thermal``, ``twin plan fatigue`` and ``twin calibrate-thermal``: rotor temperatures over fatigue cycles."""
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+from twin import checks
+from twin.errors import InputError
+
+
+def _biases(text: str) -> list[float]:
+    """Comma-separated bias currents (A), each in (0, 20]."""
+    out = []
+    for part in text.split(","):
+        try:
+            v = float(part)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{part!r} is not a number; expected e.g. 2.4,2.6,3.0 (A)") from None
+        if not 0 < v <= 20:
+            raise argparse.ArgumentTypeError(f"{part} A is not allowed; expected bias currents in (0, 20] A")
+        out.append(v)
+    return out
+
+
+def _temp_c(text: str) -> float:
+    return checks._bounded(text, float, "a temperature in (-50, 1000] C", lo=-50, hi=1000, lo_open=True)
+
+
+def register(sub) -> None:
+    """Add ``thermal``, ``plan`` and ``calibrate-thermal`` to the ``twin`` CLI."""
+    p = sub.add_parser("thermal", help="rotor temperatures over a fatigue scenario's [cycle] (Figs. 15-16)")
+    p.add_argument("scenario", help="scenario file with a [cycle] table; its rig needs [losses] and [thermal]")
+    p.add_argument("--out", required=True, help="output folder (created if missing)")
+    p.add_argument("--until-c", type=_temp_c, default=94.0,
+                   help="report the cycles until the upper rotor position reaches this (C, default 94)")
+    p.add_argument("--overwrite", action="store_true", help="replace existing outputs of the same name")
+    p.set_defaults(func=_thermal)
+
+    pl = sub.add_parser("plan", help="test planning")
+    psub = pl.add_subparsers(dest="plan_command", metavar="SUBCOMMAND")
+    pl.set_defaults(func=lambda args: (pl.print_help(), 2)[1])
+    p = psub.add_parser("fatigue", help="shortest t15k per bias below a rotor temperature, and the test days")
+    p.add_argument("rig", help="rig file with [losses] and [thermal]")
+    p.add_argument("--bias-a", type=_biases, required=True, help="bias currents (A), e.g. 2.4,2.6,3.0")
+    p.add_argument("--max-rotor-temp-c", type=_temp_c, required=True, help="limit of the steady upper rotor (C)")
+    p.add_argument("--cycles", type=checks.positive_int, default=200000, help="cycles of the test (default 200000)")
+    p.add_argument("--t30k-s", type=checks.positive_float, default=1.0, help="hold at 30,000 rpm (s, > 0; default 1)")
+    p.add_argument("--sweep", help="design sweep (sweep.json of twin design sweep): plan only its permissible biases")
+    p.add_argument("--out", required=True, help="output folder (plan.json, plan.png)")
+    p.add_argument("--overwrite", action="store_true")
+    p.set_defaults(func=_plan)
+
+    p = sub.add_parser("calibrate-thermal", help="fit [losses]/[thermal] values to the paper's Section 4 facts")
+    p.add_argument("rig", help="rig file with [losses] and [thermal]")
+    p.add_argument("targets", help="thermal calibration file (scenarios/calibration/thermal_targets.toml)")
+    p.add_argument("--out", help="write the calibrated rig here (only the calibrated lines change)")
+    p.add_argument("--report", help="folder for <name>.calibration.json|md")
+    p.add_argument("--evaluate", action="store_true", help="only evaluate the targets")
+    p.add_argument("--overwrite", action="store_true")
+    p.set_defaults(func=_calibrate)
+
+
+def _thermal(args) -> int:
+    from twin.thermal.figures import thermal_figure
+    from twin.thermal.run import load_case, run_case
+    case = load_case(args.scenario)
+    if args.until_c <= case.trig.thermal.ambient_c:
+        raise InputError("command line", "--until-c", f"{args.until_c:g} C is not above the ambient "
+                                                       f"{case.trig.thermal.ambient_c:g} C of the rig's [thermal]")
+    out = checks.check_output_dir(args.out, "--out")
+    paths = {k: out / f"{case.name}.thermal.{k}" for k in ("json", "png")}
+    checks.check_new_outputs(paths.values(), "--out", overwrite=args.overwrite)
+    t0 = time.perf_counter()
+    print(f"{case.name}: I_B = {case.bias_a:g} A, {case.cycles} cycles of {case.cycle.cycle_s:g} s "
+          f"(t30k {case.cycle.hold_high_s:g} s, t15k {case.cycle.hold_low_s:g} s) ...", flush=True)
+    res = run_case(case, until_c=args.until_c)
+    out.mkdir(parents=True, exist_ok=True)
+    paths["json"].write_text(json.dumps(res, indent=1))
+    thermal_figure([res], paths["png"], title=f"{case.name}: rotor temperature (I_B = {case.bias_a:g} A)")
+    dt = time.perf_counter() - t0
+    n = res["cycles_to_limit"]
+    print(f"  upper rotor reaches {args.until_c:g} C after "
+          + (f"{n} cycles ({res['hours_to_limit']:.2f} h)" if n is not None else
+             f"never in {case.cycles} cycles (it ends at {res['rotor_upper_c'][-1]:.1f} C)"))
+    print(f"  periodic steady state: upper {res['steady_rotor_upper_c']:.1f} C, lower "
+          f"{res['steady_rotor_lower_c']:.1f} C; rotor losses {res['rotor_loss_cycle_mean_w']:.1f} W (cycle mean)")
+    print(f"  {dt:.2f} s; wrote " + ", ".join(str(p) for p in paths.values()))
+    return 0
+
+
+def _plan(args) -> int:
+    from twin.thermal.figures import plan_figure
+    from twin.thermal.params import load_thermal_rig
+    from twin.thermal.planner import plan, sweep_permissible
+    trig = load_thermal_rig(args.rig)
+    if args.max_rotor_temp_c <= trig.thermal.ambient_c:
+        raise InputError("command line", "--max-rotor-temp-c",
+                         f"{args.max_rotor_temp_c:g} C is not above the ambient {trig.thermal.ambient_c:g} C "
+                         f"of the rig's [thermal]")
+    excluded = []
+    biases = args.bias_a
+    if args.sweep:
+        biases, excluded = sweep_permissible(args.sweep, biases)
+        if not biases:
+            raise InputError(args.sweep, "feasible", "none of " + ", ".join(f"{b:g}" for b in args.bias_a)
+                             + " A is permissible in the sweep (no controller with gamma <= 1)")
+    out = checks.check_output_dir(args.out, "--out")
+    paths = [out / "plan.json", out / "plan.png"]
+    checks.check_new_outputs(paths, "--out", overwrite=args.overwrite)
+    # every bias is checked (limit reachable) before anything is written
+    t0 = time.perf_counter()
+    res = plan(trig, biases, max_c=args.max_rotor_temp_c, cycles=args.cycles, t30k_s=args.t30k_s)
+    res["excluded"] = excluded
+    res["sweep"] = args.sweep
+    out.mkdir(parents=True, exist_ok=True)
+    paths[0].write_text(json.dumps(res, indent=1))
+    plan_figure(res, paths[1])
+    print(f"{'I_B (A)':>8} {'t15k (s)':>9} {'t30k (s)':>9} {'cycle (s)':>10} {'steady (C)':>11} "
+          f"{'max (C)':>8} {'days':>7}")
+    for r in res["biases"]:
+        print(f"{r['bias_current_a']:8.2f} {r['t15k_s']:9.1f} {r['t30k_s']:9.1f} {r['cycle_s']:10.1f} "
+              f"{r['steady_rotor_upper_c']:11.2f} {r['rotor_upper_max_c']:8.2f} {r['test_days']:7.1f}"
+              + ("" if r["limit_binding"] else "  (limit not binding: shortest hold)"))
+    for r in excluded:
+        print(f"{r['bias_current_a']:8.2f}  excluded: {r['reason']}")
+    print(f"{time.perf_counter() - t0:.2f} s; wrote {paths[0]}, {paths[1]}")
+    return 0
+
+
+def _calibrate(args) -> int:
+    from twin.thermal.calibration import run_calibration
+    return run_calibration(args)

@@ -1,0 +1,76 @@
+"""Figures of the thermal runs and the planner (PNG, matplotlib Agg)."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+LIMIT_LINES_C = ((94.0, "94 C (the paper's heating runs)"), (92.0, "92 C (magnet limit, paper Section 4)"))
+
+
+def _plt():
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    return plt
+
+
+def thermal_figure(results: list[dict], path: Path, *, title: str = "") -> None:
+    """Fig. 15-like: rotor temperature at the upper and lower position over cycles (bottom axis) and
+    hours (top axis), one colour per run, with the 94 C and 92 C lines and each run's steady state."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(9.5, 5.0), dpi=110)
+    for k, r in enumerate(results):
+        c = f"C{k}"
+        cyc = np.asarray(r["cycles"])
+        lab = f"I_B = {r['bias_current_a']:g} A, t30k/t15k = {r['cycle']['t30k_s']:g}/{r['cycle']['t15k_s']:g} s"
+        ax.plot(cyc, r["rotor_upper_c"], color=c, lw=1.6, label=f"{lab}: upper")
+        ax.plot(cyc, r["rotor_lower_c"], color=c, lw=1.0, ls="--", label=f"{lab}: lower")
+        ax.axhline(r["steady_rotor_upper_c"], color=c, lw=0.6, ls=":")
+        if r.get("cycles_to_limit") is not None:
+            n = r["cycles_to_limit_fractional"]
+            ax.plot([n], [r["until_c"]], "o", color=c, ms=4)
+            ax.annotate(f"{r['cycles_to_limit']} cycles", (n, r["until_c"]), textcoords="offset points",
+                        xytext=(4, -12), fontsize=7, color=c)
+    for t, lab in LIMIT_LINES_C:
+        ax.axhline(t, color="k", lw=0.8, ls="-." if t == 94.0 else "--", alpha=0.7)
+        ax.annotate(lab, (0, t), textcoords="offset points", xytext=(4, 2), fontsize=7)
+    ax.set_xlabel("cycles")
+    ax.set_ylabel("rotor temperature (C)")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=7, loc="lower right")
+    if results:
+        r = results[0]
+        cyc_s = r["cycle"]["cycle_s"]
+        off = r["initial_acceleration_s"]
+        top = ax.secondary_xaxis("top", functions=(lambda n: (off + n * cyc_s) / 3600.0,
+                                                   lambda h: (h * 3600.0 - off) / cyc_s))
+        top.set_xlabel(f"time (h) of the first run ({cyc_s:g} s cycles)")
+    ax.set_title(title or "rotor temperature over fatigue cycles (dotted: periodic steady state)", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def plan_figure(plan: dict, path: Path) -> None:
+    """Test days over bias (bars) with the shortest t_15k and the steady temperature annotated."""
+    plt = _plt()
+    rows = [r for r in plan["biases"] if r.get("test_days") is not None]
+    fig, ax = plt.subplots(figsize=(7.5, 4.2), dpi=110)
+    x = [r["bias_current_a"] for r in rows]
+    d = [r["test_days"] for r in rows]
+    ax.bar(x, d, width=0.12, color="C0")
+    for r in rows:
+        ax.annotate(f"t15k {r['t15k_s']:.1f} s\n{r['steady_rotor_upper_c']:.1f} C",
+                    (r["bias_current_a"], r["test_days"]), textcoords="offset points", xytext=(0, 3),
+                    ha="center", fontsize=7)
+    ax.set_xlabel("bias current I_B (A)")
+    ax.set_ylabel(f"test time for {plan['cycles']:,} cycles (days)")
+    ax.set_title(f"shortest t15k with the upper rotor below {plan['max_rotor_temp_c']:g} C, "
+                 f"t30k = {plan['t30k_s']:g} s", fontsize=9)
+    ax.grid(True, axis="y", alpha=0.3)
+    if d:
+        ax.set_ylim(0, max(d) * 1.2)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
