@@ -81,9 +81,10 @@ def _thermal(args) -> int:
     thermal_figure([res], paths["png"], title=f"{case.name}: rotor temperature (I_B = {case.bias_a:g} A)")
     dt = time.perf_counter() - t0
     n = res["cycles_to_limit"]
-    print(f"  upper rotor reaches {args.until_c:g} C after "
-          + (f"{n} cycles ({res['hours_to_limit']:.2f} h)" if n is not None else
-             f"never in {case.cycles} cycles (it ends at {res['rotor_upper_c'][-1]:.1f} C)"))
+    print(f"  upper rotor reaches {args.until_c:g} C "
+          + (f"in cycle {n} ({res['cycles_to_limit_fractional']:.1f} cycles, {res['hours_to_limit']:.2f} h)"
+             if n is not None else
+             f"in none of the {case.cycles} cycles (it ends at {res['rotor_upper_c'][-1]:.1f} C)"))
     print(f"  periodic steady state: upper {res['steady_rotor_upper_c']:.1f} C, lower "
           f"{res['steady_rotor_lower_c']:.1f} C; rotor losses {res['rotor_loss_cycle_mean_w']:.1f} W (cycle mean)")
     print(f"  {dt:.2f} s; wrote " + ", ".join(str(p) for p in paths.values()))

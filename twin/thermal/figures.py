@@ -34,7 +34,7 @@ def thermal_figure(results: list[dict], path: Path, *, title: str = "") -> None:
                         xytext=(4, -12), fontsize=7, color=c)
     for t, lab in LIMIT_LINES_C:
         ax.axhline(t, color="k", lw=0.8, ls="-." if t == 94.0 else "--", alpha=0.7)
-        ax.annotate(lab, (0, t), textcoords="offset points", xytext=(4, 2), fontsize=7)
+        ax.annotate(lab, (0, t), textcoords="offset points", xytext=(4, 2 if t == 94.0 else -9), fontsize=7)
     ax.set_xlabel("cycles")
     ax.set_ylabel("rotor temperature (C)")
     ax.grid(True, alpha=0.3)
@@ -46,7 +46,7 @@ def thermal_figure(results: list[dict], path: Path, *, title: str = "") -> None:
         top = ax.secondary_xaxis("top", functions=(lambda n: (off + n * cyc_s) / 3600.0,
                                                    lambda h: (h * 3600.0 - off) / cyc_s))
         top.set_xlabel(f"time (h) of the first run ({cyc_s:g} s cycles)")
-    ax.set_title(title or "rotor temperature over fatigue cycles (dotted: periodic steady state)", fontsize=9)
+    fig.suptitle(title or "rotor temperature over fatigue cycles (dotted: periodic steady state)", fontsize=9)
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
@@ -74,3 +74,20 @@ def plan_figure(plan: dict, path: Path) -> None:
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
+
+
+def main(argv=None) -> int:
+    """``python -m twin.thermal.figures OUT.png RUN.thermal.json ...``: several runs in one Fig. 15-like figure."""
+    import json
+    import sys
+    argv = sys.argv[1:] if argv is None else argv
+    if len(argv) < 2:
+        print("usage: python -m twin.thermal.figures OUT.png RUN.thermal.json [...]", file=sys.stderr)
+        return 2
+    runs = [json.loads(Path(p).read_text()) for p in argv[1:]]
+    thermal_figure(runs, Path(argv[0]))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
