@@ -240,12 +240,13 @@ def calibrate(trig, cal: Calibration, *, max_evals: int = 200) -> Fit:
     sol = least_squares(resid, x0, bounds=(0.0, 1.0), diff_step=1e-3, max_nfev=max_evals, x_scale=1.0)
     after = setup(sol.x)
     v1 = lo + sol.x * (hi - lo)
-    # which targets each tunable moves most (Jacobian columns, by size)
-    jac = sol.jac[:len(cal.targets)]
+    # which targets each tunable moves most: those it moves at least 0.2 x as much as the tunable that moves them most
+    # (elasticities: d residual / d ln v, so that the tunables' ranges do not decide)
+    jac = np.abs(sol.jac[:len(cal.targets)] / (hi - lo) * np.maximum(np.abs(lo + sol.x * (hi - lo)), 1e-12))
+    share = jac / np.maximum(jac.max(axis=1, keepdims=True), 1e-300)
     serves = {}
     for j, n in enumerate(names):
-        col = np.abs(jac[:, j])
-        order = [i for i in np.argsort(-col) if col[i] > 0.2 * col.max() > 0][:3]
+        order = [i for i in np.argsort(-share[:, j]) if share[i, j] >= 0.2][:3]
         serves[n] = [cal.targets[i].name for i in order]
     return Fit(list(v0), list(v1), evaluate(trig, cal), evaluate(after, cal), int(sol.nfev), serves, after)
 
