@@ -44,7 +44,7 @@ def test_the_amb_rotor_waveform_of_n_s_s_n_poles():
     """Rotor surface waveform of the rig's AMB at the centre, checked by hand: two major loops per
     revolution (2 f_rot), four minor loops between equal poles, eddy from the slot flanks."""
     trig = load_thermal_rig(RIG)
-    from twin.magnetics import compile_amb
+    from twin.magnetics.spec import compile_amb
     p = compile_amb(trig.rig.amb)
     i_b = 2.4
     b_pole = L.amb_pole_flux_t(p, i_b)

@@ -49,7 +49,7 @@ from pathlib import Path
 import numpy as np
 
 from twin.errors import InputError
-from twin.tomlread import load_toml
+from twin.inputs.tomlread import load_toml
 
 QUANTITIES = ("cycles_to_c", "steady_upper_c")
 COMPARE = ("equal", "at_least", "at_most")

@@ -163,7 +163,7 @@ def waveform_loss_density(t_s: np.ndarray, b_t: np.ndarray, period_s: float, lp)
 def amb_pole_flux_t(amb_params: np.ndarray, i_b: float, ic_x: float = 0.0, ic_y: float = 0.0,
                     dx: float = 0.0, dy: float = 0.0) -> np.ndarray:
     """The 8 signed pole flux densities (T) of the reluctance network (:func:`twin.magnetics.amb_pole_flux_density`)."""
-    from twin.magnetics import amb_pole_flux_density
+    from twin.magnetics.network import amb_pole_flux_density
     out = np.zeros(8)
     amb_pole_flux_density(amb_params, dx, dy, ic_x, ic_y, i_b, out)
     return out
@@ -278,7 +278,7 @@ def loss_model(trig, i_b: float, lp=None) -> LossModel:
 
     ``lp`` overrides the rig's ``[losses]`` (calibration).
     """
-    from twin.magnetics import compile_amb
+    from twin.magnetics.spec import compile_amb
     lp = trig.losses if lp is None else lp
     rig = trig.rig
     amb = compile_amb(rig.amb)

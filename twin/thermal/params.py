@@ -28,7 +28,7 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 
 from twin.errors import InputError
-from twin.tomlread import Table, load_toml
+from twin.inputs.tomlread import Table, load_toml
 
 STATOR_NODES = ("stator_amb_upper", "stator_pmsm", "stator_amb_lower")
 CONTAINMENT = "containment"   # the vacuum chamber wall and liner, held at ambient
@@ -213,7 +213,7 @@ def load_thermal_rig(path) -> ThermalRig:
         One line naming the file and the missing table (``[losses]`` or
         ``[thermal]``), or the bad key and its allowed range.
     """
-    from twin.rig import load_rig
+    from twin.inputs.rig import load_rig
     rig = load_rig(path)
     top = load_toml(path)
     for name in ("amb", "pmsm", "stator", "losses", "thermal"):

@@ -41,7 +41,7 @@ def check_hold(source: str, key: str, value_s: float) -> None:
 def load_case(scenario_path) -> ThermalCase:
     """Read a fatigue scenario and its rig for ``twin thermal``; InputError for anything it cannot run."""
     from firmware_model.params import load_params
-    from twin.scenario import load_scenario
+    from twin.inputs.scenario import load_scenario
     from twin.thermal.params import load_thermal_rig
     scn = load_scenario(scenario_path)
     src = str(scenario_path)
