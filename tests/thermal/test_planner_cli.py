@@ -52,6 +52,12 @@ def test_twin_thermal_writes_the_run(tmp_path, capsys):
     e = res["energy_balance"]
     assert abs(e["in_j"] - e["out_j"] - (e["stored_j"] - 0)) / e["in_j"] < 0.05   # cycles only (prefix excluded)
     assert (tmp_path / "fatigue_ib_3p5.thermal.png").stat().st_size > 10000
+    # the Rerun recording: every node's temperature over the cycles, the losses, the summary
+    import rerun.chunk as rrc
+    paths = {c.entity_path for c in rrc.RrdReader(str(tmp_path / "fatigue_ib_3p5.thermal.rrd")).stream()}
+    for e in ("/plot/temperature/rotor_upper", "/plot/temperature/rotor_lower", "/plot/temperature/water",
+              "/plot/loss/amb_rotor_upper", "/bars/loss_high", "/summary", "/figures/thermal"):
+        assert e in paths, (e, sorted(paths))
 
 
 def _bad(tmp_path, argv, capsys, pattern):

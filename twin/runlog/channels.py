@@ -34,6 +34,8 @@ def standard_channels() -> tuple[Channel, ...]:
         Channel("speed", ("speed",), "rad/s", "float64", envelope=False, view_unit="rpm",
                 view_scale=RPM_PER_RAD_S),
         Channel("bias_current", ("bias_current",), "A", "float32", envelope=False),
+        # AMB rotor remagnetisation loss from the run's own pole fluxes (twin.thermal.rotorloss; 0: rig without [losses])
+        Channel("amb_rotor_loss", ("upper", "lower"), "W", "float32"),
     )
 
 

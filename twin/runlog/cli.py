@@ -37,6 +37,8 @@ def cmd_view(args) -> int:
     from twin.runlog.viewer import open_view, web_address
 
     path = Path(args.log)
+    if path.name.endswith(".thermal.rrd"):      # a thermal run (twin thermal): its own recording
+        return _view_thermal(path, args)
     info = checks.check_run_log(path)
     if not info.complete:
         print(f"note: {path} is incomplete (the run did not finish cleanly); showing what was written")
@@ -53,6 +55,28 @@ def cmd_view(args) -> int:
         except KeyboardInterrupt:
             pass
     session.rec.disconnect()
+    return 0
+
+
+def _view_thermal(path: Path, args) -> int:
+    """``twin view NAME.thermal.rrd``: a thermal run's temperatures and losses (:mod:`twin.thermal.view`)."""
+    import rerun as rr
+
+    from twin.runlog.viewer import web_address
+    from twin.thermal.view import open_thermal
+    checks.check_input_file(path, "LOG")
+    if args.t_from is not None or args.t_to is not None:
+        raise InputError("command line", "--from", "a thermal run has no full-rate data; drop --from/--to")
+    rec, uri = open_thermal(path, sink="web" if args.web else "spawn", grpc_port=args.grpc_port)
+    if args.web:
+        rr.serve_web_viewer(web_port=args.web_port, open_browser=not args.no_browser, connect_to=uri)
+        print(f"web viewer with the data: {web_address(args.web_port, uri)}  (Ctrl-C to stop)", flush=True)
+        try:
+            while True:
+                time.sleep(1)
+        except KeyboardInterrupt:
+            pass
+    rec.disconnect()
     return 0
 
 

@@ -55,7 +55,10 @@ def runup_block(first_tick: int, n: int, *, duration_s: float = 300.0, top_rpm: 
     ripple = (0.02 + 0.002 * rng.standard_normal((n, 4))).astype(np.float32)  # PWM ripple, ~20 mA pp
     return {"sensor_adc": adc, "sensor_position": pos.astype(np.float32), "control_current": cur,
             "current_ripple": ripple, "coil_voltage": volt, "duty": duty, "deflection": defl, "speed": omega,
-            "bias_current": bias}
+            "bias_current": bias,
+            # AMB rotor loss ~ I_B^2 (a f + b f^2), of the order of the reference rig's (twin.thermal.losses)
+            "amb_rotor_loss": np.repeat(((bias / 2.4) ** 2 * (0.004 * omega + 1.4e-6 * omega ** 2))[:, None], 2,
+                                        axis=1).astype(np.float32)}
 
 
 def shape_sample(tick: int, *, duration_s: float = 300.0):

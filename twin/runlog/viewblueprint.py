@@ -128,6 +128,8 @@ def view_blueprint(params: dict, extra_tabs=(), active_tab: int = 0):
               ranges, visible),
         _plot("duty code [counts]", [f"/plot/duty/{a}" for a in AXES], [], "duty", ranges, visible),
         _plot("bias current I_B [A]", ["/plot/bias"], [], None, ranges, visible, legend=False),
+        *([_plot("AMB rotor loss [W]", ["/plot/rotor_loss/upper", "/plot/rotor_loss/lower"], [], "rotor_loss",
+                 ranges, visible)] if "rotor_loss" in ranges else []),
         name="signals")
     tabs = [run_tab(ranges, visible), orbit_tab(ranges, visible, has_shapes=params["has_shapes"]),
             rrb.Horizontal(*figs, name="over speed"), summary, signals, *extra_tabs]

@@ -29,6 +29,8 @@ AXES = ("upper_x", "upper_y", "lower_x", "lower_y")
 AXIS_NAMES = ("upper x", "upper y", "lower x", "lower y")
 NEEDED = ("deflection", "sensor_position", "control_current", "coil_voltage", "current_ripple", "duty",
           "speed", "bias_current")
+#: read when the log has them (older logs do not)
+OPTIONAL = ("amb_rotor_loss",)
 
 
 @dataclass(frozen=True)
@@ -50,6 +52,8 @@ QUANTITIES = (
     Quantity("voltage", "coil voltage", "V", AXES, AXIS_NAMES),
     Quantity("ripple", "current ripple (peak-to-peak in a cycle)", "A", AXES, AXIS_NAMES),
     Quantity("duty", "duty code", "counts", AXES, AXIS_NAMES),
+    Quantity("rotor_loss", "AMB rotor loss (from the run's pole fluxes)", "W", ("upper", "lower"),
+             ("AMB upper", "AMB lower")),
 )
 
 

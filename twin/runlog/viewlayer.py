@@ -48,7 +48,8 @@ import numpy as np
 from twin.errors import InputError
 from twin.runlog.episodes import HOLD_S, EpisodeTracker, Milestone, crossing_tick, fault_windows
 from twin.runlog.reader import iter_blocks, log_info, read_events_and_shapes
-from twin.runlog.viewdata import (AXIS_NAMES, CAMPBELL_DECIMATION, LOCATIONS, MIN_WINDOW_TICKS, NEEDED, ORBIT_EVERY_S,
+from twin.runlog.viewdata import (AXIS_NAMES, CAMPBELL_DECIMATION, LOCATIONS, MIN_WINDOW_TICKS, NEEDED, OPTIONAL,
+                                  ORBIT_EVERY_S,
                                   ORBIT_MAX_S, ORBIT_MIN_S, ORBIT_POINTS, QUANTITIES, SUMMARY_KEYS, TARGET_WINDOWS,
                                   ViewData, bias_transitions)
 
@@ -115,9 +116,12 @@ class _Collector:
     def _columns(self, a: dict) -> dict[str, np.ndarray]:
         defl = a["deflection"].astype(np.float64)
         radial = np.hypot(defl[:, 0::2], defl[:, 1::2])
-        return {"deflection": radial * 1e6, "position": a["sensor_position"].astype(np.float64) * 1e6,
+        cols = {"deflection": radial * 1e6, "position": a["sensor_position"].astype(np.float64) * 1e6,
                 "current": a["control_current"].astype(np.float64), "voltage": a["coil_voltage"].astype(np.float64),
                 "ripple": a["current_ripple"].astype(np.float64), "duty": a["duty"].astype(np.float64)}
+        if "amb_rotor_loss" in a:
+            cols["rotor_loss"] = a["amb_rotor_loss"].astype(np.float64)
+        return cols
 
     def _process(self, tick0: int, a: dict, w: int) -> None:
         n = len(a["speed"])
@@ -181,8 +185,9 @@ class _Collector:
         self.tail = buf[-self.orbit_max:]
 
 
-#: bytes of a log per tick with the standard channels (1.71 GB / 12,000,000 ticks of the run-up)
-LOG_BYTES_PER_TICK = 142
+#: bytes of a log per tick with the standard channels: 142 before amb_rotor_loss (1.71 GB / 12,000,000 ticks of the
+#: run-up), 150 with it (measured on a 1 s run)
+LOG_BYTES_PER_TICK = 150
 
 
 def _window_ticks(path, info) -> int:
@@ -218,7 +223,7 @@ def collect(path, *, summary: dict | None = None, progress: Callable[[str], None
     t0 = time.perf_counter()
     last = t0
     nblocks = 0
-    for first, arrays in iter_blocks(path, NEEDED):
+    for first, arrays in iter_blocks(path, NEEDED + tuple(c for c in OPTIONAL if c in info.channels)):
         col.add(first, arrays)
         nblocks += 1
         now = time.perf_counter()

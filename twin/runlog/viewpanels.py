@@ -59,6 +59,15 @@ def summary_markdown(info, d: ViewData, summary: dict | None) -> str:
     lines.append("\n**Critical speeds** (peaks of the 1x response): "
                  + (", ".join(f"{c:.0f} rpm" for c in crit) if crit else
                     ("none found" if summary is not None else "not known (no summary file)")))
+    rl = (summary or {}).get("amb_rotor_loss_w")
+    if rl and rl.get("speeds_rpm"):
+        lines += ["", f"**AMB rotor loss** (W, from the run's pole fluxes; {rl['speed_bin_rpm']:g} rpm bins, "
+                      f"run mean upper {rl['run_mean_upper']:.2f} W, lower {rl['run_mean_lower']:.2f} W)", "",
+                  "| speed (rpm) | upper mean | upper max | lower mean | lower max |", "|---:|---:|---:|---:|---:|"]
+        step = max(1, len(rl["speeds_rpm"]) // 12)
+        for k in range(0, len(rl["speeds_rpm"]), step):
+            lines.append(f"| {rl['speeds_rpm'][k]:.0f} | {rl['upper']['mean'][k]:.2f} | {rl['upper']['max'][k]:.2f} | "
+                         f"{rl['lower']['mean'][k]:.2f} | {rl['lower']['max'][k]:.2f} |")
     lines.append("\n**Milestones**\n")
     lines += [f"- {m.tick * ts:.3f} s — {m.kind}: {m.text}" for m in d.milestones] or ["- none"]
     lines.append(f"\n**Limit episodes** (gaps under {HOLD_S:g} s merged)\n")

@@ -18,7 +18,7 @@ from twin.runlog.episodes import episode_lines
 from twin.runlog.viewdata import LOCATIONS, QUANTITIES, SHAPE_RATE_HZ, TIMELINE, ViewData, bias_transitions
 
 #: bumped when the layout of the view layer changes; older layers are rebuilt by ``twin view``
-VIEW_LAYER_VERSION = 9
+VIEW_LAYER_VERSION = 10
 LIMIT_COLOR = (230, 40, 40)
 MARKER_COLOR = (60, 60, 60)
 #: severity of each episode kind in the event log
@@ -81,6 +81,8 @@ def plot_ranges(d: ViewData, legend_rows: dict[str, int], shown_limits: dict[str
     for key in ("position", "current", "voltage", "ripple", "duty"):
         if key in d.env_values:
             out[key] = rng(key, key, [0, 1, 2, 3], zero=key == "ripple")
+    if "rotor_loss" in d.env_values:
+        out["rotor_loss"] = rng("rotor_loss", "rotor_loss", [0, 1], zero=True)
     if d.speed_rpm is not None and len(d.speed_rpm):
         hi = float(np.max(d.speed_rpm)) or 1.0
         out["speed"] = (-0.04 * hi, 1.1 * hi)
@@ -173,7 +175,7 @@ def _write_plots(rec, d: ViewData, gaps: dict, summary: dict | None):
                    "specimen": 1 + marker + shown_gaps.get(9, False),
                    "current": 4 + marker + 2 * visible.get("/limits/current", False),
                    "voltage": 4 + marker + 2 * visible.get("/limits/voltage", False),
-                   "position": 4 + marker, "ripple": 4 + marker, "duty": 4 + marker}
+                   "position": 4 + marker, "ripple": 4 + marker, "duty": 4 + marker, "rotor_loss": 2 + marker}
     return visible, plot_ranges(d, legend_rows, shown)
 
 

@@ -81,6 +81,10 @@ def format_summary(s: dict) -> str:
     lines.append("  critical speeds from the 1x response (rpm): "
                  + (", ".join(f"{c:.0f}" for c in s["critical_speeds_rpm"]) or "none"))
     lines.append(f"  within all limits: {'yes' if s['within_limits'] else 'NO'}")
+    rl = s.get("amb_rotor_loss_w")
+    if rl:
+        lines.append(f"  AMB rotor loss from the run's pole fluxes (mean): upper {rl['run_mean_upper']:.2f} W, "
+                     f"lower {rl['run_mean_lower']:.2f} W")
     if s.get("aborted_at_s") is not None:
         lines.append(f"  RUN STOPPED at {s['aborted_at_s']:.4f} s: deflection beyond every clearance (see stderr)")
     return "\n".join(lines)
@@ -88,7 +92,7 @@ def format_summary(s: dict) -> str:
 
 #: log size per simulated second (bytes), measured with twin bench (README "The simulator"); "overview"
 #: keeps only the 1 kHz view streams, taken as 1/40 of the full log
-LOG_BYTES_PER_S = {"full": 5.7e6, "overview": 5.7e6 / 40, "off": 0.0}
+LOG_BYTES_PER_S = {"full": 6.0e6, "overview": 6.0e6 / 40, "off": 0.0}
 #: summary JSON and envelope PNG (bytes, generous)
 OTHER_OUTPUT_BYTES = 2e6
 

@@ -46,6 +46,7 @@ class BlockLogger:
             "deflection": out.log_defl[:n].astype(np.float32),
             "speed": out.log_speed[:n, 0:1].astype(np.float64),
             "bias_current": out.log_speed[:n, 1:2].astype(np.float32),
+            "amb_rotor_loss": out.log_rloss[:n].astype(np.float32),
         })
         nn = m.shape_z_m.shape[0]
         for k in range(out.nshape[0]):

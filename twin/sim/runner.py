@@ -61,7 +61,8 @@ def make_block(m: mdl.SimModel, n: int, *, log_on: bool, shapes_per_block: int) 
     nwin = n // m.env_every_ticks + 1
     return state.BlockOut(
         log_adc=np.zeros((nl, 8), np.int64), log_f=np.zeros((nl, state.NLOGF, 4)), log_defl=np.zeros((nl, 10)),
-        log_duty=np.zeros((nl, 4), np.int64), log_speed=np.zeros((nl, 2)), env=np.zeros((nwin, state.ENV_COLS)),
+        log_duty=np.zeros((nl, 4), np.int64), log_speed=np.zeros((nl, 2)), log_rloss=np.zeros((nl, 2)),
+        env=np.zeros((nwin, state.ENV_COLS)),
         shape_xi=np.zeros((shapes_per_block, m.n_xi)), shape_tick=np.zeros(shapes_per_block, np.int64),
         events=np.zeros((4096, 4)), nevents=np.zeros(1, np.int64), nshape=np.zeros(1, np.int64),
         nenv=np.zeros(1, np.int64))
@@ -197,7 +198,8 @@ def summarise(scn: Scenario, rig: RigSpec, m: mdl.SimModel, d: state.SimData, wa
 
 def simulate(scn: Scenario, *, rig: RigSpec | None = None, log_writer=None, progress=True,
              max_ticks: int | None = None, block_ticks: int = BLOCK_TICKS, model: mdl.SimModel | None = None,
-             data: state.SimData | None = None, float_controller: bool = False) -> RunResult:
+             data: state.SimData | None = None, float_controller: bool = False,
+             rotor_losses: bool = True) -> RunResult:
     """Run a scenario to its end (or ``max_ticks``), returning summary, envelope and events.
 
     Parameters
@@ -215,6 +217,10 @@ def simulate(scn: Scenario, *, rig: RigSpec | None = None, log_writer=None, prog
         Continue an existing run (``data`` is advanced in place).
     float_controller : bool
         Run the float64 reference controller instead of the fixed-point firmware.
+    rotor_losses : bool
+        For a rig with ``[losses]``: the AMB rotor losses from the run's own pole fluxes
+        (:class:`twin.thermal.rotorloss.RotorLossMeter`, per tick into the log's ``amb_rotor_loss``,
+        binned over speed into the summary's ``amb_rotor_loss_w``; about +0.4 us per tick).
     """
     rig = rig or load_rig(scn.rig_path)
     m = model or mdl.compile_model(rig, scn, float_controller=float_controller)
@@ -223,22 +229,34 @@ def simulate(scn: Scenario, *, rig: RigSpec | None = None, log_writer=None, prog
     if max_ticks is not None:
         total = min(total, int(d.tick[0]) + max_ticks)
     log_on = log_writer is not None and scn.log == "full"
+    meter = None
+    if rotor_losses:
+        from twin.thermal.rotorloss import RotorLossMeter
+        meter = RotorLossMeter.for_rig(rig, m.dt_s, window_ticks=m.env_every_ticks)
+    # the rotor losses need the per-tick currents, deflections and speed: the kernel fills its log rows
+    tick_rows = log_on or meter is not None
     shapes = max(1, int(round(scn.shape_rate_hz * block_ticks * m.dt_s)))
-    out = make_block(m, block_ticks, log_on=log_on, shapes_per_block=shapes)
+    out = make_block(m, block_ticks, log_on=tick_rows, shapes_per_block=shapes)
+    # what the writer gets when the scenario does not log at full rate: the block without its tick rows
+    out_writer = out if log_on else out._replace(**{f: getattr(out, f)[:0] for f in (
+        "log_adc", "log_f", "log_defl", "log_duty", "log_speed", "log_rloss")})
     env_rows, events = [], []
     t_wall = time.perf_counter()
     last_print = 0.0
     while d.tick[0] < total:
         first = int(d.tick[0])
         n = min(block_ticks, total - first)
-        kn.run_ticks(m, d, n, log_on, out)
+        kn.run_ticks(m, d, n, tick_rows, out)
         env_rows.append(out.env[:out.nenv[0]].copy())
         for row in out.events[:out.nevents[0]]:
             events.append((int(row[0]), state.EVENT_NAMES[int(row[1])], int(row[2]), float(row[3])))
         if d.counts[state.K_ABORT]:
             n = int(d.tick[0]) - first  # the block ended early
+        if meter is not None:
+            meter.block(out.log_f[:n, state.LF_IC], out.log_defl[:n, 2:6], out.log_speed[:n, 0],
+                        out.log_speed[:n, 1], out.log_rloss)
         if log_writer is not None:
-            log_writer(out, first, n, m)
+            log_writer(out_writer, first, n, m)
         if d.counts[state.K_ABORT]:
             print(f"\nrun stopped at {d.tick[0] * m.dt_s:.4f} s: a relative deflection exceeded "
                   f"{m.abort_deflection_m * 1e3:.1f} mm (beyond every clearance of the rig; the contact model "
@@ -260,7 +278,9 @@ def simulate(scn: Scenario, *, rig: RigSpec | None = None, log_writer=None, prog
     wall = time.perf_counter() - t_wall
     env = np.vstack(env_rows) if env_rows else np.zeros((0, state.ENV_COLS))
     sync_rpm, sync_amp = synchronous_response(m, d)
-    return RunResult(summarise(scn, rig, m, d, wall), env, sync_rpm, sync_amp[:3], events, d, m)
+    summary = summarise(scn, rig, m, d, wall)
+    summary["amb_rotor_loss_w"] = meter.summary() if meter is not None else None
+    return RunResult(summary, env, sync_rpm, sync_amp[:3], events, d, m)
 
 
 def write_summary(path: Path, summary: dict) -> None:

@@ -89,6 +89,7 @@ class BlockOut(NamedTuple):
     log_defl: np.ndarray      # (n, 10) deflections at nodes 2, 3, 6, 8, 9 (x, y), m
     log_duty: np.ndarray      # (n, 4) int64
     log_speed: np.ndarray     # (n, 2) speed rad/s, bias A
+    log_rloss: np.ndarray     # (n, 2) AMB rotor loss upper, lower (W): filled by the runner (twin.thermal.rotorloss)
     env: np.ndarray           # (nwin, ENV_COLS)
     shape_xi: np.ndarray      # (nshape, n_xi)
     shape_tick: np.ndarray    # (nshape,) int64

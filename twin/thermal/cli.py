@@ -70,7 +70,7 @@ def _thermal(args) -> int:
         raise InputError("command line", "--until-c", f"{args.until_c:g} C is not above the ambient "
                                                        f"{case.trig.thermal.ambient_c:g} C of the rig's [thermal]")
     out = checks.check_output_dir(args.out, "--out")
-    paths = {k: out / f"{case.name}.thermal.{k}" for k in ("json", "png")}
+    paths = {k: out / f"{case.name}.thermal.{k}" for k in ("json", "png", "rrd")}
     checks.check_new_outputs(paths.values(), "--out", overwrite=args.overwrite)
     t0 = time.perf_counter()
     print(f"{case.name}: I_B = {case.bias_a:g} A, {case.cycles} cycles of {case.cycle.cycle_s:g} s "
@@ -79,6 +79,8 @@ def _thermal(args) -> int:
     out.mkdir(parents=True, exist_ok=True)
     paths["json"].write_text(json.dumps(res, indent=1))
     thermal_figure([res], paths["png"], title=f"{case.name}: rotor temperature (I_B = {case.bias_a:g} A)")
+    from twin.thermal.view import write_thermal_rrd
+    write_thermal_rrd(res, paths["rrd"], png=paths["png"].read_bytes())
     dt = time.perf_counter() - t0
     n = res["cycles_to_limit"]
     print(f"  upper rotor reaches {args.until_c:g} C "

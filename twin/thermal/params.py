@@ -196,6 +196,12 @@ def _check_measurement(t: Table, rotors, z_up, z_lo) -> None:
             raise t.error(key, f"{z} lies outside the rotor nodes [{rotors[0].z_from_m}, {rotors[-1].z_to_m}] m")
 
 
+def load_losses(path) -> LossParams | None:
+    """The rig file's ``[losses]`` (strictly read), or ``None`` if it has none (the running twin's rotor losses)."""
+    top = load_toml(path)
+    return _read_losses(top.table("losses")) if top.has("losses") else None
+
+
 @dataclass(frozen=True)
 class ThermalRig:
     """A rig with its loss and thermal parameters."""
