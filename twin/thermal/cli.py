@@ -121,10 +121,11 @@ def _plan(args) -> int:
     paths[0].write_text(json.dumps(res, indent=1))
     plan_figure(res, paths[1])
     print(f"{'I_B (A)':>8} {'t15k (s)':>9} {'t30k (s)':>9} {'cycle (s)':>10} {'steady (C)':>11} "
-          f"{'max (C)':>8} {'days':>7}")
+          f"{'max (C)':>8} {'days':>7}   {'whole s: t15k':>13} {'cycle':>6} {'days':>6}")
     for r in res["biases"]:
         print(f"{r['bias_current_a']:8.2f} {r['t15k_s']:9.1f} {r['t30k_s']:9.1f} {r['cycle_s']:10.1f} "
-              f"{r['steady_rotor_upper_c']:11.2f} {r['rotor_upper_max_c']:8.2f} {r['test_days']:7.1f}"
+              f"{r['steady_rotor_upper_c']:11.2f} {r['rotor_upper_max_c']:8.2f} {r['test_days']:7.1f}   "
+              f"{r['t15k_whole_s']:13.0f} {r['cycle_whole_s']:6.0f} {r['test_days_whole_s']:6.1f}"
               + ("" if r["limit_binding"] else "  (limit not binding: shortest hold)"))
     for r in excluded:
         print(f"{r['bias_current_a']:8.2f}  excluded: {r['reason']}")

@@ -7,7 +7,8 @@ the planner finds the ``t_15k`` at which it equals the limit (Brent's method on
 the steady state with the cycle-mean losses, to 1e-3 s), rounds it up to 0.1 s,
 and integrates the whole test (``cycles`` cycles from ambient) at that point to
 report the hottest cycle. ``t_15k`` is at least :data:`MIN_HOLD_S` (the paper's
-shortest hold, which lets the speed settle). Cycle time ``t_up + t_30k + t_down +
+shortest hold, which lets the speed settle). ``t15k_whole_s`` is the same in whole seconds, as the paper
+stepped it (Fig. 16). Cycle time ``t_up + t_30k + t_down +
 t_15k``; test time ``cycles x cycle / 86400`` days.
 """
 from __future__ import annotations
@@ -67,6 +68,11 @@ def plan_bias(trig, i_b: float, *, max_c: float, cycles: int, t30k_s: float, net
            "steady_rotor_upper_c": C.steady_upper_c(net, model, c), "test_days": cycles * c.cycle_s / 86400.0,
            "limit_binding": binding, "lowest_reachable_c": floor,
            "t15k_exact_s": t_exact if binding else None}
+    # as the paper stepped it: whole seconds
+    t_whole = float(math.ceil(t_exact - 1e-9)) if binding else MIN_HOLD_S
+    row["t15k_whole_s"] = t_whole
+    row["cycle_whole_s"] = cyc(t_whole).cycle_s
+    row["test_days_whole_s"] = cycles * cyc(t_whole).cycle_s / 86400.0
     if integrate:
         steps = C.averaged_steps(net, C.cycle_mean_components(model, c), c, 1)
         hist = C.integrate(net, np.full(net.n, net.ambient_k), steps, cycles)[0]
