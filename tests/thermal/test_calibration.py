@@ -19,8 +19,13 @@ def test_calibration_recovers_known_parameters_from_synthetic_targets():
     true_rig = trig
     for n, v in truth.items():
         true_rig = K.set_value(true_rig, n, v)
-    # the paper's five kinds of target, with the values the true rig gives; equal targets only
-    targets = tuple(replace(t, compare="equal") for t in cal.targets)
+    # the paper's kinds of target (one heating time, steady states at both biases and both cycles), with the
+    # values the true rig gives; equal targets only
+    base = {t.name: t for t in cal.targets}
+    targets = (replace(base["cycles_to_94c_at_3p5a"], compare="equal"),
+               replace(base["steady_above_100c_at_2p4a"], compare="equal"),
+               replace(base["steady_above_100c_at_2p4a"], name="steady_3p5a", bias_current_a=3.5, compare="equal"),
+               replace(base["steady_2p4a_t15k_12s"], compare="equal"))
     values = K.evaluate(true_rig, replace(cal, targets=targets))
     targets = tuple(replace(t, value=v, tolerance=max(1e-3 * abs(v), 1e-3)) for t, v in zip(targets, values))
     synth = replace(cal, tunables=tunables, targets=targets, prior_weight=0.0)
