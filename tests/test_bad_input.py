@@ -151,12 +151,12 @@ def _json_into_missing_folder(t):
 
 
 def _disk_space(t):
-    need = 5.7e6 * 300000.0
+    need = 6.0e6 * 300000.0   # twin.sim.cli.LOG_BYTES_PER_S["full"] x the run
     if shutil.disk_usage(t).free > need:
-        pytest.skip("more than 1.71 TB free")
+        pytest.skip("more than 1.8 TB free")
     p = scenario(t, to_rpm=0.0, dur=300000.0)
     # an implausible run length is named as the likely cause: the scenario's step, not only --out
-    return ["run", str(p), "--out", str(t / "out")], [str(p), "speed[0].duration_s", "1.71 TB", str(t / "out"),
+    return ["run", str(p), "--out", str(t / "out")], [str(p), "speed[0].duration_s", "1.8 TB", str(t / "out"),
                                                       "milliseconds written as seconds"]
 
 

@@ -50,7 +50,7 @@ def test_twin_thermal_writes_the_run(tmp_path, capsys):
     assert f"in cycle {res['cycles_to_limit']} (" in out
     assert res["rotor_upper_c"][-1] > res["rotor_lower_c"][-1]             # the upper position runs hotter
     e = res["energy_balance"]
-    assert abs(e["in_j"] - e["out_j"] - (e["stored_j"] - 0)) / e["in_j"] < 0.05   # cycles only (prefix excluded)
+    assert abs(e["in_j"] - e["out_j"] - e["stored_j"]) / e["in_j"] < 1e-6   # over the 2,000 cycles
     assert (tmp_path / "fatigue_ib_3p5.thermal.png").stat().st_size > 10000
     # the Rerun recording: every node's temperature over the cycles, the losses, the summary
     import rerun.chunk as rrc
