@@ -61,11 +61,7 @@ def _series(rec, path, t_s, values, *, name, unit, color, width=2.0, cycles=None
     rec.send_columns(path, indexes=idx, columns=rr.Scalars.columns(scalars=np.asarray(values, float)))
 
 
-def node_names(res: dict) -> list[str]:
-    return ["rotor_upper", "rotor_lower"] + list(res["stator_c"]) + ["water"]
-
-
-def blueprint(res: dict, active_tab: int = 0):
+def blueprint(active_tab: int = 0):
     """The recording's layout: temperatures, losses, summary."""
     import rerun.blueprint as rrb
     temps = rrb.TimeSeriesView(name="rotor and stator temperature [C]", origin="/",
@@ -114,7 +110,7 @@ def write_thermal_rrd(res: dict, out: Path, png: bytes | None = None) -> None:
                                                 media_type="image/png"), static=True)
     rec.log("/meta/thermal", rr.AnyValues(result=json.dumps({k: res[k] for k in ("name", "bias_current_a",
                                                                                  "cycles_to_limit")})), static=True)
-    rec.send_blueprint(blueprint(res))
+    rec.send_blueprint(blueprint())
     rec.flush()
     rec.disconnect()
 
@@ -130,8 +126,6 @@ def open_thermal(rrd: Path, *, sink, grpc_port: int | None = None):
     else:
         rec.spawn(memory_limit="25%")
     rec.send_chunks(rrc.RrdReader(str(rrd)).stream())
-    js = Path(str(rrd).removesuffix(".rrd") + ".json")
-    if js.exists():
-        rec.send_blueprint(blueprint(json.loads(js.read_text())))
+    rec.send_blueprint(blueprint())
     rec.flush()
     return rec, uri
