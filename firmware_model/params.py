@@ -37,7 +37,7 @@ from firmware_model import formats as fm
 from firmware_model import regmap as rm
 from firmware_model.regmap import register_names  # noqa: F401  (re-exported: part of this module's API)
 from twin.errors import InputError
-from twin.inputs.tomlread import Table, load_toml
+from twin.tomlread import Table, load_toml
 
 LOWPASS_MIN_HZ = 10.0
 LOWPASS_MAX_HZ = 15_000.0

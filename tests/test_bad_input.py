@@ -16,6 +16,7 @@ import pytest
 
 from twin import checks
 from twin.cli import main
+from twin.runlog.reader import MCAP_MAGIC
 
 ROOT = Path(__file__).resolve().parents[1]
 REF = ROOT / "scenarios" / "rigs" / "reference.toml"
@@ -97,7 +98,7 @@ def _vectors_source_not_utf8(t):
 
 
 def _magic_only_mcap(t):
-    (t / "m.mcap").write_bytes(checks.MCAP_MAGIC)
+    (t / "m.mcap").write_bytes(MCAP_MAGIC)
     return ["view", str(t / "m.mcap")], [str(t / "m.mcap"), "LOG", "8 bytes", "twin.run"]
 
 

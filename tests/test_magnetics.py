@@ -10,7 +10,7 @@ from twin.magnetics.linearise import amb_force_constant_n_m2_per_a2, amb_ideal_c
 from twin.magnetics.network import amb_flux_linkage, amb_force, amb_force_converged, amb_pole_flux_density
 from twin.magnetics.spec import AMB_NPARAM, MU0, AmbSpec, compile_amb
 from twin.magnetics.pmsm import PmsmSpec, pmsm_airgap_flux_density_t, pmsm_negative_stiffness_n_per_m
-from twin.inputs.tomlread import Table
+from twin.tomlread import Table
 
 G0 = 0.4e-3
 A = 6e-4

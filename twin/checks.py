@@ -4,8 +4,8 @@ Three kinds, all raising :class:`twin.errors.InputError` (the CLI prints it
 as one line, ``error: <source>: <key>: <problem>``, and exits with 2):
 
 * input files: :func:`read_text`, :func:`read_json`, :func:`check_input_file`,
-  :func:`check_input_dir`, :func:`check_run_log` (a file that is missing, a
-  folder, empty, binary, not UTF-8, or a truncated MCAP log);
+  :func:`check_input_dir` (a file that is missing, a folder, empty, binary or
+  not UTF-8; a run log is checked by :func:`twin.runlog.reader.check_run_log`);
 * outputs: :func:`check_output_dir`, :func:`check_output_file`,
   :func:`check_new_outputs`, :func:`check_free_space`, :func:`check_file_stem`
   (checked by creating and removing a probe, which also holds for root and
@@ -34,7 +34,6 @@ import numpy as np
 from twin.errors import InputError
 
 #: the 8 bytes every MCAP file starts (and ends) with
-MCAP_MAGIC = b"\x89MCAP0\r\n"
 #: characters allowed in a name that becomes a file name (scenario ``name``)
 _STEM_CHARS = frozenset("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_-.+")
 _WARNED: set[str] = set()
@@ -122,30 +121,6 @@ def check_input_dir(path: str | Path, key: str, *, files: tuple[str, ...] = ()) 
     if missing:
         raise InputError(str(p), key, f"{', '.join(missing)} missing; the folder must hold {', '.join(files)}")
     return p
-
-
-def check_run_log(path: str | Path, key: str = "LOG"):
-    """Check that ``path`` is a run log written by ``twin run``; return its ``LogInfo``.
-
-    A log cut short after its header (a killed run) is accepted: it is read
-    up to its last complete chunk. Refused: not an MCAP file, an MCAP file
-    that ends inside its header (e.g. only the 8-byte magic), one without
-    the ``twin.run`` record or without any logged channel.
-    """
-    from twin.runlog.reader import log_info
-
-    p = check_input_file(path, key)
-    with p.open("rb") as f:
-        head = f.read(len(MCAP_MAGIC))
-    if head != MCAP_MAGIC:
-        raise InputError(str(p), key, "not an MCAP file (bad magic)")
-    info = log_info(p)
-    if "twin.run" not in info.metadata:
-        raise InputError(str(p), key, f"MCAP file of {p.stat().st_size} bytes without the twin.run header record: "
-                                      "truncated before its header, or not written by twin run")
-    if not info.channels:
-        raise InputError(str(p), key, "run log without any channel (truncated inside its header)")
-    return info
 
 
 # --- outputs ----------------------------------------------------------------

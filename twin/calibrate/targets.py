@@ -43,7 +43,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from twin.errors import InputError
-from twin.inputs.tomlread import Table, load_toml
+from twin.tomlread import Table, load_toml
 from twin.analysis.unbalance_response import LOCATION_ALIASES, LOCATIONS
 
 #: quantity -> (required keys besides the common ones, unit shown in tables)

@@ -21,7 +21,7 @@ import numpy as np
 
 from twin.checks import num, warn
 from twin.errors import InputError
-from twin.inputs.tomlread import Table, load_toml
+from twin.tomlread import Table, load_toml
 from twin import units
 
 #: names of the paper's Fig. 2 locations and their node labels there

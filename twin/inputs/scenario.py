@@ -37,7 +37,7 @@ from pathlib import Path
 from twin import units
 from twin.checks import check_file_stem, num
 from twin.errors import InputError
-from twin.inputs.tomlread import Table, load_toml
+from twin.tomlread import Table, load_toml
 
 CHANNELS = ("upper_x", "upper_y", "lower_x", "lower_y")
 FAULT_KINDS = ("sensor_lost", "supply_dip", "unbalance_jump", "controller_off")

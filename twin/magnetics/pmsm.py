@@ -10,7 +10,7 @@ import math
 from dataclasses import dataclass
 
 from twin.magnetics.spec import MU0
-from twin.inputs.tomlread import Table
+from twin.tomlread import Table
 
 
 @dataclass(frozen=True)

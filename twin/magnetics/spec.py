@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from twin.inputs.tomlread import Table
+from twin.tomlread import Table
 
 MU0 = 4e-7 * math.pi  # H/m; the 2019 SI value differs by 5e-10 relative
 

@@ -40,8 +40,8 @@ class MeasuredCampbell:
 
 
 def _read(log, channel: str):
-    from twin.checks import check_run_log, warn
-    from twin.runlog.reader import read_log
+    from twin.checks import warn
+    from twin.runlog.reader import check_run_log, read_log
     path = Path(log)
     info = check_run_log(path, "LOG")
     for need in ("sensor_position", "speed"):

@@ -73,8 +73,9 @@ def _cmd_sensitivity(args) -> int:
 
 def _cmd_campbell(args) -> int:
     from twin.measure import campbell as mc
+    from twin.runlog.reader import check_run_log
     png = checks.check_output_file(args.png, "--png", overwrite=args.overwrite)
-    checks.check_run_log(args.log, "LOG")
+    check_run_log(args.log, "LOG")
     res = mc.measured_campbell(args.log, window_s=args.window_s, fmax_hz=args.fmax, channel=args.channel)
     model = mc.model_lines(args.log, res, n_speeds=args.model_speeds, fmax_hz=args.fmax) if args.model_speeds else None
     mc.plot(res, model, png, cut_um=args.cut_um)

@@ -17,6 +17,7 @@ from pathlib import Path
 
 from twin import checks
 from twin.errors import InputError
+from twin.runlog.reader import check_run_log
 
 
 def _window(args) -> tuple[float | None, float | None]:
@@ -37,7 +38,7 @@ def cmd_view(args) -> int:
     from twin.runlog.viewer import open_view, web_address
 
     path = Path(args.log)
-    info = checks.check_run_log(path)
+    info = check_run_log(path)
     if not info.complete:
         print(f"note: {path} is incomplete (the run did not finish cleanly); showing what was written")
     t0, t1 = _window(args)
@@ -61,7 +62,7 @@ def cmd_replay(args) -> int:
     from twin.runlog.replay import replay
 
     path = Path(args.log)
-    checks.check_run_log(path)
+    check_run_log(path)
     t0, t1 = _window(args)
     out = checks.check_output_file(args.rrd if args.rrd else path.with_suffix(".rrd"), "--rrd",
                                    overwrite=args.overwrite)

@@ -16,7 +16,11 @@ from mcap.reader import make_reader
 from mcap.records import Attachment, Channel, Chunk, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader, breakup_chunk
 
+from twin.checks import check_input_file
+from twin.errors import InputError
 from twin.runlog import schemas
+
+MCAP_MAGIC = b"\x89MCAP0\r\n"
 
 
 @dataclass
@@ -274,3 +278,25 @@ def iter_blocks(path, channels, t_from: float | None = None, t_to: float | None 
         hi = b.tick_count if k1 is None else min(b.tick_count, k1 - b.first_tick)
         if hi > lo:
             yield b.first_tick + lo, {c: row[c][lo:hi] for c in channels}
+
+
+def check_run_log(path: str | Path, key: str = "LOG"):
+    """Check that ``path`` is a run log written by ``twin run``; return its ``LogInfo``.
+
+    A log cut short after its header (a killed run) is accepted: it is read
+    up to its last complete chunk. Refused: not an MCAP file, an MCAP file
+    that ends inside its header (e.g. only the 8-byte magic), one without
+    the ``twin.run`` record or without any logged channel.
+    """
+    p = check_input_file(path, key)
+    with p.open("rb") as f:
+        head = f.read(len(MCAP_MAGIC))
+    if head != MCAP_MAGIC:
+        raise InputError(str(p), key, "not an MCAP file (bad magic)")
+    info = log_info(p)
+    if "twin.run" not in info.metadata:
+        raise InputError(str(p), key, f"MCAP file of {p.stat().st_size} bytes without the twin.run header record: "
+                                      "truncated before its header, or not written by twin run")
+    if not info.channels:
+        raise InputError(str(p), key, "run log without any channel (truncated inside its header)")
+    return info
