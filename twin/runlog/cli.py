@@ -17,6 +17,7 @@ from pathlib import Path
 
 from twin import checks
 from twin.errors import InputError
+from twin.runlog.reader import check_run_log
 
 
 def _window(args) -> tuple[float | None, float | None]:
@@ -39,7 +40,7 @@ def cmd_view(args) -> int:
     path = Path(args.log)
     if path.name.endswith(".thermal.rrd"):      # a thermal run (twin thermal): its own recording
         return _view_thermal(path, args)
-    info = checks.check_run_log(path)
+    info = check_run_log(path)
     if not info.complete:
         print(f"note: {path} is incomplete (the run did not finish cleanly); showing what was written")
     t0, t1 = _window(args)
@@ -85,7 +86,7 @@ def cmd_replay(args) -> int:
     from twin.runlog.replay import replay
 
     path = Path(args.log)
-    checks.check_run_log(path)
+    check_run_log(path)
     t0, t1 = _window(args)
     out = checks.check_output_file(args.rrd if args.rrd else path.with_suffix(".rrd"), "--rrd",
                                    overwrite=args.overwrite)

@@ -28,7 +28,7 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 
 from twin.errors import InputError
-from twin.inputs.tomlread import Table, load_toml
+from twin.tomlread import Table, load_toml
 
 STATOR_NODES = ("stator_amb_upper", "stator_pmsm", "stator_amb_lower")
 CONTAINMENT = "containment"   # the vacuum chamber wall and liner, held at ambient
