@@ -166,12 +166,13 @@ def _cmd_run(args) -> int:
     log_mb = f", log about {rate * scn.duration_s / 1e6:.3g} MB" if rate else ""
     print(f"compiling {scn.name} ({checks.num(scn.duration_s)} s, rig {rig.name}{log_mb}) ...", file=sys.stderr)
     if scn.log == "off":
-        res = simulate(scn, rig=rig, progress=not args.quiet, float_controller=args.float_controller)
+        res = simulate(scn, rig=rig, progress=not args.quiet, float_controller=args.float_controller,
+                       rotor_losses=not args.no_rotor_losses)
     else:
         writer = open_log(paths["mcap"], scn, rig, overwrite=args.overwrite)
         try:
             res = simulate(scn, rig=rig, log_writer=BlockLogger(writer), progress=not args.quiet,
-                           float_controller=args.float_controller)
+                           float_controller=args.float_controller, rotor_losses=not args.no_rotor_losses)
         except BaseException as exc:
             writer.close(complete=False, reason=f"{type(exc).__name__}: {exc}")
             print(f"run interrupted; {paths['mcap']} is kept, marked incomplete", file=sys.stderr)
@@ -273,6 +274,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--force", action="store_true",
                    help="run even if a controller set cannot levitate the rotor on the linear model")
     p.add_argument("--quiet", action="store_true", help="no progress line")
+    p.add_argument("--no-rotor-losses", action="store_true",
+                   help="skip the AMB rotor-loss meter (twin.thermal.rotorloss); with --log off it makes the "
+                        "kernel write per-tick rows, about 40 %% slower at 30,000 rpm")
     p.add_argument("--float-controller", action="store_true",
                    help="run the float64 reference controller instead of the bit-exact fixed-point firmware")
     p.set_defaults(func=_cmd_run)
