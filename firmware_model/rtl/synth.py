@@ -84,12 +84,24 @@ def xilinx_resources(cells: dict[str, int]) -> dict:
     }
 
 
+def _stage_source(out: Path) -> str:
+    """Copy the RTL into ``out`` and return its relative name.
+
+    The WebAssembly tools see only their working directory: an absolute path to the
+    package's source fails wherever the checkout lies outside it (seen with a clone under
+    /tmp: "File ... not found"). The copy also records, beside the report, the RTL that
+    was synthesised.
+    """
+    shutil.copyfile(RTL_SOURCE, out / RTL_SOURCE.name)
+    return RTL_SOURCE.name
+
+
 def synth_xilinx(out: Path, yosys: str, *, quick: bool = False) -> dict:
     """``synth_xilinx -family xcup``; returns the resource dict (``quick``: up to DSP mapping)."""
     stat = out / "xcup_stat.json"
     log = out / "xcup_yosys.log"
     run = " -run :coarse" if quick else ""
-    script = (f"read_verilog {RTL_SOURCE}; synth_xilinx -family xcup -top {TOP} -flatten{run}; "
+    script = (f"read_verilog {_stage_source(out)}; synth_xilinx -family xcup -top {TOP} -flatten{run}; "
               f"tee -q -o {stat.name} stat -json")
     t0 = time.perf_counter()
     _yosys(yosys, script, log)
@@ -106,7 +118,7 @@ def synth_xilinx(out: Path, yosys: str, *, quick: bool = False) -> dict:
 def _ecp5(out: Path, yosys: str, nextpnr: str) -> dict:
     log, js, stat = out / "ecp5_yosys.log", out / "ecp5.json", out / "ecp5_stat.json"
     t0 = time.perf_counter()
-    _yosys(yosys, f"read_verilog {RTL_SOURCE}; synth_ecp5 -top {TOP} -json {js.name}; tee -q -o {stat.name} stat -json",
+    _yosys(yosys, f"read_verilog {_stage_source(out)}; synth_ecp5 -top {TOP} -json {js.name}; tee -q -o {stat.name} stat -json",
            log)
     cells = _cells(stat)
     rep = out / "ecp5_pnr.json"
