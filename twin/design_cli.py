@@ -12,8 +12,12 @@ import numpy as np
 from twin import checks
 from twin.errors import InputError
 
+#: the optimisers of Eq. 22 (as :data:`twin.design.optimize.METHODS`; kept here so ``twin --help`` stays light)
+METHODS, DEFAULT_METHOD = ("sqp", "lse"), "sqp"
+
 USAGE = """twin design RIG --bias-a A --out DIR [--name N] [--starts 4] [--seed 1] [--start PARAMS] [--single-speed-rpm R]
-                  [--resume DESIGN_JSON] [--max-minutes M] [--overwrite]
+                  [--resume DESIGN_JSON] [--max-minutes M] [--overwrite] [--g-speeds-rpm R,..] [--s-speeds-rpm R,..]
+                  [--max-rounds 6] [--method sqp|lse]
        twin design sweep RIG --bias-a FROM:TO:STEP|A,B,.. --out DIR [--scheduler ADDRESS] [--workers N] [--starts 4] [--seed 1]
                   [--max-minutes M] [--collect] [--refine]
        twin design bench [RIG]"""
@@ -85,6 +89,13 @@ def _cmd_design(argv: list[str]) -> int:
     p.add_argument("--max-minutes", type=checks.positive_float, help="start no new round after this wall time")
     p.add_argument("--resume", metavar="DESIGN_JSON",
                    help="continue an earlier design (its N.design.json): its parameters and design speeds")
+    p.add_argument("--g-speeds-rpm", metavar="R,R,..", help="design speeds of G_zw to begin with, as given "
+                   "(default 0 and the overshoot speed 31,000)")
+    p.add_argument("--s-speeds-rpm", metavar="R,R,..", help="design speeds of W_S S to begin with, as given")
+    p.add_argument("--max-rounds", type=checks.positive_int, default=6,
+                   help="rounds of the speed-set iteration (1: the given sets only; default 6)")
+    p.add_argument("--method", choices=METHODS, default=DEFAULT_METHOD,
+                   help=f"optimiser of Eq. 22 (default {DEFAULT_METHOD}; see the README)")
     a = p.parse_args(argv)
     from firmware_model.params import load_params
     from twin.design.procedure import design
@@ -100,6 +111,13 @@ def _cmd_design(argv: list[str]) -> int:
         if a.start or a.single_speed_rpm is not None:
             raise InputError("command line", "--resume", "cannot be combined with --start or --single-speed-rpm")
         start, speeds = _resumed(a.resume, bias)
+    given = {k: speed_list(v, f"--{k.lower()}-speeds-rpm") for k, v in (("G", a.g_speeds_rpm), ("S", a.s_speeds_rpm))
+             if v is not None}
+    if given:
+        if a.resume or a.single_speed_rpm is not None:
+            raise InputError("command line", "--g-speeds-rpm" if "G" in given else "--s-speeds-rpm",
+                             "cannot be combined with --resume or --single-speed-rpm")
+        speeds = given
     starts = a.starts if a.starts is not None else (0 if a.resume else 4)
     name = checks.check_file_stem(a.name or bias_tag(bias), "command line", "--name")
     out = checks.check_output_dir(a.out, "--out")
@@ -108,6 +126,7 @@ def _cmd_design(argv: list[str]) -> int:
     out.mkdir(parents=True, exist_ok=True)
     r = design(rig, bias, name=name, starts=starts, seed=a.seed, start_params=start,
                single_speed_rpm=a.single_speed_rpm, log=_progress(), design_speeds=speeds,
+               max_rounds=a.max_rounds, method=a.method, exact_speeds=bool(given),
                time_budget_s=None if a.max_minutes is None else 60 * a.max_minutes)
     paths = write_design(r, out, rig_source=a.rig, extra={"resumed_from": a.resume} if a.resume else None)
     print(f"{name}: I_B {bias:g} A, gamma {r.gamma:.4f} (grid) / {r.gamma_exact:.4f} (exact), Gamma "
@@ -115,6 +134,26 @@ def _cmd_design(argv: list[str]) -> int:
           f"{r.evaluations} evaluations, {r.wall_time_s:.0f} s")
     print("wrote " + ", ".join(str(v) for v in paths.values()))
     return 0
+
+
+def speed_list(text: str, option: str) -> list[float]:
+    """``"0,9700,21500,31000"`` -> speeds in rpm (each in 0 .. 40,000 rpm, at least one)."""
+    vals = []
+    for part in text.split(","):
+        part = part.strip().replace("_", "")
+        if not part:
+            continue
+        try:
+            v = float(part)
+        except ValueError:
+            raise InputError("command line", option, f"{part!r} is not a number; expected speeds in rpm, "
+                             "e.g. 0,9700,21500,31000") from None
+        if not 0.0 <= v <= 40_000.0:
+            raise InputError("command line", option, f"{v:g} rpm is outside the allowed range 0 .. 40,000 rpm")
+        vals.append(v)
+    if not vals:
+        raise InputError("command line", option, "empty list; expected speeds in rpm, e.g. 0,31000")
+    return sorted(set(vals))
 
 
 def _resumed(path: str, bias: float):

@@ -86,3 +86,9 @@ def test_refine_plan_picks_the_better_neighbour_by_at_least_one_percent():
     rec[2.9]["gamma_exact"] = None                       # a design without an exact norm counts as infinite
     assert certified_gamma(rec[2.9]) == np.inf and certified_gamma(rec[3.0]) == 1.09
     assert refine_plan(sorted(g), rec) == [(2.9, 3.0), (3.1, 3.0), (3.2, 3.3)]
+
+
+def test_cli_methods_match_the_optimiser():
+    from twin import design_cli
+    from twin.design import optimize as O
+    assert design_cli.METHODS == O.METHODS and design_cli.DEFAULT_METHOD == O.DEFAULT_METHOD

@@ -11,6 +11,7 @@ Modules, in the order the design uses them:
 * :mod:`twin.design.lft`: the closed loops (Eq. 10) in state space, stability, the exact
   H-infinity norm (slycot ``ab13dd`` through python-control);
 * :mod:`twin.design.objective`: Eq. 22 on frequency grids, with gradients;
+* :mod:`twin.design.minimax`: finite minimax by the epigraph form and SQP (generic);
 * :mod:`twin.design.optimize`: stabilise, then minimise (several starts);
 * :mod:`twin.design.gamma`: ``Gamma(Omega)`` of Eq. 23 over the speed range;
 * :mod:`twin.design.procedure`: the speed-set iteration and one whole design;

@@ -124,17 +124,29 @@ class Batch:
         sig[idx] = sigma_max(H[idx])
         return sig, (K, Q, R, H)
 
+    def take(self, idx: np.ndarray) -> "Batch":
+        """The same batch restricted to the points ``idx`` (for the active points of the epigraph method)."""
+        sub = Batch.__new__(Batch)
+        sub.systems, sub.dt_s, sub.owner, sub.empty = self.systems, self.dt_s, self.owner[idx], len(idx) == 0
+        for name in ("s", "P_zw", "P_zu", "P_yw", "P_yu"):
+            setattr(sub, name, getattr(self, name)[idx])
+        return sub
+
     def gradient(self, theta, st, c, sig, cache) -> np.ndarray:
         """``sum_k c_k d sigma_k / d x`` (22,) for point weights ``c``."""
-        K, Q, R, H = cache
         idx = np.nonzero(c > np.exp(-NEGLIGIBLE_LOG_WEIGHT) * c.max())[0]
+        return self.point_gradients(theta, st, sig, cache, idx) @ c[idx]
+
+    def point_gradients(self, theta, st, sig, cache, idx) -> np.ndarray:
+        """``d sigma_k / d x`` (22, len(idx)) at the points ``idx`` (where ``sigma_k`` is simple, see the module)."""
+        K, Q, R, H = cache
         u1, v1 = top_singular_vectors(H[idx], sig[idx])
         P_zu = self.P_zu[idx]
         L = P_zu + P_zu @ K[idx] @ Q[idx] @ self.P_yu[idx]
         ell = np.einsum("kza,kz->ka", L.conj(), u1)          # L^H u
         r = np.einsum("kbw,kw->kb", R[idx], v1)               # R v
         M = ell.conj()[:, :, None] * r[:, None, :]
-        return S.controller_gradient(theta, st, self.s[idx], M, dt_s=self.dt_s) @ c[idx]
+        return S.controller_gradient(theta, st, self.s[idx], M, dt_s=self.dt_s)
 
 
 def sigma_max(H: np.ndarray) -> np.ndarray:

@@ -46,6 +46,11 @@ P_SCHEDULE = (20.0, 100.0, 500.0)
 #: the short pass every start gets before only the best ones are minimised in full (:func:`run_starts`)
 SCREEN_SCHEDULE = (20.0, 100.0)
 SCREEN_ITER = 15
+#: the epigraph method's short pass and polish: outer runs (:func:`twin.design.minimax.epigraph_sqp`)
+SCREEN_OUTER = 3
+POLISH_OUTER = 10
+#: the epigraph method stops when three accepted runs lowered gamma by less than 0.02 % in all
+SQP_FTOL, SQP_PATIENCE = 2e-4, 3
 #: a polish starts from a converged design: the sharper stages only
 POLISH_SCHEDULE = (100.0, 500.0)
 #: largest step of the quasi-Newton method in x (0.5: a factor 1.65 on a positive parameter)
@@ -140,13 +145,98 @@ def bfgs(fun, x0: np.ndarray, lo: np.ndarray, hi: np.ndarray, *, max_iter: int =
     return x, f
 
 
-def minimise(problem: Problem, x0: np.ndarray, *, max_iter: int = 40, cycles: int = 2) -> np.ndarray:
+class GridOracle:
+    """Eq. 22 on the problem's grids as the points of :func:`twin.design.minimax.epigraph_sqp`.
+
+    Variables: the active entries of ``x``; every grid point of every included system is one
+    point (``sigma_max`` there), each system's grid one segment. A controller that does not
+    stabilise every design speed is not admissible. Every call counts as one evaluation.
+    """
+
+    def __init__(self, problem: Problem, x: np.ndarray):
+        self.pr, self.xt, self.active = problem, x.copy(), problem.st.active()
+        self._index()
+
+    def _index(self):
+        self.batches = [b for b in self.pr.batches if not b.empty]
+        sizes = [len(b.s) for b in self.batches]
+        self.offsets = np.r_[0, np.cumsum(sizes)].astype(int)
+        self._segments = [np.nonzero(b.owner == k)[0] + o for b, o in zip(self.batches, self.offsets)
+                          for k in range(len(b.systems))]
+
+    def theta(self, xa):
+        xf = self.xt.copy()
+        xf[self.active] = xa
+        return S.to_theta(xf)
+
+    def full(self, xa) -> np.ndarray:
+        xf = self.xt.copy()
+        xf[self.active] = xa
+        return xf
+
+    def segments(self):
+        return self._segments
+
+    def values(self, xa):
+        self.pr.evaluations += 1
+        theta = self.theta(xa)
+        if not self.pr.stable(theta):
+            return None
+        return np.concatenate([b.values(theta, self.pr.st)[0] for b in self.batches])
+
+    def jacobian(self, xa, idx):
+        self.pr.evaluations += 1
+        theta = self.theta(xa)
+        if not self.pr.stable(theta):
+            return None
+        sig, jac = [], []
+        for b, o0, o1 in zip(self.batches, self.offsets[:-1], self.offsets[1:]):
+            loc = idx[(idx >= o0) & (idx < o1)] - o0
+            if len(loc) == 0:
+                continue
+            sub = b.take(loc)
+            sg, cache = sub.values(theta, self.pr.st)
+            sig.append(sg)
+            jac.append(sub.point_gradients(theta, self.pr.st, sg, cache, np.arange(len(loc))).T)
+        return np.concatenate(sig), np.concatenate(jac)[:, self.active]
+
+    def refresh(self, xa):
+        self.pr.refresh(self.theta(xa))
+        self._index()
+
+
+def sqp_pass(problem: Problem, x: np.ndarray, *, max_outer: int = 30, inner_iter: int = 40,
+             deadline=lambda: False, log=None):
+    """Eq. 22 by the epigraph SQP method (:func:`twin.design.minimax.epigraph_sqp`) from a stabilising ``x``.
+
+    The grid is refreshed at the resonances of every accepted iterate (as :func:`schedule_pass` does
+    per stage). Returns the full ``x`` and the method's record.
+    """
+    from twin.design.minimax import epigraph_sqp
+    orc = GridOracle(problem, x)
+    lo, hi = (v[orc.active] for v in np.array(S.x_bounds()).T)
+    r = epigraph_sqp(orc, x[orc.active], lo, hi, step=MAX_STEP, max_outer=max_outer, inner_iter=inner_iter,
+                     ftol=SQP_FTOL, patience=SQP_PATIENCE, refresh=orc.refresh, deadline=deadline, log=log)
+    return orc.full(r.x), r
+
+
+#: the optimisers of Eq. 22 (``twin design --method``): the epigraph SQP and the smoothed BFGS
+METHODS = ("sqp", "lse")
+DEFAULT_METHOD = "sqp"
+
+
+def minimise(problem: Problem, x0: np.ndarray, *, max_iter: int = 40, cycles: int = 2,
+             method: str | None = None, deadline=lambda: False) -> np.ndarray:
     """Minimise Eq. 22 from a stabilising ``x0`` (see the module docstring).
 
-    The ``p`` schedule is run again from its start while a cycle still lowers gamma by more
+    ``method`` "sqp" (default, :func:`sqp_pass`) or "lse". For "lse" the ``p`` schedule is run
+    again from its start while a cycle still lowers gamma by more
     than 1 % (a fresh, smoother stage lets the method leave a kink it was stuck in:
     measured on the 22,500 rpm design, 1.27 after one cycle, 0.36 after two).
     """
+    method = method or DEFAULT_METHOD
+    if method == "sqp":
+        return sqp_pass(problem, x0, inner_iter=max_iter, deadline=deadline)[0]
     x = x0.copy()
     for _ in range(cycles):
         before = problem.value(S.to_theta(x))
@@ -192,8 +282,23 @@ def random_start(x_ref: np.ndarray, rng: np.random.Generator, *, spread: float =
     return np.clip(x, lo, hi)
 
 
+def short_pass(problem: Problem, x: np.ndarray, method: str | None = None) -> np.ndarray:
+    """The screening pass of a start (:func:`run_starts`): about a fifth of a full minimisation."""
+    if (method or DEFAULT_METHOD) == "sqp":
+        return sqp_pass(problem, x, max_outer=SCREEN_OUTER, inner_iter=SCREEN_ITER)[0]
+    return schedule_pass(problem, x, SCREEN_ITER, SCREEN_SCHEDULE)
+
+
+def polish(problem: Problem, x: np.ndarray, max_iter: int, method: str | None = None) -> np.ndarray:
+    """Minimise again from a converged design after its problem changed (grid points, Tustin loops)."""
+    if (method or DEFAULT_METHOD) == "sqp":
+        return sqp_pass(problem, x, max_outer=POLISH_OUTER, inner_iter=max_iter)[0]
+    return schedule_pass(problem, x, max_iter, POLISH_SCHEDULE)
+
+
 def run_starts(problem: Problem, starts: list[tuple[str, np.ndarray]], *, progress=None,
-               max_iter: int = 40, keep: int = 2, over_budget=lambda: False) -> list[StartResult]:
+               max_iter: int = 40, keep: int = 2, over_budget=lambda: False,
+               method: str | None = None) -> list[StartResult]:
     """Stabilise every start and minimise the best ``keep`` of them; results in the starts' order.
 
     With more than ``keep`` starts, every stabilised start first gets a short pass
@@ -214,7 +319,7 @@ def run_starts(problem: Problem, starts: list[tuple[str, np.ndarray]], *, progre
         if xs is None:
             out.append(StartResult(label, x0, x0, np.inf, problem.evaluations - e0, False))
         else:
-            x = schedule_pass(problem, xs, SCREEN_ITER, SCREEN_SCHEDULE) if screen else minimise(problem, xs, max_iter=max_iter)
+            x = short_pass(problem, xs, method) if screen else minimise(problem, xs, max_iter=max_iter, method=method)
             g = problem.value(S.to_theta(x))
             out.append(StartResult(label, x0, x, g, problem.evaluations - e0, True, g, not screen))
         done += 1
@@ -226,7 +331,7 @@ def run_starts(problem: Problem, starts: list[tuple[str, np.ndarray]], *, progre
             if k and over_budget():
                 break
             e0 = problem.evaluations
-            r.x = minimise(problem, r.x, max_iter=max_iter)
+            r.x = minimise(problem, r.x, max_iter=max_iter, method=method)
             r.gamma_grid = problem.value(S.to_theta(r.x))
             r.evaluations += problem.evaluations - e0
             r.refined = True

@@ -180,12 +180,14 @@ def design(rig, bias_a: float, *, name: str, starts: int = 4, seed: int = 1,
            start_params: ParameterSet | None = None, single_speed_rpm: float | None = None,
            max_rounds: int = 6, max_iter: int = 40, max_polish: int = 3, gamma_speeds_rpm=None,
            time_budget_s: float | None = None, design_speeds: dict | None = None,
-           log=print) -> DesignResult:
+           method: str | None = None, exact_speeds: bool = False, log=print) -> DesignResult:
     """A structured multi-speed H-infinity design at one bias current (see the module docstring).
 
     ``gamma_speeds_rpm`` replaces the 300 speeds of ``Gamma(Omega)`` (for quick looks and tests).
     ``design_speeds``: ``{"G": [...], "S": [...]}`` (rpm) to begin the speed-set iteration with,
-    e.g. those of an earlier design continued from its result (``twin design --resume``).
+    e.g. those of an earlier design continued from its result (``twin design --resume``); 0 and the
+    overshoot speed are added unless ``exact_speeds`` (``--g-speeds-rpm``/``--s-speeds-rpm``: as given;
+    a set not given is ``{0, overshoot}``). ``method``: the optimiser (:data:`twin.design.optimize.METHODS`).
     ``time_budget_s``: no new start, round or repeated optimisation begins after this wall time; the
     design then finishes with the exact-norm check (``stop_reason`` says so).
     """
@@ -211,6 +213,8 @@ def design(rig, bias_a: float, *, name: str, starts: int = 4, seed: int = 1,
     ov = pm.spec.overshoot_speed_rpm
     if single_speed_rpm is not None:
         sets = {"G": [float(single_speed_rpm)], "S": []}
+    elif design_speeds is not None and exact_speeds:
+        sets = {k: sorted(set(float(v) for v in design_speeds.get(k, [0.0, ov]))) for k in ("G", "S")}
     elif design_speeds is not None:
         sets = {k: sorted(set(float(v) for v in design_speeds[k]) | {0.0, ov}) for k in ("G", "S")}
     else:
@@ -230,7 +234,8 @@ def design(rig, bias_a: float, *, name: str, starts: int = 4, seed: int = 1,
     for rnd in range(1, max_rounds + 1):
         log(f"round {rnd}: G at {_fmt(sets['G'])} rpm, S at {_fmt(sets['S'])} rpm")
         if x_best is None:
-            res = O.run_starts(problem, start_list, progress=on_start, max_iter=max_iter, over_budget=over_budget)
+            res = O.run_starts(problem, start_list, progress=on_start, max_iter=max_iter, over_budget=over_budget,
+                               method=method)
             start_summary = [{"label": r.label, "stabilised": r.stabilised,
                               "gamma": r.gamma_grid if np.isfinite(r.gamma_grid) else None,
                               "gamma_short_pass": r.gamma_screen if np.isfinite(r.gamma_screen) else None,
@@ -246,11 +251,12 @@ def design(rig, bias_a: float, *, name: str, starts: int = 4, seed: int = 1,
                 break
             x_best = min(ok, key=lambda r: r.gamma_grid).x
         else:
-            x_best = O.minimise(problem, x_best, max_iter=max_iter)
+            x_best = O.minimise(problem, x_best, max_iter=max_iter, method=method)
         if not over_budget():
-            x_best = _continue(problem, x_best, max_iter, log)
+            x_best = _continue(problem, x_best, max_iter, log, method=method)
         if problem.stable(S.to_theta(x_best)):
-            x_best, exact, confirmed, tust = _finish(pm, problem, x_best, st, max_polish, max_iter, over_budget, log)
+            x_best, exact, confirmed, tust = _finish(pm, problem, x_best, st, max_polish, max_iter, over_budget, log,
+                                                     method=method)
         gamma = problem.value(S.to_theta(x_best))
         curve = gamma_curve(pm, S.to_theta(x_best), st, speeds_gamma)
         rounds.append({"round": rnd, "G_rpm": list(sets["G"]), "S_rpm": list(sets["S"]), "gamma": gamma,
@@ -285,7 +291,8 @@ def design(rig, bias_a: float, *, name: str, starts: int = 4, seed: int = 1,
         if lp != st:
             st = problem.st = lp
             log(f"  current low-pass switched off (upper, lower: {not lp.current_lowpass[0]}, {not lp.current_lowpass[1]})")
-            x_best, exact, confirmed, tust = _finish(pm, problem, x_best, st, max_polish, max_iter, over_budget, log)
+            x_best, exact, confirmed, tust = _finish(pm, problem, x_best, st, max_polish, max_iter, over_budget, log,
+                                                     method=method)
             curve = gamma_curve(pm, S.to_theta(x_best), st, speeds_gamma)
     theta = S.to_theta(x_best)
     if curve is None:                                # no start could be stabilised
@@ -302,7 +309,7 @@ def design(rig, bias_a: float, *, name: str, starts: int = 4, seed: int = 1,
                         problem.evaluations, time.perf_counter() - t0, exact, tust, rounds, stop, confirmed)
 
 
-def _finish(pm, problem: Problem, x, st, max_polish: int, max_iter: int, over_budget, log):
+def _finish(pm, problem: Problem, x, st, max_polish: int, max_iter: int, over_budget, log, method=None):
     """Exact norms and the firmware's controller: polish until both agree with the grid.
 
     Each pass: the exact norm of every continuous loop (a peak the grid missed by more than
@@ -333,11 +340,11 @@ def _finish(pm, problem: Problem, x, st, max_polish: int, max_iter: int, over_bu
         if polish == max_polish or over_budget():
             break
         log("  polishing")
-        x = O.schedule_pass(problem, x, max_iter, O.POLISH_SCHEDULE)
+        x = O.polish(problem, x, max_iter, method)
     return x, exact, confirmed, tust
 
 
-def _continue(problem: Problem, x, max_iter: int, log, *, max_runs: int = 2):
+def _continue(problem: Problem, x, max_iter: int, log, *, max_runs: int = 2, method=None):
     """Optimise again from the result while a run still lowers gamma by more than 1 %.
 
     The paper's answer to ``Gamma_min > 1`` is to "repeat the optimization"; a nonsmooth
@@ -346,7 +353,7 @@ def _continue(problem: Problem, x, max_iter: int, log, *, max_runs: int = 2):
     """
     g = problem.value(S.to_theta(x))
     for _ in range(max_runs):
-        xn = O.minimise(problem, x, max_iter=max_iter)
+        xn = O.minimise(problem, x, max_iter=max_iter, method=method)
         gn = problem.value(S.to_theta(xn))
         if gn > 0.99 * g:
             return xn if gn < g else x
