@@ -148,13 +148,13 @@ def test_optimiser_lowers_gamma_honours_bounds_and_is_deterministic(problem, pla
     pr, theta = problem
     x0 = S.to_x(theta)
     g0 = pr.value(theta)
-    res = O.run_starts(pr, [("pid", x0)], max_iter=8)
+    res = O.run_starts(pr, [("pid", x0)], max_iter=8, method="lse")
     assert res[0].stabilised and res[0].gamma_grid < 0.5 * g0
     lo, hi = np.array(S.x_bounds()).T
     assert np.all(res[0].x >= lo - 1e-12) and np.all(res[0].x <= hi + 1e-12)
     assert pr.stable(S.to_theta(res[0].x))
     pr2, _ = _problem(plant_43)              # the same inputs give the same design (the grid refreshes with x)
-    again = O.run_starts(pr2, [("pid", x0)], max_iter=8)
+    again = O.run_starts(pr2, [("pid", x0)], max_iter=8, method="lse")
     np.testing.assert_array_equal(res[0].x, again[0].x)
 
 
@@ -166,3 +166,33 @@ def test_random_starts_are_seeded_and_inside_the_bounds():
     assert not np.allclose(a[0], b)
     lo, hi = np.array(S.x_bounds()).T
     assert np.all(a[0] >= lo) and np.all(a[0] <= hi)
+
+
+def test_grid_oracle_jacobian_matches_finite_differences_of_its_values(problem):
+    """The per-point gradients of the epigraph method (at the largest points) against central differences."""
+    pr, theta = problem
+    orc = O.GridOracle(pr, S.to_x(theta))
+    xa = S.to_x(theta)[orc.active]
+    sig = orc.values(xa)
+    idx = np.sort(np.argsort(sig)[-5:])
+    v, J = orc.jacobian(xa, idx)
+    np.testing.assert_allclose(v, sig[idx], rtol=1e-12)
+    for i in (0, 2, 11, 16):
+        h = 1e-6
+        xp, xm = xa.copy(), xa.copy()
+        xp[i] += h
+        xm[i] -= h
+        fd = (orc.values(xp)[idx] - orc.values(xm)[idx]) / (2 * h)
+        np.testing.assert_allclose(J[:, i], fd, rtol=1e-4, atol=1e-6 * np.abs(sig).max())
+
+
+def test_epigraph_method_lowers_gamma_honours_the_bounds_and_is_deterministic(problem, plant_43):
+    pr2, theta = problem
+    x0 = S.to_x(theta)
+    x_sqp, r = O.sqp_pass(pr2, x0, max_outer=6, inner_iter=8)
+    assert r.accepted >= 1 and pr2.stable(S.to_theta(x_sqp))
+    lo, hi = np.array(S.x_bounds()).T
+    assert np.all(x_sqp >= lo - 1e-12) and np.all(x_sqp <= hi + 1e-12)
+    assert pr2.value(S.to_theta(x_sqp)) < 0.5 * pr2.value(theta)
+    pr3, _ = _problem(plant_43)
+    np.testing.assert_array_equal(O.sqp_pass(pr3, x0, max_outer=6, inner_iter=8)[0], x_sqp)

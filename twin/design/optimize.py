@@ -47,8 +47,9 @@ P_SCHEDULE = (20.0, 100.0, 500.0)
 SCREEN_SCHEDULE = (20.0, 100.0)
 SCREEN_ITER = 15
 #: the epigraph method's short pass and polish: outer runs (:func:`twin.design.minimax.epigraph_sqp`)
-SCREEN_OUTER = 3
 POLISH_OUTER = 10
+#: the smooth stages the "sqp" method runs before the epigraph SQP (from a start, not in a polish)
+SQP_LEAD_SCHEDULE = (20.0, 100.0)
 #: the epigraph method stops when three accepted runs lowered gamma by less than 0.02 % in all
 SQP_FTOL, SQP_PATIENCE = 2e-4, 3
 #: a polish starts from a converged design: the sharper stages only
@@ -236,7 +237,8 @@ def minimise(problem: Problem, x0: np.ndarray, *, max_iter: int = 40, cycles: in
     """
     method = method or DEFAULT_METHOD
     if method == "sqp":
-        return sqp_pass(problem, x0, inner_iter=max_iter, deadline=deadline)[0]
+        x = schedule_pass(problem, x0, max_iter, SQP_LEAD_SCHEDULE)
+        return sqp_pass(problem, x, inner_iter=max_iter, deadline=deadline)[0]
     x = x0.copy()
     for _ in range(cycles):
         before = problem.value(S.to_theta(x))
@@ -283,9 +285,12 @@ def random_start(x_ref: np.ndarray, rng: np.random.Generator, *, spread: float =
 
 
 def short_pass(problem: Problem, x: np.ndarray, method: str | None = None) -> np.ndarray:
-    """The screening pass of a start (:func:`run_starts`): about a fifth of a full minimisation."""
-    if (method or DEFAULT_METHOD) == "sqp":
-        return sqp_pass(problem, x, max_outer=SCREEN_OUTER, inner_iter=SCREEN_ITER)[0]
+    """The screening pass of a start (:func:`run_starts`): the smooth stages of the ``p`` schedule, both methods.
+
+    Far from an optimum the smoothed maximum is the better guide (measured at 4.3 A: the epigraph
+    method's 3-run short pass left the random starts at gamma 8.7-34, its full run from the PID
+    stopped at 1.99 after 2,835 evaluations).
+    """
     return schedule_pass(problem, x, SCREEN_ITER, SCREEN_SCHEDULE)
 
 
