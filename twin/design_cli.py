@@ -17,7 +17,7 @@ METHODS, DEFAULT_METHOD = ("sqp", "lse"), "sqp"
 
 USAGE = """twin design RIG --bias-a A --out DIR [--name N] [--starts 4] [--seed 1] [--start PARAMS] [--single-speed-rpm R]
                   [--resume DESIGN_JSON] [--max-minutes M] [--overwrite] [--g-speeds-rpm R,..] [--s-speeds-rpm R,..]
-                  [--max-rounds 6] [--method sqp|lse]
+                  [--max-rounds 12] [--method sqp|lse] [--s-objective full|diagonal] [--s-full-bound 1.6]
        twin design sweep RIG --bias-a FROM:TO:STEP|A,B,.. --out DIR [--scheduler ADDRESS] [--workers N] [--starts 4] [--seed 1]
                   [--max-minutes M] [--collect] [--refine]
        twin design bench [RIG]"""
@@ -92,10 +92,11 @@ def _cmd_design(argv: list[str]) -> int:
     p.add_argument("--g-speeds-rpm", metavar="R,R,..", help="design speeds of G_zw to begin with, as given "
                    "(default 0 and the overshoot speed 31,000)")
     p.add_argument("--s-speeds-rpm", metavar="R,R,..", help="design speeds of W_S S to begin with, as given")
-    p.add_argument("--max-rounds", type=checks.positive_int, default=6,
-                   help="rounds of the speed-set iteration (1: the given sets only; default 6)")
+    p.add_argument("--max-rounds", type=checks.positive_int, default=12,
+                   help="rounds of the speed-set iteration (1: the given sets only; default 12)")
     p.add_argument("--method", choices=METHODS, default=DEFAULT_METHOD,
                    help=f"optimiser of Eq. 22 (default {DEFAULT_METHOD}; see the README)")
+    _s_objective_options(p)
     a = p.parse_args(argv)
     from firmware_model.params import load_params
     from twin.design.procedure import design
@@ -127,6 +128,7 @@ def _cmd_design(argv: list[str]) -> int:
     r = design(rig, bias, name=name, starts=starts, seed=a.seed, start_params=start,
                single_speed_rpm=a.single_speed_rpm, log=_progress(), design_speeds=speeds,
                max_rounds=a.max_rounds, method=a.method, exact_speeds=bool(given),
+               s_objective=a.s_objective, s_bound=a.s_full_bound,
                time_budget_s=None if a.max_minutes is None else 60 * a.max_minutes)
     paths = write_design(r, out, rig_source=a.rig, extra={"resumed_from": a.resume} if a.resume else None)
     print(f"{name}: I_B {bias:g} A, gamma {r.gamma:.4f} (grid) / {r.gamma_exact:.4f} (exact), Gamma "
@@ -134,6 +136,15 @@ def _cmd_design(argv: list[str]) -> int:
           f"{r.evaluations} evaluations, {r.wall_time_s:.0f} s")
     print("wrote " + ", ".join(str(v) for v in paths.values()))
     return 0
+
+
+def _s_objective_options(p):
+    p.add_argument("--s-objective", choices=("full", "diagonal"), default="full",
+                   help="W_S S in Eq. 22: the full matrix (the paper's, default) or its diagonal W_S S_ii "
+                   "with the full ||W_S S|| bounded by --s-full-bound")
+    p.add_argument("--s-full-bound", type=checks.positive_float, default=1.6,
+                   help="with --s-objective diagonal: ||W_S S|| <= this whenever gamma <= 1 (default 1.6, the "
+                   "largest value of the paper's designs)")
 
 
 def speed_list(text: str, option: str) -> list[float]:

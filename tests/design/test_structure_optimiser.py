@@ -196,3 +196,29 @@ def test_epigraph_method_lowers_gamma_honours_the_bounds_and_is_deterministic(pr
     assert pr2.value(S.to_theta(x_sqp)) < 0.5 * pr2.value(theta)
     pr3, _ = _problem(plant_43)
     np.testing.assert_array_equal(O.sqp_pass(pr3, x0, max_outer=6, inner_iter=8)[0], x_sqp)
+
+
+def test_diagonal_s_objective_values_and_gradient(plant_43):
+    """``--s-objective diagonal``: the largest |W_S S_ii| and sigma_max(W_S S)/bound, with exact gradients."""
+    theta, _ = S.from_params(pid_start(4.3))
+    st = S.Structure(4.3, (True, True))
+    theta[[18, 21]] = 15000.0
+    pr = Problem(plant_43, [], [22_500.0], st, theta=theta, s_objective="diagonal", s_bound=1.6)
+    full = Problem(plant_43, [], [22_500.0], st, theta=theta)
+    assert sorted(s.mode for s in pr.systems) == ["bound", "diagonal"]
+    peaks = dict(zip([s.mode for s in pr.systems], pr.peaks(theta)))
+    sig_full = full.peaks(theta)[0][0]
+    assert peaks["bound"][0] == pytest.approx(sig_full / 1.6, rel=1e-12)
+    assert peaks["diagonal"][0] <= sig_full * (1 + 1e-12)
+    # the diagonal element itself, from the frequency response of W_S S
+    bd = [b for b in pr.batches if b.diagonal][0]
+    H = bd.values(theta, st)[1][3]
+    assert peaks["diagonal"][0] == pytest.approx(np.abs(np.einsum("kii->ki", H)).max(), rel=1e-12)
+    x = S.to_x(theta)
+    f, g = pr.smooth(x, 30.0)
+    for i in (0, 7, 16):
+        h = 1e-6
+        xp, xm = x.copy(), x.copy()
+        xp[i] += h
+        xm[i] -= h
+        assert g[i] == pytest.approx((pr.smooth(xp, 30.0)[0] - pr.smooth(xm, 30.0)[0]) / (2 * h), rel=1e-4, abs=1e-6)

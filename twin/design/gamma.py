@@ -22,7 +22,7 @@ import numpy as np
 
 from twin.design import structure as S
 from twin.design import weights as W
-from twin.design.objective import RPM, STABILITY_MARGIN, Batch, System, design_grid, resonance_points
+from twin.design.objective import RPM, STABILITY_MARGIN, Batch, System, design_grid, resonance_points, sigma_max
 from twin.design.lft import eigenvalues, loop_matrix
 from twin.design.plant import PlantModel
 
@@ -38,6 +38,7 @@ class GammaCurve:
     G_norm: np.ndarray
     S_weighted: np.ndarray
     S_weighted_channels: np.ndarray     # (nspeed, 4)
+    S_full: np.ndarray | None = None    # (nspeed,) ||W_S S||_inf of the full 4 x 4 matrix (not in Gamma)
 
     @property
     def Gamma(self) -> np.ndarray:
@@ -57,18 +58,18 @@ def _norms(pm, rpm, f, theta, st):
     fb = pm.frequency_response(rpm * RPM, f)
     sig, (_, Q, _, _) = Batch([System("G", rpm, np.asarray(f, float), fb)]).values(theta, st)
     ws = np.abs(W.w_sensitivity(pm.spec).at(fb.s))
-    return sig, np.abs(np.einsum("kii->ki", Q[:, :4, :4])) * ws[:, None]
+    return sig, np.abs(np.einsum("kii->ki", Q[:, :4, :4])) * ws[:, None], sigma_max(Q[:, :4, :4]) * ws
 
 
 def _peaks(pm, rpm, theta, st, extra):
     """Grid peaks of ``G_zw`` and of each ``W_S S_ii`` at one speed, refined around the largest points."""
     f = design_grid("G", rpm, extra)
-    g, sii = _norms(pm, rpm, f, theta, st)
-    cols = np.column_stack([g, sii])
+    g, sii, sf = _norms(pm, rpm, f, theta, st)
+    cols = np.column_stack([g, sii, sf])
     top = np.argmax(cols, axis=0)
     fine = np.concatenate([np.geomspace(f[max(j - 1, 0)], f[min(j + 1, len(f) - 1)], 17) for j in top])
-    g2, s2 = _norms(pm, rpm, fine, theta, st)
-    return max(g.max(), g2.max()), np.maximum(sii.max(axis=0), s2.max(axis=0))
+    g2, s2, sf2 = _norms(pm, rpm, fine, theta, st)
+    return max(g.max(), g2.max()), np.maximum(sii.max(axis=0), s2.max(axis=0)), max(sf.max(), sf2.max())
 
 
 def golden_max(fun, a: float, b: float, *, xtol: float, fa=None, fb=None, max_eval: int = 60):
@@ -123,11 +124,11 @@ def refine_maxima(fun, speeds: np.ndarray, values: np.ndarray, *, xtol_rpm: floa
 
 
 def gamma_at(pm: PlantModel, theta, st, rpm: float, loop=None):
-    """``(||G_zw||, |W_S S_ii| (4,))`` at one speed, ``(inf, inf)`` where the closed loop is not stable."""
+    """``(||G_zw||, |W_S S_ii| (4,), ||W_S S||)`` at one speed, all ``inf`` where the closed loop is not stable."""
     A0, A1, B, C = loop or pm.loop_matrices()
     lam = eigenvalues(loop_matrix(A0 + rpm * RPM * A1, B, C, *S.controller_ss(theta, st)))
     if lam.real.max() >= STABILITY_MARGIN:
-        return np.inf, np.full(4, np.inf)
+        return np.inf, np.full(4, np.inf), np.inf
     return _peaks(pm, rpm, theta, st, resonance_points(lam))
 
 
@@ -143,8 +144,9 @@ def gamma_curve(pm: PlantModel, theta: np.ndarray, st: S.Structure, speeds_rpm=S
     loop = pm.loop_matrices()
     g = np.full(len(speeds), np.inf)
     sw = np.full((len(speeds), 4), np.inf)
+    sf = np.full(len(speeds), np.inf)
     for k, rpm in enumerate(speeds):
-        g[k], sw[k] = gamma_at(pm, theta, st, rpm, loop)
+        g[k], sw[k], sf[k] = gamma_at(pm, theta, st, rpm, loop)
         if progress:
             progress(k + 1, len(speeds))
     if refine and len(speeds) > 1:
@@ -159,6 +161,7 @@ def gamma_curve(pm: PlantModel, theta: np.ndarray, st: S.Structure, speeds_rpm=S
             speeds = np.r_[speeds, new]
             g = np.r_[g, [memo[x][0] for x in new]]
             sw = np.vstack([sw, [memo[x][1] for x in new]])
+            sf = np.r_[sf, [memo[x][2] for x in new]]
             order = np.argsort(speeds, kind="stable")
-            speeds, g, sw = speeds[order], g[order], sw[order]
-    return GammaCurve(speeds, g, sw.max(axis=1), sw)
+            speeds, g, sw, sf = speeds[order], g[order], sw[order], sf[order]
+    return GammaCurve(speeds, g, sw.max(axis=1), sw, sf)

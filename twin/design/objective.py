@@ -68,18 +68,29 @@ def design_grid(kind: str, speed_rpm: float, extra_hz=()) -> np.ndarray:
     return np.unique(np.concatenate(parts))
 
 
+#: how the ``W_S S`` systems enter Eq. 22 (``--s-objective``): the paper's full matrix, or its diagonal
+S_OBJECTIVES = ("full", "diagonal")
+#: the default bound on the full ``||W_S S||`` with the diagonal objective: the largest value the
+#: paper's designs showed (Section 3.2: "never exceeded 1.6")
+S_FULL_BOUND = 1.6
+
+
 @dataclass
 class System:
     """One included system: ``kind`` "G" (``G_zw``) or "S" (``W_S S``) at ``speed_rpm``.
 
     ``dt_s``: closed with the firmware's Tustin controller at that tick (grid below the
-    Nyquist frequency) instead of the continuous one.
+    Nyquist frequency) instead of the continuous one. ``mode`` (S only): "full" (``sigma_max``
+    of ``W_S S``, Eq. 22), "diagonal" (``max_i |W_S S_ii|``, the Eq. 23 criterion) or "bound"
+    (``sigma_max(W_S S) / bound``: the full matrix within ``bound`` whenever gamma <= 1).
     """
     kind: str
     speed_rpm: float
     freqs_hz: np.ndarray
     blocks: FrequencyBlocks
     dt_s: float | None = None
+    mode: str = "full"
+    bound: float = 1.0
 
 
 def system_blocks(pm: PlantModel, kind: str, speed_rpm: float, freqs_hz: np.ndarray) -> FrequencyBlocks:
@@ -94,6 +105,7 @@ class Batch:
     def __init__(self, systems: list[System]):
         self.systems = systems
         self.dt_s = systems[0].dt_s if systems else None
+        self.diagonal = bool(systems) and systems[0].mode == "diagonal"
         self.owner = np.concatenate([np.full(len(s.freqs_hz), k) for k, s in enumerate(systems)]) \
             if systems else np.zeros(0, int)
         cat = (lambda name: np.concatenate([getattr(s.blocks, name) for s in systems])) if systems else None
@@ -114,6 +126,8 @@ class Batch:
         Q = np.linalg.inv(np.eye(8)[None] - self.P_yu @ K)
         R = Q @ self.P_yw
         H = self.P_zw + self.P_zu @ (K @ R)
+        if self.diagonal:
+            return np.abs(np.einsum("kii->ki", H)).max(axis=1), (K, Q, R, H)
         if below is None:
             return sigma_max(H), (K, Q, R, H)
         a2 = H.real ** 2 + H.imag ** 2
@@ -128,6 +142,7 @@ class Batch:
         """The same batch restricted to the points ``idx`` (for the active points of the epigraph method)."""
         sub = Batch.__new__(Batch)
         sub.systems, sub.dt_s, sub.owner, sub.empty = self.systems, self.dt_s, self.owner[idx], len(idx) == 0
+        sub.diagonal = self.diagonal
         for name in ("s", "P_zw", "P_zu", "P_yw", "P_yu"):
             setattr(sub, name, getattr(self, name)[idx])
         return sub
@@ -140,7 +155,16 @@ class Batch:
     def point_gradients(self, theta, st, sig, cache, idx) -> np.ndarray:
         """``d sigma_k / d x`` (22, len(idx)) at the points ``idx`` (where ``sigma_k`` is simple, see the module)."""
         K, Q, R, H = cache
-        u1, v1 = top_singular_vectors(H[idx], sig[idx])
+        if self.diagonal:                   # d|h_ii| = Re(conj(h_ii)/|h_ii| dh_ii): u = e_i h_ii/|h_ii|, v = e_i
+            d = np.einsum("kii->ki", H[idx])
+            i = np.argmax(np.abs(d), axis=1)
+            u1 = np.zeros(H[idx].shape[:2], complex)
+            v1 = np.zeros((len(idx), H.shape[2]), complex)
+            r_ = np.arange(len(idx))
+            u1[r_, i] = d[r_, i] / np.maximum(np.abs(d[r_, i]), 1e-300)
+            v1[r_, i] = 1.0
+        else:
+            u1, v1 = top_singular_vectors(H[idx], sig[idx])
         P_zu = self.P_zu[idx]
         L = P_zu + P_zu @ K[idx] @ Q[idx] @ self.P_yu[idx]
         ell = np.einsum("kza,kz->ka", L.conj(), u1)          # L^H u
@@ -182,8 +206,11 @@ class Problem:
 
     def __init__(self, pm: PlantModel, speeds_G_rpm, speeds_S_rpm, st: S.Structure,
                  extra_hz: dict | None = None, theta: np.ndarray | None = None,
-                 firmware_dt_s: float | None = None):
+                 firmware_dt_s: float | None = None, s_objective: str = "full", s_bound: float = S_FULL_BOUND):
+        if s_objective not in S_OBJECTIVES:
+            raise ValueError(f"s_objective {s_objective!r}: one of {S_OBJECTIVES}")
         self.pm, self.st = pm, st
+        self.s_objective, self.s_bound = s_objective, float(s_bound)
         self.firmware_dt_s = firmware_dt_s
         self.extra = {} if extra_hz is None else {k: list(v) for k, v in extra_hz.items()}
         self.speeds = {"G": sorted(set(float(v) for v in speeds_G_rpm)),
@@ -214,15 +241,22 @@ class Problem:
             for rpm in self.speeds[kind]:
                 f = design_grid(kind, rpm, np.concatenate([self.extra.get((kind, rpm), []),
                                                            self.resonances[rpm]]))
-                self.systems.append(System(kind, rpm, f, system_blocks(self.pm, kind, rpm, f)))
+                fb = system_blocks(self.pm, kind, rpm, f)
+                if kind == "G" or self.s_objective == "full":
+                    self.systems.append(System(kind, rpm, f, fb))
+                else:
+                    self.systems.append(System(kind, rpm, f, fb, mode="diagonal"))
+                    scaled = FrequencyBlocks(fb.s, fb.P_zw / self.s_bound, fb.P_zu / self.s_bound, fb.P_yw, fb.P_yu)
+                    self.systems.append(System(kind, rpm, f, scaled, mode="bound", bound=self.s_bound))
         if self.firmware_dt_s is not None:
             for sys in list(self.systems):
                 keep = sys.freqs_hz < 0.5 / self.firmware_dt_s
                 blocks = FrequencyBlocks(*(getattr(sys.blocks, n)[keep] for n in ("s", "P_zw", "P_zu", "P_yw", "P_yu")))
-                self.systems.append(System(sys.kind, sys.speed_rpm, sys.freqs_hz[keep], blocks, self.firmware_dt_s))
+                self.systems.append(System(sys.kind, sys.speed_rpm, sys.freqs_hz[keep], blocks, self.firmware_dt_s,
+                                           sys.mode, sys.bound))
         groups = {}
         for sys in self.systems:
-            groups.setdefault((sys.kind, sys.dt_s), []).append(sys)
+            groups.setdefault((sys.kind, sys.mode, sys.dt_s), []).append(sys)
         self.batches = [Batch(g) for g in groups.values()]
         self.systems = [sys for g in groups.values() for sys in g]
 

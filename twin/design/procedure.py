@@ -9,9 +9,11 @@
    (:mod:`twin.design.gamma`): while ``Gamma_max > 1`` and ``Gamma_min <= 1``, or
    ``Gamma_max <= 1`` but ``Gamma`` is not flat (``max/min > 1.01``), the worst speed joins
    the set whose norm is the larger there and the design is optimised again from its last
-   result. It stops when ``Gamma_max <= 1`` and flat, when ``Gamma_min > 1`` (no
-   permissible controller: an infeasible bias is a result, not an error), or after
-   ``max_rounds``. ``--single-speed-rpm`` designs for ``G_zw`` at one speed only (the
+   result. It stops when ``Gamma`` is flat (permissible if ``Gamma_max <= 1``), when the worst
+   speed is already in the set, or after ``max_rounds`` or the time budget. An infeasible bias
+   (``Gamma_min > 1``: no permissible controller, a result, not an error) keeps adding the
+   worst speed too, so it ships the minimax set over all speeds with ``feasible: false`` and
+   ``infeasible_reason`` (:func:`next_speed`). ``--single-speed-rpm`` designs for ``G_zw`` at one speed only (the
    paper's Fig. 10B example).
 3. A current low-pass whose cut-off ends above 10 kHz is switched off at the end when that
    does not raise gamma by more than 0.1 % (the paper's "the LP was turned off").
@@ -44,10 +46,12 @@ from twin.design import optimize as O
 from twin.design import structure as S
 from twin.design.gamma import SPEEDS_RPM, GammaCurve, gamma_curve
 from twin.design.lft import hinf_norm, lft
-from twin.design.objective import F_MIN_HZ, RPM, Problem, System, Batch, system_blocks
-from twin.design.plant import N_W, N_Z, PlantModel, sensitivity_plant, weighted_plant
+from twin.design.objective import F_MIN_HZ, RPM, S_FULL_BOUND, Problem, System, Batch, system_blocks
+from twin.design.plant import N_W, N_Z, FrequencyBlocks, PlantModel, sensitivity_plant, weighted_plant
 
 FLATNESS = 1.01
+#: rounds of the speed-set iteration (an infeasible bias keeps adding speeds too, see :func:`next_speed`)
+MAX_ROUNDS = 12
 EXACT_TOLERANCE = 1e-3
 #: largest difference of gamma between the firmware's Tustin controller and the continuous one
 #: that the design accepts without taking the Tustin loops into Eq. 22 (the issue's 0.5 %)
@@ -76,6 +80,10 @@ class DesignResult:
     rounds: list = field(default_factory=list)
     stop_reason: str = ""
     exact_confirmed: bool = False
+    infeasible_reason: str = ""
+    method: str = ""
+    s_objective: str = "full"
+    s_bound: float | None = None
 
     def to_json(self) -> dict:
         def fin(a):
@@ -92,7 +100,10 @@ class DesignResult:
             "design_speeds_G_rpm": self.speeds_G_rpm, "design_speeds_S_rpm": self.speeds_S_rpm,
             "starts": self.starts, "objective_evaluations": self.evaluations, "wall_time_s": self.wall_time_s,
             "exact_norms": self.exact, "exact_confirmed": self.exact_confirmed, "tustin": self.tustin, "rounds": self.rounds,
-            "stop_reason": self.stop_reason,
+            "stop_reason": self.stop_reason, "infeasible_reason": self.infeasible_reason, "method": self.method,
+            "s_objective": self.s_objective, "s_full_bound": self.s_bound,
+            "S_full_weighted": None if c.S_full is None else fin(c.S_full),
+            "S_full_weighted_max": None if c.S_full is None else float(np.max(c.S_full)),
             "parameters": {n: float(v) for n, v in zip(S.NAMES, self.theta)},
             "current_lowpass_enabled": list(self.structure.current_lowpass),
         }
@@ -124,11 +135,14 @@ def exact_norms(pm: PlantModel, problem: Problem, theta, st) -> list[dict]:
             continue
         om = sys.speed_rpm * RPM
         if sys.kind == "G":
-            G = lft(weighted_plant(pm, om), K, N_W, N_Z)
+            e, fe = hinf_norm(lft(weighted_plant(pm, om), K, N_W, N_Z))
+        elif sys.mode == "diagonal":        # the largest diagonal element (x and y alike: upper and lower)
+            WS = lft(sensitivity_plant(pm, om), K, 4, 4)
+            e, fe = max(hinf_norm(WS[i, i]) for i in (0, 2))
         else:
-            G = lft(sensitivity_plant(pm, om), K, 4, 4)
-        e, fe = hinf_norm(G)
-        out.append({"kind": sys.kind, "speed_rpm": sys.speed_rpm, "grid": g, "grid_peak_hz": fg,
+            e, fe = hinf_norm(lft(sensitivity_plant(pm, om), K, 4, 4))
+            e /= sys.bound
+        out.append({"kind": sys.kind, "mode": sys.mode, "speed_rpm": sys.speed_rpm, "grid": g, "grid_peak_hz": fg,
                     "exact": e, "exact_peak_hz": fe})
     return out
 
@@ -154,7 +168,10 @@ def tustin_check(pm: PlantModel, problem: Problem, theta, st) -> dict:
             j = int(np.searchsorted(sys.freqs_hz, f))
             lo, hi = sys.freqs_hz[max(j - 1, 0)], sys.freqs_hz[min(j + 1, len(sys.freqs_hz) - 1)]
             fine = np.geomspace(max(lo, F_MIN_HZ), hi, 33)
-            b = Batch([System(sys.kind, sys.speed_rpm, fine, system_blocks(pm, sys.kind, sys.speed_rpm, fine), tick)])
+            fb = system_blocks(pm, sys.kind, sys.speed_rpm, fine)
+            if sys.mode == "bound":
+                fb = FrequencyBlocks(fb.s, fb.P_zw / sys.bound, fb.P_zu / sys.bound, fb.P_yw, fb.P_yu)
+            b = Batch([System(sys.kind, sys.speed_rpm, fine, fb, tick, sys.mode, sys.bound)])
             g = max(g, float(b.values(theta, st)[0].max()))
         key = "continuous" if sys.dt_s is None else "tustin"
         vals[key] = max(vals[key], g)
@@ -178,9 +195,10 @@ def _lowpass_choice(problem: Problem, x, st):
 
 def design(rig, bias_a: float, *, name: str, starts: int = 4, seed: int = 1,
            start_params: ParameterSet | None = None, single_speed_rpm: float | None = None,
-           max_rounds: int = 6, max_iter: int = 40, max_polish: int = 3, gamma_speeds_rpm=None,
+           max_rounds: int = MAX_ROUNDS, max_iter: int = 40, max_polish: int = 3, gamma_speeds_rpm=None,
            time_budget_s: float | None = None, design_speeds: dict | None = None,
-           method: str | None = None, exact_speeds: bool = False, log=print) -> DesignResult:
+           method: str | None = None, exact_speeds: bool = False, s_objective: str = "full",
+           s_bound: float = S_FULL_BOUND, log=print) -> DesignResult:
     """A structured multi-speed H-infinity design at one bias current (see the module docstring).
 
     ``gamma_speeds_rpm`` replaces the 300 speeds of ``Gamma(Omega)`` (for quick looks and tests).
@@ -219,7 +237,7 @@ def design(rig, bias_a: float, *, name: str, starts: int = 4, seed: int = 1,
         sets = {k: sorted(set(float(v) for v in design_speeds[k]) | {0.0, ov}) for k in ("G", "S")}
     else:
         sets = {"G": [0.0, ov], "S": [0.0, ov]}
-    problem = Problem(pm, sets["G"], sets["S"], st, theta=theta0)
+    problem = Problem(pm, sets["G"], sets["S"], st, theta=theta0, s_objective=s_objective, s_bound=s_bound)
 
     def on_start(k, n, r):
         log(f"  pass {k}/{n} ({r.label}{', minimised' if r.refined else ', short pass'}): "
@@ -265,25 +283,13 @@ def design(rig, bias_a: float, *, name: str, starts: int = 4, seed: int = 1,
         if single_speed_rpm is not None:
             stop = "single-speed design"
             break
-        if curve.Gamma_min > 1.0:
-            stop = "Gamma_min > 1: no permissible controller found"
-            break
-        if curve.Gamma_max <= 1.0 and curve.Gamma_max <= FLATNESS * curve.Gamma_min:
-            stop = "Gamma_max <= 1 and flat"
-            break
-        if over_budget():
-            stop = f"time budget of {time_budget_s:.0f} s used (Gamma not yet flat)"
-            break
-        k = int(np.argmax(curve.Gamma))
-        kind = "G" if curve.G_norm[k] >= curve.S_weighted[k] else "S"
-        worst = float(round(curve.speeds_rpm[k], 1))
-        if worst in sets[kind] or rnd == max_rounds:
-            stop = ("the worst speed is already a design speed" if worst in sets[kind]
-                    else f"{max_rounds} rounds")
+        stop, kind, worst = next_speed(curve, sets, last_round=rnd == max_rounds, over_budget=over_budget(),
+                                       budget_s=time_budget_s)
+        if stop:
             break
         sets[kind] = sorted(sets[kind] + [worst])
         problem = Problem(pm, sets["G"], sets["S"], st, extra_hz=problem.extra, theta=S.to_theta(x_best),
-                          firmware_dt_s=problem.firmware_dt_s)
+                          firmware_dt_s=problem.firmware_dt_s, s_objective=s_objective, s_bound=s_bound)
     log(f"stop: {stop}")
     stabilised = problem.stable(S.to_theta(x_best))
     if stabilised:
@@ -304,9 +310,53 @@ def design(rig, bias_a: float, *, name: str, starts: int = 4, seed: int = 1,
     log(f"gamma {gamma:.4f} (grid), {gamma_exact:.4f} (exact); Gamma {curve.Gamma_min:.4f} .. "
         f"{curve.Gamma_max:.4f}; Tustin controller {100 * tust.get('relative_difference', np.nan):+.2f} %; "
         f"{'feasible' if feasible else 'not feasible'}")
+    why = "" if feasible else (infeasibility_reason(curve, gamma, stop) if single_speed_rpm is None
+                               else f"gamma {gamma:.4f} > 1 at the single speed")
     return DesignResult(name, bias_a, ps, theta, st, feasible, float(gamma), float(gamma_exact), curve,
                         list(problem.speeds["G"]), list(problem.speeds["S"]), start_summary,
-                        problem.evaluations, time.perf_counter() - t0, exact, tust, rounds, stop, confirmed)
+                        problem.evaluations, time.perf_counter() - t0, exact, tust, rounds, stop, confirmed,
+                        why, method or O.DEFAULT_METHOD, s_objective, s_bound if s_objective == "diagonal" else None)
+
+
+def next_speed(curve: GammaCurve, sets: dict, *, last_round: bool = False, over_budget: bool = False,
+               budget_s: float | None = None):
+    """The speed-set iteration's decision after a round: ``(stop_reason, "", None)`` or ``("", kind, speed)``.
+
+    Stops when ``Gamma`` is flat (``Gamma_max <= FLATNESS Gamma_min``: permissible if also
+    ``Gamma_max <= 1``, else the minimax set of an infeasible bias), when the budget or the
+    rounds are used, or when the worst speed is already a design speed. Otherwise the worst
+    speed (the maximum over the continuous range, :func:`twin.design.gamma.gamma_curve`) joins
+    the set whose norm is the larger there. An infeasible bias (``Gamma_min > 1``) is not
+    stopped early: it keeps adding the worst speed, so it ships the best controller over all
+    speeds, not a two-speed design.
+    """
+    flat = curve.Gamma_max <= FLATNESS * curve.Gamma_min
+    if flat:
+        return ("Gamma_max <= 1 and flat" if curve.Gamma_max <= 1.0
+                else "Gamma flat and above 1: no permissible controller found"), "", None
+    if over_budget:
+        return f"time budget of {budget_s:.0f} s used (Gamma not yet flat)", "", None
+    k = int(np.argmax(curve.Gamma))
+    kind = "G" if curve.G_norm[k] >= curve.S_weighted[k] else "S"
+    worst = float(round(curve.speeds_rpm[k], 1))
+    if worst in sets[kind]:
+        return "the worst speed is already a design speed", "", None
+    if last_round:
+        return "the last round (--max-rounds) is done (Gamma not yet flat)", "", None
+    return "", kind, worst
+
+
+def infeasibility_reason(curve: GammaCurve, gamma: float, stop: str) -> str:
+    """Why a design is not permissible (empty when it is): the paper's Eq. 23 criteria in words."""
+    if curve.Gamma_max <= 1.0:
+        return ""
+    if not np.isfinite(curve.Gamma_max):
+        return "the closed loop is unstable at some speed of 0-30,000 rpm"
+    if curve.Gamma_min > 1.0:
+        return (f"Gamma_min {curve.Gamma_min:.4f} > 1: no speed meets the weights (gamma {gamma:.4f}); "
+                f"the set is the best found over all speeds ({stop})")
+    return (f"Gamma_max {curve.Gamma_max:.4f} > 1 at {curve.speeds_rpm[int(np.argmax(curve.Gamma))]:,.0f} rpm "
+            f"while Gamma_min {curve.Gamma_min:.4f} <= 1 ({stop})")
 
 
 def _finish(pm, problem: Problem, x, st, max_polish: int, max_iter: int, over_budget, log, method=None):

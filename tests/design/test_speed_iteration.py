@@ -1,0 +1,40 @@
+"""The speed-set iteration (Eq. 23): an infeasible bias keeps adding the worst speed and ships the minimax set."""
+import numpy as np
+
+from twin.design.gamma import GammaCurve
+from twin.design.procedure import infeasibility_reason, next_speed
+
+
+def curve(G, S=None, speeds=None):
+    G = np.asarray(G, float)
+    speeds = np.linspace(0, 30_000, len(G)) if speeds is None else np.asarray(speeds, float)
+    S = np.full(len(G), 0.5) if S is None else np.asarray(S, float)
+    return GammaCurve(speeds, G, S, np.column_stack([S] * 4))
+
+
+def test_an_infeasible_bias_adds_the_worst_speed_instead_of_stopping():
+    c = curve([1.05, 1.2, 1.4, 1.1], speeds=[0, 10_000, 21_970.3, 30_000])
+    assert c.Gamma_min > 1
+    stop, kind, worst = next_speed(c, {"G": [0.0, 31_000.0], "S": [0.0, 31_000.0]})
+    assert stop == "" and kind == "G" and worst == 21_970.3
+
+
+def test_the_worst_speed_joins_the_set_whose_norm_is_larger_there():
+    c = curve([0.9, 0.95, 0.9], S=[0.8, 1.3, 0.7])
+    assert next_speed(c, {"G": [0.0], "S": [0.0]})[1:] == ("S", 15_000.0)
+
+
+def test_a_flat_gamma_above_one_ships_the_minimax_set_with_the_reason():
+    c = curve([1.10, 1.105, 1.102])
+    stop, kind, _ = next_speed(c, {"G": [0.0, 31_000.0], "S": [0.0]})
+    assert kind == "" and "flat and above 1" in stop
+    why = infeasibility_reason(c, 1.105, stop)
+    assert "Gamma_min 1.1000 > 1" in why and "best found over all speeds" in why
+    assert infeasibility_reason(curve([0.99, 0.995]), 0.995, "x") == ""
+
+
+def test_budget_rounds_and_repeated_speeds_stop_the_iteration():
+    c = curve([1.05, 1.3, 1.1])
+    assert "time budget" in next_speed(c, {"G": [0.0], "S": []}, over_budget=True, budget_s=60)[0]
+    assert "already a design speed" in next_speed(c, {"G": [15_000.0], "S": []})[0]
+    assert "--max-rounds" in next_speed(c, {"G": [0.0], "S": []}, last_round=True)[0]
