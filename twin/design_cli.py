@@ -20,7 +20,7 @@ USAGE = """twin design RIG --bias-a A --out DIR [--name N] [--starts 4] [--seed 
                   [--max-rounds 12] [--method sqp|lse] [--s-objective full|diagonal] [--s-full-bound 1.6]
        twin design sweep RIG --bias-a FROM:TO:STEP|A,B,.. --out DIR [--scheduler ADDRESS] [--workers N] [--starts 4] [--seed 1]
                   [--max-minutes M] [--collect] [--refine]
-       twin design bench [RIG]"""
+       twin design bench [RIG] [--starts 4] [--methods sqp,lse] [--biases 4.3,3.0,2.4] [--no-dense] [--json OUT]"""
 
 
 def _bias(text: str, option: str = "--bias-a") -> float:
@@ -270,12 +270,29 @@ def _cmd_sweep(argv: list[str]) -> int:
     return 0
 
 
+#: the issue's dense speed sets at 4.3 A (a flat Gamma with the full S objective)
+DENSE_G_RPM = (0, 9700, 12500, 15500, 18000, 21000, 21750, 22250, 22750, 23250, 31000)
+DENSE_S_RPM = (0, 5500, 9700, 31000)
+
+
 def _cmd_bench(argv: list[str]) -> int:
     p = argparse.ArgumentParser(prog="twin design bench", usage=USAGE)
     p.add_argument("rig", nargs="?", default=str(Path(__file__).resolve().parents[1] / "scenarios" / "rigs" /
                                                   "reference.toml"))
     p.add_argument("--starts", type=checks.nonnegative_int, default=4)
+    p.add_argument("--methods", default=",".join(METHODS), help="comma list of optimisers to compare")
+    p.add_argument("--biases", default="4.3,3.0,2.4", help="bias currents (A) of the {0, 31,000} designs")
+    p.add_argument("--no-dense", action="store_true", help="skip the 4.3 A design at the issue's dense sets")
+    p.add_argument("--json", help="also write the table as JSON here")
     a = p.parse_args(argv)
+    methods = [m.strip() for m in a.methods.split(",") if m.strip()]
+    for m in methods:
+        if m not in METHODS:
+            raise InputError("command line", "--methods", f"{m!r}: one of {', '.join(METHODS)}")
+    biases = bias_range(a.biases)
+    if a.json:
+        checks.check_output_file(a.json, "--json", overwrite=True)
+    import os
     from firmware_model.params import PARAMS_DIR, load_params
     from twin.design import structure as S
     from twin.design.objective import Problem
@@ -287,23 +304,42 @@ def _cmd_bench(argv: list[str]) -> int:
     pr = Problem(pm, [0, 9700, 21500, 31000], [0, 5500, 9700, 31000], st, theta=theta)
     x = S.to_x(theta)
     npts = sum(len(s.freqs_hz) for s in pr.systems)
+    print(f"machine load (1/5/15 min): {' '.join(f'{v:.2f}' for v in os.getloadavg())}, {os.cpu_count()} cores",
+          flush=True)
     for c in (20.0, 500.0):
-        p = c / pr.value(theta)
-        pr.smooth(x, p)
+        pv = c / pr.value(theta)
+        pr.smooth(x, pv)
         t0 = time.perf_counter()
         n = 20
         for _ in range(n):
-            pr.smooth(x, p)
+            pr.smooth(x, pv)
         dt = (time.perf_counter() - t0) / n
         print(f"objective with gradient, paper's 8 systems ({npts} frequency points), sharpness {c:.0f}/gamma: "
               f"{1 / dt:.1f} evaluations/s ({dt * 1e3:.0f} ms each)", flush=True)
-    t0 = time.perf_counter()
-    r = design(rig, 4.3, name="bench", starts=a.starts, seed=1, log=lambda *m: None)
-    t = time.perf_counter() - t0
-    print(f"one 4.3 A multi-speed design, PID + {a.starts} random starts: {t:.0f} s "
-          f"(target 120 s), {r.evaluations} evaluations, gamma {r.gamma_exact:.4f}, {len(r.rounds)} rounds")
-    print(f"the 1.5-6.5 A sweep (51 designs) on 2 workers at this pace: about {51 * t / 2 / 60:.0f} min "
-          "(target 30 min; low biases take longer, see the README for a measured sweep)")
+    cases = [(b, "0, 31,000 / 0, 31,000", [0.0, 31_000.0], [0.0, 31_000.0]) for b in biases]
+    if not a.no_dense:
+        cases.insert(1 if biases and biases[0] == 4.3 else 0, (4.3, "dense (issue 16)", list(DENSE_G_RPM),
+                                                               list(DENSE_S_RPM)))
+    rows = []
+    print("| I_B | speed sets G / S (rpm) | method | gamma grid | gamma exact | evaluations | wall time | CPU time "
+          "| load |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- |", flush=True)
+    for bias, label, G, Sset in cases:
+        for m in methods:
+            t0, c0 = time.perf_counter(), time.process_time()
+            r = design(rig, bias, name="bench", starts=a.starts, seed=1, max_rounds=1, method=m,
+                       design_speeds={"G": G, "S": Sset}, exact_speeds=True, log=lambda *msg: None)
+            t, cpu = time.perf_counter() - t0, time.process_time() - c0
+            load = os.getloadavg()[0]
+            rows.append({"bias_current_a": bias, "speed_sets": label, "method": m, "gamma": r.gamma,
+                         "gamma_exact": r.gamma_exact, "evaluations": r.evaluations, "wall_time_s": t, "cpu_time_s": cpu,
+                         "load_1min": load, "starts": [s["gamma"] for s in r.starts]})
+            print(f"| {bias:g} A | {label} | {m} | {r.gamma:.4f} | {r.gamma_exact:.4f} | {r.evaluations} | "
+                  f"{t:.0f} s | {cpu:.0f} s | {load:.1f} |", flush=True)
+    if a.json:
+        Path(a.json).write_text(json.dumps(rows, indent=1))
+    print("targets (issue 16, 4.3 A, default starts): exact <= 1.005 at {0, 31,000} / {0, 31,000}, "
+          "<= 1.13 at the dense sets, each within 120 s on one core")
     return 0
 
 

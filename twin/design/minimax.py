@@ -19,9 +19,11 @@ in each segment (one system's frequency grid, in frequency order) the local maxi
 ``(1 - width) F`` with their two neighbours, so a peak can move along the grid. An outer
 loop re-selects them: each SLSQP run is confined to a box of half-width ``step`` around
 the outer iterate (the other points' behaviour is unknown beyond it); the result is judged
-on all points; a run that did not lower ``F`` (a point outside the set rose above the
+on all points, and if it did not lower ``F``, the step is halved up to three times (a
+backtracking line search along the SQP step); a run that still did not lower ``F`` (a point outside the set rose above the
 others, or a point was not admissible) is rejected, the points that rose join the set and
-``step`` is halved; an accepted run doubles it again (up to its start value). The loop
+``step`` is halved; an accepted run that reached the box's edge doubles it again (up to its
+start value). The loop
 stops when the best ``F`` (on the refreshed points) fell by less than ``ftol`` relatively in
 ``patience`` accepted runs in a row, when SLSQP converged without lowering ``F`` (by more than ``ftol``), when ``step`` falls below
 ``min_step``, or after ``max_outer`` runs.
@@ -156,14 +158,25 @@ def epigraph_sqp(oracle: Oracle, x0: np.ndarray, lo: np.ndarray, hi: np.ndarray,
         sn = oracle.values(xn)
         calls += 1
         fn = float(sn.max()) if sn is not None else np.inf
+        alpha = 1.0
+        while not fn < f and alpha > 0.1:       # backtrack along the SQP step before giving the run up
+            alpha *= 0.5
+            xt = x + alpha * (xn - x)
+            st_ = oracle.values(xt)
+            calls += 1
+            ft = float(st_.max()) if st_ is not None else np.inf
+            if ft < f:
+                xn, sn, fn = xt, st_, ft
         res.history.append((outer + 1, f, fn, step, len(idx)))
         if log:
             log(f"    sqp run {outer + 1}: {len(idx)} active points, step {step:.3g}: {f:.6f} -> {fn:.6f}")
         if fn < f:
+            x_prev = x
             x, f, sig = xn, fn, sn
             res.accepted += 1
             extra = np.zeros(0, int)
-            step = min(step0, 2 * step)
+            if alpha == 1.0 and np.max(np.abs(xn - x_prev)) >= 0.9 * step:   # the box held the run back: widen it
+                step = min(step0, 2 * step)
             if refresh is not None:             # the new iterate's own points (judged on them from now on)
                 refresh(x)
                 sig = oracle.values(x)

@@ -217,11 +217,15 @@ class Problem:
                        "S": sorted(set(float(v) for v in speeds_S_rpm))}
         self.A0, self.A1, self.B, self.C = pm.loop_matrices()
         self.resonances = {rpm: np.zeros(0) for rpm in self.stability_speeds_rpm}
+        self.peak_hz = {}
         self.refresh(theta)
         self.evaluations = 0
 
-    def refresh(self, theta: np.ndarray | None) -> None:
+    def refresh(self, theta: np.ndarray | None, *, peaks: bool = False) -> None:
         """Put grid points at the lightly damped closed-loop poles of ``theta`` (open loop if None).
+
+        ``peaks``: also at the local maxima of ``sigma_max`` found by :meth:`refine_peaks` (the
+        epigraph method's points; replaced on every refresh).
 
         The optimiser moves the closed-loop resonances; a grid fixed at the start would let
         it hide a peak between grid points, so every optimisation stage refreshes the grid.
@@ -233,14 +237,57 @@ class Problem:
             if theta is not None:
                 A = loop_matrix(A, self.B, self.C, *S.controller_ss(theta, self.st))
             self.resonances[rpm] = np.unique(np.round(resonance_points(eigenvalues(A)), 6))
+        self.peak_hz = {}
         self._build()
+        if peaks and theta is not None:
+            self.peak_hz = self.refine_peaks(theta)
+            self._build()
+
+    def refine_peaks(self, theta, *, width: float = 0.3, points: int = 9) -> dict:
+        """Frequencies (Hz) at the local maxima of every system's ``sigma_max`` above ``(1 - width)`` gamma.
+
+        Each local maximum of the grid is bracketed by its neighbours and searched twice on
+        ``points`` log-spaced frequencies (the second search around the first's best, one
+        spacing wide): the peak to ``1/(points - 1)^2`` of the grid's spacing. The peak and
+        two points at a fifth of the final spacing on either side are returned per system
+        ``(kind, speed)``; with them in the grid, a peak cannot slip between grid points while
+        the controller moves it a little (the epigraph method's active points).
+        """
+        sigs = [(b, b.values(theta, self.st)[0]) for b in self.batches if not b.empty]
+        gamma = max(sig.max() for _, sig in sigs)
+        floor = gamma * (1 - width)
+        out = {}
+        for b, sig in sigs:
+            for k, sys in enumerate(b.systems):
+                v = sig[b.owner == k]
+                f = sys.freqs_hz
+                if len(v) < 3 or v.max() < floor:
+                    continue
+                left, right = np.r_[-np.inf, v[:-1]], np.r_[v[1:], -np.inf]
+                js = np.nonzero((v >= left) & (v >= right) & (v >= floor))[0]
+                lo, hi = f[np.maximum(js - 1, 0)], f[np.minimum(js + 1, len(f) - 1)]
+                for _ in range(2):                  # all peaks of this system in one evaluation per stage
+                    fine = np.geomspace(np.maximum(lo, F_MIN_HZ), hi, points, axis=1)     # (npeaks, points)
+                    fb = system_blocks(self.pm, sys.kind, sys.speed_rpm, fine.ravel())
+                    if sys.mode == "bound":
+                        fb = FrequencyBlocks(fb.s, fb.P_zw / sys.bound, fb.P_zu / sys.bound, fb.P_yw, fb.P_yu)
+                    vv = Batch([System(sys.kind, sys.speed_rpm, fine.ravel(), fb, sys.dt_s, sys.mode,
+                                       sys.bound)]).values(theta, self.st)[0].reshape(fine.shape)
+                    i = np.argmax(vv, axis=1)
+                    r_ = np.arange(len(js))
+                    lo, hi = fine[r_, np.maximum(i - 1, 0)], fine[r_, np.minimum(i + 1, points - 1)]
+                fp = fine[r_, i]
+                d = (hi / lo) ** (1.0 / (points - 1)) - 1.0
+                out.setdefault((sys.kind, sys.speed_rpm), []).extend(
+                    np.concatenate([fp / (1 + 0.2 * d), fp, fp * (1 + 0.2 * d)]).tolist())
+        return out
 
     def _build(self):
         self.systems = []
         for kind in ("G", "S"):
             for rpm in self.speeds[kind]:
                 f = design_grid(kind, rpm, np.concatenate([self.extra.get((kind, rpm), []),
-                                                           self.resonances[rpm]]))
+                                                           self.resonances[rpm], self.peak_hz.get((kind, rpm), [])]))
                 fb = system_blocks(self.pm, kind, rpm, f)
                 if kind == "G" or self.s_objective == "full":
                     self.systems.append(System(kind, rpm, f, fb))

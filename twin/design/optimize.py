@@ -202,7 +202,7 @@ class GridOracle:
         return np.concatenate(sig), np.concatenate(jac)[:, self.active]
 
     def refresh(self, xa):
-        self.pr.refresh(self.theta(xa))
+        self.pr.refresh(self.theta(xa), peaks=True)
         self._index()
 
 
