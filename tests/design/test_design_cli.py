@@ -89,6 +89,6 @@ def test_refine_plan_picks_the_better_neighbour_by_at_least_one_percent():
 
 
 def test_cli_methods_match_the_optimiser():
-    from twin import design_cli
+    from twin.design import cli as design_cli
     from twin.design import optimize as O
     assert design_cli.METHODS == O.METHODS and design_cli.DEFAULT_METHOD == O.DEFAULT_METHOD
