@@ -20,10 +20,10 @@ in each segment (one system's frequency grid, in frequency order) the local maxi
 loop re-selects them: each SLSQP run is confined to a box of half-width ``step`` around
 the outer iterate (the other points' behaviour is unknown beyond it); the result is judged
 on all points, and if it did not lower ``F``, the step is halved up to three times (a
-backtracking line search along the SQP step); a run that still did not lower ``F`` (a point outside the set rose above the
-others, or a point was not admissible) is rejected, the points that rose join the set and
-``step`` is halved; an accepted run that reached the box's edge doubles it again (up to its
-start value). The loop
+backtracking line search along the SQP step); a run that still did not lower ``F`` (a point
+outside the set rose above the others, or a point was not admissible) is rejected, the points
+that rose join the set and ``step`` is halved; two accepted runs in a row that reached the
+box's edge double it again (up to its start value). The loop
 stops when the best ``F`` (on the refreshed points) fell by less than ``ftol`` relatively in
 ``patience`` accepted runs in a row, when SLSQP converged without lowering ``F`` (by more than ``ftol``), when ``step`` falls below
 ``min_step``, or after ``max_outer`` runs.
@@ -112,7 +112,7 @@ def epigraph_sqp(oracle: Oracle, x0: np.ndarray, lo: np.ndarray, hi: np.ndarray,
     f = float(sig.max())
     res = MinimaxResult(x, f)
     n = len(x)
-    step0, slow, extra, best = step, 0, np.zeros(0, int), f
+    step0, slow, extra, best, held_runs = step, 0, np.zeros(0, int), f, 0
     calls = 0
     for outer in range(max_outer):
         if deadline():
@@ -175,8 +175,10 @@ def epigraph_sqp(oracle: Oracle, x0: np.ndarray, lo: np.ndarray, hi: np.ndarray,
             x, f, sig = xn, fn, sn
             res.accepted += 1
             extra = np.zeros(0, int)
-            if alpha == 1.0 and np.max(np.abs(xn - x_prev)) >= 0.9 * step:   # the box held the run back: widen it
-                step = min(step0, 2 * step)
+            held = alpha == 1.0 and np.max(np.abs(xn - x_prev)) >= 0.9 * step
+            held_runs = held_runs + 1 if held else 0
+            if held_runs >= 2:                  # the box held two runs in a row back: widen it
+                step, held_runs = min(step0, 2 * step), 0
             if refresh is not None:             # the new iterate's own points (judged on them from now on)
                 refresh(x)
                 sig = oracle.values(x)

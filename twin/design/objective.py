@@ -243,7 +243,7 @@ class Problem:
             self.peak_hz = self.refine_peaks(theta)
             self._build()
 
-    def refine_peaks(self, theta, *, width: float = 0.3, points: int = 9) -> dict:
+    def refine_peaks(self, theta, *, width: float = 0.9, points: int = 9) -> dict:
         """Frequencies (Hz) at the local maxima of every system's ``sigma_max`` above ``(1 - width)`` gamma.
 
         Each local maximum of the grid is bracketed by its neighbours and searched twice on

@@ -52,6 +52,11 @@ POLISH_OUTER = 10
 SQP_LEAD_SCHEDULE = (20.0, 100.0)
 #: the epigraph method stops when three accepted runs lowered gamma by less than 0.02 % in all
 SQP_FTOL, SQP_PATIENCE = 2e-4, 3
+#: every local maximum above (1 - SQP_WIDTH) gamma is an active point: a resonance far below gamma can
+#: rise above it within one run when the controller moves its pole toward the axis
+SQP_WIDTH = float(__import__("os").environ.get("TWIN_SQP_WIDTH", "0.3"))
+#: put grid points at the refined local maxima on every refresh (Problem.refine_peaks)
+SQP_PEAKS = __import__("os").environ.get("TWIN_SQP_PEAKS", "0") == "1"
 #: a polish starts from a converged design: the sharper stages only
 POLISH_SCHEDULE = (100.0, 500.0)
 #: largest step of the quasi-Newton method in x (0.5: a factor 1.65 on a positive parameter)
@@ -202,7 +207,7 @@ class GridOracle:
         return np.concatenate(sig), np.concatenate(jac)[:, self.active]
 
     def refresh(self, xa):
-        self.pr.refresh(self.theta(xa), peaks=True)
+        self.pr.refresh(self.theta(xa), peaks=SQP_PEAKS)
         self._index()
 
 
@@ -217,7 +222,8 @@ def sqp_pass(problem: Problem, x: np.ndarray, *, max_outer: int = 30, inner_iter
     orc = GridOracle(problem, x)
     lo, hi = (v[orc.active] for v in np.array(S.x_bounds()).T)
     r = epigraph_sqp(orc, x[orc.active], lo, hi, step=MAX_STEP, max_outer=max_outer, inner_iter=inner_iter,
-                     ftol=SQP_FTOL, patience=SQP_PATIENCE, refresh=orc.refresh, deadline=deadline, log=log)
+                     ftol=SQP_FTOL, patience=SQP_PATIENCE, width=SQP_WIDTH, refresh=orc.refresh, deadline=deadline,
+                     log=log)
     return orc.full(r.x), r
 
 
