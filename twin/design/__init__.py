@@ -16,5 +16,6 @@ Modules, in the order the design uses them:
 * :mod:`twin.design.gamma`: ``Gamma(Omega)`` of Eq. 23 over the speed range;
 * :mod:`twin.design.procedure`: the speed-set iteration and one whole design;
 * :mod:`twin.design.sweep`: the minimum-bias sweep (Fig. 12) as Dask tasks;
+* :mod:`twin.design.explain`: what limits gamma (binding points, parameter sensitivities);
 * :mod:`twin.design.report`: the files a design writes (parameter TOML, JSON, figures).
 """

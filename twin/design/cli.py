@@ -6,6 +6,7 @@ import json
 import sys
 import time
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 
@@ -20,6 +21,8 @@ USAGE = """twin design RIG --bias-a A --out DIR [--name N] [--starts 4] [--seed 
                   [--max-rounds 12] [--method sqp|lse] [--s-objective full|diagonal] [--s-full-bound 1.6]
        twin design sweep RIG --bias-a FROM:TO:STEP|A,B,.. --out DIR [--scheduler ADDRESS] [--workers N] [--starts 4] [--seed 1]
                   [--max-minutes M] [--collect] [--refine]
+       twin design explain RIG [PARAMS] --bias-a A --out DIR [--g-speeds-rpm R,..] [--s-speeds-rpm R,..] [--only N,..]
+                  [--target 0.99] [--max-outer 12] [--overwrite]
        twin design bench [RIG] [--starts 4] [--methods sqp,lse] [--biases 4.3,3.0,2.4] [--no-dense] [--json OUT]"""
 
 
@@ -277,7 +280,7 @@ DENSE_S_RPM = (0, 5500, 9700, 31000)
 
 def _cmd_bench(argv: list[str]) -> int:
     p = argparse.ArgumentParser(prog="twin design bench", usage=USAGE)
-    p.add_argument("rig", nargs="?", default=str(Path(__file__).resolve().parents[1] / "scenarios" / "rigs" /
+    p.add_argument("rig", nargs="?", default=str(Path(__file__).resolve().parents[2] / "scenarios" / "rigs" /
                                                   "reference.toml"))
     p.add_argument("--starts", type=checks.nonnegative_int, default=4)
     p.add_argument("--methods", default=",".join(METHODS), help="comma list of optimisers to compare")
@@ -343,8 +346,81 @@ def _cmd_bench(argv: list[str]) -> int:
     return 0
 
 
+def _cmd_explain(argv: list[str]) -> int:
+    p = argparse.ArgumentParser(prog="twin design explain", usage=USAGE)
+    p.add_argument("rig")
+    p.add_argument("params", nargs="?", help="a parameter set (.toml) or a design (.design.json) to start from "
+                   "(default: firmware_model/params/opt_ib_<bias>.toml)")
+    p.add_argument("--bias-a", required=True)
+    p.add_argument("--out", required=True, help="directory for N.explain.json and N.tornado.png")
+    p.add_argument("--g-speeds-rpm", help="design speeds of G_zw (default: the design's, else 0,31000)")
+    p.add_argument("--s-speeds-rpm", help="design speeds of W_S S (default: the design's, else 0,31000)")
+    p.add_argument("--only", help="comma list of parameter names (default: all; see twin/design/explain.py)")
+    p.add_argument("--target", type=checks.positive_float, default=0.99, help="gamma to reach (default 0.99)")
+    p.add_argument("--max-outer", type=checks.positive_int, default=12, help="epigraph runs per re-optimisation")
+    p.add_argument("--overwrite", action="store_true")
+    a = p.parse_args(argv)
+    from firmware_model.params import PARAMS_DIR, load_params
+    from twin.design import explain as E
+    from twin.design import structure as S
+    from twin.design.procedure import firmware_tick_s
+    from twin.design.sweep import bias_tag
+    bias = _bias(a.bias_a)
+    rig = _design_rig(a.rig)
+    known = {q.name for q in E.PERTURBATIONS}
+    only = [v.strip() for v in a.only.split(",") if v.strip()] if a.only else None
+    for v in only or []:
+        if v not in known:
+            raise InputError("command line", "--only", f"{v!r} is not a parameter; one of {', '.join(sorted(known))}")
+    path = a.params or str(PARAMS_DIR / f"{bias_tag(bias)}.toml")
+    sets = {"G": [0.0, 31_000.0], "S": [0.0, 31_000.0]}
+    if path.endswith(".json"):
+        ps, sets = _resumed(path, bias)
+    else:
+        if not Path(path).exists():
+            raise InputError("command line", "PARAMS", f"{path}: not found (give a parameter set or a design JSON)")
+        ps = load_params(path)
+    for k, v in (("G", a.g_speeds_rpm), ("S", a.s_speeds_rpm)):
+        if v is not None:
+            sets[k] = speed_list(v, f"--{k.lower()}-speeds-rpm")
+    name = bias_tag(bias)
+    out = checks.check_output_dir(a.out, "--out")
+    checks.check_new_outputs([out / f"{name}.explain.json", out / f"{name}.tornado.png"], "--out",
+                             overwrite=a.overwrite)
+    out.mkdir(parents=True, exist_ok=True)
+    theta, st = S.from_params(ps)
+    st = S.Structure(bias, st.current_lowpass)
+    tick = firmware_tick_s(SimpleNamespace(rig=rig))
+    t0 = time.perf_counter()
+    res = E.explain(rig, bias, theta, st, sets, tick_s=tick, names=only, target=a.target, max_outer=a.max_outer,
+                    log=_progress())
+    res["wall_time_s"] = time.perf_counter() - t0
+    res["start"] = path
+    (out / f"{name}.explain.json").write_text(json.dumps(res, indent=1, default=float))
+    E.plot_tornado(res, out / f"{name}.tornado.png")
+    print(f"{name}: gamma {res['gamma']:.4f} at I_B {bias:g} A; binding:")
+    for b in res["binding"][:8]:
+        print(f"  {b['system']} at {b['speed_rpm']:,.0f} rpm ({b['loop']}), {b['frequency_hz']:.1f} Hz: "
+              f"sigma {b['sigma']:.4f}; out {', '.join(n for n, _ in b['outputs'])}; in "
+              f"{', '.join(n for n, _ in b['inputs'])}")
+    print("| parameter | plausible range | d gamma / d ln p (re-optimised) | fixed controller | gamma at range ends "
+          "| factor for the target | in range |")
+    print("| --- | --- | --- | --- | --- | --- | --- |")
+    for r in sorted(res["sensitivities"], key=lambda r: -abs(r["d_gamma_d_ln_p"])):
+        lo, hi = r["plausible"]
+        e0, e1 = r["gamma_at_plausible_ends"]
+        print(f"| {r['label']} | x{lo:.2g} .. x{hi:.2g} | {r['d_gamma_d_ln_p']:+.4f} | {r['d_gamma_d_ln_p_fixed']:+.4f} "
+              f"| {e0:.4f} / {e1:.4f} | x{r['factor_for_target']:.3g} | {'yes' if r['target_in_plausible_range'] else 'no'} |")
+    print(f"all parameters at their favourable ends (first order): gamma {res['gamma_all_favourable_first_order']:.4f} "
+          f"(target {a.target})")
+    print(f"wrote {out / (name + '.explain.json')}, {out / (name + '.tornado.png')} ({res['wall_time_s']:.0f} s)")
+    return 0
+
+
 def _cmd_design_dispatch(args) -> int:
     argv = list(args.words)
+    if argv and argv[0] == "explain":
+        return _cmd_explain(argv[1:])
     if argv and argv[0] == "sweep":
         return _cmd_sweep(argv[1:])
     if argv and argv[0] == "bench":

@@ -29,6 +29,13 @@ Method (our choice, stated as the issue asks):
    short pass and the best two are minimised in full (:func:`run_starts`; a multistart
    with early pruning: the full minimisation is 80 % of a start's cost).
 
+4. **The default method** (``method="sqp"``, :data:`DEFAULT_METHOD`): the screening pass and the
+   first two stages of 2. as above, then the epigraph SQP method of
+   :mod:`twin.design.minimax` on Eq. 22 itself (:func:`sqp_pass`, :class:`GridOracle`: every grid
+   point one ``sigma_k``, its gradient from the singular vectors as in
+   :meth:`twin.design.objective.Batch.point_gradients`); polishes after a change of the problem
+   use the epigraph method alone. ``method="lse"`` is 2. alone (the method before issue 16).
+
 The result's gamma on the grid is then confirmed by the exact norm in
 :mod:`twin.design.procedure`.
 """

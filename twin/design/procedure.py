@@ -198,7 +198,7 @@ def design(rig, bias_a: float, *, name: str, starts: int = 4, seed: int = 1,
            max_rounds: int = MAX_ROUNDS, max_iter: int = 40, max_polish: int = 3, gamma_speeds_rpm=None,
            time_budget_s: float | None = None, design_speeds: dict | None = None,
            method: str | None = None, exact_speeds: bool = False, s_objective: str = "full",
-           s_bound: float = S_FULL_BOUND, log=print) -> DesignResult:
+           s_bound: float = S_FULL_BOUND, spec=None, log=print) -> DesignResult:
     """A structured multi-speed H-infinity design at one bias current (see the module docstring).
 
     ``gamma_speeds_rpm`` replaces the 300 speeds of ``Gamma(Omega)`` (for quick looks and tests).
@@ -206,6 +206,7 @@ def design(rig, bias_a: float, *, name: str, starts: int = 4, seed: int = 1,
     e.g. those of an earlier design continued from its result (``twin design --resume``); 0 and the
     overshoot speed are added unless ``exact_speeds`` (``--g-speeds-rpm``/``--s-speeds-rpm``: as given;
     a set not given is ``{0, overshoot}``). ``method``: the optimiser (:data:`twin.design.optimize.METHODS`).
+    ``spec``: the weights' numbers (:class:`twin.design.weights.DesignSpec`, default the paper's).
     ``time_budget_s``: no new start, round or repeated optimisation begins after this wall time; the
     design then finishes with the exact-norm check (``stop_reason`` says so).
     """
@@ -214,7 +215,7 @@ def design(rig, bias_a: float, *, name: str, starts: int = 4, seed: int = 1,
 
     speeds_gamma = SPEEDS_RPM if gamma_speeds_rpm is None else np.asarray(gamma_speeds_rpm, float)
     t0 = time.perf_counter()
-    pm = PlantModel(rig, bias_a)
+    pm = PlantModel(rig, bias_a, spec)
     ps0 = start_params or pid_start(bias_a)
     import dataclasses
     ps0 = dataclasses.replace(ps0, bias_current_a=bias_a, command_limit_a=bias_a)
