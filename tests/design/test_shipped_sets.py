@@ -55,7 +55,7 @@ def test_gamma_curve_agrees_with_exact_norms_of_the_state_space_loops():
     theta, st = S.from_params(ps)
     pm = PlantModel(load_rig(ROOT / "scenarios" / "rigs" / "reference.toml"), ps.bias_current_a)
     speeds = [0.0, 18_000.0]
-    curve = gamma_curve(pm, theta, st, speeds)
+    curve = gamma_curve(pm, theta, st, speeds, refine=False)
     K = S.controller_ss(theta, st)
     for k, rpm in enumerate(speeds):
         om = rpm * np.pi / 30

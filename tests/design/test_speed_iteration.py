@@ -38,3 +38,10 @@ def test_budget_rounds_and_repeated_speeds_stop_the_iteration():
     assert "time budget" in next_speed(c, {"G": [0.0], "S": []}, over_budget=True, budget_s=60)[0]
     assert "already a design speed" in next_speed(c, {"G": [15_000.0], "S": []})[0]
     assert "--max-rounds" in next_speed(c, {"G": [0.0], "S": []}, last_round=True)[0]
+
+
+def test_the_sweep_redoes_designs_more_than_two_percent_worse_than_a_neighbour():
+    from twin.design.sweep import refine_plan
+    rec = {b: {"gamma": g, "gamma_exact": g} for b, g in ((2.0, 1.10), (2.1, 1.05), (2.2, 1.06), (2.3, 1.00))}
+    # 2.0 -> from 2.1 (4.5 % better); 2.1 is within 2 % of 2.2 (and 2.0 is worse); 2.2 -> from 2.3 (5.7 %)
+    assert refine_plan(list(rec), rec) == [(2.0, 2.1), (2.2, 2.3)]

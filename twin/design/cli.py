@@ -20,7 +20,7 @@ USAGE = """twin design RIG --bias-a A --out DIR [--name N] [--starts 4] [--seed 
                   [--resume DESIGN_JSON] [--max-minutes M] [--overwrite] [--g-speeds-rpm R,..] [--s-speeds-rpm R,..]
                   [--max-rounds 12] [--method sqp|lse] [--s-objective full|diagonal] [--s-full-bound 1.6]
        twin design sweep RIG --bias-a FROM:TO:STEP|A,B,.. --out DIR [--scheduler ADDRESS] [--workers N] [--starts 4] [--seed 1]
-                  [--max-minutes M] [--collect] [--refine]
+                  [--max-minutes M] [--collect] [--no-refine] [--refine-passes 3]
        twin design explain RIG [PARAMS] --bias-a A --out DIR [--g-speeds-rpm R,..] [--s-speeds-rpm R,..] [--only N,..]
                   [--target 0.99] [--max-outer 12] [--overwrite]
        twin design bench [RIG] [--starts 4] [--methods sqp,lse] [--biases 4.3,3.0,2.4] [--no-dense] [--json OUT]"""
@@ -205,7 +205,11 @@ def _cmd_sweep(argv: list[str]) -> int:
     p.add_argument("--collect", action="store_true",
                    help="design nothing new: take the designs already in DIR (whatever their inputs)")
     p.add_argument("--refine", action="store_true",
-                   help="then redesign every bias whose neighbour is >= 1 %% better, from the neighbour's set")
+                   help="(the default) then redesign every bias whose neighbour is > 2 %% better, from the "
+                   "neighbour's set, pass after pass")
+    p.add_argument("--no-refine", action="store_true", help="no continuation passes over the bias")
+    p.add_argument("--refine-passes", type=checks.positive_int, default=3,
+                   help="continuation passes at most (default 3)")
     a = p.parse_args(argv)
     from twin.batch import cluster
     from twin.design import sweep as SW
@@ -243,12 +247,19 @@ def _cmd_sweep(argv: list[str]) -> int:
             client, local = cluster.client_for(a.scheduler, a.workers)
             for r in cluster.run_tasks(client, todo, progress=prog):
                 done[r["bias_current_a"]] = r
-        plan = SW.refine_plan(biases, done) if a.refine else []
-        if plan:
-            print(f"refining {len(plan)} designs from a better neighbour", file=sys.stderr)
+        tried = set()
+        for npass in range(0 if a.no_refine else a.refine_passes):
+            # a pair is tried once; the neighbour's set is read now, so a pass does not depend on task order
+            plan = [(b, nb) for b, nb in SW.refine_plan(biases, done) if (b, nb, SW.certified_gamma(done[nb])) not in tried]
+            if not plan:
+                break
+            tried |= {(b, nb, SW.certified_gamma(done[nb])) for b, nb in plan}
+            print(f"pass {npass + 1}: refining {len(plan)} designs from a better neighbour", file=sys.stderr)
             client, local = (client, local) if client else cluster.client_for(a.scheduler, a.workers)
             tasks = [(SW.bias_tag(b), SW.refine_task, (str(Path(a.rig).resolve()), b, str(out.resolve()), nb,
-                                                         a.max_minutes)) for b, nb in plan]
+                                                         a.max_minutes, SW.bias_tag(nb) + ".toml",
+                                                         (out / f"{SW.bias_tag(nb)}.toml").read_text()))
+                     for b, nb in plan]
             for r in cluster.run_tasks(client, tasks, progress=prog):
                 done[r["bias_current_a"]] = r
     finally:

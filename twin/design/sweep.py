@@ -3,11 +3,12 @@
 A finished task's files are its cache: a rerun skips every design whose ``.design.json`` exists with
 the same inputs (rig text, bias, starts, seed, time budget, source), so an interrupted sweep resumes.
 
-``--refine``: the designs are local optima of a nonconvex problem, so neighbouring biases can land
-in different ones (measured: gamma 1.09, 1.17, 1.14, 1.01 at 3.0, 3.1, 3.2, 3.3 A). One pass of
-continuation over the bias (:func:`refine_plan`, :func:`refine_task`) redesigns every bias whose
-neighbour reached a gamma at least 1 % lower, starting from the neighbour's set, and keeps the
-better of the two designs.
+Continuation (default): the designs are local optima of a nonconvex problem, so neighbouring biases
+can land in different ones (measured: gamma 1.09, 1.17, 1.14, 1.01 at 3.0, 3.1, 3.2, 3.3 A). Passes
+of continuation over the bias (:func:`refine_plan`, :func:`refine_task`) redesign every bias whose
+neighbour (either side) reached a gamma more than 2 % lower, starting from the neighbour's set as
+read when the pass was planned, and keep the better of the two designs; a pass repeats (at most
+``--refine-passes``) while it finds new pairs, so an improvement travels along the bias both ways.
 """
 from __future__ import annotations
 
@@ -81,7 +82,11 @@ def certified_gamma(record: dict) -> float:
     return max(float(record["gamma"]), float(record["gamma_exact"]))
 
 
-def refine_plan(biases: list[float], records: dict, *, gain: float = 0.99) -> list[tuple[float, float]]:
+#: a design more than 2 % worse than a neighbour's is redesigned from the neighbour's set (issue 16)
+REFINE_GAIN = 0.98
+
+
+def refine_plan(biases: list[float], records: dict, *, gain: float = REFINE_GAIN) -> list[tuple[float, float]]:
     """``(bias, neighbour)`` pairs: the neighbour in ``biases`` with the lower gamma, if below ``gain`` x its own."""
     plan = []
     for k, b in enumerate(biases):
@@ -95,8 +100,13 @@ def refine_plan(biases: list[float], records: dict, *, gain: float = 0.99) -> li
     return plan
 
 
-def refine_task(rig_path: str, bias_a: float, out_dir: str, neighbour_a: float, max_minutes: float | None) -> dict:
-    """Redesign at ``bias_a`` from the neighbour's set (no random starts); keep whichever design is better."""
+def refine_task(rig_path: str, bias_a: float, out_dir: str, neighbour_a: float, max_minutes: float | None,
+                start_name: str | None = None, start_text: str | None = None) -> dict:
+    """Redesign at ``bias_a`` from the neighbour's set (no random starts); keep whichever design is better.
+
+    ``start_text``: the neighbour's parameter file as read when the pass was planned (so concurrent
+    tasks of one pass do not see each other's results and a pass is deterministic).
+    """
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     from firmware_model.params import load_params
     from twin.design.procedure import design
@@ -105,7 +115,12 @@ def refine_task(rig_path: str, bias_a: float, out_dir: str, neighbour_a: float, 
     rig = load_rig(rig_path)
     name = bias_tag(bias_a)
     old = json.loads(Path(out_dir, f"{name}.design.json").read_text())
-    start = load_params(Path(out_dir, f"{bias_tag(neighbour_a)}.toml"))
+    if start_text is not None:
+        sp = Path(out_dir, f"{name}.refine_start.toml")
+        sp.write_text(start_text)
+        start = load_params(sp)
+    else:
+        start = load_params(Path(out_dir, f"{bias_tag(neighbour_a)}.toml"))
     with open(Path(out_dir, f"{name}.refine.log"), "w") as fh:
         r = design(rig, bias_a, name=name, starts=0, start_params=start,
                    time_budget_s=None if max_minutes is None else 60.0 * max_minutes, log=_to_file(fh))
