@@ -33,6 +33,10 @@ PLAIN = str(ROOT / "scenarios" / "rigs" / "examples" / "plain_rotor.toml")
      "parameters", "not a design file"),
     (["design", RIG, "--bias-a", "4.3", "--resume", str(ROOT / "docs" / "design" / "opt_ib_4p3.design.json"),
       "--single-speed-rpm", "22500"], "--resume", "cannot be combined"),
+    (["design", RIG, "--bias-a", "4.3", "--g-speeds-rpm", "0,50000"], "--g-speeds-rpm", "outside the allowed range"),
+    (["design", RIG, "--bias-a", "4.3", "--s-speeds-rpm", "0,fast"], "--s-speeds-rpm", "not a number"),
+    (["design", "explain", RIG, "--bias-a", "4.3", "--only", "zeta_9"], "--only", "is not a parameter"),
+    (["design", "explain", RIG, "nothere.toml", "--bias-a", "4.3"], "PARAMS", "not found"),
 ])
 def test_bad_input_is_one_line_and_leaves_nothing(tmp_path, capsys, argv, key, words):
     out = tmp_path / "out"
