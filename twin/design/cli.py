@@ -22,7 +22,7 @@ USAGE = """twin design RIG --bias-a A --out DIR [--name N] [--starts 4] [--seed 
        twin design sweep RIG --bias-a FROM:TO:STEP|A,B,.. --out DIR [--scheduler ADDRESS] [--workers N] [--starts 4] [--seed 1]
                   [--max-minutes M] [--collect] [--no-refine] [--refine-passes 3]
        twin design explain RIG [PARAMS] --bias-a A --out DIR [--g-speeds-rpm R,..] [--s-speeds-rpm R,..] [--only N,..]
-                  [--target 0.99] [--max-outer 12] [--overwrite]
+                  [--target 0.99] [--max-outer N] [--overwrite]
        twin design bench [RIG] [--starts 4] [--methods sqp,lse] [--biases 4.3,3.0,2.4] [--no-dense] [--json OUT]"""
 
 
@@ -368,7 +368,9 @@ def _cmd_explain(argv: list[str]) -> int:
     p.add_argument("--s-speeds-rpm", help="design speeds of W_S S (default: the design's, else 0,31000)")
     p.add_argument("--only", help="comma list of parameter names (default: all; see twin/design/explain.py)")
     p.add_argument("--target", type=checks.positive_float, default=0.99, help="gamma to reach (default 0.99)")
-    p.add_argument("--max-outer", type=checks.positive_int, default=12, help="epigraph runs per re-optimisation")
+    p.add_argument("--max-outer", type=checks.positive_int,
+                   help="re-optimise by at most this many epigraph runs (quicker, less converged; default: the "
+                   "design's full minimisation)")
     p.add_argument("--overwrite", action="store_true")
     a = p.parse_args(argv)
     from firmware_model.params import PARAMS_DIR, load_params

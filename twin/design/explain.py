@@ -160,11 +160,20 @@ def _problem(rig, spec, bias, sets, st, theta, tick):
     return pm, Problem(pm, sets["G"], sets["S"], st, theta=theta, firmware_dt_s=tick)
 
 
-def optimum(pr: Problem, x0: np.ndarray, *, max_outer: int = 12):
-    """Warm re-optimisation of Eq. 22 by the epigraph method; ``(x, gamma)`` (gamma on the grid)."""
+def optimum(pr: Problem, x0: np.ndarray, *, max_outer: int | None = None):
+    """Warm re-optimisation of Eq. 22; ``(x, gamma)`` (gamma on the grid).
+
+    By default the design's own minimisation (:func:`twin.design.optimize.minimise`: smooth stages,
+    then the epigraph method to convergence), so a sensitivity is the difference of two designs'
+    optima; ``max_outer``: the epigraph method alone, at most that many runs (quicker, measured less
+    converged: at 4.3 A, G_zw at 0 rpm, 6 runs gave d gamma/d ln n_q = 0.059 where two designs gave 0.026).
+    """
     if not pr.stable(S.to_theta(x0)):
         return x0, np.inf
-    x, _ = O.sqp_pass(pr, x0, max_outer=max_outer)
+    if max_outer is None:
+        x = O.minimise(pr, x0)
+    else:
+        x, _ = O.sqp_pass(pr, x0, max_outer=max_outer)
     return x, pr.value(S.to_theta(x))
 
 
@@ -195,7 +204,7 @@ def binding(pr: Problem, theta, *, rtol: float = BINDING_RTOL, top: int = 3) -> 
 
 
 def explain(rig, bias_a: float, theta0: np.ndarray, st: S.Structure, sets: dict, *, tick_s: float | None,
-            names=None, target: float = 0.99, max_outer: int = 12, log=print) -> dict:
+            names=None, target: float = 0.99, max_outer: int | None = None, log=print) -> dict:
     """``tick_s``: the firmware's Tustin loops join Eq. 22 at this tick (None: continuous loops only)."""
     """Nominal optimum, binding points, and the sensitivity of gamma to every perturbation (see the module)."""
     spec = DesignSpec()
