@@ -21,6 +21,7 @@ _REGISTRARS = (
     "twin.design.cli",
     "twin.batch.cli",
     "twin.measure.cli",
+    "twin.thermal.cli",
 )
 
 

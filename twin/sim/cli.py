@@ -81,6 +81,10 @@ def format_summary(s: dict) -> str:
     lines.append("  critical speeds from the 1x response (rpm): "
                  + (", ".join(f"{c:.0f}" for c in s["critical_speeds_rpm"]) or "none"))
     lines.append(f"  within all limits: {'yes' if s['within_limits'] else 'NO'}")
+    rl = s.get("amb_rotor_loss_w")
+    if rl:
+        lines.append(f"  AMB rotor loss from the run's pole fluxes (mean): upper {rl['run_mean_upper']:.2f} W, "
+                     f"lower {rl['run_mean_lower']:.2f} W")
     if s.get("aborted_at_s") is not None:
         lines.append(f"  RUN STOPPED at {s['aborted_at_s']:.4f} s: deflection beyond every clearance (see stderr)")
     return "\n".join(lines)
@@ -88,7 +92,7 @@ def format_summary(s: dict) -> str:
 
 #: log size per simulated second (bytes), measured with twin bench (README "The simulator"); "overview"
 #: keeps only the 1 kHz view streams, taken as 1/40 of the full log
-LOG_BYTES_PER_S = {"full": 5.7e6, "overview": 5.7e6 / 40, "off": 0.0}
+LOG_BYTES_PER_S = {"full": 6.0e6, "overview": 6.0e6 / 40, "off": 0.0}
 #: summary JSON and envelope PNG (bytes, generous)
 OTHER_OUTPUT_BYTES = 2e6
 
@@ -162,12 +166,13 @@ def _cmd_run(args) -> int:
     log_mb = f", log about {rate * scn.duration_s / 1e6:.3g} MB" if rate else ""
     print(f"compiling {scn.name} ({checks.num(scn.duration_s)} s, rig {rig.name}{log_mb}) ...", file=sys.stderr)
     if scn.log == "off":
-        res = simulate(scn, rig=rig, progress=not args.quiet, float_controller=args.float_controller)
+        res = simulate(scn, rig=rig, progress=not args.quiet, float_controller=args.float_controller,
+                       rotor_losses=not args.no_rotor_losses)
     else:
         writer = open_log(paths["mcap"], scn, rig, overwrite=args.overwrite)
         try:
             res = simulate(scn, rig=rig, log_writer=BlockLogger(writer), progress=not args.quiet,
-                           float_controller=args.float_controller)
+                           float_controller=args.float_controller, rotor_losses=not args.no_rotor_losses)
         except BaseException as exc:
             writer.close(complete=False, reason=f"{type(exc).__name__}: {exc}")
             print(f"run interrupted; {paths['mcap']} is kept, marked incomplete", file=sys.stderr)
@@ -269,6 +274,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--force", action="store_true",
                    help="run even if a controller set cannot levitate the rotor on the linear model")
     p.add_argument("--quiet", action="store_true", help="no progress line")
+    p.add_argument("--no-rotor-losses", action="store_true",
+                   help="skip the AMB rotor-loss meter (twin.thermal.rotorloss); with --log off it makes the "
+                        "kernel write per-tick rows, about 40 %% slower at 30,000 rpm")
     p.add_argument("--float-controller", action="store_true",
                    help="run the float64 reference controller instead of the bit-exact fixed-point firmware")
     p.set_defaults(func=_cmd_run)
