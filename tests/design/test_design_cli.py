@@ -33,6 +33,10 @@ PLAIN = str(ROOT / "scenarios" / "rigs" / "examples" / "plain_rotor.toml")
      "parameters", "not a design file"),
     (["design", RIG, "--bias-a", "4.3", "--resume", str(ROOT / "docs" / "design" / "opt_ib_4p3.design.json"),
       "--single-speed-rpm", "22500"], "--resume", "cannot be combined"),
+    (["design", RIG, "--bias-a", "4.3", "--g-speeds-rpm", "0,50000"], "--g-speeds-rpm", "outside the allowed range"),
+    (["design", RIG, "--bias-a", "4.3", "--s-speeds-rpm", "0,fast"], "--s-speeds-rpm", "not a number"),
+    (["design", "explain", RIG, "--bias-a", "4.3", "--only", "zeta_9"], "--only", "is not a parameter"),
+    (["design", "explain", RIG, "nothere.toml", "--bias-a", "4.3"], "PARAMS", "not found"),
 ])
 def test_bad_input_is_one_line_and_leaves_nothing(tmp_path, capsys, argv, key, words):
     out = tmp_path / "out"
@@ -86,3 +90,9 @@ def test_refine_plan_picks_the_better_neighbour_by_at_least_one_percent():
     rec[2.9]["gamma_exact"] = None                       # a design without an exact norm counts as infinite
     assert certified_gamma(rec[2.9]) == np.inf and certified_gamma(rec[3.0]) == 1.09
     assert refine_plan(sorted(g), rec) == [(2.9, 3.0), (3.1, 3.0), (3.2, 3.3)]
+
+
+def test_cli_methods_match_the_optimiser():
+    from twin.design import cli as design_cli
+    from twin.design import optimize as O
+    assert design_cli.METHODS == O.METHODS and design_cli.DEFAULT_METHOD == O.DEFAULT_METHOD

@@ -6,17 +6,24 @@ import json
 import sys
 import time
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 
 from twin import checks
 from twin.errors import InputError
 
+#: the optimisers of Eq. 22 (as :data:`twin.design.optimize.METHODS`; kept here so ``twin --help`` stays light)
+METHODS, DEFAULT_METHOD = ("sqp", "lse"), "sqp"
+
 USAGE = """twin design RIG --bias-a A --out DIR [--name N] [--starts 4] [--seed 1] [--start PARAMS] [--single-speed-rpm R]
-                  [--resume DESIGN_JSON] [--max-minutes M] [--overwrite]
+                  [--resume DESIGN_JSON] [--max-minutes M] [--overwrite] [--g-speeds-rpm R,..] [--s-speeds-rpm R,..]
+                  [--max-rounds 12] [--method sqp|lse] [--s-objective full|diagonal] [--s-full-bound 1.6]
        twin design sweep RIG --bias-a FROM:TO:STEP|A,B,.. --out DIR [--scheduler ADDRESS] [--workers N] [--starts 4] [--seed 1]
-                  [--max-minutes M] [--collect] [--refine]
-       twin design bench [RIG]"""
+                  [--max-minutes M] [--collect] [--no-refine] [--refine-passes 3]
+       twin design explain RIG [PARAMS] --bias-a A --out DIR [--g-speeds-rpm R,..] [--s-speeds-rpm R,..] [--only N,..]
+                  [--target 0.99] [--max-outer N] [--overwrite]
+       twin design bench [RIG] [--starts 4] [--methods sqp,lse] [--biases 4.3,3.0,2.4] [--no-dense] [--json OUT]"""
 
 
 def _bias(text: str, option: str = "--bias-a") -> float:
@@ -85,6 +92,14 @@ def _cmd_design(argv: list[str]) -> int:
     p.add_argument("--max-minutes", type=checks.positive_float, help="start no new round after this wall time")
     p.add_argument("--resume", metavar="DESIGN_JSON",
                    help="continue an earlier design (its N.design.json): its parameters and design speeds")
+    p.add_argument("--g-speeds-rpm", metavar="R,R,..", help="design speeds of G_zw to begin with, as given "
+                   "(default 0 and the overshoot speed 31,000)")
+    p.add_argument("--s-speeds-rpm", metavar="R,R,..", help="design speeds of W_S S to begin with, as given")
+    p.add_argument("--max-rounds", type=checks.positive_int, default=12,
+                   help="rounds of the speed-set iteration (1: the given sets only; default 12)")
+    p.add_argument("--method", choices=METHODS, default=DEFAULT_METHOD,
+                   help=f"optimiser of Eq. 22 (default {DEFAULT_METHOD}; see the README)")
+    _s_objective_options(p)
     a = p.parse_args(argv)
     from firmware_model.params import load_params
     from twin.design.procedure import design
@@ -100,6 +115,13 @@ def _cmd_design(argv: list[str]) -> int:
         if a.start or a.single_speed_rpm is not None:
             raise InputError("command line", "--resume", "cannot be combined with --start or --single-speed-rpm")
         start, speeds = _resumed(a.resume, bias)
+    given = {k: speed_list(v, f"--{k.lower()}-speeds-rpm") for k, v in (("G", a.g_speeds_rpm), ("S", a.s_speeds_rpm))
+             if v is not None}
+    if given:
+        if a.resume or a.single_speed_rpm is not None:
+            raise InputError("command line", "--g-speeds-rpm" if "G" in given else "--s-speeds-rpm",
+                             "cannot be combined with --resume or --single-speed-rpm")
+        speeds = given
     starts = a.starts if a.starts is not None else (0 if a.resume else 4)
     name = checks.check_file_stem(a.name or bias_tag(bias), "command line", "--name")
     out = checks.check_output_dir(a.out, "--out")
@@ -108,6 +130,8 @@ def _cmd_design(argv: list[str]) -> int:
     out.mkdir(parents=True, exist_ok=True)
     r = design(rig, bias, name=name, starts=starts, seed=a.seed, start_params=start,
                single_speed_rpm=a.single_speed_rpm, log=_progress(), design_speeds=speeds,
+               max_rounds=a.max_rounds, method=a.method, exact_speeds=bool(given),
+               s_objective=a.s_objective, s_bound=a.s_full_bound,
                time_budget_s=None if a.max_minutes is None else 60 * a.max_minutes)
     paths = write_design(r, out, rig_source=a.rig, extra={"resumed_from": a.resume} if a.resume else None)
     print(f"{name}: I_B {bias:g} A, gamma {r.gamma:.4f} (grid) / {r.gamma_exact:.4f} (exact), Gamma "
@@ -115,6 +139,35 @@ def _cmd_design(argv: list[str]) -> int:
           f"{r.evaluations} evaluations, {r.wall_time_s:.0f} s")
     print("wrote " + ", ".join(str(v) for v in paths.values()))
     return 0
+
+
+def _s_objective_options(p):
+    p.add_argument("--s-objective", choices=("full", "diagonal"), default="full",
+                   help="W_S S in Eq. 22: the full matrix (the paper's, default) or its diagonal W_S S_ii "
+                   "with the full ||W_S S|| bounded by --s-full-bound")
+    p.add_argument("--s-full-bound", type=checks.positive_float, default=1.6,
+                   help="with --s-objective diagonal: ||W_S S|| <= this whenever gamma <= 1 (default 1.6, the "
+                   "largest value of the paper's designs)")
+
+
+def speed_list(text: str, option: str) -> list[float]:
+    """``"0,9700,21500,31000"`` -> speeds in rpm (each in 0 .. 40,000 rpm, at least one)."""
+    vals = []
+    for part in text.split(","):
+        part = part.strip().replace("_", "")
+        if not part:
+            continue
+        try:
+            v = float(part)
+        except ValueError:
+            raise InputError("command line", option, f"{part!r} is not a number; expected speeds in rpm, "
+                             "e.g. 0,9700,21500,31000") from None
+        if not 0.0 <= v <= 40_000.0:
+            raise InputError("command line", option, f"{v:g} rpm is outside the allowed range 0 .. 40,000 rpm")
+        vals.append(v)
+    if not vals:
+        raise InputError("command line", option, "empty list; expected speeds in rpm, e.g. 0,31000")
+    return sorted(set(vals))
 
 
 def _resumed(path: str, bias: float):
@@ -152,7 +205,11 @@ def _cmd_sweep(argv: list[str]) -> int:
     p.add_argument("--collect", action="store_true",
                    help="design nothing new: take the designs already in DIR (whatever their inputs)")
     p.add_argument("--refine", action="store_true",
-                   help="then redesign every bias whose neighbour is >= 1 %% better, from the neighbour's set")
+                   help="(the default) then redesign every bias whose neighbour is > 2 %% better, from the "
+                   "neighbour's set, pass after pass")
+    p.add_argument("--no-refine", action="store_true", help="no continuation passes over the bias")
+    p.add_argument("--refine-passes", type=checks.positive_int, default=3,
+                   help="continuation passes at most (default 3)")
     a = p.parse_args(argv)
     from twin.batch import cluster
     from twin.design import sweep as SW
@@ -190,12 +247,19 @@ def _cmd_sweep(argv: list[str]) -> int:
             client, local = cluster.client_for(a.scheduler, a.workers)
             for r in cluster.run_tasks(client, todo, progress=prog):
                 done[r["bias_current_a"]] = r
-        plan = SW.refine_plan(biases, done) if a.refine else []
-        if plan:
-            print(f"refining {len(plan)} designs from a better neighbour", file=sys.stderr)
+        tried = set()
+        for npass in range(0 if a.no_refine else a.refine_passes):
+            # a pair is tried once; the neighbour's set is read now, so a pass does not depend on task order
+            plan = [(b, nb) for b, nb in SW.refine_plan(biases, done) if (b, nb, SW.certified_gamma(done[nb])) not in tried]
+            if not plan:
+                break
+            tried |= {(b, nb, SW.certified_gamma(done[nb])) for b, nb in plan}
+            print(f"pass {npass + 1}: refining {len(plan)} designs from a better neighbour", file=sys.stderr)
             client, local = (client, local) if client else cluster.client_for(a.scheduler, a.workers)
             tasks = [(SW.bias_tag(b), SW.refine_task, (str(Path(a.rig).resolve()), b, str(out.resolve()), nb,
-                                                         a.max_minutes)) for b, nb in plan]
+                                                         a.max_minutes, SW.bias_tag(nb) + ".toml",
+                                                         (out / f"{SW.bias_tag(nb)}.toml").read_text()))
+                     for b, nb in plan]
             for r in cluster.run_tasks(client, tasks, progress=prog):
                 done[r["bias_current_a"]] = r
     finally:
@@ -220,12 +284,29 @@ def _cmd_sweep(argv: list[str]) -> int:
     return 0
 
 
+#: the issue's dense speed sets at 4.3 A (a flat Gamma with the full S objective)
+DENSE_G_RPM = (0, 9700, 12500, 15500, 18000, 21000, 21750, 22250, 22750, 23250, 31000)
+DENSE_S_RPM = (0, 5500, 9700, 31000)
+
+
 def _cmd_bench(argv: list[str]) -> int:
     p = argparse.ArgumentParser(prog="twin design bench", usage=USAGE)
-    p.add_argument("rig", nargs="?", default=str(Path(__file__).resolve().parents[1] / "scenarios" / "rigs" /
+    p.add_argument("rig", nargs="?", default=str(Path(__file__).resolve().parents[2] / "scenarios" / "rigs" /
                                                   "reference.toml"))
     p.add_argument("--starts", type=checks.nonnegative_int, default=4)
+    p.add_argument("--methods", default=",".join(METHODS), help="comma list of optimisers to compare")
+    p.add_argument("--biases", default="4.3,3.0,2.4", help="bias currents (A) of the {0, 31,000} designs")
+    p.add_argument("--no-dense", action="store_true", help="skip the 4.3 A design at the issue's dense sets")
+    p.add_argument("--json", help="also write the table as JSON here")
     a = p.parse_args(argv)
+    methods = [m.strip() for m in a.methods.split(",") if m.strip()]
+    for m in methods:
+        if m not in METHODS:
+            raise InputError("command line", "--methods", f"{m!r}: one of {', '.join(METHODS)}")
+    biases = bias_range(a.biases)
+    if a.json:
+        checks.check_output_file(a.json, "--json", overwrite=True)
+    import os
     from firmware_model.params import PARAMS_DIR, load_params
     from twin.design import structure as S
     from twin.design.objective import Problem
@@ -237,28 +318,122 @@ def _cmd_bench(argv: list[str]) -> int:
     pr = Problem(pm, [0, 9700, 21500, 31000], [0, 5500, 9700, 31000], st, theta=theta)
     x = S.to_x(theta)
     npts = sum(len(s.freqs_hz) for s in pr.systems)
+    print(f"machine load (1/5/15 min): {' '.join(f'{v:.2f}' for v in os.getloadavg())}, {os.cpu_count()} cores",
+          flush=True)
     for c in (20.0, 500.0):
-        p = c / pr.value(theta)
-        pr.smooth(x, p)
+        pv = c / pr.value(theta)
+        pr.smooth(x, pv)
         t0 = time.perf_counter()
         n = 20
         for _ in range(n):
-            pr.smooth(x, p)
+            pr.smooth(x, pv)
         dt = (time.perf_counter() - t0) / n
         print(f"objective with gradient, paper's 8 systems ({npts} frequency points), sharpness {c:.0f}/gamma: "
               f"{1 / dt:.1f} evaluations/s ({dt * 1e3:.0f} ms each)", flush=True)
+    cases = [(b, "0, 31,000 / 0, 31,000", [0.0, 31_000.0], [0.0, 31_000.0]) for b in biases]
+    if not a.no_dense:
+        cases.insert(1 if biases and biases[0] == 4.3 else 0, (4.3, "dense (issue 16)", list(DENSE_G_RPM),
+                                                               list(DENSE_S_RPM)))
+    rows = []
+    print("| I_B | speed sets G / S (rpm) | method | gamma grid | gamma exact | evaluations | wall time | CPU time "
+          "| load |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- |", flush=True)
+    for bias, label, G, Sset in cases:
+        for m in methods:
+            t0, c0 = time.perf_counter(), time.process_time()
+            r = design(rig, bias, name="bench", starts=a.starts, seed=1, max_rounds=1, method=m,
+                       design_speeds={"G": G, "S": Sset}, exact_speeds=True, log=lambda *msg: None)
+            t, cpu = time.perf_counter() - t0, time.process_time() - c0
+            load = os.getloadavg()[0]
+            rows.append({"bias_current_a": bias, "speed_sets": label, "method": m, "gamma": r.gamma,
+                         "gamma_exact": r.gamma_exact, "evaluations": r.evaluations, "wall_time_s": t, "cpu_time_s": cpu,
+                         "load_1min": load, "starts": [s["gamma"] for s in r.starts]})
+            print(f"| {bias:g} A | {label} | {m} | {r.gamma:.4f} | {r.gamma_exact:.4f} | {r.evaluations} | "
+                  f"{t:.0f} s | {cpu:.0f} s | {load:.1f} |", flush=True)
+    if a.json:
+        Path(a.json).write_text(json.dumps(rows, indent=1))
+    print("targets (issue 16, 4.3 A, default starts): exact <= 1.005 at {0, 31,000} / {0, 31,000}, "
+          "<= 1.13 at the dense sets, each within 120 s on one core")
+    return 0
+
+
+def _cmd_explain(argv: list[str]) -> int:
+    p = argparse.ArgumentParser(prog="twin design explain", usage=USAGE)
+    p.add_argument("rig")
+    p.add_argument("params", nargs="?", help="a parameter set (.toml) or a design (.design.json) to start from "
+                   "(default: firmware_model/params/opt_ib_<bias>.toml)")
+    p.add_argument("--bias-a", required=True)
+    p.add_argument("--out", required=True, help="directory for N.explain.json and N.tornado.png")
+    p.add_argument("--g-speeds-rpm", help="design speeds of G_zw (default: the design's, else 0,31000)")
+    p.add_argument("--s-speeds-rpm", help="design speeds of W_S S (default: the design's, else 0,31000)")
+    p.add_argument("--only", help="comma list of parameter names (default: all; see twin/design/explain.py)")
+    p.add_argument("--target", type=checks.positive_float, default=0.99, help="gamma to reach (default 0.99)")
+    p.add_argument("--max-outer", type=checks.positive_int,
+                   help="re-optimise by at most this many epigraph runs (quicker, less converged; default: the "
+                   "design's full minimisation)")
+    p.add_argument("--overwrite", action="store_true")
+    a = p.parse_args(argv)
+    from firmware_model.params import PARAMS_DIR, load_params
+    from twin.design import explain as E
+    from twin.design import structure as S
+    from twin.design.procedure import firmware_tick_s
+    from twin.design.sweep import bias_tag
+    bias = _bias(a.bias_a)
+    rig = _design_rig(a.rig)
+    known = {q.name for q in E.PERTURBATIONS}
+    only = [v.strip() for v in a.only.split(",") if v.strip()] if a.only else None
+    for v in only or []:
+        if v not in known:
+            raise InputError("command line", "--only", f"{v!r} is not a parameter; one of {', '.join(sorted(known))}")
+    path = a.params or str(PARAMS_DIR / f"{bias_tag(bias)}.toml")
+    sets = {"G": [0.0, 31_000.0], "S": [0.0, 31_000.0]}
+    if path.endswith(".json"):
+        ps, sets = _resumed(path, bias)
+    else:
+        if not Path(path).exists():
+            raise InputError("command line", "PARAMS", f"{path}: not found (give a parameter set or a design JSON)")
+        ps = load_params(path)
+    for k, v in (("G", a.g_speeds_rpm), ("S", a.s_speeds_rpm)):
+        if v is not None:
+            sets[k] = speed_list(v, f"--{k.lower()}-speeds-rpm")
+    name = bias_tag(bias)
+    out = checks.check_output_dir(a.out, "--out")
+    checks.check_new_outputs([out / f"{name}.explain.json", out / f"{name}.tornado.png"], "--out",
+                             overwrite=a.overwrite)
+    out.mkdir(parents=True, exist_ok=True)
+    theta, st = S.from_params(ps)
+    st = S.Structure(bias, st.current_lowpass)
+    tick = firmware_tick_s(SimpleNamespace(rig=rig))
     t0 = time.perf_counter()
-    r = design(rig, 4.3, name="bench", starts=a.starts, seed=1, log=lambda *m: None)
-    t = time.perf_counter() - t0
-    print(f"one 4.3 A multi-speed design, PID + {a.starts} random starts: {t:.0f} s "
-          f"(target 120 s), {r.evaluations} evaluations, gamma {r.gamma_exact:.4f}, {len(r.rounds)} rounds")
-    print(f"the 1.5-6.5 A sweep (51 designs) on 2 workers at this pace: about {51 * t / 2 / 60:.0f} min "
-          "(target 30 min; low biases take longer, see the README for a measured sweep)")
+    res = E.explain(rig, bias, theta, st, sets, tick_s=tick, names=only, target=a.target, max_outer=a.max_outer,
+                    log=_progress())
+    res["wall_time_s"] = time.perf_counter() - t0
+    res["start"] = path
+    (out / f"{name}.explain.json").write_text(json.dumps(res, indent=1, default=float))
+    E.plot_tornado(res, out / f"{name}.tornado.png")
+    print(f"{name}: gamma {res['gamma']:.4f} at I_B {bias:g} A; binding:")
+    for b in res["binding"][:8]:
+        print(f"  {b['system']} at {b['speed_rpm']:,.0f} rpm ({b['loop']}), {b['frequency_hz']:.1f} Hz: "
+              f"sigma {b['sigma']:.4f}; out {', '.join(n for n, _ in b['outputs'])}; in "
+              f"{', '.join(n for n, _ in b['inputs'])}")
+    print("| parameter | plausible range | d gamma / d ln p (re-optimised) | fixed controller | gamma at range ends "
+          "| factor for the target | in range |")
+    print("| --- | --- | --- | --- | --- | --- | --- |")
+    for r in sorted(res["sensitivities"], key=lambda r: -abs(r["d_gamma_d_ln_p"])):
+        lo, hi = r["plausible"]
+        e0, e1 = r["gamma_at_plausible_ends"]
+        print(f"| {r['label']} | x{lo:.2g} .. x{hi:.2g} | {r['d_gamma_d_ln_p']:+.4f} | {r['d_gamma_d_ln_p_fixed']:+.4f} "
+              f"| {e0:.4f} / {e1:.4f} | x{r['factor_for_target']:.3g} | {'yes' if r['target_in_plausible_range'] else 'no'} |")
+    print(f"all parameters at their favourable ends (first order): gamma {res['gamma_all_favourable_first_order']:.4f} "
+          f"(target {a.target})")
+    print(f"wrote {out / (name + '.explain.json')}, {out / (name + '.tornado.png')} ({res['wall_time_s']:.0f} s)")
     return 0
 
 
 def _cmd_design_dispatch(args) -> int:
     argv = list(args.words)
+    if argv and argv[0] == "explain":
+        return _cmd_explain(argv[1:])
     if argv and argv[0] == "sweep":
         return _cmd_sweep(argv[1:])
     if argv and argv[0] == "bench":
