@@ -89,7 +89,10 @@ def test_commands_live_in_their_packages():
     registrars = {name for name, p in _modules().items()
                   if "def register(" in p.read_text() and name != "twin.cli"}
     assert all(n.endswith(".cli") for n in registrars), registrars
-    assert registrars == listed
+    # a subpackage's commands may hang under its parent's (firmware_model.rtl.cli under `twin firmware`)
+    graph = import_graph()
+    nested = {m for n in listed for m in graph[n] if m.endswith(".cli") and m.startswith(n.removesuffix("cli"))}
+    assert registrars == listed | nested
     assert not list((ROOT / "twin").glob("*_cli.py"))
 
 
