@@ -138,9 +138,12 @@ def test_missing_simulator_or_compiler_is_one_line(tmp_path, capsys, monkeypatch
 
 
 @pytest.mark.slow
-def test_synthesis_maps_dsp_and_infers_no_latch(tmp_path, capsys):
+def test_synthesis_maps_dsp_and_infers_no_latch(tmp_path, capsys, yosys_warmed):
     """One Yosys run (synth_xilinx -family xcup up to DSP mapping, about 20-30 s once the WebAssembly
-    tool is compiled; its first use on a machine compiles it, 1-2 min)."""
+    tool is compiled; its first use on a machine compiles it, 1-2 min, started at the session's
+    beginning by ``tests/conftest.py``)."""
+    if yosys_warmed is not None:
+        yosys_warmed.wait()
     out = tmp_path / "syn"
     assert main(["firmware", "synth", "--out", str(out), "--quick"]) == 0
     rep = json.loads((out / "report.json").read_text())
