@@ -1,11 +1,9 @@
-"""Suite-wide fixtures: the one-time builds of the RTL tools (WebAssembly Yosys, Verilated model), started
-on the second core at the beginning of the session so that they overlap with the single-process suite."""
+"""Suite-wide fixtures: the one-time compile of the WebAssembly Yosys, started on the second core."""
 from __future__ import annotations
 
 import shutil
 import subprocess
 import sys
-import threading
 from pathlib import Path
 
 import pytest
@@ -28,24 +26,3 @@ def yosys_warmed():
     if proc is not None and proc.poll() is None:
         proc.kill()
         proc.wait()
-
-
-@pytest.fixture(scope="session", autouse=True)
-def rtl_build_started():
-    """Build the Verilated model's shared library in a background thread (30-50 s once per machine).
-
-    ``firmware_model.rtl.sim.build`` runs Verilator and g++ as subprocesses and renames its build
-    folder into the cache atomically, so the thread holds no lock the suite needs; ``test_rtl``'s
-    fixture joins the thread before it builds (then finds the library) or, if the tools are
-    missing, reports that itself.
-    """
-    def run():
-        try:
-            from firmware_model.rtl import sim
-            sim.build()
-        except Exception:  # a missing tool: the RTL tests say so themselves
-            pass
-
-    t = threading.Thread(target=run, name="rtl-build", daemon=True)
-    t.start()
-    yield t

@@ -26,9 +26,8 @@ LO = str(PARAMS_DIR / "pid_runup_low_speed.toml")
 
 
 @pytest.fixture(scope="module")
-def rtl_lib(rtl_build_started):
-    """The Verilated model's shared library (built once, about 30-50 s, started by ``tests/conftest.py``)."""
-    rtl_build_started.join()
+def rtl_lib():
+    """The Verilated model's shared library (built once, about 30-50 s)."""
     return sim.build()
 
 
