@@ -129,3 +129,40 @@ def test_spinning_disk_splits_forward_up_backward_down():
     for b, w in zip(f, wh):
         if b[-1] > b[0] * 1.05:
             assert w[-1] > 0, "a rising branch must be forward whirl"
+
+
+def test_modal_frequency_factors_move_one_mode_pair_and_keep_the_others(tmp_path):
+    """rotor.modal_frequency_factors: pair j at a_j times its frequency, every other pair and every shape unchanged.
+
+    Checked against an independent eigen-solve of the updated stiffness on the reference supports
+    (scipy's generalised symmetric solver), and the TOML field is range-checked.
+    """
+    import dataclasses
+    from pathlib import Path
+
+    import pytest
+
+    from twin.errors import InputError
+    from twin.inputs.rig import load_rig
+    from twin.rotor.structure import reference_support_stiffness, rotor_matrices, rotor_stiffness_update
+
+    src = Path(__file__).resolve().parents[1] / "scenarios" / "rigs" / "reference.toml"
+    rig = load_rig(src)
+    M, K, _ = rotor_matrices(rig.rotor)
+    assert rotor_stiffness_update(rig, M, K) is K          # no factors: the FE model as built
+    Kref = reference_support_stiffness(rig, M.shape[0])
+    f0, phi0 = sla.eigh(K + Kref, M)
+    upd = dataclasses.replace(rig, rotor=dataclasses.replace(rig.rotor, modal_frequency_factors=(1.0, 1.0, 1.1, 1.0, 0.9)))
+    K1 = rotor_stiffness_update(upd, M, K)
+    np.testing.assert_allclose(K1, K1.T, atol=1e-6 * np.abs(K1).max())
+    f1 = sla.eigh(K1 + Kref, M, eigvals_only=True)
+    w0, w1 = np.sqrt(np.clip(f0[:14], 0, None)), np.sqrt(np.clip(np.sort(f1)[:14], 0, None))
+    # pairs (x and y) in ascending order: pair 3 x1.1, pair 5 x0.9 (900 -> 810 Hz stays between pairs 4 and 6)
+    expect = np.repeat([1.0, 1.0, 1.1, 1.0, 0.9, 1.0, 1.0], 2)
+    np.testing.assert_allclose(w1, w0 * expect, rtol=1e-9)
+    text = src.read_text().replace("default_modal_damping_ratio = 0.003",
+                                   "default_modal_damping_ratio = 0.003\nmodal_frequency_factors = [1.0, 3.0]")
+    bad = tmp_path / "bad.toml"
+    bad.write_text(text)
+    with pytest.raises(InputError, match="modal_frequency_factors"):
+        load_rig(bad)

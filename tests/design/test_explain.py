@@ -36,14 +36,16 @@ def test_each_perturbation_scales_its_parameter_and_nothing_else(reference_rig, 
         walk("spec", s)
         return out
     a, b = flat(reference_rig, spec), flat(rig2, spec2)
-    changed = {k: b[k] / a[k] for k in a if a[k] != b[k]}
+    a.update({k: 1.0 for k in b if k not in a and ".modal_frequency_factors[" in k})   # () means factors 1
+    changed = {k: b[k] / a[k] for k in a if a[k] != b.get(k, 1.0)}
     assert changed, p.name
     if p.name == "amp_delay":
         assert list(changed) == ["rig.amplifier.compute_s"]
         assert rig2.amplifier.delay_s == pytest.approx(1.1 * reference_rig.amplifier.delay_s, rel=1e-12)
     else:
         np.testing.assert_allclose(list(changed.values()), 1.1, rtol=1e-12)
-    expect = {"zeta_1": 1, "zeta_2": 1, "zeta_3": 1, "zeta_4": 1, "amb_gap": 1, "pmsm_gap": 1, "lid_tilt": 1,
+    expect = {**{f"zeta_{j}": 1 for j in range(1, 7)}, **{f"freq_{j}": 1 for j in range(1, 7)}, "lid_damping": 2,
+              "amb_gap": 1, "pmsm_gap": 1, "lid_tilt": 1,
               "base_springs": 2, "sensor_delay": 1, "antialias": 1, "digital_lp": 1, "amp_delay": 1,
               "unbalance": 4, "noise_q": 1, "noise_i": 1}
     if p.name in expect:

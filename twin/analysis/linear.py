@@ -151,9 +151,9 @@ def mechanics(rig: RigSpec, *, with_stator: bool = False, amb_spring_n_per_m: fl
 
 def reduction_matrix(rig: RigSpec, n_phys: int, *, residual: bool = True) -> np.ndarray:
     """``T`` (n_phys, n_red): rotor reduction basis, stator DOFs kept as they are."""
-    from twin.rotor.structure import rotor_matrices
+    from twin.rotor.structure import rotor_matrices, rotor_stiffness_update
     Mr, Kr, _ = rotor_matrices(rig.rotor)
-    k_ref = Kr + reference_support_stiffness(rig, Mr.shape[0])
+    k_ref = rotor_stiffness_update(rig, Mr, Kr) + reference_support_stiffness(rig, Mr.shape[0])
     loc = rig.rotor.locations
     nodes = {loc[k] for k in ("amb_upper", "amb_lower", "pmsm_upper", "pmsm_lower",
                               "touchdown_upper", "touchdown_lower", "specimen") if k in loc}

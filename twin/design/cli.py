@@ -371,6 +371,11 @@ def _cmd_explain(argv: list[str]) -> int:
     p.add_argument("--max-outer", type=checks.positive_int,
                    help="re-optimise by at most this many epigraph runs (quicker, less converged; default: the "
                    "design's full minimisation)")
+    p.add_argument("--no-polish", action="store_true",
+                   help="take the given set as the optimum (default: re-minimise it warm first)")
+    p.add_argument("--reoptimise", action="store_true",
+                   help="also re-optimise every perturbed problem warm (one design per parameter; slow)")
+    _s_objective_options(p)
     p.add_argument("--overwrite", action="store_true")
     a = p.parse_args(argv)
     from firmware_model.params import PARAMS_DIR, load_params
@@ -406,24 +411,27 @@ def _cmd_explain(argv: list[str]) -> int:
     tick = firmware_tick_s(SimpleNamespace(rig=rig))
     t0 = time.perf_counter()
     res = E.explain(rig, bias, theta, st, sets, tick_s=tick, names=only, target=a.target, max_outer=a.max_outer,
-                    log=_progress())
+                    polish=not a.no_polish, reoptimise=a.reoptimise, s_objective=a.s_objective,
+                    s_bound=a.s_full_bound, log=_progress())
     res["wall_time_s"] = time.perf_counter() - t0
     res["start"] = path
     (out / f"{name}.explain.json").write_text(json.dumps(res, indent=1, default=float))
     E.plot_tornado(res, out / f"{name}.tornado.png")
-    print(f"{name}: gamma {res['gamma']:.4f} at I_B {bias:g} A; binding:")
-    for b in res["binding"][:8]:
-        print(f"  {b['system']} at {b['speed_rpm']:,.0f} rpm ({b['loop']}), {b['frequency_hz']:.1f} Hz: "
-              f"sigma {b['sigma']:.4f}; out {', '.join(n for n, _ in b['outputs'])}; in "
-              f"{', '.join(n for n, _ in b['inputs'])}")
-    print("| parameter | plausible range | d gamma / d ln p (re-optimised) | fixed controller | gamma at range ends "
-          "| factor for the target | in range |")
-    print("| --- | --- | --- | --- | --- | --- | --- |")
+    print(f"{name}: gamma {res['gamma']:.4f} at I_B {bias:g} A (KKT residual {res['kkt_residual']:.2g}); binding:")
+    for b in res["binding"][:10]:
+        print(f"  {b['system']} at {b['speed_rpm']:,.0f} rpm ({b['loop']}), {b['frequency_hz']:.2f} Hz: "
+              f"sigma {b['sigma']:.4f}, multiplier {b['multiplier']:.3f}; out "
+              f"{', '.join(f'{n} {w:.2f}' for n, w in b['outputs'])}; in {', '.join(f'{n} {w:.2f}' for n, w in b['inputs'])}")
+    reopt = a.reoptimise
+    print("| parameter | plausible range | d gamma / d ln p | fixed controller |" + (" re-optimised |" if reopt else "")
+          + " gamma at range ends | factor for the target | in range |")
+    print("| --- " * (7 + reopt) + "|")
     for r in sorted(res["sensitivities"], key=lambda r: -abs(r["d_gamma_d_ln_p"])):
         lo, hi = r["plausible"]
         e0, e1 = r["gamma_at_plausible_ends"]
-        print(f"| {r['label']} | x{lo:.2g} .. x{hi:.2g} | {r['d_gamma_d_ln_p']:+.4f} | {r['d_gamma_d_ln_p_fixed']:+.4f} "
-              f"| {e0:.4f} / {e1:.4f} | x{r['factor_for_target']:.3g} | {'yes' if r['target_in_plausible_range'] else 'no'} |")
+        ro = f" {r['d_gamma_d_ln_p_reoptimised']:+.4f} |" if reopt else ""
+        print(f"| {r['label']} | x{lo:.2g} .. x{hi:.2g} | {r['d_gamma_d_ln_p']:+.4f} | {r['d_gamma_d_ln_p_fixed']:+.4f} |{ro}"
+              f" {e0:.4f} / {e1:.4f} | x{r['factor_for_target']:.3g} | {'yes' if r['target_in_plausible_range'] else 'no'} |")
     print(f"all parameters at their favourable ends (first order): gamma {res['gamma_all_favourable_first_order']:.4f} "
           f"(target {a.target})")
     print(f"wrote {out / (name + '.explain.json')}, {out / (name + '.tornado.png')} ({res['wall_time_s']:.0f} s)")

@@ -6,14 +6,24 @@
    speed; continuous or the firmware's Tustin loop), frequency, and the signal paths of its
    singular vectors (``H v = sigma u``): the outputs ``z`` with the largest ``|u_i|^2`` and the
    inputs ``w`` with the largest ``|v_j|^2`` (names of :mod:`twin.design.plant`).
-2. **Sensitivities.** Each uncertain rig parameter of :data:`PERTURBATIONS` is multiplied by
-   ``1 + step``, the plant rebuilt, and Eq. 22 re-optimised warm from the nominal optimum with
-   the same speed sets; ``d gamma / d ln p ~ (gamma(p (1 + step)) - gamma) / ln(1 + step)``. A
-   re-optimised gamma is the honest quantity (the optimal controller adapts to the rig); the
-   change with the nominal controller kept (``fixed``) is reported beside it: an upper bound
-   of the re-optimised change (Danskin's theorem, 1967: the optimal value's derivative weights
-   the binding points' derivatives by their multipliers, the fixed controller's takes the
-   largest).
+2. **Sensitivities.** Each uncertain rig parameter ``p`` of :data:`PERTURBATIONS` is multiplied by
+   ``(1 + step)^{+-1}`` and the plant rebuilt. At a minimax optimum ``gamma* = max_k sigma_k(x*)``
+   the optimal value's derivative is the multiplier-weighted derivative of the binding peaks
+   (Danskin's theorem, 1967; the envelope theorem of the epigraph problem's Lagrangian, e.g.
+   Bonnans & Shapiro, *Perturbation Analysis of Optimization Problems*, 2000, Thm. 4.13)::
+
+       d gamma* / d ln p = sum_k lambda_k d sigma_k / d ln p,   lambda >= 0, sum lambda = 1,
+       sum_k lambda_k d sigma_k / dx = 0   (on the parameters not held by a bound)
+
+   ``lambda`` is found from the binding peaks' controller gradients by non-negative least squares
+   (:func:`multipliers`), ``d sigma_k / d ln p`` by a central difference of each binding peak with
+   the controller held (:func:`local_peak`, the peak re-found in frequency). The residual
+   ``|sum lambda_k grad sigma_k| / max |grad sigma_k|`` says how stationary the design is (0 at a
+   KKT point); this estimate does not depend on how tightly a warm re-optimisation converges.
+   ``reoptimise=True`` also re-optimises Eq. 22 warm from the nominal optimum for every
+   perturbation (the issue's definition; as accurate as the optimiser's convergence), and the
+   change with the nominal controller kept (``fixed``, the largest peak's change) is reported beside
+   both: an upper bound of the re-optimised change.
 3. **What would help.** From the sensitivities, linearly: the factor on each parameter that
    would bring gamma to the target (the paper's 0.99 at 4.3 A) and whether it lies in the
    parameter's plausible range (each with its source), and gamma with every parameter at the
@@ -28,12 +38,17 @@ import numpy as np
 
 from twin.design import optimize as O
 from twin.design import structure as S
-from twin.design.objective import Problem, top_singular_vectors
-from twin.design.plant import W_NAMES, Z_NAMES, PlantModel
+from scipy.optimize import nnls
+
+from twin.design.objective import F_MIN_HZ, S_FULL_BOUND, Batch, Problem, System, system_blocks, top_singular_vectors
+from twin.design.plant import W_NAMES, Z_NAMES, FrequencyBlocks, PlantModel
 from twin.design.weights import DesignSpec
 
 #: a local maximum within this relative distance of gamma is binding
 BINDING_RTOL = 5e-3
+#: a binding peak is re-found within this relative frequency window after a perturbation (a 5 % change
+#: of the moduli moves a bending mode by 2.5 %)
+PEAK_WINDOW = 0.08
 
 
 @dataclass(frozen=True)
@@ -56,6 +71,14 @@ def _damping(j):
         z = list(rig.rotor.modal_damping_ratios)
         z[j] *= f
         return _rotor(rig, modal_damping_ratios=tuple(z)), spec
+    return apply
+
+
+def _frequency(j):
+    def apply(rig, spec, f):
+        a = list(rig.rotor.modal_frequency_factors) + [1.0] * max(0, j + 1 - len(rig.rotor.modal_frequency_factors))
+        a[j] *= f
+        return _rotor(rig, modal_frequency_factors=tuple(a)), spec
     return apply
 
 
@@ -113,9 +136,19 @@ def _noise(field):
 _RIG = "scenarios/rigs/reference.toml"
 PERTURBATIONS = (
     *(Perturbation(f"zeta_{j + 1}", f"modal damping, mode pair {j + 1}", 0.2, (0.5, 2.0),
-                   f"{_RIG} [rotor] modal_damping_ratios[{j}], calibrated to the paper's PID run-up; the paper fits "
+                   f"{_RIG} [rotor] modal_damping_ratios[{j}], "
+                   + ("calibrated to the paper's PID run-up" if j < 4 else "[est]") + "; the paper fits "
                    "its modal damping to measurements (Section 2.4) and gives no values: a factor 2 either way [est]",
-                   _damping(j)) for j in range(4)),
+                   _damping(j)) for j in range(6)),
+    *(Perturbation(f"freq_{j + 1}", f"frequency of mode pair {j + 1} ({f0:g} Hz on 1e6 N/m supports)", 0.02, rng,
+                   f"{_RIG} [rotor]: beam model of the paper's Fig. 3 rotor [est]; a spectral stiffness update "
+                   f"(rotor.modal_frequency_factors[{j}]); {why}", _frequency(j))
+      for j, f0, rng, why in ((0, 16.6, (0.9, 1.1), "specimen on its jointed hub: +-10 % [est]"),
+                              (1, 57.5, (0.9, 1.1), "specimen on its jointed hub: +-10 % [est]"),
+                              (2, 125.3, (0.95, 1.05), "paper Fig. 7B: model and measured Campbell agree to a few %"),
+                              (3, 412.4, (0.95, 1.05), "paper Fig. 7B: the 4th frequency is overestimated by ~10 Hz"),
+                              (4, 900.3, (0.95, 1.05), "shaft bending: geometry [est], +-5 %"),
+                              (5, 1725.4, (0.95, 1.05), "shaft bending: geometry [est], +-5 %"))),
     Perturbation("rotor_moduli", "rotor E and G (every bending mode's frequency ~ sqrt)", 0.05, (0.9, 1.1),
                  f"{_RIG}: geometry and materials [est], calibrated to the paper's Fig. 3 frequencies (a few %)",
                  _moduli(lambda e: True)),
@@ -134,6 +167,9 @@ PERTURBATIONS = (
     Perturbation("lid_tilt", "containment lid tilt stiffness (the 283 Hz housing mode)", 0.1, (0.8, 1.25),
                  f"{_RIG} [[stator.springs]] frame-housing, tuned to 283 Hz (paper Section 4: excited at 17,000 rpm)",
                  _spring(1, ("rotational_stiffness_n_m_per_rad",))),
+    Perturbation("lid_damping", "containment lid damping (the 283 Hz housing mode's zeta ~ 0.04)", 0.2, (0.5, 2.0),
+                 f"{_RIG} [[stator.springs]] frame-housing damping [est]", _spring(1, (
+                     "damping_n_s_per_m", "rotational_damping_n_m_s_per_rad"))),
     Perturbation("sensor_delay", "sensor delay", 0.2, (0.8, 1.2),
                  f"{_RIG} [sensors] delay_s 14.3 us (paper Section 2.3); +-20 % [est]", _sensor("delay_s")),
     Perturbation("antialias", "anti-alias low-pass of position and current", 0.1, (0.9, 1.1),
@@ -155,11 +191,6 @@ PERTURBATIONS = (
 )
 
 
-def _problem(rig, spec, bias, sets, st, theta, tick):
-    pm = PlantModel(rig, bias, spec)
-    return pm, Problem(pm, sets["G"], sets["S"], st, theta=theta, firmware_dt_s=tick)
-
-
 def optimum(pr: Problem, x0: np.ndarray, *, max_outer: int | None = None):
     """Warm re-optimisation of Eq. 22; ``(x, gamma)`` (gamma on the grid).
 
@@ -177,64 +208,178 @@ def optimum(pr: Problem, x0: np.ndarray, *, max_outer: int | None = None):
     return x, pr.value(S.to_theta(x))
 
 
-def binding(pr: Problem, theta, *, rtol: float = BINDING_RTOL, top: int = 3) -> list[dict]:
-    """The binding points at ``theta``: system, frequency, value, the strongest output and input paths."""
-    gamma = pr.value(theta)
+@dataclass
+class Peak:
+    """One binding peak: its system, refined frequency, value and controller gradient ``d sigma / dx`` (22,)."""
+    system: System
+    frequency_hz: float
+    sigma: float
+    grad: np.ndarray
+
+
+def _system_batch(pm: PlantModel, sys: System, freqs_hz: np.ndarray) -> Batch:
+    """``sys`` closed on plant ``pm`` at the frequencies ``freqs_hz`` (the same kind, loop and mode)."""
+    fb = system_blocks(pm, sys.kind, sys.speed_rpm, freqs_hz)
+    if sys.mode == "bound":
+        fb = FrequencyBlocks(fb.s, fb.P_zw / sys.bound, fb.P_zu / sys.bound, fb.P_yw, fb.P_yu)
+    return Batch([System(sys.kind, sys.speed_rpm, freqs_hz, fb, sys.dt_s, sys.mode, sys.bound)])
+
+
+def local_peak(pm: PlantModel, sys: System, theta, st: S.Structure, f_hz: float, *, rel: float = PEAK_WINDOW,
+               points: int = 81, stages: int = 4, gradient: bool = False):
+    """The largest ``sigma_max`` of ``sys`` (on plant ``pm``) within ``f_hz (1 +- rel)``: ``(sigma, f, grad)``.
+
+    A bracketing search on log-spaced frequencies, narrowed ``stages`` times to the best point's
+    neighbours (the peak to ``(2 rel / points) / (points/2)^(stages-1)`` relatively). ``grad``
+    (``d sigma / dx``, 22) only with ``gradient``. A Tustin loop's window stays below its Nyquist frequency.
+    """
+    lo, hi = f_hz / (1.0 + rel), f_hz * (1.0 + rel)
+    if sys.dt_s:
+        hi = min(hi, 0.499 / sys.dt_s)
+    for _ in range(stages):
+        fine = np.geomspace(max(lo, F_MIN_HZ), hi, points)
+        b = _system_batch(pm, sys, fine)
+        sig, cache = b.values(theta, st)
+        i = int(np.argmax(sig))
+        lo, hi = fine[max(i - 1, 0)], fine[min(i + 1, points - 1)]
+    g = b.point_gradients(theta, st, sig, cache, np.array([i]))[:, 0] if gradient else None
+    return float(sig[i]), float(fine[i]), g
+
+
+def binding_peaks(pr: Problem, theta, *, rtol: float = BINDING_RTOL) -> list[Peak]:
+    """Every local maximum of the grid within ``rtol`` of gamma, refined in frequency, with its gradient."""
+    sigs = [(b, b.values(theta, pr.st)[0]) for b in pr.batches if not b.empty]
+    gamma = max(sig.max() for _, sig in sigs)
     out = []
-    for b in pr.batches:
-        if b.empty:
-            continue
-        sig, (K, Q, R, H) = b.values(theta, pr.st)
+    for b, sig in sigs:
         for k, sys in enumerate(b.systems):
-            idx = np.nonzero(b.owner == k)[0]
-            v = sig[idx]
+            v = sig[b.owner == k]
             left, right = np.r_[-np.inf, v[:-1]], np.r_[v[1:], -np.inf]
             for j in np.nonzero((v >= left) & (v >= right) & (v >= gamma * (1 - rtol)))[0]:
-                i = idx[j]
-                u1, v1 = top_singular_vectors(H[i:i + 1], sig[i:i + 1])
-                zn = Z_NAMES if sys.kind == "G" else [f"y_dq[{c}]" for c in range(4)]
-                wn = W_NAMES if sys.kind == "G" else [f"n_dq[{c}]" for c in range(4)]
-                pu, pv = np.abs(u1[0]) ** 2, np.abs(v1[0]) ** 2
-                out.append({"system": ("G_zw" if sys.kind == "G" else f"W_S S ({sys.mode})"),
-                            "speed_rpm": sys.speed_rpm, "loop": "Tustin" if sys.dt_s else "continuous",
-                            "frequency_hz": float(sys.freqs_hz[j]), "sigma": float(v[j]),
-                            "outputs": [(zn[c], float(pu[c])) for c in np.argsort(pu)[::-1][:top]],
-                            "inputs": [(wn[c], float(pv[c])) for c in np.argsort(pv)[::-1][:top]]})
-    return sorted(out, key=lambda d: -d["sigma"])
+                s_, f_, g_ = local_peak(pr.pm, sys, theta, pr.st, float(sys.freqs_hz[j]), gradient=True)
+                if not any(p.system is sys and abs(p.frequency_hz / f_ - 1) < 1e-6 for p in out):
+                    out.append(Peak(sys, f_, s_, g_))
+    return sorted(out, key=lambda p: -p.sigma)
+
+
+def multipliers(grads: np.ndarray) -> tuple[np.ndarray, float]:
+    """KKT multipliers of the epigraph problem at a minimax point: ``(lambda, residual)``.
+
+    ``min |grads^T lambda|`` subject to ``lambda >= 0``, ``sum lambda = 1`` (``grads`` is ``(m, n)``,
+    the binding peaks' gradients on the free parameters), by non-negative least squares with the
+    sum as a heavily weighted extra row (Lawson & Hanson, *Solving Least Squares Problems*, 1974,
+    Ch. 23, ``scipy.optimize.nnls``). ``residual`` = ``|grads^T lambda| / max_k |grads_k|``: 0 at a
+    stationary point of the max, up to 1 far from one.
+    """
+    m = len(grads)
+    scale = max(float(np.abs(grads).max()), 1e-300)
+    big = 1e3
+    A = np.vstack([grads.T / scale, big * np.ones((1, m))])
+    lam, _ = nnls(A, np.r_[np.zeros(grads.shape[1]), big])
+    lam = lam / max(lam.sum(), 1e-300)
+    res = float(np.linalg.norm(grads.T @ lam) / max(np.linalg.norm(grads, axis=1).max(), 1e-300))
+    return lam, res
+
+
+def free_parameters(theta, st: S.Structure) -> np.ndarray:
+    """``(22,)`` bool: active parameters not held by a bound (the KKT conditions are equalities there)."""
+    x = S.to_x(theta)
+    lo, hi = np.array(S.x_bounds()).T
+    return st.active() & (x > lo + 1e-6) & (x < hi - 1e-6)
+
+
+def peak_derivatives(peaks: list[Peak], theta, st, rig, spec, bias_a: float, p: Perturbation) -> np.ndarray:
+    """``d sigma_k / d ln p`` of every binding peak with the controller held (central, one-sided if the low side is invalid)."""
+    f = 1.0 + p.step
+
+    def values(factor):
+        rig_p, spec_p = p.apply(rig, spec, factor)
+        pm = PlantModel(rig_p, bias_a, spec_p)
+        return np.array([local_peak(pm, k.system, theta, st, k.frequency_hz)[0] for k in peaks])
+    up = values(f)
+    try:
+        down, span = values(1.0 / f), 2.0 * np.log(f)
+    except ValueError:                       # e.g. an amplifier delay below its acquisition window
+        down, span = np.array([k.sigma for k in peaks]), np.log(f)
+    return (up - down) / span
+
+
+def binding(pr: Problem, theta, peaks: list[Peak] | None = None, lam: np.ndarray | None = None,
+            top: int = 3) -> list[dict]:
+    """The binding peaks as rows: system, speed, loop, frequency, value, multiplier, strongest output/input paths."""
+    peaks = binding_peaks(pr, theta) if peaks is None else peaks
+    out = []
+    for n, pk in enumerate(peaks):
+        sys = pk.system
+        b = _system_batch(pr.pm, sys, np.array([pk.frequency_hz]))
+        sig, (_, _, _, H) = b.values(theta, pr.st)
+        u1, v1 = top_singular_vectors(H, sig)
+        zn = Z_NAMES if sys.kind == "G" else [f"y_dq[{c}]" for c in range(4)]
+        wn = W_NAMES if sys.kind == "G" else [f"n_dq[{c}]" for c in range(4)]
+        pu, pv = np.abs(u1[0]) ** 2, np.abs(v1[0]) ** 2
+        out.append({"system": ("G_zw" if sys.kind == "G" else f"W_S S ({sys.mode})"),
+                    "speed_rpm": sys.speed_rpm, "loop": "Tustin" if sys.dt_s else "continuous",
+                    "frequency_hz": pk.frequency_hz, "sigma": pk.sigma,
+                    "multiplier": None if lam is None else float(lam[n]),
+                    "outputs": [(zn[c], float(pu[c])) for c in np.argsort(pu)[::-1][:top]],
+                    "inputs": [(wn[c], float(pv[c])) for c in np.argsort(pv)[::-1][:top]]})
+    return out
 
 
 def explain(rig, bias_a: float, theta0: np.ndarray, st: S.Structure, sets: dict, *, tick_s: float | None,
-            names=None, target: float = 0.99, max_outer: int | None = None, log=print) -> dict:
-    """``tick_s``: the firmware's Tustin loops join Eq. 22 at this tick (None: continuous loops only)."""
-    """Nominal optimum, binding points, and the sensitivity of gamma to every perturbation (see the module)."""
+            names=None, target: float = 0.99, polish: bool = True, reoptimise: bool = False,
+            max_outer: int | None = None, s_objective: str = "full", s_bound: float = S_FULL_BOUND,
+            log=print) -> dict:
+    """Nominal optimum, binding peaks, and the sensitivity of gamma to every perturbation (see the module).
+
+    ``tick_s``: the firmware's Tustin loops join Eq. 22 at this tick (None: continuous loops only).
+    ``polish``: first re-minimise warm from ``theta0`` (the multipliers need a stationary point);
+    ``reoptimise``: also re-optimise every perturbed problem (slow: one design per parameter).
+    """
     spec = DesignSpec()
-    pm, pr = _problem(rig, spec, bias_a, sets, st, theta0, tick_s)
-    x0, g0 = optimum(pr, S.to_x(theta0), max_outer=max_outer)
+    pm = PlantModel(rig, bias_a, spec)
+    pr = Problem(pm, sets["G"], sets["S"], st, theta=theta0, firmware_dt_s=tick_s, s_objective=s_objective, s_bound=s_bound)
+    x0 = S.to_x(theta0)
+    g_start = pr.value(theta0)
+    if polish:
+        x0, _ = optimum(pr, x0, max_outer=max_outer)
     theta = S.to_theta(x0)
-    log(f"nominal: gamma {g0:.4f} at G {sets['G']} / S {sets['S']} rpm")
+    pr.refresh(theta)
+    peaks = binding_peaks(pr, theta)
+    g0 = max(p.sigma for p in peaks)
+    free = free_parameters(theta, st)
+    lam, resid = multipliers(np.array([p.grad[free] for p in peaks]))
+    log(f"nominal: gamma {g0:.4f} (start {g_start:.4f}) at G {sets['G']} / S {sets['S']} rpm; "
+        f"{len(peaks)} binding peaks, KKT residual {resid:.2g}")
     rows = []
     for p in PERTURBATIONS:
         if names and p.name not in names:
             continue
         f = 1.0 + p.step
+        dsig = peak_derivatives(peaks, theta, st, rig, spec, bias_a, p)
+        sens = float(lam @ dsig)
         rig_p, spec_p = p.apply(rig, spec, f)
-        _, pr_p = _problem(rig_p, spec_p, bias_a, sets, st, theta, tick_s)
+        pr_p = Problem(PlantModel(rig_p, bias_a, spec_p), sets["G"], sets["S"], st, theta=theta,
+                       firmware_dt_s=tick_s, s_objective=s_objective, s_bound=s_bound)
         fixed = pr_p.value(theta)
-        _, g = optimum(pr_p, x0, max_outer=max_outer)
-        g = min(g, fixed)
-        sens = (g - g0) / np.log(f)
+        row = {"name": p.name, "label": p.label, "step": p.step, "d_gamma_d_ln_p": sens,
+               "d_gamma_d_ln_p_fixed": (fixed - g0) / np.log(f), "gamma_fixed_controller": fixed,
+               "peak_derivatives": dsig.tolist()}
+        if reoptimise:
+            _, g = optimum(pr_p, x0, max_outer=max_outer)
+            row["gamma_reoptimised"] = min(g, fixed)
+            row["d_gamma_d_ln_p_reoptimised"] = (row["gamma_reoptimised"] - g0) / np.log(f)
         lo, hi = p.plausible
-        ends = {fac: g0 + sens * np.log(fac) for fac in (lo, hi)}
-        need = np.exp((target - g0) / sens) if sens != 0 else np.inf
-        rows.append({"name": p.name, "label": p.label, "step": p.step, "gamma": g, "gamma_fixed_controller": fixed,
-                     "d_gamma_d_ln_p": sens, "d_gamma_d_ln_p_fixed": (fixed - g0) / np.log(f),
-                     "plausible": [lo, hi], "gamma_at_plausible_ends": [ends[lo], ends[hi]],
-                     "factor_for_target": need, "target_in_plausible_range": bool(lo <= need <= hi),
-                     "source": p.source})
-        log(f"  {p.name:16s} x{f:.3g}: gamma {g:.4f} (fixed controller {fixed:.4f}), d gamma/d ln p {sens:+.4f}")
+        ends = [g0 + sens * np.log(lo), g0 + sens * np.log(hi)]
+        need = float(np.exp((target - g0) / sens)) if sens != 0 else np.inf
+        row.update({"plausible": [lo, hi], "gamma_at_plausible_ends": ends, "factor_for_target": need,
+                    "target_in_plausible_range": bool(lo <= need <= hi), "source": p.source})
+        rows.append(row)
+        extra = f", re-optimised {row['d_gamma_d_ln_p_reoptimised']:+.4f}" if reoptimise else ""
+        log(f"  {p.name:16s}: d gamma/d ln p {sens:+.4f} (fixed controller {row['d_gamma_d_ln_p_fixed']:+.4f}{extra})")
     best = g0 + sum(min(0.0, *(e - g0 for e in r["gamma_at_plausible_ends"])) for r in rows)
-    return {"bias_current_a": bias_a, "speed_sets": sets, "gamma": g0, "target": target,
-            "binding": binding(pr, theta), "sensitivities": rows,
+    return {"bias_current_a": bias_a, "speed_sets": sets, "gamma": g0, "gamma_start": g_start, "target": target,
+            "kkt_residual": resid, "binding": binding(pr, theta, peaks, lam), "sensitivities": rows,
             "gamma_all_favourable_first_order": best, "parameters": {n: float(v) for n, v in zip(S.NAMES, theta)}}
 
 

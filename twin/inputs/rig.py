@@ -119,6 +119,9 @@ class RotorSpec:
     #: modal damping ratio per reference mode pair (sorted by frequency), then the default
     modal_damping_ratios: tuple[float, ...] = ()
     default_modal_damping_ratio: float = 0.0
+    #: factor on the frequency of each reference mode pair (model updating, see
+    #: :func:`twin.rotor.structure.rotor_stiffness_update`); () or 1.0: the FE model as built
+    modal_frequency_factors: tuple[float, ...] = ()
 
     @property
     def nnodes(self) -> int:
@@ -444,9 +447,12 @@ def _read_rotor(t: Table) -> RotorSpec:
         ratios = tuple(t.numbers("modal_damping_ratios", lo=0, hi=0.5))
     if t.has("default_modal_damping_ratio"):
         default_ratio = t.number("default_modal_damping_ratio", lo=0, hi=0.5)
+    factors: tuple[float, ...] = ()
+    if t.has("modal_frequency_factors"):
+        factors = tuple(t.numbers("modal_frequency_factors", lo=0.5, hi=2.0))
     t.done()
     return RotorSpec(tuple(elements), tuple(disks), tuple(node_z), locations, tuple(unbalances),
-                     ratios, default_ratio)
+                     ratios, default_ratio, factors)
 
 
 def _read_support(t: Table, rotor: RotorSpec) -> SupportSpec:

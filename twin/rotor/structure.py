@@ -218,6 +218,28 @@ def rotor_damping(rig: RigSpec, M: np.ndarray, K: np.ndarray) -> np.ndarray:
     return (modal_damping_matrix(M, w, px, ratios) + modal_damping_matrix(M, w, py, ratios))
 
 
+def rotor_stiffness_update(rig: RigSpec, M: np.ndarray, K: np.ndarray) -> np.ndarray:
+    """``K`` with the frequency of reference mode pair ``j`` multiplied by ``a_j`` (``modal_frequency_factors``).
+
+    A spectral stiffness update (Friswell & Mottershead, *Finite Element Model Updating in
+    Structural Dynamics*, 1995, Section 7.2): with the mass-normalised reference modes ``phi_j``
+    (rotor on the reference supports, :func:`reference_support_stiffness`) at ``omega_j``,
+    ``K' = K + sum_j (a_j^2 - 1) omega_j^2 M phi_j phi_j^T M`` (x and y planes). Every ``phi_j`` stays
+    a mode, pair ``j`` moves to ``a_j omega_j`` and the others keep their frequencies (``phi`` are
+    M-orthogonal); the mass, the gyroscopic matrix and the mode shapes are unchanged. It stands for
+    what the beam model gets wrong about one mode (joints, shrink fits, the FRP's stiffness),
+    as the paper tunes its model to the measured frequencies (Section 2.4).
+    """
+    a = np.asarray(rig.rotor.modal_frequency_factors, float)
+    if not len(a) or np.all(a == 1.0):
+        return K
+    w, px, py = plane_modes(M, K + reference_support_stiffness(rig, M.shape[0]))
+    n = min(len(a), len(w))
+    gain = (a[:n] ** 2 - 1.0) * w[:n] ** 2
+    return K + modal_damping_matrix(M, w[:n], px[:, :n], gain / (2.0 * w[:n])) \
+        + modal_damping_matrix(M, w[:n], py[:, :n], gain / (2.0 * w[:n]))
+
+
 def reference_support_stiffness(rig: RigSpec, n_rotor: int) -> np.ndarray:
     """Support stiffness that defines the reference modes: AMB springs or the rig's supports."""
     if rig.is_full:
@@ -247,6 +269,7 @@ def build_structure(rig: RigSpec, *, with_stator: bool = True) -> Structure:
     """Rotor (and stator) full-order matrices, without bearings, AMBs or PMSM."""
     Mr, Kr, Gr = rotor_matrices(rig.rotor)
     _check_finite(rig, "rotor", mass=Mr, stiffness=Kr, gyroscopic=Gr)
+    Kr = rotor_stiffness_update(rig, Mr, Kr)
     Dr = rotor_damping(rig, Mr, Kr)
     if not with_stator or rig.stator is None:
         return Structure(Mr, Kr, Dr, Gr, Mr.shape[0], np.asarray(rig.rotor.node_z_m), ())
