@@ -50,3 +50,19 @@ def test_each_perturbation_scales_its_parameter_and_nothing_else(reference_rig, 
               "unbalance": 4, "noise_q": 1, "noise_i": 1}
     if p.name in expect:
         assert len(changed) == expect[p.name], sorted(changed)
+
+
+def test_multipliers_give_the_derivative_of_a_closed_form_minimax_value():
+    """min_x max(x^2 + p, (x - 2)^2): x* = 1 - p/4, gamma* = (1 + p/4)^2, d gamma*/dp = (1 + p/4)/2.
+
+    The envelope theorem with the multipliers of :func:`explain.multipliers` on the two peaks'
+    gradients (2x, 2(x - 2)) and their p-derivatives (1, 0) must give the closed form.
+    """
+    for p in (0.0, 0.4, -0.8):
+        x = 1.0 - p / 4.0
+        lam, res = E.multipliers(np.array([[2.0 * x], [2.0 * (x - 2.0)]]))
+        assert res < 1e-9 and lam.min() >= 0 and abs(lam.sum() - 1) < 1e-12
+        assert lam @ np.array([1.0, 0.0]) == pytest.approx((1.0 + p / 4.0) / 2.0, rel=1e-6)
+    # away from the minimax point no convex combination vanishes: the residual says so
+    lam, res = E.multipliers(np.array([[2.0], [1.0]]))
+    assert res > 0.4

@@ -430,10 +430,10 @@ def _cmd_explain(argv: list[str]) -> int:
         lo, hi = r["plausible"]
         e0, e1 = r["gamma_at_plausible_ends"]
         ro = f" {r['d_gamma_d_ln_p_reoptimised']:+.4f} |" if reopt else ""
-        print(f"| {r['label']} | x{lo:.2g} .. x{hi:.2g} | {r['d_gamma_d_ln_p']:+.4f} | {r['d_gamma_d_ln_p_fixed']:+.4f} |{ro}"
+        print(f"| {r['label']} | x{lo:.3g} .. x{hi:.3g} | {r['d_gamma_d_ln_p']:+.4f} | {r['d_gamma_d_ln_p_fixed']:+.4f} |{ro}"
               f" {e0:.4f} / {e1:.4f} | x{r['factor_for_target']:.3g} | {'yes' if r['target_in_plausible_range'] else 'no'} |")
-    print(f"all parameters at their favourable ends (first order): gamma {res['gamma_all_favourable_first_order']:.4f} "
-          f"(target {a.target})")
+    print(f"every rig parameter at its favourable end (first order): gamma {res['gamma_rig_favourable_first_order']:.4f}; "
+          f"with the disturbance and noise inputs too: {res['gamma_all_favourable_first_order']:.4f} (target {a.target})")
     print(f"wrote {out / (name + '.explain.json')}, {out / (name + '.tornado.png')} ({res['wall_time_s']:.0f} s)")
     return 0
 

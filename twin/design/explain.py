@@ -60,6 +60,9 @@ class Perturbation:
     plausible: tuple[float, float]     # factors on the rig's value
     source: str
     apply: object
+    #: "rig" (an uncertain property of the rig model) or "input" (a disturbance or noise level of the
+    #: paper's weighted plant, Section 3.1: the same in the paper's design, so not a cause of a difference)
+    kind: str = "rig"
 
 
 def _rotor(rig, **kw):
@@ -182,12 +185,13 @@ PERTURBATIONS = (
                  _amp_delay),
     Perturbation("unbalance", "unbalance magnitudes (all four planes)", 0.2, (0.5, 2.0),
                  "paper Section 3.1: estimated from test masses (3.6, 2.9, 18.9, 16.3 g mm); a factor 2 [est]",
-                 _unbalance),
+                 _unbalance, "input"),
     Perturbation("noise_q", "position noise scaling n_dq,max", 0.2, (0.4, 1.0),
                  "paper Section 3.1: 0.4 um measured, 1 um chosen to cover the target's scratches",
-                 _noise("n_q_max_m")),
+                 _noise("n_q_max_m"), "input"),
     Perturbation("noise_i", "current noise scaling n_I,max", 0.2, (0.8, 1.2),
-                 "paper Section 3.1: 1.2 mA, the measured standard deviation; +-20 % [est]", _noise("n_i_max_a")),
+                 "paper Section 3.1: 1.2 mA, the measured standard deviation; +-20 % [est]", _noise("n_i_max_a"),
+                 "input"),
 )
 
 
@@ -288,20 +292,26 @@ def free_parameters(theta, st: S.Structure) -> np.ndarray:
     return st.active() & (x > lo + 1e-6) & (x < hi - 1e-6)
 
 
-def peak_derivatives(peaks: list[Peak], theta, st, rig, spec, bias_a: float, p: Perturbation) -> np.ndarray:
-    """``d sigma_k / d ln p`` of every binding peak with the controller held (central, one-sided if the low side is invalid)."""
-    f = 1.0 + p.step
+def peak_values(peaks: list[Peak], theta, st, rig, spec, bias_a: float, p: Perturbation, factor: float):
+    """Every binding peak's value (re-found in frequency) with ``p`` times ``factor`` and the controller held."""
+    rig_p, spec_p = p.apply(rig, spec, factor)
+    pm = PlantModel(rig_p, bias_a, spec_p)
+    return np.array([local_peak(pm, k.system, theta, st, k.frequency_hz)[0] for k in peaks]), (rig_p, spec_p, pm)
 
-    def values(factor):
-        rig_p, spec_p = p.apply(rig, spec, factor)
-        pm = PlantModel(rig_p, bias_a, spec_p)
-        return np.array([local_peak(pm, k.system, theta, st, k.frequency_hz)[0] for k in peaks])
-    up = values(f)
+
+def peak_derivatives(peaks: list[Peak], theta, st, rig, spec, bias_a: float, p: Perturbation):
+    """``(d sigma_k / d ln p, sigma_k(p (1 + step)), perturbed (rig, spec, plant))`` with the controller held.
+
+    Central differences; one-sided where ``p / (1 + step)`` is not a valid rig (an amplifier delay below
+    its acquisition window).
+    """
+    f = 1.0 + p.step
+    up, perturbed = peak_values(peaks, theta, st, rig, spec, bias_a, p, f)
     try:
-        down, span = values(1.0 / f), 2.0 * np.log(f)
-    except ValueError:                       # e.g. an amplifier delay below its acquisition window
+        down, span = peak_values(peaks, theta, st, rig, spec, bias_a, p, 1.0 / f)[0], 2.0 * np.log(f)
+    except ValueError:
         down, span = np.array([k.sigma for k in peaks]), np.log(f)
-    return (up - down) / span
+    return (up - down) / span, up, perturbed
 
 
 def binding(pr: Problem, theta, peaks: list[Peak] | None = None, lam: np.ndarray | None = None,
@@ -349,20 +359,20 @@ def explain(rig, bias_a: float, theta0: np.ndarray, st: S.Structure, sets: dict,
     g0 = max(p.sigma for p in peaks)
     free = free_parameters(theta, st)
     lam, resid = multipliers(np.array([p.grad[free] for p in peaks]))
-    log(f"nominal: gamma {g0:.4f} (start {g_start:.4f}) at G {sets['G']} / S {sets['S']} rpm; "
+    log(f"nominal: gamma {g0:.4f} (grid at the start {g_start:.4f}) at G {sets['G']} / S {sets['S']} rpm; "
         f"{len(peaks)} binding peaks, KKT residual {resid:.2g}")
     rows = []
     for p in PERTURBATIONS:
         if names and p.name not in names:
             continue
         f = 1.0 + p.step
-        dsig = peak_derivatives(peaks, theta, st, rig, spec, bias_a, p)
+        dsig, up, (rig_p, spec_p, pm_p) = peak_derivatives(peaks, theta, st, rig, spec, bias_a, p)
         sens = float(lam @ dsig)
-        rig_p, spec_p = p.apply(rig, spec, f)
-        pr_p = Problem(PlantModel(rig_p, bias_a, spec_p), sets["G"], sets["S"], st, theta=theta,
-                       firmware_dt_s=tick_s, s_objective=s_objective, s_bound=s_bound)
-        fixed = pr_p.value(theta)
-        row = {"name": p.name, "label": p.label, "step": p.step, "d_gamma_d_ln_p": sens,
+        pr_p = Problem(pm_p, sets["G"], sets["S"], st, theta=theta, firmware_dt_s=tick_s, s_objective=s_objective,
+                       s_bound=s_bound)
+        # the held controller: the binding peaks re-found, and any other grid peak that rose above them
+        fixed = max(float(up.max()), pr_p.value(theta))
+        row = {"name": p.name, "label": p.label, "kind": p.kind, "step": p.step, "d_gamma_d_ln_p": sens,
                "d_gamma_d_ln_p_fixed": (fixed - g0) / np.log(f), "gamma_fixed_controller": fixed,
                "peak_derivatives": dsig.tolist()}
         if reoptimise:
@@ -371,16 +381,19 @@ def explain(rig, bias_a: float, theta0: np.ndarray, st: S.Structure, sets: dict,
             row["d_gamma_d_ln_p_reoptimised"] = (row["gamma_reoptimised"] - g0) / np.log(f)
         lo, hi = p.plausible
         ends = [g0 + sens * np.log(lo), g0 + sens * np.log(hi)]
-        need = float(np.exp((target - g0) / sens)) if sens != 0 else np.inf
+        with np.errstate(over="ignore"):
+            need = float(np.exp((target - g0) / sens)) if sens != 0 else np.inf
         row.update({"plausible": [lo, hi], "gamma_at_plausible_ends": ends, "factor_for_target": need,
                     "target_in_plausible_range": bool(lo <= need <= hi), "source": p.source})
         rows.append(row)
         extra = f", re-optimised {row['d_gamma_d_ln_p_reoptimised']:+.4f}" if reoptimise else ""
         log(f"  {p.name:16s}: d gamma/d ln p {sens:+.4f} (fixed controller {row['d_gamma_d_ln_p_fixed']:+.4f}{extra})")
-    best = g0 + sum(min(0.0, *(e - g0 for e in r["gamma_at_plausible_ends"])) for r in rows)
+    def favourable(kinds):
+        return g0 + sum(min(0.0, *(e - g0 for e in r["gamma_at_plausible_ends"])) for r in rows if r["kind"] in kinds)
     return {"bias_current_a": bias_a, "speed_sets": sets, "gamma": g0, "gamma_start": g_start, "target": target,
             "kkt_residual": resid, "binding": binding(pr, theta, peaks, lam), "sensitivities": rows,
-            "gamma_all_favourable_first_order": best, "parameters": {n: float(v) for n, v in zip(S.NAMES, theta)}}
+            "gamma_all_favourable_first_order": favourable(("rig", "input")),
+            "gamma_rig_favourable_first_order": favourable(("rig",)), "parameters": {n: float(v) for n, v in zip(S.NAMES, theta)}}
 
 
 def plot_tornado(result: dict, path) -> None:
