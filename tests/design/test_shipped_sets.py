@@ -65,3 +65,32 @@ def test_gamma_curve_agrees_with_exact_norms_of_the_state_space_loops():
         for i in (0, 2):
             s_exact = hinf_norm(WS[i, i])[0]
             assert s_exact * (1 - 5e-3) <= curve.S_weighted_channels[k, i] <= s_exact * (1 + 1e-6)
+
+
+@pytest.mark.parametrize("name", ("opt_ib_2p4", "opt_ib_4p3"))
+def test_the_shipped_design_file_reports_what_twin_gamma_and_slicot_compute_for_its_set(name):
+    """docs/design/NAME.design.json against its firmware_model/params/NAME.toml on the reference rig.
+
+    ``Gamma_max`` and ``Gamma_min`` are recomputed by ``twin gamma``'s function at the speeds where the
+    file has them (its curve includes the refined speeds), ``gamma_exact`` by SLICOT's exact norm of the
+    binding system: a file left behind by an older rig, controller or code fails here.
+    """
+    import json
+
+    from twin.design import structure as S
+    from twin.design.gamma import gamma_at
+    from twin.design.lft import hinf_norm, lft
+    from twin.design.plant import N_W, N_Z, PlantModel, sensitivity_plant, weighted_plant
+    d = json.loads((ROOT / "docs" / "design" / f"{name}.design.json").read_text())
+    ps = load_params(ROOT / "firmware_model" / "params" / f"{name}.toml")
+    theta, st = S.from_params(ps)
+    pm = PlantModel(load_rig(ROOT / "scenarios" / "rigs" / "reference.toml"), ps.bias_current_a)
+    gam = np.asarray(d["Gamma"])
+    for k, want in ((int(np.argmax(gam)), d["Gamma_max"]), (int(np.argmin(gam)), d["Gamma_min"])):
+        g, sii, _ = gamma_at(pm, theta, st, d["speeds_rpm"][k])
+        assert max(g, sii.max()) == pytest.approx(want, rel=1e-5)
+    top = max(d["exact_norms"], key=lambda e: e["exact"])
+    om = top["speed_rpm"] * np.pi / 30
+    K = S.controller_ss(theta, st)
+    sys = lft(weighted_plant(pm, om), K, N_W, N_Z) if top["kind"] == "G" else lft(sensitivity_plant(pm, om), K, 4, 4)
+    assert hinf_norm(sys)[0] == pytest.approx(d["gamma_exact"], rel=1e-4)

@@ -45,3 +45,45 @@ def test_the_sweep_redoes_designs_more_than_two_percent_worse_than_a_neighbour()
     rec = {b: {"gamma": g, "gamma_exact": g} for b, g in ((2.0, 1.10), (2.1, 1.05), (2.2, 1.06), (2.3, 1.00))}
     # 2.0 -> from 2.1 (4.5 % better); 2.1 is within 2 % of 2.2 (and 2.0 is worse); 2.2 -> from 2.3 (5.7 %)
     assert refine_plan(list(rec), rec) == [(2.0, 2.1), (2.2, 2.3)]
+
+
+def test_a_continuation_sweep_chains_each_design_from_its_neighbour_and_resumes(tmp_path, monkeypatch):
+    """chain_task: every design starts from the previous bias's set and speed sets, in chain order; a rerun
+    with the same inputs designs nothing (the files are the cache). The designs themselves are stand-ins."""
+    import json
+    from pathlib import Path
+
+    import firmware_model.params as fparams
+    import twin.design.procedure as proc
+    import twin.design.report as report
+    from twin.design import sweep as SW
+
+    calls = []
+
+    def fake_design(rig, bias, *, name, starts, seed, start_params, design_speeds, max_rounds, time_budget_s, log):
+        calls.append((bias, start_params, design_speeds, starts))
+        return {"bias": bias, "G": sorted(design_speeds["G"] + [1000.0 * bias])}
+
+    def fake_write(r, out, *, rig_source, extra):
+        d = {"bias_current_a": r["bias"], "gamma": 1.0, "gamma_exact": 1.0, "feasible": False, "Gamma_max": 1.0,
+             "Gamma_min": 1.0, "wall_time_s": 0.0, "design_speeds_G_rpm": r["G"], "design_speeds_S_rpm": [0.0], **extra}
+        (out / f"{SW.bias_tag(r['bias'])}.design.json").write_text(json.dumps(d))
+        (out / f"{SW.bias_tag(r['bias'])}.toml").write_text(f"set {r['bias']}")
+
+    monkeypatch.setattr(proc, "design", fake_design)
+    monkeypatch.setattr(report, "write_design", fake_write)
+    monkeypatch.setattr(fparams, "load_params", lambda p: p.read_text())
+    rig = Path(__file__).resolve().parents[2] / "scenarios" / "rigs" / "reference.toml"
+    fake_write({"bias": 4.3, "G": [0.0, 31000.0]}, tmp_path, rig_source=str(rig), extra={})
+    biases = [round(1.5 + 0.1 * k, 1) for k in range(51)]
+    assert SW.anchor_of(biases) == 4.3 and SW.anchor_of([2.0, 2.5, 3.0]) == 3.0
+    up, down = SW.chains(biases, 4.3)
+    assert up[0] == 4.4 and up[-1] == 6.5 and down[0] == 4.2 and down[-1] == 1.5 and len(up) + len(down) == 50
+    recs = SW.chain_task(str(rig), [4.2, 4.1, 4.0], str(tmp_path), 4.3, 1)
+    assert [c[0] for c in calls] == [4.2, 4.1, 4.0]
+    assert [c[1] for c in calls] == ["set 4.3", "set 4.2", "set 4.1"]          # from the neighbour's set
+    assert calls[2][2]["G"] == [0.0, 4100.0, 4200.0, 31000.0]                  # and its speed sets
+    assert all(c[3] == 0 for c in calls) and [r["continued_from"] for r in recs] == ["opt_ib_4p3", "opt_ib_4p2",
+                                                                                       "opt_ib_4p1"]
+    SW.chain_task(str(rig), [4.2, 4.1, 4.0], str(tmp_path), 4.3, 1)
+    assert len(calls) == 3                                                      # resumed: nothing designed again

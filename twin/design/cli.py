@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -210,6 +211,13 @@ def _cmd_sweep(argv: list[str]) -> int:
     p.add_argument("--no-refine", action="store_true", help="no continuation passes over the bias")
     p.add_argument("--refine-passes", type=checks.positive_int, default=3,
                    help="continuation passes at most (default 3)")
+    p.add_argument("--independent", action="store_true",
+                   help="every bias from the PID and random starts (default: one full design at the anchor, then "
+                   "two chains up and down the range, each design continued from its neighbour)")
+    p.add_argument("--anchor-a", type=checks.positive_float, default=4.3,
+                   help="the chains start at the range's bias nearest to this (default 4.3 A, the paper's design)")
+    p.add_argument("--max-rounds", type=checks.positive_int, default=SWEEP_MAX_ROUNDS,
+                   help=f"speed-set rounds per design (default {SWEEP_MAX_ROUNDS})")
     a = p.parse_args(argv)
     from twin.batch import cluster
     from twin.design import sweep as SW
@@ -221,19 +229,24 @@ def _cmd_sweep(argv: list[str]) -> int:
     if a.scheduler:
         cluster.check_scheduler(a.scheduler)
     t0 = time.perf_counter()
+    rig_path, out_path = str(Path(a.rig).resolve()), str(out.resolve())
     todo, done = [], {}
-    for b in biases:
-        key = SW.design_key(rig.text, b, a.starts, a.seed, a.max_minutes)
-        c = SW.cached(out, b, None if a.collect else key)
-        if a.collect and not c:
-            raise InputError(str(out), f"{SW.bias_tag(b)}.design.json", "missing or unreadable; --collect only "
-                             "summarises designs that exist")
-        if c:
+    if a.collect:
+        for b in biases:
+            c = SW.cached(out, b, None)
+            if not c:
+                raise InputError(str(out), f"{SW.bias_tag(b)}.design.json", "missing or unreadable; --collect only "
+                                 "summarises designs that exist")
             done[b] = c
-        else:
-            todo.append((SW.bias_tag(b), SW.design_task, (str(Path(a.rig).resolve()), b, str(out.resolve()),
-                                                             a.starts, a.seed, a.max_minutes)))
-    print(f"{len(biases)} designs, {len(done)} already done, {len(todo)} to run", file=sys.stderr)
+    elif a.independent:
+        for b in biases:
+            c = SW.cached(out, b, SW.design_key(rig.text, b, a.starts, a.seed, a.max_minutes, max_rounds=a.max_rounds))
+            if c:
+                done[b] = c
+            else:
+                todo.append((SW.bias_tag(b), SW.design_task, (rig_path, b, out_path, a.starts, a.seed, a.max_minutes,
+                                                                 a.max_rounds)))
+        print(f"{len(biases)} designs, {len(done)} already done, {len(todo)} to run", file=sys.stderr)
 
     def prog(k, n, label, r):
         print(f"[{k}/{n}] {label}: gamma {SW.certified_gamma(r):.4f}, "
@@ -247,6 +260,9 @@ def _cmd_sweep(argv: list[str]) -> int:
             client, local = cluster.client_for(a.scheduler, a.workers)
             for r in cluster.run_tasks(client, todo, progress=prog):
                 done[r["bias_current_a"]] = r
+        if not a.collect and not a.independent:
+            client, local = cluster.client_for(a.scheduler, a.workers)
+            done.update(_continuation(client, SW, rig, rig_path, out, biases, a, prog))
         tried = set()
         for npass in range(0 if a.no_refine else a.refine_passes):
             # a pair is tried once; the neighbour's set is read now, so a pass does not depend on task order
@@ -282,6 +298,49 @@ def _cmd_sweep(argv: list[str]) -> int:
     print(f"permissible {res['min_feasible_bias_a']} .. {res['max_feasible_bias_a']} A, smallest gamma at "
           f"{res['best_bias_a']} A; wrote {out / 'sweep.json'}, {out / 'sweep.png'}")
     return 0
+
+
+#: speed-set rounds per design in a sweep (a continued design starts from its neighbour's speed sets)
+SWEEP_MAX_ROUNDS = 6
+
+
+def _continuation(client, SW, rig, rig_path, out, biases, a, prog) -> dict:
+    """The anchor design, then the chains up and down the range on the workers; progress as files appear."""
+    anchor = SW.anchor_of(biases, a.anchor_a)
+    up, down = SW.chains(biases, anchor)
+    print(f"{len(biases)} designs: the anchor at {anchor:g} A, then chains to {max(biases):g} A and "
+          f"{min(biases):g} A", file=sys.stderr)
+    fa = client.submit(SW.design_task, rig_path, anchor, str(out.resolve()), a.starts, a.seed, a.max_minutes,
+                       a.max_rounds, key=f"anchor-{os.getpid()}", pure=False) \
+        if SW.cached(out, anchor, SW.design_key(rig.text, anchor, a.starts, a.seed, a.max_minutes,
+                                                max_rounds=a.max_rounds)) is None else None
+    futs = [client.submit(SW.chain_task, rig_path, ch, str(out.resolve()), anchor, a.seed, a.max_minutes,
+                          a.max_rounds, fa, key=f"chain{k}-{os.getpid()}", pure=False)
+            for k, ch in enumerate((up, down)) if ch]
+    seen, n = {}, len(biases)
+    stamp = {b: _mtime(out / f"{SW.bias_tag(b)}.design.json") for b in biases}
+    while True:
+        finished = all(f.done() for f in futs) and (fa is None or fa.done())
+        for b in biases:
+            if b not in seen and _mtime(out / f"{SW.bias_tag(b)}.design.json") != stamp[b]:
+                r = SW.cached(out, b, None)
+                if r is not None:
+                    seen[b] = r
+                    prog(len(seen), n, SW.bias_tag(b), r)
+        if finished:
+            break
+        time.sleep(5.0)
+    for f in [fa, *futs]:
+        if f is not None:
+            f.result()                     # a failed task raises here, with its traceback
+    return {b: SW.cached(out, b, None) for b in biases}
+
+
+def _mtime(path: Path):
+    try:
+        return path.stat().st_mtime_ns
+    except OSError:
+        return None
 
 
 #: the issue's dense speed sets at 4.3 A (a flat Gamma with the full S objective)

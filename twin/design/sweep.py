@@ -9,6 +9,12 @@ of continuation over the bias (:func:`refine_plan`, :func:`refine_task`) redesig
 neighbour (either side) reached a gamma more than 2 % lower, starting from the neighbour's set as
 read when the pass was planned, and keep the better of the two designs; a pass repeats (at most
 ``--refine-passes``) while it finds new pairs, so an improvement travels along the bias both ways.
+
+Continuation along the bias (default, :func:`chain_task`): one full design at an anchor bias (the
+paper's 4.3 A, or the range's bias nearest to it) with the PID and random starts, then two chains
+outwards from it, one up and one down the bias range, each on its own worker: every design starts
+from its neighbour's set and speed sets (no random starts), so it begins near its optimum and its
+speed-set iteration near its end. The redo passes above then run both ways over the result.
 """
 from __future__ import annotations
 
@@ -20,7 +26,7 @@ from pathlib import Path
 
 #: what a sweep keeps of each design
 RECORD_KEYS = ("bias_current_a", "gamma", "gamma_exact", "feasible", "Gamma_max", "Gamma_min", "wall_time_s",
-               "cache_key", "refined_from")
+               "cache_key", "refined_from", "continued_from")
 
 
 def bias_tag(bias_a: float) -> str:
@@ -42,29 +48,77 @@ def _source_digest() -> bytes:
 SOURCE_DIGEST = _source_digest()
 
 
-def design_key(rig_text: str, bias_a: float, starts: int, seed: int, max_minutes: float | None = None) -> str:
-    """Cache key of one design task: its inputs and the source of the design package (a changed method reruns)."""
+def design_key(rig_text: str, bias_a: float, starts: int, seed: int, max_minutes: float | None = None,
+               mode: str = "independent", max_rounds: int | None = None) -> str:
+    """Cache key of one design task: its inputs and the source of the design package (a changed method reruns).
+
+    ``mode``: "independent" (from the PID and random starts) or "chain from A" (continued from bias A).
+    """
     h = hashlib.sha256(rig_text.encode())
     h.update(f"{bias_a:.6f}|{starts}|{seed}|{max_minutes}".encode())
+    if mode != "independent" or max_rounds is not None:
+        h.update(f"|{mode}|{max_rounds}".encode())
     h.update(SOURCE_DIGEST)
     return h.hexdigest()[:16]
 
 
 def design_task(rig_path: str, bias_a: float, out_dir: str, starts: int, seed: int,
-                max_minutes: float | None = None) -> dict:
+                max_minutes: float | None = None, max_rounds: int | None = None) -> dict:
     """One design, written to ``out_dir``; returns the record (runs on a worker)."""
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-    from twin.design.procedure import design
+    from twin.design.procedure import MAX_ROUNDS, design
     from twin.design.report import write_design
     from twin.inputs.rig import load_rig
     rig = load_rig(rig_path)
     name = bias_tag(bias_a)
     with open(Path(out_dir, f"{name}.log"), "w") as fh:
-        r = design(rig, bias_a, name=name, starts=starts, seed=seed,
+        r = design(rig, bias_a, name=name, starts=starts, seed=seed, max_rounds=max_rounds or MAX_ROUNDS,
                    time_budget_s=None if max_minutes is None else 60.0 * max_minutes, log=_to_file(fh))
     write_design(r, Path(out_dir), rig_source=rig_path,
-                 extra={"cache_key": design_key(rig.text, bias_a, starts, seed, max_minutes)})
+                 extra={"cache_key": design_key(rig.text, bias_a, starts, seed, max_minutes, max_rounds=max_rounds)})
     return cached(Path(out_dir), bias_a, None)
+
+
+def chain_task(rig_path: str, biases: list[float], out_dir: str, anchor_a: float, seed: int,
+               max_minutes: float | None = None, max_rounds: int | None = None, _after=None) -> list[dict]:
+    """Designs at ``biases`` in order, each continued from the one before (the first from ``anchor_a``'s files).
+
+    A design whose files exist with the same key is kept and continued from (an interrupted sweep
+    resumes). Returns the records in order. ``_after``: a Dask future the chain waits for (the anchor).
+    """
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    from firmware_model.params import load_params
+    from twin.design.procedure import MAX_ROUNDS, design
+    from twin.design.report import write_design
+    from twin.inputs.rig import load_rig
+    rig = load_rig(rig_path)
+    prev, out = anchor_a, []
+    for b in biases:
+        key = design_key(rig.text, b, 0, seed, max_minutes, mode=f"chain from {prev:.6f}", max_rounds=max_rounds)
+        rec = cached(Path(out_dir), b, key)
+        if rec is None:
+            name, pname = bias_tag(b), bias_tag(prev)
+            nb = json.loads(Path(out_dir, f"{pname}.design.json").read_text())
+            sets = {"G": nb["design_speeds_G_rpm"], "S": nb["design_speeds_S_rpm"]}
+            with open(Path(out_dir, f"{name}.log"), "w") as fh:
+                r = design(rig, b, name=name, starts=0, seed=seed, start_params=load_params(Path(out_dir, f"{pname}.toml")),
+                           design_speeds=sets, max_rounds=max_rounds or MAX_ROUNDS,
+                           time_budget_s=None if max_minutes is None else 60.0 * max_minutes, log=_to_file(fh))
+            write_design(r, Path(out_dir), rig_source=rig_path, extra={"cache_key": key, "continued_from": pname})
+            rec = cached(Path(out_dir), b, None)
+        out.append(rec)
+        prev = b
+    return out
+
+
+def chains(biases: list[float], anchor_a: float) -> tuple[list[float], list[float]]:
+    """The two chains of a continuation sweep: up from the anchor and down from it (each in its order)."""
+    return [b for b in biases if b > anchor_a], sorted((b for b in biases if b < anchor_a), reverse=True)
+
+
+def anchor_of(biases: list[float], preferred_a: float = 4.3) -> float:
+    """The range's bias nearest to ``preferred_a`` (the paper's reference design at 4.3 A)."""
+    return min(biases, key=lambda b: (abs(b - preferred_a), b))
 
 
 def _to_file(fh):
