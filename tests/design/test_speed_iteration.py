@@ -60,7 +60,7 @@ def test_a_continuation_sweep_chains_each_design_from_its_neighbour_and_resumes(
 
     calls = []
 
-    def fake_design(rig, bias, *, name, starts, seed, start_params, design_speeds, max_rounds, time_budget_s, log):
+    def fake_design(rig, bias, *, name, starts, seed, start_params, design_speeds, time_budget_s, log, **opts):
         calls.append((bias, start_params, design_speeds, starts))
         return {"bias": bias, "G": sorted(design_speeds["G"] + [1000.0 * bias])}
 

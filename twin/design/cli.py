@@ -218,7 +218,9 @@ def _cmd_sweep(argv: list[str]) -> int:
                    help="the chains start at the range's bias nearest to this (default 4.3 A, the paper's design)")
     p.add_argument("--max-rounds", type=checks.positive_int, default=SWEEP_MAX_ROUNDS,
                    help=f"speed-set rounds per design (default {SWEEP_MAX_ROUNDS})")
+    _s_objective_options(p)
     a = p.parse_args(argv)
+    opts = {"max_rounds": a.max_rounds, "s_objective": a.s_objective, "s_bound": a.s_full_bound}
     from twin.batch import cluster
     from twin.design import sweep as SW
     from twin.design.report import plot_sweep
@@ -240,12 +242,12 @@ def _cmd_sweep(argv: list[str]) -> int:
             done[b] = c
     elif a.independent:
         for b in biases:
-            c = SW.cached(out, b, SW.design_key(rig.text, b, a.starts, a.seed, a.max_minutes, max_rounds=a.max_rounds))
+            c = SW.cached(out, b, SW.design_key(rig.text, b, a.starts, a.seed, a.max_minutes, opts=opts))
             if c:
                 done[b] = c
             else:
                 todo.append((SW.bias_tag(b), SW.design_task, (rig_path, b, out_path, a.starts, a.seed, a.max_minutes,
-                                                                 a.max_rounds)))
+                                                                 opts)))
         print(f"{len(biases)} designs, {len(done)} already done, {len(todo)} to run", file=sys.stderr)
 
     def prog(k, n, label, r):
@@ -262,7 +264,7 @@ def _cmd_sweep(argv: list[str]) -> int:
                 done[r["bias_current_a"]] = r
         if not a.collect and not a.independent:
             client, local = cluster.client_for(a.scheduler, a.workers)
-            done.update(_continuation(client, SW, rig, rig_path, out, biases, a, prog))
+            done.update(_continuation(client, SW, rig, rig_path, out, biases, a, opts, prog))
         tried = set()
         for npass in range(0 if a.no_refine else a.refine_passes):
             # a pair is tried once; the neighbour's set is read now, so a pass does not depend on task order
@@ -274,7 +276,7 @@ def _cmd_sweep(argv: list[str]) -> int:
             client, local = (client, local) if client else cluster.client_for(a.scheduler, a.workers)
             tasks = [(SW.bias_tag(b), SW.refine_task, (str(Path(a.rig).resolve()), b, str(out.resolve()), nb,
                                                          a.max_minutes, SW.bias_tag(nb) + ".toml",
-                                                         (out / f"{SW.bias_tag(nb)}.toml").read_text()))
+                                                         (out / f"{SW.bias_tag(nb)}.toml").read_text(), opts))
                      for b, nb in plan]
             for r in cluster.run_tasks(client, tasks, progress=prog):
                 done[r["bias_current_a"]] = r
@@ -287,14 +289,16 @@ def _cmd_sweep(argv: list[str]) -> int:
     g = [SW.certified_gamma(r) for r in rows]
     ok = [bool(r["feasible"]) for r in rows]
     feas = [b for b, f in zip(biases, ok) if f]
-    res = {"rig": a.rig, "bias_current_a": biases, "gamma": [v if np.isfinite(v) else None for v in g],
+    res = {"rig": a.rig, "s_objective": a.s_objective, "mode": "independent" if a.independent else "continuation",
+           "bias_current_a": biases, "gamma": [v if np.isfinite(v) else None for v in g],
            "feasible": ok,
            "Gamma_max": [r["Gamma_max"] for r in rows], "Gamma_min": [r["Gamma_min"] for r in rows],
            "min_feasible_bias_a": min(feas) if feas else None, "max_feasible_bias_a": max(feas) if feas else None,
            "best_bias_a": biases[int(np.argmin(g))], "wall_time_s": time.perf_counter() - t0,
            "refined_from": {str(b): r["refined_from"] for b, r in zip(biases, rows) if r.get("refined_from")}}
     (out / "sweep.json").write_text(json.dumps(res, indent=1))
-    plot_sweep(biases, g, ok, out / "sweep.png", title=f"smallest gamma over I_B ({Path(a.rig).name})")
+    plot_sweep(biases, g, ok, out / "sweep.png", title=f"smallest gamma over I_B ({Path(a.rig).name}, "
+               f"{a.s_objective} W_S S)")
     print(f"permissible {res['min_feasible_bias_a']} .. {res['max_feasible_bias_a']} A, smallest gamma at "
           f"{res['best_bias_a']} A; wrote {out / 'sweep.json'}, {out / 'sweep.png'}")
     return 0
@@ -304,18 +308,18 @@ def _cmd_sweep(argv: list[str]) -> int:
 SWEEP_MAX_ROUNDS = 6
 
 
-def _continuation(client, SW, rig, rig_path, out, biases, a, prog) -> dict:
+def _continuation(client, SW, rig, rig_path, out, biases, a, opts, prog) -> dict:
     """The anchor design, then the chains up and down the range on the workers; progress as files appear."""
     anchor = SW.anchor_of(biases, a.anchor_a)
     up, down = SW.chains(biases, anchor)
     print(f"{len(biases)} designs: the anchor at {anchor:g} A, then chains to {max(biases):g} A and "
           f"{min(biases):g} A", file=sys.stderr)
     fa = client.submit(SW.design_task, rig_path, anchor, str(out.resolve()), a.starts, a.seed, a.max_minutes,
-                       a.max_rounds, key=f"anchor-{os.getpid()}", pure=False) \
+                       opts, key=f"anchor-{os.getpid()}", pure=False) \
         if SW.cached(out, anchor, SW.design_key(rig.text, anchor, a.starts, a.seed, a.max_minutes,
-                                                max_rounds=a.max_rounds)) is None else None
+                                                opts=opts)) is None else None
     futs = [client.submit(SW.chain_task, rig_path, ch, str(out.resolve()), anchor, a.seed, a.max_minutes,
-                          a.max_rounds, fa, key=f"chain{k}-{os.getpid()}", pure=False)
+                          opts, fa, key=f"chain{k}-{os.getpid()}", pure=False)
             for k, ch in enumerate((up, down)) if ch]
     seen, n = {}, len(biases)
     stamp = {b: _mtime(out / f"{SW.bias_tag(b)}.design.json") for b in biases}

@@ -49,38 +49,40 @@ SOURCE_DIGEST = _source_digest()
 
 
 def design_key(rig_text: str, bias_a: float, starts: int, seed: int, max_minutes: float | None = None,
-               mode: str = "independent", max_rounds: int | None = None) -> str:
+               mode: str = "independent", opts: dict | None = None) -> str:
     """Cache key of one design task: its inputs and the source of the design package (a changed method reruns).
 
-    ``mode``: "independent" (from the PID and random starts) or "chain from A" (continued from bias A).
+    ``mode``: "independent" (from the PID and random starts) or "chain from A" (continued from bias A);
+    ``opts``: further keyword arguments of :func:`twin.design.procedure.design` (``max_rounds``,
+    ``s_objective``, ``s_bound``).
     """
     h = hashlib.sha256(rig_text.encode())
     h.update(f"{bias_a:.6f}|{starts}|{seed}|{max_minutes}".encode())
-    if mode != "independent" or max_rounds is not None:
-        h.update(f"|{mode}|{max_rounds}".encode())
+    if mode != "independent" or opts:
+        h.update(f"|{mode}|{json.dumps(opts or {}, sort_keys=True)}".encode())
     h.update(SOURCE_DIGEST)
     return h.hexdigest()[:16]
 
 
 def design_task(rig_path: str, bias_a: float, out_dir: str, starts: int, seed: int,
-                max_minutes: float | None = None, max_rounds: int | None = None) -> dict:
+                max_minutes: float | None = None, opts: dict | None = None) -> dict:
     """One design, written to ``out_dir``; returns the record (runs on a worker)."""
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-    from twin.design.procedure import MAX_ROUNDS, design
+    from twin.design.procedure import design
     from twin.design.report import write_design
     from twin.inputs.rig import load_rig
     rig = load_rig(rig_path)
     name = bias_tag(bias_a)
     with open(Path(out_dir, f"{name}.log"), "w") as fh:
-        r = design(rig, bias_a, name=name, starts=starts, seed=seed, max_rounds=max_rounds or MAX_ROUNDS,
+        r = design(rig, bias_a, name=name, starts=starts, seed=seed, **(opts or {}),
                    time_budget_s=None if max_minutes is None else 60.0 * max_minutes, log=_to_file(fh))
     write_design(r, Path(out_dir), rig_source=rig_path,
-                 extra={"cache_key": design_key(rig.text, bias_a, starts, seed, max_minutes, max_rounds=max_rounds)})
+                 extra={"cache_key": design_key(rig.text, bias_a, starts, seed, max_minutes, opts=opts)})
     return cached(Path(out_dir), bias_a, None)
 
 
 def chain_task(rig_path: str, biases: list[float], out_dir: str, anchor_a: float, seed: int,
-               max_minutes: float | None = None, max_rounds: int | None = None, _after=None) -> list[dict]:
+               max_minutes: float | None = None, opts: dict | None = None, _after=None) -> list[dict]:
     """Designs at ``biases`` in order, each continued from the one before (the first from ``anchor_a``'s files).
 
     A design whose files exist with the same key is kept and continued from (an interrupted sweep
@@ -88,13 +90,13 @@ def chain_task(rig_path: str, biases: list[float], out_dir: str, anchor_a: float
     """
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     from firmware_model.params import load_params
-    from twin.design.procedure import MAX_ROUNDS, design
+    from twin.design.procedure import design
     from twin.design.report import write_design
     from twin.inputs.rig import load_rig
     rig = load_rig(rig_path)
     prev, out = anchor_a, []
     for b in biases:
-        key = design_key(rig.text, b, 0, seed, max_minutes, mode=f"chain from {prev:.6f}", max_rounds=max_rounds)
+        key = design_key(rig.text, b, 0, seed, max_minutes, mode=f"chain from {prev:.6f}", opts=opts)
         rec = cached(Path(out_dir), b, key)
         if rec is None:
             name, pname = bias_tag(b), bias_tag(prev)
@@ -102,7 +104,7 @@ def chain_task(rig_path: str, biases: list[float], out_dir: str, anchor_a: float
             sets = {"G": nb["design_speeds_G_rpm"], "S": nb["design_speeds_S_rpm"]}
             with open(Path(out_dir, f"{name}.log"), "w") as fh:
                 r = design(rig, b, name=name, starts=0, seed=seed, start_params=load_params(Path(out_dir, f"{pname}.toml")),
-                           design_speeds=sets, max_rounds=max_rounds or MAX_ROUNDS,
+                           design_speeds=sets, **(opts or {}),
                            time_budget_s=None if max_minutes is None else 60.0 * max_minutes, log=_to_file(fh))
             write_design(r, Path(out_dir), rig_source=rig_path, extra={"cache_key": key, "continued_from": pname})
             rec = cached(Path(out_dir), b, None)
@@ -155,7 +157,7 @@ def refine_plan(biases: list[float], records: dict, *, gain: float = REFINE_GAIN
 
 
 def refine_task(rig_path: str, bias_a: float, out_dir: str, neighbour_a: float, max_minutes: float | None,
-                start_name: str | None = None, start_text: str | None = None) -> dict:
+                start_name: str | None = None, start_text: str | None = None, opts: dict | None = None) -> dict:
     """Redesign at ``bias_a`` from the neighbour's set (no random starts); keep whichever design is better.
 
     ``start_text``: the neighbour's parameter file as read when the pass was planned (so concurrent
@@ -176,7 +178,7 @@ def refine_task(rig_path: str, bias_a: float, out_dir: str, neighbour_a: float, 
     else:
         start = load_params(Path(out_dir, f"{bias_tag(neighbour_a)}.toml"))
     with open(Path(out_dir, f"{name}.refine.log"), "w") as fh:
-        r = design(rig, bias_a, name=name, starts=0, start_params=start,
+        r = design(rig, bias_a, name=name, starts=0, start_params=start, **(opts or {}),
                    time_budget_s=None if max_minutes is None else 60.0 * max_minutes, log=_to_file(fh))
     new = {"gamma": r.gamma, "gamma_exact": r.gamma_exact}
     better = certified_gamma(new) < certified_gamma(old)
