@@ -216,6 +216,9 @@ def _cmd_sweep(argv: list[str]) -> int:
                    "two chains up and down the range, each design continued from its neighbour)")
     p.add_argument("--anchor-a", type=checks.positive_float, default=4.3,
                    help="the chains start at the range's bias nearest to this (default 4.3 A, the paper's design)")
+    p.add_argument("--anchor-start", metavar="DESIGN_JSON",
+                   help="continue the anchor design from this design (its set and speed sets) instead of the PID "
+                   "and random starts")
     p.add_argument("--max-rounds", type=checks.positive_int, default=SWEEP_MAX_ROUNDS,
                    help=f"speed-set rounds per design (default {SWEEP_MAX_ROUNDS})")
     _s_objective_options(p)
@@ -226,6 +229,11 @@ def _cmd_sweep(argv: list[str]) -> int:
     from twin.design.report import plot_sweep
     biases = bias_range(a.bias_a)
     rig = _design_rig(a.rig)
+    if a.anchor_start:
+        stem = a.anchor_start[:-len(".design.json")] if a.anchor_start.endswith(".design.json") else None
+        if stem is None or not Path(a.anchor_start).exists() or not Path(stem + ".toml").exists():
+            raise InputError("command line", "--anchor-start", f"{a.anchor_start}: expected an existing "
+                             "N.design.json with its N.toml beside it")
     out = checks.check_output_dir(a.out, "--out")
     out.mkdir(parents=True, exist_ok=True)
     if a.scheduler:
@@ -314,10 +322,14 @@ def _continuation(client, SW, rig, rig_path, out, biases, a, opts, prog) -> dict
     up, down = SW.chains(biases, anchor)
     print(f"{len(biases)} designs: the anchor at {anchor:g} A, then chains to {max(biases):g} A and "
           f"{min(biases):g} A", file=sys.stderr)
-    fa = client.submit(SW.design_task, rig_path, anchor, str(out.resolve()), a.starts, a.seed, a.max_minutes,
-                       opts, key=f"anchor-{os.getpid()}", pure=False) \
-        if SW.cached(out, anchor, SW.design_key(rig.text, anchor, a.starts, a.seed, a.max_minutes,
-                                                opts=opts)) is None else None
+    if a.anchor_start:
+        fa = client.submit(SW.chain_task, rig_path, [anchor], str(out.resolve()), anchor, a.seed, a.max_minutes, opts,
+                           None, str(Path(a.anchor_start).resolve()), key=f"anchor-{os.getpid()}", pure=False)
+    elif SW.cached(out, anchor, SW.design_key(rig.text, anchor, a.starts, a.seed, a.max_minutes, opts=opts)) is None:
+        fa = client.submit(SW.design_task, rig_path, anchor, str(out.resolve()), a.starts, a.seed, a.max_minutes,
+                           opts, key=f"anchor-{os.getpid()}", pure=False)
+    else:
+        fa = None
     futs = [client.submit(SW.chain_task, rig_path, ch, str(out.resolve()), anchor, a.seed, a.max_minutes,
                           opts, fa, key=f"chain{k}-{os.getpid()}", pure=False)
             for k, ch in enumerate((up, down)) if ch]

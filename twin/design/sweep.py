@@ -82,11 +82,14 @@ def design_task(rig_path: str, bias_a: float, out_dir: str, starts: int, seed: i
 
 
 def chain_task(rig_path: str, biases: list[float], out_dir: str, anchor_a: float, seed: int,
-               max_minutes: float | None = None, opts: dict | None = None, _after=None) -> list[dict]:
+               max_minutes: float | None = None, opts: dict | None = None, _after=None,
+               start: str | None = None) -> list[dict]:
     """Designs at ``biases`` in order, each continued from the one before (the first from ``anchor_a``'s files).
 
     A design whose files exist with the same key is kept and continued from (an interrupted sweep
     resumes). Returns the records in order. ``_after``: a Dask future the chain waits for (the anchor).
+    ``start``: a ``.design.json`` (with its ``.toml`` beside it) the first design continues from instead
+    (``twin design sweep --anchor-start``).
     """
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     from firmware_model.params import load_params
@@ -95,15 +98,19 @@ def chain_task(rig_path: str, biases: list[float], out_dir: str, anchor_a: float
     from twin.inputs.rig import load_rig
     rig = load_rig(rig_path)
     prev, out = anchor_a, []
-    for b in biases:
-        key = design_key(rig.text, b, 0, seed, max_minutes, mode=f"chain from {prev:.6f}", opts=opts)
+    for k, b in enumerate(biases):
+        given = start is not None and k == 0
+        src = (Path(start), Path(start[:-len(".design.json")] + ".toml")) if given else \
+            (Path(out_dir, f"{bias_tag(prev)}.design.json"), Path(out_dir, f"{bias_tag(prev)}.toml"))
+        origin = f"{src[0].resolve()} {hashlib.sha256(src[1].read_bytes()).hexdigest()[:12]}" if given else f"{prev:.6f}"
+        key = design_key(rig.text, b, 0, seed, max_minutes, mode=f"chain from {origin}", opts=opts)
         rec = cached(Path(out_dir), b, key)
         if rec is None:
-            name, pname = bias_tag(b), bias_tag(prev)
-            nb = json.loads(Path(out_dir, f"{pname}.design.json").read_text())
+            name, pname = bias_tag(b), src[1].stem
+            nb = json.loads(src[0].read_text())
             sets = {"G": nb["design_speeds_G_rpm"], "S": nb["design_speeds_S_rpm"]}
             with open(Path(out_dir, f"{name}.log"), "w") as fh:
-                r = design(rig, b, name=name, starts=0, seed=seed, start_params=load_params(Path(out_dir, f"{pname}.toml")),
+                r = design(rig, b, name=name, starts=0, seed=seed, start_params=load_params(src[1]),
                            design_speeds=sets, **(opts or {}),
                            time_budget_s=None if max_minutes is None else 60.0 * max_minutes, log=_to_file(fh))
             write_design(r, Path(out_dir), rig_source=rig_path, extra={"cache_key": key, "continued_from": pname})
