@@ -1,11 +1,11 @@
 """What limits gamma on a rig (``twin design explain``): binding systems, parameter sensitivities, what would help.
 
-1. **Binding systems.** At the optimum of Eq. 22 (re-optimised warm from the given set by the
-   epigraph method, :func:`twin.design.optimize.sqp_pass`), every local maximum of ``sigma_max``
-   within :data:`BINDING_RTOL` of gamma is a binding point: its system (``G_zw`` or ``W_S S`` at a
-   speed; continuous or the firmware's Tustin loop), frequency, and the signal paths of its
-   singular vectors (``H v = sigma u``): the outputs ``z`` with the largest ``|u_i|^2`` and the
-   inputs ``w`` with the largest ``|v_j|^2`` (names of :mod:`twin.design.plant`).
+1. **Binding systems.** At the optimum of Eq. 22 (the given set, re-minimised warm first unless
+   ``polish=False``), every local maximum of ``sigma_max`` on the grid within :data:`BINDING_RTOL`
+   of gamma, refined in frequency (:func:`local_peak`), is a binding peak: its system (``G_zw`` or
+   ``W_S S`` at a speed; continuous or the firmware's Tustin loop), frequency, multiplier, and the
+   signal paths of its singular vectors (``H v = sigma u``): the outputs ``z`` with the largest
+   ``|u_i|^2`` and the inputs ``w`` with the largest ``|v_j|^2`` (names of :mod:`twin.design.plant`).
 2. **Sensitivities.** Each uncertain rig parameter ``p`` of :data:`PERTURBATIONS` is multiplied by
    ``(1 + step)^{+-1}`` and the plant rebuilt. At a minimax optimum ``gamma* = max_k sigma_k(x*)``
    the optimal value's derivative is the multiplier-weighted derivative of the binding peaks
@@ -413,7 +413,7 @@ def plot_tornado(result: dict, path) -> None:
     ax.set_yticklabels([f"{r['label']} (x{r['plausible'][0]:.2g} / x{r['plausible'][1]:.2g})" for r in rows], fontsize=7)
     ax.axvline(g0, color="k", lw=0.8)
     ax.axvline(result["target"], color="C2", lw=0.8, ls="--", label=f"target {result['target']}")
-    ax.set_xlabel("gamma (first order from the re-optimised sensitivity; blue: low end, red: high end)")
+    ax.set_xlabel("gamma, first order from the multiplier sensitivity (blue: low end of the range, red: high end)")
     ax.set_title(f"I_B = {result['bias_current_a']:g} A: gamma {g0:.4f}", fontsize=10)
     ax.legend(fontsize=7)
     _save(fig, path)
