@@ -14,11 +14,11 @@ from twin import checks
 from twin.errors import InputError
 
 #: the optimisers of Eq. 22 (as :data:`twin.design.optimize.METHODS`; kept here so ``twin --help`` stays light)
-METHODS, DEFAULT_METHOD = ("sqp", "lse"), "sqp"
+METHODS, DEFAULT_METHOD = ("sqp", "lse", "trust"), "sqp"
 
 USAGE = """twin design RIG --bias-a A --out DIR [--name N] [--starts 4] [--seed 1] [--start PARAMS] [--single-speed-rpm R]
                   [--resume DESIGN_JSON] [--max-minutes M] [--overwrite] [--g-speeds-rpm R,..] [--s-speeds-rpm R,..]
-                  [--max-rounds 12] [--method sqp|lse] [--s-objective full|diagonal] [--s-full-bound 1.6]
+                  [--max-rounds 12] [--method sqp|lse|trust] [--s-objective full|diagonal] [--s-full-bound 1.6]
        twin design sweep RIG --bias-a FROM:TO:STEP|A,B,.. --out DIR [--scheduler ADDRESS] [--workers N] [--starts 4] [--seed 1]
                   [--max-minutes M] [--collect] [--no-refine] [--refine-passes 3]
        twin design explain RIG [PARAMS] --bias-a A --out DIR [--g-speeds-rpm R,..] [--s-speeds-rpm R,..] [--only N,..]

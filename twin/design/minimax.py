@@ -203,3 +203,153 @@ def epigraph_sqp(oracle: Oracle, x0: np.ndarray, lo: np.ndarray, hi: np.ndarray,
         res.reason = f"{max_outer} runs"
     res.x, res.f, res.calls = x, f, calls
     return res
+
+
+def _qp(sig: np.ndarray, G: np.ndarray, B: np.ndarray, dlo: np.ndarray, dhi: np.ndarray):
+    """``min_{d,t} t + d^T B d / 2`` s.t. ``sig_k + G_k d <= t``, ``dlo <= d <= dhi``: ``(d, model, lambda)``.
+
+    Solved by SLSQP in the variables ``e = L^T d`` (``B = L L^T``, Cholesky), in which the objective's
+    Hessian is the identity SLSQP starts from, so its first least-squares subproblem (Lawson & Hanson's
+    LSEI, Kraft 1988) is the QP itself. ``model`` is ``max_k (sig_k + G_k d) + d^T B d / 2``;
+    ``lambda`` the multipliers of the ``sig_k`` constraints (they sum to 1 at the solution).
+    """
+    n, m = G.shape[1], len(sig)
+    L = np.linalg.cholesky(B)                        # B is kept positive definite (:func:`_bfgs`)
+    M = np.linalg.solve(L.T, np.eye(n))              # d = M e
+    GM = G @ M
+    A = np.zeros((m + 2 * n, n + 1))
+    A[:m, :n], A[:m, n] = -GM, 1.0                   # t - sig - G M e >= 0
+    A[m:m + n, :n], A[m + n:, :n] = M, -M            # M e - dlo >= 0, dhi - M e >= 0
+    b = np.r_[sig, dlo, -dhi]
+    t0 = float(sig.max())
+    with np.errstate(all="ignore"):
+        out = so.minimize(lambda z: z[n] + 0.5 * z[:n] @ z[:n], np.r_[np.zeros(n), t0],
+                          jac=lambda z: np.r_[z[:n], 1.0], method="SLSQP",
+                          constraints=[{"type": "ineq", "fun": lambda z: A @ z - b, "jac": lambda z: A}],
+                          options={"maxiter": 100, "ftol": 1e-14 * max(abs(t0), 1.0)})
+    d = np.clip(M @ out.x[:n], dlo, dhi)
+    lam = np.asarray(out.get("multipliers", np.zeros(m + 2 * n)))[:m] if out.get("multipliers") is not None \
+        else np.zeros(m)
+    lam = np.maximum(lam, 0.0)
+    if lam.sum() > 0:
+        lam = lam / lam.sum()
+    model = float(np.max(sig + G @ d) + 0.5 * d @ B @ d)
+    return d, model, lam
+
+
+def _bfgs(B: np.ndarray, s: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Powell's damped BFGS update of ``B`` (Nocedal & Wright, 2006, Procedure 18.2), kept positive definite.
+
+    Where rounding made the update indefinite (its Cholesky factorisation fails), ``B`` is kept.
+    """
+    Bs = B @ s
+    sBs, sy = s @ Bs, s @ y
+    if not sBs > 0:
+        return B
+    th = 1.0 if sy >= 0.2 * sBs else 0.8 * sBs / (sBs - sy)
+    r = th * y + (1 - th) * Bs
+    Bn = B + np.outer(r, r) / (s @ r) - np.outer(Bs, Bs) / sBs
+    Bn = 0.5 * (Bn + Bn.T)
+    try:
+        np.linalg.cholesky(Bn)
+    except np.linalg.LinAlgError:
+        return B
+    return Bn
+
+
+def trust_sqp(oracle: Oracle, x0: np.ndarray, lo: np.ndarray, hi: np.ndarray, *,
+              step: float = 0.5, min_step: float = 1e-6, max_iter: int = 300, ftol: float = 1e-6, patience: int = 5,
+              width: float = 0.3, refresh: Callable | None = None, deadline: Callable[[], bool] = lambda: False,
+              log=None) -> MinimaxResult:
+    """Minimise ``max_k sigma_k(x)`` by a trust-region SQP whose BFGS Hessian lives across all iterations.
+
+    Each iteration linearises the active points (:func:`active_points`) at ``x`` and solves the QP of
+    the epigraph form (:func:`_qp`) with the quasi-Newton Hessian ``B`` of the Lagrangian
+    ``sum_k lambda_k sigma_k`` inside the trust box ``|d|_inf <= step`` (Fletcher, *Practical Methods
+    of Optimization*, 1987, Section 14.5, and Han, Math. Programming 20, 1981: SQP for minimax).
+    The trial point is judged on all points: with ``rho`` = actual over predicted decrease of
+    ``F`` (the model ``max_k (sigma_k + g_k d) + d^T B d / 2``), it is accepted for ``rho > 0.1``, the
+    box doubled for ``rho > 0.75`` at its edge and shrunk to half the step for ``rho < 0.25``; an
+    inadmissible point (``values`` None) is rejected (Nocedal & Wright, *Numerical Optimization*,
+    2006, Algorithm 4.1). ``B`` gets Powell's damped BFGS update (Powell, LNM 630, 1978) with
+    ``y = sum_k lambda_k (g_k(x+) - g_k(x))`` over the QP's multipliers, so unlike a fresh SLSQP run per
+    set of points (:func:`epigraph_sqp`) the curvature learnt is kept when the active points change.
+    Points of a rejected trial that rose above the model join the next QP.
+
+    Stops when the predicted decrease is below ``ftol F`` (converged to that relative accuracy), when
+    ``patience`` accepted steps in a row lowered the best ``F`` on refreshed points by less than
+    ``ftol patience F`` each (a refresh that refines the peaks gives such gains back), when
+    the box falls below ``min_step``, after ``max_iter`` iterations, or at the ``deadline``.
+    ``refresh(x)`` as in :func:`epigraph_sqp` (after every accepted step).
+    """
+    x = np.clip(np.asarray(x0, float), lo, hi)
+    if refresh is not None:
+        refresh(x)
+    sig = oracle.values(x)
+    if sig is None:
+        return MinimaxResult(x, np.inf, reason="start not admissible")
+    f = float(sig.max())
+    res = MinimaxResult(x, f)
+    n = len(x)
+    calls, extra, B, best, slow = 1, np.zeros(0, int), None, f, 0
+    res.reason = f"{max_iter} iterations"
+    for it in range(max_iter):
+        if deadline():
+            res.reason = "deadline"
+            break
+        res.outer = it + 1
+        idx = active_points(sig, oracle.segments(), width=width, extra=extra)
+        r = oracle.jacobian(x, idx)
+        calls += 1
+        sk, G = r
+        if B is None:                           # a first step of about ``step`` along the steepest descent
+            B = np.eye(n) * max(np.abs(G).max(), 1e-12) / step
+        dlo, dhi = np.maximum(lo - x, -step), np.minimum(hi - x, step)
+        d, model, lam = _qp(sk, G, B, dlo, dhi)
+        pred = f - model
+        if pred <= ftol * abs(f):
+            res.reason = f"converged (predicted decrease below {ftol:g} F)"
+            break
+        xn = np.clip(x + d, lo, hi)
+        supp = np.nonzero(lam > 1e-10)[0]
+        rn = oracle.jacobian(xn, idx[supp]) if len(supp) else None     # before a refresh renumbers the points
+        calls += 1
+        if refresh is not None:                 # judged on its own refreshed points: no peak between points
+            refresh(xn)
+        sn = oracle.values(xn)
+        calls += 1
+        fn = float(sn.max()) if sn is not None else np.inf
+        rho = (f - fn) / pred
+        res.history.append((it + 1, f, fn, step, len(idx)))
+        if log:
+            log(f"    trust sqp {it + 1}: {len(idx)} points, step {step:.3g}: {f:.6f} -> {fn:.6f} (rho {rho:.2f})")
+        dn = float(np.max(np.abs(d)))
+        if rho > 0.1:
+            if rn is not None:                  # the Lagrangian's gradient change on the QP's own points
+                B = _bfgs(B, xn - x, lam[supp] @ (rn[1] - G[supp]))
+            x, f, sig = xn, fn, sn
+            res.accepted += 1
+            extra = np.zeros(0, int)
+            if rho > 0.75 and dn >= 0.9 * step:
+                step = min(2 * step, 4.0)
+            elif rho < 0.25:
+                step = 0.5 * dn
+            slow = slow + 1 if f > best * (1 - ftol * patience) else 0
+            best = min(best, f)
+            if slow >= patience:
+                res.reason = f"converged (gain below {ftol * patience:g} F in {patience} steps)"
+                break
+        else:
+            if refresh is not None:             # back to the iterate's own points
+                refresh(x)
+                sig = oracle.values(x)
+                calls += 1
+                extra = np.zeros(0, int)
+            elif sn is not None:
+                extra = np.nonzero(sn > np.max(sk + G @ d))[0]
+            step = 0.5 * dn
+        if step < min_step:
+            res.reason = f"step below {min_step:g}"
+            break
+    res.x, res.f, res.calls = x, f, calls
+    return res

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from twin.design import structure as S
-from twin.design.lft import eigenvalues, loop_matrix, spectral_abscissa
+from twin.design.lft import eigenvalues, loop_matrix
 from twin.design.plant import FrequencyBlocks, PlantModel
 
 RPM = np.pi / 30.0
@@ -218,6 +218,8 @@ class Problem:
         self.A0, self.A1, self.B, self.C = pm.loop_matrices()
         self.resonances = {rpm: np.zeros(0) for rpm in self.stability_speeds_rpm}
         self.peak_hz = {}
+        self._cache = {}
+        self.systems = []
         self.refresh(theta)
         self.evaluations = 0
 
@@ -232,26 +234,21 @@ class Problem:
         The points of the previous refresh are dropped: kept, they made the grid of a
         design with five starts grow to 3x its size and the evaluations 3x slower.
         """
-        for rpm in self.stability_speeds_rpm:
-            A = self.A0 + rpm * RPM * self.A1
-            if theta is not None:
-                A = loop_matrix(A, self.B, self.C, *S.controller_ss(theta, self.st))
-            self.resonances[rpm] = np.unique(np.round(resonance_points(eigenvalues(A)), 6))
-        self.peak_hz = {}
+        peak_hz = self.refine_peaks(theta) if peaks and theta is not None and self.systems else {}
+        for rpm, lam in zip(self.stability_speeds_rpm, self.poles(theta)):
+            self.resonances[rpm] = np.unique(np.round(resonance_points(lam), 6))
+        self.peak_hz = peak_hz
         self._build()
-        if peaks and theta is not None:
-            self.peak_hz = self.refine_peaks(theta)
-            self._build()
 
-    def refine_peaks(self, theta, *, width: float = 0.9, points: int = 9) -> dict:
-        """Frequencies (Hz) at the local maxima of every system's ``sigma_max`` above ``(1 - width)`` gamma.
+    def refine_peaks(self, theta, *, width: float = 0.3) -> dict:
+        """One frequency (Hz) per local maximum of every system's ``sigma_max`` above ``(1 - width)`` gamma.
 
-        Each local maximum of the grid is bracketed by its neighbours and searched twice on
-        ``points`` log-spaced frequencies (the second search around the first's best, one
-        spacing wide): the peak to ``1/(points - 1)^2`` of the grid's spacing. The peak and
-        two points at a fifth of the final spacing on either side are returned per system
-        ``(kind, speed)``; with them in the grid, a peak cannot slip between grid points while
-        the controller moves it a little (the epigraph method's active points).
+        The vertex of the parabola in ``ln f`` through the grid's local maximum and its two
+        neighbours (successive parabolic interpolation, Brent, *Algorithms for Minimization
+        without Derivatives*, 1973, Ch. 5), kept within their bracket. Called on every refresh of
+        the epigraph method, whose grid holds the last refresh's peak points, it refines each peak
+        further as the iterates converge; one point per peak, so the active points of the method
+        are not near-parallel constraints (three points per peak made SLSQP's QP ill-conditioned).
         """
         sigs = [(b, b.values(theta, self.st)[0]) for b in self.batches if not b.empty]
         gamma = max(sig.max() for _, sig in sigs)
@@ -265,30 +262,56 @@ class Problem:
                     continue
                 left, right = np.r_[-np.inf, v[:-1]], np.r_[v[1:], -np.inf]
                 js = np.nonzero((v >= left) & (v >= right) & (v >= floor))[0]
-                lo, hi = f[np.maximum(js - 1, 0)], f[np.minimum(js + 1, len(f) - 1)]
-                for _ in range(2):                  # all peaks of this system in one evaluation per stage
-                    fine = np.geomspace(np.maximum(lo, F_MIN_HZ), hi, points, axis=1)     # (npeaks, points)
-                    fb = system_blocks(self.pm, sys.kind, sys.speed_rpm, fine.ravel())
-                    if sys.mode == "bound":
-                        fb = FrequencyBlocks(fb.s, fb.P_zw / sys.bound, fb.P_zu / sys.bound, fb.P_yw, fb.P_yu)
-                    vv = Batch([System(sys.kind, sys.speed_rpm, fine.ravel(), fb, sys.dt_s, sys.mode,
-                                       sys.bound)]).values(theta, self.st)[0].reshape(fine.shape)
-                    i = np.argmax(vv, axis=1)
-                    r_ = np.arange(len(js))
-                    lo, hi = fine[r_, np.maximum(i - 1, 0)], fine[r_, np.minimum(i + 1, points - 1)]
-                fp = fine[r_, i]
-                d = (hi / lo) ** (1.0 / (points - 1)) - 1.0
-                out.setdefault((sys.kind, sys.speed_rpm), []).extend(
-                    np.concatenate([fp / (1 + 0.2 * d), fp, fp * (1 + 0.2 * d)]).tolist())
+                js = js[(js > 0) & (js < len(v) - 1)]
+                if len(js) == 0:
+                    continue
+                a, c = np.log(f[js - 1]), np.log(f[js + 1])
+                m = np.log(f[js])
+                ya, ym, yc = v[js - 1], v[js], v[js + 1]
+                num = (m - a) ** 2 * (ym - yc) - (m - c) ** 2 * (ym - ya)
+                den = (m - a) * (ym - yc) - (m - c) * (ym - ya)
+                with np.errstate(all="ignore"):
+                    u = np.where(np.abs(den) > 0, m - 0.5 * num / den, m)
+                u = np.clip(np.nan_to_num(u, nan=m), a, c)
+                out.setdefault((sys.kind, sys.speed_rpm), []).extend(np.exp(u).tolist())
         return out
 
+    def _blocks(self, kind: str, rpm: float):
+        """One system's grid and plant response; the part that no refresh changes is computed once.
+
+        The base grid, the unbalance band and the exact norm's points (:func:`design_grid`) are kept
+        per system; only the resonance and peak points of the last refresh are new (measured at
+        4.3 A: the plant responses were 15 % of a design's time before).
+        """
+        extra = self.extra.get((kind, rpm), [])
+        key = (kind, rpm, len(extra))
+        if key not in self._cache:
+            f0 = design_grid(kind, rpm, extra)
+            self._cache[key] = (f0, system_blocks(self.pm, kind, rpm, f0))
+        f0, fb0 = self._cache[key]
+        new = np.setdiff1d(np.concatenate([self.resonances[rpm], self.peak_hz.get((kind, rpm), [])]), f0)
+        if len(new) == 0:
+            return f0, fb0
+        fu, pu = self._new_points[rpm]               # the plant at this speed's new points, G and S alike
+        j = np.searchsorted(fu, new)
+        fb1 = FrequencyBlocks(*(getattr(pu, n)[j] for n in ("s", "P_zw", "P_zu", "P_yw", "P_yu")))
+        if kind == "S":
+            fb1 = self.pm.sensitivity_response(fb1.P_yu, fb1.s)
+        f = np.concatenate([f0, new])
+        order = np.argsort(f, kind="stable")
+        return f[order], FrequencyBlocks(*(np.concatenate([getattr(fb0, n), getattr(fb1, n)])[order]
+                                           for n in ("s", "P_zw", "P_zu", "P_yw", "P_yu")))
+
     def _build(self):
+        self._new_points = {}
+        for rpm in self.stability_speeds_rpm:
+            fu = np.unique(np.concatenate([self.resonances[rpm]] + [self.peak_hz.get((k, rpm), []) for k in "GS"]))
+            if len(fu):
+                self._new_points[rpm] = (fu, self.pm.frequency_response(rpm * RPM, fu))
         self.systems = []
         for kind in ("G", "S"):
             for rpm in self.speeds[kind]:
-                f = design_grid(kind, rpm, np.concatenate([self.extra.get((kind, rpm), []),
-                                                           self.resonances[rpm], self.peak_hz.get((kind, rpm), [])]))
-                fb = system_blocks(self.pm, kind, rpm, f)
+                f, fb = self._blocks(kind, rpm)
                 if kind == "G" or self.s_objective == "full":
                     self.systems.append(System(kind, rpm, f, fb))
                 else:
@@ -324,11 +347,26 @@ class Problem:
     def stability_speeds_rpm(self):
         return sorted(set(self.speeds["G"]) | set(self.speeds["S"]))
 
+    def poles(self, theta, st: S.Structure | None = None) -> list:
+        """Closed-loop poles at every design speed (open loop for ``theta`` None).
+
+        The last controller's are kept: the stability check and the refresh at the same ``theta``
+        share one eigenvalue problem per speed (the largest cost of an evaluation at several speeds).
+        """
+        st = st or self.st
+        key = (None if theta is None else np.asarray(theta, float).tobytes(), st, tuple(self.stability_speeds_rpm))
+        if getattr(self, "_poles_key", None) != key:
+            K = None if theta is None else S.controller_ss(theta, st)
+            out = []
+            for rpm in self.stability_speeds_rpm:
+                A = self.A0 + rpm * RPM * self.A1
+                out.append(eigenvalues(A if K is None else loop_matrix(A, self.B, self.C, *K)))
+            self._poles_key, self._poles = key, out
+        return self._poles
+
     def abscissa(self, theta, st: S.Structure | None = None) -> np.ndarray:
         """Closed-loop spectral abscissa (1/s) at every design speed."""
-        K = S.controller_ss(theta, st or self.st)
-        return np.array([spectral_abscissa(loop_matrix(self.A0 + rpm * RPM * self.A1, self.B, self.C, *K))
-                         for rpm in self.stability_speeds_rpm])
+        return np.array([float(np.max(lam.real)) for lam in self.poles(theta, st)])
 
     def stable(self, theta, st: S.Structure | None = None) -> bool:
         return bool(np.all(self.abscissa(theta, st) < STABILITY_MARGIN))

@@ -64,6 +64,13 @@ SQP_FTOL, SQP_PATIENCE = 2e-4, 3
 SQP_WIDTH = float(__import__("os").environ.get("TWIN_SQP_WIDTH", "0.3"))
 #: put grid points at the refined local maxima on every refresh (Problem.refine_peaks)
 SQP_PEAKS = __import__("os").environ.get("TWIN_SQP_PEAKS", "0") == "1"
+#: the trust-region SQP (:func:`trust_pass`): iterations, relative predicted decrease at convergence, peaks
+TRUST_ITER = int(__import__("os").environ.get("TWIN_TRUST_ITER", "300"))
+TRUST_FTOL = float(__import__("os").environ.get("TWIN_TRUST_FTOL", "1e-6"))
+#: a step below 1e-3 in x (0.1 % on a parameter) is within the grid's refresh noise (measured: a refresh
+#: at a point 3e-6 away moved gamma by 0.06 %)
+TRUST_MIN_STEP = 1e-3
+TRUST_PEAKS = __import__("os").environ.get("TWIN_TRUST_PEAKS", "1") == "1"
 #: a polish starts from a converged design: the sharper stages only
 POLISH_SCHEDULE = (100.0, 500.0)
 #: largest step of the quasi-Newton method in x (0.5: a factor 1.65 on a positive parameter)
@@ -164,10 +171,14 @@ class GridOracle:
     Variables: the active entries of ``x``; every grid point of every included system is one
     point (``sigma_max`` there), each system's grid one segment. A controller that does not
     stabilise every design speed is not admissible. Every call counts as one evaluation.
+    :meth:`values` gives ``-inf`` to the points certain to lie more than half the last value below
+    the maximum (the bounds of :meth:`twin.design.objective.Batch.values`): they cannot be active
+    points (``width`` < 0.5), and their eigenvalue problems were most of an evaluation.
     """
 
     def __init__(self, problem: Problem, x: np.ndarray):
         self.pr, self.xt, self.active = problem, x.copy(), problem.st.active()
+        self.f_last = None
         self._index()
 
     def _index(self):
@@ -195,7 +206,12 @@ class GridOracle:
         theta = self.theta(xa)
         if not self.pr.stable(theta):
             return None
-        return np.concatenate([b.values(theta, self.pr.st)[0] for b in self.batches])
+        below = None if self.f_last is None else 0.5 * self.f_last
+        sig = np.concatenate([b.values(theta, self.pr.st, below=below)[0] for b in self.batches])
+        if below is not None and sig.max() < self.f_last - below:     # the screen's premise failed: all points
+            sig = np.concatenate([b.values(theta, self.pr.st)[0] for b in self.batches])
+        self.f_last = float(sig.max())
+        return sig
 
     def jacobian(self, xa, idx):
         self.pr.evaluations += 1
@@ -234,8 +250,31 @@ def sqp_pass(problem: Problem, x: np.ndarray, *, max_outer: int = 30, inner_iter
     return orc.full(r.x), r
 
 
+def trust_pass(problem: Problem, x: np.ndarray, *, max_iter: int = TRUST_ITER, deadline=lambda: False,
+               log=None, peaks: bool | None = None):
+    """Eq. 22 by the trust-region SQP of :func:`twin.design.minimax.trust_sqp` from a stabilising ``x``.
+
+    The grid is refreshed at every accepted iterate: closed-loop resonances and, with ``peaks``
+    (default :data:`TRUST_PEAKS`), one point at every refined local maximum
+    (:meth:`twin.design.objective.Problem.refine_peaks`), so the grid's gamma is the continuous one
+    at convergence. Returns the full ``x`` and the method's record.
+    """
+    from twin.design.minimax import trust_sqp
+    orc = GridOracle(problem, x)
+    use_peaks = TRUST_PEAKS if peaks is None else peaks
+
+    def refresh(xa):
+        problem.refresh(orc.theta(xa), peaks=use_peaks)
+        orc._index()
+    lo, hi = (v[orc.active] for v in np.array(S.x_bounds()).T)
+    r = trust_sqp(orc, x[orc.active], lo, hi, step=MAX_STEP, min_step=TRUST_MIN_STEP, max_iter=max_iter,
+                  ftol=TRUST_FTOL, width=SQP_WIDTH,
+                  refresh=refresh, deadline=deadline, log=log)
+    return orc.full(r.x), r
+
+
 #: the optimisers of Eq. 22 (``twin design --method``): the epigraph SQP and the smoothed BFGS
-METHODS = ("sqp", "lse")
+METHODS = ("sqp", "lse", "trust")
 DEFAULT_METHOD = "sqp"
 
 
@@ -252,6 +291,9 @@ def minimise(problem: Problem, x0: np.ndarray, *, max_iter: int = 40, cycles: in
     if method == "sqp":
         x = schedule_pass(problem, x0, max_iter, SQP_LEAD_SCHEDULE)
         return sqp_pass(problem, x, inner_iter=max_iter, deadline=deadline)[0]
+    if method == "trust":
+        x = schedule_pass(problem, x0, max_iter, SQP_LEAD_SCHEDULE)
+        return trust_pass(problem, x, deadline=deadline)[0]
     x = x0.copy()
     for _ in range(cycles):
         before = problem.value(S.to_theta(x))
@@ -311,6 +353,8 @@ def polish(problem: Problem, x: np.ndarray, max_iter: int, method: str | None = 
     """Minimise again from a converged design after its problem changed (grid points, Tustin loops)."""
     if (method or DEFAULT_METHOD) == "sqp":
         return sqp_pass(problem, x, max_outer=POLISH_OUTER, inner_iter=max_iter)[0]
+    if method == "trust":
+        return trust_pass(problem, x)[0]
     return schedule_pass(problem, x, max_iter, POLISH_SCHEDULE)
 
 
