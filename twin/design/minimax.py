@@ -205,6 +205,11 @@ def epigraph_sqp(oracle: Oracle, x0: np.ndarray, lo: np.ndarray, hi: np.ndarray,
     return res
 
 
+#: the scale of the epigraph variable in :func:`_qp` (``t = TAU tau``; measured on a random QP of 20
+#: variables and 80 points: 4 SLSQP iterations with 1, 13 with 1e3)
+TAU = 1.0
+
+
 def _qp(sig: np.ndarray, G: np.ndarray, B: np.ndarray, dlo: np.ndarray, dhi: np.ndarray):
     """``min_{d,t} t + d^T B d / 2`` s.t. ``sig_k + G_k d <= t``, ``dlo <= d <= dhi``: ``(d, model, lambda)``.
 
@@ -218,13 +223,13 @@ def _qp(sig: np.ndarray, G: np.ndarray, B: np.ndarray, dlo: np.ndarray, dhi: np.
     M = np.linalg.solve(L.T, np.eye(n))              # d = M e
     GM = G @ M
     A = np.zeros((m + 2 * n, n + 1))
-    A[:m, :n], A[:m, n] = -GM, 1.0                   # t - sig - G M e >= 0
+    A[:m, :n], A[:m, n] = -GM, TAU                   # TAU tau - sig - G M e >= 0 (t = TAU tau)
     A[m:m + n, :n], A[m + n:, :n] = M, -M            # M e - dlo >= 0, dhi - M e >= 0
     b = np.r_[sig, dlo, -dhi]
     t0 = float(sig.max())
     with np.errstate(all="ignore"):
-        out = so.minimize(lambda z: z[n] + 0.5 * z[:n] @ z[:n], np.r_[np.zeros(n), t0],
-                          jac=lambda z: np.r_[z[:n], 1.0], method="SLSQP",
+        out = so.minimize(lambda z: TAU * z[n] + 0.5 * z[:n] @ z[:n], np.r_[np.zeros(n), t0 / TAU],
+                          jac=lambda z: np.r_[z[:n], TAU], method="SLSQP",
                           constraints=[{"type": "ineq", "fun": lambda z: A @ z - b, "jac": lambda z: A}],
                           options={"maxiter": 100, "ftol": 1e-14 * max(abs(t0), 1.0)})
     d = np.clip(M @ out.x[:n], dlo, dhi)
@@ -234,7 +239,7 @@ def _qp(sig: np.ndarray, G: np.ndarray, B: np.ndarray, dlo: np.ndarray, dhi: np.
     if lam.sum() > 0:
         lam = lam / lam.sum()
     model = float(np.max(sig + G @ d) + 0.5 * d @ B @ d)
-    return d, model, lam
+    return d, model, lam, bool(out.success)
 
 
 def _bfgs(B: np.ndarray, s: np.ndarray, y: np.ndarray) -> np.ndarray:
@@ -291,7 +296,7 @@ def trust_sqp(oracle: Oracle, x0: np.ndarray, lo: np.ndarray, hi: np.ndarray, *,
     f = float(sig.max())
     res = MinimaxResult(x, f)
     n = len(x)
-    calls, extra, B, best, slow = 1, np.zeros(0, int), None, f, 0
+    calls, extra, B, best, slow, step0 = 1, np.zeros(0, int), None, f, 0, step
     res.reason = f"{max_iter} iterations"
     for it in range(max_iter):
         if deadline():
@@ -302,10 +307,17 @@ def trust_sqp(oracle: Oracle, x0: np.ndarray, lo: np.ndarray, hi: np.ndarray, *,
         r = oracle.jacobian(x, idx)
         calls += 1
         sk, G = r
-        if B is None:                           # a first step of about ``step`` along the steepest descent
-            B = np.eye(n) * max(np.abs(G).max(), 1e-12) / step
+        B0 = np.eye(n) * max(np.abs(G).max(), 1e-12) / step0   # a first step of about ``step`` (steepest descent)
+        if B is None:
+            B = B0
         dlo, dhi = np.maximum(lo - x, -step), np.minimum(hi - x, step)
-        d, model, lam = _qp(sk, G, B, dlo, dhi)
+        d, model, lam, ok = _qp(sk, G, B, dlo, dhi)
+        if not ok:                              # an ill-conditioned B: start its curvature afresh
+            B = B0
+            d, model, lam, ok = _qp(sk, G, B, dlo, dhi)
+            if not ok:
+                res.reason = "the QP could not be solved"
+                break
         pred = f - model
         if pred <= ftol * abs(f):
             res.reason = f"converged (predicted decrease below {ftol:g} F)"

@@ -234,11 +234,13 @@ class Problem:
         The points of the previous refresh are dropped: kept, they made the grid of a
         design with five starts grow to 3x its size and the evaluations 3x slower.
         """
-        peak_hz = self.refine_peaks(theta) if peaks and theta is not None and self.systems else {}
         for rpm, lam in zip(self.stability_speeds_rpm, self.poles(theta)):
             self.resonances[rpm] = np.unique(np.round(resonance_points(lam), 6))
-        self.peak_hz = peak_hz
+        self.peak_hz = {}
         self._build()
+        if peaks and theta is not None:     # located on the grid of theta alone: gamma a function of theta
+            self.peak_hz = self.refine_peaks(theta)
+            self._build()
 
     def refine_peaks(self, theta, *, width: float = 0.3) -> dict:
         """One frequency (Hz) per local maximum of every system's ``sigma_max`` above ``(1 - width)`` gamma.
@@ -247,7 +249,8 @@ class Problem:
         neighbours (successive parabolic interpolation, Brent, *Algorithms for Minimization
         without Derivatives*, 1973, Ch. 5), kept within their bracket. Called on every refresh of
         the epigraph method, whose grid holds the last refresh's peak points, it refines each peak
-        further as the iterates converge; one point per peak, so the active points of the method
+        further as the iterates converge. A second parabola through three new points around the
+        first vertex (an eighth of the bracket apart) gives the point returned. One point per peak, so the active points of the method
         are not near-parallel constraints (three points per peak made SLSQP's QP ill-conditioned).
         """
         sigs = [(b, b.values(theta, self.st)[0]) for b in self.batches if not b.empty]
@@ -273,7 +276,21 @@ class Problem:
                 with np.errstate(all="ignore"):
                     u = np.where(np.abs(den) > 0, m - 0.5 * num / den, m)
                 u = np.clip(np.nan_to_num(u, nan=m), a, c)
-                out.setdefault((sys.kind, sys.speed_rpm), []).extend(np.exp(u).tolist())
+                # a second parabola on three fresh points around the first vertex, an eighth of the bracket apart
+                h = np.maximum((c - a) / 8.0, 1e-9)
+                trio = u[:, None] + h[:, None] * np.array([-1.0, 0.0, 1.0])[None]
+                ft = np.exp(trio).ravel()
+                fb = system_blocks(self.pm, sys.kind, sys.speed_rpm, ft)
+                if sys.mode == "bound":
+                    fb = FrequencyBlocks(fb.s, fb.P_zw / sys.bound, fb.P_zu / sys.bound, fb.P_yw, fb.P_yu)
+                vt = Batch([System(sys.kind, sys.speed_rpm, ft, fb, sys.dt_s, sys.mode, sys.bound)]
+                           ).values(theta, self.st)[0].reshape(trio.shape)
+                y0, y1, y2 = vt[:, 0], vt[:, 1], vt[:, 2]
+                den2 = y0 - 2 * y1 + y2
+                with np.errstate(all="ignore"):
+                    w = np.where(den2 < 0, u + 0.5 * h * (y0 - y2) / den2, trio[np.arange(len(u)), np.argmax(vt, 1)])
+                w = np.clip(np.where(np.isfinite(w), w, u), u - h, u + h)
+                out.setdefault((sys.kind, sys.speed_rpm), []).extend(np.exp(w).tolist())
         return out
 
     def _blocks(self, kind: str, rpm: float):
@@ -303,11 +320,24 @@ class Problem:
                                            for n in ("s", "P_zw", "P_zu", "P_yw", "P_yu")))
 
     def _build(self):
+        old = getattr(self, "_new_points", {})
         self._new_points = {}
+        names = ("s", "P_zw", "P_zu", "P_yw", "P_yu")
         for rpm in self.stability_speeds_rpm:
             fu = np.unique(np.concatenate([self.resonances[rpm]] + [self.peak_hz.get((k, rpm), []) for k in "GS"]))
-            if len(fu):
+            if not len(fu):
+                continue
+            fp, pp = old.get(rpm, (np.zeros(0), None))     # the last build's points are not computed again
+            miss = np.setdiff1d(fu, fp)
+            if len(miss) == len(fu):
                 self._new_points[rpm] = (fu, self.pm.frequency_response(rpm * RPM, fu))
+                continue
+            f_all = np.concatenate([fp, miss])
+            parts = [pp] + ([self.pm.frequency_response(rpm * RPM, miss)] if len(miss) else [])
+            blocks = [np.concatenate([getattr(q, n) for q in parts]) for n in names]
+            order = np.argsort(f_all, kind="stable")
+            j = order[np.searchsorted(f_all[order], fu)]
+            self._new_points[rpm] = (fu, FrequencyBlocks(*(b[j] for b in blocks)))
         self.systems = []
         for kind in ("G", "S"):
             for rpm in self.speeds[kind]:
