@@ -263,7 +263,7 @@ def _bfgs(B: np.ndarray, s: np.ndarray, y: np.ndarray) -> np.ndarray:
 
 
 def trust_sqp(oracle: Oracle, x0: np.ndarray, lo: np.ndarray, hi: np.ndarray, *,
-              step: float = 0.5, min_step: float = 1e-6, max_iter: int = 300, ftol: float = 1e-6, patience: int = 5,
+              step: float = 0.5, min_step: float = 1e-6, max_iter: int = 300, ftol: float = 1e-6, patience: int = 5, restarts: int = 2,
               width: float = 0.3, refresh: Callable | None = None, deadline: Callable[[], bool] = lambda: False,
               log=None) -> MinimaxResult:
     """Minimise ``max_k sigma_k(x)`` by a trust-region SQP whose BFGS Hessian lives across all iterations.
@@ -284,7 +284,9 @@ def trust_sqp(oracle: Oracle, x0: np.ndarray, lo: np.ndarray, hi: np.ndarray, *,
     Stops when the predicted decrease is below ``ftol F`` (converged to that relative accuracy), when
     ``patience`` accepted steps in a row lowered the best ``F`` on refreshed points by less than
     ``ftol patience F`` each (a refresh that refines the peaks gives such gains back), when
-    the box falls below ``min_step``, after ``max_iter`` iterations, or at the ``deadline``.
+    the box falls below ``min_step`` for the ``restarts + 1``-th time (before, ``B`` and the box start
+    afresh: measured on Eq. 22 at 4.3 A, the method stalled at 1.050 with the curvature it had
+    learnt, and fresh starts from there reached 1.025, 1.008, 1.004), after ``max_iter`` iterations, or at the ``deadline``.
     ``refresh(x)`` as in :func:`epigraph_sqp` (after every accepted step).
     """
     x = np.clip(np.asarray(x0, float), lo, hi)
@@ -296,7 +298,7 @@ def trust_sqp(oracle: Oracle, x0: np.ndarray, lo: np.ndarray, hi: np.ndarray, *,
     f = float(sig.max())
     res = MinimaxResult(x, f)
     n = len(x)
-    calls, extra, B, best, slow, step0 = 1, np.zeros(0, int), None, f, 0, step
+    calls, extra, B, best, slow, step0, restarts_left = 1, np.zeros(0, int), None, f, 0, step, restarts
     res.reason = f"{max_iter} iterations"
     for it in range(max_iter):
         if deadline():
@@ -361,7 +363,11 @@ def trust_sqp(oracle: Oracle, x0: np.ndarray, lo: np.ndarray, hi: np.ndarray, *,
                 extra = np.nonzero(sn > np.max(sk + G @ d))[0]
             step = 0.5 * dn
         if step < min_step:
-            res.reason = f"step below {min_step:g}"
+            if restarts_left:                   # stalled: the curvature learnt may be another region's
+                restarts_left -= 1
+                B, step, slow = None, step0, 0
+                continue
+            res.reason = f"step below {min_step:g} ({restarts} restarts of the Hessian)"
             break
     res.x, res.f, res.calls = x, f, calls
     return res

@@ -42,6 +42,8 @@ STABILITY_MARGIN = -1.0e-3
 #: in the smoothed maximum, a point with less than ``exp(-NEGLIGIBLE_LOG_WEIGHT)`` of the
 #: largest point's weight is left out (value and gradient change by < 3e-4 relatively at 3,000 points)
 NEGLIGIBLE_LOG_WEIGHT = 16.0
+#: parabolas on fresh points per refined peak (:meth:`Problem.refine_peaks`)
+PEAK_STAGES = int(__import__("os").environ.get("TWIN_PEAK_STAGES", "2"))
 
 
 def resonance_points(lam: np.ndarray, *, zeta_max: float = 0.15, fmax_hz: float = 20.0e3) -> np.ndarray:
@@ -242,15 +244,15 @@ class Problem:
             self.peak_hz = self.refine_peaks(theta)
             self._build()
 
-    def refine_peaks(self, theta, *, width: float = 0.3) -> dict:
+    def refine_peaks(self, theta, *, width: float = 0.3, stages: int = PEAK_STAGES) -> dict:
         """One frequency (Hz) per local maximum of every system's ``sigma_max`` above ``(1 - width)`` gamma.
 
         The vertex of the parabola in ``ln f`` through the grid's local maximum and its two
         neighbours (successive parabolic interpolation, Brent, *Algorithms for Minimization
         without Derivatives*, 1973, Ch. 5), kept within their bracket. Called on every refresh of
         the epigraph method, whose grid holds the last refresh's peak points, it refines each peak
-        further as the iterates converge. A second parabola through three new points around the
-        first vertex (an eighth of the bracket apart) gives the point returned. One point per peak, so the active points of the method
+        further as the iterates converge. ``stages`` further parabolas, each through three new points
+        around the last vertex (1/8, 1/64, .. of the bracket apart), give the point returned. One point per peak, so the active points of the method
         are not near-parallel constraints (three points per peak made SLSQP's QP ill-conditioned).
         """
         sigs = [(b, b.values(theta, self.st)[0]) for b in self.batches if not b.empty]
@@ -276,21 +278,24 @@ class Problem:
                 with np.errstate(all="ignore"):
                     u = np.where(np.abs(den) > 0, m - 0.5 * num / den, m)
                 u = np.clip(np.nan_to_num(u, nan=m), a, c)
-                # a second parabola on three fresh points around the first vertex, an eighth of the bracket apart
+                # further parabolas on three fresh points around the last vertex, 1/8, 1/64 .. of the bracket apart
                 h = np.maximum((c - a) / 8.0, 1e-9)
-                trio = u[:, None] + h[:, None] * np.array([-1.0, 0.0, 1.0])[None]
-                ft = np.exp(trio).ravel()
-                fb = system_blocks(self.pm, sys.kind, sys.speed_rpm, ft)
-                if sys.mode == "bound":
-                    fb = FrequencyBlocks(fb.s, fb.P_zw / sys.bound, fb.P_zu / sys.bound, fb.P_yw, fb.P_yu)
-                vt = Batch([System(sys.kind, sys.speed_rpm, ft, fb, sys.dt_s, sys.mode, sys.bound)]
-                           ).values(theta, self.st)[0].reshape(trio.shape)
-                y0, y1, y2 = vt[:, 0], vt[:, 1], vt[:, 2]
-                den2 = y0 - 2 * y1 + y2
-                with np.errstate(all="ignore"):
-                    w = np.where(den2 < 0, u + 0.5 * h * (y0 - y2) / den2, trio[np.arange(len(u)), np.argmax(vt, 1)])
-                w = np.clip(np.where(np.isfinite(w), w, u), u - h, u + h)
-                out.setdefault((sys.kind, sys.speed_rpm), []).extend(np.exp(w).tolist())
+                for _ in range(stages):
+                    trio = u[:, None] + h[:, None] * np.array([-1.0, 0.0, 1.0])[None]
+                    ft = np.exp(trio).ravel()
+                    fb = system_blocks(self.pm, sys.kind, sys.speed_rpm, ft)
+                    if sys.mode == "bound":
+                        fb = FrequencyBlocks(fb.s, fb.P_zw / sys.bound, fb.P_zu / sys.bound, fb.P_yw, fb.P_yu)
+                    vt = Batch([System(sys.kind, sys.speed_rpm, ft, fb, sys.dt_s, sys.mode, sys.bound)]
+                               ).values(theta, self.st)[0].reshape(trio.shape)
+                    y0, y1, y2 = vt[:, 0], vt[:, 1], vt[:, 2]
+                    den2 = y0 - 2 * y1 + y2
+                    with np.errstate(all="ignore"):
+                        w = np.where(den2 < 0, u + 0.5 * h * (y0 - y2) / den2,
+                                     trio[np.arange(len(u)), np.argmax(vt, 1)])
+                    u = np.clip(np.where(np.isfinite(w), w, u), u - h, u + h)
+                    h = h / 8.0
+                out.setdefault((sys.kind, sys.speed_rpm), []).extend(np.exp(u).tolist())
         return out
 
     def _blocks(self, kind: str, rpm: float):

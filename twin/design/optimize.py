@@ -70,6 +70,9 @@ TRUST_FTOL = float(__import__("os").environ.get("TWIN_TRUST_FTOL", "1e-6"))
 #: a step below 1e-3 in x (0.1 % on a parameter) is within the grid's refresh noise (measured: a refresh
 #: at a point 3e-6 away moved gamma by 0.06 %)
 TRUST_MIN_STEP = 1e-3
+#: the trust method ends with the epigraph method of :func:`sqp_pass` (a second method from its result:
+#: measured at 4.3 A, 1.0039 -> 0.9959 in 805 evaluations)
+TRUST_FINISH = __import__("os").environ.get("TWIN_TRUST_FINISH", "1") == "1"
 TRUST_PEAKS = __import__("os").environ.get("TWIN_TRUST_PEAKS", "1") == "1"
 #: a polish starts from a converged design: the sharper stages only
 POLISH_SCHEDULE = (100.0, 500.0)
@@ -293,7 +296,8 @@ def minimise(problem: Problem, x0: np.ndarray, *, max_iter: int = 40, cycles: in
         return sqp_pass(problem, x, inner_iter=max_iter, deadline=deadline)[0]
     if method == "trust":
         x = schedule_pass(problem, x0, max_iter, SQP_LEAD_SCHEDULE)
-        return trust_pass(problem, x, deadline=deadline)[0]
+        x = trust_pass(problem, x, deadline=deadline)[0]
+        return sqp_pass(problem, x, inner_iter=max_iter, deadline=deadline)[0] if TRUST_FINISH else x
     x = x0.copy()
     for _ in range(cycles):
         before = problem.value(S.to_theta(x))
