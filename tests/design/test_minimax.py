@@ -1,8 +1,15 @@
-"""The epigraph SQP method reaches closed-form minimax points where several peaks are equal at the optimum."""
+"""The minimax methods reach closed-form minimax points where several peaks are equal at the optimum.
+
+Both methods of :mod:`twin.design.minimax`: the epigraph SQP with a fresh SLSQP run per set of points
+(:func:`epigraph_sqp`) and the trust-region SQP with a persistent BFGS Hessian (:func:`trust_sqp`).
+"""
 import numpy as np
 import pytest
+import scipy.optimize as so
 
-from twin.design.minimax import active_points, epigraph_sqp
+from twin.design.minimax import _qp, active_points, epigraph_sqp, trust_sqp
+
+METHODS = pytest.mark.parametrize("method", [epigraph_sqp, trust_sqp], ids=["epigraph", "trust"])
 
 
 class Functions:
@@ -26,22 +33,24 @@ class Functions:
 BOX = (np.array([-5.0, -5.0]), np.array([5.0, 5.0]))
 
 
-def test_charalambous_conn_cb2_reaches_its_minimax_point():
+@METHODS
+def test_charalambous_conn_cb2_reaches_its_minimax_point(method):
     """CB2 (Charalambous & Conn, SIAM J. Numer. Anal. 15, 1978; Luksan & Vlcek, TR 798, 2000, problem 2.1):
     the first two functions are equal at the optimum, F* = 1.95222449, x* = (1.13903765, 0.89955997)."""
     fs = [lambda x: x[0] ** 2 + x[1] ** 4, lambda x: (2 - x[0]) ** 2 + (2 - x[1]) ** 2,
           lambda x: 2 * np.exp(x[1] - x[0])]
     gs = [lambda x: np.array([2 * x[0], 4 * x[1] ** 3]), lambda x: np.array([-2 * (2 - x[0]), -2 * (2 - x[1])]),
           lambda x: 2 * np.exp(x[1] - x[0]) * np.array([-1.0, 1.0])]
-    r = epigraph_sqp(Functions(fs, gs), np.array([2.0, 2.0]), *BOX, step=2.0)
+    r = method(Functions(fs, gs), np.array([2.0, 2.0]), *BOX, step=2.0)
     assert r.f == pytest.approx(1.95222449, abs=1e-4)
     np.testing.assert_allclose(r.x, [1.13903765, 0.89955997], atol=1e-4)
     vals = [f(r.x) for f in fs]
     assert abs(vals[0] - vals[1]) < 1e-4 and vals[2] < 1.9              # two equal peaks, the third inactive
 
 
+@METHODS
 @pytest.mark.parametrize("x0", [[3.0, 2.0], [-4.0, -4.5], [0.0, 4.0]])
-def test_smallest_enclosing_circle_of_an_acute_triangle(x0):
+def test_smallest_enclosing_circle_of_an_acute_triangle(x0, method):
     """``max_i |x - p_i|^2``: the circumcentre (1/3, 0) with radius^2 25/9, all three vertices on the circle.
 
     The starts lie where a point is inadmissible nearby (x0 < -4.8), which the method must step around.
@@ -49,7 +58,7 @@ def test_smallest_enclosing_circle_of_an_acute_triangle(x0):
     P = np.array([[2.0, 0.0], [-1.0, 1.0], [-1.0, -1.0]])
     fs = [lambda x, p=p: float(((x - p) ** 2).sum()) for p in P]
     gs = [lambda x, p=p: 2 * (x - p) for p in P]
-    r = epigraph_sqp(Functions(fs, gs, admissible=lambda x: x[0] > -4.8), np.array(x0), *BOX, step=2.0)
+    r = method(Functions(fs, gs, admissible=lambda x: x[0] > -4.8), np.array(x0), *BOX, step=2.0)
     assert r.f == pytest.approx(25 / 9, abs=1e-4)
     np.testing.assert_allclose(r.x, [1 / 3, 0.0], atol=1e-4)
     vals = [f(r.x) for f in fs]
@@ -96,14 +105,15 @@ class TwoBlocks:
         self.w = np.unique(np.r_[self.w0, fine])
 
 
-def test_small_hinf_problem_with_a_known_optimal_norm():
+@METHODS
+def test_small_hinf_problem_with_a_known_optimal_norm(method):
     """Equal peaks ``1/(2 z sqrt(1 - z^2)) = k z``: with ``u = z^2``, ``4 k^2 u^2 (1 - u) = 1`` (a cubic)."""
     k = 4.0
     roots = np.roots([-4 * k ** 2, 4 * k ** 2, 0.0, -1.0])
     u = min(r.real for r in roots if abs(r.imag) < 1e-12 and 0 < r.real < 0.5)
     z_opt, gamma_opt = np.sqrt(u), k * np.sqrt(u)
     pr = TwoBlocks(k)
-    r = epigraph_sqp(pr, np.array([0.1]), np.array([1e-3]), np.array([0.7]), step=0.2, refresh=pr.refresh)
+    r = method(pr, np.array([0.1]), np.array([1e-3]), np.array([0.7]), step=0.2, refresh=pr.refresh)
     assert r.f == pytest.approx(gamma_opt, rel=1e-4)
     assert r.x[0] == pytest.approx(z_opt, rel=1e-4)
     assert r.accepted >= 2                                  # the resonance moved and the grid followed it
@@ -114,3 +124,26 @@ def test_active_points_are_local_maxima_with_their_neighbours():
     idx = active_points(sig, [np.arange(4), np.arange(4, 8)], width=0.3)
     # segment 1: peak 0.9 at 1 (neighbours 0, 2); 0.5 at 3 is below 0.7. Segment 2: peak 1.0 at 4, 0.75 at 7
     np.testing.assert_array_equal(idx, [0, 1, 2, 4, 5, 6, 7])
+
+
+def test_trust_region_qp_equals_scipys_trust_constr_on_a_random_qp():
+    """The QP of :func:`trust_sqp` (``min t + d^T B d / 2``, ``sig + G d <= t``, a box) against scipy's
+    interior-point ``trust-constr`` with the exact Hessian: the same optimal value, multipliers on the simplex."""
+    rng = np.random.default_rng(3)
+    n, m = 8, 30
+    G, sig = rng.normal(size=(m, n)), 1.0 + 0.05 * rng.random(m)
+    A = rng.normal(size=(n, n))
+    B = A @ A.T + 0.1 * np.eye(n)
+    lo, hi = -0.3 * np.ones(n), 0.2 * np.ones(n)
+    d, model, lam, ok = _qp(sig, G, B, lo, hi)
+    ref = so.minimize(lambda z: z[n] + 0.5 * z[:n] @ B @ z[:n], np.r_[np.zeros(n), sig.max()],
+                      jac=lambda z: np.r_[B @ z[:n], 1.0],
+                      hess=lambda z: np.block([[B, np.zeros((n, 1))], [np.zeros((1, n + 1))]]), method="trust-constr",
+                      constraints=[so.LinearConstraint(np.hstack([G, -np.ones((m, 1))]), -np.inf, -sig)],
+                      bounds=so.Bounds(np.r_[lo, -np.inf], np.r_[hi, np.inf]),
+                      options={"gtol": 1e-12, "xtol": 1e-14, "maxiter": 5000})
+    # ``model`` is the objective at a feasible ``d``, so never below the optimum; the interior-point value
+    # is within its tolerance above it (measured 1.9e-6)
+    assert ok and ref.fun - 1e-5 <= model <= ref.fun + 1e-9
+    assert np.all(d >= lo - 1e-12) and np.all(d <= hi + 1e-12)
+    assert lam.min() >= 0 and lam.sum() == pytest.approx(1.0, abs=1e-9)

@@ -222,3 +222,19 @@ def test_diagonal_s_objective_values_and_gradient(plant_43):
         xp[i] += h
         xm[i] -= h
         assert g[i] == pytest.approx((pr.smooth(xp, 30.0)[0] - pr.smooth(xm, 30.0)[0]) / (2 * h), rel=1e-4, abs=1e-6)
+
+
+def test_refined_peaks_put_the_grid_value_at_the_exact_norm(plant_43):
+    """With one point at every refined peak, the grid's largest value equals SLICOT's H-infinity norm.
+
+    The shipped 4.3 A set at 0 rpm, both systems: the plain grid (base, unbalance band, resonances)
+    against the grid with the refined peaks, both against ``hinf_norm`` (AB13DD).
+    """
+    from twin.design.procedure import exact_norms
+    theta, st = S.from_params(load_params(ROOT / "firmware_model" / "params" / "opt_ib_4p3.toml"))
+    pr = Problem(plant_43, [0.0], [0.0], st, theta=theta)
+    pr.refresh(theta, peaks=True)
+    ex = exact_norms(plant_43, pr, theta, st)
+    for e in ex:
+        assert e["grid"] <= e["exact"] * (1 + 1e-9)                    # grid points are points of the curve
+        assert e["grid"] == pytest.approx(e["exact"], rel=1e-6), e       # measured 3e-9; the plain grid 4.6e-3 below
