@@ -1,4 +1,4 @@
-"""Finite minimax by the epigraph form and SQP, with the active points re-selected as the peaks move.
+"""Finite minimax by the epigraph form and SQP (two methods), with the active points re-selected as the peaks move.
 
 Problem: ``min_x F(x) = max_k sigma_k(x)`` over a finite set of points ``k`` (Eq. 22 on
 frequency grids: every grid point of every included system is one ``sigma_k``), ``x`` in
@@ -31,6 +31,10 @@ stops when the best ``F`` (on the refreshed points) fell by less than ``ftol`` r
 A point that is not admissible (for Eq. 22: a controller that does not stabilise every
 design speed, where the grid values mean nothing) returns ``None``; SLSQP then sees every
 constraint violated by ``BIG`` times ``F`` and its line search backs off.
+
+:func:`trust_sqp` is the second method on the same epigraph form: one QP per iteration with a
+quasi-Newton Hessian of the Lagrangian kept over all iterations (a trust-region SQP), each trial
+judged on the points refreshed at the trial itself; see its docstring.
 
 The oracle interface keeps this module free of the design's objects (tests use synthetic
 problems with a closed-form minimax point).
@@ -272,14 +276,16 @@ def trust_sqp(oracle: Oracle, x0: np.ndarray, lo: np.ndarray, hi: np.ndarray, *,
     the epigraph form (:func:`_qp`) with the quasi-Newton Hessian ``B`` of the Lagrangian
     ``sum_k lambda_k sigma_k`` inside the trust box ``|d|_inf <= step`` (Fletcher, *Practical Methods
     of Optimization*, 1987, Section 14.5, and Han, Math. Programming 20, 1981: SQP for minimax).
-    The trial point is judged on all points: with ``rho`` = actual over predicted decrease of
+    The trial point is judged on all points, refreshed at the trial itself (``refresh(x_trial)``, so
+    that ``F`` is a function of ``x`` alone and a peak cannot hide between the points of the last
+    iterate; a rejected trial refreshes back): with ``rho`` = actual over predicted decrease of
     ``F`` (the model ``max_k (sigma_k + g_k d) + d^T B d / 2``), it is accepted for ``rho > 0.1``, the
     box doubled for ``rho > 0.75`` at its edge and shrunk to half the step for ``rho < 0.25``; an
     inadmissible point (``values`` None) is rejected (Nocedal & Wright, *Numerical Optimization*,
     2006, Algorithm 4.1). ``B`` gets Powell's damped BFGS update (Powell, LNM 630, 1978) with
     ``y = sum_k lambda_k (g_k(x+) - g_k(x))`` over the QP's multipliers, so unlike a fresh SLSQP run per
     set of points (:func:`epigraph_sqp`) the curvature learnt is kept when the active points change.
-    Points of a rejected trial that rose above the model join the next QP.
+    Without ``refresh``, the points of a rejected trial that rose above the model join the next QP.
 
     Stops when the predicted decrease is below ``ftol F`` (converged to that relative accuracy), when
     ``patience`` accepted steps in a row lowered the best ``F`` on refreshed points by less than
@@ -287,7 +293,7 @@ def trust_sqp(oracle: Oracle, x0: np.ndarray, lo: np.ndarray, hi: np.ndarray, *,
     the box falls below ``min_step`` for the ``restarts + 1``-th time (before, ``B`` and the box start
     afresh: measured on Eq. 22 at 4.3 A, the method stalled at 1.050 with the curvature it had
     learnt, and fresh starts from there reached 1.025, 1.008, 1.004), after ``max_iter`` iterations, or at the ``deadline``.
-    ``refresh(x)`` as in :func:`epigraph_sqp` (after every accepted step).
+    ``refresh(x)``: the problem puts its points for ``x`` (see above); the segments are asked for anew.
     """
     x = np.clip(np.asarray(x0, float), lo, hi)
     if refresh is not None:

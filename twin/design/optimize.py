@@ -35,6 +35,12 @@ Method (our choice, stated as the issue asks):
    point one ``sigma_k``, its gradient from the singular vectors as in
    :meth:`twin.design.objective.Batch.point_gradients`); polishes after a change of the problem
    use the epigraph method alone. ``method="lse"`` is 2. alone (the method before issue 16).
+5. ``method="trust"``: the screening pass and the two smooth stages, then the trust-region SQP of
+   :func:`twin.design.minimax.trust_sqp` (:func:`trust_pass`: one QP per iteration with a BFGS
+   Hessian kept over all iterations, every trial judged on a grid refreshed at the trial with one
+   point at every refined peak, so its gamma is the continuous one), then the epigraph method of 4.
+   from its result (a second method: it lowered gamma further in every case measured); polishes use
+   :func:`trust_pass`.
 
 The result's gamma on the grid is then confirmed by the exact norm in
 :mod:`twin.design.procedure`.
