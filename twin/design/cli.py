@@ -14,7 +14,7 @@ from twin import checks
 from twin.errors import InputError
 
 #: the optimisers of Eq. 22 (as :data:`twin.design.optimize.METHODS`; kept here so ``twin --help`` stays light)
-METHODS, DEFAULT_METHOD = ("sqp", "lse", "trust"), "sqp"
+METHODS, DEFAULT_METHOD = ("sqp", "lse", "trust"), "trust"
 
 USAGE = """twin design RIG --bias-a A --out DIR [--name N] [--starts 4] [--seed 1] [--start PARAMS] [--single-speed-rpm R]
                   [--resume DESIGN_JSON] [--max-minutes M] [--overwrite] [--g-speeds-rpm R,..] [--s-speeds-rpm R,..]

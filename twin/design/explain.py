@@ -8,7 +8,9 @@
    inputs ``w`` with the largest ``|v_j|^2`` (names of :mod:`twin.design.plant`).
 2. **Sensitivities.** Each uncertain rig parameter of :data:`PERTURBATIONS` is multiplied by
    ``1 + step``, the plant rebuilt, and Eq. 22 re-optimised warm from the nominal optimum with
-   the same speed sets; ``d gamma / d ln p ~ (gamma(p (1 + step)) - gamma) / ln(1 + step)``. A
+   the same speed sets by a local method (:func:`optimum`), the factor applied in
+   :data:`CONTINUATION_STEPS` steps with a re-optimisation after each (a continuation, so the
+   optimum followed is the nominal one); ``d gamma / d ln p ~ (gamma(p (1 + step)) - gamma) / ln(1 + step)``. A
    re-optimised gamma is the honest quantity (the optimal controller adapts to the rig); the
    change with the nominal controller kept (``fixed``) is reported beside it: an upper bound
    of the re-optimised change (Danskin's theorem, 1967: the optimal value's derivative weights
@@ -34,6 +36,10 @@ from twin.design.weights import DesignSpec
 
 #: a local maximum within this relative distance of gamma is binding
 BINDING_RTOL = 5e-3
+#: each perturbation is applied in this many steps, the optimum re-optimised warm after each (measured
+#: at 4.3 A, G_zw at 0 rpm, n_q +20 %: in one step the local method left the optimum for one 5 % worse,
+#: d gamma/d ln n_q 0.144; in 4 steps 0.0560, in 10 steps 0.0552, with a 1 % step 0.050)
+CONTINUATION_STEPS = 4
 
 
 @dataclass(frozen=True)
@@ -161,17 +167,19 @@ def _problem(rig, spec, bias, sets, st, theta, tick):
 
 
 def optimum(pr: Problem, x0: np.ndarray, *, max_outer: int | None = None):
-    """Warm re-optimisation of Eq. 22; ``(x, gamma)`` (gamma on the grid).
+    """Warm re-optimisation of Eq. 22 from ``x0``; ``(x, gamma)`` (gamma on the grid).
 
-    By default the design's own minimisation (:func:`twin.design.optimize.minimise`: smooth stages,
-    then the epigraph method to convergence), so a sensitivity is the difference of two designs'
-    optima; ``max_outer``: the epigraph method alone, at most that many runs (quicker, measured less
-    converged: at 4.3 A, G_zw at 0 rpm, 6 runs gave d gamma/d ln n_q = 0.059 where two designs gave 0.026).
+    By default the trust-region SQP alone (:func:`twin.design.optimize.trust_pass`), a local method
+    that follows the optimum ``x0`` is at as the rig changes: the design's own minimisation begins
+    with smooth stages that leave that optimum for another one (measured at 4.3 A, G_zw at 0 rpm,
+    n_q +20 %: through them d gamma/d ln n_q 0.063, where two designs gave 0.017), and a sensitivity is
+    the derivative of one optimum's value. ``max_outer``: the epigraph method of
+    :func:`twin.design.optimize.sqp_pass` alone, at most that many runs.
     """
     if not pr.stable(S.to_theta(x0)):
         return x0, np.inf
     if max_outer is None:
-        x = O.minimise(pr, x0)
+        x, _ = O.trust_pass(pr, x0)
     else:
         x, _ = O.sqp_pass(pr, x0, max_outer=max_outer)
     return x, pr.value(S.to_theta(x))
@@ -204,7 +212,8 @@ def binding(pr: Problem, theta, *, rtol: float = BINDING_RTOL, top: int = 3) -> 
 
 
 def explain(rig, bias_a: float, theta0: np.ndarray, st: S.Structure, sets: dict, *, tick_s: float | None,
-            names=None, target: float = 0.99, max_outer: int | None = None, log=print) -> dict:
+            names=None, target: float = 0.99, max_outer: int | None = None, steps: int = CONTINUATION_STEPS,
+            log=print) -> dict:
     """``tick_s``: the firmware's Tustin loops join Eq. 22 at this tick (None: continuous loops only)."""
     """Nominal optimum, binding points, and the sensitivity of gamma to every perturbation (see the module)."""
     spec = DesignSpec()
@@ -220,7 +229,11 @@ def explain(rig, bias_a: float, theta0: np.ndarray, st: S.Structure, sets: dict,
         rig_p, spec_p = p.apply(rig, spec, f)
         _, pr_p = _problem(rig_p, spec_p, bias_a, sets, st, theta, tick_s)
         fixed = pr_p.value(theta)
-        _, g = optimum(pr_p, x0, max_outer=max_outer)
+        xk = x0
+        for k in range(1, steps + 1):          # continuation: the optimum followed in steps of f^(1/steps)
+            rig_k, spec_k = p.apply(rig, spec, f ** (k / steps))
+            _, pr_k = _problem(rig_k, spec_k, bias_a, sets, st, S.to_theta(xk), tick_s)
+            xk, g = optimum(pr_k, xk, max_outer=max_outer)
         g = min(g, fixed)
         sens = (g - g0) / np.log(f)
         lo, hi = p.plausible

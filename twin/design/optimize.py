@@ -29,18 +29,19 @@ Method (our choice, stated as the issue asks):
    short pass and the best two are minimised in full (:func:`run_starts`; a multistart
    with early pruning: the full minimisation is 80 % of a start's cost).
 
-4. **The default method** (``method="sqp"``, :data:`DEFAULT_METHOD`): the screening pass and the
+4. ``method="sqp"`` (the default before the trust method): the screening pass and the
    first two stages of 2. as above, then the epigraph SQP method of
    :mod:`twin.design.minimax` on Eq. 22 itself (:func:`sqp_pass`, :class:`GridOracle`: every grid
    point one ``sigma_k``, its gradient from the singular vectors as in
    :meth:`twin.design.objective.Batch.point_gradients`); polishes after a change of the problem
    use the epigraph method alone. ``method="lse"`` is 2. alone (the method before issue 16).
-5. ``method="trust"``: the screening pass and the two smooth stages, then the trust-region SQP of
+5. **The default method** (``method="trust"``, :data:`DEFAULT_METHOD`): the screening pass and the
+   two smooth stages, then the trust-region SQP of
    :func:`twin.design.minimax.trust_sqp` (:func:`trust_pass`: one QP per iteration with a BFGS
    Hessian kept over all iterations, every trial judged on a grid refreshed at the trial with one
    point at every refined peak, so its gamma is the continuous one), then the epigraph method of 4.
-   from its result (a second method: it lowered gamma further in every case measured); polishes use
-   :func:`trust_pass`.
+   from its result (a second method: it lowered gamma further in every case measured), then the
+   trust method once more (it ends on the honest grid); polishes use :func:`trust_pass`.
 
 The result's gamma on the grid is then confirmed by the exact norm in
 :mod:`twin.design.procedure`.
@@ -259,6 +260,11 @@ def sqp_pass(problem: Problem, x: np.ndarray, *, max_outer: int = 30, inner_iter
     return orc.full(r.x), r
 
 
+def _trust_iter(max_iter: int) -> int:
+    """The trust method's iterations for a ``max_iter`` of the other methods (40: :data:`TRUST_ITER`)."""
+    return max(1, int(round(TRUST_ITER * max_iter / 40)))
+
+
 def trust_pass(problem: Problem, x: np.ndarray, *, max_iter: int = TRUST_ITER, deadline=lambda: False,
                log=None, peaks: bool | None = None):
     """Eq. 22 by the trust-region SQP of :func:`twin.design.minimax.trust_sqp` from a stabilising ``x``.
@@ -284,14 +290,16 @@ def trust_pass(problem: Problem, x: np.ndarray, *, max_iter: int = TRUST_ITER, d
 
 #: the optimisers of Eq. 22 (``twin design --method``): the epigraph SQP and the smoothed BFGS
 METHODS = ("sqp", "lse", "trust")
-DEFAULT_METHOD = "sqp"
+DEFAULT_METHOD = "trust"
 
 
 def minimise(problem: Problem, x0: np.ndarray, *, max_iter: int = 40, cycles: int = 2,
              method: str | None = None, deadline=lambda: False) -> np.ndarray:
     """Minimise Eq. 22 from a stabilising ``x0`` (see the module docstring).
 
-    ``method`` "sqp" (default, :func:`sqp_pass`) or "lse". For "lse" the ``p`` schedule is run
+    ``method`` "trust" (default: smooth stages, :func:`trust_pass`, :func:`sqp_pass`), "sqp" (smooth
+    stages, :func:`sqp_pass`) or "lse". ``max_iter``: per smooth stage and SLSQP run; the trust
+    method's iterations scale with it (:func:`_trust_iter`). For "lse" the ``p`` schedule is run
     again from its start while a cycle still lowers gamma by more
     than 1 % (a fresh, smoother stage lets the method leave a kink it was stuck in:
     measured on the 22,500 rpm design, 1.27 after one cycle, 0.36 after two).
@@ -302,8 +310,13 @@ def minimise(problem: Problem, x0: np.ndarray, *, max_iter: int = 40, cycles: in
         return sqp_pass(problem, x, inner_iter=max_iter, deadline=deadline)[0]
     if method == "trust":
         x = schedule_pass(problem, x0, max_iter, SQP_LEAD_SCHEDULE)
-        x = trust_pass(problem, x, deadline=deadline)[0]
-        return sqp_pass(problem, x, inner_iter=max_iter, deadline=deadline)[0] if TRUST_FINISH else x
+        x = trust_pass(problem, x, max_iter=_trust_iter(max_iter), deadline=deadline)[0]
+        if not TRUST_FINISH:
+            return x
+        x = sqp_pass(problem, x, inner_iter=max_iter, deadline=deadline)[0]
+        # and the trust method again: the epigraph runs stop loosely on a grid without the refined peaks
+        # (measured, 4.3 A, G_zw at 0 rpm: a design that ended with them, 0.3057; a trust pass from it 0.3019)
+        return trust_pass(problem, x, max_iter=_trust_iter(max_iter), deadline=deadline)[0]
     x = x0.copy()
     for _ in range(cycles):
         before = problem.value(S.to_theta(x))
@@ -361,10 +374,11 @@ def short_pass(problem: Problem, x: np.ndarray, method: str | None = None) -> np
 
 def polish(problem: Problem, x: np.ndarray, max_iter: int, method: str | None = None) -> np.ndarray:
     """Minimise again from a converged design after its problem changed (grid points, Tustin loops)."""
-    if (method or DEFAULT_METHOD) == "sqp":
+    method = method or DEFAULT_METHOD
+    if method == "sqp":
         return sqp_pass(problem, x, max_outer=POLISH_OUTER, inner_iter=max_iter)[0]
     if method == "trust":
-        return trust_pass(problem, x)[0]
+        return trust_pass(problem, x, max_iter=_trust_iter(max_iter))[0]
     return schedule_pass(problem, x, max_iter, POLISH_SCHEDULE)
 
 
