@@ -1,10 +1,10 @@
 """twin design explain: every perturbation scales exactly its parameter.
 
-The issue's check, the sensitivity against a finite difference of two full designs, FAILS today
-(measured, 4.3 A, G_zw at 0 rpm, position noise +20 %: re-optimised d gamma/d ln n_q 0.059 with 6
-epigraph runs, two designs 0.026; and a fresh minimisation from a finished design lowers its gamma by
-2.5 %, so the designs are not converged to the accuracy a finite difference needs). It is not in the
-suite; see the closing note of issue 16.
+The issue's check, the sensitivity against a finite difference of two full designs, measured at 4.3 A,
+G_zw at 0 rpm, position noise +20 % (not in the suite: the two designs take 140 s): designs 0.29743 and
+0.30916, d gamma/d ln n_q 0.0644; explain (trust method, 4-step continuation) 0.0559, 13 % below; with
+the best optima known for both problems (each re-optimised from the other's design too: 0.29706,
+0.30808) 0.0604, 7.5 % above explain. Re-minimising either design lowers its gamma by 0.12 % / 0.03 %.
 """
 import numpy as np
 import pytest
