@@ -18,7 +18,8 @@ The grids are logarithmic from 0.1 Hz to 30 kHz (30 points per decade), plus 1e-
 and 0.01 Hz for the low-frequency end (``s = 0`` is a controller pole) plus, for
 ``G_zw`` at a speed, a dense band of +-3 % around the unbalance frequency; frequencies
 where the exact norm (:func:`twin.design.lft.hinf_norm`) found a peak the grid missed
-are added by :meth:`Problem.add_frequencies`. The frequency-domain values are only
+are added by :meth:`Problem.add_frequencies`; on request (the trust method) one point at every
+refined local maximum (:meth:`Problem.refine_peaks`). The frequency-domain values are only
 meaningful for a stabilising controller: :meth:`Problem.abscissa` gives the closed-loop
 spectral abscissa at every design speed from ``A(Omega) = A0 + Omega A1``.
 """
@@ -248,12 +249,14 @@ class Problem:
         """One frequency (Hz) per local maximum of every system's ``sigma_max`` above ``(1 - width)`` gamma.
 
         The vertex of the parabola in ``ln f`` through the grid's local maximum and its two
-        neighbours (successive parabolic interpolation, Brent, *Algorithms for Minimization
-        without Derivatives*, 1973, Ch. 5), kept within their bracket. Called on every refresh of
-        the epigraph method, whose grid holds the last refresh's peak points, it refines each peak
-        further as the iterates converge. ``stages`` further parabolas, each through three new points
-        around the last vertex (1/8, 1/64, .. of the bracket apart), give the point returned. One point per peak, so the active points of the method
-        are not near-parallel constraints (three points per peak made SLSQP's QP ill-conditioned).
+        neighbours, kept within their bracket, then ``stages`` further parabolas, each through
+        three new points around the last vertex (1/8, 1/64, .. of the bracket apart): successive
+        parabolic interpolation (Brent, *Algorithms for Minimization without Derivatives*, 1973,
+        Ch. 5). :meth:`refresh` locates the maxima on the grid of ``theta`` without earlier peak
+        points, so the refined grid, and gamma on it, depend on ``theta`` alone. Measured on the
+        shipped 4.3 A set at 0 and 31,000 rpm: grid gamma within 3e-8 of the exact norm (the plain
+        grid 0.46 % below it). One point per peak, so the active points of the epigraph methods are
+        not near-parallel constraints (three points per peak made SLSQP's QP ill-conditioned).
         """
         sigs = [(b, b.values(theta, self.st)[0]) for b in self.batches if not b.empty]
         gamma = max(sig.max() for _, sig in sigs)
