@@ -21,7 +21,8 @@
    ``|sum lambda_k grad sigma_k| / max |grad sigma_k|`` says how stationary the design is (0 at a
    KKT point); this estimate does not depend on how tightly a warm re-optimisation converges.
    ``reoptimise=True`` also re-optimises Eq. 22 warm from the nominal optimum for every
-   perturbation (the issue's definition; as accurate as the optimiser's convergence), and the
+   perturbation by a local method, the factor applied in :data:`CONTINUATION_STEPS` steps (the issue's
+   definition; as accurate as the optimiser's convergence), and the
    change with the nominal controller kept (``fixed``, the largest peak's change) is reported beside
    both: an upper bound of the re-optimised change.
 3. **What would help.** From the sensitivities, linearly: the factor on each parameter that
@@ -46,6 +47,10 @@ from twin.design.weights import DesignSpec
 
 #: a local maximum within this relative distance of gamma is binding
 BINDING_RTOL = 5e-3
+#: with ``reoptimise``, each perturbation is applied in this many steps, the optimum re-optimised warm
+#: after each (measured at 4.3 A, G_zw at 0 rpm, n_q +20 %: in one step the local method left the optimum
+#: for one 5 % worse, d gamma/d ln n_q 0.144; in 4 steps 0.0560, in 10 steps 0.0552, with a 1 % step 0.050)
+CONTINUATION_STEPS = 4
 #: a binding peak is re-found within this relative frequency window after a perturbation (a 5 % change
 #: of the moduli moves a bending mode by 2.5 %)
 PEAK_WINDOW = 0.08
@@ -196,17 +201,19 @@ PERTURBATIONS = (
 
 
 def optimum(pr: Problem, x0: np.ndarray, *, max_outer: int | None = None):
-    """Warm re-optimisation of Eq. 22; ``(x, gamma)`` (gamma on the grid).
+    """Warm re-optimisation of Eq. 22 from ``x0``; ``(x, gamma)`` (gamma on the grid).
 
-    By default the design's own minimisation (:func:`twin.design.optimize.minimise`: smooth stages,
-    then the epigraph method to convergence), so a sensitivity is the difference of two designs'
-    optima; ``max_outer``: the epigraph method alone, at most that many runs (quicker, measured less
-    converged: at 4.3 A, G_zw at 0 rpm, 6 runs gave d gamma/d ln n_q = 0.059 where two designs gave 0.026).
+    By default the trust-region SQP alone (:func:`twin.design.optimize.trust_pass`), a local method
+    that follows the optimum ``x0`` is at as the rig changes: the design's own minimisation begins
+    with smooth stages that leave that optimum for another one (measured at 4.3 A, G_zw at 0 rpm,
+    n_q +20 %: through them d gamma/d ln n_q 0.063, where two designs gave 0.017), and a sensitivity is
+    the derivative of one optimum's value. ``max_outer``: the epigraph method of
+    :func:`twin.design.optimize.sqp_pass` alone, at most that many runs.
     """
     if not pr.stable(S.to_theta(x0)):
         return x0, np.inf
     if max_outer is None:
-        x = O.minimise(pr, x0)
+        x, _ = O.trust_pass(pr, x0)
     else:
         x, _ = O.sqp_pass(pr, x0, max_outer=max_outer)
     return x, pr.value(S.to_theta(x))
@@ -375,8 +382,13 @@ def explain(rig, bias_a: float, theta0: np.ndarray, st: S.Structure, sets: dict,
         row = {"name": p.name, "label": p.label, "kind": p.kind, "step": p.step, "d_gamma_d_ln_p": sens,
                "d_gamma_d_ln_p_fixed": (fixed - g0) / np.log(f), "gamma_fixed_controller": fixed,
                "peak_derivatives": dsig.tolist()}
-        if reoptimise:
-            _, g = optimum(pr_p, x0, max_outer=max_outer)
+        if reoptimise:                      # continuation: the optimum followed in steps of f^(1/steps)
+            xk = x0
+            for k in range(1, CONTINUATION_STEPS + 1):
+                rig_k, spec_k = p.apply(rig, spec, f ** (k / CONTINUATION_STEPS))
+                pr_k = Problem(PlantModel(rig_k, bias_a, spec_k), sets["G"], sets["S"], st, theta=S.to_theta(xk),
+                               firmware_dt_s=tick_s, s_objective=s_objective, s_bound=s_bound)
+                xk, g = optimum(pr_k, xk, max_outer=max_outer)
             row["gamma_reoptimised"] = min(g, fixed)
             row["d_gamma_d_ln_p_reoptimised"] = (row["gamma_reoptimised"] - g0) / np.log(f)
         lo, hi = p.plausible

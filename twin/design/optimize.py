@@ -29,12 +29,19 @@ Method (our choice, stated as the issue asks):
    short pass and the best two are minimised in full (:func:`run_starts`; a multistart
    with early pruning: the full minimisation is 80 % of a start's cost).
 
-4. **The default method** (``method="sqp"``, :data:`DEFAULT_METHOD`): the screening pass and the
+4. ``method="sqp"`` (the default before the trust method): the screening pass and the
    first two stages of 2. as above, then the epigraph SQP method of
    :mod:`twin.design.minimax` on Eq. 22 itself (:func:`sqp_pass`, :class:`GridOracle`: every grid
    point one ``sigma_k``, its gradient from the singular vectors as in
    :meth:`twin.design.objective.Batch.point_gradients`); polishes after a change of the problem
    use the epigraph method alone. ``method="lse"`` is 2. alone (the method before issue 16).
+5. **The default method** (``method="trust"``, :data:`DEFAULT_METHOD`): the screening pass and the
+   two smooth stages, then the trust-region SQP of
+   :func:`twin.design.minimax.trust_sqp` (:func:`trust_pass`: one QP per iteration with a BFGS
+   Hessian kept over all iterations, every trial judged on a grid refreshed at the trial with one
+   point at every refined peak, so its gamma is the continuous one), then the epigraph method of 4.
+   from its result (a second method: it lowered gamma further in every case measured), then the
+   trust method once more (it ends on the honest grid); polishes use :func:`trust_pass`.
 
 The result's gamma on the grid is then confirmed by the exact norm in
 :mod:`twin.design.procedure`.
@@ -64,6 +71,16 @@ SQP_FTOL, SQP_PATIENCE = 2e-4, 3
 SQP_WIDTH = float(__import__("os").environ.get("TWIN_SQP_WIDTH", "0.3"))
 #: put grid points at the refined local maxima on every refresh (Problem.refine_peaks)
 SQP_PEAKS = __import__("os").environ.get("TWIN_SQP_PEAKS", "0") == "1"
+#: the trust-region SQP (:func:`trust_pass`): iterations, relative predicted decrease at convergence, peaks
+TRUST_ITER = int(__import__("os").environ.get("TWIN_TRUST_ITER", "300"))
+TRUST_FTOL = float(__import__("os").environ.get("TWIN_TRUST_FTOL", "1e-6"))
+#: a step below 1e-3 in x (0.1 % on a parameter) is within the grid's refresh noise (measured: a refresh
+#: at a point 3e-6 away moved gamma by 0.06 %)
+TRUST_MIN_STEP = 1e-3
+#: the trust method ends with the epigraph method of :func:`sqp_pass` (a second method from its result:
+#: measured at 4.3 A, 1.0039 -> 0.9959 in 805 evaluations)
+TRUST_FINISH = __import__("os").environ.get("TWIN_TRUST_FINISH", "1") == "1"
+TRUST_PEAKS = __import__("os").environ.get("TWIN_TRUST_PEAKS", "1") == "1"
 #: a polish starts from a converged design: the sharper stages only
 POLISH_SCHEDULE = (100.0, 500.0)
 #: largest step of the quasi-Newton method in x (0.5: a factor 1.65 on a positive parameter)
@@ -164,10 +181,14 @@ class GridOracle:
     Variables: the active entries of ``x``; every grid point of every included system is one
     point (``sigma_max`` there), each system's grid one segment. A controller that does not
     stabilise every design speed is not admissible. Every call counts as one evaluation.
+    :meth:`values` gives ``-inf`` to the points certain to lie more than half the last value below
+    the maximum (the bounds of :meth:`twin.design.objective.Batch.values`): they cannot be active
+    points (``width`` < 0.5), and their eigenvalue problems were most of an evaluation.
     """
 
     def __init__(self, problem: Problem, x: np.ndarray):
         self.pr, self.xt, self.active = problem, x.copy(), problem.st.active()
+        self.f_last = None
         self._index()
 
     def _index(self):
@@ -195,7 +216,12 @@ class GridOracle:
         theta = self.theta(xa)
         if not self.pr.stable(theta):
             return None
-        return np.concatenate([b.values(theta, self.pr.st)[0] for b in self.batches])
+        below = None if self.f_last is None else 0.5 * self.f_last
+        sig = np.concatenate([b.values(theta, self.pr.st, below=below)[0] for b in self.batches])
+        if below is not None and sig.max() < self.f_last - below:     # the screen's premise failed: all points
+            sig = np.concatenate([b.values(theta, self.pr.st)[0] for b in self.batches])
+        self.f_last = float(sig.max())
+        return sig
 
     def jacobian(self, xa, idx):
         self.pr.evaluations += 1
@@ -234,16 +260,46 @@ def sqp_pass(problem: Problem, x: np.ndarray, *, max_outer: int = 30, inner_iter
     return orc.full(r.x), r
 
 
+def _trust_iter(max_iter: int) -> int:
+    """The trust method's iterations for a ``max_iter`` of the other methods (40: :data:`TRUST_ITER`)."""
+    return max(1, int(round(TRUST_ITER * max_iter / 40)))
+
+
+def trust_pass(problem: Problem, x: np.ndarray, *, max_iter: int = TRUST_ITER, deadline=lambda: False,
+               log=None, peaks: bool | None = None):
+    """Eq. 22 by the trust-region SQP of :func:`twin.design.minimax.trust_sqp` from a stabilising ``x``.
+
+    The grid is refreshed at every accepted iterate: closed-loop resonances and, with ``peaks``
+    (default :data:`TRUST_PEAKS`), one point at every refined local maximum
+    (:meth:`twin.design.objective.Problem.refine_peaks`), so the grid's gamma is the continuous one
+    at convergence. Returns the full ``x`` and the method's record.
+    """
+    from twin.design.minimax import trust_sqp
+    orc = GridOracle(problem, x)
+    use_peaks = TRUST_PEAKS if peaks is None else peaks
+
+    def refresh(xa):
+        problem.refresh(orc.theta(xa), peaks=use_peaks)
+        orc._index()
+    lo, hi = (v[orc.active] for v in np.array(S.x_bounds()).T)
+    r = trust_sqp(orc, x[orc.active], lo, hi, step=MAX_STEP, min_step=TRUST_MIN_STEP, max_iter=max_iter,
+                  ftol=TRUST_FTOL, width=SQP_WIDTH,
+                  refresh=refresh, deadline=deadline, log=log)
+    return orc.full(r.x), r
+
+
 #: the optimisers of Eq. 22 (``twin design --method``): the epigraph SQP and the smoothed BFGS
-METHODS = ("sqp", "lse")
-DEFAULT_METHOD = "sqp"
+METHODS = ("sqp", "lse", "trust")
+DEFAULT_METHOD = "trust"
 
 
 def minimise(problem: Problem, x0: np.ndarray, *, max_iter: int = 40, cycles: int = 2,
              method: str | None = None, deadline=lambda: False) -> np.ndarray:
     """Minimise Eq. 22 from a stabilising ``x0`` (see the module docstring).
 
-    ``method`` "sqp" (default, :func:`sqp_pass`) or "lse". For "lse" the ``p`` schedule is run
+    ``method`` "trust" (default: smooth stages, :func:`trust_pass`, :func:`sqp_pass`), "sqp" (smooth
+    stages, :func:`sqp_pass`) or "lse". ``max_iter``: per smooth stage and SLSQP run; the trust
+    method's iterations scale with it (:func:`_trust_iter`). For "lse" the ``p`` schedule is run
     again from its start while a cycle still lowers gamma by more
     than 1 % (a fresh, smoother stage lets the method leave a kink it was stuck in:
     measured on the 22,500 rpm design, 1.27 after one cycle, 0.36 after two).
@@ -252,6 +308,15 @@ def minimise(problem: Problem, x0: np.ndarray, *, max_iter: int = 40, cycles: in
     if method == "sqp":
         x = schedule_pass(problem, x0, max_iter, SQP_LEAD_SCHEDULE)
         return sqp_pass(problem, x, inner_iter=max_iter, deadline=deadline)[0]
+    if method == "trust":
+        x = schedule_pass(problem, x0, max_iter, SQP_LEAD_SCHEDULE)
+        x = trust_pass(problem, x, max_iter=_trust_iter(max_iter), deadline=deadline)[0]
+        if not TRUST_FINISH:
+            return x
+        x = sqp_pass(problem, x, inner_iter=max_iter, deadline=deadline)[0]
+        # and the trust method again: the epigraph runs stop loosely on a grid without the refined peaks
+        # (measured, 4.3 A, G_zw at 0 rpm: a design that ended with them, 0.3057; a trust pass from it 0.3019)
+        return trust_pass(problem, x, max_iter=_trust_iter(max_iter), deadline=deadline)[0]
     x = x0.copy()
     for _ in range(cycles):
         before = problem.value(S.to_theta(x))
@@ -309,8 +374,11 @@ def short_pass(problem: Problem, x: np.ndarray, method: str | None = None) -> np
 
 def polish(problem: Problem, x: np.ndarray, max_iter: int, method: str | None = None) -> np.ndarray:
     """Minimise again from a converged design after its problem changed (grid points, Tustin loops)."""
-    if (method or DEFAULT_METHOD) == "sqp":
+    method = method or DEFAULT_METHOD
+    if method == "sqp":
         return sqp_pass(problem, x, max_outer=POLISH_OUTER, inner_iter=max_iter)[0]
+    if method == "trust":
+        return trust_pass(problem, x, max_iter=_trust_iter(max_iter))[0]
     return schedule_pass(problem, x, max_iter, POLISH_SCHEDULE)
 
 
