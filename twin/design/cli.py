@@ -21,6 +21,7 @@ USAGE = """twin design RIG --bias-a A --out DIR [--name N] [--starts 4] [--seed 
                   [--resume DESIGN_JSON] [--max-minutes M] [--overwrite] [--g-speeds-rpm R,..] [--s-speeds-rpm R,..]
                   [--max-rounds 12] [--method sqp|lse|trust] [--s-objective full|diagonal] [--s-full-bound 1.6]
        twin design sweep RIG --bias-a FROM:TO:STEP|A,B,.. --out DIR [--scheduler ADDRESS] [--workers N] [--starts 4] [--seed 1]
+                  [--max-rounds 6] [--anchor-a 4.3] [--anchor-start DESIGN_JSON] [--independent] [--s-objective ..]
                   [--max-minutes M] [--collect] [--no-refine] [--refine-passes 3]
        twin design explain RIG [PARAMS] --bias-a A --out DIR [--g-speeds-rpm R,..] [--s-speeds-rpm R,..] [--only N,..]
                   [--target 0.99] [--max-outer N] [--overwrite]
