@@ -148,14 +148,15 @@ PERTURBATIONS = (
                    + ("calibrated to the paper's PID run-up" if j < 4 else "[est]") + "; the paper fits "
                    "its modal damping to measurements (Section 2.4) and gives no values: a factor 2 either way [est]",
                    _damping(j)) for j in range(6)),
-    *(Perturbation(f"freq_{j + 1}", f"frequency of mode pair {j + 1} ({f0:g} Hz on 1e6 N/m supports)", 0.02, rng,
+    *(Perturbation(f"freq_{j + 1}", f"frequency of mode pair {j + 1} (~{f0:g} Hz on 1e6 N/m supports)", 0.02, rng,
                    f"{_RIG} [rotor]: beam model of the paper's Fig. 3 rotor [est]; a spectral stiffness update "
                    f"(rotor.modal_frequency_factors[{j}]); {why}", _frequency(j))
       for j, f0, rng, why in ((0, 16.6, (0.9, 1.1), "specimen on its jointed hub: +-10 % [est]"),
                               (1, 57.5, (0.9, 1.1), "specimen on its jointed hub: +-10 % [est]"),
-                              (2, 125.3, (0.95, 1.05), "paper Fig. 7B: model and measured Campbell agree to a few %"),
-                              (3, 412.4, (0.95, 1.05), "paper Fig. 7B: the 4th frequency is overestimated by ~10 Hz"),
-                              (4, 900.3, (0.95, 1.05), "shaft bending: geometry [est], +-5 %"),
+                              (2, 125, (0.95, 1.05), "paper Fig. 7B: model and measured Campbell agree to a few %"),
+                              (3, 400, (0.95, 1.05), "paper Fig. 3: about 400 Hz; Fig. 7B: the model's 4th "
+                               "frequency is ~10 Hz above the measured one"),
+                              (4, 990, (0.95, 1.05), "paper Section 2.1: about 1 kHz; shaft bending, +-5 % [est]"),
                               (5, 1725.4, (0.95, 1.05), "shaft bending: geometry [est], +-5 %"))),
     Perturbation("rotor_moduli", "rotor E and G (every bending mode's frequency ~ sqrt)", 0.05, (0.9, 1.1),
                  f"{_RIG}: geometry and materials [est], calibrated to the paper's Fig. 3 frequencies (a few %)",
