@@ -148,6 +148,7 @@ def test_modal_frequency_factors_move_one_mode_pair_and_keep_the_others(tmp_path
 
     src = Path(__file__).resolve().parents[1] / "scenarios" / "rigs" / "reference.toml"
     rig = load_rig(src)
+    rig = dataclasses.replace(rig, rotor=dataclasses.replace(rig.rotor, modal_frequency_factors=()))
     M, K, _ = rotor_matrices(rig.rotor)
     assert rotor_stiffness_update(rig, M, K) is K          # no factors: the FE model as built
     Kref = reference_support_stiffness(rig, M.shape[0])
@@ -160,8 +161,9 @@ def test_modal_frequency_factors_move_one_mode_pair_and_keep_the_others(tmp_path
     # pairs (x and y) in ascending order: pair 3 x1.1, pair 5 x0.9 (900 -> 810 Hz stays between pairs 4 and 6)
     expect = np.repeat([1.0, 1.0, 1.1, 1.0, 0.9, 1.0, 1.0], 2)
     np.testing.assert_allclose(w1, w0 * expect, rtol=1e-9)
-    text = src.read_text().replace("default_modal_damping_ratio = 0.003",
-                                   "default_modal_damping_ratio = 0.003\nmodal_frequency_factors = [1.0, 3.0]")
+    text = src.read_text().replace("modal_frequency_factors = [1.0, 1.0, 1.0, 0.97, 1.1]",
+                                   "modal_frequency_factors = [1.0, 3.0]")
+    assert text != src.read_text()
     bad = tmp_path / "bad.toml"
     bad.write_text(text)
     with pytest.raises(InputError, match="modal_frequency_factors"):

@@ -236,5 +236,9 @@ def test_refined_peaks_put_the_grid_value_at_the_exact_norm(plant_43):
     pr.refresh(theta, peaks=True)
     ex = exact_norms(plant_43, pr, theta, st)
     for e in ex:
-        assert e["grid"] <= e["exact"] * (1 + 1e-9)                    # grid points are points of the curve
-        assert e["grid"] == pytest.approx(e["exact"], rel=1e-6), e       # measured 3e-9; the plain grid 4.6e-3 below
+        # the refined grid reaches the exact peak (the plain grid was 4.6e-3 below on the set of issue 16's start)
+        assert e["grid"] >= e["exact"] * (1 - 1e-6), e
+        if e["kind"] == "G":                            # grid points are points of the curve: never above it
+            assert e["grid"] <= e["exact"] * (1 + 1e-6), e
+    # W_S S at 0 rpm peaks at 0.03-0.05 Hz, next to the integrators and W_S's 1 mHz pole, where AB13DD
+    # (tolerance 1e-7) came out 5e-4 below the frequency response at the grid's peak on the shipped set
