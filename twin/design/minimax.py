@@ -96,6 +96,17 @@ def active_points(sig: np.ndarray, segments: list[np.ndarray], *, width: float =
     return np.unique(np.concatenate(out)) if out else np.zeros(0, int)
 
 
+def _start(oracle, x0, lo, hi, refresh):
+    """The start clipped to the box, refreshed, and its values: ``(x, sig or None, result so far)``."""
+    x = np.clip(np.asarray(x0, float), lo, hi)
+    if refresh is not None:
+        refresh(x)
+    sig = oracle.values(x)
+    if sig is None:
+        return x, None, MinimaxResult(x, np.inf, reason="start not admissible")
+    return x, sig, MinimaxResult(x, float(sig.max()))
+
+
 def epigraph_sqp(oracle: Oracle, x0: np.ndarray, lo: np.ndarray, hi: np.ndarray, *,
                  step: float = 0.5, min_step: float = 1e-4, max_outer: int = 30, inner_iter: int = 40,
                  ftol: float = 1e-5, patience: int = 2, width: float = 0.3, refresh: Callable | None = None,
@@ -107,14 +118,10 @@ def epigraph_sqp(oracle: Oracle, x0: np.ndarray, lo: np.ndarray, hi: np.ndarray,
     and ``F`` is taken anew on the new points).
     ``deadline()``: no new outer run begins once it is true.
     """
-    x = np.clip(np.asarray(x0, float), lo, hi)
-    if refresh is not None:
-        refresh(x)
-    sig = oracle.values(x)
+    x, sig, res = _start(oracle, x0, lo, hi, refresh)
     if sig is None:
-        return MinimaxResult(x, np.inf, reason="start not admissible")
-    f = float(sig.max())
-    res = MinimaxResult(x, f)
+        return res
+    f = res.f
     n = len(x)
     step0, slow, extra, best, held_runs = step, 0, np.zeros(0, int), f, 0
     calls = 0
@@ -295,14 +302,10 @@ def trust_sqp(oracle: Oracle, x0: np.ndarray, lo: np.ndarray, hi: np.ndarray, *,
     learnt, and fresh starts from there reached 1.025, 1.008, 1.004), after ``max_iter`` iterations, or at the ``deadline``.
     ``refresh(x)``: the problem puts its points for ``x`` (see above); the segments are asked for anew.
     """
-    x = np.clip(np.asarray(x0, float), lo, hi)
-    if refresh is not None:
-        refresh(x)
-    sig = oracle.values(x)
+    x, sig, res = _start(oracle, x0, lo, hi, refresh)
     if sig is None:
-        return MinimaxResult(x, np.inf, reason="start not admissible")
-    f = float(sig.max())
-    res = MinimaxResult(x, f)
+        return res
+    f = res.f
     n = len(x)
     calls, extra, B, best, slow, step0, restarts_left = 1, np.zeros(0, int), None, f, 0, step, restarts
     res.reason = f"{max_iter} iterations"
