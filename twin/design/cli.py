@@ -273,7 +273,7 @@ def _cmd_sweep(argv: list[str]) -> int:
                 done[r["bias_current_a"]] = r
         if not a.collect and not a.independent:
             client, local = cluster.client_for(a.scheduler, a.workers)
-            done.update(_continuation(client, SW, rig, rig_path, out, biases, a, opts, prog))
+            done.update(_continuation(client, rig, rig_path, out, biases, a, opts, prog))
         tried = set()
         for npass in range(0 if a.no_refine else a.refine_passes):
             # a pair is tried once; the neighbour's set is read now, so a pass does not depend on task order
@@ -317,8 +317,9 @@ def _cmd_sweep(argv: list[str]) -> int:
 SWEEP_MAX_ROUNDS = 6
 
 
-def _continuation(client, SW, rig, rig_path, out, biases, a, opts, prog) -> dict:
+def _continuation(client, rig, rig_path, out, biases, a, opts, prog) -> dict:
     """The anchor design, then the chains up and down the range on the workers; progress as files appear."""
+    from twin.design import sweep as SW
     anchor = SW.anchor_of(biases, a.anchor_a)
     up, down = SW.chains(biases, anchor)
     print(f"{len(biases)} designs: the anchor at {anchor:g} A, then chains to {max(biases):g} A and "
