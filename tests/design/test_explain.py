@@ -1,15 +1,16 @@
-"""twin design explain: every perturbation scales exactly its parameter.
+"""twin design explain: every perturbation scales exactly its parameter; its sensitivity is that of two designs.
 
-The issue's check, the sensitivity against a finite difference of two full designs, measured at 4.3 A,
-G_zw at 0 rpm, position noise +20 % (not in the suite: the two designs take 140 s): designs 0.29743 and
-0.30916, d gamma/d ln n_q 0.0644; explain (trust method, 4-step continuation) 0.0559, 13 % below; with
-the best optima known for both problems (each re-optimised from the other's design too: 0.29706,
-0.30808) 0.0604, 7.5 % above explain. Re-minimising either design lowers its gamma by 0.12 % / 0.03 %.
+Earlier (old rig, cold designs from the PID and random starts, n_q +20 %): the two designs gave
+d gamma/d ln n_q 0.0644 against explain's 0.0559; the cold designs landed in different local optima.
+Warm designs (``design(warm=True)``) from one set, at +-5 %, follow one optimum (the test below).
 """
 import numpy as np
 import pytest
 
+from firmware_model.params import PARAMS_DIR, load_params
 from twin.design import explain as E
+from twin.design import structure as S
+from twin.design.procedure import design
 from twin.design.weights import DesignSpec
 
 
@@ -66,3 +67,30 @@ def test_multipliers_give_the_derivative_of_a_closed_form_minimax_value():
     # away from the minimax point no convex combination vanishes: the residual says so
     lam, res = E.multipliers(np.array([[2.0], [1.0]]))
     assert res > 0.4
+
+
+def test_explain_sensitivity_equals_a_finite_difference_of_two_full_designs(reference_rig):
+    """The issue's check: d gamma*/d ln n_q from the multipliers against two whole designs at n_q x 1.05^-+1.
+
+    G_zw at 0 rpm at 4.3 A (one system, so the designs take seconds), every design warm from the
+    shipped 4.3 A set with its own exact-norm and firmware checks. Measured: explain 0.0678 (11 binding
+    peaks, KKT residual 1e-3), the designs 0.37530 / 0.38207, 0.0694: 2.3 % apart.
+    """
+    ps = load_params(PARAMS_DIR / "opt_ib_4p3.toml")
+    theta0, st = S.from_params(ps)
+    st = S.Structure(4.3, st.current_lowpass)
+    res = E.explain(reference_rig, 4.3, theta0, st, {"G": [0.0], "S": []}, tick_s=None, names=["noise_q"],
+                    log=lambda *m: None)
+    assert res["kkt_residual"] < 0.01
+    sens = res["sensitivities"][0]["d_gamma_d_ln_p"]
+    p = next(q for q in E.PERTURBATIONS if q.name == "noise_q")
+    f = 1.05
+    g = []
+    for fac in (1 / f, f):
+        rig_p, spec_p = p.apply(reference_rig, DesignSpec(), fac)
+        r = design(rig_p, 4.3, name="fd", starts=0, start_params=ps, single_speed_rpm=0.0, warm=True, spec=spec_p,
+                   gamma_speeds_rpm=[0.0], max_rounds=1, log=lambda *m: None)
+        assert r.gamma_exact == pytest.approx(r.gamma, rel=1e-3)
+        g.append(r.gamma)
+    assert g[0] < res["gamma"] < g[1]
+    assert sens == pytest.approx((g[1] - g[0]) / (2 * np.log(f)), rel=0.08)

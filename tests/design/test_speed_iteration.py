@@ -33,6 +33,17 @@ def test_a_flat_gamma_above_one_ships_the_minimax_set_with_the_reason():
     assert infeasibility_reason(curve([0.99, 0.995]), 0.995, "x") == ""
 
 
+def test_with_the_diagonal_objective_the_full_s_bound_holds_over_all_speeds_not_only_the_design_speeds():
+    """Gamma (the diagonal criterion) is flat and below 1, but the full ||W_S S|| exceeds 1.6 at 15,000 rpm."""
+    c = curve([0.84, 0.845, 0.842])
+    c.S_full = np.array([1.5, 1.77, 1.4])
+    assert next_speed(c, {"G": [0.0], "S": [0.0]})[0].startswith("Gamma_max <= 1")       # the full matrix ignored
+    assert next_speed(c, {"G": [0.0], "S": [0.0]}, s_bound=1.6)[1:] == ("S", 15_000.0)
+    why = infeasibility_reason(c, 0.845, "x", 1.6)
+    assert "1.770 exceeds its bound 1.6 at 15,000 rpm" in why
+    assert infeasibility_reason(c, 0.845, "x", 2.0) == "" and infeasibility_reason(c, 0.845, "x") == ""
+
+
 def test_budget_rounds_and_repeated_speeds_stop_the_iteration():
     c = curve([1.05, 1.3, 1.1])
     assert "time budget" in next_speed(c, {"G": [0.0], "S": []}, over_budget=True, budget_s=60)[0]

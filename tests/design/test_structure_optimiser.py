@@ -242,3 +242,26 @@ def test_refined_peaks_put_the_grid_value_at_the_exact_norm(plant_43):
             assert e["grid"] <= e["exact"] * (1 + 1e-6), e
     # W_S S at 0 rpm peaks at 0.03-0.05 Hz, next to the integrators and W_S's 1 mHz pole, where AB13DD
     # (tolerance 1e-7) came out 5e-4 below the frequency response at the grid's peak on the shipped set
+
+
+def test_starts_screened_on_a_cheaper_problem_end_minimised_on_the_full_one(plant_43):
+    """``run_starts(screen_problem=...)``: screening and the full minimisations on the cheap problem,
+    then the best result stabilised and minimised on the problem itself; only its value is reported."""
+    theta, _ = S.from_params(pid_start(4.3))
+    st = S.Structure(4.3, (True, True))
+    theta[[18, 21]] = 15000.0
+    full = Problem(plant_43, [20_000.0, 22_500.0, 25_000.0], [22_500.0], st, theta=theta)
+    cheap = Problem(plant_43, [20_000.0, 25_000.0], [22_500.0], st, theta=theta)
+    x0 = S.to_x(theta)
+    starts = [("pid", x0)] + [(f"r{k}", O.random_start(x0, np.random.default_rng(k))) for k in range(2)]
+    res = O.run_starts(full, starts, max_iter=6, method="lse", screen_problem=cheap)
+    assert cheap.evaluations > 0 and full.evaluations > 0
+    best = [r for r in res if np.isfinite(r.gamma_grid)]
+    assert len(best) == 1 and best[0].refined
+    assert best[0].gamma_grid == pytest.approx(full.value(S.to_theta(best[0].x)), rel=1e-12)
+    assert full.stable(S.to_theta(best[0].x))
+    assert best[0].gamma_grid < 0.5 * full.value(theta)
+    again = O.run_starts(Problem(plant_43, [20_000.0, 22_500.0, 25_000.0], [22_500.0], st, theta=theta), starts,
+                         max_iter=6, method="lse",
+                         screen_problem=Problem(plant_43, [20_000.0, 25_000.0], [22_500.0], st, theta=theta))
+    np.testing.assert_array_equal([r.x for r in res], [r.x for r in again])

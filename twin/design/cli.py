@@ -20,6 +20,7 @@ METHODS, DEFAULT_METHOD = ("sqp", "lse", "trust"), "trust"
 USAGE = """twin design RIG --bias-a A --out DIR [--name N] [--starts 4] [--seed 1] [--start PARAMS] [--single-speed-rpm R]
                   [--resume DESIGN_JSON] [--max-minutes M] [--overwrite] [--g-speeds-rpm R,..] [--s-speeds-rpm R,..]
                   [--max-rounds 12] [--method sqp|lse|trust] [--s-objective full|diagonal] [--s-full-bound 1.6]
+                  [--warm]
        twin design sweep RIG --bias-a FROM:TO:STEP|A,B,.. --out DIR [--scheduler ADDRESS] [--workers N] [--starts 4] [--seed 1]
                   [--max-rounds 6] [--anchor-a 4.3] [--anchor-start DESIGN_JSON] [--independent] [--s-objective ..]
                   [--max-minutes M] [--collect] [--no-refine] [--refine-passes 3]
@@ -101,6 +102,10 @@ def _cmd_design(argv: list[str]) -> int:
                    help="rounds of the speed-set iteration (1: the given sets only; default 12)")
     p.add_argument("--method", choices=METHODS, default=DEFAULT_METHOD,
                    help=f"optimiser of Eq. 22 (default {DEFAULT_METHOD}; see the README)")
+    p.add_argument("--warm", action="store_true",
+                   help="with --start or --resume: the start is a converged design of a nearby problem; minimise "
+                        "it by the trust method alone, no random starts, no repeated optimisation (as a sweep "
+                        "continues its designs)")
     _s_objective_options(p)
     a = p.parse_args(argv)
     from firmware_model.params import load_params
@@ -124,7 +129,11 @@ def _cmd_design(argv: list[str]) -> int:
             raise InputError("command line", "--g-speeds-rpm" if "G" in given else "--s-speeds-rpm",
                              "cannot be combined with --resume or --single-speed-rpm")
         speeds = given
-    starts = a.starts if a.starts is not None else (0 if a.resume else 4)
+    if a.warm and not (a.start or a.resume):
+        raise InputError("command line", "--warm", "needs --start or --resume (the design to continue from)")
+    if a.warm and a.starts:
+        raise InputError("command line", "--warm", f"a warm design has no random starts (--starts {a.starts})")
+    starts = a.starts if a.starts is not None else (0 if a.resume or a.warm else 4)
     name = checks.check_file_stem(a.name or bias_tag(bias), "command line", "--name")
     out = checks.check_output_dir(a.out, "--out")
     checks.check_new_outputs([out / f"{name}{ext}" for ext in (".toml", ".design.json", ".gamma.png")], "--out",
@@ -133,7 +142,7 @@ def _cmd_design(argv: list[str]) -> int:
     r = design(rig, bias, name=name, starts=starts, seed=a.seed, start_params=start,
                single_speed_rpm=a.single_speed_rpm, log=_progress(), design_speeds=speeds,
                max_rounds=a.max_rounds, method=a.method, exact_speeds=bool(given),
-               s_objective=a.s_objective, s_bound=a.s_full_bound,
+               s_objective=a.s_objective, s_bound=a.s_full_bound, warm=a.warm,
                time_budget_s=None if a.max_minutes is None else 60 * a.max_minutes)
     paths = write_design(r, out, rig_source=a.rig, extra={"resumed_from": a.resume} if a.resume else None)
     print(f"{name}: I_B {bias:g} A, gamma {r.gamma:.4f} (grid) / {r.gamma_exact:.4f} (exact), Gamma "

@@ -384,7 +384,7 @@ def polish(problem: Problem, x: np.ndarray, max_iter: int, method: str | None = 
 
 def run_starts(problem: Problem, starts: list[tuple[str, np.ndarray]], *, progress=None,
                max_iter: int = 40, keep: int = 2, over_budget=lambda: False,
-               method: str | None = None) -> list[StartResult]:
+               method: str | None = None, screen_problem: Problem | None = None) -> list[StartResult]:
     """Stabilise every start and minimise the best ``keep`` of them; results in the starts' order.
 
     With more than ``keep`` starts, every stabilised start first gets a short pass
@@ -392,22 +392,29 @@ def run_starts(problem: Problem, starts: list[tuple[str, np.ndarray]], *, progre
     full minimisation) and only the ``keep`` lowest continue: a multistart with early
     pruning. Once ``over_budget()``, the remaining starts are skipped (``skipped``) and only
     the best one is minimised. ``progress(done, total, result)`` after every pass.
+
+    ``screen_problem``: a cheaper problem of the same controller (fewer design speeds, e.g. the end
+    speeds of ``problem``'s sets) on which the starts are screened and the best ``keep`` minimised in
+    full; only the best of those is then stabilised on ``problem`` and minimised there warm
+    (:func:`polish`, the trust method alone), as the speed-set iteration continues a design. An
+    evaluation at the 15 speeds of the issue's dense sets costs about 5 of one at {0, 31,000}.
     """
     screen = len(starts) > keep
-    total = len(starts) + (min(keep, len(starts)) if screen else 0)
+    cheap = screen_problem or problem
+    total = len(starts) + (min(keep, len(starts)) if screen else 0) + (screen_problem is not None)
     out, done = [], 0
     for label, x0 in starts:
         if out and over_budget():
             out.append(StartResult(label, x0, x0, np.inf, 0, False, skipped=True))
             continue
-        e0 = problem.evaluations
-        xs = stabilise(problem, x0)
+        e0 = cheap.evaluations
+        xs = stabilise(cheap, x0)
         if xs is None:
-            out.append(StartResult(label, x0, x0, np.inf, problem.evaluations - e0, False))
+            out.append(StartResult(label, x0, x0, np.inf, cheap.evaluations - e0, False))
         else:
-            x = short_pass(problem, xs, method) if screen else minimise(problem, xs, max_iter=max_iter, method=method)
-            g = problem.value(S.to_theta(x))
-            out.append(StartResult(label, x0, x, g, problem.evaluations - e0, True, g, not screen))
+            x = short_pass(cheap, xs, method) if screen else minimise(cheap, xs, max_iter=max_iter, method=method)
+            g = cheap.value(S.to_theta(x))
+            out.append(StartResult(label, x0, x, g, cheap.evaluations - e0, True, g, not screen))
         done += 1
         if progress:
             progress(done, total, out[-1])
@@ -416,12 +423,33 @@ def run_starts(problem: Problem, starts: list[tuple[str, np.ndarray]], *, progre
         for k, r in enumerate(ranked[:keep]):
             if k and over_budget():
                 break
-            e0 = problem.evaluations
-            r.x = minimise(problem, r.x, max_iter=max_iter, method=method)
-            r.gamma_grid = problem.value(S.to_theta(r.x))
-            r.evaluations += problem.evaluations - e0
+            e0 = cheap.evaluations
+            r.x = minimise(cheap, r.x, max_iter=max_iter, method=method)
+            r.gamma_grid = cheap.value(S.to_theta(r.x))
+            r.evaluations += cheap.evaluations - e0
             r.refined = True
             done += 1
             if progress:
                 progress(done, total, r)
+    if screen_problem is not None:
+        for r in sorted((r for r in out if r.stabilised), key=lambda r: r.gamma_grid):
+            e0 = problem.evaluations
+            xs = stabilise(problem, r.x)
+            if xs is None:
+                r.evaluations += problem.evaluations - e0
+                continue
+            r.x = polish(problem, xs, max_iter, method)
+            r.gamma_grid = problem.value(S.to_theta(r.x))
+            r.evaluations += problem.evaluations - e0
+            r.refined = True
+            for q in out:               # the others' values are of the cheap problem: not comparable
+                if q is not r:
+                    q.gamma_grid = np.inf
+            done += 1
+            if progress:
+                progress(done, total, r)
+            break
+        else:                           # none stabilises every design speed of the problem itself
+            for r in out:
+                r.stabilised, r.gamma_grid = False, np.inf
     return out

@@ -198,7 +198,7 @@ def design(rig, bias_a: float, *, name: str, starts: int = 4, seed: int = 1,
            max_rounds: int = MAX_ROUNDS, max_iter: int = 40, max_polish: int = 3, gamma_speeds_rpm=None,
            time_budget_s: float | None = None, design_speeds: dict | None = None,
            method: str | None = None, exact_speeds: bool = False, s_objective: str = "full",
-           s_bound: float = S_FULL_BOUND, spec=None, log=print) -> DesignResult:
+           s_bound: float = S_FULL_BOUND, spec=None, warm: bool = False, log=print) -> DesignResult:
     """A structured multi-speed H-infinity design at one bias current (see the module docstring).
 
     ``gamma_speeds_rpm`` replaces the 300 speeds of ``Gamma(Omega)`` (for quick looks and tests).
@@ -209,11 +209,17 @@ def design(rig, bias_a: float, *, name: str, starts: int = 4, seed: int = 1,
     ``spec``: the weights' numbers (:class:`twin.design.weights.DesignSpec`, default the paper's).
     ``time_budget_s``: no new start, round or repeated optimisation begins after this wall time; the
     design then finishes with the exact-norm check (``stop_reason`` says so).
+    ``warm``: the start is a converged design of a nearby problem (a neighbouring bias in a sweep, a
+    resumed design): no random starts and no repeated optimisation, every round minimised by the trust
+    method alone from where the last ended (:func:`twin.design.optimize.polish`).
+    With ``starts`` and more than two speeds in a set (``exact_speeds``), the starts are screened on the
+    sets' end speeds only (:func:`twin.design.optimize.run_starts`, ``screen_problem``).
     """
     def over_budget():
         return time_budget_s is not None and time.perf_counter() - t0 > time_budget_s
 
     speeds_gamma = SPEEDS_RPM if gamma_speeds_rpm is None else np.asarray(gamma_speeds_rpm, float)
+    bound = s_bound if s_objective == "diagonal" else None      # the full ||W_S S|| bounded over all speeds
     t0 = time.perf_counter()
     pm = PlantModel(rig, bias_a, spec)
     ps0 = start_params or pid_start(bias_a)
@@ -252,9 +258,27 @@ def design(rig, bias_a: float, *, name: str, starts: int = 4, seed: int = 1,
     curve = None
     for rnd in range(1, max_rounds + 1):
         log(f"round {rnd}: G at {_fmt(sets['G'])} rpm, S at {_fmt(sets['S'])} rpm")
-        if x_best is None:
+        if x_best is None and warm:
+            xs = O.stabilise(problem, x_pid)
+            if xs is None:
+                stop = "the given start could not be stabilised"
+                log(f"  {stop}")
+                x_best = x_pid
+                break
+            x_best = O.polish(problem, xs, max_iter, method)
+            start_summary = [{"label": first, "stabilised": True, "gamma": problem.value(S.to_theta(x_best)),
+                              "minimised": True, "warm": True, "evaluations": problem.evaluations}]
+            log(f"  warm from the {first} set: gamma {start_summary[0]['gamma']:.4f}, "
+                f"{problem.evaluations} evaluations")
+        elif x_best is None:
+            ends = {k: sorted({v[0], v[-1]}) if v else [] for k, v in sets.items()}
+            screen = None
+            if starts and single_speed_rpm is None and any(len(ends[k]) < len(sets[k]) for k in sets):
+                screen = Problem(pm, ends["G"], ends["S"], st, theta=theta0, s_objective=s_objective,
+                                 s_bound=s_bound)
+                log(f"  starts screened at G {_fmt(ends['G'])}, S {_fmt(ends['S'])} rpm")
             res = O.run_starts(problem, start_list, progress=on_start, max_iter=max_iter, over_budget=over_budget,
-                               method=method)
+                               method=method, screen_problem=screen)
             start_summary = [{"label": r.label, "stabilised": r.stabilised,
                               "gamma": r.gamma_grid if np.isfinite(r.gamma_grid) else None,
                               "gamma_short_pass": r.gamma_screen if np.isfinite(r.gamma_screen) else None,
@@ -269,9 +293,11 @@ def design(rig, bias_a: float, *, name: str, starts: int = 4, seed: int = 1,
                 x_best = x_pid
                 break
             x_best = min(ok, key=lambda r: r.gamma_grid).x
+        elif warm:
+            x_best = O.polish(problem, x_best, max_iter, method)
         else:
             x_best = O.minimise(problem, x_best, max_iter=max_iter, method=method)
-        if not over_budget():
+        if not over_budget() and not warm:
             x_best = _continue(problem, x_best, max_iter, log, method=method)
         if problem.stable(S.to_theta(x_best)):
             x_best, exact, confirmed, tust = _finish(pm, problem, x_best, st, max_polish, max_iter, over_budget, log,
@@ -284,7 +310,7 @@ def design(rig, bias_a: float, *, name: str, starts: int = 4, seed: int = 1,
         if single_speed_rpm is not None:
             stop = "single-speed design"
             break
-        stop, kind, worst = next_speed(curve, sets, last_round=rnd == max_rounds, over_budget=over_budget(),
+        stop, kind, worst = next_speed(curve, sets, last_round=rnd == max_rounds, over_budget=over_budget(), s_bound=bound,
                                        budget_s=time_budget_s)
         if stop:
             break
@@ -306,12 +332,12 @@ def design(rig, bias_a: float, *, name: str, starts: int = 4, seed: int = 1,
         curve = gamma_curve(pm, theta, st, speeds_gamma)
     gamma = problem.value(theta, st)
     gamma_exact = max(e["exact"] for e in exact) if exact else np.inf
-    feasible = bool(curve.Gamma_max <= 1.0) if single_speed_rpm is None else bool(gamma <= 1.0)
+    feasible = bool(criterion(curve, bound).max() <= 1.0) if single_speed_rpm is None else bool(gamma <= 1.0)
     ps = S.to_params(theta, st, name=name)
     log(f"gamma {gamma:.4f} (grid), {gamma_exact:.4f} (exact); Gamma {curve.Gamma_min:.4f} .. "
         f"{curve.Gamma_max:.4f}; Tustin controller {100 * tust.get('relative_difference', np.nan):+.2f} %; "
         f"{'feasible' if feasible else 'not feasible'}")
-    why = "" if feasible else (infeasibility_reason(curve, gamma, stop) if single_speed_rpm is None
+    why = "" if feasible else (infeasibility_reason(curve, gamma, stop, bound) if single_speed_rpm is None
                                else f"gamma {gamma:.4f} > 1 at the single speed")
     return DesignResult(name, bias_a, ps, theta, st, feasible, float(gamma), float(gamma_exact), curve,
                         list(problem.speeds["G"]), list(problem.speeds["S"]), start_summary,
@@ -319,8 +345,17 @@ def design(rig, bias_a: float, *, name: str, starts: int = 4, seed: int = 1,
                         why, method or O.DEFAULT_METHOD, s_objective, s_bound if s_objective == "diagonal" else None)
 
 
+def criterion(curve: GammaCurve, s_bound: float | None = None) -> np.ndarray:
+    """Per speed, what must stay below 1: ``Gamma`` (Eq. 23), and with the diagonal S objective also
+    ``||W_S S|| / s_bound`` (the full matrix within its bound over the whole range, not only at the
+    design speeds)."""
+    if s_bound is None or curve.S_full is None:
+        return curve.Gamma
+    return np.maximum(curve.Gamma, curve.S_full / s_bound)
+
+
 def next_speed(curve: GammaCurve, sets: dict, *, last_round: bool = False, over_budget: bool = False,
-               budget_s: float | None = None):
+               budget_s: float | None = None, s_bound: float | None = None):
     """The speed-set iteration's decision after a round: ``(stop_reason, "", None)`` or ``("", kind, speed)``.
 
     Stops when ``Gamma`` is flat (``Gamma_max <= FLATNESS Gamma_min``: permissible if also
@@ -329,16 +364,18 @@ def next_speed(curve: GammaCurve, sets: dict, *, last_round: bool = False, over_
     speed (the maximum over the continuous range, :func:`twin.design.gamma.gamma_curve`) joins
     the set whose norm is the larger there. An infeasible bias (``Gamma_min > 1``) is not
     stopped early: it keeps adding the worst speed, so it ships the best controller over all
-    speeds, not a two-speed design.
+    speeds, not a two-speed design. ``s_bound`` (the diagonal S objective): the curve is
+    :func:`criterion`, so a speed where the full ``||W_S S||`` exceeds its bound joins the S set.
     """
-    flat = curve.Gamma_max <= FLATNESS * curve.Gamma_min
+    c = criterion(curve, s_bound)
+    flat = c.max() <= FLATNESS * c.min()
     if flat:
-        return ("Gamma_max <= 1 and flat" if curve.Gamma_max <= 1.0
+        return ("Gamma_max <= 1 and flat" if c.max() <= 1.0
                 else "Gamma flat and above 1: no permissible controller found"), "", None
     if over_budget:
         return f"time budget of {budget_s:.0f} s used (Gamma not yet flat)", "", None
-    k = int(np.argmax(curve.Gamma))
-    kind = "G" if curve.G_norm[k] >= curve.S_weighted[k] else "S"
+    k = int(np.argmax(c))
+    kind = "G" if curve.G_norm[k] >= c[k] else "S"
     worst = float(round(curve.speeds_rpm[k], 1))
     if worst in sets[kind]:
         return "the worst speed is already a design speed", "", None
@@ -347,12 +384,17 @@ def next_speed(curve: GammaCurve, sets: dict, *, last_round: bool = False, over_
     return "", kind, worst
 
 
-def infeasibility_reason(curve: GammaCurve, gamma: float, stop: str) -> str:
+def infeasibility_reason(curve: GammaCurve, gamma: float, stop: str, s_bound: float | None = None) -> str:
     """Why a design is not permissible (empty when it is): the paper's Eq. 23 criteria in words."""
-    if curve.Gamma_max <= 1.0:
+    c = criterion(curve, s_bound)
+    if c.max() <= 1.0:
         return ""
-    if not np.isfinite(curve.Gamma_max):
+    if not np.isfinite(c.max()):
         return "the closed loop is unstable at some speed of 0-30,000 rpm"
+    if curve.Gamma_max <= 1.0:
+        k = int(np.argmax(curve.S_full))
+        return (f"Gamma_max {curve.Gamma_max:.4f} <= 1, but the full ||W_S S|| {curve.S_full[k]:.3f} exceeds its "
+                f"bound {s_bound:g} at {curve.speeds_rpm[k]:,.0f} rpm ({stop})")
     if curve.Gamma_min > 1.0:
         return (f"Gamma_min {curve.Gamma_min:.4f} > 1: no speed meets the weights (gamma {gamma:.4f}); "
                 f"the set is the best found over all speeds ({stop})")

@@ -14,7 +14,9 @@ Continuation along the bias (default, :func:`chain_task`): one full design at an
 paper's 4.3 A, or the range's bias nearest to it) with the PID and random starts, then two chains
 outwards from it, one up and one down the bias range, each on its own worker: every design starts
 from its neighbour's set and speed sets (no random starts), so it begins near its optimum and its
-speed-set iteration near its end. The redo passes above then run both ways over the result.
+speed-set iteration near its end; it is minimised warm (``design(warm=True)``: the trust method alone,
+no repeated optimisation), as are the redo designs. The redo passes above then run both ways over the
+result.
 """
 from __future__ import annotations
 
@@ -111,7 +113,7 @@ def chain_task(rig_path: str, biases: list[float], out_dir: str, anchor_a: float
             sets = {"G": nb["design_speeds_G_rpm"], "S": nb["design_speeds_S_rpm"]}
             with open(Path(out_dir, f"{name}.log"), "w") as fh:
                 r = design(rig, b, name=name, starts=0, seed=seed, start_params=load_params(src[1]),
-                           design_speeds=sets, **(opts or {}),
+                           design_speeds=sets, warm=True, **(opts or {}),
                            time_budget_s=None if max_minutes is None else 60.0 * max_minutes, log=_to_file(fh))
             write_design(r, Path(out_dir), rig_source=rig_path, extra={"cache_key": key, "continued_from": pname})
             rec = cached(Path(out_dir), b, None)
@@ -185,7 +187,7 @@ def refine_task(rig_path: str, bias_a: float, out_dir: str, neighbour_a: float, 
     else:
         start = load_params(Path(out_dir, f"{bias_tag(neighbour_a)}.toml"))
     with open(Path(out_dir, f"{name}.refine.log"), "w") as fh:
-        r = design(rig, bias_a, name=name, starts=0, start_params=start, **(opts or {}),
+        r = design(rig, bias_a, name=name, starts=0, start_params=start, warm=True, **(opts or {}),
                    time_budget_s=None if max_minutes is None else 60.0 * max_minutes, log=_to_file(fh))
     new = {"gamma": r.gamma, "gamma_exact": r.gamma_exact}
     better = certified_gamma(new) < certified_gamma(old)
