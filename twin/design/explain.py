@@ -208,13 +208,17 @@ def optimum(pr: Problem, x0: np.ndarray, *, max_outer: int | None = None):
     that follows the optimum ``x0`` is at as the rig changes: the design's own minimisation begins
     with smooth stages that leave that optimum for another one (measured at 4.3 A, G_zw at 0 rpm,
     n_q +20 %: through them d gamma/d ln n_q 0.063, where two designs gave 0.017), and a sensitivity is
-    the derivative of one optimum's value. ``max_outer``: the epigraph method of
+    the derivative of one optimum's value. The trust method runs until it stops on its own, not at its
+    iteration cap (:func:`twin.design.optimize.trust_converged`; measured at 4.3 A, G_zw at 0 rpm, from
+    the shipped set: 0.3786 after one pass of 300 iterations with a KKT residual of only 1e-3, where the
+    sensitivities disagreed with two designs by a factor 10; 0.3225 after the third pass, which stopped
+    on its step, and they agree to 2 %). ``max_outer``: the epigraph method of
     :func:`twin.design.optimize.sqp_pass` alone, at most that many runs.
     """
     if not pr.stable(S.to_theta(x0)):
         return x0, np.inf
     if max_outer is None:
-        x, _ = O.trust_pass(pr, x0)
+        x = O.trust_converged(pr, x0)
     else:
         x, _ = O.sqp_pass(pr, x0, max_outer=max_outer)
     return x, pr.value(S.to_theta(x))

@@ -288,6 +288,25 @@ def trust_pass(problem: Problem, x: np.ndarray, *, max_iter: int = TRUST_ITER, d
     return orc.full(r.x), r
 
 
+#: passes of the trust method at most in :func:`trust_converged`
+TRUST_PASSES = 5
+
+
+def trust_converged(problem: Problem, x: np.ndarray, *, passes: int = TRUST_PASSES, max_iter: int = TRUST_ITER,
+                    deadline=lambda: False) -> np.ndarray:
+    """:func:`trust_pass` again from its result (a fresh Hessian) while it stopped at its iteration cap.
+
+    Measured at 4.3 A, G_zw at 0 rpm, from the shipped 4.3 A set: 0.3786 after one pass of 300
+    iterations (a KKT residual of only 1e-3: a slow valley, not an optimum), 0.3541 after the second,
+    0.3225 after the third, which stopped on its step; a fourth did not move.
+    """
+    for _ in range(passes):
+        x, r = trust_pass(problem, x, max_iter=max_iter, deadline=deadline)
+        if r.reason != f"{max_iter} iterations" or deadline():
+            break
+    return x
+
+
 #: the optimisers of Eq. 22 (``twin design --method``): the epigraph SQP and the smoothed BFGS
 METHODS = ("sqp", "lse", "trust")
 DEFAULT_METHOD = "trust"
@@ -378,7 +397,7 @@ def polish(problem: Problem, x: np.ndarray, max_iter: int, method: str | None = 
     if method == "sqp":
         return sqp_pass(problem, x, max_outer=POLISH_OUTER, inner_iter=max_iter)[0]
     if method == "trust":
-        return trust_pass(problem, x, max_iter=_trust_iter(max_iter))[0]
+        return trust_converged(problem, x, max_iter=_trust_iter(max_iter))
     return schedule_pass(problem, x, max_iter, POLISH_SCHEDULE)
 
 
