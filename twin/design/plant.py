@@ -79,6 +79,9 @@ class PlantModel:
         if not rig.is_full or rig.sensors is None or rig.amplifier is None:
             raise ValueError(f"{rig.source}: controller design needs [amb], [sensors] and [amplifier]")
         self.rig, self.bias, self.spec = rig, float(bias_current_a), spec or W.DesignSpec()
+        #: the weighted plants' state spaces per speed (:func:`weighted_plant`, :func:`sensitivity_plant`):
+        #: controller-independent, and python-control's interconnection was a sixth of a sweep design's time
+        self.ss_cache: dict = {}
         self.mech = linear.mechanics(rig, with_stator=True, bias_current_a=self.bias, include_pmsm=True)
         amb = rig.amb
         self.k_i = amb_linearisation(amb, self.bias)[0]
@@ -207,6 +210,18 @@ class PlantModel:
         return p0.A, A1, p0.B[:, iu], p0.C[iy]
 
 
+def _cached(build):
+    """``build(pm, omega)`` once per plant model and speed (kept in ``pm.ss_cache``)."""
+    def get(pm: PlantModel, omega: float):
+        key = (build.__name__, float(omega))
+        if key not in pm.ss_cache:
+            pm.ss_cache[key] = build(pm, omega)
+        return pm.ss_cache[key]
+    get.__doc__, get.__name__ = build.__doc__, build.__name__
+    return get
+
+
+@_cached
 def weighted_plant(pm: PlantModel, omega: float) -> control.StateSpace:
     """``P_W(s, Omega, I_B)`` (Fig. 8, Eqs. 8-16) as a ``StateSpace``: inputs ``w, u``, outputs ``z, y``."""
     sp = pm.spec
@@ -237,6 +252,7 @@ def weighted_plant(pm: PlantModel, omega: float) -> control.StateSpace:
                                 name="P_W")
 
 
+@_cached
 def sensitivity_plant(pm: PlantModel, omega: float) -> control.StateSpace:
     """``P_W,S`` (Fig. 11A, Eqs. 20-21): inputs ``n_q[0..3], u``, outputs ``z_s[0..3] = W_S y_q``, ``y``."""
     P = pm.plant_ss(omega)

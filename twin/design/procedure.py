@@ -3,7 +3,11 @@
 1. The starts: the PID (given, or the run-up PID scaled to the bias, see :func:`pid_start`)
    and ``n`` random ones (:func:`twin.design.optimize.random_start`, one seeded generator);
    every start gets a short pass, the best two are minimised in full
-   (:func:`twin.design.optimize.run_starts`).
+   (:func:`twin.design.optimize.run_starts`). With more than two speeds in a given set
+   (``exact_speeds``), all of that happens on the sets' end speeds and only the best result is then
+   minimised on the whole sets (measured at 4.3 A on the issue's dense sets: 1.0772 exact in 301 s).
+   ``warm``: one start, a converged design of a nearby problem, minimised by the trust method alone
+   (the sweep's chains; 25-60 evaluations from a neighbour 0.1 A away).
 2. Speed sets: ``G = S = {0, 31,000 rpm}`` (standstill and the paper's overshoot margin,
    always included). After each optimisation ``Gamma(Omega)`` is evaluated at 300 speeds
    (:mod:`twin.design.gamma`): while ``Gamma_max > 1`` and ``Gamma_min <= 1``, or
@@ -13,7 +17,9 @@
    speed is already in the set, or after ``max_rounds`` or the time budget. An infeasible bias
    (``Gamma_min > 1``: no permissible controller, a result, not an error) keeps adding the
    worst speed too, so it ships the minimax set over all speeds with ``feasible: false`` and
-   ``infeasible_reason`` (:func:`next_speed`). ``--single-speed-rpm`` designs for ``G_zw`` at one speed only (the
+   ``infeasible_reason`` (:func:`next_speed`). With the diagonal S objective the curve also holds
+   the full ``||W_S S|| / bound`` (:func:`criterion`): the bound must hold at every speed, not only
+   at the design speeds, for a design to be permissible. ``--single-speed-rpm`` designs for ``G_zw`` at one speed only (the
    paper's Fig. 10B example).
 3. A current low-pass whose cut-off ends above 10 kHz is switched off at the end when that
    does not raise gamma by more than 0.1 % (the paper's "the LP was turned off").
