@@ -35,6 +35,9 @@ PLAIN = str(ROOT / "scenarios" / "rigs" / "examples" / "plain_rotor.toml")
       "--single-speed-rpm", "22500"], "--resume", "cannot be combined"),
     (["design", RIG, "--bias-a", "4.3", "--g-speeds-rpm", "0,50000"], "--g-speeds-rpm", "outside the allowed range"),
     (["design", RIG, "--bias-a", "4.3", "--s-speeds-rpm", "0,fast"], "--s-speeds-rpm", "not a number"),
+    (["design", RIG, "--bias-a", "4.3", "--warm"], "--warm", "needs --start or --resume"),
+    (["design", RIG, "--bias-a", "4.3", "--warm", "--starts", "2", "--start",
+      str(ROOT / "docs" / "design" / "opt_ib_4p3.toml")], "--warm", "no random starts"),
     (["design", "explain", RIG, "--bias-a", "4.3", "--only", "zeta_9"], "--only", "is not a parameter"),
     (["design", "explain", RIG, "nothere.toml", "--bias-a", "4.3"], "PARAMS", "not found"),
 ])

@@ -72,12 +72,13 @@ def test_a_continuation_sweep_chains_each_design_from_its_neighbour_and_resumes(
     calls = []
 
     def fake_design(rig, bias, *, name, starts, seed, start_params, design_speeds, time_budget_s, log, **opts):
-        calls.append((bias, start_params, design_speeds, starts))
+        calls.append((bias, start_params, design_speeds, starts, opts))
         return {"bias": bias, "G": sorted(design_speeds["G"] + [1000.0 * bias])}
 
     def fake_write(r, out, *, rig_source, extra):
         d = {"bias_current_a": r["bias"], "gamma": 1.0, "gamma_exact": 1.0, "feasible": False, "Gamma_max": 1.0,
-             "Gamma_min": 1.0, "wall_time_s": 0.0, "design_speeds_G_rpm": r["G"], "design_speeds_S_rpm": [0.0], **extra}
+             "Gamma_min": 1.0, "wall_time_s": 0.0, "design_speeds_G_rpm": r["G"], "design_speeds_S_rpm": [0.0],
+             "tustin": {"in_objective": r["bias"] != 4.2}, **extra}
         (out / f"{SW.bias_tag(r['bias'])}.design.json").write_text(json.dumps(d))
         (out / f"{SW.bias_tag(r['bias'])}.toml").write_text(f"set {r['bias']}")
 
@@ -94,6 +95,8 @@ def test_a_continuation_sweep_chains_each_design_from_its_neighbour_and_resumes(
     assert [c[0] for c in calls] == [4.2, 4.1, 4.0]
     assert [c[1] for c in calls] == ["set 4.3", "set 4.2", "set 4.1"]          # from the neighbour's set
     assert calls[2][2]["G"] == [0.0, 4100.0, 4200.0, 31000.0]                  # and its speed sets
+    assert all(c[4]["warm"] for c in calls)                                    # minimised warm, the Tustin
+    assert [c[4]["firmware_loops"] for c in calls] == [True, False, True]     # loops as the neighbour had them
     assert all(c[3] == 0 for c in calls) and [r["continued_from"] for r in recs] == ["opt_ib_4p3", "opt_ib_4p2",
                                                                                        "opt_ib_4p1"]
     SW.chain_task(str(rig), [4.2, 4.1, 4.0], str(tmp_path), 4.3, 1)

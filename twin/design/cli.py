@@ -143,6 +143,8 @@ def _cmd_design(argv: list[str]) -> int:
                single_speed_rpm=a.single_speed_rpm, log=_progress(), design_speeds=speeds,
                max_rounds=a.max_rounds, method=a.method, exact_speeds=bool(given),
                s_objective=a.s_objective, s_bound=a.s_full_bound, warm=a.warm,
+               firmware_loops=bool(a.warm and a.resume and checks.read_json(a.resume, "--resume").get(
+                   "tustin", {}).get("in_objective")),
                time_budget_s=None if a.max_minutes is None else 60 * a.max_minutes)
     paths = write_design(r, out, rig_source=a.rig, extra={"resumed_from": a.resume} if a.resume else None)
     print(f"{name}: I_B {bias:g} A, gamma {r.gamma:.4f} (grid) / {r.gamma_exact:.4f} (exact), Gamma "

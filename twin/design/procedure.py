@@ -204,7 +204,8 @@ def design(rig, bias_a: float, *, name: str, starts: int = 4, seed: int = 1,
            max_rounds: int = MAX_ROUNDS, max_iter: int = 40, max_polish: int = 3, gamma_speeds_rpm=None,
            time_budget_s: float | None = None, design_speeds: dict | None = None,
            method: str | None = None, exact_speeds: bool = False, s_objective: str = "full",
-           s_bound: float = S_FULL_BOUND, spec=None, warm: bool = False, log=print) -> DesignResult:
+           s_bound: float = S_FULL_BOUND, spec=None, warm: bool = False, firmware_loops: bool = False,
+           log=print) -> DesignResult:
     """A structured multi-speed H-infinity design at one bias current (see the module docstring).
 
     ``gamma_speeds_rpm`` replaces the 300 speeds of ``Gamma(Omega)`` (for quick looks and tests).
@@ -218,6 +219,8 @@ def design(rig, bias_a: float, *, name: str, starts: int = 4, seed: int = 1,
     ``warm``: the start is a converged design of a nearby problem (a neighbouring bias in a sweep, a
     resumed design): no random starts and no repeated optimisation, every round minimised by the trust
     method alone from where the last ended (:func:`twin.design.optimize.polish`).
+    ``firmware_loops``: the firmware's Tustin loops are in Eq. 22 from the start (the start's design
+    had them there), instead of joining after the first check and costing a second minimisation.
     With ``starts`` and more than two speeds in a set (``exact_speeds``), the starts are screened on the
     sets' end speeds only (:func:`twin.design.optimize.run_starts`, ``screen_problem``).
     """
@@ -250,7 +253,8 @@ def design(rig, bias_a: float, *, name: str, starts: int = 4, seed: int = 1,
         sets = {k: sorted(set(float(v) for v in design_speeds[k]) | {0.0, ov}) for k in ("G", "S")}
     else:
         sets = {"G": [0.0, ov], "S": [0.0, ov]}
-    problem = Problem(pm, sets["G"], sets["S"], st, theta=theta0, s_objective=s_objective, s_bound=s_bound)
+    problem = Problem(pm, sets["G"], sets["S"], st, theta=theta0, s_objective=s_objective, s_bound=s_bound,
+                      firmware_dt_s=firmware_tick_s(pm) if firmware_loops else None)
 
     def on_start(k, n, r):
         log(f"  pass {k}/{n} ({r.label}{', minimised' if r.refined else ', short pass'}): "

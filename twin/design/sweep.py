@@ -113,7 +113,8 @@ def chain_task(rig_path: str, biases: list[float], out_dir: str, anchor_a: float
             sets = {"G": nb["design_speeds_G_rpm"], "S": nb["design_speeds_S_rpm"]}
             with open(Path(out_dir, f"{name}.log"), "w") as fh:
                 r = design(rig, b, name=name, starts=0, seed=seed, start_params=load_params(src[1]),
-                           design_speeds=sets, warm=True, **(opts or {}),
+                           design_speeds=sets, warm=True,
+                           firmware_loops=bool(nb.get("tustin", {}).get("in_objective")), **(opts or {}),
                            time_budget_s=None if max_minutes is None else 60.0 * max_minutes, log=_to_file(fh))
             write_design(r, Path(out_dir), rig_source=rig_path, extra={"cache_key": key, "continued_from": pname})
             rec = cached(Path(out_dir), b, None)
