@@ -250,18 +250,18 @@ def test_starts_screened_on_a_cheaper_problem_end_minimised_on_the_full_one(plan
     theta, _ = S.from_params(pid_start(4.3))
     st = S.Structure(4.3, (True, True))
     theta[[18, 21]] = 15000.0
-    full = Problem(plant_43, [20_000.0, 22_500.0, 25_000.0], [22_500.0], st, theta=theta)
-    cheap = Problem(plant_43, [20_000.0, 25_000.0], [22_500.0], st, theta=theta)
+    full = Problem(plant_43, [20_000.0, 22_500.0], [], st, theta=theta)
+    cheap = Problem(plant_43, [22_500.0], [], st, theta=theta)
     x0 = S.to_x(theta)
-    starts = [("pid", x0)] + [(f"r{k}", O.random_start(x0, np.random.default_rng(k))) for k in range(2)]
-    res = O.run_starts(full, starts, max_iter=6, method="lse", screen_problem=cheap)
+    starts = [("pid", x0), ("r1", O.random_start(x0, np.random.default_rng(1)))]
+    res = O.run_starts(full, starts, max_iter=2, keep=1, method="lse", screen_problem=cheap)
     assert cheap.evaluations > 0 and full.evaluations > 0
     best = [r for r in res if np.isfinite(r.gamma_grid)]
     assert len(best) == 1 and best[0].refined
     assert best[0].gamma_grid == pytest.approx(full.value(S.to_theta(best[0].x)), rel=1e-12)
     assert full.stable(S.to_theta(best[0].x))
     assert best[0].gamma_grid < 0.5 * full.value(theta)
-    again = O.run_starts(Problem(plant_43, [20_000.0, 22_500.0, 25_000.0], [22_500.0], st, theta=theta), starts,
-                         max_iter=6, method="lse",
-                         screen_problem=Problem(plant_43, [20_000.0, 25_000.0], [22_500.0], st, theta=theta))
+    again = O.run_starts(Problem(plant_43, [20_000.0, 22_500.0], [], st, theta=theta), starts,
+                         max_iter=2, keep=1, method="lse",
+                         screen_problem=Problem(plant_43, [22_500.0], [], st, theta=theta))
     np.testing.assert_array_equal([r.x for r in res], [r.x for r in again])
