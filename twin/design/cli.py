@@ -318,7 +318,9 @@ def _cmd_sweep(argv: list[str]) -> int:
            "refined_from": {str(b): r["refined_from"] for b, r in zip(biases, rows) if r.get("refined_from")}}
     (out / "sweep.json").write_text(json.dumps(res, indent=1))
     plot_sweep(biases, g, ok, out / "sweep.png", title=f"smallest gamma over I_B ({Path(a.rig).name}, "
-               f"{a.s_objective} W_S S)")
+               f"{a.s_objective} W_S S)", gamma_max=res["Gamma_max"],
+               permissible="Gamma_max <= 1" if a.s_objective == "full" else
+               f"Gamma_max <= 1, ||W_S S|| <= {a.s_full_bound:g} at every speed")
     print(f"permissible {res['min_feasible_bias_a']} .. {res['max_feasible_bias_a']} A, smallest gamma at "
           f"{res['best_bias_a']} A; wrote {out / 'sweep.json'}, {out / 'sweep.png'}")
     return 0

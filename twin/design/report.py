@@ -104,8 +104,13 @@ def plot_gamma(curve, path: Path, *, G=(), S=(), title: str = "") -> None:
     _save(fig, path)
 
 
-def plot_sweep(bias, gamma, feasible, path: Path, *, title: str = "") -> None:
-    """Smallest gamma over the bias current (like the paper's Fig. 12)."""
+def plot_sweep(bias, gamma, feasible, path: Path, *, title: str = "", gamma_max=None,
+               permissible: str = "Gamma_max <= 1") -> None:
+    """Smallest gamma over the bias current (like the paper's Fig. 12), and ``Gamma_max`` over speed beside it.
+
+    ``gamma`` is Eq. 22 at the design speeds, ``gamma_max`` (optional) the largest ``Gamma`` over
+    0-30,000 rpm, which decides permissibility; ``permissible``: the legend's criterion.
+    """
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -117,7 +122,11 @@ def plot_sweep(bias, gamma, feasible, path: Path, *, title: str = "") -> None:
     off = ~fin | (g > top)                  # the lowest biases are orders of magnitude off: mark them at the edge
     gc = np.where(off, top, g)
     ax.plot(b, gc, "-", color="0.6", lw=0.8)
-    ax.plot(b[ok & ~off], g[ok & ~off], "o", color="C2", ms=4, label="permissible (Gamma_max <= 1)")
+    if gamma_max is not None:
+        gm = np.asarray([np.inf if v is None else v for v in gamma_max], float)
+        ax.plot(b, np.where(np.isfinite(gm) & (gm <= top), gm, np.nan), "--", color="C0", lw=0.8,
+                label="Gamma_max over 0-30,000 rpm")
+    ax.plot(b[ok & ~off], g[ok & ~off], "o", color="C2", ms=4, label=f"permissible ({permissible})")
     ax.plot(b[~ok & ~off], g[~ok & ~off], "x", color="C3", ms=5, label="not permissible")
     if off.any():
         ax.plot(b[off], gc[off], "^", color="C3", ms=5, label=f"not permissible, gamma > {top:.2f} (value above)")
