@@ -101,3 +101,11 @@ def test_a_continuation_sweep_chains_each_design_from_its_neighbour_and_resumes(
                                                                                        "opt_ib_4p1"]
     SW.chain_task(str(rig), [4.2, 4.1, 4.0], str(tmp_path), 4.3, 1)
     assert len(calls) == 3                                                      # resumed: nothing designed again
+
+
+def test_the_fig12_figure_takes_gamma_max_beside_gamma_with_unstable_and_missing_values(tmp_path):
+    from twin.design.report import plot_sweep
+    path = tmp_path / "sweep.png"
+    plot_sweep([1.5, 2.4, 3.0, 4.3], [float("inf"), 1.05, 0.98, 1.08], [False, False, True, False], path,
+               gamma_max=[None, 1.9, 0.99, 1.12], permissible="Gamma_max <= 1, ||W_S S|| <= 1.6 at every speed")
+    assert path.stat().st_size > 10_000 and path.read_bytes()[:4] == b"\x89PNG"
