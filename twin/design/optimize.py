@@ -391,13 +391,17 @@ def short_pass(problem: Problem, x: np.ndarray, method: str | None = None) -> np
     return schedule_pass(problem, x, SCREEN_ITER, SCREEN_SCHEDULE)
 
 
-def polish(problem: Problem, x: np.ndarray, max_iter: int, method: str | None = None) -> np.ndarray:
-    """Minimise again from a converged design after its problem changed (grid points, Tustin loops)."""
+def polish(problem: Problem, x: np.ndarray, max_iter: int, method: str | None = None,
+           deadline=lambda: False) -> np.ndarray:
+    """Minimise again from a converged design after its problem changed (grid points, Tustin loops).
+
+    ``deadline()``: the trust method's passes stop at the next iteration once it is true.
+    """
     method = method or DEFAULT_METHOD
     if method == "sqp":
-        return sqp_pass(problem, x, max_outer=POLISH_OUTER, inner_iter=max_iter)[0]
+        return sqp_pass(problem, x, max_outer=POLISH_OUTER, inner_iter=max_iter, deadline=deadline)[0]
     if method == "trust":
-        return trust_converged(problem, x, max_iter=_trust_iter(max_iter))
+        return trust_converged(problem, x, max_iter=_trust_iter(max_iter), deadline=deadline)
     return schedule_pass(problem, x, max_iter, POLISH_SCHEDULE)
 
 

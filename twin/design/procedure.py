@@ -275,7 +275,7 @@ def design(rig, bias_a: float, *, name: str, starts: int = 4, seed: int = 1,
                 log(f"  {stop}")
                 x_best = x_pid
                 break
-            x_best = O.polish(problem, xs, max_iter, method)
+            x_best = O.polish(problem, xs, max_iter, method, deadline=over_budget)
             start_summary = [{"label": first, "stabilised": True, "gamma": problem.value(S.to_theta(x_best)),
                               "minimised": True, "warm": True, "evaluations": problem.evaluations}]
             log(f"  warm from the {first} set: gamma {start_summary[0]['gamma']:.4f}, "
@@ -304,7 +304,7 @@ def design(rig, bias_a: float, *, name: str, starts: int = 4, seed: int = 1,
                 break
             x_best = min(ok, key=lambda r: r.gamma_grid).x
         elif warm:
-            x_best = O.polish(problem, x_best, max_iter, method)
+            x_best = O.polish(problem, x_best, max_iter, method, deadline=over_budget)
         else:
             x_best = O.minimise(problem, x_best, max_iter=max_iter, method=method)
         if not over_budget() and not warm:
