@@ -109,3 +109,43 @@ def test_the_fig12_figure_takes_gamma_max_beside_gamma_with_unstable_and_missing
     plot_sweep([1.5, 2.4, 3.0, 4.3], [float("inf"), 1.05, 0.98, 1.08], [False, False, True, False], path,
                gamma_max=[None, 1.9, 0.99, 1.12], permissible="Gamma_max <= 1, ||W_S S|| <= 1.6 at every speed")
     assert path.stat().st_size > 10_000 and path.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_a_redo_design_continues_from_the_neighbours_set_and_speed_sets(tmp_path, monkeypatch):
+    """refine_task: warm from the neighbour's set *and* its speed sets and Tustin choice as read when planned
+    (a redo on {0, 31,000} alone looked better by Eq. 22 without being a better controller); stand-in designs."""
+    import json
+    from pathlib import Path
+    from types import SimpleNamespace
+
+    import firmware_model.params as fparams
+    import twin.design.procedure as proc
+    import twin.design.report as report
+    from twin.design import sweep as SW
+
+    calls = []
+
+    def fake_design(rig, bias, *, name, starts, start_params, time_budget_s, log, **opts):
+        calls.append((bias, start_params, opts))
+        return SimpleNamespace(gamma=0.9, gamma_exact=0.9, bias=bias)
+
+    def fake_write(r, out, *, rig_source, extra):
+        (out / f"{SW.bias_tag(r.bias)}.design.json").write_text(json.dumps(
+            {"bias_current_a": r.bias, "gamma": r.gamma, "gamma_exact": r.gamma_exact, "feasible": False,
+             "Gamma_max": 1.0, "Gamma_min": 1.0, "wall_time_s": 0.0, **extra}))
+
+    monkeypatch.setattr(proc, "design", fake_design)
+    monkeypatch.setattr(report, "write_design", fake_write)
+    monkeypatch.setattr(fparams, "load_params", lambda p: Path(p).read_text())
+    rig = Path(__file__).resolve().parents[2] / "scenarios" / "rigs" / "reference.toml"
+    own = {"bias_current_a": 2.0, "gamma": 1.2, "gamma_exact": 1.2, "feasible": False, "Gamma_max": 1.3,
+           "Gamma_min": 1.2, "wall_time_s": 0.0}
+    (tmp_path / "opt_ib_2p0.design.json").write_text(json.dumps(own))
+    planned = json.dumps({"design_speeds_G_rpm": [0.0, 9700.0, 31000.0], "design_speeds_S_rpm": [0.0, 31000.0],
+                          "tustin": {"in_objective": True}})
+    (tmp_path / "opt_ib_2p1.design.json").write_text(json.dumps({"design_speeds_G_rpm": [0.0]}))  # changed since
+    rec = SW.refine_task(str(rig), 2.0, str(tmp_path), 2.1, None, "opt_ib_2p1.toml", "set 2.1", None, planned)
+    bias, start, opts = calls[0]
+    assert bias == 2.0 and start == "set 2.1" and opts["warm"] and opts["firmware_loops"]
+    assert opts["design_speeds"] == {"G": [0.0, 9700.0, 31000.0], "S": [0.0, 31000.0]}
+    assert rec["refined"] and rec["refined_from"] == "opt_ib_2p1"

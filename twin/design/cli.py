@@ -296,7 +296,8 @@ def _cmd_sweep(argv: list[str]) -> int:
             client, local = (client, local) if client else cluster.client_for(a.scheduler, a.workers)
             tasks = [(SW.bias_tag(b), SW.refine_task, (str(Path(a.rig).resolve()), b, str(out.resolve()), nb,
                                                          a.max_minutes, SW.bias_tag(nb) + ".toml",
-                                                         (out / f"{SW.bias_tag(nb)}.toml").read_text(), opts))
+                                                         (out / f"{SW.bias_tag(nb)}.toml").read_text(), opts,
+                                                         (out / f"{SW.bias_tag(nb)}.design.json").read_text()))
                      for b, nb in plan]
             for r in cluster.run_tasks(client, tasks, progress=prog):
                 done[r["bias_current_a"]] = r

@@ -167,11 +167,17 @@ def refine_plan(biases: list[float], records: dict, *, gain: float = REFINE_GAIN
 
 
 def refine_task(rig_path: str, bias_a: float, out_dir: str, neighbour_a: float, max_minutes: float | None,
-                start_name: str | None = None, start_text: str | None = None, opts: dict | None = None) -> dict:
-    """Redesign at ``bias_a`` from the neighbour's set (no random starts); keep whichever design is better.
+                start_name: str | None = None, start_text: str | None = None, opts: dict | None = None,
+                start_design: str | None = None) -> dict:
+    """Redesign at ``bias_a`` from the neighbour's set and speed sets (warm); keep whichever design is better.
+
+    The speed sets are the neighbour's (with 0 and the overshoot speed), as in :func:`chain_task`: a
+    redesign on ``{0, 31,000}`` alone has a lower Eq. 22 than a chain design on the dense sets without
+    being a better controller (measured at 1.6 A: 0.834 with ``Gamma`` up to 2.99, replacing 1.474).
 
     ``start_text``: the neighbour's parameter file as read when the pass was planned (so concurrent
-    tasks of one pass do not see each other's results and a pass is deterministic).
+    tasks of one pass do not see each other's results and a pass is deterministic); ``start_design``:
+    its ``.design.json`` as read then (the speed sets and the Tustin choice).
     """
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     from firmware_model.params import load_params
@@ -187,8 +193,12 @@ def refine_task(rig_path: str, bias_a: float, out_dir: str, neighbour_a: float, 
         start = load_params(sp)
     else:
         start = load_params(Path(out_dir, f"{bias_tag(neighbour_a)}.toml"))
+    nb = json.loads(start_design if start_design is not None else
+                    Path(out_dir, f"{bias_tag(neighbour_a)}.design.json").read_text())
+    sets = {"G": nb["design_speeds_G_rpm"], "S": nb["design_speeds_S_rpm"]}    # comparable with the chain's
     with open(Path(out_dir, f"{name}.refine.log"), "w") as fh:
-        r = design(rig, bias_a, name=name, starts=0, start_params=start, warm=True, **(opts or {}),
+        r = design(rig, bias_a, name=name, starts=0, start_params=start, warm=True, design_speeds=sets,
+                   firmware_loops=bool(nb.get("tustin", {}).get("in_objective")), **(opts or {}),
                    time_budget_s=None if max_minutes is None else 60.0 * max_minutes, log=_to_file(fh))
     new = {"gamma": r.gamma, "gamma_exact": r.gamma_exact}
     better = certified_gamma(new) < certified_gamma(old)
