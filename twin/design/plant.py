@@ -24,6 +24,8 @@ check the two against each other).
 """
 from __future__ import annotations
 
+import functools
+
 from dataclasses import dataclass
 
 import control
@@ -212,12 +214,12 @@ class PlantModel:
 
 def _cached(build):
     """``build(pm, omega)`` once per plant model and speed (kept in ``pm.ss_cache``)."""
+    @functools.wraps(build)
     def get(pm: PlantModel, omega: float):
         key = (build.__name__, float(omega))
         if key not in pm.ss_cache:
             pm.ss_cache[key] = build(pm, omega)
         return pm.ss_cache[key]
-    get.__doc__, get.__name__ = build.__doc__, build.__name__
     return get
 
 

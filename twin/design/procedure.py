@@ -5,7 +5,8 @@
    every start gets a short pass, the best two are minimised in full
    (:func:`twin.design.optimize.run_starts`). With more than two speeds in a given set
    (``exact_speeds``), all of that happens on the sets' end speeds and only the best result is then
-   minimised on the whole sets (measured at 4.3 A on the issue's dense sets: 1.0772 exact in 301 s).
+   minimised on the whole sets (measured at 4.3 A on the issue's dense sets: 1.0772 exact in 301 s,
+   before polishes ran the trust method to convergence).
    ``warm``: one start, a converged design of a nearby problem, minimised by the trust method alone
    (the sweep's chains; 25-60 evaluations from a neighbour 0.1 A away).
 2. Speed sets: ``G = S = {0, 31,000 rpm}`` (standstill and the paper's overshoot margin,
@@ -19,8 +20,8 @@
    worst speed too, so it ships the minimax set over all speeds with ``feasible: false`` and
    ``infeasible_reason`` (:func:`next_speed`). With the diagonal S objective the curve also holds
    the full ``||W_S S|| / bound`` (:func:`criterion`): the bound must hold at every speed, not only
-   at the design speeds, for a design to be permissible. ``--single-speed-rpm`` designs for ``G_zw`` at one speed only (the
-   paper's Fig. 10B example).
+   at the design speeds, for a design to be permissible. ``--single-speed-rpm`` designs for ``G_zw``
+   at one speed only (the paper's Fig. 10B example).
 3. A current low-pass whose cut-off ends above 10 kHz is switched off at the end when that
    does not raise gamma by more than 0.1 % (the paper's "the LP was turned off").
 4. The exact norms: every round ends with the checks of 4. and 5. before ``Gamma(Omega)``
@@ -320,8 +321,8 @@ def design(rig, bias_a: float, *, name: str, starts: int = 4, seed: int = 1,
         if single_speed_rpm is not None:
             stop = "single-speed design"
             break
-        stop, kind, worst = next_speed(curve, sets, last_round=rnd == max_rounds, over_budget=over_budget(), s_bound=bound,
-                                       budget_s=time_budget_s)
+        stop, kind, worst = next_speed(curve, sets, last_round=rnd == max_rounds, over_budget=over_budget(),
+                                       budget_s=time_budget_s, s_bound=bound)
         if stop:
             break
         sets[kind] = sorted(sets[kind] + [worst])
