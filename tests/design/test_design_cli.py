@@ -79,11 +79,12 @@ def test_resume_takes_the_earlier_designs_parameters_and_speed_sets():
     from twin.design.cli import _resumed
     path = ROOT / "docs" / "design" / "opt_ib_4p3.design.json"
     d = json.loads(path.read_text())
-    ps, speeds = _resumed(str(path), 4.3)
+    ps, speeds, tustin_in_objective = _resumed(str(path), 4.3)
     assert speeds == {"G": d["design_speeds_G_rpm"], "S": d["design_speeds_S_rpm"]}
     shipped, _ = S.from_params(load_params(ROOT / "docs" / "design" / "opt_ib_4p3.toml"))
     theta, _ = S.from_params(ps)
     np.testing.assert_allclose(theta, shipped, rtol=1e-6)
+    assert tustin_in_objective is d["tustin"]["in_objective"]
 
 
 def test_refine_plan_picks_the_better_neighbour_by_at_least_one_percent():

@@ -117,11 +117,11 @@ def _cmd_design(argv: list[str]) -> int:
         raise InputError("command line", "--single-speed-rpm", f"{a.single_speed_rpm!r} outside 0 .. 40,000 rpm")
     rig = _design_rig(a.rig)
     start = load_params(a.start) if a.start else None
-    speeds = None
+    speeds, tustin_in_objective = None, False
     if a.resume:
         if a.start or a.single_speed_rpm is not None:
             raise InputError("command line", "--resume", "cannot be combined with --start or --single-speed-rpm")
-        start, speeds = _resumed(a.resume, bias)
+        start, speeds, tustin_in_objective = _resumed(a.resume, bias)
     given = {k: speed_list(v, f"--{k.lower()}-speeds-rpm") for k, v in (("G", a.g_speeds_rpm), ("S", a.s_speeds_rpm))
              if v is not None}
     if given:
@@ -143,8 +143,7 @@ def _cmd_design(argv: list[str]) -> int:
                single_speed_rpm=a.single_speed_rpm, log=_progress(), design_speeds=speeds,
                max_rounds=a.max_rounds, method=a.method, exact_speeds=bool(given),
                s_objective=a.s_objective, s_bound=a.s_full_bound, warm=a.warm,
-               firmware_loops=bool(a.warm and a.resume and checks.read_json(a.resume, "--resume").get(
-                   "tustin", {}).get("in_objective")),
+               firmware_loops=bool(a.warm and tustin_in_objective),
                time_budget_s=None if a.max_minutes is None else 60 * a.max_minutes)
     paths = write_design(r, out, rig_source=a.rig, extra={"resumed_from": a.resume} if a.resume else None)
     print(f"{name}: I_B {bias:g} A, gamma {r.gamma:.4f} (grid) / {r.gamma_exact:.4f} (exact), Gamma "
@@ -184,7 +183,8 @@ def speed_list(text: str, option: str) -> list[float]:
 
 
 def _resumed(path: str, bias: float):
-    """Parameters and design speeds of an earlier design's JSON, checked before anything runs."""
+    """Parameters, design speeds and whether the firmware's Tustin loops were in Eq. 22 (``tustin``
+    ``in_objective``) of an earlier design's JSON, checked before anything runs."""
     from twin.design import structure as S
     d = checks.read_json(path, "--resume")
     if not isinstance(d, dict) or not isinstance(d.get("parameters"), dict):
@@ -201,7 +201,8 @@ def _resumed(path: str, bias: float):
             raise InputError(path, f"design_speeds_{k}_rpm", "a list of speeds in 0 .. 40,000 rpm")
     theta = np.array([float(d["parameters"][n]) for n in S.NAMES])
     st = S.Structure(bias, (bool(lp[0]), bool(lp[1])))
-    return S.to_params(theta, st, name="resumed"), speeds
+    tustin = d.get("tustin")
+    return S.to_params(theta, st, name="resumed"), speeds, bool(isinstance(tustin, dict) and tustin.get("in_objective"))
 
 
 def _cmd_sweep(argv: list[str]) -> int:
@@ -315,7 +316,8 @@ def _cmd_sweep(argv: list[str]) -> int:
            "feasible": ok,
            "Gamma_max": [r["Gamma_max"] for r in rows], "Gamma_min": [r["Gamma_min"] for r in rows],
            "min_feasible_bias_a": min(feas) if feas else None, "max_feasible_bias_a": max(feas) if feas else None,
-           "best_bias_a": biases[int(np.argmin(g))], "wall_time_s": time.perf_counter() - t0,
+           "best_bias_a": biases[int(np.argmin(g))], "wall_time_s": _sweep_wall_time(out, a.collect, t0),
+           "design_wall_time_s": [r.get("wall_time_s") for r in rows],
            "refined_from": {str(b): r["refined_from"] for b, r in zip(biases, rows) if r.get("refined_from")}}
     (out / "sweep.json").write_text(json.dumps(res, indent=1))
     plot_sweep(biases, g, ok, out / "sweep.png", title=f"smallest gamma over I_B ({Path(a.rig).name}, "
@@ -325,6 +327,17 @@ def _cmd_sweep(argv: list[str]) -> int:
     print(f"permissible {res['min_feasible_bias_a']} .. {res['max_feasible_bias_a']} A, smallest gamma at "
           f"{res['best_bias_a']} A; wrote {out / 'sweep.json'}, {out / 'sweep.png'}")
     return 0
+
+
+def _sweep_wall_time(out: Path, collect: bool, t0: float) -> float | None:
+    """The sweep's wall time: this run's, or with ``--collect`` the one the earlier ``sweep.json`` recorded
+    (collecting takes no time to speak of; None when there is none)."""
+    if not collect:
+        return time.perf_counter() - t0
+    try:
+        return json.loads((out / "sweep.json").read_text()).get("wall_time_s")
+    except (OSError, ValueError):
+        return None
 
 
 #: speed-set rounds per design in a sweep (a continued design starts from its neighbour's speed sets)
@@ -484,7 +497,7 @@ def _cmd_explain(argv: list[str]) -> int:
     path = a.params or str(PARAMS_DIR / f"{bias_tag(bias)}.toml")
     sets = {"G": [0.0, 31_000.0], "S": [0.0, 31_000.0]}
     if path.endswith(".json"):
-        ps, sets = _resumed(path, bias)
+        ps, sets, _ = _resumed(path, bias)
     else:
         if not Path(path).exists():
             raise InputError("command line", "PARAMS", f"{path}: not found (give a parameter set or a design JSON)")

@@ -335,6 +335,10 @@ def design(rig, bias_a: float, *, name: str, starts: int = 4, seed: int = 1,
         if lp != st:
             st = problem.st = lp
             log(f"  current low-pass switched off (upper, lower: {not lp.current_lowpass[0]}, {not lp.current_lowpass[1]})")
+            if not over_budget():
+                # one variable fewer is another problem: its optimum may lie lower (measured at 2.4 A on the
+                # dense sets: the upper low-pass at its bound was a KKT point at 1.1120; switched off, 1.1093)
+                x_best = O.polish(problem, x_best, max_iter, method, deadline=over_budget)
             x_best, exact, confirmed, tust = _finish(pm, problem, x_best, st, max_polish, max_iter, over_budget, log,
                                                      method=method)
             curve = gamma_curve(pm, S.to_theta(x_best), st, speeds_gamma)
@@ -343,13 +347,17 @@ def design(rig, bias_a: float, *, name: str, starts: int = 4, seed: int = 1,
         curve = gamma_curve(pm, theta, st, speeds_gamma)
     gamma = problem.value(theta, st)
     gamma_exact = max(e["exact"] for e in exact) if exact else np.inf
-    feasible = bool(criterion(curve, bound).max() <= 1.0) if single_speed_rpm is None else bool(gamma <= 1.0)
+    # permissible means Eq. 23 over the whole speed range, for a single-speed design too (Fig. 10B meets
+    # its weights at 22,500 rpm and is far from permissible elsewhere)
+    feasible = bool(criterion(curve, bound).max() <= 1.0)
     ps = S.to_params(theta, st, name=name)
     log(f"gamma {gamma:.4f} (grid), {gamma_exact:.4f} (exact); Gamma {curve.Gamma_min:.4f} .. "
         f"{curve.Gamma_max:.4f}; Tustin controller {100 * tust.get('relative_difference', np.nan):+.2f} %; "
         f"{'feasible' if feasible else 'not feasible'}")
-    why = "" if feasible else (infeasibility_reason(curve, gamma, stop, bound) if single_speed_rpm is None
-                               else f"gamma {gamma:.4f} > 1 at the single speed")
+    why = "" if feasible else infeasibility_reason(curve, gamma, stop, bound)
+    if single_speed_rpm is not None and not feasible:
+        why = (f"designed for G_zw at {single_speed_rpm:,.0f} rpm alone (gamma {gamma:.4f} there); "
+               f"over 0-30,000 rpm: {why}")
     return DesignResult(name, bias_a, ps, theta, st, feasible, float(gamma), float(gamma_exact), curve,
                         list(problem.speeds["G"]), list(problem.speeds["S"]), start_summary,
                         problem.evaluations, time.perf_counter() - t0, exact, tust, rounds, stop, confirmed,
