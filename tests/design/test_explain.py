@@ -71,3 +71,30 @@ def test_multipliers_give_the_derivative_of_a_closed_form_minimax_value():
     lam, res = E.multipliers(np.array([[2.0], [1.0]]))
     assert res > 0.4
 
+
+
+def test_non_unique_multipliers_give_the_one_sided_derivatives_of_a_kinked_optimal_value():
+    """min_x max(x + a p, -x, x): two peaks with the same gradient, multipliers not unique.
+
+    Closed form (a > 0): gamma*(p) = a p / 2 for p >= 0 and 0 for p <= 0, so the rate up is a / 2 and
+    the rate down 0; the multiplier set is lambda_2 = 1/2, lambda_1 + lambda_3 = 1/2. A single multiplier
+    vector gives one number in between; :func:`explain.derivative_range` must give both ends.
+    """
+    a = 0.8
+    grads, dsig = np.array([[1.0], [-1.0], [1.0]]), np.array([a, 0.0, 0.0])
+    lam, res = E.multipliers(grads)
+    assert res < 1e-9
+    down, up = E.derivative_range(grads, dsig, lam)
+    assert down == pytest.approx(0.0, abs=1e-8) and up == pytest.approx(a / 2.0, rel=1e-6)
+
+    def gamma_star(p):                 # the closed form checked by a dense scan in x
+        x = np.linspace(-2.0, 2.0, 400_001)
+        return np.max([x + a * p, -x, x], axis=0).min()
+    h = 1e-3
+    assert (gamma_star(h) - gamma_star(0.0)) / h == pytest.approx(up, abs=2e-3)
+    assert (gamma_star(0.0) - gamma_star(-h)) / h == pytest.approx(down, abs=2e-3)
+    # unique multipliers (the two-peak closed form above): both ends equal the single estimate
+    x = 1.0
+    g2, d2 = np.array([[2.0 * x], [2.0 * (x - 2.0)]]), np.array([1.0, 0.0])
+    lam2, _ = E.multipliers(g2)
+    assert E.derivative_range(g2, d2, lam2) == pytest.approx((lam2 @ d2, lam2 @ d2), rel=1e-6)

@@ -527,14 +527,15 @@ def _cmd_explain(argv: list[str]) -> int:
               f"sigma {b['sigma']:.4f}, multiplier {b['multiplier']:.3f}; out "
               f"{', '.join(f'{n} {w:.2f}' for n, w in b['outputs'])}; in {', '.join(f'{n} {w:.2f}' for n, w in b['inputs'])}")
     reopt = a.reoptimise
-    print("| parameter | plausible range | d gamma / d ln p | fixed controller |" + (" re-optimised |" if reopt else "")
-          + " gamma at range ends | factor for the target | in range |")
-    print("| --- " * (7 + reopt) + "|")
+    print("| parameter | plausible range | d gamma / d ln p | down / up | fixed controller |"
+          + (" re-optimised |" if reopt else "") + " gamma at range ends | factor for the target | in range |")
+    print("| --- " * (8 + reopt) + "|")
     for r in sorted(res["sensitivities"], key=lambda r: -abs(r["d_gamma_d_ln_p"])):
         lo, hi = r["plausible"]
         e0, e1 = r["gamma_at_plausible_ends"]
         ro = f" {r['d_gamma_d_ln_p_reoptimised']:+.4f} |" if reopt else ""
-        print(f"| {r['label']} | x{lo:.3g} .. x{hi:.3g} | {r['d_gamma_d_ln_p']:+.4f} | {r['d_gamma_d_ln_p_fixed']:+.4f} |{ro}"
+        print(f"| {r['label']} | x{lo:.3g} .. x{hi:.3g} | {r['d_gamma_d_ln_p']:+.4f} | "
+              f"{r['d_gamma_d_ln_p_down']:+.4f} / {r['d_gamma_d_ln_p_up']:+.4f} | {r['d_gamma_d_ln_p_fixed']:+.4f} |{ro}"
               f" {e0:.4f} / {e1:.4f} | x{r['factor_for_target']:.3g} | {'yes' if r['target_in_plausible_range'] else 'no'} |")
     print(f"every rig parameter at its favourable end (first order): gamma {res['gamma_rig_favourable_first_order']:.4f}; "
           f"with the disturbance and noise inputs too: {res['gamma_all_favourable_first_order']:.4f} (target {a.target})")

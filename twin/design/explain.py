@@ -297,6 +297,34 @@ def multipliers(grads: np.ndarray) -> tuple[np.ndarray, float]:
     return lam, res
 
 
+def derivative_range(grads: np.ndarray, dsig: np.ndarray, lam: np.ndarray) -> tuple[float, float]:
+    """The one-sided derivatives of the optimal value, ``(rate down, rate up)`` of ``d gamma* / d ln p``.
+
+    With more binding peaks than free parameters plus one the multipliers are not unique, and the
+    optimal value has a kink in ``p``: its directional derivative is ``max sum_k lambda_k dsig_k``
+    over the set ``Lambda`` of multipliers (Bonnans & Shapiro 2000, Thm. 4.24; for a convex problem
+    exactly, otherwise on the local optimum), so ``gamma*(p f) ~ gamma* + ln f * hi`` for ``f > 1`` and
+    ``gamma* + ln f * lo`` for ``f < 1`` with ``lo = min``, ``hi = max`` over ``Lambda``. ``Lambda`` is
+    ``lambda >= 0``, ``sum lambda = 1``, ``|grads^T lambda|_inf <= eps``, with ``eps`` the stationarity
+    that ``lam`` (:func:`multipliers`) reached, doubled (a design is stationary only to its optimiser's
+    tolerance); two linear programmes (``scipy.optimize.linprog``, HiGHS). Unique multipliers give
+    ``lo = hi = lam @ dsig``.
+    """
+    from scipy.optimize import linprog
+    m = len(dsig)
+    scale = max(float(np.abs(grads).max()), 1e-300)
+    G = grads.T / scale
+    eps = max(2.0 * float(np.abs(G @ lam).max()), 1e-9)
+    a_ub, b_ub = np.vstack([G, -G]), np.full(2 * G.shape[0], eps)
+    out = []
+    for sign in (1.0, -1.0):
+        r = linprog(sign * dsig, A_ub=a_ub, b_ub=b_ub, A_eq=np.ones((1, m)), b_eq=[1.0], bounds=(0, None),
+                    method="highs")
+        out.append(sign * r.fun if r.status == 0 else float(lam @ dsig))
+    lo, hi = out
+    return min(lo, float(lam @ dsig)), max(hi, float(lam @ dsig))
+
+
 def free_parameters(theta, st: S.Structure) -> np.ndarray:
     """``(22,)`` bool: active parameters not held by a bound (the KKT conditions are equalities there)."""
     x = S.to_x(theta)
@@ -370,7 +398,8 @@ def explain(rig, bias_a: float, theta0: np.ndarray, st: S.Structure, sets: dict,
     peaks = binding_peaks(pr, theta)
     g0 = max(p.sigma for p in peaks)
     free = free_parameters(theta, st)
-    lam, resid = multipliers(np.array([p.grad[free] for p in peaks]))
+    grads = np.array([p.grad[free] for p in peaks])
+    lam, resid = multipliers(grads)
     log(f"nominal: gamma {g0:.4f} (grid at the start {g_start:.4f}) at G {sets['G']} / S {sets['S']} rpm; "
         f"{len(peaks)} binding peaks, KKT residual {resid:.2g}")
     rows = []
@@ -380,11 +409,13 @@ def explain(rig, bias_a: float, theta0: np.ndarray, st: S.Structure, sets: dict,
         f = 1.0 + p.step
         dsig, up, (rig_p, spec_p, pm_p) = peak_derivatives(peaks, theta, st, rig, spec, bias_a, p)
         sens = float(lam @ dsig)
+        rate_down, rate_up = derivative_range(grads, dsig, lam)
         pr_p = Problem(pm_p, sets["G"], sets["S"], st, theta=theta, firmware_dt_s=tick_s, s_objective=s_objective,
                        s_bound=s_bound)
         # the held controller: the binding peaks re-found, and any other grid peak that rose above them
         fixed = max(float(up.max()), pr_p.value(theta))
         row = {"name": p.name, "label": p.label, "kind": p.kind, "step": p.step, "d_gamma_d_ln_p": sens,
+               "d_gamma_d_ln_p_down": rate_down, "d_gamma_d_ln_p_up": rate_up,
                "d_gamma_d_ln_p_fixed": (fixed - g0) / np.log(f), "gamma_fixed_controller": fixed,
                "peak_derivatives": dsig.tolist()}
         if reoptimise:                      # continuation: the optimum followed in steps of f^(1/steps)
@@ -397,14 +428,17 @@ def explain(rig, bias_a: float, theta0: np.ndarray, st: S.Structure, sets: dict,
             row["gamma_reoptimised"] = min(g, fixed)
             row["d_gamma_d_ln_p_reoptimised"] = (row["gamma_reoptimised"] - g0) / np.log(f)
         lo, hi = p.plausible
-        ends = [g0 + sens * np.log(lo), g0 + sens * np.log(hi)]
-        with np.errstate(over="ignore"):
-            need = float(np.exp((target - g0) / sens)) if sens != 0 else np.inf
+        ends = [g0 + rate_down * np.log(lo), g0 + rate_up * np.log(hi)]      # each end with its one-sided rate
+        with np.errstate(over="ignore", divide="ignore"):
+            # the target below gamma: down the parameter if that lowers gamma (rate_down > 0), else up
+            need = (1.0 if target >= g0 else float(np.exp((target - g0) / rate_down)) if rate_down > 0 else
+                    float(np.exp((target - g0) / rate_up)) if rate_up < 0 else np.inf)
         row.update({"plausible": [lo, hi], "gamma_at_plausible_ends": ends, "factor_for_target": need,
                     "target_in_plausible_range": bool(lo <= need <= hi), "source": p.source})
         rows.append(row)
         extra = f", re-optimised {row['d_gamma_d_ln_p_reoptimised']:+.4f}" if reoptimise else ""
-        log(f"  {p.name:16s}: d gamma/d ln p {sens:+.4f} (fixed controller {row['d_gamma_d_ln_p_fixed']:+.4f}{extra})")
+        log(f"  {p.name:16s}: d gamma/d ln p {sens:+.4f} (down {rate_down:+.4f}, up {rate_up:+.4f}; "
+            f"fixed controller {row['d_gamma_d_ln_p_fixed']:+.4f}{extra})")
     def favourable(kinds):
         return g0 + sum(min(0.0, *(e - g0 for e in r["gamma_at_plausible_ends"])) for r in rows if r["kind"] in kinds)
     return {"bias_current_a": bias_a, "speed_sets": sets, "gamma": g0, "gamma_start": g_start, "target": target,
