@@ -81,3 +81,19 @@ def test_fast_frequency_response_equals_state_space(pm, rpm):
     fs = pm.sensitivity_response(fb.P_yu, fb.s)
     fastS = np.block([[fs.P_zw, fs.P_zu], [fs.P_yw, fs.P_yu]])
     assert (np.abs(HS - fastS).max(axis=(1, 2)) / np.abs(HS).max(axis=(1, 2))).max() < 1e-9
+
+
+@pytest.mark.parametrize("rpm", [0.0, 31_000.0])
+def test_modal_expansion_equals_the_direct_solve_of_the_second_order_mechanics(pm, rpm):
+    """``PlantModel.plant_blocks`` (one eigenproblem per speed) against ``Z(s) X = R`` solved per frequency,
+    on a dense grid through every mode of 0.1 Hz-20 kHz: the rotor is not defective at any speed."""
+    m, om = pm.mech, rpm * np.pi / 30
+    s = 2j * np.pi * np.geomspace(0.1, 2e4, 800)
+    Z = m.M[None] * (s * s)[:, None, None] + (m.D + om * m.G)[None] * s[:, None, None] + m.K[None]
+    X = np.linalg.solve(Z, np.broadcast_to(pm.b_un, (len(s),) + pm.b_un.shape))
+    b = pm.plant_blocks(om, s)
+    # the unbalance-to-sensor path with the AMB coils open: dq_f and q_f minus their coil feedback term
+    direct = pm.s_sen @ X
+    via = b["q_f"] - pm.k_i * (pm.s_sen @ np.linalg.solve(Z, np.broadcast_to(pm.s_amb.T, (len(s), len(m.M), 4)))) @ b["i_f"]
+    err = np.abs(via - direct).max(axis=(1, 2)) / np.abs(direct).max(axis=(1, 2))
+    assert err.max() < 1e-9

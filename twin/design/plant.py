@@ -17,8 +17,8 @@ Signals (SI before weighting, dimensionless after):
 :class:`PlantModel` holds, per bias current, the linear mechanics and couplings of
 :func:`twin.analysis.linear.plant`; :meth:`PlantModel.frequency_response` evaluates the plant's
 blocks at any speed and frequencies from the second-order mechanics directly
-(``Z(s) = M s^2 + (D + Omega G) s + K``, one complex solve per frequency), which is what
-makes the design fast; :func:`weighted_plant` and :func:`sensitivity_plant` build the
+(``Z(s) = M s^2 + (D + Omega G) s + K`` by its modal expansion, one eigenproblem per speed), which is
+what makes the design fast; :func:`weighted_plant` and :func:`sensitivity_plant` build the
 same systems as python-control ``StateSpace`` objects with named signals (the tests
 check the two against each other).
 """
@@ -112,30 +112,52 @@ class PlantModel:
         ``q_u`` (4x4) from the unbalance forces (N) and the coil voltages ``U`` (V, after the
         amplifier delay), and the scalar chains ``amp``, ``sen``, ``cur`` (nf,).
         """
-        m = self.mech
         s = np.asarray(s, complex)
-        Z = (m.M[None] * (s * s)[:, None, None] + (m.D + omega * m.G)[None] * s[:, None, None] + m.K[None])
-        rhs = np.hstack([self.s_amb.T, self.b_un])                       # (n, 12)
-        X = np.linalg.solve(Z, np.broadcast_to(rhs, (len(s),) + rhs.shape))
-        Xa, Xb = X[:, :, :4], X[:, :, 4:]
-        H = self.s_amb @ Xa                                              # (nf, 4, 4)
-        Hf = self.s_amb @ Xb                                             # (nf, 4, 8)
+        P, Q, lam = self._modal(float(omega))
+        Y = (P[None] / (s[:, None] - lam[None])[:, None, :]) @ Q[None]   # (nf, 18, 12): O Z(s)^-1 [s_amb^T, b_un]
+        na, nd = len(self.s_amb), len(self.s_dq)
+        H, Hf = Y[:, :na, :4], Y[:, :na, 4:]                             # (nf, 4, 4), (nf, 4, 8)
+        rows = {"dq": Y[:, na:na + nd], "q": Y[:, na + nd:]}
         coil = ((self.L * s + self.R)[:, None, None] * np.eye(4)[None]
                 + (self.k_ind * self.k_i * s)[:, None, None] * H)
         Yc = np.linalg.inv(coil)                                         # i = Yc (U - k_ind s Hf f)
         i_u = Yc
         i_f = -(self.k_ind * s)[:, None, None] * (Yc @ Hf)
         out = {"i_u": i_u, "i_f": i_f}
-        for key, sel in (("dq", self.s_dq), ("q", self.s_sen)):
-            SXa = sel @ Xa
+        for key, SX in rows.items():
+            SXa, SXb = SX[:, :, :4], SX[:, :, 4:]
             out[f"{key}_u"] = self.k_i * SXa @ i_u
-            out[f"{key}_f"] = self.k_i * SXa @ i_f + sel @ Xb
+            out[f"{key}_f"] = self.k_i * SXa @ i_f + SXb
         sen, amp = self.rig.sensors, self.rig.amplifier
         out["amp"] = _pade_at(amp.delay_s, s)
         out["sen"] = (_pade_at(sen.delay_s, s) * _lp_at(sen.analog_lowpass_hz, s)
                       * _lp_at(sen.digital_lowpass_hz, s) * _lp_at(sen.antialias_lowpass_hz, s))
         out["cur"] = _lp_at(sen.antialias_lowpass_hz, s)
         return out
+
+    def _modal(self, omega: float):
+        """``(P, Q, lambda)`` with ``O Z(s)^-1 R = P diag(1 / (s - lambda)) Q`` at speed ``omega`` (rad/s).
+
+        ``Z(s) = M s^2 + (D + Omega G) s + K``; in first-order form ``A = [[0, I], [-M^-1 K, -M^-1 (D +
+        Omega G)]]``, ``B = [0; M^-1 R]``, ``Z(s)^-1 R = [I 0] (s I - A)^-1 B``, and with ``A = V diag(lambda)
+        V^-1``: ``P = O V[:n]`` (``O`` the 18 output rows: AMB, deflection, sensor), ``Q = V^-1 B``
+        (``R`` the 12 inputs: AMB forces, unbalance). One eigenproblem per speed, then ``O(n)`` per
+        frequency and output instead of an LU of ``Z`` (the modal expansion of the resolvent, e.g.
+        Tisseur & Meerbergen, SIAM Review 43, 2001, Section 3.5; the rotor is not defective). Cached per speed.
+        """
+        cache = self.__dict__.setdefault("_modal_cache", {})
+        if omega not in cache:
+            if len(cache) > 512:
+                cache.clear()
+            m = self.mech
+            n = len(m.M)
+            Mi = np.linalg.inv(m.M)
+            A = np.block([[np.zeros((n, n)), np.eye(n)], [-Mi @ m.K, -Mi @ (m.D + omega * m.G)]])
+            lam, V = np.linalg.eig(A)
+            R = np.hstack([self.s_amb.T, self.b_un])                     # (n, 12)
+            Q = np.linalg.solve(V, np.vstack([np.zeros_like(R), Mi @ R]))
+            cache[omega] = (np.vstack([self.s_amb, self.s_dq, self.s_sen]) @ V[:n], Q, lam)
+        return cache[omega]
 
     def frequency_response(self, omega: float, freqs_hz: np.ndarray) -> FrequencyBlocks:
         """``P_W(j 2 pi f)`` at speed ``omega`` (rad/s): the blocks of Eq. 9."""
