@@ -261,6 +261,9 @@ def test_starts_screened_on_a_cheaper_problem_end_minimised_on_the_full_one(plan
     assert best[0].gamma_grid == pytest.approx(full.value(S.to_theta(best[0].x)), rel=1e-12)
     assert full.stable(S.to_theta(best[0].x))
     assert best[0].gamma_grid < 0.5 * full.value(theta)
+    # every stabilised start keeps what it reached on the cheap problem, the chosen one the lowest there
+    cheap_values = [r.gamma_screen_problem for r in res if r.stabilised]
+    assert all(np.isfinite(cheap_values)) and best[0].gamma_screen_problem == min(cheap_values)
     again = O.run_starts(Problem(plant_43, [20_000.0, 22_500.0], [], st, theta=theta), starts,
                          max_iter=2, keep=1, method="lse",
                          screen_problem=Problem(plant_43, [22_500.0], [], st, theta=theta))

@@ -99,6 +99,8 @@ class StartResult:
     gamma_screen: float = np.inf
     refined: bool = False
     skipped: bool = False
+    #: with ``screen_problem``: what the start reached on that cheaper problem (not comparable with ``gamma_grid``)
+    gamma_screen_problem: float = np.inf
 
 
 def stabilise(problem: Problem, x0: np.ndarray, *, max_iter: int = 40, max_fun: int = 600) -> np.ndarray | None:
@@ -455,6 +457,8 @@ def run_starts(problem: Problem, starts: list[tuple[str, np.ndarray]], *, progre
             if progress:
                 progress(done, total, r)
     if screen_problem is not None:
+        for r in out:
+            r.gamma_screen_problem = r.gamma_grid
         for r in sorted((r for r in out if r.stabilised), key=lambda r: r.gamma_grid):
             e0 = problem.evaluations
             xs = stabilise(problem, r.x)

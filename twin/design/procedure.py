@@ -293,6 +293,8 @@ def design(rig, bias_a: float, *, name: str, starts: int = 4, seed: int = 1,
             start_summary = [{"label": r.label, "stabilised": r.stabilised,
                               "gamma": r.gamma_grid if np.isfinite(r.gamma_grid) else None,
                               "gamma_short_pass": r.gamma_screen if np.isfinite(r.gamma_screen) else None,
+                              "gamma_end_speeds": (r.gamma_screen_problem if screen is not None
+                                                   and np.isfinite(r.gamma_screen_problem) else None),
                               "minimised": r.refined, "skipped_time_budget": r.skipped,
                               "evaluations": r.evaluations} for r in res]
             ok = [r for r in res if r.stabilised]
