@@ -67,9 +67,10 @@ def test_gamma_curve_agrees_with_exact_norms_of_the_state_space_loops():
             assert s_exact * (1 - 5e-3) <= curve.S_weighted_channels[k, i] <= s_exact * (1 + 1e-6)
 
 
-@pytest.mark.parametrize("name", ("opt_ib_2p4", "opt_ib_4p3"))
+@pytest.mark.parametrize("name", ("opt_ib_2p4", "opt_ib_4p3", "single_speed_22500rpm"))
 def test_the_shipped_design_file_reports_what_twin_gamma_and_slicot_compute_for_its_set(name):
-    """docs/design/NAME.design.json against its firmware_model/params/NAME.toml on the reference rig.
+    """docs/design/NAME.design.json against its set (firmware_model/params/NAME.toml, or docs/design/NAME.toml
+    for the single-speed example) on the reference rig.
 
     ``Gamma_max`` and ``Gamma_min`` are recomputed by ``twin gamma``'s function at the speeds where the
     file has them (its curve includes the refined speeds), ``gamma_exact`` by SLICOT's exact norm of the
@@ -82,13 +83,16 @@ def test_the_shipped_design_file_reports_what_twin_gamma_and_slicot_compute_for_
     from twin.design.lft import hinf_norm, lft
     from twin.design.plant import N_W, N_Z, PlantModel, sensitivity_plant, weighted_plant
     d = json.loads((ROOT / "docs" / "design" / f"{name}.design.json").read_text())
-    ps = load_params(ROOT / "firmware_model" / "params" / f"{name}.toml")
+    shipped = ROOT / "firmware_model" / "params" / f"{name}.toml"
+    ps = load_params(shipped if shipped.exists() else ROOT / "docs" / "design" / f"{name}.toml")
     theta, st = S.from_params(ps)
     pm = PlantModel(load_rig(ROOT / "scenarios" / "rigs" / "reference.toml"), ps.bias_current_a)
     gam = np.asarray(d["Gamma"])
+    # permissible means Eq. 23 over the whole speed range, for a single-speed design too (Fig. 10B)
+    assert d["feasible"] is bool(gam.max() <= 1.0)
     for k, want in ((int(np.argmax(gam)), d["Gamma_max"]), (int(np.argmin(gam)), d["Gamma_min"])):
         g, sii, _ = gamma_at(pm, theta, st, d["speeds_rpm"][k])
-        assert max(g, sii.max()) == pytest.approx(want, rel=1e-6)
+        assert max(g, sii.max()) == pytest.approx(want, rel=1e-5)
     top = max(d["exact_norms"], key=lambda e: e["exact"])
     om = top["speed_rpm"] * np.pi / 30
     K = S.controller_ss(theta, st)

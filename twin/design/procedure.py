@@ -358,8 +358,11 @@ def design(rig, bias_a: float, *, name: str, starts: int = 4, seed: int = 1,
         f"{'feasible' if feasible else 'not feasible'}")
     why = "" if feasible else infeasibility_reason(curve, gamma, stop, bound)
     if single_speed_rpm is not None and not feasible:
-        why = (f"designed for G_zw at {single_speed_rpm:,.0f} rpm alone (gamma {gamma:.4f} there); "
-               f"over 0-30,000 rpm: {why}")
+        k = int(np.argmax(curve.Gamma))
+        why = (f"designed for G_zw at {single_speed_rpm:,.0f} rpm alone (gamma {gamma:.4f} there, W_S S not in "
+               f"the design): over 0-30,000 rpm Gamma is {curve.Gamma_min:.4f} .. {curve.Gamma_max:.4f} "
+               f"(largest at {curve.speeds_rpm[k]:,.0f} rpm), ||G_zw|| {np.min(curve.G_norm):.4f} .. "
+               f"{np.max(curve.G_norm):.4f}")
     return DesignResult(name, bias_a, ps, theta, st, feasible, float(gamma), float(gamma_exact), curve,
                         list(problem.speeds["G"]), list(problem.speeds["S"]), start_summary,
                         problem.evaluations, time.perf_counter() - t0, exact, tust, rounds, stop, confirmed,
