@@ -356,8 +356,9 @@ def design(rig, bias_a: float, *, name: str, starts: int = 4, seed: int = 1,
     log(f"gamma {gamma:.4f} (grid), {gamma_exact:.4f} (exact); Gamma {curve.Gamma_min:.4f} .. "
         f"{curve.Gamma_max:.4f}; Tustin controller {100 * tust.get('relative_difference', np.nan):+.2f} %; "
         f"{'feasible' if feasible else 'not feasible'}")
-    why = "" if feasible else infeasibility_reason(curve, gamma, stop, bound)
-    if single_speed_rpm is not None and not feasible:
+    if feasible or single_speed_rpm is None:
+        why = "" if feasible else infeasibility_reason(curve, gamma, stop, bound)
+    else:
         k = int(np.argmax(curve.Gamma))
         why = (f"designed for G_zw at {single_speed_rpm:,.0f} rpm alone (gamma {gamma:.4f} there, W_S S not in "
                f"the design): over 0-30,000 rpm Gamma is {curve.Gamma_min:.4f} .. {curve.Gamma_max:.4f} "
