@@ -98,3 +98,25 @@ def test_non_unique_multipliers_give_the_one_sided_derivatives_of_a_kinked_optim
     g2, d2 = np.array([[2.0 * x], [2.0 * (x - 2.0)]]), np.array([1.0, 0.0])
     lam2, _ = E.multipliers(g2)
     assert E.derivative_range(g2, d2, lam2) == pytest.approx((lam2 @ d2, lam2 @ d2), rel=1e-6)
+
+
+def test_explain_reports_one_sided_rates_consistent_with_its_range_ends(reference_rig):
+    """explain() end to end on a small problem (4.3 A shipped set, G_zw at 0 rpm, two parameters, no polish)."""
+    from pathlib import Path
+
+    from firmware_model.params import load_params
+    from twin.design import structure as S
+    ps = load_params(Path(__file__).resolve().parents[2] / "firmware_model" / "params" / "opt_ib_4p3.toml")
+    theta, st = S.from_params(ps)
+    res = E.explain(reference_rig, 4.3, theta, st, {"G": [0.0], "S": []}, tick_s=None,
+                    names=["amb_gap", "noise_q"], polish=False, log=lambda *_: None)
+    assert [r["name"] for r in res["sensitivities"]] == ["amb_gap", "noise_q"]
+    for r in res["sensitivities"]:
+        down, up = r["d_gamma_d_ln_p_down"], r["d_gamma_d_ln_p_up"]
+        assert down <= up + 1e-12
+        lo, hi = r["plausible"]
+        assert r["gamma_at_plausible_ends"] == pytest.approx([res["gamma"] + down * np.log(lo),
+                                                              res["gamma"] + up * np.log(hi)])
+    # together at their favourable ends: no worse than the better single end of any of them
+    best_single = min(min(r["gamma_at_plausible_ends"]) for r in res["sensitivities"])
+    assert res["gamma_all_favourable_first_order"] <= min(best_single, res["gamma"]) + 1e-9

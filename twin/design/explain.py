@@ -16,7 +16,9 @@
        sum_k lambda_k d sigma_k / dx = 0   (on the parameters not held by a bound)
 
    ``lambda`` is found from the binding peaks' controller gradients by non-negative least squares
-   (:func:`multipliers`), ``d sigma_k / d ln p`` by a central difference of each binding peak with
+   (:func:`multipliers`); with more binding peaks than free parameters it is not unique, and the
+   optimal value has a kink: its one-sided rates down and up (:func:`derivative_range`, the extremes
+   over all multipliers) are reported beside it and used for the range's ends; ``d sigma_k / d ln p`` by a central difference of each binding peak with
    the controller held (:func:`local_peak`, the peak re-found in frequency). The residual
    ``|sum lambda_k grad sigma_k| / max |grad sigma_k|`` says how stationary the design is (0 at a
    KKT point); this estimate does not depend on how tightly a warm re-optimisation converges.
@@ -28,7 +30,8 @@
 3. **What would help.** From the sensitivities, linearly: the factor on each parameter that
    would bring gamma to the target (the paper's 0.99 at 4.3 A) and whether it lies in the
    parameter's plausible range (each with its source), and gamma with every parameter at the
-   favourable end of its range (a first-order estimate, to be confirmed by a design).
+   favourable end of its range together (the directional derivative along the combined change: a
+   first-order estimate, to be confirmed by a design).
 """
 from __future__ import annotations
 
@@ -304,25 +307,28 @@ def derivative_range(grads: np.ndarray, dsig: np.ndarray, lam: np.ndarray) -> tu
     optimal value has a kink in ``p``: its directional derivative is ``max sum_k lambda_k dsig_k``
     over the set ``Lambda`` of multipliers (Bonnans & Shapiro 2000, Thm. 4.24; for a convex problem
     exactly, otherwise on the local optimum), so ``gamma*(p f) ~ gamma* + ln f * hi`` for ``f > 1`` and
-    ``gamma* + ln f * lo`` for ``f < 1`` with ``lo = min``, ``hi = max`` over ``Lambda``. ``Lambda`` is
-    ``lambda >= 0``, ``sum lambda = 1``, ``|grads^T lambda|_inf <= eps``, with ``eps`` the stationarity
-    that ``lam`` (:func:`multipliers`) reached, doubled (a design is stationary only to its optimiser's
-    tolerance); two linear programmes (``scipy.optimize.linprog``, HiGHS). Unique multipliers give
-    ``lo = hi = lam @ dsig``.
+    ``gamma* + ln f * lo`` for ``f < 1`` with ``lo = min``, ``hi = max`` over ``Lambda``. A design is
+    stationary only to its optimiser's tolerance, so ``Lambda`` is ``lambda >= 0``, ``sum lambda = 1``,
+    ``|grads^T lambda|_inf <= 1.1 r`` with ``r`` the smallest such residual any ``lambda`` reaches (a
+    looser set widens the range fast: at 4.3 A with 63 binding peaks, twice the residual of ``lam``
+    made every parameter's gain vanish). Linear programmes (``scipy.optimize.linprog``, HiGHS). Unique
+    multipliers give ``lo = hi``.
     """
     from scipy.optimize import linprog
-    m = len(dsig)
-    scale = max(float(np.abs(grads).max()), 1e-300)
-    G = grads.T / scale
-    eps = max(2.0 * float(np.abs(G @ lam).max()), 1e-9)
-    a_ub, b_ub = np.vstack([G, -G]), np.full(2 * G.shape[0], eps)
+    m, n = grads.shape
+    G = grads.T / max(float(np.abs(grads).max()), 1e-300)
+    ones = np.ones((n, 1))
+    # the smallest residual: min t s.t. -t <= G lambda <= t on the simplex (variables lambda, t)
+    r = linprog(np.r_[np.zeros(m), 1.0], A_ub=np.block([[G, -ones], [-G, -ones]]), b_ub=np.zeros(2 * n),
+                A_eq=np.r_[np.ones(m), 0.0][None], b_eq=[1.0], bounds=(0, None), method="highs")
+    eps = max(1.1 * (r.fun if r.status == 0 else float(np.abs(G @ lam).max())), 1e-9)
+    a_ub, b_ub = np.vstack([G, -G]), np.full(2 * n, eps)
     out = []
     for sign in (1.0, -1.0):
-        r = linprog(sign * dsig, A_ub=a_ub, b_ub=b_ub, A_eq=np.ones((1, m)), b_eq=[1.0], bounds=(0, None),
+        q = linprog(sign * dsig, A_ub=a_ub, b_ub=b_ub, A_eq=np.ones((1, m)), b_eq=[1.0], bounds=(0, None),
                     method="highs")
-        out.append(sign * r.fun if r.status == 0 else float(lam @ dsig))
-    lo, hi = out
-    return min(lo, float(lam @ dsig)), max(hi, float(lam @ dsig))
+        out.append(sign * q.fun if q.status == 0 else float(lam @ dsig))
+    return out[0], out[1]
 
 
 def free_parameters(theta, st: S.Structure) -> np.ndarray:
@@ -440,7 +446,15 @@ def explain(rig, bias_a: float, theta0: np.ndarray, st: S.Structure, sets: dict,
         log(f"  {p.name:16s}: d gamma/d ln p {sens:+.4f} (down {rate_down:+.4f}, up {rate_up:+.4f}; "
             f"fixed controller {row['d_gamma_d_ln_p_fixed']:+.4f}{extra})")
     def favourable(kinds):
-        return g0 + sum(min(0.0, *(e - g0 for e in r["gamma_at_plausible_ends"])) for r in rows if r["kind"] in kinds)
+        """Every parameter of ``kinds`` at the end of its range that lowers gamma (none: left), together:
+        the directional derivative along the combined change, ``max_Lambda lambda . sum_i ln f_i dsig_i``
+        (:func:`derivative_range`; not the sum of the single changes, which only bounds it from above)."""
+        comb = np.zeros(len(peaks))
+        for r in rows:
+            if r["kind"] in kinds and min(r["gamma_at_plausible_ends"]) < g0:
+                end = int(np.argmin(r["gamma_at_plausible_ends"]))
+                comb += np.log(r["plausible"][end]) * np.asarray(r["peak_derivatives"])
+        return g0 + derivative_range(grads, comb, lam)[1]
     return {"bias_current_a": bias_a, "speed_sets": sets, "gamma": g0, "gamma_start": g_start, "target": target,
             "kkt_residual": resid, "binding": binding(pr, theta, peaks, lam), "sensitivities": rows,
             "gamma_all_favourable_first_order": favourable(("rig", "input")),
