@@ -18,8 +18,9 @@
    ``lambda`` is found from the binding peaks' controller gradients by non-negative least squares
    (:func:`multipliers`); with more binding peaks than free parameters it is not unique, and the
    optimal value has a kink: its one-sided rates down and up (:func:`derivative_range`, the extremes
-   over all multipliers) are reported beside it and used for the range's ends; ``d sigma_k / d ln p`` by a central difference of each binding peak with
-   the controller held (:func:`local_peak`, the peak re-found in frequency). The residual
+   over all multipliers) are reported beside it and used for the range's ends. ``d sigma_k / d ln p``
+   comes from a central difference of each binding peak with the controller held (:func:`local_peak`,
+   the peak re-found in frequency). The residual
    ``|sum lambda_k grad sigma_k| / max |grad sigma_k|`` says how stationary the design is (0 at a
    KKT point); this estimate does not depend on how tightly a warm re-optimisation converges.
    ``reoptimise=True`` also re-optimises Eq. 22 warm from the nominal optimum for every

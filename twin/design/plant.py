@@ -84,6 +84,8 @@ class PlantModel:
         #: the weighted plants' state spaces per speed (:func:`weighted_plant`, :func:`sensitivity_plant`):
         #: controller-independent, and python-control's interconnection was a sixth of a sweep design's time
         self.ss_cache: dict = {}
+        #: the modal expansion of the mechanics per speed (:meth:`_modal`)
+        self._modal_cache: dict = {}
         self.mech = linear.mechanics(rig, with_stator=True, bias_current_a=self.bias, include_pmsm=True)
         amb = rig.amb
         self.k_i = amb_linearisation(amb, self.bias)[0]
@@ -145,7 +147,7 @@ class PlantModel:
         frequency and output instead of an LU of ``Z`` (the modal expansion of the resolvent, e.g.
         Tisseur & Meerbergen, SIAM Review 43, 2001, Section 3.5; the rotor is not defective). Cached per speed.
         """
-        cache = self.__dict__.setdefault("_modal_cache", {})
+        cache = self._modal_cache
         if omega not in cache:
             if len(cache) > 512:
                 cache.clear()
