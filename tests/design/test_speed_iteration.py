@@ -1,5 +1,6 @@
 """The speed-set iteration (Eq. 23): an infeasible bias keeps adding the worst speed and ships the minimax set."""
 import numpy as np
+import pytest
 
 from twin.design.gamma import GammaCurve
 from twin.design.procedure import infeasibility_reason, next_speed
@@ -149,3 +150,62 @@ def test_a_redo_design_continues_from_the_neighbours_set_and_speed_sets(tmp_path
     assert bias == 2.0 and start == "set 2.1" and opts["warm"] and opts["firmware_loops"]
     assert opts["design_speeds"] == {"G": [0.0, 9700.0, 31000.0], "S": [0.0, 31000.0]}
     assert rec["refined"] and rec["refined_from"] == "opt_ib_2p1"
+
+
+def test_the_sweep_cli_submits_the_anchor_before_both_chains_and_reports_every_design(tmp_path, monkeypatch, capsys):
+    """``twin design sweep``'s continuation step (``cli._continuation``) with a stand-in Dask client whose tasks
+    run when first polled (a chain waits for the anchor's result, as Dask resolves a future argument): the
+    anchor continued from ``--anchor-start``, a chain up and a chain down from it, and one progress line per
+    design file as it appears."""
+    import json
+    from types import SimpleNamespace
+
+    from twin.design import cli
+    from twin.design import sweep as SW
+
+    class Lazy:
+        def __init__(self, fn, args):
+            self.fn, self.args, self.ran = fn, args, False
+
+        def done(self):
+            if not self.ran:
+                self.value, self.ran = self.fn(*self.args), True
+            return True
+
+        def result(self):
+            self.done()
+            return self.value
+
+    submitted = []
+
+    class Client:
+        def submit(self, fn, *args, key, pure):
+            submitted.append((fn.__name__, args))
+            return Lazy(fn, args)
+
+    def fake_chain(rig_path, biases, out_dir, anchor_a, seed, max_minutes, opts, after=None, start=None):
+        if after is not None:
+            after.result()
+        for b in biases:
+            (tmp_path / f"{SW.bias_tag(b)}.design.json").write_text(json.dumps(
+                {"bias_current_a": b, "gamma": 1.0 + abs(b - anchor_a), "feasible": False, "wall_time_s": 1.0}))
+        return biases
+
+    monkeypatch.setattr(SW, "chain_task", fake_chain)
+    monkeypatch.setattr(SW, "design_task", lambda *a: pytest.fail("the anchor has a start: no full design"))
+    monkeypatch.setattr(cli.time, "sleep", lambda s: None)
+    start = tmp_path / "given.design.json"
+    start.write_text("{}")
+    a = SimpleNamespace(anchor_a=4.3, anchor_start=str(start), starts=4, seed=1, max_minutes=1.5)
+    biases = [4.1, 4.2, 4.3, 4.4]
+    seen = []
+    recs = cli._continuation(Client(), SimpleNamespace(text="rig"), "rig.toml", tmp_path, biases, a, {},
+                             lambda k, n, label, r: seen.append((k, n, label)))
+    assert [s[0] for s in submitted] == ["fake_chain"] * 3
+    anchor_args, up_args, down_args = (s[1] for s in submitted)
+    assert anchor_args[1] == [4.3] and anchor_args[8] == str(start.resolve())
+    assert up_args[1] == [4.4] and down_args[1] == [4.2, 4.1]
+    assert up_args[7].result() == [4.3] and down_args[7].result() == [4.3]     # both wait for the anchor
+    assert sorted(label for _, _, label in seen) == sorted(SW.bias_tag(b) for b in biases)
+    assert [k for k, _, _ in seen] == [1, 2, 3, 4] and all(n == 4 for _, n, _ in seen)
+    assert recs[4.1]["gamma"] == pytest.approx(1.2)
