@@ -100,3 +100,26 @@ def test_cli_methods_match_the_optimiser():
     from twin.design import cli as design_cli
     from twin.design import optimize as O
     assert design_cli.METHODS == O.METHODS and design_cli.DEFAULT_METHOD == O.DEFAULT_METHOD
+
+
+def test_a_design_minimises_again_after_switching_a_current_lowpass_off(reference_rig, monkeypatch):
+    """One variable fewer is another problem: the shipped 2.4 A set (upper low-pass off) continued warm gets
+    both low-passes back, the upper one at its bound; when the end switches it off, the trust method must run
+    on the problem without it (measured: 1.1120 at the bound's KKT point, 1.1093 after). Polishes are
+    recorded, not run (a stand-in that returns its start)."""
+    from firmware_model.params import load_params
+    from twin.design import optimize as O
+    ps = load_params(ROOT / "firmware_model" / "params" / "opt_ib_2p4.toml")
+    assert not ps.cur_upper.lowpass_enabled
+    structures = []
+
+    def record(problem, x, max_iter, method=None, deadline=lambda: False):
+        structures.append(problem.st.current_lowpass)
+        return x
+    monkeypatch.setattr(O, "polish", record)
+    r = design(reference_rig, 2.4, name="lp", starts=0, start_params=ps, warm=True, max_rounds=1, max_polish=0,
+               design_speeds={"G": [0.0], "S": []}, exact_speeds=True, gamma_speeds_rpm=[0.0],
+               log=lambda *a: None)
+    assert structures[0] == (True, True)                       # the warm start may use both low-passes
+    assert r.structure.current_lowpass == (False, True)        # the upper one, at its bound, switched off
+    assert structures[-1] == (False, True)                     # and minimised again without it
