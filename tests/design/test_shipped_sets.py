@@ -92,7 +92,8 @@ def test_the_shipped_design_file_reports_what_twin_gamma_and_slicot_compute_for_
     assert d["feasible"] is bool(gam.max() <= 1.0)
     for k, want in ((int(np.argmax(gam)), d["Gamma_max"]), (int(np.argmin(gam)), d["Gamma_min"])):
         g, sii, _ = gamma_at(pm, theta, st, d["speeds_rpm"][k])
-        assert max(g, sii.max()) == pytest.approx(want, rel=1e-5)
+        # the single-speed set's W_S S (~70, not in its design) moves 2.4e-6 with the file's rounded parameters
+        assert max(g, sii.max()) == pytest.approx(want, rel=1e-5 if name.startswith("single") else 1e-6)
     top = max(d["exact_norms"], key=lambda e: e["exact"])
     om = top["speed_rpm"] * np.pi / 30
     K = S.controller_ss(theta, st)

@@ -153,14 +153,12 @@ def test_a_redo_design_continues_from_the_neighbours_set_and_speed_sets(tmp_path
 
 
 def test_the_sweep_cli_submits_the_anchor_before_both_chains_and_reports_every_design(tmp_path, monkeypatch, capsys):
-    """``twin design sweep``'s continuation step (``cli._continuation``) with a stand-in Dask client whose tasks
+    """``twin design sweep``'s continuation step (``sweep.run_continuation``) with a stand-in Dask client whose tasks
     run when first polled (a chain waits for the anchor's result, as Dask resolves a future argument): the
     anchor continued from ``--anchor-start``, a chain up and a chain down from it, and one progress line per
     design file as it appears."""
     import json
-    from types import SimpleNamespace
 
-    from twin.design import cli
     from twin.design import sweep as SW
 
     class Lazy:
@@ -193,14 +191,14 @@ def test_the_sweep_cli_submits_the_anchor_before_both_chains_and_reports_every_d
 
     monkeypatch.setattr(SW, "chain_task", fake_chain)
     monkeypatch.setattr(SW, "design_task", lambda *a: pytest.fail("the anchor has a start: no full design"))
-    monkeypatch.setattr(cli.time, "sleep", lambda s: None)
+    monkeypatch.setattr(SW.time, "sleep", lambda s: None)
     start = tmp_path / "given.design.json"
     start.write_text("{}")
-    a = SimpleNamespace(anchor_a=4.3, anchor_start=str(start), starts=4, seed=1, max_minutes=1.5)
     biases = [4.1, 4.2, 4.3, 4.4]
     seen = []
-    recs = cli._continuation(Client(), SimpleNamespace(text="rig"), "rig.toml", tmp_path, biases, a, {},
-                             lambda k, n, label, r: seen.append((k, n, label)))
+    recs = SW.run_continuation(Client(), "rig", "rig.toml", tmp_path, biases, anchor_a=4.3,
+                               anchor_start=str(start), starts=4, seed=1, max_minutes=1.5, opts={},
+                               progress=lambda k, n, label, r: seen.append((k, n, label)))
     assert [s[0] for s in submitted] == ["fake_chain"] * 3
     anchor_args, up_args, down_args = (s[1] for s in submitted)
     assert anchor_args[1] == [4.3] and anchor_args[8] == str(start.resolve())

@@ -201,8 +201,8 @@ def _resumed(path: str, bias: float):
             raise InputError(path, f"design_speeds_{k}_rpm", "a list of speeds in 0 .. 40,000 rpm")
     theta = np.array([float(d["parameters"][n]) for n in S.NAMES])
     st = S.Structure(bias, (bool(lp[0]), bool(lp[1])))
-    tustin = d.get("tustin")
-    return S.to_params(theta, st, name="resumed"), speeds, bool(isinstance(tustin, dict) and tustin.get("in_objective"))
+    from twin.design.sweep import continuation
+    return S.to_params(theta, st, name="resumed"), speeds, continuation(d)[1]
 
 
 def _cmd_sweep(argv: list[str]) -> int:
@@ -285,7 +285,9 @@ def _cmd_sweep(argv: list[str]) -> int:
                 done[r["bias_current_a"]] = r
         if not a.collect and not a.independent:
             client, local = cluster.client_for(a.scheduler, a.workers)
-            done.update(_continuation(client, rig, rig_path, out, biases, a, opts, prog))
+            done.update(SW.run_continuation(client, rig.text, rig_path, out, biases, anchor_a=a.anchor_a,
+                                            anchor_start=a.anchor_start, starts=a.starts, seed=a.seed,
+                                            max_minutes=a.max_minutes, opts=opts, progress=prog))
         tried = set()
         for npass in range(0 if a.no_refine else a.refine_passes):
             # a pair is tried once; the neighbour's set is read now, so a pass does not depend on task order
@@ -344,50 +346,6 @@ def _sweep_wall_time(out: Path, collect: bool, t0: float) -> float | None:
 SWEEP_MAX_ROUNDS = 6
 
 
-def _continuation(client, rig, rig_path, out, biases, a, opts, prog) -> dict:
-    """The anchor design, then the chains up and down the range on the workers; progress as files appear."""
-    from twin.design import sweep as SW
-    anchor = SW.anchor_of(biases, a.anchor_a)
-    up, down = SW.chains(biases, anchor)
-    print(f"{len(biases)} designs: the anchor at {anchor:g} A, then chains to {max(biases):g} A and "
-          f"{min(biases):g} A", file=sys.stderr)
-    if a.anchor_start:
-        fa = client.submit(SW.chain_task, rig_path, [anchor], str(out.resolve()), anchor, a.seed, a.max_minutes, opts,
-                           None, str(Path(a.anchor_start).resolve()), key=f"anchor-{os.getpid()}", pure=False)
-    elif SW.cached(out, anchor, SW.design_key(rig.text, anchor, a.starts, a.seed, a.max_minutes, opts=opts)) is None:
-        fa = client.submit(SW.design_task, rig_path, anchor, str(out.resolve()), a.starts, a.seed, a.max_minutes,
-                           opts, key=f"anchor-{os.getpid()}", pure=False)
-    else:
-        fa = None
-    futs = [client.submit(SW.chain_task, rig_path, ch, str(out.resolve()), anchor, a.seed, a.max_minutes,
-                          opts, fa, key=f"chain{k}-{os.getpid()}", pure=False)
-            for k, ch in enumerate((up, down)) if ch]
-    seen, n = {}, len(biases)
-    stamp = {b: _mtime(out / f"{SW.bias_tag(b)}.design.json") for b in biases}
-    while True:
-        finished = all(f.done() for f in futs) and (fa is None or fa.done())
-        for b in biases:
-            if b not in seen and _mtime(out / f"{SW.bias_tag(b)}.design.json") != stamp[b]:
-                r = SW.cached(out, b, None)
-                if r is not None:
-                    seen[b] = r
-                    prog(len(seen), n, SW.bias_tag(b), r)
-        if finished:
-            break
-        time.sleep(5.0)
-    for f in [fa, *futs]:
-        if f is not None:
-            f.result()                     # a failed task raises here, with its traceback
-    return {b: SW.cached(out, b, None) for b in biases}
-
-
-def _mtime(path: Path):
-    try:
-        return path.stat().st_mtime_ns
-    except OSError:
-        return None
-
-
 #: the issue's dense speed sets at 4.3 A (a flat Gamma with the full S objective)
 DENSE_G_RPM = (0, 9700, 12500, 15500, 18000, 21000, 21750, 22250, 22750, 23250, 31000)
 DENSE_S_RPM = (0, 5500, 9700, 31000)
@@ -410,7 +368,6 @@ def _cmd_bench(argv: list[str]) -> int:
     biases = bias_range(a.biases)
     if a.json:
         checks.check_output_file(a.json, "--json", overwrite=True)
-    import os
     from firmware_model.params import PARAMS_DIR, load_params
     from twin.design import structure as S
     from twin.design.objective import Problem

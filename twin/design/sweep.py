@@ -23,6 +23,8 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import sys
+import time
 from pathlib import Path
 
 
@@ -83,6 +85,14 @@ def design_task(rig_path: str, bias_a: float, out_dir: str, starts: int, seed: i
     return cached(Path(out_dir), bias_a, None)
 
 
+def continuation(d: dict) -> tuple[dict, bool]:
+    """What a design continued from ``d`` (a ``.design.json`` as a dict) takes over: its speed sets
+    ``{"G": [...], "S": [...]}`` (rpm) and whether the firmware's Tustin loops were in its Eq. 22."""
+    tustin = d.get("tustin")
+    return ({"G": d.get("design_speeds_G_rpm"), "S": d.get("design_speeds_S_rpm")},
+            bool(isinstance(tustin, dict) and tustin.get("in_objective")))
+
+
 def chain_task(rig_path: str, biases: list[float], out_dir: str, anchor_a: float, seed: int,
                max_minutes: float | None = None, opts: dict | None = None, _after=None,
                start: str | None = None) -> list[dict]:
@@ -109,12 +119,10 @@ def chain_task(rig_path: str, biases: list[float], out_dir: str, anchor_a: float
         rec = cached(Path(out_dir), b, key)
         if rec is None:
             name, pname = bias_tag(b), src[1].stem
-            nb = json.loads(src[0].read_text())
-            sets = {"G": nb["design_speeds_G_rpm"], "S": nb["design_speeds_S_rpm"]}
+            sets, tustin = continuation(json.loads(src[0].read_text()))
             with open(Path(out_dir, f"{name}.log"), "w") as fh:
                 r = design(rig, b, name=name, starts=0, seed=seed, start_params=load_params(src[1]),
-                           design_speeds=sets, warm=True,
-                           firmware_loops=bool(nb.get("tustin", {}).get("in_objective")), **(opts or {}),
+                           design_speeds=sets, warm=True, firmware_loops=tustin, **(opts or {}),
                            time_budget_s=None if max_minutes is None else 60.0 * max_minutes, log=_to_file(fh))
             write_design(r, Path(out_dir), rig_source=rig_path, extra={"cache_key": key, "continued_from": pname})
             rec = cached(Path(out_dir), b, None)
@@ -193,12 +201,11 @@ def refine_task(rig_path: str, bias_a: float, out_dir: str, neighbour_a: float, 
         start = load_params(sp)
     else:
         start = load_params(Path(out_dir, f"{bias_tag(neighbour_a)}.toml"))
-    nb = json.loads(start_design if start_design is not None else
-                    Path(out_dir, f"{bias_tag(neighbour_a)}.design.json").read_text())
-    sets = {"G": nb["design_speeds_G_rpm"], "S": nb["design_speeds_S_rpm"]}    # comparable with the chain's
+    sets, tustin = continuation(json.loads(start_design if start_design is not None else   # comparable
+                                           Path(out_dir, f"{bias_tag(neighbour_a)}.design.json").read_text()))
     with open(Path(out_dir, f"{name}.refine.log"), "w") as fh:
         r = design(rig, bias_a, name=name, starts=0, start_params=start, warm=True, design_speeds=sets,
-                   firmware_loops=bool(nb.get("tustin", {}).get("in_objective")), **(opts or {}),
+                   firmware_loops=tustin, **(opts or {}),
                    time_budget_s=None if max_minutes is None else 60.0 * max_minutes, log=_to_file(fh))
     new = {"gamma": r.gamma, "gamma_exact": r.gamma_exact}
     better = certified_gamma(new) < certified_gamma(old)
@@ -222,3 +229,53 @@ def cached(out_dir: Path, bias_a: float, key: str | None) -> dict | None:
     if key is not None and d.get("cache_key") != key:
         return None
     return {k: d.get(k) for k in RECORD_KEYS}
+
+
+def run_continuation(client, rig_text: str, rig_path: str, out: Path, biases: list[float], *, anchor_a: float,
+                     anchor_start: str | None, starts: int, seed: int, max_minutes: float | None, opts: dict,
+                     progress) -> dict:
+    """The anchor design, then the chains up and down the range on the workers (:func:`chain_task`).
+
+    The anchor continues from ``anchor_start`` (a ``.design.json``) when given, else is a full design
+    (:func:`design_task`) unless its files are cached. ``progress(done, total, tag, record)`` as each
+    design's file appears. Returns every bias's record.
+    """
+    anchor = anchor_of(biases, anchor_a)
+    up, down = chains(biases, anchor)
+    print(f"{len(biases)} designs: the anchor at {anchor:g} A, then chains to {max(biases):g} A and "
+          f"{min(biases):g} A", file=sys.stderr)
+    if anchor_start:
+        fa = client.submit(chain_task, rig_path, [anchor], str(out.resolve()), anchor, seed, max_minutes, opts,
+                           None, str(Path(anchor_start).resolve()), key=f"anchor-{os.getpid()}", pure=False)
+    elif cached(out, anchor, design_key(rig_text, anchor, starts, seed, max_minutes, opts=opts)) is None:
+        fa = client.submit(design_task, rig_path, anchor, str(out.resolve()), starts, seed, max_minutes,
+                           opts, key=f"anchor-{os.getpid()}", pure=False)
+    else:
+        fa = None
+    futs = [client.submit(chain_task, rig_path, ch, str(out.resolve()), anchor, seed, max_minutes,
+                          opts, fa, key=f"chain{k}-{os.getpid()}", pure=False)
+            for k, ch in enumerate((up, down)) if ch]
+    seen, n = {}, len(biases)
+    stamp = {b: _mtime(out / f"{bias_tag(b)}.design.json") for b in biases}
+    while True:
+        finished = all(f.done() for f in futs) and (fa is None or fa.done())
+        for b in biases:
+            if b not in seen and _mtime(out / f"{bias_tag(b)}.design.json") != stamp[b]:
+                r = cached(out, b, None)
+                if r is not None:
+                    seen[b] = r
+                    progress(len(seen), n, bias_tag(b), r)
+        if finished:
+            break
+        time.sleep(5.0)
+    for f in [fa, *futs]:
+        if f is not None:
+            f.result()                     # a failed task raises here, with its traceback
+    return {b: cached(out, b, None) for b in biases}
+
+
+def _mtime(path: Path):
+    try:
+        return path.stat().st_mtime_ns
+    except OSError:
+        return None
