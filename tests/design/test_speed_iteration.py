@@ -90,8 +90,9 @@ def test_a_continuation_sweep_chains_each_design_from_its_neighbour_and_resumes(
     fake_write({"bias": 4.3, "G": [0.0, 31000.0]}, tmp_path, rig_source=str(rig), extra={})
     biases = [round(1.5 + 0.1 * k, 1) for k in range(51)]
     assert SW.anchor_of(biases) == 4.3 and SW.anchor_of([2.0, 2.5, 3.0]) == 3.0
-    up, down = SW.chains(biases, 4.3)
-    assert up[0] == 4.4 and up[-1] == 6.5 and down[0] == 4.2 and down[-1] == 1.5 and len(up) + len(down) == 50
+    (a1, down), (a2, up) = SW.chains(biases, [4.3])                      # longest first
+    assert a1 == a2 == 4.3 and len(down) == 28 and len(up) == 22
+    assert up[0] == 4.4 and up[-1] == 6.5 and down[0] == 4.2 and down[-1] == 1.5
     recs = SW.chain_task(str(rig), [4.2, 4.1, 4.0], str(tmp_path), 4.3, 1)
     assert [c[0] for c in calls] == [4.2, 4.1, 4.0]
     assert [c[1] for c in calls] == ["set 4.3", "set 4.2", "set 4.1"]          # from the neighbour's set
@@ -196,14 +197,111 @@ def test_the_sweep_cli_submits_the_anchor_before_both_chains_and_reports_every_d
     start.write_text("{}")
     biases = [4.1, 4.2, 4.3, 4.4]
     seen = []
-    recs = SW.run_continuation(Client(), "rig", "rig.toml", tmp_path, biases, anchor_a=4.3,
-                               anchor_start=str(start), starts=4, seed=1, max_minutes=1.5, opts={},
+    recs = SW.run_continuation(Client(), "rig", "rig.toml", tmp_path, biases, anchors_a=[4.3],
+                               anchor_starts=[str(start)], starts=4, seed=1, max_minutes=1.5, opts={},
                                progress=lambda k, n, label, r: seen.append((k, n, label)))
     assert [s[0] for s in submitted] == ["fake_chain"] * 3
-    anchor_args, up_args, down_args = (s[1] for s in submitted)
+    anchor_args, down_args, up_args = (s[1] for s in submitted)               # the longer chain first
     assert anchor_args[1] == [4.3] and anchor_args[8] == str(start.resolve())
     assert up_args[1] == [4.4] and down_args[1] == [4.2, 4.1]
     assert up_args[7].result() == [4.3] and down_args[7].result() == [4.3]     # both wait for the anchor
     assert sorted(label for _, _, label in seen) == sorted(SW.bias_tag(b) for b in biases)
     assert [k for k, _, _ in seen] == [1, 2, 3, 4] and all(n == 4 for _, n, _ in seen)
     assert recs[4.1]["gamma"] == pytest.approx(1.2)
+
+
+def test_several_anchors_share_the_range_at_their_midpoints_and_each_chain_waits_for_its_own_anchor(
+        tmp_path, monkeypatch):
+    """``--anchor-a 2.4,4.3,5.5``: every other bias in exactly one chain, the chains between two anchors meet at
+    the midpoint, the longest chain is submitted first, an anchor with a start file continues from it and
+    one without gets a full design; each chain's ``_after`` is its own anchor's future."""
+    import json
+
+    from twin.design import sweep as SW
+
+    biases = [round(1.5 + 0.1 * k, 1) for k in range(51)]
+    plan = SW.chains(biases, [4.3, 2.4, 5.5])
+    got = sorted(b for _, ch in plan for b in ch)
+    assert got == sorted(set(biases) - {2.4, 4.3, 5.5})                     # each once, anchors excluded
+    by = {(a, ch[0] > a): ch for a, ch in plan}
+    assert by[(2.4, False)][0] == 2.3 and by[(2.4, False)][-1] == 1.5 and len(by[(2.4, False)]) == 9
+    assert by[(2.4, True)][-1] == 3.3 and by[(4.3, False)][-1] == 3.4         # midpoint 3.35
+    assert by[(4.3, True)][-1] == 4.9 and by[(5.5, False)][-1] == 5.0         # midpoint 4.9 goes to 4.3
+    assert by[(5.5, True)][-1] == 6.5
+    assert [len(ch) for _, ch in plan] == sorted((len(ch) for _, ch in plan), reverse=True)
+
+    class Future:
+        def __init__(self, fn, args):
+            self.fn, self.args, self.value = fn, args, None
+
+        def done(self):
+            if self.value is None:
+                self.value = self.fn(*self.args)
+            return True
+
+        def result(self):
+            self.done()
+            return self.value
+
+    submitted = []
+
+    class Client:
+        def submit(self, fn, *args, key, pure):
+            f = Future(fn, args)
+            submitted.append((fn.__name__, args, f))
+            return f
+
+    def write(b):
+        (tmp_path / f"{SW.bias_tag(b)}.design.json").write_text(json.dumps(
+            {"bias_current_a": b, "gamma": 1.0, "feasible": False, "wall_time_s": 1.0}))
+
+    def fake_chain(rig_path, chain, out_dir, anchor_a, seed, max_minutes, opts, after=None, start=None):
+        for b in chain:
+            write(b)
+        return chain
+
+    def fake_design(rig_path, bias, out_dir, starts, seed, max_minutes, opts):
+        write(bias)
+        return bias
+
+    monkeypatch.setattr(SW, "chain_task", fake_chain)
+    monkeypatch.setattr(SW, "design_task", fake_design)
+    monkeypatch.setattr(SW.time, "sleep", lambda s: None)
+    start = tmp_path / "given.design.json"
+    start.write_text("{}")
+    biases = [2.0, 2.1, 2.2, 2.3, 2.4, 2.5, 2.6, 2.7]
+    recs = SW.run_continuation(Client(), "rig", "rig.toml", tmp_path, biases, anchors_a=[2.1, 2.62],
+                               anchor_starts=[str(start), None], starts=4, seed=1, max_minutes=None, opts={},
+                               progress=lambda *a: None)
+    anchors = {s[1][1][0] if s[0] == "fake_chain" else s[1][1]: s for s in submitted[:2]}
+    assert anchors[2.1][0] == "fake_chain" and anchors[2.1][1][8] == str(start.resolve())
+    assert anchors[2.6][0] == "fake_design"                                   # no start: a full design
+    chains = [(s[1][1], s[1][7]) for s in submitted[2:]]
+    assert [c for c, _ in chains] == [[2.2, 2.3], [2.5, 2.4], [2.0], [2.7]]    # longest first, ties in bias order
+    assert [after for _, after in chains] == [anchors[a][2] for a in (2.1, 2.6, 2.1, 2.6)]
+    assert sorted(recs) == biases
+    with pytest.raises(ValueError, match="both fall on 2.1"):
+        SW.run_continuation(Client(), "rig", "rig.toml", tmp_path, biases, anchors_a=[2.1, 2.12],
+                            anchor_starts=[None, None], starts=4, seed=1, max_minutes=None, opts={},
+                            progress=lambda *a: None)
+
+
+def test_the_sweep_anchor_options_are_checked_before_anything_runs(tmp_path):
+    """``--anchor-a`` / ``--anchor-start``: one start per anchor ('-' for a full design), existing files, anchors
+    on distinct biases of the range; errors name the option."""
+    from twin.design.cli import _anchors
+    from twin.errors import InputError
+
+    biases = [round(1.5 + 0.1 * k, 1) for k in range(51)]
+    (tmp_path / "a.design.json").write_text("{}")
+    (tmp_path / "a.toml").write_text("")
+    good = str(tmp_path / "a.design.json")
+    assert _anchors("2.4,4.3", f"{good},-", biases) == ([2.4, 4.3], [good, None])
+    assert _anchors("4.3", None, biases) == ([4.3], [None])
+    for anchors, starts, option, text in [("2.4,4.3", good, "--anchor-start", "1 files for 2 anchors"),
+                                          ("2.4", str(tmp_path / "b.design.json"), "--anchor-start", "b.design.json"),
+                                          ("2.4,2.41", None, "--anchor-a", "same bias"),
+                                          ("2.4,x", None, "--anchor-a", "not a number")]:
+        with pytest.raises(InputError) as e:
+            _anchors(anchors, starts, biases)
+        assert option in str(e.value) and text in str(e.value)

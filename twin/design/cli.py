@@ -22,7 +22,7 @@ USAGE = """twin design RIG --bias-a A --out DIR [--name N] [--starts 4] [--seed 
                   [--max-rounds 12] [--method sqp|lse|trust] [--s-objective full|diagonal] [--s-full-bound 1.6]
                   [--warm]
        twin design sweep RIG --bias-a FROM:TO:STEP|A,B,.. --out DIR [--scheduler ADDRESS] [--workers N] [--starts 4] [--seed 1]
-                  [--max-rounds 6] [--anchor-a 4.3] [--anchor-start DESIGN_JSON] [--independent] [--s-objective ..]
+                  [--max-rounds 6] [--anchor-a 4.3[,B..]] [--anchor-start DESIGN_JSON[,..]] [--independent] [--s-objective ..]
                   [--max-minutes M] [--collect] [--no-refine] [--refine-passes 3]
        twin design explain RIG [PARAMS] --bias-a A --out DIR [--g-speeds-rpm R,..] [--s-speeds-rpm R,..] [--only N,..]
                   [--target 0.99] [--max-outer N] [--no-polish] [--reoptimise] [--s-objective full|diagonal] [--overwrite]
@@ -227,11 +227,12 @@ def _cmd_sweep(argv: list[str]) -> int:
     p.add_argument("--independent", action="store_true",
                    help="every bias from the PID and random starts (default: one full design at the anchor, then "
                    "two chains up and down the range, each design continued from its neighbour)")
-    p.add_argument("--anchor-a", type=checks.positive_float, default=4.3,
-                   help="the chains start at the range's bias nearest to this (default 4.3 A, the paper's design)")
-    p.add_argument("--anchor-start", metavar="DESIGN_JSON",
-                   help="continue the anchor design from this design (its set and speed sets) instead of the PID "
-                   "and random starts")
+    p.add_argument("--anchor-a", default="4.3", metavar="A[,B,..]",
+                   help="the chains start at the range's biases nearest to these (default 4.3 A, the paper's "
+                   "design); several anchors give more, shorter chains for the workers")
+    p.add_argument("--anchor-start", metavar="DESIGN_JSON[,..]",
+                   help="continue the anchor designs from these designs (their sets and speed sets; one per "
+                   "anchor, '-' for a full design from the PID and random starts)")
     p.add_argument("--max-rounds", type=checks.positive_int, default=SWEEP_MAX_ROUNDS,
                    help=f"speed-set rounds per design (default {SWEEP_MAX_ROUNDS})")
     _s_objective_options(p)
@@ -242,11 +243,7 @@ def _cmd_sweep(argv: list[str]) -> int:
     from twin.design.report import plot_sweep
     biases = bias_range(a.bias_a)
     rig = _design_rig(a.rig)
-    if a.anchor_start:
-        stem = a.anchor_start[:-len(".design.json")] if a.anchor_start.endswith(".design.json") else None
-        if stem is None or not Path(a.anchor_start).exists() or not Path(stem + ".toml").exists():
-            raise InputError("command line", "--anchor-start", f"{a.anchor_start}: expected an existing "
-                             "N.design.json with its N.toml beside it")
+    anchors, anchor_starts = _anchors(a.anchor_a, a.anchor_start, biases)
     out = checks.check_output_dir(a.out, "--out")
     out.mkdir(parents=True, exist_ok=True)
     if a.scheduler:
@@ -285,8 +282,8 @@ def _cmd_sweep(argv: list[str]) -> int:
                 done[r["bias_current_a"]] = r
         if not a.collect and not a.independent:
             client, local = cluster.client_for(a.scheduler, a.workers)
-            done.update(SW.run_continuation(client, rig.text, rig_path, out, biases, anchor_a=a.anchor_a,
-                                            anchor_start=a.anchor_start, starts=a.starts, seed=a.seed,
+            done.update(SW.run_continuation(client, rig.text, rig_path, out, biases, anchors_a=anchors,
+                                            anchor_starts=anchor_starts, starts=a.starts, seed=a.seed,
                                             max_minutes=a.max_minutes, opts=opts, progress=prog))
         tried = set()
         for npass in range(0 if a.no_refine else a.refine_passes):
@@ -329,6 +326,35 @@ def _cmd_sweep(argv: list[str]) -> int:
     print(f"permissible {res['min_feasible_bias_a']} .. {res['max_feasible_bias_a']} A, smallest gamma at "
           f"{res['best_bias_a']} A; wrote {out / 'sweep.json'}, {out / 'sweep.png'}")
     return 0
+
+
+def _anchors(anchor_text: str, start_text: str | None, biases: list[float]) -> tuple[list[float], list]:
+    """``--anchor-a`` and ``--anchor-start`` checked: the anchors (A) and per anchor a design file or None."""
+    from twin.design.sweep import anchor_of
+    anchors = [_bias(v.strip(), "--anchor-a") for v in anchor_text.split(",") if v.strip()]
+    if not anchors:
+        raise InputError("command line", "--anchor-a", "empty list; expected A or A,B,.. in A")
+    on = [anchor_of(biases, v) for v in anchors]
+    if len(set(on)) != len(on):
+        raise InputError("command line", "--anchor-a", f"{anchor_text}: two anchors fall on the same bias of the "
+                         f"range ({', '.join(f'{v:g}' for v in on)} A); give anchors at least one step apart")
+    if start_text is None:
+        return anchors, [None] * len(anchors)
+    starts = [v.strip() for v in start_text.split(",")]
+    if len(starts) != len(anchors):
+        raise InputError("command line", "--anchor-start", f"{len(starts)} files for {len(anchors)} anchors "
+                         f"({anchor_text}); give one per anchor, '-' for a full design")
+    out = []
+    for s in starts:
+        if s == "-":
+            out.append(None)
+            continue
+        stem = s[:-len(".design.json")] if s.endswith(".design.json") else None
+        if stem is None or not Path(s).exists() or not Path(stem + ".toml").exists():
+            raise InputError("command line", "--anchor-start", f"{s}: expected an existing N.design.json with its "
+                             "N.toml beside it")
+        out.append(s)
+    return anchors, out
 
 
 def _sweep_wall_time(out: Path, collect: bool, t0: float) -> float | None:

@@ -245,6 +245,22 @@ class Problem:
             self.peak_hz = self.refine_peaks(theta)
             self._build()
 
+    def grid_state(self):
+        """The grid a :meth:`refresh` put (resonance and peak points, systems); :meth:`restore_grid` puts it back.
+
+        The grid is a function of ``theta`` alone (see :meth:`refine_peaks`), so an optimiser that returns to
+        an earlier iterate restores its grid instead of refreshing again (the trust method after a rejected
+        trial, :func:`twin.design.optimize.trust_pass`).
+        """
+        return (dict(self.resonances), self.peak_hz, self._new_points, self.systems, self.batches,
+                {k: len(v) for k, v in self.extra.items()}, self.firmware_dt_s)
+
+    def restore_grid(self, state) -> None:
+        res, self.peak_hz, self._new_points, self.systems, self.batches, extra, dt = state
+        if extra != {k: len(v) for k, v in self.extra.items()} or dt != self.firmware_dt_s:
+            raise ValueError("restore_grid: the problem's extra points or Tustin loops changed since the snapshot")
+        self.resonances = dict(res)
+
     def refine_peaks(self, theta, *, width: float = 0.3, stages: int = PEAK_STAGES) -> dict:
         """One frequency (Hz) per local maximum of every system's ``sigma_max`` above ``(1 - width)`` gamma.
 

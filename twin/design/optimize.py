@@ -280,8 +280,18 @@ def trust_pass(problem: Problem, x: np.ndarray, *, max_iter: int = TRUST_ITER, d
     orc = GridOracle(problem, x)
     use_peaks = TRUST_PEAKS if peaks is None else peaks
 
+    grids = {}                              # the grids of the last two refreshed points (a rejected trial goes back)
+
     def refresh(xa):
-        problem.refresh(orc.theta(xa), peaks=use_peaks)
+        key = np.asarray(xa, float).tobytes()
+        if key in grids:
+            grids[key] = grids.pop(key)     # the newest: the iterate a rejected trial returned to
+            problem.restore_grid(grids[key])
+        else:
+            problem.refresh(orc.theta(xa), peaks=use_peaks)
+            for old in list(grids)[:-1]:
+                del grids[old]
+            grids[key] = problem.grid_state()
         orc._index()
     lo, hi = (v[orc.active] for v in np.array(S.x_bounds()).T)
     r = trust_sqp(orc, x[orc.active], lo, hi, step=MAX_STEP, min_step=TRUST_MIN_STEP, max_iter=max_iter,

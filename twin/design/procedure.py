@@ -458,7 +458,7 @@ def _finish(pm, problem: Problem, x, st, max_polish: int, max_iter: int, over_bu
         if polish == max_polish or over_budget():
             break
         log("  polishing")
-        x = O.polish(problem, x, max_iter, method)
+        x = O.polish(problem, x, max_iter, method, deadline=over_budget)
     return x, exact, confirmed, tust
 
 

@@ -17,6 +17,12 @@ from its neighbour's set and speed sets (no random starts), so it begins near it
 speed-set iteration near its end; it is minimised warm (``design(warm=True)``: the trust method alone,
 no repeated optimisation), as are the redo designs. The redo passes above then run both ways over the
 result.
+
+Several anchors (``--anchor-a 2.4,4.3,5.5``) split the range into more, shorter chains (:func:`chains`):
+a chain is one worker's sequence, so with one anchor the longer chain is the sweep's critical path
+(measured, 51 biases on 2 workers: the down chain took 54 min while the up chain ended after 29 min).
+Between two anchors the biases are shared at the midpoint; the chains are submitted longest first
+(the longest-processing-time rule of list scheduling, Graham, SIAM J. Appl. Math. 17, 1969).
 """
 from __future__ import annotations
 
@@ -26,6 +32,8 @@ import os
 import sys
 import time
 from pathlib import Path
+
+import numpy as np
 
 
 #: what a sweep keeps of each design
@@ -131,9 +139,22 @@ def chain_task(rig_path: str, biases: list[float], out_dir: str, anchor_a: float
     return out
 
 
-def chains(biases: list[float], anchor_a: float) -> tuple[list[float], list[float]]:
-    """The two chains of a continuation sweep: up from the anchor and down from it (each in its order)."""
-    return [b for b in biases if b > anchor_a], sorted((b for b in biases if b < anchor_a), reverse=True)
+def chains(biases: list[float], anchors: list[float]) -> list[tuple[float, list[float]]]:
+    """``(anchor, chain)`` pairs of a continuation sweep, longest chain first (each chain in its order).
+
+    Below the lowest anchor one chain runs down from it, above the highest one runs up; between two
+    neighbouring anchors the lower one's chain runs up to their midpoint and the upper one's down to it
+    (a bias on the midpoint goes to the lower anchor). Empty chains are left out.
+    """
+    anchors = sorted(set(anchors))
+    out = []
+    for k, a in enumerate(anchors):
+        lo = -np.inf if k == 0 else 0.5 * (anchors[k - 1] + a)
+        hi = np.inf if k == len(anchors) - 1 else 0.5 * (a + anchors[k + 1])
+        out.append((a, sorted((b for b in biases if lo < b < a), reverse=True)))
+        out.append((a, sorted(b for b in biases if a < b <= hi)))
+    out = [(a, ch) for a, ch in out if ch]
+    return sorted(out, key=lambda c: -len(c[1]))             # stable: ties keep the bias order
 
 
 def anchor_of(biases: list[float], preferred_a: float = 4.3) -> float:
@@ -231,34 +252,44 @@ def cached(out_dir: Path, bias_a: float, key: str | None) -> dict | None:
     return {k: d.get(k) for k in RECORD_KEYS}
 
 
-def run_continuation(client, rig_text: str, rig_path: str, out: Path, biases: list[float], *, anchor_a: float,
-                     anchor_start: str | None, starts: int, seed: int, max_minutes: float | None, opts: dict,
-                     progress) -> dict:
-    """The anchor design, then the chains up and down the range on the workers (:func:`chain_task`).
+def run_continuation(client, rig_text: str, rig_path: str, out: Path, biases: list[float], *,
+                     anchors_a: list[float], anchor_starts: list[str | None], starts: int, seed: int,
+                     max_minutes: float | None, opts: dict, progress) -> dict:
+    """The anchor designs, then the chains between and beyond them on the workers (:func:`chains`, :func:`chain_task`).
 
-    The anchor continues from ``anchor_start`` (a ``.design.json``) when given, else is a full design
-    (:func:`design_task`) unless its files are cached. ``progress(done, total, tag, record)`` as each
-    design's file appears. Returns every bias's record.
+    ``anchors_a``: the preferred anchors (each taken as the range's nearest bias, :func:`anchor_of`);
+    ``anchor_starts``: per anchor a ``.design.json`` to continue it from, or None for a full design
+    (:func:`design_task`, skipped when its files are cached). Every chain waits for its own anchor only.
+    ``progress(done, total, tag, record)`` as each design's file appears. Returns every bias's record.
     """
-    anchor = anchor_of(biases, anchor_a)
-    up, down = chains(biases, anchor)
-    print(f"{len(biases)} designs: the anchor at {anchor:g} A, then chains to {max(biases):g} A and "
-          f"{min(biases):g} A", file=sys.stderr)
-    if anchor_start:
-        fa = client.submit(chain_task, rig_path, [anchor], str(out.resolve()), anchor, seed, max_minutes, opts,
-                           None, str(Path(anchor_start).resolve()), key=f"anchor-{os.getpid()}", pure=False)
-    elif cached(out, anchor, design_key(rig_text, anchor, starts, seed, max_minutes, opts=opts)) is None:
-        fa = client.submit(design_task, rig_path, anchor, str(out.resolve()), starts, seed, max_minutes,
-                           opts, key=f"anchor-{os.getpid()}", pure=False)
-    else:
-        fa = None
-    futs = [client.submit(chain_task, rig_path, ch, str(out.resolve()), anchor, seed, max_minutes,
-                          opts, fa, key=f"chain{k}-{os.getpid()}", pure=False)
-            for k, ch in enumerate((up, down)) if ch]
+    if len(anchor_starts) != len(anchors_a):
+        raise ValueError(f"{len(anchor_starts)} anchor starts for {len(anchors_a)} anchors")
+    given = {}
+    for pref, st in zip(anchors_a, anchor_starts):
+        a = anchor_of(biases, pref)
+        if a in given:
+            raise ValueError(f"anchors {pref:g} A and another both fall on {a:g} A of the range")
+        given[a] = st
+    plan = chains(biases, list(given))
+    print(f"{len(biases)} designs: anchors at {', '.join(f'{a:g}' for a in sorted(given))} A, then "
+          f"{len(plan)} chains (" + ", ".join(f"{a:g} -> {ch[-1]:g} A" for a, ch in plan) + ")", file=sys.stderr)
+    fa = {}
+    for k, (a, st) in enumerate(sorted(given.items())):
+        if st:
+            fa[a] = client.submit(chain_task, rig_path, [a], str(out.resolve()), a, seed, max_minutes, opts,
+                                  None, str(Path(st).resolve()), key=f"anchor{k}-{os.getpid()}", pure=False)
+        elif cached(out, a, design_key(rig_text, a, starts, seed, max_minutes, opts=opts)) is None:
+            fa[a] = client.submit(design_task, rig_path, a, str(out.resolve()), starts, seed, max_minutes,
+                                  opts, key=f"anchor{k}-{os.getpid()}", pure=False)
+        else:
+            fa[a] = None
+    futs = [client.submit(chain_task, rig_path, ch, str(out.resolve()), a, seed, max_minutes,
+                          opts, fa[a], key=f"chain{k}-{os.getpid()}", pure=False)
+            for k, (a, ch) in enumerate(plan)]
     seen, n = {}, len(biases)
     stamp = {b: _mtime(out / f"{bias_tag(b)}.design.json") for b in biases}
     while True:
-        finished = all(f.done() for f in futs) and (fa is None or fa.done())
+        finished = all(f.done() for f in futs) and all(f is None or f.done() for f in fa.values())
         for b in biases:
             if b not in seen and _mtime(out / f"{bias_tag(b)}.design.json") != stamp[b]:
                 r = cached(out, b, None)
@@ -268,7 +299,7 @@ def run_continuation(client, rig_text: str, rig_path: str, out: Path, biases: li
         if finished:
             break
         time.sleep(5.0)
-    for f in [fa, *futs]:
+    for f in [*fa.values(), *futs]:
         if f is not None:
             f.result()                     # a failed task raises here, with its traceback
     return {b: cached(out, b, None) for b in biases}
