@@ -235,9 +235,13 @@ def _cmd_sweep(argv: list[str]) -> int:
                    "anchor, '-' for a full design from the PID and random starts)")
     p.add_argument("--max-rounds", type=checks.positive_int, default=SWEEP_MAX_ROUNDS,
                    help=f"speed-set rounds per design (default {SWEEP_MAX_ROUNDS})")
+    p.add_argument("--trust-ftol", type=checks.positive_float, default=SWEEP_TRUST_FTOL,
+                   help=f"the trust method's relative tolerance in the chain and redo designs (default "
+                   f"{SWEEP_TRUST_FTOL:g}; twin design uses 1e-6)")
     _s_objective_options(p)
     a = p.parse_args(argv)
-    opts = {"max_rounds": a.max_rounds, "s_objective": a.s_objective, "s_bound": a.s_full_bound}
+    opts = {"max_rounds": a.max_rounds, "s_objective": a.s_objective, "s_bound": a.s_full_bound,
+            "trust_ftol": a.trust_ftol}
     from twin.batch import cluster
     from twin.design import sweep as SW
     from twin.design.report import plot_sweep
@@ -311,6 +315,7 @@ def _cmd_sweep(argv: list[str]) -> int:
     ok = [bool(r["feasible"]) for r in rows]
     feas = [b for b, f in zip(biases, ok) if f]
     res = {"rig": a.rig, "s_objective": a.s_objective, "mode": "independent" if a.independent else "continuation",
+           "trust_ftol": a.trust_ftol, "max_minutes": a.max_minutes,
            "bias_current_a": biases, "gamma": [v if np.isfinite(v) else None for v in g],
            "feasible": ok,
            "Gamma_max": [r["Gamma_max"] for r in rows], "Gamma_min": [r["Gamma_min"] for r in rows],
@@ -370,6 +375,10 @@ def _sweep_wall_time(out: Path, collect: bool, t0: float) -> float | None:
 
 #: speed-set rounds per design in a sweep (a continued design starts from its neighbour's speed sets)
 SWEEP_MAX_ROUNDS = 6
+#: the trust method's relative tolerance in a sweep's chain and redo designs: with 1e-6 a warm polish
+#: crawls (measured at 2.5 A from the shipped 2.4 A set with a 90 s budget: 1e-6 spent it in one round,
+#: gamma 1.1592, Gamma up to 1.185, 109 s; 1e-5 had time for a second round: gamma 1.1584, Gamma flat, 94 s)
+SWEEP_TRUST_FTOL = 1e-5
 
 
 #: the issue's dense speed sets at 4.3 A (a flat Gamma with the full S objective)

@@ -268,7 +268,7 @@ def _trust_iter(max_iter: int) -> int:
 
 
 def trust_pass(problem: Problem, x: np.ndarray, *, max_iter: int = TRUST_ITER, deadline=lambda: False,
-               log=None, peaks: bool | None = None):
+               log=None, peaks: bool | None = None, ftol: float | None = None):
     """Eq. 22 by the trust-region SQP of :func:`twin.design.minimax.trust_sqp` from a stabilising ``x``.
 
     The grid is refreshed at every accepted iterate: closed-loop resonances and, with ``peaks``
@@ -295,7 +295,7 @@ def trust_pass(problem: Problem, x: np.ndarray, *, max_iter: int = TRUST_ITER, d
         orc._index()
     lo, hi = (v[orc.active] for v in np.array(S.x_bounds()).T)
     r = trust_sqp(orc, x[orc.active], lo, hi, step=MAX_STEP, min_step=TRUST_MIN_STEP, max_iter=max_iter,
-                  ftol=TRUST_FTOL, width=SQP_WIDTH,
+                  ftol=TRUST_FTOL if ftol is None else ftol, width=SQP_WIDTH,
                   refresh=refresh, deadline=deadline, log=log)
     return orc.full(r.x), r
 
@@ -305,7 +305,8 @@ TRUST_PASSES = 5
 
 
 def trust_converged(problem: Problem, x: np.ndarray, *, passes: int = TRUST_PASSES, max_iter: int = TRUST_ITER,
-                    deadline=lambda: False) -> np.ndarray:
+                    deadline=lambda: False,
+                    ftol: float | None = None) -> np.ndarray:
     """:func:`trust_pass` again from its result (a fresh Hessian) while it stopped at its iteration cap.
 
     Measured at 4.3 A, G_zw at 0 rpm, from the shipped 4.3 A set: 0.3786 after one pass of 300
@@ -313,7 +314,7 @@ def trust_converged(problem: Problem, x: np.ndarray, *, passes: int = TRUST_PASS
     0.3225 after the third, which stopped on its step; a fourth did not move.
     """
     for _ in range(passes):
-        x, r = trust_pass(problem, x, max_iter=max_iter, deadline=deadline)
+        x, r = trust_pass(problem, x, max_iter=max_iter, deadline=deadline, ftol=ftol)
         if r.reason != f"{max_iter} iterations" or deadline():
             break
     return x
@@ -404,16 +405,17 @@ def short_pass(problem: Problem, x: np.ndarray, method: str | None = None) -> np
 
 
 def polish(problem: Problem, x: np.ndarray, max_iter: int, method: str | None = None,
-           deadline=lambda: False) -> np.ndarray:
+           deadline=lambda: False, ftol: float | None = None) -> np.ndarray:
     """Minimise again from a converged design after its problem changed (grid points, Tustin loops).
 
-    ``deadline()``: the trust method's passes stop at the next iteration once it is true.
+    ``deadline()``: the trust method's passes stop at the next iteration once it is true. ``ftol``: the trust
+    method's relative tolerance (default :data:`TRUST_FTOL`; the sweep's chains use a looser one).
     """
     method = method or DEFAULT_METHOD
     if method == "sqp":
         return sqp_pass(problem, x, max_outer=POLISH_OUTER, inner_iter=max_iter, deadline=deadline)[0]
     if method == "trust":
-        return trust_converged(problem, x, max_iter=_trust_iter(max_iter), deadline=deadline)
+        return trust_converged(problem, x, max_iter=_trust_iter(max_iter), deadline=deadline, ftol=ftol)
     return schedule_pass(problem, x, max_iter, POLISH_SCHEDULE)
 
 

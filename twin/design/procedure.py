@@ -206,7 +206,7 @@ def design(rig, bias_a: float, *, name: str, starts: int = 4, seed: int = 1,
            time_budget_s: float | None = None, design_speeds: dict | None = None,
            method: str | None = None, exact_speeds: bool = False, s_objective: str = "full",
            s_bound: float = S_FULL_BOUND, spec=None, warm: bool = False, firmware_loops: bool = False,
-           log=print) -> DesignResult:
+           trust_ftol: float | None = None, log=print) -> DesignResult:
     """A structured multi-speed H-infinity design at one bias current (see the module docstring).
 
     ``gamma_speeds_rpm`` replaces the 300 speeds of ``Gamma(Omega)`` (for quick looks and tests).
@@ -220,6 +220,8 @@ def design(rig, bias_a: float, *, name: str, starts: int = 4, seed: int = 1,
     ``warm``: the start is a converged design of a nearby problem (a neighbouring bias in a sweep, a
     resumed design): no random starts and no repeated optimisation, every round minimised by the trust
     method alone from where the last ended (:func:`twin.design.optimize.polish`).
+    ``trust_ftol``: the trust method's relative tolerance in the polishes (default
+    :data:`twin.design.optimize.TRUST_FTOL`, 1e-6; the sweep's chains use 1e-5, see ``twin design sweep``).
     ``firmware_loops``: the firmware's Tustin loops are in Eq. 22 from the start (the start's design
     had them there), instead of joining after the first check and costing a second minimisation.
     With ``starts`` and more than two speeds in a set (``exact_speeds``), the starts are screened on the
@@ -276,7 +278,7 @@ def design(rig, bias_a: float, *, name: str, starts: int = 4, seed: int = 1,
                 log(f"  {stop}")
                 x_best = x_pid
                 break
-            x_best = O.polish(problem, xs, max_iter, method, deadline=over_budget)
+            x_best = O.polish(problem, xs, max_iter, method, deadline=over_budget, ftol=trust_ftol)
             start_summary = [{"label": first, "stabilised": True, "gamma": problem.value(S.to_theta(x_best)),
                               "minimised": True, "warm": True, "evaluations": problem.evaluations}]
             log(f"  warm from the {first} set: gamma {start_summary[0]['gamma']:.4f}, "
@@ -307,14 +309,14 @@ def design(rig, bias_a: float, *, name: str, starts: int = 4, seed: int = 1,
                 break
             x_best = min(ok, key=lambda r: r.gamma_grid).x
         elif warm:
-            x_best = O.polish(problem, x_best, max_iter, method, deadline=over_budget)
+            x_best = O.polish(problem, x_best, max_iter, method, deadline=over_budget, ftol=trust_ftol)
         else:
             x_best = O.minimise(problem, x_best, max_iter=max_iter, method=method)
         if not over_budget() and not warm:
             x_best = _continue(problem, x_best, max_iter, log, method=method)
         if problem.stable(S.to_theta(x_best)):
             x_best, exact, confirmed, tust = _finish(pm, problem, x_best, st, max_polish, max_iter, over_budget, log,
-                                                     method=method)
+                                                     method=method, ftol=trust_ftol)
         gamma = problem.value(S.to_theta(x_best))
         curve = gamma_curve(pm, S.to_theta(x_best), st, speeds_gamma)
         rounds.append({"round": rnd, "G_rpm": list(sets["G"]), "S_rpm": list(sets["S"]), "gamma": gamma,
@@ -340,9 +342,9 @@ def design(rig, bias_a: float, *, name: str, starts: int = 4, seed: int = 1,
             if not over_budget():
                 # one variable fewer is another problem: its optimum may lie lower (measured at 2.4 A on the
                 # dense sets: the upper low-pass at its bound was a KKT point at 1.1120; switched off, 1.1093)
-                x_best = O.polish(problem, x_best, max_iter, method, deadline=over_budget)
+                x_best = O.polish(problem, x_best, max_iter, method, deadline=over_budget, ftol=trust_ftol)
             x_best, exact, confirmed, tust = _finish(pm, problem, x_best, st, max_polish, max_iter, over_budget, log,
-                                                     method=method)
+                                                     method=method, ftol=trust_ftol)
             curve = gamma_curve(pm, S.to_theta(x_best), st, speeds_gamma)
     theta = S.to_theta(x_best)
     if curve is None:                                # no start could be stabilised
@@ -427,7 +429,8 @@ def infeasibility_reason(curve: GammaCurve, gamma: float, stop: str, s_bound: fl
             f"while Gamma_min {curve.Gamma_min:.4f} <= 1 ({stop})")
 
 
-def _finish(pm, problem: Problem, x, st, max_polish: int, max_iter: int, over_budget, log, method=None):
+def _finish(pm, problem: Problem, x, st, max_polish: int, max_iter: int, over_budget, log, method=None,
+            ftol=None):
     """Exact norms and the firmware's controller: polish until both agree with the grid.
 
     Each pass: the exact norm of every continuous loop (a peak the grid missed by more than
@@ -458,7 +461,7 @@ def _finish(pm, problem: Problem, x, st, max_polish: int, max_iter: int, over_bu
         if polish == max_polish or over_budget():
             break
         log("  polishing")
-        x = O.polish(problem, x, max_iter, method, deadline=over_budget)
+        x = O.polish(problem, x, max_iter, method, deadline=over_budget, ftol=ftol)
     return x, exact, confirmed, tust
 
 
