@@ -381,11 +381,6 @@ SWEEP_MAX_ROUNDS = 6
 SWEEP_TRUST_FTOL = 1e-5
 
 
-#: the issue's dense speed sets at 4.3 A (a flat Gamma with the full S objective)
-DENSE_G_RPM = (0, 9700, 12500, 15500, 18000, 21000, 21750, 22250, 22750, 23250, 31000)
-DENSE_S_RPM = (0, 5500, 9700, 31000)
-
-
 def _cmd_bench(argv: list[str]) -> int:
     p = argparse.ArgumentParser(prog="twin design bench", usage=USAGE)
     p.add_argument("rig", nargs="?", default=str(Path(__file__).resolve().parents[2] / "scenarios" / "rigs" /
@@ -403,53 +398,25 @@ def _cmd_bench(argv: list[str]) -> int:
     biases = bias_range(a.biases)
     if a.json:
         checks.check_output_file(a.json, "--json", overwrite=True)
-    from firmware_model.params import PARAMS_DIR, load_params
-    from twin.design import structure as S
-    from twin.design.objective import Problem
-    from twin.design.procedure import design
-    from twin.design.plant import PlantModel
+    from twin.design import bench as B
     rig = _design_rig(a.rig)
-    pm = PlantModel(rig, 4.3)
-    theta, st = S.from_params(load_params(PARAMS_DIR / "opt_ib_4p3.toml"))     # a designed set: flat sigma
-    pr = Problem(pm, [0, 9700, 21500, 31000], [0, 5500, 9700, 31000], st, theta=theta)
-    x = S.to_x(theta)
-    npts = sum(len(s.freqs_hz) for s in pr.systems)
     print(f"machine load (1/5/15 min): {' '.join(f'{v:.2f}' for v in os.getloadavg())}, {os.cpu_count()} cores",
           flush=True)
-    for c in (20.0, 500.0):
-        pv = c / pr.value(theta)
-        pr.smooth(x, pv)
-        t0 = time.perf_counter()
-        n = 20
-        for _ in range(n):
-            pr.smooth(x, pv)
-        dt = (time.perf_counter() - t0) / n
+    for c, npts, dt in B.objective_rates(rig):
         print(f"objective with gradient, paper's 8 systems ({npts} frequency points), sharpness {c:.0f}/gamma: "
               f"{1 / dt:.1f} evaluations/s ({dt * 1e3:.0f} ms each)", flush=True)
-    cases = [(b, "0, 31,000 / 0, 31,000", [0.0, 31_000.0], [0.0, 31_000.0]) for b in biases]
-    if not a.no_dense:
-        cases.insert(1 if biases and biases[0] == 4.3 else 0, (4.3, "dense (issue 16)", list(DENSE_G_RPM),
-                                                               list(DENSE_S_RPM)))
-    rows = []
     print("| I_B | speed sets G / S (rpm) | method | gamma grid | gamma exact | evaluations | wall time | CPU time "
           "| load |")
     print("| --- | --- | --- | --- | --- | --- | --- | --- | --- |", flush=True)
-    for bias, label, G, Sset in cases:
-        for m in methods:
-            t0, c0 = time.perf_counter(), time.process_time()
-            r = design(rig, bias, name="bench", starts=a.starts, seed=1, max_rounds=1, method=m,
-                       design_speeds={"G": G, "S": Sset}, exact_speeds=True, log=lambda *msg: None)
-            t, cpu = time.perf_counter() - t0, time.process_time() - c0
-            load = os.getloadavg()[0]
-            rows.append({"bias_current_a": bias, "speed_sets": label, "method": m, "gamma": r.gamma,
-                         "gamma_exact": r.gamma_exact, "evaluations": r.evaluations, "wall_time_s": t, "cpu_time_s": cpu,
-                         "load_1min": load, "starts": [s["gamma"] for s in r.starts]})
-            print(f"| {bias:g} A | {label} | {m} | {r.gamma:.4f} | {r.gamma_exact:.4f} | {r.evaluations} | "
-                  f"{t:.0f} s | {cpu:.0f} s | {load:.1f} |", flush=True)
+    rows = []
+    for r in B.run_designs(rig, B.cases(biases, not a.no_dense), methods, a.starts):
+        rows.append(r)
+        print(f"| {r['bias_current_a']:g} A | {r['speed_sets']} | {r['method']} | {r['gamma']:.4f} | "
+              f"{r['gamma_exact']:.4f} | {r['evaluations']} | {r['wall_time_s']:.0f} s | {r['cpu_time_s']:.0f} s | "
+              f"{r['load_1min']:.1f} |", flush=True)
     if a.json:
         Path(a.json).write_text(json.dumps(rows, indent=1))
-    print("targets (issue 16, 4.3 A, default starts): exact <= 1.005 at {0, 31,000} / {0, 31,000}, "
-          "<= 1.13 at the dense sets, each within 120 s on one core")
+    print(B.TARGETS)
     return 0
 
 
