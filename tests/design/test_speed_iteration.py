@@ -178,7 +178,7 @@ def test_the_sweep_cli_submits_the_anchor_before_both_chains_and_reports_every_d
     submitted = []
 
     class Client:
-        def submit(self, fn, *args, key, pure):
+        def submit(self, fn, *args, key, pure, priority=0):
             submitted.append((fn.__name__, args))
             return Lazy(fn, args)
 
@@ -246,9 +246,9 @@ def test_several_anchors_share_the_range_at_their_midpoints_and_each_chain_waits
     submitted = []
 
     class Client:
-        def submit(self, fn, *args, key, pure):
+        def submit(self, fn, *args, key, pure, priority=0):
             f = Future(fn, args)
-            submitted.append((fn.__name__, args, f))
+            submitted.append((fn.__name__, args, f, priority))
             return f
 
     def write(b):
@@ -279,6 +279,7 @@ def test_several_anchors_share_the_range_at_their_midpoints_and_each_chain_waits
     chains = [(s[1][1], s[1][7]) for s in submitted[2:]]
     assert [c for c, _ in chains] == [[2.2, 2.3], [2.5, 2.4], [2.0], [2.7]]    # longest first, ties in bias order
     assert [after for _, after in chains] == [anchors[a][2] for a in (2.1, 2.6, 2.1, 2.6)]
+    assert [s[3] for s in submitted] == [SW.ANCHOR_PRIORITY] * 2 + [2, 2, 1, 1]   # anchors first, then by length
     assert sorted(recs) == biases
     with pytest.raises(ValueError, match="both fall on 2.1"):
         SW.run_continuation(Client(), "rig", "rig.toml", tmp_path, biases, anchors_a=[2.1, 2.12],

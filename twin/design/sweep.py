@@ -21,8 +21,9 @@ result.
 Several anchors (``--anchor-a 2.4,4.3,5.5``) split the range into more, shorter chains (:func:`chains`):
 a chain is one worker's sequence, so with one anchor the longer chain is the sweep's critical path
 (measured, 51 biases on 2 workers: the down chain took 54 min while the up chain ended after 29 min).
-Between two anchors the biases are shared at the midpoint; the chains are submitted longest first
-(the longest-processing-time rule of list scheduling, Graham, SIAM J. Appl. Math. 17, 1969).
+Between two anchors the biases are shared at the midpoint; the anchors run first, then the chains
+longest first (Dask priorities; the longest-processing-time rule of list scheduling, Graham, SIAM J.
+Appl. Math. 17, 1969).
 """
 from __future__ import annotations
 
@@ -252,6 +253,12 @@ def cached(out_dir: Path, bias_a: float, key: str | None) -> dict | None:
     return {k: d.get(k) for k in RECORD_KEYS}
 
 
+#: Dask priority of the anchor designs (a chain's is its length): every anchor before any chain, so a chain
+#: does not keep a later anchor, and the chains waiting for it, off a worker (measured: without priorities
+#: the 5.5 A anchor waited behind the 4.3 A down chain)
+ANCHOR_PRIORITY = 10_000
+
+
 def run_continuation(client, rig_text: str, rig_path: str, out: Path, biases: list[float], *,
                      anchors_a: list[float], anchor_starts: list[str | None], starts: int, seed: int,
                      max_minutes: float | None, opts: dict, progress) -> dict:
@@ -277,14 +284,15 @@ def run_continuation(client, rig_text: str, rig_path: str, out: Path, biases: li
     for k, (a, st) in enumerate(sorted(given.items())):
         if st:
             fa[a] = client.submit(chain_task, rig_path, [a], str(out.resolve()), a, seed, max_minutes, opts,
-                                  None, str(Path(st).resolve()), key=f"anchor{k}-{os.getpid()}", pure=False)
+                                  None, str(Path(st).resolve()), key=f"anchor{k}-{os.getpid()}", pure=False,
+                                  priority=ANCHOR_PRIORITY)
         elif cached(out, a, design_key(rig_text, a, starts, seed, max_minutes, opts=opts)) is None:
             fa[a] = client.submit(design_task, rig_path, a, str(out.resolve()), starts, seed, max_minutes,
-                                  opts, key=f"anchor{k}-{os.getpid()}", pure=False)
+                                  opts, key=f"anchor{k}-{os.getpid()}", pure=False, priority=ANCHOR_PRIORITY)
         else:
             fa[a] = None
     futs = [client.submit(chain_task, rig_path, ch, str(out.resolve()), a, seed, max_minutes,
-                          opts, fa[a], key=f"chain{k}-{os.getpid()}", pure=False)
+                          opts, fa[a], key=f"chain{k}-{os.getpid()}", pure=False, priority=len(ch))
             for k, (a, ch) in enumerate(plan)]
     seen, n = {}, len(biases)
     stamp = {b: _mtime(out / f"{bias_tag(b)}.design.json") for b in biases}
