@@ -244,6 +244,33 @@ def test_refined_peaks_put_the_grid_value_at_the_exact_norm(plant_43):
     # (tolerance 1e-7) came out 5e-4 below the frequency response at the grid's peak on the shipped set
 
 
+def test_a_restored_grid_is_the_grid_a_refresh_at_the_same_controller_puts(problem):
+    """``grid_state`` / ``restore_grid`` (the trust method's return after a rejected trial): after a refresh at
+    another controller, restoring the snapshot gives the same points and values as refreshing again; a snapshot
+    taken before the problem's extra points changed is refused."""
+    pr, theta = problem
+    other = theta.copy()
+    other[[18, 21]] = 9000.0
+    pr.refresh(theta, peaks=True)
+    snap = pr.grid_state()
+    ref = [(s.freqs_hz.copy(), b.values(theta, pr.st)[0]) for b in pr.batches for s in b.systems[:1]]
+    pr.refresh(other, peaks=True)
+    moved = [s.freqs_hz for b in pr.batches for s in b.systems[:1]]
+    assert any(len(a) != len(f) or not np.array_equal(a, f) for (f, _), a in zip(ref, moved))
+    pr.restore_grid(snap)
+    got = [(s.freqs_hz, b.values(theta, pr.st)[0]) for b in pr.batches for s in b.systems[:1]]
+    for (f0, v0), (f1, v1) in zip(ref, got):
+        assert np.array_equal(f0, f1) and np.array_equal(v0, v1)
+    pr.refresh(other, peaks=True)
+    pr.refresh(theta, peaks=True)                   # the premise: a grid is a function of the controller alone
+    again = [(s.freqs_hz, b.values(theta, pr.st)[0]) for b in pr.batches for s in b.systems[:1]]
+    for (f0, v0), (f1, v1) in zip(ref, again):
+        assert np.array_equal(f0, f1) and np.allclose(v0, v1, rtol=1e-12, atol=0)
+    pr.add_frequencies("G", 22_500.0, [123.0])
+    with pytest.raises(ValueError, match="extra points"):
+        pr.restore_grid(snap)
+
+
 def test_starts_screened_on_a_cheaper_problem_end_minimised_on_the_full_one(plant_43):
     """``run_starts(screen_problem=...)``: screening and the full minimisations on the cheap problem,
     then the best result stabilised and minimised on the problem itself; only its value is reported."""
