@@ -57,6 +57,15 @@ def test_the_sweep_redoes_designs_more_than_two_percent_worse_than_a_neighbour()
     rec = {b: {"gamma": g, "gamma_exact": g} for b, g in ((2.0, 1.10), (2.1, 1.05), (2.2, 1.06), (2.3, 1.00))}
     # 2.0 -> from 2.1 (4.5 % better); 2.1 is within 2 % of 2.2 (and 2.0 is worse); 2.2 -> from 2.3 (5.7 %)
     assert refine_plan(list(rec), rec) == [(2.0, 2.1), (2.2, 2.3)]
+    # a design continued from the better neighbour is not redone from it again (the same computation) ...
+    rec[2.0]["continued_from"] = "opt_ib_2p1"
+    assert refine_plan(list(rec), rec) == [(2.2, 2.3)]
+    # ... unless one of the two has been redone since
+    rec[2.1]["refined_from"] = "opt_ib_2p2"
+    assert refine_plan(list(rec), rec) == [(2.0, 2.1), (2.2, 2.3)]
+    rec[2.1]["refined_from"] = None
+    rec[2.0]["refined_from"] = "opt_ib_1p9"
+    assert refine_plan(list(rec), rec) == [(2.0, 2.1), (2.2, 2.3)]
 
 
 def test_a_continuation_sweep_chains_each_design_from_its_neighbour_and_resumes(tmp_path, monkeypatch):

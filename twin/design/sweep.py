@@ -183,7 +183,14 @@ REFINE_GAIN = 0.98
 
 
 def refine_plan(biases: list[float], records: dict, *, gain: float = REFINE_GAIN) -> list[tuple[float, float]]:
-    """``(bias, neighbour)`` pairs: the neighbour in ``biases`` with the lower gamma, if below ``gain`` x its own."""
+    """``(bias, neighbour)`` pairs: the neighbour in ``biases`` with the lower gamma, if below ``gain`` x its own.
+
+    A pair is left out when the design was continued from that neighbour (``continued_from``) and neither
+    has been redone since (``refined_from``): the redo would repeat the chain's own computation, the same
+    start, speed sets and options. Where gamma falls steeply with the bias (below 2.5 A on the reference rig,
+    3-6 % per 0.1 A) every design of the down chain is more than 2 % worse than the neighbour it came from;
+    measured on the 51-bias sweep: 9 of the 13 redo designs of the first pass were such repeats.
+    """
     plan = []
     for k, b in enumerate(biases):
         own = certified_gamma(records[b])
@@ -191,7 +198,11 @@ def refine_plan(biases: list[float], records: dict, *, gain: float = REFINE_GAIN
         if not nbs:
             continue
         nb = min(nbs, key=lambda v: certified_gamma(records[v]))
-        if certified_gamma(records[nb]) < gain * own:
+        if certified_gamma(records[nb]) >= gain * own:
+            continue
+        repeat = (records[b].get("continued_from") == bias_tag(nb) and not records[b].get("refined_from")
+                  and not records[nb].get("refined_from"))
+        if not repeat:
             plan.append((b, nb))
     return plan
 
