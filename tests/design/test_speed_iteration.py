@@ -164,9 +164,8 @@ def test_a_redo_design_continues_from_the_neighbours_set_and_speed_sets(tmp_path
 
 def test_the_sweep_cli_submits_the_anchor_before_both_chains_and_reports_every_design(tmp_path, monkeypatch, capsys):
     """``twin design sweep``'s continuation step (``sweep.run_continuation``) with a stand-in Dask client whose tasks
-    run when first polled (a chain waits for the anchor's result, as Dask resolves a future argument): the
-    anchor continued from ``--anchor-start``, a chain up and a chain down from it, and one progress line per
-    design file as it appears."""
+    run when first polled: the anchor continued from ``--anchor-start``, then (submitted once the anchor has
+    finished) a chain down and a chain up from it, and one progress line per design file as it appears."""
     import json
 
     from twin.design import sweep as SW
@@ -188,12 +187,13 @@ def test_the_sweep_cli_submits_the_anchor_before_both_chains_and_reports_every_d
 
     class Client:
         def submit(self, fn, *args, key, pure, priority=0):
-            submitted.append((fn.__name__, args))
+            submitted.append((fn.__name__, args, len(ran)))
             return Lazy(fn, args)
 
-    def fake_chain(rig_path, biases, out_dir, anchor_a, seed, max_minutes, opts, after=None, start=None):
-        if after is not None:
-            after.result()
+    ran = []
+
+    def fake_chain(rig_path, biases, out_dir, anchor_a, seed, max_minutes, opts, start=None):
+        ran.append(list(biases))
         for b in biases:
             (tmp_path / f"{SW.bias_tag(b)}.design.json").write_text(json.dumps(
                 {"bias_current_a": b, "gamma": 1.0 + abs(b - anchor_a), "feasible": False, "wall_time_s": 1.0}))
@@ -211,9 +211,9 @@ def test_the_sweep_cli_submits_the_anchor_before_both_chains_and_reports_every_d
                                progress=lambda k, n, label, r: seen.append((k, n, label)))
     assert [s[0] for s in submitted] == ["fake_chain"] * 3
     anchor_args, down_args, up_args = (s[1] for s in submitted)               # the longer chain first
-    assert anchor_args[1] == [4.3] and anchor_args[8] == str(start.resolve())
+    assert anchor_args[1] == [4.3] and anchor_args[7] == str(start.resolve())
     assert up_args[1] == [4.4] and down_args[1] == [4.2, 4.1]
-    assert up_args[7].result() == [4.3] and down_args[7].result() == [4.3]     # both wait for the anchor
+    assert [s[2] for s in submitted] == [0, 1, 1] and ran[0] == [4.3]          # the chains after the anchor ran
     assert sorted(label for _, _, label in seen) == sorted(SW.bias_tag(b) for b in biases)
     assert [k for k, _, _ in seen] == [1, 2, 3, 4] and all(n == 4 for _, n, _ in seen)
     assert recs[4.1]["gamma"] == pytest.approx(1.2)
@@ -223,7 +223,7 @@ def test_several_anchors_share_the_range_at_their_midpoints_and_each_chain_waits
         tmp_path, monkeypatch):
     """``--anchor-a 2.4,4.3,5.5``: every other bias in exactly one chain, the chains between two anchors meet at
     the midpoint, the longest chain is submitted first, an anchor with a start file continues from it and
-    one without gets a full design; each chain's ``_after`` is its own anchor's future."""
+    one without gets a full design; a chain is submitted after its own anchor has run."""
     import json
 
     from twin.design import sweep as SW
@@ -257,14 +257,15 @@ def test_several_anchors_share_the_range_at_their_midpoints_and_each_chain_waits
     class Client:
         def submit(self, fn, *args, key, pure, priority=0):
             f = Future(fn, args)
-            submitted.append((fn.__name__, args, f, priority))
+            done = {s[1][1][0] if s[0] == "fake_chain" else s[1][1] for s in submitted if s[2].value is not None}
+            submitted.append((fn.__name__, args, f, priority, done))
             return f
 
     def write(b):
         (tmp_path / f"{SW.bias_tag(b)}.design.json").write_text(json.dumps(
             {"bias_current_a": b, "gamma": 1.0, "feasible": False, "wall_time_s": 1.0}))
 
-    def fake_chain(rig_path, chain, out_dir, anchor_a, seed, max_minutes, opts, after=None, start=None):
+    def fake_chain(rig_path, chain, out_dir, anchor_a, seed, max_minutes, opts, start=None):
         for b in chain:
             write(b)
         return chain
@@ -283,11 +284,11 @@ def test_several_anchors_share_the_range_at_their_midpoints_and_each_chain_waits
                                anchor_starts=[str(start), None], starts=4, seed=1, max_minutes=None, opts={},
                                progress=lambda *a: None)
     anchors = {s[1][1][0] if s[0] == "fake_chain" else s[1][1]: s for s in submitted[:2]}
-    assert anchors[2.1][0] == "fake_chain" and anchors[2.1][1][8] == str(start.resolve())
+    assert anchors[2.1][0] == "fake_chain" and anchors[2.1][1][7] == str(start.resolve())
     assert anchors[2.6][0] == "fake_design"                                   # no start: a full design
-    chains = [(s[1][1], s[1][7]) for s in submitted[2:]]
-    assert [c for c, _ in chains] == [[2.2, 2.3], [2.5, 2.4], [2.0], [2.7]]    # longest first, ties in bias order
-    assert [after for _, after in chains] == [anchors[a][2] for a in (2.1, 2.6, 2.1, 2.6)]
+    chains = [(s[1][1], s[1][3], s[4]) for s in submitted[2:]]
+    assert [c for c, _, _ in chains] == [[2.2, 2.3], [2.5, 2.4], [2.0], [2.7]]  # longest first, ties in bias order
+    assert all(a in done for _, a, done in chains)                             # each after its own anchor ran
     assert [s[3] for s in submitted] == [SW.ANCHOR_PRIORITY] * 2 + [2, 2, 1, 1]   # anchors first, then by length
     assert sorted(recs) == biases
     with pytest.raises(ValueError, match="both fall on 2.1"):

@@ -103,13 +103,12 @@ def continuation(d: dict) -> tuple[dict, bool]:
 
 
 def chain_task(rig_path: str, biases: list[float], out_dir: str, anchor_a: float, seed: int,
-               max_minutes: float | None = None, opts: dict | None = None, _after=None,
+               max_minutes: float | None = None, opts: dict | None = None,
                start: str | None = None) -> list[dict]:
     """Designs at ``biases`` in order, each continued from the one before (the first from ``anchor_a``'s files).
 
     A design whose files exist with the same key is kept and continued from (an interrupted sweep
-    resumes). Returns the records in order. ``_after``: a Dask future the chain waits for (the anchor).
-    ``start``: a ``.design.json`` (with its ``.toml`` beside it) the first design continues from instead
+    resumes). Returns the records in order. ``start``: a ``.design.json`` (with its ``.toml`` beside it) the first design continues from instead
     (``twin design sweep --anchor-start``).
     """
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
@@ -277,7 +276,8 @@ def run_continuation(client, rig_text: str, rig_path: str, out: Path, biases: li
 
     ``anchors_a``: the preferred anchors (each taken as the range's nearest bias, :func:`anchor_of`);
     ``anchor_starts``: per anchor a ``.design.json`` to continue it from, or None for a full design
-    (:func:`design_task`, skipped when its files are cached). Every chain waits for its own anchor only.
+    (:func:`design_task`, skipped when its files are cached). A chain is submitted when its own anchor has
+    finished (the anchors first, by priority; the chains longest first).
     ``progress(done, total, tag, record)`` as each design's file appears. Returns every bias's record.
     """
     if len(anchor_starts) != len(anchors_a):
@@ -295,20 +295,28 @@ def run_continuation(client, rig_text: str, rig_path: str, out: Path, biases: li
     for k, (a, st) in enumerate(sorted(given.items())):
         if st:
             fa[a] = client.submit(chain_task, rig_path, [a], str(out.resolve()), a, seed, max_minutes, opts,
-                                  None, str(Path(st).resolve()), key=f"anchor{k}-{os.getpid()}", pure=False,
+                                  str(Path(st).resolve()), key=f"anchor{k}-{os.getpid()}", pure=False,
                                   priority=ANCHOR_PRIORITY)
         elif cached(out, a, design_key(rig_text, a, starts, seed, max_minutes, opts=opts)) is None:
             fa[a] = client.submit(design_task, rig_path, a, str(out.resolve()), starts, seed, max_minutes,
                                   opts, key=f"anchor{k}-{os.getpid()}", pure=False, priority=ANCHOR_PRIORITY)
         else:
             fa[a] = None
-    futs = [client.submit(chain_task, rig_path, ch, str(out.resolve()), a, seed, max_minutes,
-                          opts, fa[a], key=f"chain{k}-{os.getpid()}", pure=False, priority=len(ch))
-            for k, (a, ch) in enumerate(plan)]
+    futs, waiting = [], list(enumerate(plan))
     seen, n = {}, len(biases)
     stamp = {b: _mtime(out / f"{bias_tag(b)}.design.json") for b in biases}
     while True:
-        finished = all(f.done() for f in futs) and all(f is None or f.done() for f in fa.values())
+        # a chain is submitted once its anchor has finished, as a task without dependencies: given the anchor's
+        # future as an argument, Dask kept it on the anchor's worker behind another chain while the other
+        # worker idled (measured: 7 min idle in a 4-anchor sweep)
+        ready = [(k, (a, ch)) for k, (a, ch) in waiting if fa[a] is None or fa[a].done()]
+        for k, (a, ch) in ready:
+            if fa[a] is not None:
+                fa[a].result()             # a failed anchor raises here, with its traceback
+            futs.append(client.submit(chain_task, rig_path, ch, str(out.resolve()), a, seed, max_minutes, opts,
+                                      key=f"chain{k}-{os.getpid()}", pure=False, priority=len(ch)))
+        waiting = [w for w in waiting if w not in ready]
+        finished = not waiting and all(f.done() for f in futs) and all(f is None or f.done() for f in fa.values())
         for b in biases:
             if b not in seen and _mtime(out / f"{bias_tag(b)}.design.json") != stamp[b]:
                 r = cached(out, b, None)
