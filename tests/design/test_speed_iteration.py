@@ -13,6 +13,22 @@ def curve(G, S=None, speeds=None):
     return GammaCurve(speeds, G, S, np.column_stack([S] * 4))
 
 
+class LazyFuture:
+    """A stand-in Dask future whose task runs when it is first polled (``done``) or read (``result``)."""
+
+    def __init__(self, fn, args):
+        self.fn, self.args, self.ran = fn, args, False
+
+    def done(self):
+        if not self.ran:
+            self.value, self.ran = self.fn(*self.args), True
+        return True
+
+    def result(self):
+        self.done()
+        return self.value
+
+
 def test_an_infeasible_bias_adds_the_worst_speed_instead_of_stopping():
     c = curve([1.05, 1.2, 1.4, 1.1], speeds=[0, 10_000, 21_970.3, 30_000])
     assert c.Gamma_min > 1
@@ -170,25 +186,12 @@ def test_the_sweep_cli_submits_the_anchor_before_both_chains_and_reports_every_d
 
     from twin.design import sweep as SW
 
-    class Lazy:
-        def __init__(self, fn, args):
-            self.fn, self.args, self.ran = fn, args, False
-
-        def done(self):
-            if not self.ran:
-                self.value, self.ran = self.fn(*self.args), True
-            return True
-
-        def result(self):
-            self.done()
-            return self.value
-
     submitted = []
 
     class Client:
         def submit(self, fn, *args, key, pure, priority=0):
             submitted.append((fn.__name__, args, len(ran)))
-            return Lazy(fn, args)
+            return LazyFuture(fn, args)
 
     ran = []
 
@@ -239,25 +242,12 @@ def test_several_anchors_share_the_range_at_their_midpoints_and_each_chain_waits
     assert by[(5.5, True)][-1] == 6.5
     assert [len(ch) for _, ch in plan] == sorted((len(ch) for _, ch in plan), reverse=True)
 
-    class Future:
-        def __init__(self, fn, args):
-            self.fn, self.args, self.value = fn, args, None
-
-        def done(self):
-            if self.value is None:
-                self.value = self.fn(*self.args)
-            return True
-
-        def result(self):
-            self.done()
-            return self.value
-
     submitted = []
 
     class Client:
         def submit(self, fn, *args, key, pure, priority=0):
-            f = Future(fn, args)
-            done = {s[1][1][0] if s[0] == "fake_chain" else s[1][1] for s in submitted if s[2].value is not None}
+            f = LazyFuture(fn, args)
+            done = {s[1][1][0] if s[0] == "fake_chain" else s[1][1] for s in submitted if s[2].ran}
             submitted.append((fn.__name__, args, f, priority, done))
             return f
 
