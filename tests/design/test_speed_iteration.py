@@ -189,7 +189,10 @@ def test_the_sweep_cli_submits_the_anchor_before_both_chains_and_reports_every_d
     submitted = []
 
     class Client:
-        def submit(self, fn, *args, key, pure, priority=0):
+        def nthreads(self):
+            return {"w0": 1, "w1": 1}
+
+        def submit(self, fn, *args, key, pure):
             submitted.append((fn.__name__, args, len(ran)))
             return LazyFuture(fn, args)
 
@@ -226,7 +229,8 @@ def test_several_anchors_share_the_range_at_their_midpoints_and_each_chain_waits
         tmp_path, monkeypatch):
     """``--anchor-a 2.4,4.3,5.5``: every other bias in exactly one chain, the chains between two anchors meet at
     the midpoint, the longest chain is submitted first, an anchor with a start file continues from it and
-    one without gets a full design; a chain is submitted after its own anchor has run."""
+    one without gets a full design; a chain is submitted after its own anchor has run, and never more tasks
+    than worker threads at a time."""
     import json
 
     from twin.design import sweep as SW
@@ -245,10 +249,13 @@ def test_several_anchors_share_the_range_at_their_midpoints_and_each_chain_waits
     submitted = []
 
     class Client:
-        def submit(self, fn, *args, key, pure, priority=0):
+        def nthreads(self):
+            return {"w0": 1, "w1": 1}
+
+        def submit(self, fn, *args, key, pure):
             f = LazyFuture(fn, args)
             done = {s[1][1][0] if s[0] == "fake_chain" else s[1][1] for s in submitted if s[2].ran}
-            submitted.append((fn.__name__, args, f, priority, done))
+            submitted.append((fn.__name__, args, f, sum(not s[2].ran for s in submitted), done))
             return f
 
     def write(b):
@@ -279,7 +286,7 @@ def test_several_anchors_share_the_range_at_their_midpoints_and_each_chain_waits
     chains = [(s[1][1], s[1][3], s[4]) for s in submitted[2:]]
     assert [c for c, _, _ in chains] == [[2.2, 2.3], [2.5, 2.4], [2.0], [2.7]]  # longest first, ties in bias order
     assert all(a in done for _, a, done in chains)                             # each after its own anchor ran
-    assert [s[3] for s in submitted] == [SW.ANCHOR_PRIORITY] * 2 + [2, 2, 1, 1]   # anchors first, then by length
+    assert max(s[3] for s in submitted) <= 1         # never more tasks out than the two worker threads
     assert sorted(recs) == biases
     with pytest.raises(ValueError, match="both fall on 2.1"):
         SW.run_continuation(Client(), "rig", "rig.toml", tmp_path, biases, anchors_a=[2.1, 2.12],

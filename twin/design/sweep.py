@@ -22,8 +22,8 @@ Several anchors (``--anchor-a 2.4,4.3,5.5``) split the range into more, shorter 
 a chain is one worker's sequence, so with one anchor the longer chain is the sweep's critical path
 (measured, 51 biases on 2 workers: the down chain took 54 min while the up chain ended after 29 min).
 Between two anchors the biases are shared at the midpoint; the anchors run first, then the chains
-longest first (Dask priorities; the longest-processing-time rule of list scheduling, Graham, SIAM J.
-Appl. Math. 17, 1969).
+longest first, one task per worker thread at a time (the longest-processing-time rule of list
+scheduling, Graham, SIAM J. Appl. Math. 17, 1969).
 """
 from __future__ import annotations
 
@@ -263,12 +263,6 @@ def cached(out_dir: Path, bias_a: float, key: str | None) -> dict | None:
     return {k: d.get(k) for k in RECORD_KEYS}
 
 
-#: Dask priority of the anchor designs (a chain's is its length): every anchor before any chain, so a chain
-#: does not keep a later anchor, and the chains waiting for it, off a worker (measured: without priorities
-#: the 5.5 A anchor waited behind the 4.3 A down chain)
-ANCHOR_PRIORITY = 10_000
-
-
 def run_continuation(client, rig_text: str, rig_path: str, out: Path, biases: list[float], *,
                      anchors_a: list[float], anchor_starts: list[str | None], starts: int, seed: int,
                      max_minutes: float | None, opts: dict, progress) -> dict:
@@ -276,9 +270,14 @@ def run_continuation(client, rig_text: str, rig_path: str, out: Path, biases: li
 
     ``anchors_a``: the preferred anchors (each taken as the range's nearest bias, :func:`anchor_of`);
     ``anchor_starts``: per anchor a ``.design.json`` to continue it from, or None for a full design
-    (:func:`design_task`, skipped when its files are cached). A chain is submitted when its own anchor has
-    finished (the anchors first, by priority; the chains longest first).
-    ``progress(done, total, tag, record)`` as each design's file appears. Returns every bias's record.
+    (:func:`design_task`, skipped when its files are cached). ``progress(done, total, tag, record)`` as each
+    design's file appears. Returns every bias's record.
+
+    The order is kept here, not left to Dask: at most one task per worker thread is submitted at a time,
+    the anchors first, then the chains whose anchor has finished, longest first. Submitted all at once,
+    the few long tasks were placed on workers when submitted and waited there behind a running chain while
+    the other worker idled (measured: 7 and 9 min idle in two 4-anchor sweeps, with and without the anchor
+    as a dependency).
     """
     if len(anchor_starts) != len(anchors_a):
         raise ValueError(f"{len(anchor_starts)} anchor starts for {len(anchors_a)} anchors")
@@ -291,44 +290,42 @@ def run_continuation(client, rig_text: str, rig_path: str, out: Path, biases: li
     plan = chains(biases, list(given))
     print(f"{len(biases)} designs: anchors at {', '.join(f'{a:g}' for a in sorted(given))} A, then "
           f"{len(plan)} chains (" + ", ".join(f"{a:g} -> {ch[-1]:g} A" for a, ch in plan) + ")", file=sys.stderr)
-    fa = {}
+    where = str(out.resolve())
+    todo, ready = [], set()                 # tasks in the order they go out; anchors whose designs exist
     for k, (a, st) in enumerate(sorted(given.items())):
         if st:
-            fa[a] = client.submit(chain_task, rig_path, [a], str(out.resolve()), a, seed, max_minutes, opts,
-                                  str(Path(st).resolve()), key=f"anchor{k}-{os.getpid()}", pure=False,
-                                  priority=ANCHOR_PRIORITY)
+            todo.append((a, f"anchor{k}", chain_task, (rig_path, [a], where, a, seed, max_minutes, opts,
+                                                      str(Path(st).resolve()))))
         elif cached(out, a, design_key(rig_text, a, starts, seed, max_minutes, opts=opts)) is None:
-            fa[a] = client.submit(design_task, rig_path, a, str(out.resolve()), starts, seed, max_minutes,
-                                  opts, key=f"anchor{k}-{os.getpid()}", pure=False, priority=ANCHOR_PRIORITY)
+            todo.append((a, f"anchor{k}", design_task, (rig_path, a, where, starts, seed, max_minutes, opts)))
         else:
-            fa[a] = None
-    futs, waiting = [], list(enumerate(plan))
-    seen, n = {}, len(biases)
+            ready.add(a)
+    waiting = list(enumerate(plan))         # chains whose anchor has not finished, longest first
+    slots = max(1, sum(client.nthreads().values()))
+    running, seen, n = [], {}, len(biases)
     stamp = {b: _mtime(out / f"{bias_tag(b)}.design.json") for b in biases}
     while True:
-        # a chain is submitted once its anchor has finished, as a task without dependencies: given the anchor's
-        # future as an argument, Dask kept it on the anchor's worker behind another chain while the other
-        # worker idled (measured: 7 min idle in a 4-anchor sweep)
-        ready = [(k, (a, ch)) for k, (a, ch) in waiting if fa[a] is None or fa[a].done()]
-        for k, (a, ch) in ready:
-            if fa[a] is not None:
-                fa[a].result()             # a failed anchor raises here, with its traceback
-            futs.append(client.submit(chain_task, rig_path, ch, str(out.resolve()), a, seed, max_minutes, opts,
-                                      key=f"chain{k}-{os.getpid()}", pure=False, priority=len(ch)))
-        waiting = [w for w in waiting if w not in ready]
-        finished = not waiting and all(f.done() for f in futs) and all(f is None or f.done() for f in fa.values())
+        for item in [r for r in running if r[0].done()]:
+            item[0].result()               # a failed task raises here, with its traceback
+            running.remove(item)
+            if item[1] is not None:
+                ready.add(item[1])
+        now = [(k, a, ch) for k, (a, ch) in waiting if a in ready]
+        waiting = [(k, (a, ch)) for k, (a, ch) in waiting if a not in ready]
+        todo += [(None, f"chain{k}", chain_task, (rig_path, ch, where, a, seed, max_minutes, opts))
+                 for k, a, ch in now]       # after the anchors; among themselves in plan order (longest first)
+        while todo and len(running) < slots:
+            anchor, label, fn, args = todo.pop(0)
+            running.append((client.submit(fn, *args, key=f"{label}-{os.getpid()}", pure=False), anchor))
         for b in biases:
             if b not in seen and _mtime(out / f"{bias_tag(b)}.design.json") != stamp[b]:
                 r = cached(out, b, None)
                 if r is not None:
                     seen[b] = r
                     progress(len(seen), n, bias_tag(b), r)
-        if finished:
+        if not running and not todo and not waiting:
             break
         time.sleep(5.0)
-    for f in [*fa.values(), *futs]:
-        if f is not None:
-            f.result()                     # a failed task raises here, with its traceback
     return {b: cached(out, b, None) for b in biases}
 
 
