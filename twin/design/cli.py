@@ -236,7 +236,7 @@ def _cmd_sweep(argv: list[str]) -> int:
     p.add_argument("--max-rounds", type=checks.positive_int, default=SWEEP_MAX_ROUNDS,
                    help=f"speed-set rounds per design (default {SWEEP_MAX_ROUNDS})")
     p.add_argument("--trust-ftol", type=checks.positive_float, default=SWEEP_TRUST_FTOL,
-                   help=f"the trust method's relative tolerance in the chain and redo designs (default "
+                   help=f"the trust method's relative tolerance in the sweep's polishes (default "
                    f"{SWEEP_TRUST_FTOL:g}; twin design uses 1e-6)")
     _s_objective_options(p)
     a = p.parse_args(argv)

@@ -305,8 +305,7 @@ TRUST_PASSES = 5
 
 
 def trust_converged(problem: Problem, x: np.ndarray, *, passes: int = TRUST_PASSES, max_iter: int = TRUST_ITER,
-                    deadline=lambda: False,
-                    ftol: float | None = None) -> np.ndarray:
+                    deadline=lambda: False, ftol: float | None = None) -> np.ndarray:
     """:func:`trust_pass` again from its result (a fresh Hessian) while it stopped at its iteration cap.
 
     Measured at 4.3 A, G_zw at 0 rpm, from the shipped 4.3 A set: 0.3786 after one pass of 300
