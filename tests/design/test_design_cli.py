@@ -113,7 +113,7 @@ def test_a_design_minimises_again_after_switching_a_current_lowpass_off(referenc
     assert not ps.cur_upper.lowpass_enabled
     structures = []
 
-    def record(problem, x, max_iter, method=None, deadline=lambda: False):
+    def record(problem, x, max_iter, method=None, deadline=lambda: False, ftol=None):
         structures.append(problem.st.current_lowpass)
         return x
     monkeypatch.setattr(O, "polish", record)
