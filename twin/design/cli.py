@@ -23,7 +23,7 @@ USAGE = """twin design RIG --bias-a A --out DIR [--name N] [--starts 4] [--seed 
                   [--warm]
        twin design sweep RIG --bias-a FROM:TO:STEP|A,B,.. --out DIR [--scheduler ADDRESS] [--workers N] [--starts 4] [--seed 1]
                   [--max-rounds 6] [--anchor-a 4.3[,B..]] [--anchor-start DESIGN_JSON[,..]] [--independent] [--s-objective ..]
-                  [--max-minutes M] [--collect] [--no-refine] [--refine-passes 3]
+                  [--max-minutes M] [--trust-ftol 1e-5] [--collect] [--no-refine] [--refine-passes 3]
        twin design explain RIG [PARAMS] --bias-a A --out DIR [--g-speeds-rpm R,..] [--s-speeds-rpm R,..] [--only N,..]
                   [--target 0.99] [--max-outer N] [--no-polish] [--reoptimise] [--s-objective full|diagonal] [--overwrite]
        twin design bench [RIG] [--starts 4] [--methods sqp,lse] [--biases 4.3,3.0,2.4] [--no-dense] [--json OUT]"""
