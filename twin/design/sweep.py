@@ -34,8 +34,6 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
-
 
 #: what a sweep keeps of each design
 RECORD_KEYS = ("bias_current_a", "gamma", "gamma_exact", "feasible", "Gamma_max", "Gamma_min", "wall_time_s",
@@ -108,8 +106,8 @@ def chain_task(rig_path: str, biases: list[float], out_dir: str, anchor_a: float
     """Designs at ``biases`` in order, each continued from the one before (the first from ``anchor_a``'s files).
 
     A design whose files exist with the same key is kept and continued from (an interrupted sweep
-    resumes). Returns the records in order. ``start``: a ``.design.json`` (with its ``.toml`` beside it) the first design continues from instead
-    (``twin design sweep --anchor-start``).
+    resumes). Returns the records in order. ``start``: a ``.design.json`` (with its ``.toml`` beside it)
+    the first design continues from instead (``twin design sweep --anchor-start``).
     """
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     from firmware_model.params import load_params
@@ -149,8 +147,8 @@ def chains(biases: list[float], anchors: list[float]) -> list[tuple[float, list[
     anchors = sorted(set(anchors))
     out = []
     for k, a in enumerate(anchors):
-        lo = -np.inf if k == 0 else 0.5 * (anchors[k - 1] + a)
-        hi = np.inf if k == len(anchors) - 1 else 0.5 * (a + anchors[k + 1])
+        lo = -float("inf") if k == 0 else 0.5 * (anchors[k - 1] + a)
+        hi = float("inf") if k == len(anchors) - 1 else 0.5 * (a + anchors[k + 1])
         out.append((a, sorted((b for b in biases if lo < b < a), reverse=True)))
         out.append((a, sorted(b for b in biases if a < b <= hi)))
     out = [(a, ch) for a, ch in out if ch]
