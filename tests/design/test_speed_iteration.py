@@ -313,3 +313,147 @@ def test_the_sweep_anchor_options_are_checked_before_anything_runs(tmp_path):
         with pytest.raises(InputError) as e:
             _anchors(anchors, starts, biases)
         assert option in str(e.value) and text in str(e.value)
+
+
+def _write_design(out, b, gamma, **extra):
+    import json
+
+    from twin.design.sweep import bias_tag
+    (out / f"{bias_tag(b)}.design.json").write_text(json.dumps(
+        {"bias_current_a": b, "gamma": gamma, "gamma_exact": gamma, "feasible": False, "wall_time_s": 1.0, **extra}))
+    (out / f"{bias_tag(b)}.toml").write_text(f"set {b} {gamma}")
+
+
+def _stand_in_redo(out, b, nb_design_text):
+    """A redo's outcome from the neighbour's design as planned: 0.5 % above the neighbour's gamma, kept if better."""
+    import json
+
+    from twin.design.sweep import bias_tag, certified_gamma
+    nb = json.loads(nb_design_text)
+    own = json.loads((out / f"{bias_tag(b)}.design.json").read_text())
+    new = 1.005 * certified_gamma(nb)
+    if new < certified_gamma(own):
+        _write_design(out, b, new, refined_from=bias_tag(nb["bias_current_a"]))
+
+
+def test_the_redo_dataflow_takes_the_decisions_of_whole_passes_in_any_finishing_order(tmp_path):
+    """``sweep.Redo``: pass p of a bias starts once it and its neighbours have finished pass p-1; whatever order
+    the redos finish in, the redos run and the designs kept are those of the passes run one after another
+    (:func:`refine_plan` on every record after the pass before, a pair tried once)."""
+    import json
+    import random
+
+    from twin.design import sweep as SW
+
+    gammas = [1.30, 1.20, 1.25, 1.10, 1.12, 1.02, 1.08, 1.07, 1.15]
+    biases = [round(2.0 + 0.1 * k, 1) for k in range(len(gammas))]
+
+    def passes_one_after_another(out):
+        for b, g in zip(biases, gammas):
+            _write_design(out, b, g)
+        ran, tried = [], set()
+        for npass in range(1, 4):
+            recs = {b: SW.cached(out, b, None) for b in biases}
+            texts = {b: (out / f"{SW.bias_tag(b)}.design.json").read_text() for b in biases}
+            plan = [(b, nb) for b, nb in SW.refine_plan(biases, recs)
+                    if (b, nb, SW.certified_gamma(recs[nb])) not in tried]
+            tried |= {(b, nb, SW.certified_gamma(recs[nb])) for b, nb in plan}
+            for b, nb in plan:
+                _stand_in_redo(out, b, texts[nb])
+                ran.append((b, nb, npass))
+        return sorted(ran), {b: SW.cached(out, b, None) for b in biases}
+
+    def dataflow(out, seed):
+        for b, g in zip(biases, gammas):
+            _write_design(out, b, g)
+        redo, rng, ran = SW.Redo(biases, 3), random.Random(seed), []
+        order = list(biases)
+        rng.shuffle(order)
+        out_now = []
+        for b in order:                                   # the chains finish in some order
+            redo.settle(b, 0, out)
+            out_now += redo.next_redos()
+        while out_now:
+            item = out_now.pop(rng.randrange(len(out_now)))   # the redos finish in any order
+            b, nb, npass, _, design_text = item
+            assert json.loads(design_text)["bias_current_a"] == nb
+            _stand_in_redo(out, b, design_text)
+            ran.append((b, nb, npass))
+            redo.settle(b, npass, out)
+            out_now += redo.next_redos()
+        assert redo.done()
+        return sorted(ran), {b: SW.cached(out, b, None) for b in biases}
+
+    (tmp_path / "passes").mkdir()
+    want_ran, want = passes_one_after_another(tmp_path / "passes")
+    assert {p for _, _, p in want_ran} == {1, 2, 3} and len(want_ran) >= 5          # improvements travel
+    for seed in range(6):
+        (tmp_path / f"flow{seed}").mkdir()
+        got_ran, got = dataflow(tmp_path / f"flow{seed}", seed)
+        assert got_ran == want_ran and got == want
+
+
+def test_redos_start_while_chains_elsewhere_in_the_range_still_run(tmp_path, monkeypatch):
+    """``run_continuation(refine_passes=...)``: a bias's first redo goes out once its own chain and its neighbours'
+    designs are done, beside a longer chain still running; never more tasks out than worker threads."""
+    from twin.design import sweep as SW
+
+    out_now, log = [], []
+
+    class SlowFuture(LazyFuture):
+        """Runs when first polled, reports done after ``polls`` polls (a task of that length)."""
+
+        def __init__(self, fn, args, polls):
+            super().__init__(fn, args)
+            self.polls = polls
+
+        def done(self):
+            self.polls -= 1
+            if self.polls > 0:
+                return False
+            return super().done()
+
+    class Client:
+        def nthreads(self):
+            return {"w0": 1, "w1": 1}
+
+        def submit(self, fn, *args, key, pure):
+            kind = "redo" if fn.__name__ == "fake_redo" else "chain"
+            f = SlowFuture(fn, args, 2 * len(args[1]) if kind == "chain" else 1)
+            out_now[:] = [x for x in out_now if not x.ran]
+            out_now.append(f)
+            log.append((kind, args[1], [x.args[1] for x in out_now[:-1]]))
+            assert len(out_now) <= 2
+            return f
+
+    gam = {1.9: 1.0, 2.0: 1.1, 2.1: 1.1, 2.2: 1.1, 3.0: 1.1, 3.1: 1.1, 3.2: 1.1, 3.3: 1.1, 3.4: 1.1, 3.5: 1.1, 3.6: 1.1}
+
+    def fake_chain(rig_path, chain, out_dir, anchor_a, seed, max_minutes, opts, start=None):
+        prev = anchor_a
+        for b in chain:
+            _write_design(tmp_path, b, gam[b], continued_from=SW.bias_tag(prev))
+            prev = b
+        return chain
+
+    def fake_redo(rig_path, b, out_dir, nb, max_minutes, start_name, start_text, opts, start_design):
+        _stand_in_redo(tmp_path, b, start_design)
+        return {**SW.cached(tmp_path, b, None), "refined": True}
+
+    monkeypatch.setattr(SW, "chain_task", fake_chain)
+    monkeypatch.setattr(SW, "refine_task", fake_redo)
+    monkeypatch.setattr(SW.time, "sleep", lambda s: None)
+    start = tmp_path / "given.design.json"
+    start.write_text("{}")
+    (tmp_path / "given.toml").write_text("")
+    biases = sorted(gam)                             # anchors 2.1 and 3.0: chains [2.0, 1.9], [2.2], [3.1 .. 3.6]
+    redos = []
+    recs = SW.run_continuation(Client(), "rig", "rig.toml", tmp_path, biases, anchors_a=[2.1, 3.0],
+                               anchor_starts=[str(start), str(start)], starts=4, seed=1, max_minutes=None, opts={},
+                               progress=lambda k, n, label, r: redos.append(label) if n is None else None,
+                               refine_passes=3)
+    first = next(k for k, (kind, _, _) in enumerate(log) if kind == "redo")
+    assert log[first][1] == 2.0 and [3.1, 3.2, 3.3, 3.4, 3.5, 3.6] in log[first][2]  # beside the long chain
+    # 2.0 from 1.9 (not from 2.1, which it was continued from), then the gain travels up, one pass each
+    assert redos == ["opt_ib_2p0", "opt_ib_2p1", "opt_ib_2p2"]
+    assert [recs[b]["gamma"] for b in (2.0, 2.1, 2.2)] == pytest.approx([1.005, 1.005 ** 2, 1.005 ** 3])
+    assert [recs[b]["refined_from"] for b in (2.0, 2.1, 2.2)] == ["opt_ib_1p9", "opt_ib_2p0", "opt_ib_2p1"]

@@ -273,11 +273,12 @@ def _cmd_sweep(argv: list[str]) -> int:
         print(f"{len(biases)} designs, {len(done)} already done, {len(todo)} to run", file=sys.stderr)
 
     def prog(k, n, label, r):
-        print(f"[{k}/{n}] {label}: gamma {SW.certified_gamma(r):.4f}, "
+        print(f"[{k}/{n}]" if n is not None else f"[redo {k}]", f"{label}: gamma {SW.certified_gamma(r):.4f}, "
               f"{'feasible' if r['feasible'] else 'not feasible'} ({r['wall_time_s']:.0f} s)"
               + ("" if "refined" not in r else ", refined" if r["refined"] else ", kept"),
               file=sys.stderr, flush=True)
 
+    passes = 0 if a.no_refine or a.collect else a.refine_passes
     client = local = None
     try:
         if todo:
@@ -288,23 +289,12 @@ def _cmd_sweep(argv: list[str]) -> int:
             client, local = cluster.client_for(a.scheduler, a.workers)
             done.update(SW.run_continuation(client, rig.text, rig_path, out, biases, anchors_a=anchors,
                                             anchor_starts=anchor_starts, starts=a.starts, seed=a.seed,
-                                            max_minutes=a.max_minutes, opts=opts, progress=prog))
-        tried = set()
-        for npass in range(0 if a.no_refine else a.refine_passes):
-            # a pair is tried once; the neighbour's set is read now, so a pass does not depend on task order
-            plan = [(b, nb) for b, nb in SW.refine_plan(biases, done) if (b, nb, SW.certified_gamma(done[nb])) not in tried]
-            if not plan:
-                break
-            tried |= {(b, nb, SW.certified_gamma(done[nb])) for b, nb in plan}
-            print(f"pass {npass + 1}: refining {len(plan)} designs from a better neighbour", file=sys.stderr)
+                                            max_minutes=a.max_minutes, opts=opts, progress=prog,
+                                            refine_passes=passes))
+        elif passes:
             client, local = (client, local) if client else cluster.client_for(a.scheduler, a.workers)
-            tasks = [(SW.bias_tag(b), SW.refine_task, (str(Path(a.rig).resolve()), b, str(out.resolve()), nb,
-                                                         a.max_minutes, SW.bias_tag(nb) + ".toml",
-                                                         (out / f"{SW.bias_tag(nb)}.toml").read_text(), opts,
-                                                         (out / f"{SW.bias_tag(nb)}.design.json").read_text()))
-                     for b, nb in plan]
-            for r in cluster.run_tasks(client, tasks, progress=prog):
-                done[r["bias_current_a"]] = r
+            done.update(SW.run_redos(client, rig_path, out, biases, passes=passes, max_minutes=a.max_minutes,
+                                     opts=opts, progress=prog))
     finally:
         if client is not None:
             client.close()

@@ -5,10 +5,12 @@ the same inputs (rig text, bias, starts, seed, time budget, source), so an inter
 
 Continuation (default): the designs are local optima of a nonconvex problem, so neighbouring biases
 can land in different ones (measured: gamma 1.09, 1.17, 1.14, 1.01 at 3.0, 3.1, 3.2, 3.3 A). Passes
-of continuation over the bias (:func:`refine_plan`, :func:`refine_task`) redesign every bias whose
+of continuation over the bias (:class:`Redo`, :func:`refine_task`) redesign every bias whose
 neighbour (either side) reached a gamma more than 2 % lower, starting from the neighbour's set as
-read when the pass was planned, and keep the better of the two designs; a pass repeats (at most
-``--refine-passes``) while it finds new pairs, so an improvement travels along the bias both ways.
+it was after the pass before, and keep the better of the two designs; passes repeat (at most
+``--refine-passes``) while they find new pairs, so an improvement travels along the bias both ways.
+A bias's pass starts as soon as it and its two neighbours have finished the one before, beside the
+chains still running elsewhere (the decisions are those of whole passes one after another).
 
 Continuation along the bias (default, :func:`chain_task`): one full design at an anchor bias (the
 paper's 4.3 A, or the range's bias nearest to it) with the PID and random starts, then two chains
@@ -179,29 +181,97 @@ def certified_gamma(record: dict) -> float:
 REFINE_GAIN = 0.98
 
 
-def refine_plan(biases: list[float], records: dict, *, gain: float = REFINE_GAIN) -> list[tuple[float, float]]:
-    """``(bias, neighbour)`` pairs: the neighbour in ``biases`` with the lower gamma, if below ``gain`` x its own.
+def redo_neighbour(bias_a: float, own: dict, neighbours: dict, *, gain: float = REFINE_GAIN) -> float | None:
+    """The neighbour (bias -> record, either side) whose lower gamma ``bias_a`` is redone from, or None.
 
-    A pair is left out when the design was continued from that neighbour (``continued_from``) and neither
-    has been redone since (``refined_from``): the redo would repeat the chain's own computation, the same
-    start, speed sets and options. Where gamma falls steeply with the bias (below 2.5 A on the reference rig,
-    3-6 % per 0.1 A) every design of the down chain is more than 2 % worse than the neighbour it came from;
-    measured on the 51-bias sweep: 9 of the 13 redo designs of the first pass were such repeats.
+    The better neighbour, if its gamma is below ``gain`` x the design's own. Left out when the design was continued
+    from that neighbour (``continued_from``) and neither has been redone since (``refined_from``): the redo would
+    repeat the chain's own computation, the same start, speed sets and options. Where gamma falls steeply with
+    the bias (below 2.5 A on the reference rig, 3-6 % per 0.1 A) every design of the down chain is more than 2 %
+    worse than the neighbour it came from; measured on the 51-bias sweep: 9 of the 13 redo designs of the first
+    pass were such repeats.
     """
+    if not neighbours:
+        return None
+    nb = min(neighbours, key=lambda v: (certified_gamma(neighbours[v]), v))
+    if certified_gamma(neighbours[nb]) >= gain * certified_gamma(own):
+        return None
+    repeat = (own.get("continued_from") == bias_tag(nb) and not own.get("refined_from")
+              and not neighbours[nb].get("refined_from"))
+    return None if repeat else nb
+
+
+def refine_plan(biases: list[float], records: dict, *, gain: float = REFINE_GAIN) -> list[tuple[float, float]]:
+    """``(bias, neighbour)`` pairs of one pass over ``biases`` (:func:`redo_neighbour` for each)."""
     plan = []
     for k, b in enumerate(biases):
-        own = certified_gamma(records[b])
-        nbs = [biases[j] for j in (k - 1, k + 1) if 0 <= j < len(biases)]
-        if not nbs:
-            continue
-        nb = min(nbs, key=lambda v: certified_gamma(records[v]))
-        if certified_gamma(records[nb]) >= gain * own:
-            continue
-        repeat = (records[b].get("continued_from") == bias_tag(nb) and not records[b].get("refined_from")
-                  and not records[nb].get("refined_from"))
-        if not repeat:
+        nbs = {biases[j]: records[biases[j]] for j in (k - 1, k + 1) if 0 <= j < len(biases)}
+        nb = redo_neighbour(b, records[b], nbs, gain=gain)
+        if nb is not None:
             plan.append((b, nb))
     return plan
+
+
+class Redo:
+    """The redo passes as a dataflow: pass ``p`` of a bias starts once it and its neighbours have finished pass ``p-1``.
+
+    The decisions are those of whole passes run one after another (:func:`refine_plan` on every bias's record
+    after pass ``p-1``, the neighbour's files as they were then, a ``(bias, neighbour, neighbour's gamma)`` pair
+    tried once), so a sweep is as deterministic as its designs; but no pass waits for the slowest design of the
+    one before, and the first redos run beside the chains still going elsewhere in the range. Pass 0 is the
+    design as the chain (or the independent design) left it, :meth:`settle` d when nothing will read or write its
+    files any more.
+    """
+
+    def __init__(self, biases: list[float], passes: int, *, gain: float = REFINE_GAIN):
+        self.biases, self.passes, self.gain = list(biases), int(passes), gain
+        self.state = {b: {} for b in self.biases}          # bias -> pass -> (record, toml text, design.json text)
+        self.busy, self.tried = set(), set()
+        self.redone = 0
+
+    def settle(self, bias_a: float, npass: int, out: Path) -> None:
+        """The files of ``bias_a`` on disk are its result of pass ``npass``."""
+        self.busy.discard(bias_a)
+        if not self.passes:                                # nothing will be redone: nothing to keep
+            self.state[bias_a][npass] = None
+            return
+        name = bias_tag(bias_a)
+        text = Path(out, f"{name}.design.json").read_text()
+        d = json.loads(text)
+        self.state[bias_a][npass] = ({k: d.get(k) for k in RECORD_KEYS}, Path(out, f"{name}.toml").read_text(), text)
+
+    def last(self, bias_a: float) -> int:
+        return max(self.state[bias_a], default=-1)
+
+    def next_redos(self) -> list[tuple[float, float, int, str, str]]:
+        """``(bias, neighbour, pass, neighbour's toml, neighbour's design.json)`` of every redo that can start now.
+
+        A bias whose pass needs no redo passes through it at once (which may let its neighbours go on).
+        """
+        out, moved = [], True
+        while moved:
+            moved = False
+            for k, b in enumerate(self.biases):
+                p = self.last(b)
+                if b in self.busy or p < 0 or p >= self.passes:
+                    continue
+                nbs = [self.biases[j] for j in (k - 1, k + 1) if 0 <= j < len(self.biases)]
+                if any(p not in self.state[v] for v in nbs):
+                    continue                                # a neighbour has not finished pass p
+                recs = {v: self.state[v][p][0] for v in nbs}
+                nb = redo_neighbour(b, self.state[b][p][0], recs, gain=self.gain)
+                pair = None if nb is None else (b, nb, certified_gamma(recs[nb]))
+                if pair is None or pair in self.tried:
+                    self.state[b][p + 1] = self.state[b][p]
+                    moved = True
+                    continue
+                self.tried.add(pair)
+                self.busy.add(b)
+                out.append((b, nb, p + 1, self.state[nb][p][1], self.state[nb][p][2]))
+        return out
+
+    def done(self) -> bool:
+        return not self.busy and all(self.last(b) >= self.passes for b in self.biases)
 
 
 def refine_task(rig_path: str, bias_a: float, out_dir: str, neighbour_a: float, max_minutes: float | None,
@@ -261,21 +331,26 @@ def cached(out_dir: Path, bias_a: float, key: str | None) -> dict | None:
     return {k: d.get(k) for k in RECORD_KEYS}
 
 
+def redo_task_args(rig_path: str, out: Path, max_minutes: float | None, opts: dict, redo) -> tuple:
+    """:func:`refine_task`'s arguments for a :meth:`Redo.next_redos` item."""
+    b, nb, _, toml_text, design_text = redo
+    return (rig_path, b, str(out.resolve()), nb, max_minutes, bias_tag(nb) + ".toml", toml_text, opts, design_text)
+
+
 def run_continuation(client, rig_text: str, rig_path: str, out: Path, biases: list[float], *,
                      anchors_a: list[float], anchor_starts: list[str | None], starts: int, seed: int,
-                     max_minutes: float | None, opts: dict, progress) -> dict:
-    """The anchor designs, then the chains between and beyond them on the workers (:func:`chains`, :func:`chain_task`).
+                     max_minutes: float | None, opts: dict, progress, refine_passes: int = 0) -> dict:
+    """The anchor designs, the chains between and beyond them (:func:`chains`, :func:`chain_task`), and the redos.
 
     ``anchors_a``: the preferred anchors (each taken as the range's nearest bias, :func:`anchor_of`);
     ``anchor_starts``: per anchor a ``.design.json`` to continue it from, or None for a full design
-    (:func:`design_task`, skipped when its files are cached). ``progress(done, total, tag, record)`` as each
-    design's file appears. Returns every bias's record.
+    (:func:`design_task`, skipped when its files are cached). ``refine_passes``: passes of redos (:class:`Redo`,
+    :func:`refine_task`); a bias's first starts once its chain (an anchor's: all its chains) has finished.
+    ``progress(done, total, tag, record)`` as each design's file appears and as each redo ends. Returns every
+    bias's record.
 
-    The order is kept here, not left to Dask: at most one task per worker thread is submitted at a time,
-    the anchors first, then the chains whose anchor has finished, longest first. Submitted all at once,
-    the few long tasks were placed on workers when submitted and waited there behind a running chain while
-    the other worker idled (measured: 7 and 9 min idle in two 4-anchor sweeps, with and without the anchor
-    as a dependency).
+    The order is kept here, not left to Dask (:func:`run_queue`): the anchors first, then the chains whose
+    anchor has finished, longest first, then the redos as they become possible.
     """
     if len(anchor_starts) != len(anchors_a):
         raise ValueError(f"{len(anchor_starts)} anchor starts for {len(anchors_a)} anchors")
@@ -289,42 +364,111 @@ def run_continuation(client, rig_text: str, rig_path: str, out: Path, biases: li
     print(f"{len(biases)} designs: anchors at {', '.join(f'{a:g}' for a in sorted(given))} A, then "
           f"{len(plan)} chains (" + ", ".join(f"{a:g} -> {ch[-1]:g} A" for a, ch in plan) + ")", file=sys.stderr)
     where = str(out.resolve())
-    todo, ready = [], set()                 # tasks in the order they go out; anchors whose designs exist
+    redo = Redo(biases, refine_passes)
+    open_chains = {a: sum(1 for c, _ in plan if c == a) for a in given}   # an anchor's files are read until 0
+    todo = []
     for k, (a, st) in enumerate(sorted(given.items())):
         if st:
-            todo.append((a, f"anchor{k}", chain_task, (rig_path, [a], where, a, seed, max_minutes, opts,
-                                                      str(Path(st).resolve()))))
+            todo.append(((f"anchor{k}", "anchor", a), chain_task, (rig_path, [a], where, a, seed, max_minutes, opts,
+                                                                   str(Path(st).resolve()))))
         elif cached(out, a, design_key(rig_text, a, starts, seed, max_minutes, opts=opts)) is None:
-            todo.append((a, f"anchor{k}", design_task, (rig_path, a, where, starts, seed, max_minutes, opts)))
-        else:
-            ready.add(a)
+            todo.append(((f"anchor{k}", "anchor", a), design_task, (rig_path, a, where, starts, seed, max_minutes,
+                                                                    opts)))
     waiting = list(enumerate(plan))         # chains whose anchor has not finished, longest first
-    slots = max(1, sum(client.nthreads().values()))
-    running, seen, n = [], {}, len(biases)
+    ready = set(given) - {t[0][2] for t in todo}
+    seen, n = {}, len(biases)
     stamp = {b: _mtime(out / f"{bias_tag(b)}.design.json") for b in biases}
-    while True:
-        for item in [r for r in running if r[0].done()]:
-            item[0].result()               # a failed task raises here, with its traceback
-            running.remove(item)
-            if item[1] is not None:
-                ready.add(item[1])
+
+    def release():
+        nonlocal waiting
         now = [(k, a, ch) for k, (a, ch) in waiting if a in ready]
         waiting = [(k, (a, ch)) for k, (a, ch) in waiting if a not in ready]
-        todo += [(None, f"chain{k}", chain_task, (rig_path, ch, where, a, seed, max_minutes, opts))
-                 for k, a, ch in now]       # after the anchors; among themselves in plan order (longest first)
-        while todo and len(running) < slots:
-            anchor, label, fn, args = todo.pop(0)
-            running.append((client.submit(fn, *args, key=f"{label}-{os.getpid()}", pure=False), anchor))
+        todo.extend(((f"chain{k}", "chain", (a, ch)), chain_task, (rig_path, ch, where, a, seed, max_minutes, opts))
+                    for k, a, ch in now)    # after the anchors; among themselves in plan order (longest first)
+        for a in [a for a in ready if open_chains.get(a) == 0]:
+            open_chains.pop(a)
+            redo.settle(a, 0, out)
+        for r in redo.next_redos():
+            todo.append(((f"redo{r[2]}-{bias_tag(r[0])}", "redo", r[0]), refine_task,
+                         redo_task_args(rig_path, out, max_minutes, opts, r)))
+
+    def on_done(tag, result):
+        _, kind, what = tag
+        if kind == "anchor":
+            ready.add(what)
+        elif kind == "chain":
+            a, ch = what
+            open_chains[a] -= 1
+            for b in ch:
+                redo.settle(b, redo.last(b) + 1, out)
+        else:
+            redo.settle(what, redo.last(what) + 1, out)
+            redo.redone += 1
+            progress(redo.redone, None, bias_tag(what), result)
+
+    def poll():
         for b in biases:
             if b not in seen and _mtime(out / f"{bias_tag(b)}.design.json") != stamp[b]:
                 r = cached(out, b, None)
                 if r is not None:
                     seen[b] = r
                     progress(len(seen), n, bias_tag(b), r)
-        if not running and not todo and not waiting:
-            break
-        time.sleep(5.0)
+
+    run_queue(client, todo, on_done, release, poll)
+    if waiting or not redo.done():
+        raise RuntimeError("the sweep's queue ran dry with chains or redos left (a scheduling fault)")
     return {b: cached(out, b, None) for b in biases}
+
+
+def run_redos(client, rig_path: str, out: Path, biases: list[float], *, passes: int, max_minutes: float | None,
+              opts: dict, progress) -> dict:
+    """The redo passes (:class:`Redo`) over designs that exist (``twin design sweep --independent``)."""
+    redo = Redo(biases, passes)
+    for b in biases:
+        redo.settle(b, 0, out)
+    todo = []
+
+    def release():
+        for r in redo.next_redos():
+            todo.append(((f"redo{r[2]}-{bias_tag(r[0])}", "redo", r[0]), refine_task,
+                         redo_task_args(rig_path, out, max_minutes, opts, r)))
+
+    def on_done(tag, result):
+        redo.settle(tag[2], redo.last(tag[2]) + 1, out)
+        redo.redone += 1
+        progress(redo.redone, None, bias_tag(tag[2]), result)
+
+    run_queue(client, todo, on_done, release, lambda: None)
+    return {b: cached(out, b, None) for b in biases}
+
+
+def run_queue(client, todo: list, on_done, refill, poll, *, interval_s: float = 5.0) -> None:
+    """Run ``todo`` (``(tag, fn, args)``, in list order) with at most one task per worker thread out at a time.
+
+    ``on_done(tag, result)`` as each task finishes, then ``refill()`` (which may append to ``todo``; it is called
+    first too, and once for tasks that finish together); ``poll()`` every ``interval_s``.
+    Submitted all at once, the few long tasks were placed on workers when submitted and waited there behind a
+    running chain while the other worker idled (measured: 7 and 9 min idle in two 4-anchor sweeps, with and
+    without the anchor as a dependency; Dask's queuing does not take tasks that are not root-ish,
+    dask/distributed#7197).
+    """
+    slots = max(1, sum(client.nthreads().values()))
+    running = []
+    refill()
+    while True:
+        finished = [r for r in running if r[0].done()]
+        for item in finished:
+            running.remove(item)
+            on_done(item[1], item[0].result())     # a failed task raises here, with its traceback
+        if finished:
+            refill()
+        while todo and len(running) < slots:
+            tag, fn, args = todo.pop(0)
+            running.append((client.submit(fn, *args, key=f"{tag[0]}-{os.getpid()}", pure=False), tag))
+        poll()
+        if not running and not todo:
+            break
+        time.sleep(interval_s)
 
 
 def _mtime(path: Path):
