@@ -123,3 +123,50 @@ def test_a_design_minimises_again_after_switching_a_current_lowpass_off(referenc
     assert structures[0] == (True, True)                       # the warm start may use both low-passes
     assert r.structure.current_lowpass == (False, True)        # the upper one, at its bound, switched off
     assert structures[-1] == (False, True)                     # and minimised again without it
+
+
+def test_an_independent_sweep_redoes_from_the_better_neighbour_and_reports_each_redo(tmp_path, monkeypatch, capsys):
+    """``twin design sweep --independent``: the designs, then the redo passes (``sweep.run_redos``) through the
+    CLI with stand-in designs and a stand-in client: a redo per line, ``refined_from`` and Fig. 12 written."""
+    from twin.batch import cluster
+    from twin.design import sweep as SW
+
+    gam = {2.0: 1.30, 2.1: 1.10, 2.2: 1.11}
+
+    def write(b, g, **extra):
+        (tmp_path / f"{SW.bias_tag(b)}.design.json").write_text(json.dumps(
+            {"bias_current_a": b, "gamma": g, "gamma_exact": g, "feasible": False, "Gamma_max": g, "Gamma_min": g,
+             "wall_time_s": 1.0, **extra}))
+        (tmp_path / f"{SW.bias_tag(b)}.toml").write_text(f"set {b}")
+
+    def fake_design(rig_path, b, out_dir, starts, seed, max_minutes, opts):
+        write(b, gam[b])
+        return SW.cached(tmp_path, b, None)
+
+    def fake_redo(rig_path, b, out_dir, nb, max_minutes, start_name, start_text, opts, start_design):
+        assert start_text == f"set {nb}" and json.loads(start_design)["bias_current_a"] == nb
+        write(b, 1.01 * gam[nb], refined_from=SW.bias_tag(nb))
+        return {**SW.cached(tmp_path, b, None), "refined": True}
+
+    class Client:
+        def nthreads(self):
+            return {"w0": 1}
+
+        def submit(self, fn, *args, key, pure, retries):
+            from tests.design.test_speed_iteration import LazyFuture
+            return LazyFuture(fn, args)
+
+        def close(self):
+            pass
+
+    monkeypatch.setattr(cluster, "client_for", lambda scheduler, workers: (Client(), None))
+    monkeypatch.setattr(cluster, "run_tasks", lambda client, tasks, progress: [fn(*a) for _, fn, a in tasks])
+    monkeypatch.setattr(SW, "design_task", fake_design)
+    monkeypatch.setattr(SW, "refine_task", fake_redo)
+    monkeypatch.setattr(SW.time, "sleep", lambda s: None)
+    assert main(["design", "sweep", RIG, "--bias-a", "2.0:2.2:0.1", "--out", str(tmp_path), "--independent"]) == 0
+    err = capsys.readouterr().err
+    assert "[redo 1] opt_ib_2p0: gamma 1.1110" in err and ", refined" in err and "[redo 2]" not in err
+    res = json.loads((tmp_path / "sweep.json").read_text())
+    assert res["gamma"] == pytest.approx([1.111, 1.10, 1.11]) and res["refined_from"] == {"2.0": "opt_ib_2p1"}
+    assert (tmp_path / "sweep.png").exists()

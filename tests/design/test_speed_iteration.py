@@ -192,7 +192,7 @@ def test_the_sweep_cli_submits_the_anchor_before_both_chains_and_reports_every_d
         def nthreads(self):
             return {"w0": 1, "w1": 1}
 
-        def submit(self, fn, *args, key, pure):
+        def submit(self, fn, *args, key, pure, retries):
             submitted.append((fn.__name__, args, len(ran)))
             return LazyFuture(fn, args)
 
@@ -252,7 +252,7 @@ def test_several_anchors_share_the_range_at_their_midpoints_and_each_chain_waits
         def nthreads(self):
             return {"w0": 1, "w1": 1}
 
-        def submit(self, fn, *args, key, pure):
+        def submit(self, fn, *args, key, pure, retries):
             f = LazyFuture(fn, args)
             done = {s[1][1][0] if s[0] == "fake_chain" else s[1][1] for s in submitted if s[2].ran}
             submitted.append((fn.__name__, args, f, sum(not s[2].ran for s in submitted), done))
@@ -417,7 +417,7 @@ def test_redos_start_while_chains_elsewhere_in_the_range_still_run(tmp_path, mon
         def nthreads(self):
             return {"w0": 1, "w1": 1}
 
-        def submit(self, fn, *args, key, pure):
+        def submit(self, fn, *args, key, pure, retries):
             kind = "redo" if fn.__name__ == "fake_redo" else "chain"
             f = SlowFuture(fn, args, 2 * len(args[1]) if kind == "chain" else 1)
             out_now[:] = [x for x in out_now if not x.ran]

@@ -464,7 +464,7 @@ def run_queue(client, todo: list, on_done, refill, poll, *, interval_s: float = 
             refill()
         while todo and len(running) < slots:
             tag, fn, args = todo.pop(0)
-            running.append((client.submit(fn, *args, key=f"{tag[0]}-{os.getpid()}", pure=False), tag))
+            running.append((client.submit(fn, *args, key=f"{tag[0]}-{os.getpid()}", retries=2, pure=False), tag))
         poll()
         if not running and not todo:
             break
