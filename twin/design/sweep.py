@@ -270,6 +270,17 @@ class Redo:
                 out.append((b, nb, p + 1, self.state[nb][p][1], self.state[nb][p][2]))
         return out
 
+    def tasks(self, rig_path: str, out: Path, max_minutes: float | None, opts: dict) -> list:
+        """:func:`run_queue` items (:func:`refine_task`) of every redo that can start now (:meth:`next_redos`)."""
+        return [((f"redo{p}-{bias_tag(b)}", "redo", b), refine_task,
+                 (rig_path, b, str(out.resolve()), nb, max_minutes, bias_tag(nb) + ".toml", toml, opts, design))
+                for b, nb, p, toml, design in self.next_redos()]
+
+    def finished(self, bias_a: float, out: Path) -> None:
+        """A redo of ``bias_a`` has ended (its files hold the better design)."""
+        self.settle(bias_a, self.last(bias_a) + 1, out)
+        self.redone += 1
+
     def done(self) -> bool:
         return not self.busy and all(self.last(b) >= self.passes for b in self.biases)
 
@@ -331,12 +342,6 @@ def cached(out_dir: Path, bias_a: float, key: str | None) -> dict | None:
     return {k: d.get(k) for k in RECORD_KEYS}
 
 
-def redo_task_args(rig_path: str, out: Path, max_minutes: float | None, opts: dict, redo) -> tuple:
-    """:func:`refine_task`'s arguments for a :meth:`Redo.next_redos` item."""
-    b, nb, _, toml_text, design_text = redo
-    return (rig_path, b, str(out.resolve()), nb, max_minutes, bias_tag(nb) + ".toml", toml_text, opts, design_text)
-
-
 def run_continuation(client, rig_text: str, rig_path: str, out: Path, biases: list[float], *,
                      anchors_a: list[float], anchor_starts: list[str | None], starts: int, seed: int,
                      max_minutes: float | None, opts: dict, progress, refine_passes: int = 0) -> dict:
@@ -388,9 +393,7 @@ def run_continuation(client, rig_text: str, rig_path: str, out: Path, biases: li
         for a in [a for a in ready if open_chains.get(a) == 0]:
             open_chains.pop(a)
             redo.settle(a, 0, out)
-        for r in redo.next_redos():
-            todo.append(((f"redo{r[2]}-{bias_tag(r[0])}", "redo", r[0]), refine_task,
-                         redo_task_args(rig_path, out, max_minutes, opts, r)))
+        todo.extend(redo.tasks(rig_path, out, max_minutes, opts))
 
     def on_done(tag, result):
         _, kind, what = tag
@@ -402,8 +405,7 @@ def run_continuation(client, rig_text: str, rig_path: str, out: Path, biases: li
             for b in ch:
                 redo.settle(b, redo.last(b) + 1, out)
         else:
-            redo.settle(what, redo.last(what) + 1, out)
-            redo.redone += 1
+            redo.finished(what, out)
             progress(redo.redone, None, bias_tag(what), result)
 
     def poll():
@@ -428,17 +430,11 @@ def run_redos(client, rig_path: str, out: Path, biases: list[float], *, passes: 
         redo.settle(b, 0, out)
     todo = []
 
-    def release():
-        for r in redo.next_redos():
-            todo.append(((f"redo{r[2]}-{bias_tag(r[0])}", "redo", r[0]), refine_task,
-                         redo_task_args(rig_path, out, max_minutes, opts, r)))
-
     def on_done(tag, result):
-        redo.settle(tag[2], redo.last(tag[2]) + 1, out)
-        redo.redone += 1
+        redo.finished(tag[2], out)
         progress(redo.redone, None, bias_tag(tag[2]), result)
 
-    run_queue(client, todo, on_done, release, lambda: None)
+    run_queue(client, todo, on_done, lambda: todo.extend(redo.tasks(rig_path, out, max_minutes, opts)), lambda: None)
     return {b: cached(out, b, None) for b in biases}
 
 
