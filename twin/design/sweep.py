@@ -9,8 +9,9 @@ of continuation over the bias (:class:`Redo`, :func:`refine_task`) redesign ever
 neighbour (either side) reached a gamma more than 2 % lower, starting from the neighbour's set as
 it was after the pass before, and keep the better of the two designs; passes repeat (at most
 ``--refine-passes``) while they find new pairs, so an improvement travels along the bias both ways.
-A bias's pass starts as soon as it and its two neighbours have finished the one before, beside the
-chains still running elsewhere (the decisions are those of whole passes one after another).
+A bias's pass starts as soon as it and its two neighbours have finished the one before, queued after
+the chains not yet started (longest work first) and so beside the last chains when a worker is free
+(the decisions are those of whole passes one after another).
 
 Continuation along the bias (default, :func:`chain_task`): one full design at an anchor bias (the
 paper's 4.3 A, or the range's bias nearest to it) with the PID and random starts, then two chains
@@ -218,9 +219,9 @@ class Redo:
     The decisions are those of whole passes run one after another (:func:`refine_plan` on every bias's record
     after pass ``p-1``, the neighbour's files as they were then, a ``(bias, neighbour, neighbour's gamma)`` pair
     tried once), so a sweep is as deterministic as its designs; but no pass waits for the slowest design of the
-    one before, and the first redos run beside the chains still going elsewhere in the range. Pass 0 is the
-    design as the chain (or the independent design) left it, :meth:`settle` d when nothing will read or write its
-    files any more.
+    one before, and a free worker takes a redo while the last chains still run elsewhere in the range. Pass 0 is
+    the design as the chain (or the independent design) left it, :meth:`settle`-d when nothing will read or write
+    its files any more.
     """
 
     def __init__(self, biases: list[float], passes: int, *, gain: float = REFINE_GAIN):
