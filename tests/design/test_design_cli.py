@@ -146,7 +146,7 @@ def test_an_independent_sweep_redoes_from_the_better_neighbour_and_reports_each_
     def fake_redo(rig_path, b, out_dir, nb, max_minutes, start_name, start_text, opts, start_design):
         assert start_text == f"set {nb}" and json.loads(start_design)["bias_current_a"] == nb
         write(b, 1.01 * gam[nb], refined_from=SW.bias_tag(nb))
-        return {**SW.cached(tmp_path, b, None), "refined": True}
+        return {**SW.cached(tmp_path, b, None), "refined": True, "redo_wall_time_s": 7.0}
 
     class Client:
         def nthreads(self):
@@ -166,7 +166,7 @@ def test_an_independent_sweep_redoes_from_the_better_neighbour_and_reports_each_
     monkeypatch.setattr(SW.time, "sleep", lambda s: None)
     assert main(["design", "sweep", RIG, "--bias-a", "2.0:2.2:0.1", "--out", str(tmp_path), "--independent"]) == 0
     err = capsys.readouterr().err
-    assert "[redo 1] opt_ib_2p0: gamma 1.1110" in err and ", refined" in err and "[redo 2]" not in err
+    assert "[redo 1] opt_ib_2p0: gamma 1.1110, not feasible (7 s), refined" in err and "[redo 2]" not in err
     res = json.loads((tmp_path / "sweep.json").read_text())
     assert res["gamma"] == pytest.approx([1.111, 1.10, 1.11]) and res["refined_from"] == {"2.0": "opt_ib_2p1"}
     assert (tmp_path / "sweep.png").exists()

@@ -154,7 +154,7 @@ def test_a_redo_design_continues_from_the_neighbours_set_and_speed_sets(tmp_path
 
     def fake_design(rig, bias, *, name, starts, start_params, time_budget_s, log, **opts):
         calls.append((bias, start_params, opts))
-        return SimpleNamespace(gamma=0.9, gamma_exact=0.9, bias=bias)
+        return SimpleNamespace(gamma=0.9, gamma_exact=0.9, bias=bias, wall_time_s=42.0)
 
     def fake_write(r, out, *, rig_source, extra):
         (out / f"{SW.bias_tag(r.bias)}.design.json").write_text(json.dumps(
@@ -176,6 +176,7 @@ def test_a_redo_design_continues_from_the_neighbours_set_and_speed_sets(tmp_path
     assert bias == 2.0 and start == "set 2.1" and opts["warm"] and opts["firmware_loops"]
     assert opts["design_speeds"] == {"G": [0.0, 9700.0, 31000.0], "S": [0.0, 31000.0]}
     assert rec["refined"] and rec["refined_from"] == "opt_ib_2p1"
+    assert rec["redo_wall_time_s"] == 42.0                  # the redo's own time, whichever design was kept
 
 
 def test_the_sweep_cli_submits_the_anchor_before_both_chains_and_reports_every_design(tmp_path, monkeypatch, capsys):

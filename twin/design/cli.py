@@ -274,7 +274,7 @@ def _cmd_sweep(argv: list[str]) -> int:
 
     def prog(k, n, label, r):
         print(f"[{k}/{n}]" if n is not None else f"[redo {k}]", f"{label}: gamma {SW.certified_gamma(r):.4f}, "
-              f"{'feasible' if r['feasible'] else 'not feasible'} ({r['wall_time_s']:.0f} s)"
+              f"{'feasible' if r['feasible'] else 'not feasible'} ({r.get('redo_wall_time_s', r['wall_time_s']):.0f} s)"
               + ("" if "refined" not in r else ", refined" if r["refined"] else ", kept"),
               file=sys.stderr, flush=True)
 

@@ -325,7 +325,7 @@ def refine_task(rig_path: str, bias_a: float, out_dir: str, neighbour_a: float, 
         write_design(r, Path(out_dir), rig_source=rig_path,
                      extra={"cache_key": old.get("cache_key"), "refined_from": bias_tag(neighbour_a)})
     rec = cached(Path(out_dir), bias_a, None)
-    rec["refined"] = better
+    rec["refined"], rec["redo_wall_time_s"] = better, r.wall_time_s   # the record is the kept design's
     return rec
 
 
