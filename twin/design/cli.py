@@ -158,8 +158,9 @@ def _s_objective_options(p):
                    help="W_S S in Eq. 22: the full matrix (the paper's, default) or its diagonal W_S S_ii "
                    "with the full ||W_S S|| bounded by --s-full-bound")
     p.add_argument("--s-full-bound", type=checks.positive_float, default=1.6,
-                   help="with --s-objective diagonal: ||W_S S|| <= this whenever gamma <= 1 (default 1.6, the "
-                   "largest value of the paper's designs)")
+                   help="with --s-objective diagonal: the full ||W_S S|| weighted by 1/this in Eq. 22, so "
+                   "||W_S S|| <= this whenever gamma <= 1 and about gamma x this at an optimum (default 1.6, the "
+                   "largest value of the paper's designs; for a hard limit L at a gamma g give L/g)")
 
 
 def speed_list(text: str, option: str) -> list[float]:
