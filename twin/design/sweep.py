@@ -182,8 +182,13 @@ def certified_gamma(record: dict) -> float:
 REFINE_GAIN = 0.98
 
 
-def redo_neighbour(bias_a: float, own: dict, neighbours: dict, *, gain: float = REFINE_GAIN) -> float | None:
-    """The neighbour (bias -> record, either side) whose lower gamma ``bias_a`` is redone from, or None.
+def _neighbours(biases: list[float], k: int) -> list[float]:
+    """The biases either side of ``biases[k]``."""
+    return [biases[j] for j in (k - 1, k + 1) if 0 <= j < len(biases)]
+
+
+def redo_neighbour(own: dict, neighbours: dict, *, gain: float = REFINE_GAIN) -> float | None:
+    """The neighbour (bias -> record, either side) a design with the record ``own`` is redone from, or None.
 
     The better neighbour, if its gamma is below ``gain`` x the design's own. Left out when the design was continued
     from that neighbour (``continued_from``) and neither has been redone since (``refined_from``): the redo would
@@ -203,11 +208,11 @@ def redo_neighbour(bias_a: float, own: dict, neighbours: dict, *, gain: float = 
 
 
 def refine_plan(biases: list[float], records: dict, *, gain: float = REFINE_GAIN) -> list[tuple[float, float]]:
-    """``(bias, neighbour)`` pairs of one pass over ``biases`` (:func:`redo_neighbour` for each)."""
+    """``(bias, neighbour)`` pairs of one pass over ``biases`` (:func:`redo_neighbour` for each): the rule of a
+    whole pass, which :class:`Redo` runs per bias (and is tested against)."""
     plan = []
     for k, b in enumerate(biases):
-        nbs = {biases[j]: records[biases[j]] for j in (k - 1, k + 1) if 0 <= j < len(biases)}
-        nb = redo_neighbour(b, records[b], nbs, gain=gain)
+        nb = redo_neighbour(records[b], {v: records[v] for v in _neighbours(biases, k)}, gain=gain)
         if nb is not None:
             plan.append((b, nb))
     return plan
@@ -256,11 +261,11 @@ class Redo:
                 p = self.last(b)
                 if b in self.busy or p < 0 or p >= self.passes:
                     continue
-                nbs = [self.biases[j] for j in (k - 1, k + 1) if 0 <= j < len(self.biases)]
+                nbs = _neighbours(self.biases, k)
                 if any(p not in self.state[v] for v in nbs):
                     continue                                # a neighbour has not finished pass p
                 recs = {v: self.state[v][p][0] for v in nbs}
-                nb = redo_neighbour(b, self.state[b][p][0], recs, gain=self.gain)
+                nb = redo_neighbour(self.state[b][p][0], recs, gain=self.gain)
                 pair = None if nb is None else (b, nb, certified_gamma(recs[nb]))
                 if pair is None or pair in self.tried:
                     self.state[b][p + 1] = self.state[b][p]
