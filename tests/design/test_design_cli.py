@@ -51,6 +51,17 @@ def test_bad_input_is_one_line_and_leaves_nothing(tmp_path, capsys, argv, key, w
     assert not out.exists() or not any(out.iterdir())
 
 
+@pytest.mark.parametrize("argv", [["design", RIG, "--bias-a", "4.3", "--max-evaluations", "0"],
+                                  ["design", "sweep", RIG, "--bias-a", "2.0:2.2:0.1", "--max-evaluations", "1.5"]])
+def test_an_evaluation_budget_must_be_a_positive_integer(tmp_path, capsys, argv):
+    out = tmp_path / "out"
+    with pytest.raises(SystemExit) as e:
+        main(argv + ["--out", str(out)])
+    assert e.value.code == 2
+    err = capsys.readouterr().err
+    assert "--max-evaluations: " in err and "an integer >= 1" in err and not out.exists()
+
+
 def test_an_infeasible_bias_is_a_result_not_an_error(reference_rig, tmp_path):
     # 0.8 A cannot hold the rotor robustly: a quick design (no random start, few iterations, 4 speeds);
     # on the calibrated rig the scaled PID start cannot even be stabilised there (gamma inf, JSON null)
@@ -123,6 +134,26 @@ def test_a_design_minimises_again_after_switching_a_current_lowpass_off(referenc
     assert structures[0] == (True, True)                       # the warm start may use both low-passes
     assert r.structure.current_lowpass == (False, True)        # the upper one, at its bound, switched off
     assert structures[-1] == (False, True)                     # and minimised again without it
+
+
+def test_an_evaluation_budget_stops_the_design_at_the_same_point_on_every_run(reference_rig):
+    """``--max-evaluations``: counted over every round's problem, honoured within one trust iteration and
+    the end's checks, and (unlike a wall-time budget) the same design twice. Warm from the shipped 2.4 A set
+    at 2.5 A, G at 0 rpm, Gamma at three speeds (not flat: the iteration wants a second round)."""
+    from firmware_model.params import load_params
+    ps = load_params(ROOT / "firmware_model" / "params" / "opt_ib_2p4.toml")
+
+    def run(budget):
+        return design(reference_rig, 2.5, name="b", starts=0, start_params=ps, warm=True, max_rounds=3,
+                      max_polish=0, design_speeds={"G": [0.0], "S": []}, exact_speeds=True,
+                      gamma_speeds_rpm=[0.0, 15_000.0, 30_000.0], max_evaluations=budget, log=lambda *a: None)
+    free = run(None)
+    a, b, more = run(12), run(12), run(30)
+    assert free.evaluations > 30 + 8                  # the budgets do cut this design short
+    assert 12 <= a.evaluations <= 12 + 8 and "budget of 12 evaluations used" in a.stop_reason
+    assert 30 <= more.evaluations <= 30 + 8 and more.gamma < a.gamma       # measured: 0.597 against 0.702
+    assert a.evaluations == b.evaluations and a.stop_reason == b.stop_reason
+    np.testing.assert_array_equal(a.theta, b.theta)
 
 
 def test_an_independent_sweep_redoes_from_the_better_neighbour_and_reports_each_redo(tmp_path, monkeypatch, capsys):

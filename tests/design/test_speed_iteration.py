@@ -63,7 +63,7 @@ def test_with_the_diagonal_objective_the_full_s_bound_holds_over_all_speeds_not_
 
 def test_budget_rounds_and_repeated_speeds_stop_the_iteration():
     c = curve([1.05, 1.3, 1.1])
-    assert "time budget" in next_speed(c, {"G": [0.0], "S": []}, over_budget=True, budget_s=60)[0]
+    assert "budget of 60 s used" in next_speed(c, {"G": [0.0], "S": []}, over_budget=True, budget="60 s")[0]
     assert "already a design speed" in next_speed(c, {"G": [15_000.0], "S": []})[0]
     assert "--max-rounds" in next_speed(c, {"G": [0.0], "S": []}, last_round=True)[0]
 

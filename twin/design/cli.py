@@ -18,12 +18,12 @@ from twin.errors import InputError
 METHODS, DEFAULT_METHOD = ("sqp", "lse", "trust"), "trust"
 
 USAGE = """twin design RIG --bias-a A --out DIR [--name N] [--starts 4] [--seed 1] [--start PARAMS] [--single-speed-rpm R]
-                  [--resume DESIGN_JSON] [--max-minutes M] [--overwrite] [--g-speeds-rpm R,..] [--s-speeds-rpm R,..]
+                  [--resume DESIGN_JSON] [--max-minutes M] [--max-evaluations N] [--overwrite] [--g-speeds-rpm R,..] [--s-speeds-rpm R,..]
                   [--max-rounds 12] [--method sqp|lse|trust] [--s-objective full|diagonal] [--s-full-bound 1.6]
                   [--warm]
        twin design sweep RIG --bias-a FROM:TO:STEP|A,B,.. --out DIR [--scheduler ADDRESS] [--workers N] [--starts 4] [--seed 1]
                   [--max-rounds 6] [--anchor-a 4.3[,B..]] [--anchor-start DESIGN_JSON[,..]] [--independent] [--s-objective ..]
-                  [--max-minutes M] [--trust-ftol 1e-5] [--collect] [--no-refine] [--refine-passes 3]
+                  [--max-minutes M] [--max-evaluations N] [--trust-ftol 1e-5] [--collect] [--no-refine] [--refine-passes 3]
        twin design explain RIG [PARAMS] --bias-a A --out DIR [--g-speeds-rpm R,..] [--s-speeds-rpm R,..] [--only N,..]
                   [--target 0.99] [--max-outer N] [--no-polish] [--reoptimise] [--s-objective full|diagonal] [--overwrite]
        twin design bench [RIG] [--starts 4] [--methods sqp,lse] [--biases 4.3,3.0,2.4] [--no-dense] [--json OUT]"""
@@ -93,6 +93,7 @@ def _cmd_design(argv: list[str]) -> int:
     p.add_argument("--start", help="parameter file to start from instead of the scaled run-up PID")
     p.add_argument("--single-speed-rpm", type=float, help="design for G_zw at this one speed only (paper Fig. 10B)")
     p.add_argument("--max-minutes", type=checks.positive_float, help="start no new round after this wall time")
+    _evaluation_budget_option(p)
     p.add_argument("--resume", metavar="DESIGN_JSON",
                    help="continue an earlier design (its N.design.json): its parameters and design speeds")
     p.add_argument("--g-speeds-rpm", metavar="R,R,..", help="design speeds of G_zw to begin with, as given "
@@ -144,13 +145,20 @@ def _cmd_design(argv: list[str]) -> int:
                max_rounds=a.max_rounds, method=a.method, exact_speeds=bool(given),
                s_objective=a.s_objective, s_bound=a.s_full_bound, warm=a.warm,
                firmware_loops=bool(a.warm and tustin_in_objective),
-               time_budget_s=None if a.max_minutes is None else 60 * a.max_minutes)
+               time_budget_s=None if a.max_minutes is None else 60 * a.max_minutes,
+               max_evaluations=a.max_evaluations)
     paths = write_design(r, out, rig_source=a.rig, extra={"resumed_from": a.resume} if a.resume else None)
     print(f"{name}: I_B {bias:g} A, gamma {r.gamma:.4f} (grid) / {r.gamma_exact:.4f} (exact), Gamma "
           f"{r.curve.Gamma_min:.4f} .. {r.curve.Gamma_max:.4f}, {'feasible' if r.feasible else 'not feasible'}, "
           f"{r.evaluations} evaluations, {r.wall_time_s:.0f} s")
     print("wrote " + ", ".join(str(v) for v in paths.values()))
     return 0
+
+
+def _evaluation_budget_option(p):
+    p.add_argument("--max-evaluations", type=checks.positive_int, metavar="N",
+                   help="per design: start no new start, round or repeated optimisation after N objective "
+                   "evaluations (unlike --max-minutes, the same result on any machine and load)")
 
 
 def _s_objective_options(p):
@@ -217,6 +225,7 @@ def _cmd_sweep(argv: list[str]) -> int:
     p.add_argument("--seed", type=checks.seed, default=1)
     p.add_argument("--max-minutes", type=checks.positive_float,
                    help="per design: start no new start, round or repeated optimisation after this wall time")
+    _evaluation_budget_option(p)
     p.add_argument("--collect", action="store_true",
                    help="design nothing new: take the designs already in DIR (whatever their inputs)")
     p.add_argument("--refine", action="store_true",
@@ -243,6 +252,8 @@ def _cmd_sweep(argv: list[str]) -> int:
     a = p.parse_args(argv)
     opts = {"max_rounds": a.max_rounds, "s_objective": a.s_objective, "s_bound": a.s_full_bound,
             "trust_ftol": a.trust_ftol}
+    if a.max_evaluations is not None:       # only when given: the cache keys of sweeps without it stay
+        opts["max_evaluations"] = a.max_evaluations
     from twin.batch import cluster
     from twin.design import sweep as SW
     from twin.design.report import plot_sweep
@@ -306,7 +317,7 @@ def _cmd_sweep(argv: list[str]) -> int:
     ok = [bool(r["feasible"]) for r in rows]
     feas = [b for b, f in zip(biases, ok) if f]
     res = {"rig": a.rig, "s_objective": a.s_objective, "mode": "independent" if a.independent else "continuation",
-           "trust_ftol": a.trust_ftol, "max_minutes": a.max_minutes,
+           "trust_ftol": a.trust_ftol, "max_minutes": a.max_minutes, "max_evaluations": a.max_evaluations,
            "bias_current_a": biases, "gamma": [v if np.isfinite(v) else None for v in g],
            "feasible": ok,
            "Gamma_max": [r["Gamma_max"] for r in rows], "Gamma_min": [r["Gamma_min"] for r in rows],

@@ -206,7 +206,7 @@ def design(rig, bias_a: float, *, name: str, starts: int = 4, seed: int = 1,
            time_budget_s: float | None = None, design_speeds: dict | None = None,
            method: str | None = None, exact_speeds: bool = False, s_objective: str = "full",
            s_bound: float = S_FULL_BOUND, spec=None, warm: bool = False, firmware_loops: bool = False,
-           trust_ftol: float | None = None, log=print) -> DesignResult:
+           trust_ftol: float | None = None, max_evaluations: int | None = None, log=print) -> DesignResult:
     """A structured multi-speed H-infinity design at one bias current (see the module docstring).
 
     ``gamma_speeds_rpm`` replaces the 300 speeds of ``Gamma(Omega)`` (for quick looks and tests).
@@ -217,6 +217,9 @@ def design(rig, bias_a: float, *, name: str, starts: int = 4, seed: int = 1,
     ``spec``: the weights' numbers (:class:`twin.design.weights.DesignSpec`, default the paper's).
     ``time_budget_s``: no new start, round or repeated optimisation begins after this wall time; the
     design then finishes with the exact-norm check (``stop_reason`` says so).
+    ``max_evaluations``: the same after this many objective evaluations (of every round's problem and
+    the start screen). Unlike the wall time it does not depend on the machine or its load, so a
+    budgeted design (and a sweep of them) is the same on every run.
     ``warm``: the start is a converged design of a nearby problem (a neighbouring bias in a sweep, a
     resumed design): no random starts and no repeated optimisation, every round minimised by the trust
     method alone from where the last ended (:func:`twin.design.optimize.polish`).
@@ -227,8 +230,17 @@ def design(rig, bias_a: float, *, name: str, starts: int = 4, seed: int = 1,
     With ``starts`` and more than two speeds in a set (``exact_speeds``), the starts are screened on the
     sets' end speeds only (:func:`twin.design.optimize.run_starts`, ``screen_problem``).
     """
+    def spent():
+        """Objective evaluations so far: every round's problem and the start screen."""
+        return used + problem.evaluations + (0 if screen is None else screen.evaluations)
+
     def over_budget():
-        return time_budget_s is not None and time.perf_counter() - t0 > time_budget_s
+        return ((time_budget_s is not None and time.perf_counter() - t0 > time_budget_s)
+                or (max_evaluations is not None and spent() >= max_evaluations))
+
+    budget = " and ".join(([f"{time_budget_s:.0f} s"] if time_budget_s is not None else [])
+                          + ([f"{max_evaluations} evaluations"] if max_evaluations is not None else []))
+    used, screen = 0, None
 
     speeds_gamma = SPEEDS_RPM if gamma_speeds_rpm is None else np.asarray(gamma_speeds_rpm, float)
     bound = s_bound if s_objective == "diagonal" else None      # the full ||W_S S|| bounded over all speeds
@@ -285,7 +297,6 @@ def design(rig, bias_a: float, *, name: str, starts: int = 4, seed: int = 1,
                 f"{problem.evaluations} evaluations")
         elif x_best is None:
             ends = {k: sorted({v[0], v[-1]}) if v else [] for k, v in sets.items()}
-            screen = None
             if starts and single_speed_rpm is None and any(len(ends[k]) < len(sets[k]) for k in sets):
                 screen = Problem(pm, ends["G"], ends["S"], st, theta=theta0, s_objective=s_objective,
                                  s_bound=s_bound)
@@ -301,7 +312,7 @@ def design(rig, bias_a: float, *, name: str, starts: int = 4, seed: int = 1,
                               "evaluations": r.evaluations} for r in res]
             ok = [r for r in res if r.stabilised]
             if any(r.skipped for r in res):
-                log(f"  time budget of {time_budget_s:.0f} s used: {sum(r.skipped for r in res)} starts skipped")
+                log(f"  budget of {budget} used: {sum(r.skipped for r in res)} starts skipped")
             if not ok:
                 stop = "no start could be stabilised"
                 log(f"  {stop}")
@@ -326,10 +337,11 @@ def design(rig, bias_a: float, *, name: str, starts: int = 4, seed: int = 1,
             stop = "single-speed design"
             break
         stop, kind, worst = next_speed(curve, sets, last_round=rnd == max_rounds, over_budget=over_budget(),
-                                       budget_s=time_budget_s, s_bound=bound)
+                                       budget=budget, s_bound=bound)
         if stop:
             break
         sets[kind] = sorted(sets[kind] + [worst])
+        used += problem.evaluations
         problem = Problem(pm, sets["G"], sets["S"], st, extra_hz=problem.extra, theta=S.to_theta(x_best),
                           firmware_dt_s=problem.firmware_dt_s, s_objective=s_objective, s_bound=s_bound)
     log(f"stop: {stop}")
@@ -368,7 +380,7 @@ def design(rig, bias_a: float, *, name: str, starts: int = 4, seed: int = 1,
                f"{np.max(curve.G_norm):.4f}")
     return DesignResult(name, bias_a, ps, theta, st, feasible, float(gamma), float(gamma_exact), curve,
                         list(problem.speeds["G"]), list(problem.speeds["S"]), start_summary,
-                        problem.evaluations, time.perf_counter() - t0, exact, tust, rounds, stop, confirmed,
+                        spent(), time.perf_counter() - t0, exact, tust, rounds, stop, confirmed,
                         why, method or O.DEFAULT_METHOD, s_objective, s_bound if s_objective == "diagonal" else None)
 
 
@@ -382,7 +394,7 @@ def criterion(curve: GammaCurve, s_bound: float | None = None) -> np.ndarray:
 
 
 def next_speed(curve: GammaCurve, sets: dict, *, last_round: bool = False, over_budget: bool = False,
-               budget_s: float | None = None, s_bound: float | None = None):
+               budget: str = "", s_bound: float | None = None):
     """The speed-set iteration's decision after a round: ``(stop_reason, "", None)`` or ``("", kind, speed)``.
 
     Stops when ``Gamma`` is flat (``Gamma_max <= FLATNESS Gamma_min``: permissible if also
@@ -400,7 +412,7 @@ def next_speed(curve: GammaCurve, sets: dict, *, last_round: bool = False, over_
         return ("Gamma_max <= 1 and flat" if c.max() <= 1.0
                 else "Gamma flat and above 1: no permissible controller found"), "", None
     if over_budget:
-        return f"time budget of {budget_s:.0f} s used (Gamma not yet flat)", "", None
+        return f"budget of {budget} used (Gamma not yet flat)", "", None
     k = int(np.argmax(c))
     kind = "G" if curve.G_norm[k] >= c[k] else "S"
     worst = float(round(curve.speeds_rpm[k], 1))
