@@ -9,6 +9,8 @@ from twin.cli import main
 from twin.design.procedure import design
 from twin.design.report import write_design
 
+from stand_ins import LazyFuture
+
 ROOT = Path(__file__).resolve().parents[2]
 RIG = str(ROOT / "scenarios" / "rigs" / "reference.toml")
 PLAIN = str(ROOT / "scenarios" / "rigs" / "examples" / "plain_rotor.toml")
@@ -184,7 +186,6 @@ def test_an_independent_sweep_redoes_from_the_better_neighbour_and_reports_each_
             return {"w0": 1}
 
         def submit(self, fn, *args, key, pure, retries):
-            from tests.design.test_speed_iteration import LazyFuture
             return LazyFuture(fn, args)
 
         def close(self):

@@ -5,28 +5,14 @@ import pytest
 from twin.design.gamma import GammaCurve
 from twin.design.procedure import infeasibility_reason, next_speed
 
+from stand_ins import LazyFuture
+
 
 def curve(G, S=None, speeds=None):
     G = np.asarray(G, float)
     speeds = np.linspace(0, 30_000, len(G)) if speeds is None else np.asarray(speeds, float)
     S = np.full(len(G), 0.5) if S is None else np.asarray(S, float)
     return GammaCurve(speeds, G, S, np.column_stack([S] * 4))
-
-
-class LazyFuture:
-    """A stand-in Dask future whose task runs when it is first polled (``done``) or read (``result``)."""
-
-    def __init__(self, fn, args):
-        self.fn, self.args, self.ran = fn, args, False
-
-    def done(self):
-        if not self.ran:
-            self.value, self.ran = self.fn(*self.args), True
-        return True
-
-    def result(self):
-        self.done()
-        return self.value
 
 
 def test_an_infeasible_bias_adds_the_worst_speed_instead_of_stopping():
