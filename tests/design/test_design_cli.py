@@ -141,7 +141,9 @@ def test_a_design_minimises_again_after_switching_a_current_lowpass_off(referenc
 def test_an_evaluation_budget_stops_the_design_at_the_same_point_on_every_run(reference_rig):
     """``--max-evaluations``: counted over every round's problem, honoured within one trust iteration and
     the end's checks, and (unlike a wall-time budget) the same design twice. Warm from the shipped 2.4 A set
-    at 2.5 A, G at 0 rpm, Gamma at three speeds (not flat: the iteration wants a second round)."""
+    at 2.5 A, G at 0 rpm, Gamma at three speeds (not flat: the iteration wants a second round). Without a
+    larger budget, the speed that joins is one the 0 rpm design does not stabilise: the round stabilises it
+    first."""
     from firmware_model.params import load_params
     ps = load_params(ROOT / "firmware_model" / "params" / "opt_ib_2p4.toml")
 
@@ -149,13 +151,16 @@ def test_an_evaluation_budget_stops_the_design_at_the_same_point_on_every_run(re
         return design(reference_rig, 2.5, name="b", starts=0, start_params=ps, warm=True, max_rounds=3,
                       max_polish=0, design_speeds={"G": [0.0], "S": []}, exact_speeds=True,
                       gamma_speeds_rpm=[0.0, 15_000.0, 30_000.0], max_evaluations=budget, log=lambda *a: None)
-    free = run(None)
+    free = run(1200)                                  # round 1 converges (954 evaluations), round 2 begins
     a, b, more = run(12), run(12), run(30)
     assert free.evaluations > 30 + 8                  # the budgets do cut this design short
     assert 12 <= a.evaluations <= 12 + 8 and "budget of 12 evaluations used" in a.stop_reason
     assert 30 <= more.evaluations <= 30 + 8 and more.gamma < a.gamma       # measured: 0.597 against 0.702
     assert a.evaluations == b.evaluations and a.stop_reason == b.stop_reason
     np.testing.assert_array_equal(a.theta, b.theta)
+    # the larger budget's round 2 adds a speed (9,270 rpm) its 0 rpm design does not stabilise: stabilised,
+    # not inf
+    assert len(free.rounds) > 1 and all(np.isfinite(r["gamma"]) for r in free.rounds)
 
 
 def test_an_independent_sweep_redoes_from_the_better_neighbour_and_reports_each_redo(tmp_path, monkeypatch, capsys):

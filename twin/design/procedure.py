@@ -283,6 +283,17 @@ def design(rig, bias_a: float, *, name: str, starts: int = 4, seed: int = 1,
     curve = None
     for rnd in range(1, max_rounds + 1):
         log(f"round {rnd}: G at {_fmt(sets['G'])} rpm, S at {_fmt(sets['S'])} rpm")
+        if x_best is not None and not problem.stable(S.to_theta(x_best)):
+            # the speed that joined was the worst because the loop is unstable there: stabilise it first
+            xs = O.stabilise(problem, x_best)
+            if xs is None:
+                stop = f"the set could not be made to stabilise {worst:,.0f} rpm as well"
+                log(f"  {stop}")
+                sets[kind].remove(worst)
+                used += problem.evaluations - prev.evaluations     # spent() counts prev's own again
+                problem = prev
+                break
+            x_best = xs
         if x_best is None and warm:
             xs = O.stabilise(problem, x_pid)
             if xs is None:
@@ -342,6 +353,7 @@ def design(rig, bias_a: float, *, name: str, starts: int = 4, seed: int = 1,
             break
         sets[kind] = sorted(sets[kind] + [worst])
         used += problem.evaluations
+        prev = problem
         problem = Problem(pm, sets["G"], sets["S"], st, extra_hz=problem.extra, theta=S.to_theta(x_best),
                           firmware_dt_s=problem.firmware_dt_s, s_objective=s_objective, s_bound=s_bound)
     log(f"stop: {stop}")
