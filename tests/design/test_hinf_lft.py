@@ -70,3 +70,66 @@ def test_lft_matches_python_control_interconnection():
     assert np.allclose(np.sort(np.linalg.eigvals(mine.A)),
                        np.sort(np.linalg.eigvals(loop_matrix(A, B[:, nw:], C[nz:], Ak, Bk, Ck, Dk))))
     assert sla.norm(mine.A) > 0
+
+
+@pytest.fixture(scope="module")
+def design_loop():
+    """``G_zw`` of the shipped 4.3 A set at 0 rpm on the reference rig (a badly scaled loop of the kind
+    AB13DD can fail on) and its peak by a dense scan near it."""
+    from pathlib import Path
+    from firmware_model.params import load_params
+    from twin.design import structure as S
+    from twin.design.plant import N_W, N_Z, PlantModel, weighted_plant
+    from twin.inputs.rig import load_rig
+    root = Path(__file__).resolve().parents[2]
+    ps = load_params(root / "firmware_model" / "params" / "opt_ib_4p3.toml")
+    theta, st = S.from_params(ps)
+    pm = PlantModel(load_rig(root / "scenarios" / "rigs" / "reference.toml"), ps.bias_current_a)
+    return lft(weighted_plant(pm, 0.0), S.controller_ss(theta, st), N_W, N_Z)
+
+
+def _scan_peak(G, f_hz):
+    A, (sc, _) = sla.matrix_balance(G.A, permute=False, separate=True)
+    B, C = G.B / sc[:, None], G.C * sc[None, :]
+    return max(np.linalg.svd(C @ np.linalg.solve(2j * np.pi * f * np.eye(len(A)) - A, B) + G.D,
+                             compute_uv=False)[0] for f in f_hz)
+
+
+def test_a_realisation_ab13dd_fails_on_is_replaced_by_the_next(design_loop, monkeypatch):
+    """AB13DD not converging (measured on a 232-state loop with one BLAS thread, the realisation as given
+    and the balanced one): the balanced real Schur form answers, with the same peak."""
+    import twin.design.lft as L
+    g0, f0 = hinf_norm(design_loop)
+    real = control.linfnorm
+    calls = []
+
+    def failing(sys, tol):
+        calls.append(sys.A.shape)
+        if len(calls) <= 2:
+            raise ArithmeticError("The (periodic) QR (or QZ) algorithm did not converge")
+        return real(sys, tol)
+    monkeypatch.setattr(L.control, "linfnorm", failing)
+    g, f = hinf_norm(design_loop)
+    assert len(calls) == 3
+    assert g == pytest.approx(g0, rel=1e-6) and f == pytest.approx(f0, rel=1e-3)
+    assert _scan_peak(design_loop, f * (1 + np.linspace(-0.01, 0.01, 41))) == pytest.approx(g, rel=1e-5)
+
+
+def test_a_peak_that_the_loop_does_not_have_is_not_taken(design_loop, monkeypatch):
+    """A realisation that lost the transfer function (the unbalanced matrix in Schur form reported 1.167
+    and 6.24 where the loop has 0.899) is caught: sigma_max at the returned frequency must be the peak."""
+    import twin.design.lft as L
+    g0, f0 = hinf_norm(design_loop)
+    real = control.linfnorm
+    calls = []
+
+    def wrong_first(sys, tol):
+        calls.append(1)
+        g, w = real(sys, tol)
+        return (5.0 * g, w) if len(calls) == 1 else (g, w)
+    monkeypatch.setattr(L.control, "linfnorm", wrong_first)
+    assert hinf_norm(design_loop)[0] == pytest.approx(g0, rel=1e-6) and len(calls) == 2
+
+    monkeypatch.setattr(L.control, "linfnorm", lambda sys, tol: (5.0 * g0, 2 * np.pi * f0))
+    with pytest.raises(ArithmeticError, match="not confirmed"):
+        hinf_norm(design_loop)

@@ -59,12 +59,40 @@ def lft(P: control.StateSpace, K, n_w: int, n_z: int) -> control.StateSpace:
     return control.ss(Acl, Bcl, Ccl, Dcl, inputs=P.input_labels[:n_w], outputs=P.output_labels[:n_z])
 
 
+def _realisations(G: control.StateSpace):
+    """``(A, B, C)`` of ``G`` in three realisations of the same transfer function: as given, balanced (a
+    diagonal similarity, ``scipy.linalg.matrix_balance``) and balanced in real Schur form (an orthogonal
+    similarity of the balanced one; of the unbalanced matrix it loses the transfer function: entries over
+    50 decades)."""
+    yield G.A, G.B, G.C
+    A, (sc, _) = sla.matrix_balance(G.A, permute=False, separate=True)
+    B, C = G.B / sc[:, None], G.C * sc[None, :]
+    yield A, B, C
+    T, Q = sla.schur(A, output="real")
+    yield T, Q.T @ B, C @ Q
+
+
+def _sigma_at(A, B, C, D, w: float) -> float:
+    """``sigma_max(C (jw I - A)^-1 B + D)`` (one linear solve)."""
+    H = C @ np.linalg.solve(1j * w * np.eye(len(A)) - A, B) + D
+    return float(np.linalg.svd(H, compute_uv=False)[0])
+
+
+#: AB13DD's peak must be ``sigma_max`` at its own frequency, on the balanced realisation, to this
+#: relative accuracy (the check that rejects a realisation that lost the transfer function)
+PEAK_CHECK_RTOL = 1e-5
+
+
 def hinf_norm(G: control.StateSpace, *, tol: float = 1e-7) -> tuple[float, float]:
     """``(||G||_inf, peak frequency in Hz)``, exact (Hamiltonian bisection, SLICOT AB13DD).
 
-    If AB13DD's eigenvalue iteration does not converge (it happened once in a design, on a
-    152-state loop with entries over 30 decades), the realisation is balanced (a diagonal
-    similarity, ``scipy.linalg.matrix_balance``: same transfer function) and tried again.
+    AB13DD's eigenvalue iteration may not converge on these badly scaled loops (entries from 1e-35
+    to 1e16). Measured on a 232-state loop of the diagonal sweep at 3.3 A: with one BLAS thread the
+    realisation as given and the balanced one both failed, the balanced one in real Schur form gave the
+    peak a dense frequency scan gives (0.899203); with two threads the balanced one already worked.
+    So the realisations of :func:`_realisations` are tried in turn, and a result counts only where
+    ``sigma_max`` on the balanced realisation at the returned frequency confirms the returned peak
+    (:data:`PEAK_CHECK_RTOL`).
 
     Raises
     ------
@@ -74,10 +102,20 @@ def hinf_norm(G: control.StateSpace, *, tol: float = 1e-7) -> tuple[float, float
     alpha = spectral_abscissa(G.A)
     if alpha >= 0:
         raise ValueError(f"the closed loop is unstable (pole with real part {alpha:.3g} 1/s)")
-    try:
-        gpeak, wpeak = control.linfnorm(G, tol)
-    except Exception:   # AB13DD's QZ step can fail to converge on these badly scaled loops: balance, retry
-        A, (sc, _) = sla.matrix_balance(G.A, permute=False, separate=True)
-        Gb = control.ss(A, G.B / sc[:, None], G.C * sc[None, :], G.D)
-        gpeak, wpeak = control.linfnorm(Gb, tol)
-    return float(gpeak), float(wpeak) / (2 * np.pi)
+    reals = list(_realisations(G))
+    Ab, Bb, Cb = reals[1]
+    failures = []
+    for k, (A, B, C) in enumerate(reals):
+        try:
+            gpeak, wpeak = control.linfnorm(control.ss(A, B, C, G.D), tol)
+        except Exception as e:      # AB13DD's QR/QZ step did not converge: the next realisation
+            failures.append(f"realisation {k}: {str(e).strip().splitlines()[0]}")
+            continue
+        gpeak, wpeak = float(gpeak), float(wpeak)
+        if np.isfinite(wpeak):
+            direct = _sigma_at(Ab, Bb, Cb, G.D, wpeak)
+            if abs(direct - gpeak) > PEAK_CHECK_RTOL * max(gpeak, 1e-300):
+                failures.append(f"realisation {k}: peak {gpeak:.6g} not confirmed ({direct:.6g} there)")
+                continue
+        return gpeak, wpeak / (2 * np.pi)
+    raise ArithmeticError("no exact H-infinity norm: " + "; ".join(failures))
