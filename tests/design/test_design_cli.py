@@ -207,3 +207,24 @@ def test_an_independent_sweep_redoes_from_the_better_neighbour_and_reports_each_
     res = json.loads((tmp_path / "sweep.json").read_text())
     assert res["gamma"] == pytest.approx([1.111, 1.10, 1.11]) and res["refined_from"] == {"2.0": "opt_ib_2p1"}
     assert (tmp_path / "sweep.png").exists()
+
+
+def test_a_sweep_whose_task_failed_says_which_and_writes_no_figure(tmp_path, monkeypatch, capsys):
+    """A design that fails on its worker ends ``twin design sweep`` with one line naming the task and where
+    the finished designs are, exit status 1, and no ``sweep.json`` / ``sweep.png``."""
+    from twin.batch import cluster
+    from twin.design import sweep as SW
+
+    class Client:
+        def close(self):
+            pass
+
+    def failing(*a, **k):
+        raise SW.TaskFailed(("chain0", "chain", (2.4, [2.5, 3.3])), ArithmeticError("QR did not converge"))
+    monkeypatch.setattr(cluster, "client_for", lambda scheduler, workers: (Client(), None))
+    monkeypatch.setattr(SW, "run_continuation", failing)
+    assert main(["design", "sweep", RIG, "--bias-a", "2.4:3.3:0.1", "--out", str(tmp_path)]) == 1
+    err = capsys.readouterr().err
+    assert "error: the chain 2.4 -> 3.3 A failed: ArithmeticError: QR did not converge" in err
+    assert "the same command resumes" in err and "Traceback" not in err
+    assert not (tmp_path / "sweep.json").exists() and not (tmp_path / "sweep.png").exists()

@@ -444,3 +444,38 @@ def test_redos_start_while_chains_elsewhere_in_the_range_still_run(tmp_path, mon
     assert redos == ["opt_ib_2p0", "opt_ib_2p1", "opt_ib_2p2"]
     assert [recs[b]["gamma"] for b in (2.0, 2.1, 2.2)] == pytest.approx([1.005, 1.005 ** 2, 1.005 ** 3])
     assert [recs[b]["refined_from"] for b in (2.0, 2.1, 2.2)] == ["opt_ib_1p9", "opt_ib_2p0", "opt_ib_2p1"]
+
+
+def test_a_failed_task_stops_the_queue_lets_the_running_ones_finish_and_names_itself():
+    """``run_queue``: after a task fails (SLICOT's QR step, once, killed a whole sweep with a traceback),
+    nothing new goes out, the task still running finishes (its designs are the cache a rerun resumes from),
+    and the error names the chain."""
+    from twin.design import sweep as SW
+
+    class Failing(LazyFuture):
+        def result(self):
+            raise ArithmeticError("\nThe (periodic) QR (or QZ) algorithm for computing\neigenvalues did not converge")
+
+    class Slow(LazyFuture):
+        polls = 3
+
+        def done(self):
+            self.polls -= 1
+            return self.polls <= 0 and super().done()
+
+    submitted, finished = [], []
+
+    class Client:
+        def nthreads(self):
+            return {"w0": 1, "w1": 1}
+
+        def submit(self, fn, *args, key, pure, retries):
+            submitted.append(key.split("-")[0])
+            return {"chain0": Failing, "chain1": Slow}.get(key.split("-")[0], LazyFuture)(fn, args)
+
+    todo = [((f"chain{k}", "chain", (a, ch)), lambda *x: x, (a,)) for k, (a, ch) in
+            enumerate([(2.4, [2.5, 3.3]), (4.3, [4.4, 4.9]), (1.9, [1.8, 1.5])])]
+    with pytest.raises(SW.TaskFailed, match=r"the chain 2.4 -> 3.3 A failed: ArithmeticError: The \(periodic\) QR"):
+        SW.run_queue(Client(), todo, lambda tag, r: finished.append(tag[0]), lambda: None, lambda: None,
+                     interval_s=0.0)
+    assert submitted == ["chain0", "chain1"] and finished == ["chain1"]     # chain2 never went out

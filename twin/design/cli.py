@@ -307,6 +307,10 @@ def _cmd_sweep(argv: list[str]) -> int:
             client, local = (client, local) if client else cluster.client_for(a.scheduler, a.workers)
             done.update(SW.run_redos(client, rig_path, out, biases, passes=passes, max_minutes=a.max_minutes,
                                      opts=opts, progress=prog))
+    except SW.TaskFailed as e:
+        print(f"error: {e}. The designs finished so far are in {out} (the same command resumes from them); "
+              "no sweep.json written.", file=sys.stderr)
+        return 1
     finally:
         if client is not None:
             client.close()

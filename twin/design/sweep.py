@@ -444,33 +444,54 @@ def run_redos(client, rig_path: str, out: Path, biases: list[float], *, passes: 
     return {b: cached(out, b, None) for b in biases}
 
 
+class TaskFailed(RuntimeError):
+    """A sweep task failed on its worker (after Dask's retries): which task, and the error's first line."""
+
+    def __init__(self, tag, error: BaseException):
+        self.tag, self.error = tag, error
+        kind, what = (tag[1], tag[2]) if isinstance(tag, tuple) and len(tag) == 3 else ("task", tag)
+        where = (f"the chain {what[0]:g} -> {what[1][-1]:g} A" if kind == "chain"
+                 else f"the {kind} design at {what:g} A" if isinstance(what, float) else f"the {kind} {what}")
+        first = next((ln.strip() for ln in str(error).splitlines() if ln.strip()), "")
+        super().__init__(f"{where} failed: {type(error).__name__}: {first}")
+
+
 def run_queue(client, todo: list, on_done, refill, poll, *, interval_s: float = 5.0) -> None:
     """Run ``todo`` (``(tag, fn, args)``, in list order) with at most one task per worker thread out at a time.
 
     ``on_done(tag, result)`` as each task finishes, then ``refill()`` (which may append to ``todo``; it is called
-    first too, and once for tasks that finish together); ``poll()`` every ``interval_s``.
+    first too, and once for tasks that finish together); ``poll()`` every ``interval_s``. A task that fails (on
+    its third try) stops the queue: nothing new goes out, the tasks still running finish (their designs are
+    written, so a rerun resumes from them), then :class:`TaskFailed` names the first failure.
     Submitted all at once, the few long tasks were placed on workers when submitted and waited there behind a
     running chain while the other worker idled (measured: 7 and 9 min idle in two 4-anchor sweeps, with and
     without the anchor as a dependency; Dask's queuing does not take tasks that are not root-ish,
     dask/distributed#7197).
     """
     slots = max(1, sum(client.nthreads().values()))
-    running = []
+    running, failed = [], None
     refill()
     while True:
         finished = [r for r in running if r[0].done()]
         for item in finished:
             running.remove(item)
-            on_done(item[1], item[0].result())     # a failed task raises here, with its traceback
-        if finished:
+            try:
+                result = item[0].result()
+            except Exception as e:              # the worker's error, after its retries
+                failed = failed or TaskFailed(item[1], e)
+                continue
+            on_done(item[1], result)
+        if finished and failed is None:
             refill()
-        while todo and len(running) < slots:
+        while failed is None and todo and len(running) < slots:
             tag, fn, args = todo.pop(0)
             running.append((client.submit(fn, *args, key=f"{tag[0]}-{os.getpid()}", retries=2, pure=False), tag))
         poll()
-        if not running and not todo:
+        if not running and (not todo or failed is not None):
             break
         time.sleep(interval_s)
+    if failed is not None:
+        raise failed
 
 
 def _mtime(path: Path):
