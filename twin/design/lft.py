@@ -59,15 +59,14 @@ def lft(P: control.StateSpace, K, n_w: int, n_z: int) -> control.StateSpace:
     return control.ss(Acl, Bcl, Ccl, Dcl, inputs=P.input_labels[:n_w], outputs=P.output_labels[:n_z])
 
 
-def _realisations(G: control.StateSpace):
-    """``(A, B, C)`` of ``G`` in three realisations of the same transfer function: as given, balanced (a
-    diagonal similarity, ``scipy.linalg.matrix_balance``) and balanced in real Schur form (an orthogonal
-    similarity of the balanced one; of the unbalanced matrix it loses the transfer function: entries over
-    50 decades)."""
+def _realisations(G: control.StateSpace, balanced: tuple):
+    """``(A, B, C)`` of ``G`` in three realisations of the same transfer function, made as they are asked for:
+    as given, ``balanced`` (a diagonal similarity, ``scipy.linalg.matrix_balance``) and balanced in real Schur
+    form (an orthogonal similarity of the balanced one; of the unbalanced matrix it loses the transfer
+    function: entries over 50 decades)."""
     yield G.A, G.B, G.C
-    A, (sc, _) = sla.matrix_balance(G.A, permute=False, separate=True)
-    B, C = G.B / sc[:, None], G.C * sc[None, :]
-    yield A, B, C
+    yield balanced
+    A, B, C = balanced
     T, Q = sla.schur(A, output="real")
     yield T, Q.T @ B, C @ Q
 
@@ -102,10 +101,10 @@ def hinf_norm(G: control.StateSpace, *, tol: float = 1e-7) -> tuple[float, float
     alpha = spectral_abscissa(G.A)
     if alpha >= 0:
         raise ValueError(f"the closed loop is unstable (pole with real part {alpha:.3g} 1/s)")
-    reals = list(_realisations(G))
-    Ab, Bb, Cb = reals[1]
+    Ab, (sc, _) = sla.matrix_balance(G.A, permute=False, separate=True)
+    Bb, Cb = G.B / sc[:, None], G.C * sc[None, :]
     failures = []
-    for k, (A, B, C) in enumerate(reals):
+    for k, (A, B, C) in enumerate(_realisations(G, (Ab, Bb, Cb))):
         try:
             gpeak, wpeak = control.linfnorm(control.ss(A, B, C, G.D), tol)
         except Exception as e:      # AB13DD's QR/QZ step did not converge: the next realisation
