@@ -9,7 +9,7 @@ from firmware_model.params import build_registers, load_params
 from twin.analysis.closedloop import controller, frequency_response
 from twin.design import optimize as O
 from twin.design import structure as S
-from twin.design.objective import Problem, sigma_max, top_singular_vectors
+from twin.design.objective import Problem, sigma_max, sigma_max_pruned, top_singular_vectors
 from twin.design.plant import PlantModel
 from twin.design.procedure import pid_start
 
@@ -130,8 +130,52 @@ def test_largest_singular_value_and_vectors_equal_numpys_svd():
     np.testing.assert_allclose(np.einsum("kzw,kw->kz", H, v), sig[:, None] * u, atol=1e-9 * sig.max())
 
 
+def test_pruned_sigma_max_computes_every_point_that_can_reach_the_threshold():
+    """Random matrices with a spread of norms: every point at or above the threshold has its unpruned value
+    (bit for bit), the rest are -inf or their value, per group and with a scale; the maxima are unchanged."""
+    rng = np.random.default_rng(5)
+    H = rng.normal(size=(300, 18, 20)) + 1j * rng.normal(size=(300, 18, 20))
+    H *= rng.uniform(0.1, 1.0, 300)[:, None, None]
+    H[7] *= 0.0                                     # a zero matrix among them
+    scale = rng.uniform(0.5, 2.0, 300)
+    owner = np.repeat(np.arange(6), 50)
+    exact = sigma_max(H) * scale
+    for within, below, groups in ((0.0, 0.0, None), (0.0, 0.0, owner), (0.3, 0.0, None), (0.0, 0.5, owner)):
+        sig = sigma_max_pruned(H, within=within, below=below, owner=groups, scale=scale)
+        for g in np.unique(owner if groups is not None else np.zeros(300, int)):
+            at = np.nonzero((owner if groups is not None else np.zeros(300, int)) == g)[0]
+            floor = (1 - within) * exact[at].max() - below
+            need = at[exact[at] >= floor]
+            assert np.array_equal(sig[need], exact[need])
+            assert np.all((sig[at] == exact[at]) | (sig[at] == -np.inf))
+            assert sig[at].max() == exact[at].max() and np.argmax(sig[at]) == np.argmax(exact[at])
+        if within == 0.0 and below == 0.0:          # a maximum alone leaves most points out
+            assert np.isfinite(sig).sum() < 150
+
+
+def test_pruned_problem_evaluations_equal_the_unpruned_ones(problem):
+    """The per-system peaks, the refined peak frequencies and the value come out as without pruning."""
+    pr, theta = problem
+    peaks = pr.peaks(theta)
+    full = []
+    for b in pr.batches:
+        sig = b.values(theta, pr.st)[0]
+        full += [(float(sig[b.owner == k].max()), float(sys.freqs_hz[np.argmax(sig[b.owner == k])]))
+                 for k, sys in enumerate(b.systems)]
+    assert peaks == full
+    import twin.design.objective as obj
+    pruned = pr.refine_peaks(theta)
+    orig = obj.Batch.values
+    try:                                            # the same search with every point computed
+        obj.Batch.values = lambda self, th, st, **kw: orig(self, th, st)
+        unpruned = pr.refine_peaks(theta)
+    finally:
+        obj.Batch.values = orig
+    assert pruned == unpruned and len(pruned) > 0
+
+
 def test_screened_smooth_maximum_equals_the_full_log_sum_exp(problem):
-    """Points left out by the Frobenius bound change the smoothed maximum by < 3e-4 relatively."""
+    """Points left out by the bounds change the smoothed maximum by < 3e-4 relatively."""
     pr, theta = problem
     x = S.to_x(theta)
     for c in (20.0, 500.0):

@@ -22,7 +22,7 @@ import numpy as np
 
 from twin.design import structure as S
 from twin.design import weights as W
-from twin.design.objective import RPM, STABILITY_MARGIN, Batch, System, design_grid, resonance_points, sigma_max
+from twin.design.objective import RPM, STABILITY_MARGIN, Batch, System, design_grid, resonance_points, sigma_max_pruned
 from twin.design.lft import eigenvalues, loop_matrix
 from twin.design.plant import PlantModel
 
@@ -54,11 +54,12 @@ class GammaCurve:
 
 
 def _norms(pm, rpm, f, theta, st):
-    """``sigma_max(G_zw)`` (nf,) and ``|W_S S_ii|`` (nf, 4) at the frequencies ``f`` (one plant evaluation)."""
+    """``sigma_max(G_zw)`` (nf,), ``|W_S S_ii|`` (nf, 4) and ``sigma_max(W_S S)`` (nf,) at the frequencies ``f`` (one
+    plant evaluation); the two ``sigma_max`` are computed only where they may reach their maximum, ``-inf`` elsewhere."""
     fb = pm.frequency_response(rpm * RPM, f)
-    sig, (_, Q, _, _) = Batch([System("G", rpm, np.asarray(f, float), fb)]).values(theta, st)
+    sig, (_, Q, _, _) = Batch([System("G", rpm, np.asarray(f, float), fb)]).values(theta, st, within=0.0)
     ws = np.abs(W.w_sensitivity(pm.spec).at(fb.s))
-    return sig, np.abs(np.einsum("kii->ki", Q[:, :4, :4])) * ws[:, None], sigma_max(Q[:, :4, :4]) * ws
+    return sig, np.abs(np.einsum("kii->ki", Q[:, :4, :4])) * ws[:, None], sigma_max_pruned(Q[:, :4, :4], scale=ws)
 
 
 def _peaks(pm, rpm, theta, st, extra):
