@@ -163,6 +163,31 @@ def test_an_evaluation_budget_stops_the_design_at_the_same_point_on_every_run(re
     assert len(free.rounds) > 1 and all(np.isfinite(r["gamma"]) for r in free.rounds)
 
 
+def test_a_round_whose_new_speed_cannot_be_stabilised_ends_on_the_round_before(reference_rig, monkeypatch):
+    """The speed that joins in round 2 (9,270 rpm, which the 0 rpm design does not stabilise, see above) and a
+    stabilisation that fails: the design stops, drops that speed and ships the round-1 set on round 1's problem
+    (finite gamma, the exact norms of that problem), with the evaluations of both rounds counted once."""
+    from firmware_model.params import load_params
+    from twin.design import procedure as P
+    ps = load_params(ROOT / "firmware_model" / "params" / "opt_ib_2p4.toml")
+    real = P.O.stabilise
+    calls = []
+
+    def stabilise(problem, x):
+        calls.append(list(problem.speeds["G"]))
+        return None if len(problem.speeds["G"]) > 1 else real(problem, x)
+    monkeypatch.setattr(P.O, "stabilise", stabilise)
+    r = design(reference_rig, 2.5, name="b", starts=0, start_params=ps, warm=True, max_rounds=3,
+               max_polish=0, design_speeds={"G": [0.0], "S": []}, exact_speeds=True,
+               gamma_speeds_rpm=[0.0, 15_000.0, 30_000.0], max_evaluations=1200, log=lambda *a: None)
+    assert calls[-1] == [0.0, pytest.approx(9270.0, abs=50.0)]
+    assert r.stop_reason.startswith("the set could not be made to stabilise 9,2")
+    assert r.speeds_G_rpm == [0.0] and len(r.rounds) == 1
+    assert np.isfinite(r.gamma) and r.gamma == pytest.approx(r.rounds[0]["gamma"], rel=0.02)
+    assert [e["speed_rpm"] for e in r.exact if e["kind"] == "G"] == [0.0]
+    assert r.rounds[0]["gamma"] > 0 and r.evaluations > 900        # round 1 converged (954), counted once
+
+
 def test_an_independent_sweep_redoes_from_the_better_neighbour_and_reports_each_redo(tmp_path, monkeypatch, capsys):
     """``twin design sweep --independent``: the designs, then the redo passes (``sweep.run_redos``) through the
     CLI with stand-in designs and a stand-in client: a redo per line, ``refined_from`` and Fig. 12 written."""

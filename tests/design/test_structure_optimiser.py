@@ -140,16 +140,16 @@ def test_pruned_sigma_max_computes_every_point_that_can_reach_the_threshold():
     scale = rng.uniform(0.5, 2.0, 300)
     owner = np.repeat(np.arange(6), 50)
     exact = sigma_max(H) * scale
-    for within, below, groups in ((0.0, 0.0, None), (0.0, 0.0, owner), (0.3, 0.0, None), (0.0, 0.5, owner)):
-        sig = sigma_max_pruned(H, within=within, below=below, owner=groups, scale=scale)
+    for within, groups in ((0.0, None), (0.0, owner), (0.3, None), (0.3, owner)):
+        sig = sigma_max_pruned(H, within=within, owner=groups, scale=scale)
         for g in np.unique(owner if groups is not None else np.zeros(300, int)):
             at = np.nonzero((owner if groups is not None else np.zeros(300, int)) == g)[0]
-            floor = (1 - within) * exact[at].max() - below
+            floor = (1 - within) * exact[at].max()
             need = at[exact[at] >= floor]
             assert np.array_equal(sig[need], exact[need])
             assert np.all((sig[at] == exact[at]) | (sig[at] == -np.inf))
             assert sig[at].max() == exact[at].max() and np.argmax(sig[at]) == np.argmax(exact[at])
-        if within == 0.0 and below == 0.0:          # a maximum alone leaves most points out
+        if within == 0.0:                           # a maximum alone leaves most points out
             assert np.isfinite(sig).sum() < 150
 
 

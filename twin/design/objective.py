@@ -121,10 +121,18 @@ class Batch:
                per_system: bool = False):
         """``sigma_max`` per point and the intermediate products :meth:`gradient` needs.
 
-        ``below`` (absolute) and ``within`` (relative): points certain to lie under ``(1 - within) L - below``
-        get ``-inf`` instead of an eigenvalue problem, with ``L`` a lower bound on the largest ``sigma_max`` of
-        the batch (``per_system``: of each system). Where neither is given, every point is computed. See
-        :func:`sigma_max_pruned` for the bounds; the points computed have the same value as without pruning.
+        ``below``: points certain to lie more than ``below`` under the largest ``sigma_max`` get ``-inf``
+        instead of an eigenvalue problem, by the bounds ``max(|h_ij|, ||H||_F / sqrt(min(rows, cols))) <=
+        sigma_max <= ||H||_F`` (Golub & Van Loan, *Matrix Computations*, 2013, Section 2.3.2). The
+        smoothed objective (:meth:`Problem.smooth`) and the epigraph methods' values use it.
+        ``within``: points certain to lie under ``(1 - within)`` times the largest ``sigma_max`` of the
+        batch (``per_system``: of each system) get ``-inf``, by the tighter bounds of
+        :func:`sigma_max_pruned`; a maximum, its location and every value above that fraction are those
+        of the unpruned evaluation (the speed scan's maxima and the refined peaks' search use it).
+        The smoothed objective keeps the looser bounds on purpose: its log-sum-exp includes every point
+        computed, so a tighter bound drops terms below ``exp(-NEGLIGIBLE_LOG_WEIGHT)`` and changes the
+        designs in their last digits (measured: the dense 4.3 A design 1.07719 against 1.07721, another
+        path of the optimiser), which would leave the shipped Fig. 12 no longer the output of its command.
         """
         K = S.controller_response(theta, st, self.s, dt_s=self.dt_s)
         Q = np.linalg.inv(np.eye(8)[None] - self.P_yu @ K)
@@ -132,10 +140,16 @@ class Batch:
         H = self.P_zw + self.P_zu @ (K @ R)
         if self.diagonal:
             return np.abs(np.einsum("kii->ki", H)).max(axis=1), (K, Q, R, H)
-        if below is None and within is None:
+        if within is not None:
+            return sigma_max_pruned(H, within=within, owner=self.owner if per_system else None), (K, Q, R, H)
+        if below is None:
             return sigma_max(H), (K, Q, R, H)
-        sig = sigma_max_pruned(H, below=below or 0.0, within=within or 0.0,
-                               owner=self.owner if per_system else None)
+        a2 = H.real ** 2 + H.imag ** 2
+        fro = np.sqrt(a2.sum(axis=(1, 2)))
+        lower = max(np.sqrt(a2.max()), fro.max() / np.sqrt(min(H.shape[1:])))
+        sig = np.full(len(H), -np.inf)
+        idx = np.nonzero(fro >= lower - below)[0]
+        sig[idx] = sigma_max(H[idx])
         return sig, (K, Q, R, H)
 
     def take(self, idx: np.ndarray) -> "Batch":
@@ -189,9 +203,8 @@ def sigma_max(H: np.ndarray) -> np.ndarray:
     return sigma_from_gram(gram(H))
 
 
-def sigma_max_pruned(H: np.ndarray, *, below: float = 0.0, within: float = 0.0, owner=None,
-                     scale=None) -> np.ndarray:
-    """``sigma_max(H[k]) * scale[k]`` where it may reach ``(1 - within) L - below``, ``-inf`` elsewhere.
+def sigma_max_pruned(H: np.ndarray, *, within: float = 0.0, owner=None, scale=None) -> np.ndarray:
+    """``sigma_max(H[k]) * scale[k]`` where it may reach ``(1 - within) L``, ``-inf`` elsewhere.
 
     ``L`` is a lower bound on the largest value (of each group of ``owner``, or of all points): ``sigma_max`` at
     the point of the largest upper bound ``sigma_max <= (sum_i sigma_i^4)^(1/4) = ||H H^H||_F^(1/2)`` (the
@@ -213,7 +226,7 @@ def sigma_max_pruned(H: np.ndarray, *, below: float = 0.0, within: float = 0.0, 
             continue
         top = idx[int(np.argmax(upper[idx]))]
         sig[top] = sigma_from_gram(M[top:top + 1])[0] * sc[top]
-        cand = idx[upper[idx] >= (1.0 - within) * sig[top] - below]
+        cand = idx[upper[idx] >= (1.0 - within) * sig[top]]
         keep.append(cand[cand != top])
     keep = np.concatenate(keep) if keep else np.zeros(0, int)
     if len(keep):
