@@ -109,6 +109,27 @@ def test_refine_plan_picks_the_better_neighbour_by_at_least_one_percent():
     assert refine_plan(sorted(g), rec) == [(2.9, 3.0), (3.1, 3.0), (3.2, 3.3)]
 
 
+def test_bump_rule_redoes_a_bump_of_the_curve_not_its_steep_slope(tmp_path, capsys):
+    """The chain designs of the 51-bias full-S sweep at 1.8-2.6 A (before its redos): gamma falls 3-4 % per
+    0.1 A, so the neighbour rule redoes all but the last; the bump rule only 1.9 A, 1.1 % above its neighbours'
+    mean (its redo gained 2.2 %, the others' 0.7 % at most), and the range's end by the neighbour rule."""
+    from twin.design.sweep import Redo, redo_neighbour, refine_plan
+    g = {1.8: 1.5207, 1.9: 1.4723, 2.0: 1.3913, 2.1: 1.3257, 2.2: 1.2824, 2.3: 1.2375, 2.4: 1.1994, 2.5: 1.1578,
+         2.6: 1.1300}
+    rec = {b: {"gamma": v, "gamma_exact": v} for b, v in g.items()}
+    biases = sorted(g)
+    assert refine_plan(biases, rec) == [(b, round(b + 0.1, 1)) for b in biases[:-1]]
+    assert refine_plan(biases, rec, rule="bump") == [(1.8, 1.9), (1.9, 2.0)]
+    rec[1.8]["continued_from"] = "opt_ib_1p9"            # the chain's own step is not repeated by either rule
+    assert refine_plan(biases, rec, rule="bump") == [(1.9, 2.0)]
+    for bad in (lambda: redo_neighbour(rec[2.0], {1.9: rec[1.9]}, rule="smooth"), lambda: Redo(biases, 3, rule="")):
+        with pytest.raises(ValueError, match="redo rule"):
+            bad()
+    with pytest.raises(SystemExit) as e:
+        main(["design", "sweep", RIG, "--bias-a", "2.0:2.2:0.1", "--redo-rule", "smooth", "--out", str(tmp_path / "o")])
+    assert e.value.code == 2 and "--redo-rule" in capsys.readouterr().err and not (tmp_path / "o").exists()
+
+
 def test_cli_methods_match_the_optimiser():
     from twin.design import cli as design_cli
     from twin.design import optimize as O
@@ -231,7 +252,7 @@ def test_an_independent_sweep_redoes_from_the_better_neighbour_and_reports_each_
     assert "[redo 1] opt_ib_2p0: gamma 1.1110, not feasible (7 s), refined" in err and "[redo 2]" not in err
     res = json.loads((tmp_path / "sweep.json").read_text())
     assert res["gamma"] == pytest.approx([1.111, 1.10, 1.11]) and res["refined_from"] == {"2.0": "opt_ib_2p1"}
-    assert (tmp_path / "sweep.png").exists()
+    assert res["redo_rule"] == "neighbour" and (tmp_path / "sweep.png").exists()
 
 
 def test_a_sweep_whose_task_failed_says_which_and_writes_no_figure(tmp_path, monkeypatch, capsys):

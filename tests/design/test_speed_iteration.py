@@ -446,6 +446,50 @@ def test_redos_start_while_chains_elsewhere_in_the_range_still_run(tmp_path, mon
     assert [recs[b]["refined_from"] for b in (2.0, 2.1, 2.2)] == ["opt_ib_1p9", "opt_ib_2p0", "opt_ib_2p1"]
 
 
+@pytest.mark.parametrize("rule", ["neighbour", "bump"])
+def test_the_sweep_runs_its_redo_rule(tmp_path, monkeypatch, rule):
+    """``run_continuation(redo_rule=...)`` on a steep convex curve (gamma 4 % to 2 % lower per 0.1 A), chains out
+    from an anchor at 3.2 A: it has no bump, so the bump rule redoes nothing; the neighbour rule starts with the
+    designs whose better neighbour is more than 2 % lower and not the one they came from (3.2 and 3.3 A)."""
+    from twin.design import sweep as SW
+
+    class Client:
+        def nthreads(self):
+            return {"w0": 1, "w1": 1}
+
+        def submit(self, fn, *args, key, pure, retries):
+            return LazyFuture(fn, args)
+
+    gam = {3.0: 1.20, 3.1: 1.16, 3.2: 1.125, 3.3: 1.095, 3.4: 1.07, 3.5: 1.05}
+
+    def fake_chain(rig_path, chain, out_dir, anchor_a, seed, max_minutes, opts, start=None):
+        prev = anchor_a
+        for b in chain:
+            _write_design(tmp_path, b, gam[b], continued_from=SW.bias_tag(prev))
+            prev = b
+        return chain
+
+    def fake_redo(rig_path, b, out_dir, nb, max_minutes, start_name, start_text, opts, start_design):
+        _stand_in_redo(tmp_path, b, start_design)
+        return {**SW.cached(tmp_path, b, None), "refined": False}
+
+    monkeypatch.setattr(SW, "chain_task", fake_chain)
+    monkeypatch.setattr(SW, "refine_task", fake_redo)
+    monkeypatch.setattr(SW.time, "sleep", lambda s: None)
+    start = tmp_path / "given.design.json"
+    start.write_text("{}")
+    (tmp_path / "given.toml").write_text("")
+    redos = []
+    recs = SW.run_continuation(Client(), "rig", "rig.toml", tmp_path, sorted(gam), anchors_a=[3.2],
+                               anchor_starts=[str(start)], starts=4, seed=1, max_minutes=None, opts={},
+                               progress=lambda k, n, label, r: redos.append(label) if n is None else None,
+                               refine_passes=3, redo_rule=rule)
+    if rule == "bump":
+        assert redos == [] and [recs[b]["gamma"] for b in sorted(gam)] == [gam[b] for b in sorted(gam)]
+    else:
+        assert set(redos[:2]) == {"opt_ib_3p2", "opt_ib_3p3"} and len(redos) > 2
+
+
 def test_a_failed_task_stops_the_queue_lets_the_running_ones_finish_and_names_itself():
     """``run_queue``: after a task fails (SLICOT's QR step, once, killed a whole sweep with a traceback),
     nothing new goes out, the task still running finishes (its designs are the cache a rerun resumes from),

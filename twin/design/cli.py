@@ -12,6 +12,7 @@ from types import SimpleNamespace
 import numpy as np
 
 from twin import checks
+from twin.design.sweep import REDO_RULES
 from twin.errors import InputError
 
 #: the optimisers of Eq. 22 (as :data:`twin.design.optimize.METHODS`; kept here so ``twin --help`` stays light)
@@ -24,6 +25,7 @@ USAGE = """twin design RIG --bias-a A --out DIR [--name N] [--starts 4] [--seed 
        twin design sweep RIG --bias-a FROM:TO:STEP|A,B,.. --out DIR [--scheduler ADDRESS] [--workers N] [--starts 4] [--seed 1]
                   [--max-rounds 6] [--anchor-a 4.3[,B..]] [--anchor-start DESIGN_JSON[,..]] [--independent] [--s-objective ..]
                   [--max-minutes M] [--max-evaluations N] [--trust-ftol 1e-5] [--collect] [--no-refine] [--refine-passes 3]
+                  [--redo-rule neighbour|bump]
        twin design explain RIG [PARAMS] --bias-a A --out DIR [--g-speeds-rpm R,..] [--s-speeds-rpm R,..] [--only N,..]
                   [--target 0.99] [--max-outer N] [--no-polish] [--reoptimise] [--s-objective full|diagonal] [--overwrite]
        twin design bench [RIG] [--starts 4] [--methods sqp,lse] [--biases 4.3,3.0,2.4] [--no-dense] [--json OUT]"""
@@ -234,6 +236,10 @@ def _cmd_sweep(argv: list[str]) -> int:
     p.add_argument("--no-refine", action="store_true", help="no continuation passes over the bias")
     p.add_argument("--refine-passes", type=checks.positive_int, default=3,
                    help="continuation passes at most (default 3)")
+    p.add_argument("--redo-rule", choices=REDO_RULES, default="neighbour",
+                   help="which designs a pass redoes: 'neighbour' (default, issue 16's rule) any design more than "
+                   "2 %% worse than a neighbour; 'bump' one more than 1 %% above the mean of its two neighbours "
+                   "(the range's ends by the neighbour rule)")
     p.add_argument("--independent", action="store_true",
                    help="every bias from the PID and random starts (default: one full design at the anchor, then "
                    "two chains up and down the range, each design continued from its neighbour)")
@@ -302,11 +308,11 @@ def _cmd_sweep(argv: list[str]) -> int:
             done.update(SW.run_continuation(client, rig.text, rig_path, out, biases, anchors_a=anchors,
                                             anchor_starts=anchor_starts, starts=a.starts, seed=a.seed,
                                             max_minutes=a.max_minutes, opts=opts, progress=prog,
-                                            refine_passes=passes))
+                                            refine_passes=passes, redo_rule=a.redo_rule))
         elif passes:
             client, local = (client, local) if client else cluster.client_for(a.scheduler, a.workers)
             done.update(SW.run_redos(client, rig_path, out, biases, passes=passes, max_minutes=a.max_minutes,
-                                     opts=opts, progress=prog))
+                                     opts=opts, progress=prog, rule=a.redo_rule))
     except SW.TaskFailed as e:
         print(f"error: {e}. The designs finished so far are in {out} (the same command resumes from them); "
               "no sweep.json written.", file=sys.stderr)
@@ -322,7 +328,7 @@ def _cmd_sweep(argv: list[str]) -> int:
     feas = [b for b, f in zip(biases, ok) if f]
     res = {"rig": a.rig, "s_objective": a.s_objective, "mode": "independent" if a.independent else "continuation",
            "trust_ftol": a.trust_ftol, "max_minutes": a.max_minutes, "max_evaluations": a.max_evaluations,
-           "bias_current_a": biases, "gamma": [v if np.isfinite(v) else None for v in g],
+           "redo_rule": None if passes == 0 else a.redo_rule, "bias_current_a": biases, "gamma": [v if np.isfinite(v) else None for v in g],
            "feasible": ok,
            "Gamma_max": [r["Gamma_max"] for r in rows], "Gamma_min": [r["Gamma_min"] for r in rows],
            "min_feasible_bias_a": min(feas) if feas else None, "max_feasible_bias_a": max(feas) if feas else None,

@@ -6,8 +6,9 @@ the same inputs (rig text, bias, starts, seed, time budget, source), so an inter
 Continuation (default): the designs are local optima of a nonconvex problem, so neighbouring biases
 can land in different ones (measured: gamma 1.09, 1.17, 1.14, 1.01 at 3.0, 3.1, 3.2, 3.3 A). Passes
 of continuation over the bias (:class:`Redo`, :func:`refine_task`) redesign every bias whose
-neighbour (either side) reached a gamma more than 2 % lower, starting from the neighbour's set as
-it was after the pass before, and keep the better of the two designs; passes repeat (at most
+neighbour (either side) reached a gamma more than 2 % lower (``--redo-rule bump``: whose gamma lies more
+than 1 % above the mean of its two neighbours'), starting from the better neighbour's set as it was after
+the pass before, and keep the better of the two designs; passes repeat (at most
 ``--refine-passes``) while they find new pairs, so an improvement travels along the bias both ways.
 A bias's pass starts as soon as it and its two neighbours have finished the one before, queued after
 the chains not yet started (longest work first) and so beside the last chains when a worker is free
@@ -180,6 +181,12 @@ def certified_gamma(record: dict) -> float:
 
 #: a design more than 2 % worse than a neighbour's is redesigned from the neighbour's set (issue 16)
 REFINE_GAIN = 0.98
+#: the redo rules (``--redo-rule``): "neighbour", issue 16's (more than 2 % worse than a neighbour); "bump",
+#: a design more than :data:`BUMP_TOLERANCE` above the mean of its two neighbours (a local maximum of the
+#: curve's second difference), the range's two ends by the neighbour rule
+REDO_RULES = ("neighbour", "bump")
+#: the bump rule's margin over the neighbours' mean
+BUMP_TOLERANCE = 0.01
 
 
 def _neighbours(biases: list[float], k: int) -> list[float]:
@@ -187,32 +194,40 @@ def _neighbours(biases: list[float], k: int) -> list[float]:
     return [biases[j] for j in (k - 1, k + 1) if 0 <= j < len(biases)]
 
 
-def redo_neighbour(own: dict, neighbours: dict, *, gain: float = REFINE_GAIN) -> float | None:
+def redo_neighbour(own: dict, neighbours: dict, *, gain: float = REFINE_GAIN, rule: str = "neighbour") -> float | None:
     """The neighbour (bias -> record, either side) a design with the record ``own`` is redone from, or None.
 
-    The better neighbour, if its gamma is below ``gain`` x the design's own. Left out when the design was continued
-    from that neighbour (``continued_from``) and neither has been redone since (``refined_from``): the redo would
-    repeat the chain's own computation, the same start, speed sets and options. Where gamma falls steeply with
-    the bias (below 2.5 A on the reference rig, 3-6 % per 0.1 A) every design of the down chain is more than 2 %
-    worse than the neighbour it came from; measured on the 51-bias sweep: 9 of the 13 redo designs of the first
-    pass were such repeats.
+    The better neighbour, if its gamma is below ``gain`` x the design's own (``rule`` "neighbour"), or, with
+    ``rule`` "bump" and a neighbour on either side, if the design's gamma is more than :data:`BUMP_TOLERANCE`
+    above the mean of both (equally spaced biases: the curve's second difference; a smooth convex curve never
+    has one, and where gamma falls 3-6 % per 0.1 A the neighbour rule fires whatever the design). Left out when
+    the design was continued from that neighbour (``continued_from``) and neither has been redone since
+    (``refined_from``): the redo would repeat the chain's own computation, the same start, speed sets and
+    options. Measured on the 51-bias sweep: 9 of the 13 redo designs of the first pass were such repeats.
     """
+    if rule not in REDO_RULES:
+        raise ValueError(f"redo rule {rule!r}: one of {', '.join(REDO_RULES)}")
     if not neighbours:
         return None
     nb = min(neighbours, key=lambda v: (certified_gamma(neighbours[v]), v))
-    if certified_gamma(neighbours[nb]) >= gain * certified_gamma(own):
+    g = certified_gamma(own)
+    if rule == "bump" and len(neighbours) == 2:
+        if g <= (1.0 + BUMP_TOLERANCE) * sum(certified_gamma(r) for r in neighbours.values()) / 2.0:
+            return None
+    elif certified_gamma(neighbours[nb]) >= gain * g:
         return None
     repeat = (own.get("continued_from") == bias_tag(nb) and not own.get("refined_from")
               and not neighbours[nb].get("refined_from"))
     return None if repeat else nb
 
 
-def refine_plan(biases: list[float], records: dict, *, gain: float = REFINE_GAIN) -> list[tuple[float, float]]:
+def refine_plan(biases: list[float], records: dict, *, gain: float = REFINE_GAIN,
+                rule: str = "neighbour") -> list[tuple[float, float]]:
     """``(bias, neighbour)`` pairs of one pass over ``biases`` (:func:`redo_neighbour` for each): the rule of a
     whole pass, which :class:`Redo` runs per bias (and is tested against)."""
     plan = []
     for k, b in enumerate(biases):
-        nb = redo_neighbour(records[b], {v: records[v] for v in _neighbours(biases, k)}, gain=gain)
+        nb = redo_neighbour(records[b], {v: records[v] for v in _neighbours(biases, k)}, gain=gain, rule=rule)
         if nb is not None:
             plan.append((b, nb))
     return plan
@@ -229,8 +244,10 @@ class Redo:
     its files any more.
     """
 
-    def __init__(self, biases: list[float], passes: int, *, gain: float = REFINE_GAIN):
-        self.biases, self.passes, self.gain = list(biases), int(passes), gain
+    def __init__(self, biases: list[float], passes: int, *, gain: float = REFINE_GAIN, rule: str = "neighbour"):
+        if rule not in REDO_RULES:
+            raise ValueError(f"redo rule {rule!r}: one of {', '.join(REDO_RULES)}")
+        self.biases, self.passes, self.gain, self.rule = list(biases), int(passes), gain, rule
         self.state = {b: {} for b in self.biases}          # bias -> pass -> (record, toml text, design.json text)
         self.busy, self.tried = set(), set()
         self.redone = 0
@@ -265,7 +282,7 @@ class Redo:
                 if any(p not in self.state[v] for v in nbs):
                     continue                                # a neighbour has not finished pass p
                 recs = {v: self.state[v][p][0] for v in nbs}
-                nb = redo_neighbour(self.state[b][p][0], recs, gain=self.gain)
+                nb = redo_neighbour(self.state[b][p][0], recs, gain=self.gain, rule=self.rule)
                 pair = None if nb is None else (b, nb, certified_gamma(recs[nb]))
                 if pair is None or pair in self.tried:
                     self.state[b][p + 1] = self.state[b][p]
@@ -350,13 +367,15 @@ def cached(out_dir: Path, bias_a: float, key: str | None) -> dict | None:
 
 def run_continuation(client, rig_text: str, rig_path: str, out: Path, biases: list[float], *,
                      anchors_a: list[float], anchor_starts: list[str | None], starts: int, seed: int,
-                     max_minutes: float | None, opts: dict, progress, refine_passes: int = 0) -> dict:
+                     max_minutes: float | None, opts: dict, progress, refine_passes: int = 0,
+                     redo_rule: str = "neighbour") -> dict:
     """The anchor designs, the chains between and beyond them (:func:`chains`, :func:`chain_task`), and the redos.
 
     ``anchors_a``: the preferred anchors (each taken as the range's nearest bias, :func:`anchor_of`);
     ``anchor_starts``: per anchor a ``.design.json`` to continue it from, or None for a full design
     (:func:`design_task`, skipped when its files are cached). ``refine_passes``: passes of redos (:class:`Redo`,
-    :func:`refine_task`); a bias's first starts once its chain (an anchor's: all its chains) has finished.
+    :func:`refine_task`, by ``redo_rule``: :data:`REDO_RULES`); a bias's first starts once its chain (an
+    anchor's: all its chains) has finished.
     ``progress(done, total, tag, record)`` as each design's file appears and as each redo ends. Returns every
     bias's record.
 
@@ -375,7 +394,7 @@ def run_continuation(client, rig_text: str, rig_path: str, out: Path, biases: li
     print(f"{len(biases)} designs: anchors at {', '.join(f'{a:g}' for a in sorted(given))} A, then "
           f"{len(plan)} chains (" + ", ".join(f"{a:g} -> {ch[-1]:g} A" for a, ch in plan) + ")", file=sys.stderr)
     where = str(out.resolve())
-    redo = Redo(biases, refine_passes)
+    redo = Redo(biases, refine_passes, rule=redo_rule)
     open_chains = {a: sum(1 for c, _ in plan if c == a) for a in given}   # an anchor's files are read until 0
     todo = []
     for k, (a, st) in enumerate(sorted(given.items())):
@@ -429,9 +448,9 @@ def run_continuation(client, rig_text: str, rig_path: str, out: Path, biases: li
 
 
 def run_redos(client, rig_path: str, out: Path, biases: list[float], *, passes: int, max_minutes: float | None,
-              opts: dict, progress) -> dict:
-    """The redo passes (:class:`Redo`) over designs that exist (``twin design sweep --independent``)."""
-    redo = Redo(biases, passes)
+              opts: dict, progress, rule: str = "neighbour") -> dict:
+    """The redo passes (:class:`Redo`, by ``rule``) over designs that exist (``twin design sweep --independent``)."""
+    redo = Redo(biases, passes, rule=rule)
     for b in biases:
         redo.settle(b, 0, out)
     todo = []
