@@ -323,6 +323,31 @@ def _stand_in_redo(out, b, nb_design_text):
         _write_design(out, b, new, refined_from=bias_tag(nb["bias_current_a"]))
 
 
+def _stand_in_continuation(out, monkeypatch, gam):
+    """Stand-in chain and redo tasks for ``run_continuation`` on the designs ``gam`` (bias -> gamma), each chain
+    design continued from the one before it; returns an anchor start file."""
+    from twin.design import sweep as SW
+
+    def fake_chain(rig_path, chain, out_dir, anchor_a, seed, max_minutes, opts, start=None):
+        prev = anchor_a
+        for b in chain:
+            _write_design(out, b, gam[b], continued_from=SW.bias_tag(prev))
+            prev = b
+        return chain
+
+    def fake_redo(rig_path, b, out_dir, nb, max_minutes, start_name, start_text, opts, start_design):
+        _stand_in_redo(out, b, start_design)
+        return {**SW.cached(out, b, None), "refined": True}
+
+    monkeypatch.setattr(SW, "chain_task", fake_chain)
+    monkeypatch.setattr(SW, "refine_task", fake_redo)
+    monkeypatch.setattr(SW.time, "sleep", lambda s: None)
+    start = out / "given.design.json"
+    start.write_text("{}")
+    (out / "given.toml").write_text("")
+    return start
+
+
 def test_the_redo_dataflow_takes_the_decisions_of_whole_passes_in_any_finishing_order(tmp_path):
     """``sweep.Redo``: pass p of a bias starts once it and its neighbours have finished pass p-1; whatever order
     the redos finish in, the redos run and the designs kept are those of the passes run one after another
@@ -415,23 +440,7 @@ def test_redos_start_while_chains_elsewhere_in_the_range_still_run(tmp_path, mon
 
     gam = {1.9: 1.0, 2.0: 1.1, 2.1: 1.1, 2.2: 1.1, 3.0: 1.1, 3.1: 1.1, 3.2: 1.1, 3.3: 1.1, 3.4: 1.1, 3.5: 1.1, 3.6: 1.1}
 
-    def fake_chain(rig_path, chain, out_dir, anchor_a, seed, max_minutes, opts, start=None):
-        prev = anchor_a
-        for b in chain:
-            _write_design(tmp_path, b, gam[b], continued_from=SW.bias_tag(prev))
-            prev = b
-        return chain
-
-    def fake_redo(rig_path, b, out_dir, nb, max_minutes, start_name, start_text, opts, start_design):
-        _stand_in_redo(tmp_path, b, start_design)
-        return {**SW.cached(tmp_path, b, None), "refined": True}
-
-    monkeypatch.setattr(SW, "chain_task", fake_chain)
-    monkeypatch.setattr(SW, "refine_task", fake_redo)
-    monkeypatch.setattr(SW.time, "sleep", lambda s: None)
-    start = tmp_path / "given.design.json"
-    start.write_text("{}")
-    (tmp_path / "given.toml").write_text("")
+    start = _stand_in_continuation(tmp_path, monkeypatch, gam)
     biases = sorted(gam)                             # anchors 2.1 and 3.0: chains [2.0, 1.9], [2.2], [3.1 .. 3.6]
     redos = []
     recs = SW.run_continuation(Client(), "rig", "rig.toml", tmp_path, biases, anchors_a=[2.1, 3.0],
@@ -462,23 +471,7 @@ def test_the_sweep_runs_its_redo_rule(tmp_path, monkeypatch, rule):
 
     gam = {3.0: 1.20, 3.1: 1.16, 3.2: 1.125, 3.3: 1.095, 3.4: 1.07, 3.5: 1.05}
 
-    def fake_chain(rig_path, chain, out_dir, anchor_a, seed, max_minutes, opts, start=None):
-        prev = anchor_a
-        for b in chain:
-            _write_design(tmp_path, b, gam[b], continued_from=SW.bias_tag(prev))
-            prev = b
-        return chain
-
-    def fake_redo(rig_path, b, out_dir, nb, max_minutes, start_name, start_text, opts, start_design):
-        _stand_in_redo(tmp_path, b, start_design)
-        return {**SW.cached(tmp_path, b, None), "refined": False}
-
-    monkeypatch.setattr(SW, "chain_task", fake_chain)
-    monkeypatch.setattr(SW, "refine_task", fake_redo)
-    monkeypatch.setattr(SW.time, "sleep", lambda s: None)
-    start = tmp_path / "given.design.json"
-    start.write_text("{}")
-    (tmp_path / "given.toml").write_text("")
+    start = _stand_in_continuation(tmp_path, monkeypatch, gam)
     redos = []
     recs = SW.run_continuation(Client(), "rig", "rig.toml", tmp_path, sorted(gam), anchors_a=[3.2],
                                anchor_starts=[str(start)], starts=4, seed=1, max_minutes=None, opts={},
