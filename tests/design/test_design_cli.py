@@ -112,16 +112,23 @@ def test_refine_plan_picks_the_better_neighbour_by_at_least_one_percent():
 def test_bump_rule_redoes_a_bump_of_the_curve_not_its_steep_slope(tmp_path, capsys):
     """The chain designs of the 51-bias full-S sweep at 1.8-2.6 A (before its redos): gamma falls 3-4 % per
     0.1 A, so the neighbour rule redoes all but the last; the bump rule only 1.9 A, 1.1 % above its neighbours'
-    mean (its redo gained 2.2 %, the others' 0.7 % at most), and the range's end by the neighbour rule."""
-    from twin.design.sweep import Redo, redo_neighbour, refine_plan
+    mean (its redo gained 2.2 %, the others' 0.7 % at most), and the range's end by the 2 % rule."""
+    from twin.design.sweep import Redo, figure_value, redo_neighbour, refine_plan
     g = {1.8: 1.5207, 1.9: 1.4723, 2.0: 1.3913, 2.1: 1.3257, 2.2: 1.2824, 2.3: 1.2375, 2.4: 1.1994, 2.5: 1.1578,
          2.6: 1.1300}
-    rec = {b: {"gamma": v, "gamma_exact": v} for b, v in g.items()}
+    rec = {b: {"gamma": v, "gamma_exact": v, "Gamma_max": v} for b, v in g.items()}
     biases = sorted(g)
     assert refine_plan(biases, rec) == [(b, round(b + 0.1, 1)) for b in biases[:-1]]
     assert refine_plan(biases, rec, rule="bump") == [(1.8, 1.9), (1.9, 2.0)]
     rec[1.8]["continued_from"] = "opt_ib_1p9"            # the chain's own step is not repeated by either rule
     assert refine_plan(biases, rec, rule="bump") == [(1.9, 2.0)]
+    # the bump rule reads Fig. 12's value: a Gamma that is not flat (2.0 A of the bump-rule sweep: Gamma_max
+    # 1.59 against gamma 1.39) is a bump the neighbour rule does not see; Gamma unknown (None) is infinite
+    rec[2.0]["Gamma_max"] = 1.5925
+    assert refine_plan(biases, rec, rule="bump") == [(2.0, 2.1)]        # and 1.9 A is no bump beside it
+    assert (1.9, 2.0) in refine_plan(biases, rec) and (2.0, 2.1) in refine_plan(biases, rec)
+    rec[2.0]["Gamma_max"] = None
+    assert figure_value(rec[2.0]) == np.inf and figure_value({"gamma": 1.1, "gamma_exact": 1.0}) == 1.1
     for bad in (lambda: redo_neighbour(rec[2.0], {1.9: rec[1.9]}, rule="smooth"), lambda: Redo(biases, 3, rule="")):
         with pytest.raises(ValueError, match="redo rule"):
             bad()
@@ -227,7 +234,7 @@ def test_an_independent_sweep_redoes_from_the_better_neighbour_and_reports_each_
         write(b, gam[b])
         return SW.cached(tmp_path, b, None)
 
-    def fake_redo(rig_path, b, out_dir, nb, max_minutes, start_name, start_text, opts, start_design):
+    def fake_redo(rig_path, b, out_dir, nb, max_minutes, start_name, start_text, opts, start_design, rule):
         assert start_text == f"set {nb}" and json.loads(start_design)["bias_current_a"] == nb
         write(b, 1.01 * gam[nb], refined_from=SW.bias_tag(nb))
         return {**SW.cached(tmp_path, b, None), "refined": True, "redo_wall_time_s": 7.0}

@@ -136,11 +136,12 @@ def test_a_redo_design_continues_from_the_neighbours_set_and_speed_sets(tmp_path
     import twin.design.report as report
     from twin.design import sweep as SW
 
-    calls = []
+    calls, redo_gamma_max = [], [1.0]
 
     def fake_design(rig, bias, *, name, starts, start_params, time_budget_s, log, **opts):
         calls.append((bias, start_params, opts))
-        return SimpleNamespace(gamma=0.9, gamma_exact=0.9, bias=bias, wall_time_s=42.0)
+        return SimpleNamespace(gamma=0.9, gamma_exact=0.9, bias=bias, wall_time_s=42.0,
+                               curve=SimpleNamespace(Gamma_max=redo_gamma_max[0]))
 
     def fake_write(r, out, *, rig_source, extra):
         (out / f"{SW.bias_tag(r.bias)}.design.json").write_text(json.dumps(
@@ -163,6 +164,14 @@ def test_a_redo_design_continues_from_the_neighbours_set_and_speed_sets(tmp_path
     assert opts["design_speeds"] == {"G": [0.0, 9700.0, 31000.0], "S": [0.0, 31000.0]}
     assert rec["refined"] and rec["refined_from"] == "opt_ib_2p1"
     assert rec["redo_wall_time_s"] == 42.0                  # the redo's own time, whichever design was kept
+    # by the bump rule a redo is judged by the Fig. 12 value: gamma 0.9 but Gamma up to 1.5 is worse than 1.3
+    (tmp_path / "opt_ib_2p0.design.json").write_text(json.dumps(own))
+    redo_gamma_max[0] = 1.5
+    for rule, kept in (("neighbour", True), ("bump", False)):
+        rec = SW.refine_task(str(rig), 2.0, str(tmp_path), 2.1, None, "opt_ib_2p1.toml", "set 2.1", None, planned,
+                             rule)
+        assert rec["refined"] is kept
+        (tmp_path / "opt_ib_2p0.design.json").write_text(json.dumps(own))
 
 
 def test_the_sweep_cli_submits_the_anchor_before_both_chains_and_reports_every_design(tmp_path, monkeypatch, capsys):
@@ -335,7 +344,7 @@ def _stand_in_continuation(out, monkeypatch, gam):
             prev = b
         return chain
 
-    def fake_redo(rig_path, b, out_dir, nb, max_minutes, start_name, start_text, opts, start_design):
+    def fake_redo(rig_path, b, out_dir, nb, max_minutes, start_name, start_text, opts, start_design, rule):
         _stand_in_redo(out, b, start_design)
         return {**SW.cached(out, b, None), "refined": True}
 

@@ -238,8 +238,9 @@ def _cmd_sweep(argv: list[str]) -> int:
                    help="continuation passes at most (default 3)")
     p.add_argument("--redo-rule", choices=REDO_RULES, default="neighbour",
                    help="which designs a pass redoes: 'neighbour' (default, issue 16's rule) any design more than "
-                   "2 %% worse than a neighbour; 'bump' one more than 1 %% above the mean of its two neighbours "
-                   "(the range's ends by the neighbour rule)")
+                   "2 %% worse than a neighbour (by gamma); 'bump' one whose Fig. 12 value (the larger of gamma and "
+                   "Gamma_max) lies more than 1 %% above the mean of its two neighbours' (the range's ends: 2 %% "
+                   "worse than their neighbour), judged and kept by that value")
     p.add_argument("--independent", action="store_true",
                    help="every bias from the PID and random starts (default: one full design at the anchor, then "
                    "two chains up and down the range, each design continued from its neighbour)")

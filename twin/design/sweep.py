@@ -6,8 +6,8 @@ the same inputs (rig text, bias, starts, seed, time budget, source), so an inter
 Continuation (default): the designs are local optima of a nonconvex problem, so neighbouring biases
 can land in different ones (measured: gamma 1.09, 1.17, 1.14, 1.01 at 3.0, 3.1, 3.2, 3.3 A). Passes
 of continuation over the bias (:class:`Redo`, :func:`refine_task`) redesign every bias whose
-neighbour (either side) reached a gamma more than 2 % lower (``--redo-rule bump``: whose gamma lies more
-than 1 % above the mean of its two neighbours'), starting from the better neighbour's set as it was after
+neighbour (either side) reached a gamma more than 2 % lower (``--redo-rule bump``: whose Fig. 12 value,
+:func:`figure_value`, lies more than 1 % above the mean of its two neighbours'), starting from the better neighbour's set as it was after
 the pass before, and keep the better of the two designs; passes repeat (at most
 ``--refine-passes``) while they find new pairs, so an improvement travels along the bias both ways.
 A bias's pass starts as soon as it and its two neighbours have finished the one before, queued after
@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import os
 import sys
 import time
@@ -179,11 +180,30 @@ def certified_gamma(record: dict) -> float:
     return max(float(record["gamma"]), float(record["gamma_exact"]))
 
 
+def figure_value(record: dict) -> float:
+    """What Fig. 12 shows of a design: the larger of its certified gamma and ``Gamma_max`` over the speed range
+    (``inf`` where ``Gamma`` is unknown: a speed the set does not stabilise). A design whose speed-set rounds
+    ended on the budget has a ``Gamma`` that is not flat (measured: 1.59 at 2.0 A against gamma 1.39)."""
+    g = certified_gamma(record)
+    if "Gamma_max" not in record:
+        return g
+    return max(g, float("inf") if record["Gamma_max"] is None else float(record["Gamma_max"]))
+
+
+def rule_value(rule: str):
+    """The value a redo rule compares designs by: the certified gamma ("neighbour", issue 16's rule) or the
+    Fig. 12 value (:func:`figure_value`, "bump")."""
+    if rule not in REDO_RULES:
+        raise ValueError(f"redo rule {rule!r}: one of {', '.join(REDO_RULES)}")
+    return certified_gamma if rule == "neighbour" else figure_value
+
+
 #: a design more than 2 % worse than a neighbour's is redesigned from the neighbour's set (issue 16)
 REFINE_GAIN = 0.98
-#: the redo rules (``--redo-rule``): "neighbour", issue 16's (more than 2 % worse than a neighbour); "bump",
-#: a design more than :data:`BUMP_TOLERANCE` above the mean of its two neighbours (a local maximum of the
-#: curve's second difference), the range's two ends by the neighbour rule
+#: the redo rules (``--redo-rule``): "neighbour", issue 16's (more than 2 % worse than a neighbour, by the
+#: certified gamma); "bump", by the Fig. 12 value (:func:`figure_value`): more than :data:`BUMP_TOLERANCE`
+#: above the mean of its two neighbours (the curve's second difference), the range's two ends more than 2 %
+#: worse than their neighbour
 REDO_RULES = ("neighbour", "bump")
 #: the bump rule's margin over the neighbours' mean
 BUMP_TOLERANCE = 0.01
@@ -198,23 +218,23 @@ def redo_neighbour(own: dict, neighbours: dict, *, gain: float = REFINE_GAIN, ru
     """The neighbour (bias -> record, either side) a design with the record ``own`` is redone from, or None.
 
     The better neighbour, if its gamma is below ``gain`` x the design's own (``rule`` "neighbour"), or, with
-    ``rule`` "bump" and a neighbour on either side, if the design's gamma is more than :data:`BUMP_TOLERANCE`
-    above the mean of both (equally spaced biases: the curve's second difference; a smooth convex curve never
-    has one, and where gamma falls 3-6 % per 0.1 A the neighbour rule fires whatever the design). Left out when
-    the design was continued from that neighbour (``continued_from``) and neither has been redone since
-    (``refined_from``): the redo would repeat the chain's own computation, the same start, speed sets and
-    options. Measured on the 51-bias sweep: 9 of the 13 redo designs of the first pass were such repeats.
+    ``rule`` "bump" and a neighbour on either side, if the design's Fig. 12 value (:func:`figure_value`) is more
+    than :data:`BUMP_TOLERANCE` above the mean of both (equally spaced biases: the curve's second difference; a
+    smooth convex curve never has one, and where gamma falls 3-6 % per 0.1 A the neighbour rule fires whatever
+    the design). Left out when the design was continued from that neighbour (``continued_from``) and neither
+    has been redone since (``refined_from``): the redo would repeat the chain's own computation, the same start,
+    speed sets and options. Measured on the 51-bias sweep: 9 of the 13 redo designs of the first pass were such
+    repeats.
     """
-    if rule not in REDO_RULES:
-        raise ValueError(f"redo rule {rule!r}: one of {', '.join(REDO_RULES)}")
+    value = rule_value(rule)
     if not neighbours:
         return None
-    nb = min(neighbours, key=lambda v: (certified_gamma(neighbours[v]), v))
-    g = certified_gamma(own)
+    nb = min(neighbours, key=lambda v: (value(neighbours[v]), v))
+    g = value(own)
     if rule == "bump" and len(neighbours) == 2:
-        if g <= (1.0 + BUMP_TOLERANCE) * sum(certified_gamma(r) for r in neighbours.values()) / 2.0:
+        if g <= (1.0 + BUMP_TOLERANCE) * sum(value(r) for r in neighbours.values()) / 2.0:
             return None
-    elif certified_gamma(neighbours[nb]) >= gain * g:
+    elif value(neighbours[nb]) >= gain * g:
         return None
     repeat = (own.get("continued_from") == bias_tag(nb) and not own.get("refined_from")
               and not neighbours[nb].get("refined_from"))
@@ -245,8 +265,7 @@ class Redo:
     """
 
     def __init__(self, biases: list[float], passes: int, *, gain: float = REFINE_GAIN, rule: str = "neighbour"):
-        if rule not in REDO_RULES:
-            raise ValueError(f"redo rule {rule!r}: one of {', '.join(REDO_RULES)}")
+        self.value = rule_value(rule)
         self.biases, self.passes, self.gain, self.rule = list(biases), int(passes), gain, rule
         self.state = {b: {} for b in self.biases}          # bias -> pass -> (record, toml text, design.json text)
         self.busy, self.tried = set(), set()
@@ -283,7 +302,7 @@ class Redo:
                     continue                                # a neighbour has not finished pass p
                 recs = {v: self.state[v][p][0] for v in nbs}
                 nb = redo_neighbour(self.state[b][p][0], recs, gain=self.gain, rule=self.rule)
-                pair = None if nb is None else (b, nb, certified_gamma(recs[nb]))
+                pair = None if nb is None else (b, nb, self.value(recs[nb]))
                 if pair is None or pair in self.tried:
                     self.state[b][p + 1] = self.state[b][p]
                     moved = True
@@ -296,7 +315,8 @@ class Redo:
     def tasks(self, rig_path: str, out: Path, max_minutes: float | None, opts: dict) -> list:
         """:func:`run_queue` items (:func:`refine_task`) of every redo that can start now (:meth:`next_redos`)."""
         return [((f"redo{p}-{bias_tag(b)}", "redo", b), refine_task,
-                 (rig_path, b, str(out.resolve()), nb, max_minutes, bias_tag(nb) + ".toml", toml, opts, design))
+                 (rig_path, b, str(out.resolve()), nb, max_minutes, bias_tag(nb) + ".toml", toml, opts, design,
+                  self.rule))
                 for b, nb, p, toml, design in self.next_redos()]
 
     def finished(self, bias_a: float, out: Path) -> None:
@@ -310,8 +330,9 @@ class Redo:
 
 def refine_task(rig_path: str, bias_a: float, out_dir: str, neighbour_a: float, max_minutes: float | None,
                 start_name: str | None = None, start_text: str | None = None, opts: dict | None = None,
-                start_design: str | None = None) -> dict:
-    """Redesign at ``bias_a`` from the neighbour's set and speed sets (warm); keep whichever design is better.
+                start_design: str | None = None, rule: str = "neighbour") -> dict:
+    """Redesign at ``bias_a`` from the neighbour's set and speed sets (warm); keep whichever design is better
+    by the redo rule's value (:func:`rule_value`: the certified gamma, or with "bump" the Fig. 12 value).
 
     The speed sets are the neighbour's (with 0 and the overshoot speed), as in :func:`chain_task`: a
     redesign on ``{0, 31,000}`` alone has a lower Eq. 22 than a chain design on the dense sets without
@@ -341,8 +362,10 @@ def refine_task(rig_path: str, bias_a: float, out_dir: str, neighbour_a: float, 
         r = design(rig, bias_a, name=name, starts=0, start_params=start, warm=True, design_speeds=sets,
                    firmware_loops=tustin, **(opts or {}),
                    time_budget_s=None if max_minutes is None else 60.0 * max_minutes, log=_to_file(fh))
-    new = {"gamma": r.gamma, "gamma_exact": r.gamma_exact}
-    better = certified_gamma(new) < certified_gamma(old)
+    new = {"gamma": r.gamma, "gamma_exact": r.gamma_exact,
+           "Gamma_max": r.curve.Gamma_max if math.isfinite(r.curve.Gamma_max) else None}
+    value = rule_value(rule)
+    better = value(new) < value(old)
     if better:
         write_design(r, Path(out_dir), rig_source=rig_path,
                      extra={"cache_key": old.get("cache_key"), "refined_from": bias_tag(neighbour_a)})
