@@ -106,7 +106,7 @@ def test_refine_plan_picks_the_better_neighbour_by_at_least_one_percent():
     rec = {b: {"gamma": v, "gamma_exact": v * (1 - 1e-4)} for b, v in g.items()}
     rec[2.9]["gamma_exact"] = None                       # a design without an exact norm counts as infinite
     assert certified_gamma(rec[2.9]) == np.inf and certified_gamma(rec[3.0]) == 1.09
-    assert refine_plan(sorted(g), rec) == [(2.9, 3.0), (3.1, 3.0), (3.2, 3.3)]
+    assert refine_plan(sorted(g), rec, rule="neighbour") == [(2.9, 3.0), (3.1, 3.0), (3.2, 3.3)]
 
 
 def test_bump_rule_redoes_a_bump_of_the_curve_not_its_steep_slope(tmp_path, capsys):
@@ -118,7 +118,7 @@ def test_bump_rule_redoes_a_bump_of_the_curve_not_its_steep_slope(tmp_path, caps
          2.6: 1.1300}
     rec = {b: {"gamma": v, "gamma_exact": v, "Gamma_max": v} for b, v in g.items()}
     biases = sorted(g)
-    assert refine_plan(biases, rec) == [(b, round(b + 0.1, 1)) for b in biases[:-1]]
+    assert refine_plan(biases, rec, rule="neighbour") == [(b, round(b + 0.1, 1)) for b in biases[:-1]]
     assert refine_plan(biases, rec, rule="bump") == [(1.8, 1.9), (1.9, 2.0)]
     rec[1.8]["continued_from"] = "opt_ib_1p9"            # the chain's own step is not repeated by either rule
     assert refine_plan(biases, rec, rule="bump") == [(1.9, 2.0)]
@@ -126,7 +126,7 @@ def test_bump_rule_redoes_a_bump_of_the_curve_not_its_steep_slope(tmp_path, caps
     # 1.59 against gamma 1.39) is a bump the neighbour rule does not see; Gamma unknown (None) is infinite
     rec[2.0]["Gamma_max"] = 1.5925
     assert refine_plan(biases, rec, rule="bump") == [(2.0, 2.1)]        # and 1.9 A is no bump beside it
-    assert (1.9, 2.0) in refine_plan(biases, rec) and (2.0, 2.1) in refine_plan(biases, rec)
+    assert {(1.9, 2.0), (2.0, 2.1)} <= set(refine_plan(biases, rec, rule="neighbour"))
     rec[2.0]["Gamma_max"] = None
     assert figure_value(rec[2.0]) == np.inf and figure_value({"gamma": 1.1, "gamma_exact": 1.0}) == 1.1
     for bad in (lambda: redo_neighbour(rec[2.0], {1.9: rec[1.9]}, rule="smooth"), lambda: Redo(biases, 3, rule="")):
@@ -259,7 +259,7 @@ def test_an_independent_sweep_redoes_from_the_better_neighbour_and_reports_each_
     assert "[redo 1] opt_ib_2p0: gamma 1.1110, not feasible (7 s), refined" in err and "[redo 2]" not in err
     res = json.loads((tmp_path / "sweep.json").read_text())
     assert res["gamma"] == pytest.approx([1.111, 1.10, 1.11]) and res["refined_from"] == {"2.0": "opt_ib_2p1"}
-    assert res["redo_rule"] == "neighbour" and (tmp_path / "sweep.png").exists()
+    assert res["redo_rule"] == "bump" and (tmp_path / "sweep.png").exists()     # the default
 
 
 def test_a_sweep_whose_task_failed_says_which_and_writes_no_figure(tmp_path, monkeypatch, capsys):

@@ -58,16 +58,16 @@ def test_the_sweep_redoes_designs_more_than_two_percent_worse_than_a_neighbour()
     from twin.design.sweep import refine_plan
     rec = {b: {"gamma": g, "gamma_exact": g} for b, g in ((2.0, 1.10), (2.1, 1.05), (2.2, 1.06), (2.3, 1.00))}
     # 2.0 -> from 2.1 (4.5 % better); 2.1 is within 2 % of 2.2 (and 2.0 is worse); 2.2 -> from 2.3 (5.7 %)
-    assert refine_plan(list(rec), rec) == [(2.0, 2.1), (2.2, 2.3)]
+    assert refine_plan(list(rec), rec, rule="neighbour") == [(2.0, 2.1), (2.2, 2.3)]
     # a design continued from the better neighbour is not redone from it again (the same computation) ...
     rec[2.0]["continued_from"] = "opt_ib_2p1"
-    assert refine_plan(list(rec), rec) == [(2.2, 2.3)]
+    assert refine_plan(list(rec), rec, rule="neighbour") == [(2.2, 2.3)]
     # ... unless one of the two has been redone since
     rec[2.1]["refined_from"] = "opt_ib_2p2"
-    assert refine_plan(list(rec), rec) == [(2.0, 2.1), (2.2, 2.3)]
+    assert refine_plan(list(rec), rec, rule="neighbour") == [(2.0, 2.1), (2.2, 2.3)]
     rec[2.1]["refined_from"] = None
     rec[2.0]["refined_from"] = "opt_ib_1p9"
-    assert refine_plan(list(rec), rec) == [(2.0, 2.1), (2.2, 2.3)]
+    assert refine_plan(list(rec), rec, rule="neighbour") == [(2.0, 2.1), (2.2, 2.3)]
 
 
 def test_a_continuation_sweep_chains_each_design_from_its_neighbour_and_resumes(tmp_path, monkeypatch):
@@ -316,7 +316,8 @@ def _write_design(out, b, gamma, **extra):
 
     from twin.design.sweep import bias_tag
     (out / f"{bias_tag(b)}.design.json").write_text(json.dumps(
-        {"bias_current_a": b, "gamma": gamma, "gamma_exact": gamma, "feasible": False, "wall_time_s": 1.0, **extra}))
+        {"bias_current_a": b, "gamma": gamma, "gamma_exact": gamma, "Gamma_max": gamma, "feasible": False,
+         "wall_time_s": 1.0, **extra}))
     (out / f"{bias_tag(b)}.toml").write_text(f"set {b} {gamma}")
 
 
@@ -376,7 +377,7 @@ def test_the_redo_dataflow_takes_the_decisions_of_whole_passes_in_any_finishing_
         for npass in range(1, 4):
             recs = {b: SW.cached(out, b, None) for b in biases}
             texts = {b: (out / f"{SW.bias_tag(b)}.design.json").read_text() for b in biases}
-            plan = [(b, nb) for b, nb in SW.refine_plan(biases, recs)
+            plan = [(b, nb) for b, nb in SW.refine_plan(biases, recs, rule="neighbour")
                     if (b, nb, SW.certified_gamma(recs[nb])) not in tried]
             tried |= {(b, nb, SW.certified_gamma(recs[nb])) for b, nb in plan}
             for b, nb in plan:
@@ -387,7 +388,7 @@ def test_the_redo_dataflow_takes_the_decisions_of_whole_passes_in_any_finishing_
     def dataflow(out, seed):
         for b, g in zip(biases, gammas):
             _write_design(out, b, g)
-        redo, rng, ran = SW.Redo(biases, 3), random.Random(seed), []
+        redo, rng, ran = SW.Redo(biases, 3, rule="neighbour"), random.Random(seed), []
         order = list(biases)
         rng.shuffle(order)
         out_now = []

@@ -12,7 +12,7 @@ from types import SimpleNamespace
 import numpy as np
 
 from twin import checks
-from twin.design.sweep import REDO_RULES
+from twin.design.sweep import DEFAULT_REDO_RULE, REDO_RULES
 from twin.errors import InputError
 
 #: the optimisers of Eq. 22 (as :data:`twin.design.optimize.METHODS`; kept here so ``twin --help`` stays light)
@@ -236,11 +236,11 @@ def _cmd_sweep(argv: list[str]) -> int:
     p.add_argument("--no-refine", action="store_true", help="no continuation passes over the bias")
     p.add_argument("--refine-passes", type=checks.positive_int, default=3,
                    help="continuation passes at most (default 3)")
-    p.add_argument("--redo-rule", choices=REDO_RULES, default="neighbour",
-                   help="which designs a pass redoes: 'neighbour' (default, issue 16's rule) any design more than "
-                   "2 %% worse than a neighbour (by gamma); 'bump' one whose Fig. 12 value (the larger of gamma and "
-                   "Gamma_max) lies more than 1 %% above the mean of its two neighbours' (the range's ends: 2 %% "
-                   "worse than their neighbour), judged and kept by that value")
+    p.add_argument("--redo-rule", choices=REDO_RULES, default=DEFAULT_REDO_RULE,
+                   help="which designs a pass redoes: 'bump' (default) one whose Fig. 12 value (the larger of gamma "
+                   "and Gamma_max) lies more than 1 %% above the mean of its two neighbours' (the range's ends: 2 %% "
+                   "worse than their neighbour), judged and kept by that value; 'neighbour' (issue 16's rule) any "
+                   "design more than 2 %% worse than a neighbour, by gamma")
     p.add_argument("--independent", action="store_true",
                    help="every bias from the PID and random starts (default: one full design at the anchor, then "
                    "two chains up and down the range, each design continued from its neighbour)")

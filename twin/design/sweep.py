@@ -205,6 +205,10 @@ REFINE_GAIN = 0.98
 #: above the mean of its two neighbours (the curve's second difference), the range's two ends more than 2 %
 #: worse than their neighbour
 REDO_RULES = ("neighbour", "bump")
+#: measured on the 51-bias full-S Fig. 12 (README): 23.3 min against 27.3, 6 redos against 14, no bump left
+#: against two (``Gamma_max`` 18.9 % above its neighbours' mean at 1.8 A, 1.4 % at 3.5 A), gamma at most 0.6 %
+#: higher where the neighbour rule's extra redos had gained that much
+DEFAULT_REDO_RULE = "bump"
 #: the bump rule's margin over the neighbours' mean
 BUMP_TOLERANCE = 0.01
 
@@ -214,7 +218,7 @@ def _neighbours(biases: list[float], k: int) -> list[float]:
     return [biases[j] for j in (k - 1, k + 1) if 0 <= j < len(biases)]
 
 
-def redo_neighbour(own: dict, neighbours: dict, *, gain: float = REFINE_GAIN, rule: str = "neighbour") -> float | None:
+def redo_neighbour(own: dict, neighbours: dict, *, gain: float = REFINE_GAIN, rule: str = DEFAULT_REDO_RULE) -> float | None:
     """The neighbour (bias -> record, either side) a design with the record ``own`` is redone from, or None.
 
     The better neighbour, if its gamma is below ``gain`` x the design's own (``rule`` "neighbour"), or, with
@@ -242,7 +246,7 @@ def redo_neighbour(own: dict, neighbours: dict, *, gain: float = REFINE_GAIN, ru
 
 
 def refine_plan(biases: list[float], records: dict, *, gain: float = REFINE_GAIN,
-                rule: str = "neighbour") -> list[tuple[float, float]]:
+                rule: str = DEFAULT_REDO_RULE) -> list[tuple[float, float]]:
     """``(bias, neighbour)`` pairs of one pass over ``biases`` (:func:`redo_neighbour` for each): the rule of a
     whole pass, which :class:`Redo` runs per bias (and is tested against)."""
     plan = []
@@ -264,7 +268,7 @@ class Redo:
     its files any more.
     """
 
-    def __init__(self, biases: list[float], passes: int, *, gain: float = REFINE_GAIN, rule: str = "neighbour"):
+    def __init__(self, biases: list[float], passes: int, *, gain: float = REFINE_GAIN, rule: str = DEFAULT_REDO_RULE):
         self.value = rule_value(rule)
         self.biases, self.passes, self.gain, self.rule = list(biases), int(passes), gain, rule
         self.state = {b: {} for b in self.biases}          # bias -> pass -> (record, toml text, design.json text)
@@ -330,7 +334,7 @@ class Redo:
 
 def refine_task(rig_path: str, bias_a: float, out_dir: str, neighbour_a: float, max_minutes: float | None,
                 start_name: str | None = None, start_text: str | None = None, opts: dict | None = None,
-                start_design: str | None = None, rule: str = "neighbour") -> dict:
+                start_design: str | None = None, rule: str = DEFAULT_REDO_RULE) -> dict:
     """Redesign at ``bias_a`` from the neighbour's set and speed sets (warm); keep whichever design is better
     by the redo rule's value (:func:`rule_value`: the certified gamma, or with "bump" the Fig. 12 value).
 
@@ -391,7 +395,7 @@ def cached(out_dir: Path, bias_a: float, key: str | None) -> dict | None:
 def run_continuation(client, rig_text: str, rig_path: str, out: Path, biases: list[float], *,
                      anchors_a: list[float], anchor_starts: list[str | None], starts: int, seed: int,
                      max_minutes: float | None, opts: dict, progress, refine_passes: int = 0,
-                     redo_rule: str = "neighbour") -> dict:
+                     redo_rule: str = DEFAULT_REDO_RULE) -> dict:
     """The anchor designs, the chains between and beyond them (:func:`chains`, :func:`chain_task`), and the redos.
 
     ``anchors_a``: the preferred anchors (each taken as the range's nearest bias, :func:`anchor_of`);
@@ -471,7 +475,7 @@ def run_continuation(client, rig_text: str, rig_path: str, out: Path, biases: li
 
 
 def run_redos(client, rig_path: str, out: Path, biases: list[float], *, passes: int, max_minutes: float | None,
-              opts: dict, progress, rule: str = "neighbour") -> dict:
+              opts: dict, progress, rule: str = DEFAULT_REDO_RULE) -> dict:
     """The redo passes (:class:`Redo`, by ``rule``) over designs that exist (``twin design sweep --independent``)."""
     redo = Redo(biases, passes, rule=rule)
     for b in biases:
