@@ -231,8 +231,8 @@ def _cmd_sweep(argv: list[str]) -> int:
     p.add_argument("--collect", action="store_true",
                    help="design nothing new: take the designs already in DIR (whatever their inputs)")
     p.add_argument("--refine", action="store_true",
-                   help="(the default) then redesign every bias whose neighbour is > 2 %% better, from the "
-                   "neighbour's set, pass after pass")
+                   help="(the default) then redesign the designs --redo-rule picks, from the better neighbour's "
+                   "set, pass after pass")
     p.add_argument("--no-refine", action="store_true", help="no continuation passes over the bias")
     p.add_argument("--refine-passes", type=checks.positive_int, default=3,
                    help="continuation passes at most (default 3)")

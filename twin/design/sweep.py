@@ -5,10 +5,11 @@ the same inputs (rig text, bias, starts, seed, time budget, source), so an inter
 
 Continuation (default): the designs are local optima of a nonconvex problem, so neighbouring biases
 can land in different ones (measured: gamma 1.09, 1.17, 1.14, 1.01 at 3.0, 3.1, 3.2, 3.3 A). Passes
-of continuation over the bias (:class:`Redo`, :func:`refine_task`) redesign every bias whose
-neighbour (either side) reached a gamma more than 2 % lower (``--redo-rule bump``: whose Fig. 12 value,
-:func:`figure_value`, lies more than 1 % above the mean of its two neighbours'), starting from the better neighbour's set as it was after
-the pass before, and keep the better of the two designs; passes repeat (at most
+of continuation over the bias (:class:`Redo`, :func:`refine_task`) redesign every bias whose Fig. 12
+value (:func:`figure_value`) lies more than 1 % above the mean of its two neighbours' (``--redo-rule
+bump``, the default) or, by issue 16's rule (``neighbour``), whose neighbour reached a gamma more than
+2 % lower, starting from the better neighbour's set as it was after the pass before, and keep the better
+of the two designs; passes repeat (at most
 ``--refine-passes``) while they find new pairs, so an improvement travels along the bias both ways.
 A bias's pass starts as soon as it and its two neighbours have finished the one before, queued after
 the chains not yet started (longest work first) and so beside the last chains when a worker is free
