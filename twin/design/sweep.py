@@ -9,8 +9,8 @@ of continuation over the bias (:class:`Redo`, :func:`refine_task`) redesign ever
 value (:func:`figure_value`) lies more than 1 % above the mean of its two neighbours' (``--redo-rule
 bump``, the default) or, by issue 16's rule (``neighbour``), whose neighbour reached a gamma more than
 2 % lower, starting from the better neighbour's set as it was after the pass before, and keep the better
-of the two designs; passes repeat (at most
-``--refine-passes``) while they find new pairs, so an improvement travels along the bias both ways.
+of the two designs; passes repeat (at most ``--refine-passes``) while they find new pairs, so an
+improvement travels along the bias both ways.
 A bias's pass starts as soon as it and its two neighbours have finished the one before, queued after
 the chains not yet started (longest work first) and so beside the last chains when a worker is free
 (the decisions are those of whole passes one after another).
