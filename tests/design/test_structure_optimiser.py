@@ -153,7 +153,7 @@ def test_pruned_sigma_max_computes_every_point_that_can_reach_the_threshold():
             assert np.isfinite(sig).sum() < 150
 
 
-def test_pruned_problem_evaluations_equal_the_unpruned_ones(problem):
+def test_pruned_problem_evaluations_equal_the_unpruned_ones(problem, monkeypatch):
     """The per-system peaks, the refined peak frequencies and the value come out as without pruning."""
     pr, theta = problem
     peaks = pr.peaks(theta)
@@ -166,11 +166,9 @@ def test_pruned_problem_evaluations_equal_the_unpruned_ones(problem):
     import twin.design.objective as obj
     pruned = pr.refine_peaks(theta)
     orig = obj.Batch.values
-    try:                                            # the same search with every point computed
-        obj.Batch.values = lambda self, th, st, **kw: orig(self, th, st)
+    with monkeypatch.context() as m:                # the same search with every point computed
+        m.setattr(obj.Batch, "values", lambda self, th, st, **kw: orig(self, th, st))
         unpruned = pr.refine_peaks(theta)
-    finally:
-        obj.Batch.values = orig
     assert pruned == unpruned and len(pruned) > 0
 
 

@@ -347,7 +347,8 @@ class Problem:
                 nb = np.unique(np.r_[js - 1, js + 1])
                 nb = nb[~np.isfinite(v[nb])]
                 if len(nb):
-                    v[nb] = sigma_max(cache[3][at[nb]])
+                    H = cache[3]                    # (K, Q, R, H) of Batch.values
+                    v[nb] = sigma_max(H[at[nb]])
                 a, c = np.log(f[js - 1]), np.log(f[js + 1])
                 m = np.log(f[js])
                 ya, ym, yc = v[js - 1], v[js], v[js + 1]

@@ -184,7 +184,8 @@ def certified_gamma(record: dict) -> float:
 def figure_value(record: dict) -> float:
     """What Fig. 12 shows of a design: the larger of its certified gamma and ``Gamma_max`` over the speed range
     (``inf`` where ``Gamma`` is unknown: a speed the set does not stabilise). A design whose speed-set rounds
-    ended on the budget has a ``Gamma`` that is not flat (measured: 1.59 at 2.0 A against gamma 1.39)."""
+    ended on the budget has a ``Gamma`` that is not flat (measured: 1.59 at 2.0 A against gamma 1.39). A record
+    without the key (a summary that never had a ``Gamma``) counts by its gamma alone."""
     g = certified_gamma(record)
     if "Gamma_max" not in record:
         return g
