@@ -58,7 +58,7 @@ def test_lft_matches_python_control_interconnection():
     ref = control.interconnect([P, K], inplist=[f"w{i}" for i in range(nw)], outlist=[f"z{i}" for i in range(nz)])
     mine = lft(P, (Ak, Bk, Ck, Dk), nw, nz)
     w = np.array([0.1, 1.0, 7.0, 50.0])
-    np.testing.assert_allclose(control.frequency_response(mine, w).fresp, control.frequency_response(ref, w).fresp,
+    np.testing.assert_allclose(control.frequency_response(mine, w).frdata, control.frequency_response(ref, w).frdata,
                                rtol=1e-9, atol=1e-12)
     # and Eq. 10 written out at one frequency
     s = 1j * 7.0
@@ -66,7 +66,7 @@ def test_lft_matches_python_control_interconnection():
     Kj = Ck @ np.linalg.solve(s * np.eye(3) - Ak, Bk) + Dk
     Pzw, Pzu, Pyw, Pyu = Pj[:nz, :nw], Pj[:nz, nw:], Pj[nz:, :nw], Pj[nz:, nw:]
     G = Pzw + Pzu @ Kj @ np.linalg.solve(np.eye(ny) - Pyu @ Kj, Pyw)
-    np.testing.assert_allclose(control.frequency_response(mine, [7.0]).fresp[:, :, 0], G, rtol=1e-9)
+    np.testing.assert_allclose(control.frequency_response(mine, [7.0]).frdata[:, :, 0], G, rtol=1e-9)
     assert np.allclose(np.sort(np.linalg.eigvals(mine.A)),
                        np.sort(np.linalg.eigvals(loop_matrix(A, B[:, nw:], C[nz:], Ak, Bk, Ck, Dk))))
     assert sla.norm(mine.A) > 0

@@ -313,6 +313,64 @@ def test_a_restored_grid_is_the_grid_a_refresh_at_the_same_controller_puts(probl
         pr.restore_grid(snap)
 
 
+@pytest.mark.parametrize("method, warm_stage", [("trust", "tail"), ("lse", "polish"), ("sqp", "polish")])
+def test_a_screened_start_ends_on_the_full_problem_with_both_methods_of_the_trust_method(plant_43, monkeypatch,
+                                                                                         method, warm_stage):
+    """``run_starts(screen_problem=...)``: the chosen start's minimisation on the problem itself is the trust
+    method's without its smooth stages (trust, epigraph, trust: :func:`O.minimise_warm`); the other methods are
+    polished as before. Stand-ins for the passes record which ran, on which problem."""
+    theta, _ = S.from_params(pid_start(4.3))
+    st = S.Structure(4.3, (True, True))
+    theta[[18, 21]] = 15000.0
+    full = Problem(plant_43, [20_000.0, 22_500.0], [], st, theta=theta)
+    cheap = Problem(plant_43, [22_500.0], [], st, theta=theta)
+    calls = []
+
+    def stand_in(name):
+        def run(problem, x, *a, **k):
+            calls.append((name, "full" if problem is full else "cheap"))
+            return (x, None) if name in ("trust", "sqp") else x
+        return run
+    for name, fn in [("short", "short_pass"), ("minimise", "minimise"), ("polish", "polish"),
+                     ("trust", "trust_pass"), ("sqp", "sqp_pass")]:
+        monkeypatch.setattr(O, fn, stand_in(name))
+    x0 = S.to_x(theta)
+    starts = [("pid", x0), ("r1", O.random_start(x0, np.random.default_rng(1)))]
+    O.run_starts(full, starts, max_iter=2, keep=1, method=method, screen_problem=cheap)
+    on_full = [c for c, where in calls if where == "full"]
+    assert ("minimise", "cheap") in calls and ("minimise", "full") not in calls
+    assert on_full == (["trust", "sqp", "trust"] if warm_stage == "tail" else ["polish"])
+
+
+def test_a_design_repeats_the_minimisation_unless_a_screened_start_ended_with_both_methods(reference_rig,
+                                                                                         monkeypatch):
+    """``design`` with starts and a set of three speeds (so the starts are screened at the end speeds): the
+    trust method's result is not minimised again (``_continue``), the smoothed method's is. Stand-ins for the
+    starts (the shipped 4.3 A set, stabilising) and for the repeat."""
+    from twin.design import procedure as P
+    ps = load_params(ROOT / "firmware_model" / "params" / "opt_ib_4p3.toml")
+    repeats = []
+
+    def run_starts(problem, start_list, **kw):
+        assert kw["screen_problem"] is not None and kw["screen_problem"].speeds["G"] == [0.0, 31_000.0]
+        return [O.StartResult("given", start_list[0][1], start_list[0][1], problem.value(S.to_theta(
+            start_list[0][1])), 1, True, refined=True)]
+
+    def repeat(problem, x, max_iter, log, **kw):
+        repeats.append(kw.get("method"))
+        return x
+    monkeypatch.setattr(P.O, "run_starts", run_starts)
+    monkeypatch.setattr(P, "_continue", repeat)
+    monkeypatch.setattr(P, "_finish", lambda pm, problem, x, *a, **k: (x, [], True, {}))
+    monkeypatch.setattr(P.O, "polish", lambda problem, x, *a, **k: x)
+    for method in ("trust", "lse"):
+        r = P.design(reference_rig, 4.3, name="w", starts=2, start_params=ps, max_rounds=1, method=method,
+                     design_speeds={"G": [0.0, 15_000.0, 31_000.0], "S": [0.0, 31_000.0]}, exact_speeds=True,
+                     gamma_speeds_rpm=[0.0], log=lambda *a: None)
+        assert np.isfinite(r.gamma)
+    assert repeats == ["lse"]
+
+
 def test_starts_screened_on_a_cheaper_problem_end_minimised_on_the_full_one(plant_43):
     """``run_starts(screen_problem=...)``: screening and the full minimisations on the cheap problem,
     then the best result stabilised and minimised on the problem itself; only its value is reported."""

@@ -341,13 +341,7 @@ def minimise(problem: Problem, x0: np.ndarray, *, max_iter: int = 40, cycles: in
         return sqp_pass(problem, x, inner_iter=max_iter, deadline=deadline)[0]
     if method == "trust":
         x = schedule_pass(problem, x0, max_iter, SQP_LEAD_SCHEDULE)
-        x = trust_pass(problem, x, max_iter=_trust_iter(max_iter), deadline=deadline)[0]
-        if not TRUST_FINISH:
-            return x
-        x = sqp_pass(problem, x, inner_iter=max_iter, deadline=deadline)[0]
-        # and the trust method again: the epigraph runs stop loosely on a grid without the refined peaks
-        # (measured, 4.3 A, G_zw at 0 rpm: a design that ended with them, 0.3057; a trust pass from it 0.3019)
-        return trust_pass(problem, x, max_iter=_trust_iter(max_iter), deadline=deadline)[0]
+        return _trust_tail(problem, x, max_iter, deadline)
     x = x0.copy()
     for _ in range(cycles):
         before = problem.value(S.to_theta(x))
@@ -355,6 +349,41 @@ def minimise(problem: Problem, x0: np.ndarray, *, max_iter: int = 40, cycles: in
         if problem.value(S.to_theta(x)) > 0.99 * before:
             break
     return x
+
+
+def _trust_tail(problem: Problem, x: np.ndarray, max_iter: int, deadline=lambda: False) -> np.ndarray:
+    """The trust method after its smooth stages: :func:`trust_pass`, then (:data:`TRUST_FINISH`) the
+    epigraph method of :func:`sqp_pass` from its result and the trust method once more."""
+    x = trust_pass(problem, x, max_iter=_trust_iter(max_iter), deadline=deadline)[0]
+    if not TRUST_FINISH:
+        return x
+    x = sqp_pass(problem, x, inner_iter=max_iter, deadline=deadline)[0]
+    # and the trust method again: the epigraph runs stop loosely on a grid without the refined peaks
+    # (measured, 4.3 A, G_zw at 0 rpm: a design that ended with them, 0.3057; a trust pass from it 0.3019)
+    return trust_pass(problem, x, max_iter=_trust_iter(max_iter), deadline=deadline)[0]
+
+
+def minimise_warm(problem: Problem, x: np.ndarray, max_iter: int, method: str | None = None) -> np.ndarray:
+    """Minimise Eq. 22 from the converged design of a nearby, cheaper problem (:func:`run_starts`' screen).
+
+    The trust method (:data:`WARM_IS_FINAL`) runs :func:`_trust_tail`: its minimisation without the
+    smooth lead stages, so both methods from the result. The design then does not repeat the
+    minimisation (``procedure._continue``): the epigraph step gives what a repeat from the smooth stages
+    did. Measured on the issue's dense sets from the end speeds' best start, against the trust method
+    alone followed by the repeat: 4.3 A 1.0772083 against 1.0772073 (3,824 against 4,143 evaluations;
+    on the whole sets, where an evaluation costs about 8 at the end speeds, 750 against about 1,330
+    before the Tustin polish), 3.0 A 0.9799884 against 0.9799886, 2.4 A 1.0054803 against 1.0054763
+    (9,617 against 10,649; there the trust method alone stopped at 1.0306, the epigraph step and the
+    repeat both reached 1.0079). The other methods are polished (:func:`polish`) and repeated, as before.
+    """
+    method = method or DEFAULT_METHOD
+    if method in WARM_IS_FINAL:
+        return _trust_tail(problem, x, max_iter)
+    return polish(problem, x, max_iter, method)
+
+
+#: the methods whose :func:`minimise_warm` needs no repeated minimisation after it
+WARM_IS_FINAL = ("trust",)
 
 
 def schedule_pass(problem: Problem, x: np.ndarray, max_iter: int, schedule=P_SCHEDULE) -> np.ndarray:
@@ -432,7 +461,7 @@ def run_starts(problem: Problem, starts: list[tuple[str, np.ndarray]], *, progre
     ``screen_problem``: a cheaper problem of the same controller (fewer design speeds, e.g. the end
     speeds of ``problem``'s sets) on which the starts are screened and the best ``keep`` minimised in
     full; only the best of those is then stabilised on ``problem`` and minimised there warm
-    (:func:`polish`, the trust method alone), as the speed-set iteration continues a design. An
+    (:func:`minimise_warm`: both methods, without the smooth stages). An
     evaluation at the 15 speeds of the issue's dense sets costs about 5 of one at {0, 31,000}.
     """
     screen = len(starts) > keep
@@ -476,7 +505,7 @@ def run_starts(problem: Problem, starts: list[tuple[str, np.ndarray]], *, progre
             if xs is None:
                 r.evaluations += problem.evaluations - e0
                 continue
-            r.x = polish(problem, xs, max_iter, method)
+            r.x = minimise_warm(problem, xs, max_iter, method)
             r.gamma_grid = problem.value(S.to_theta(r.x))
             r.evaluations += problem.evaluations - e0
             r.refined = True

@@ -293,5 +293,7 @@ def sensitivity_plant(pm: PlantModel, omega: float) -> control.StateSpace:
         ]
     ins = [f"n_q[{i}]" for i in range(4)] + U_NAMES
     outs = [f"z_s[{i}]" for i in range(4)] + Y_NAMES
-    return control.interconnect(blocks, inplist=ins, outlist=outs, inputs=ins, outputs=outs,
-                                name="P_WS")
+    # the unbalance forces, displacements and currents of P are not in this loop (Fig. 11A): not a warning
+    return control.interconnect(blocks, inplist=ins, outlist=outs, inputs=ins, outputs=outs, name="P_WS",
+                                ignore_inputs=[f"f_un[{i}]" for i in range(8)],
+                                ignore_outputs=[f"dq[{i}]" for i in range(10)] + [f"i_c[{i}]" for i in range(4)])

@@ -228,7 +228,9 @@ def design(rig, bias_a: float, *, name: str, starts: int = 4, seed: int = 1,
     ``firmware_loops``: the firmware's Tustin loops are in Eq. 22 from the start (the start's design
     had them there), instead of joining after the first check and costing a second minimisation.
     With ``starts`` and more than two speeds in a set (``exact_speeds``), the starts are screened on the
-    sets' end speeds only (:func:`twin.design.optimize.run_starts`, ``screen_problem``).
+    sets' end speeds only (:func:`twin.design.optimize.run_starts`, ``screen_problem``), and the best
+    is minimised on the whole sets by :func:`twin.design.optimize.minimise_warm`; with the trust method
+    that ends with both methods, so the minimisation is not repeated (``_continue``).
     """
     def spent():
         """Objective evaluations so far: every round's problem and the start screen."""
@@ -283,6 +285,7 @@ def design(rig, bias_a: float, *, name: str, starts: int = 4, seed: int = 1,
     curve = None
     for rnd in range(1, max_rounds + 1):
         log(f"round {rnd}: G at {_fmt(sets['G'])} rpm, S at {_fmt(sets['S'])} rpm")
+        repeat = not warm               # optimise again from the result (_continue)
         if x_best is not None and not problem.stable(S.to_theta(x_best)):
             # the speed that joined was the worst because the loop is unstable there: stabilise it first
             xs = O.stabilise(problem, x_best)
@@ -330,11 +333,13 @@ def design(rig, bias_a: float, *, name: str, starts: int = 4, seed: int = 1,
                 x_best = x_pid
                 break
             x_best = min(ok, key=lambda r: r.gamma_grid).x
+            # a screened start already ended with both methods on these sets (O.minimise_warm)
+            repeat = not (screen is not None and (method or O.DEFAULT_METHOD) in O.WARM_IS_FINAL)
         elif warm:
             x_best = O.polish(problem, x_best, max_iter, method, deadline=over_budget, ftol=trust_ftol)
         else:
             x_best = O.minimise(problem, x_best, max_iter=max_iter, method=method)
-        if not over_budget() and not warm:
+        if repeat and not over_budget():
             x_best = _continue(problem, x_best, max_iter, log, method=method)
         if problem.stable(S.to_theta(x_best)):
             x_best, exact, confirmed, tust = _finish(pm, problem, x_best, st, max_polish, max_iter, over_budget, log,
