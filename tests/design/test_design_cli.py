@@ -64,7 +64,7 @@ def test_an_evaluation_budget_must_be_a_positive_integer(tmp_path, capsys, argv)
     assert "--max-evaluations: " in err and "an integer >= 1" in err and not out.exists()
 
 
-def test_an_infeasible_bias_is_a_result_not_an_error(reference_rig, tmp_path):
+def test_an_infeasible_bias_is_a_result_not_an_error(reference_rig, tmp_path, monkeypatch):
     # 0.8 A cannot hold the rotor robustly: a quick design (no random start, few iterations, 4 speeds);
     # on the calibrated rig the scaled PID start cannot even be stabilised there (gamma inf, JSON null)
     r = design(reference_rig, 0.8, name="opt_ib_0p8", starts=0, max_iter=3, max_rounds=1, max_polish=0,
@@ -84,6 +84,41 @@ def test_an_infeasible_bias_is_a_result_not_an_error(reference_rig, tmp_path):
         assert d["gamma_exact"] is None and d["stop_reason"] == "no start could be stabilised"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["opt_ib_0p8.design.json", "opt_ib_0p8.gamma.png",
                                                           "opt_ib_0p8.toml"]
+    # a developer switch set in the environment is written down; a default design names none
+    assert "switches" not in d
+    monkeypatch.setenv("TWIN_TRUST_FINISH", "0")
+    (tmp_path / "switched").mkdir()
+    d = json.loads(write_design(r, tmp_path / "switched", rig_source=RIG)["json"].read_text())
+    assert d["switches"] == {"TWIN_TRUST_FINISH": "0"}
+
+
+@pytest.mark.parametrize("name, bad, says", [("TWIN_TRUST_ITER", "many", "not an integer"),
+                                             ("TWIN_TRUST_ITER", "0", "outside the allowed range 1 .. 100000"),
+                                             ("TWIN_SQP_WIDTH", "0.9", "outside the allowed range 0.0 .. 0.5"),
+                                             ("TWIN_TRUST_FINISH", "yes", "allowed: 0 or 1")])
+def test_a_bad_developer_switch_stops_the_command_before_anything_is_written(tmp_path, capsys, monkeypatch,
+                                                                            name, bad, says):
+    from twin.design import switches
+    from twin.errors import InputError
+    monkeypatch.setenv(name, bad)
+    with pytest.raises(InputError, match=says):
+        switches.value(name)
+    out = tmp_path / "o"
+    assert main(["design", "sweep", RIG, "--bias-a", "2.0:2.2:0.1", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert f"environment: {name}: " in err and says in err and not out.exists()
+
+
+def test_a_developer_switch_makes_another_sweep_cache_key(monkeypatch):
+    from twin.design import switches
+    from twin.design.sweep import design_key
+    for name in switches.SWITCHES:
+        monkeypatch.delenv(name, raising=False)
+    base = design_key("rig", 2.0, 4, 1)
+    assert switches.active() == {} and switches.value("TWIN_TRUST_FINISH") is True
+    monkeypatch.setenv("TWIN_TRUST_FINISH", "0")
+    assert switches.active() == {"TWIN_TRUST_FINISH": "0"} and switches.value("TWIN_TRUST_FINISH") is False
+    assert design_key("rig", 2.0, 4, 1) != base
 
 
 def test_resume_takes_the_earlier_designs_parameters_and_speed_sets():

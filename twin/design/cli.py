@@ -12,6 +12,7 @@ from types import SimpleNamespace
 import numpy as np
 
 from twin import checks
+from twin.design import switches
 from twin.design.sweep import DEFAULT_REDO_RULE, REDO_RULES
 from twin.errors import InputError
 
@@ -516,6 +517,7 @@ def _cmd_explain(argv: list[str]) -> int:
 
 
 def _cmd_design_dispatch(args) -> int:
+    switches.active()                   # a bad developer switch stops here, before anything is written
     argv = list(args.words)
     if argv and argv[0] == "explain":
         return _cmd_explain(argv[1:])

@@ -30,6 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from twin.design import structure as S
+from twin.design import switches
 from twin.design.lft import eigenvalues, loop_matrix
 from twin.design.plant import FrequencyBlocks, PlantModel
 
@@ -44,7 +45,7 @@ STABILITY_MARGIN = -1.0e-3
 #: largest point's weight is left out (value and gradient change by < 3e-4 relatively at 3,000 points)
 NEGLIGIBLE_LOG_WEIGHT = 16.0
 #: parabolas on fresh points per refined peak (:meth:`Problem.refine_peaks`)
-PEAK_STAGES = int(__import__("os").environ.get("TWIN_PEAK_STAGES", "2"))
+PEAK_STAGES = switches.value("TWIN_PEAK_STAGES")
 
 
 def resonance_points(lam: np.ndarray, *, zeta_max: float = 0.15, fmax_hz: float = 20.0e3) -> np.ndarray:

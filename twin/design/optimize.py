@@ -54,6 +54,7 @@ import numpy as np
 import scipy.optimize as so
 
 from twin.design import structure as S
+from twin.design import switches
 from twin.design.objective import STABILITY_MARGIN, Problem
 
 P_SCHEDULE = (20.0, 100.0, 500.0)
@@ -68,19 +69,19 @@ SQP_LEAD_SCHEDULE = (20.0, 100.0)
 SQP_FTOL, SQP_PATIENCE = 2e-4, 3
 #: every local maximum above (1 - SQP_WIDTH) gamma is an active point: a resonance far below gamma can
 #: rise above it within one run when the controller moves its pole toward the axis
-SQP_WIDTH = float(__import__("os").environ.get("TWIN_SQP_WIDTH", "0.3"))
+SQP_WIDTH = switches.value("TWIN_SQP_WIDTH")
 #: put grid points at the refined local maxima on every refresh (Problem.refine_peaks)
-SQP_PEAKS = __import__("os").environ.get("TWIN_SQP_PEAKS", "0") == "1"
+SQP_PEAKS = switches.value("TWIN_SQP_PEAKS")
 #: the trust-region SQP (:func:`trust_pass`): iterations, relative predicted decrease at convergence, peaks
-TRUST_ITER = int(__import__("os").environ.get("TWIN_TRUST_ITER", "300"))
-TRUST_FTOL = float(__import__("os").environ.get("TWIN_TRUST_FTOL", "1e-6"))
+TRUST_ITER = switches.value("TWIN_TRUST_ITER")
+TRUST_FTOL = switches.value("TWIN_TRUST_FTOL")
 #: a step below 1e-3 in x (0.1 % on a parameter) is within the grid's refresh noise (measured: a refresh
 #: at a point 3e-6 away moved gamma by 0.06 %)
 TRUST_MIN_STEP = 1e-3
 #: the trust method ends with the epigraph method of :func:`sqp_pass` (a second method from its result:
 #: measured at 4.3 A, 1.0039 -> 0.9959 in 805 evaluations)
-TRUST_FINISH = __import__("os").environ.get("TWIN_TRUST_FINISH", "1") == "1"
-TRUST_PEAKS = __import__("os").environ.get("TWIN_TRUST_PEAKS", "1") == "1"
+TRUST_FINISH = switches.value("TWIN_TRUST_FINISH")
+TRUST_PEAKS = switches.value("TWIN_TRUST_PEAKS")
 #: a polish starts from a converged design: the sharper stages only
 POLISH_SCHEDULE = (100.0, 500.0)
 #: largest step of the quasi-Newton method in x (0.5: a factor 1.65 on a positive parameter)

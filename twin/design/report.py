@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from firmware_model.params import ParameterSet
+from twin.design import switches
 
 
 def _atomic_write(path: Path, text: str) -> None:
@@ -72,7 +73,9 @@ def write_design(result, out_dir: Path, *, rig_source: str, extra: dict | None =
               f"Design speeds: G_zw at {{{G}}} rpm, W_S S at {{{Sx}}} rpm.",
               f"Stop: {result.stop_reason}. {result.evaluations} objective evaluations, {result.wall_time_s:.0f} s.", ""]
     _atomic_write(paths["toml"], params_toml(result.params, header=header))
-    _atomic_write(paths["json"], json.dumps({**result.to_json(), "rig": rig_source, **(extra or {})}, indent=1))
+    on = switches.active()          # developer switches set by hand: never taken for the default method
+    _atomic_write(paths["json"], json.dumps({**result.to_json(), "rig": rig_source,
+                                             **({"switches": on} if on else {}), **(extra or {})}, indent=1))
     plot_gamma(result.curve, paths["png"], G=result.speeds_G_rpm, S=result.speeds_S_rpm,
                title=f"{n}: I_B = {result.bias_current_a:g} A, gamma = {result.gamma_exact:.3f}")
     return paths

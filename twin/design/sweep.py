@@ -40,6 +40,8 @@ import sys
 import time
 from pathlib import Path
 
+from twin.design import switches
+
 
 #: what a sweep keeps of each design
 RECORD_KEYS = ("bias_current_a", "gamma", "gamma_exact", "feasible", "Gamma_max", "Gamma_min", "wall_time_s",
@@ -77,6 +79,9 @@ def design_key(rig_text: str, bias_a: float, starts: int, seed: int, max_minutes
     h.update(f"{bias_a:.6f}|{starts}|{seed}|{max_minutes}".encode())
     if mode != "independent" or opts:
         h.update(f"|{mode}|{json.dumps(opts or {}, sort_keys=True)}".encode())
+    on = switches.active()
+    if on:                          # a design made with developer switches is another design
+        h.update(f"|switches {json.dumps(on, sort_keys=True)}".encode())
     h.update(SOURCE_DIGEST)
     return h.hexdigest()[:16]
 
