@@ -25,6 +25,13 @@ def view_layer_for(path: Path, *, rebuild: bool = False) -> Path:
     return out
 
 
+def start_relay(rec, *, grpc_port: int | None, memory_limit: str) -> str:
+    """Host a Rerun relay (a gRPC server buffering ``memory_limit`` of data) in this process for ``rec``;
+    returns its URI. rerun-sdk 0.47 renamed ``serve_grpc`` to ``serve_relay``; both are served."""
+    serve = getattr(rec, "serve_relay", None) or rec.serve_grpc
+    return serve(grpc_port=grpc_port, server_memory_limit=memory_limit)
+
+
 def web_address(web_port: int, grpc_uri: str) -> str:
     """Address of the web viewer that loads the data from ``grpc_uri`` (not Rerun's welcome screen)."""
     return f"http://localhost:{web_port}/?url={urllib.parse.quote(grpc_uri, safe='')}"
@@ -73,7 +80,7 @@ def open_view(path, *, sink, t_from: float | None = None, t_to: float | None = N
     rec = rr.RecordingStream(application_id(path), recording_id=f"{path.stem}-view")
     uri = None
     if sink == "web":
-        uri = rec.serve_grpc(grpc_port=grpc_port, server_memory_limit="4GiB")
+        uri = start_relay(rec, grpc_port=grpc_port, memory_limit="4GiB")
     elif sink == "spawn":
         rec.spawn(memory_limit="75%")
     else:

@@ -119,10 +119,12 @@ def open_thermal(rrd: Path, *, sink, grpc_port: int | None = None):
     """Send a ``.thermal.rrd`` to a viewer (``sink``: ``"web"`` or ``"spawn"``); returns ``(stream, grpc uri)``."""
     import rerun as rr
     import rerun.chunk as rrc
+
+    from twin.runlog.viewer import start_relay
     rec = rr.RecordingStream("amb-twin thermal", recording_id=f"{Path(rrd).name.removesuffix('.thermal.rrd')}-thermal")
     uri = None
     if sink == "web":
-        uri = rec.serve_grpc(grpc_port=grpc_port, server_memory_limit="1GiB")
+        uri = start_relay(rec, grpc_port=grpc_port, memory_limit="1GiB")
     else:
         rec.spawn(memory_limit="25%")
     rec.send_chunks(rrc.RrdReader(str(rrd)).stream())
