@@ -372,8 +372,7 @@ def minimise_warm(problem: Problem, x: np.ndarray, max_iter: int, method: str | 
     minimisation (``procedure._continue``): the epigraph step gives what a repeat from the smooth stages
     did. Measured on the issue's dense sets from the end speeds' best start, against the trust method
     alone followed by the repeat: 4.3 A 1.0772083 against 1.0772073 (3,824 against 4,143 evaluations;
-    on the whole sets, where an evaluation costs about 8 at the end speeds, 750 against about 1,330
-    before the Tustin polish), 3.0 A 0.9799884 against 0.9799886, 2.4 A 1.0054803 against 1.0054763
+    750 against about 1,330 on the whole sets before the Tustin polish), 3.0 A 0.9799884 against 0.9799886, 2.4 A 1.0054803 against 1.0054763
     (9,617 against 10,649; there the trust method alone stopped at 1.0306, the epigraph step and the
     repeat both reached 1.0079). The other methods are polished (:func:`polish`) and repeated, as before.
     """
@@ -383,8 +382,9 @@ def minimise_warm(problem: Problem, x: np.ndarray, max_iter: int, method: str | 
     return polish(problem, x, max_iter, method)
 
 
-#: the methods whose :func:`minimise_warm` needs no repeated minimisation after it
-WARM_IS_FINAL = ("trust",)
+#: the methods whose :func:`minimise_warm` needs no repeated minimisation after it (the trust method's
+#: ends with both methods, unless its epigraph finish is switched off)
+WARM_IS_FINAL = ("trust",) if TRUST_FINISH else ()
 
 
 def schedule_pass(problem: Problem, x: np.ndarray, max_iter: int, schedule=P_SCHEDULE) -> np.ndarray:
