@@ -371,6 +371,18 @@ def test_a_design_repeats_the_minimisation_unless_a_screened_start_ended_with_bo
     assert repeats == ["lse"]
 
 
+def test_without_the_epigraph_finish_a_screened_start_is_repeated_again():
+    """``TWIN_TRUST_FINISH=0`` (a developer switch, read at import): the trust method then runs one method
+    only, so its screened start is no longer final (a fresh interpreter, so the switch is read)."""
+    import os
+    import subprocess
+    import sys
+    code = "from twin.design import optimize as O; print(O.TRUST_FINISH, O.WARM_IS_FINAL)"
+    out = [subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                          env={**os.environ, "TWIN_TRUST_FINISH": v}).stdout.split() for v in ("0", "1")]
+    assert out == [["False", "()"], ["True", "('trust',)"]]
+
+
 def test_starts_screened_on_a_cheaper_problem_end_minimised_on_the_full_one(plant_43):
     """``run_starts(screen_problem=...)``: screening and the full minimisations on the cheap problem,
     then the best result stabilised and minimised on the problem itself; only its value is reported."""
