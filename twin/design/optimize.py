@@ -364,6 +364,11 @@ def _trust_tail(problem: Problem, x: np.ndarray, max_iter: int, deadline=lambda:
     return trust_pass(problem, x, max_iter=_trust_iter(max_iter), deadline=deadline)[0]
 
 
+#: the methods whose :func:`minimise_warm` needs no repeated minimisation after it (the trust method's
+#: ends with both methods, unless its epigraph finish is switched off)
+WARM_IS_FINAL = ("trust",) if TRUST_FINISH else ()
+
+
 def minimise_warm(problem: Problem, x: np.ndarray, max_iter: int, method: str | None = None) -> np.ndarray:
     """Minimise Eq. 22 from the converged design of a nearby, cheaper problem (:func:`run_starts`' screen).
 
@@ -372,19 +377,14 @@ def minimise_warm(problem: Problem, x: np.ndarray, max_iter: int, method: str | 
     minimisation (``procedure._continue``): the epigraph step gives what a repeat from the smooth stages
     did. Measured on the issue's dense sets from the end speeds' best start, against the trust method
     alone followed by the repeat: 4.3 A 1.0772083 against 1.0772073 (3,824 against 4,143 evaluations;
-    750 against about 1,330 on the whole sets before the Tustin polish), 3.0 A 0.9799884 against 0.9799886, 2.4 A 1.0054803 against 1.0054763
-    (9,617 against 10,649; there the trust method alone stopped at 1.0306, the epigraph step and the
+    750 against about 1,330 on the whole sets before the Tustin polish), 3.0 A 0.9799884 against
+    0.9799886, 2.4 A 1.0054803 against 1.0054763 (9,617 against 10,649; there the trust method alone stopped at 1.0306, the epigraph step and the
     repeat both reached 1.0079). The other methods are polished (:func:`polish`) and repeated, as before.
     """
     method = method or DEFAULT_METHOD
     if method in WARM_IS_FINAL:
         return _trust_tail(problem, x, max_iter)
     return polish(problem, x, max_iter, method)
-
-
-#: the methods whose :func:`minimise_warm` needs no repeated minimisation after it (the trust method's
-#: ends with both methods, unless its epigraph finish is switched off)
-WARM_IS_FINAL = ("trust",) if TRUST_FINISH else ()
 
 
 def schedule_pass(problem: Problem, x: np.ndarray, max_iter: int, schedule=P_SCHEDULE) -> np.ndarray:
