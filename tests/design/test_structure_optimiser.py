@@ -313,6 +313,34 @@ def test_a_restored_grid_is_the_grid_a_refresh_at_the_same_controller_puts(probl
         pr.restore_grid(snap)
 
 
+def test_poles_of_the_last_two_controllers_are_kept_and_equal_a_fresh_eigenvalue_problem(problem, monkeypatch):
+    """The trust method returns to its iterate after a rejected trial: the iterate's and the trial's poles are
+    both kept (no eigenvalue problem again), a third controller drops the oldest, and kept poles are those a
+    fresh problem computes."""
+    from twin.design import objective as obj
+    pr, theta = problem
+    a, b, c = theta.copy(), theta.copy(), theta.copy()
+    a[18] *= 1.003                                            # controllers no other test evaluated
+    b[18] *= 1.01
+    c[18] *= 1.02
+    calls = []
+    real = obj.eigenvalues
+    monkeypatch.setattr(obj, "eigenvalues", lambda A: calls.append(1) or real(A))
+    n = len(pr.stability_speeds_rpm)
+    pa = pr.poles(a)
+    pr.poles(b)
+    assert len(calls) == 2 * n
+    assert pr.poles(a) is pa and len(calls) == 2 * n          # the iterate after its trial: kept
+    pr.poles(c)                                               # drops b, the least recently used
+    pr.poles(a)
+    assert len(calls) == 3 * n
+    pr.poles(b)
+    assert len(calls) == 4 * n
+    fresh = Problem(pr.pm, pr.speeds["G"], pr.speeds["S"], pr.st)
+    for kept, new in zip(pr.poles(a), fresh.poles(a)):
+        assert np.array_equal(np.sort_complex(kept), np.sort_complex(new))
+
+
 @pytest.mark.parametrize("method, warm_stage", [("trust", "tail"), ("lse", "polish"), ("sqp", "polish")])
 def test_a_screened_start_ends_on_the_full_problem_with_both_methods_of_the_trust_method(plant_43, monkeypatch,
                                                                                          method, warm_stage):

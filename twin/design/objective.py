@@ -39,6 +39,8 @@ BASE_GRID_HZ = np.concatenate([[1e-5, 1e-3, 1e-2],
                                np.geomspace(0.1, 30.0e3, int(round(30 * np.log10(30.0e3 / 0.1))) + 1)])
 #: the lowest grid frequency (Hz): ``s = 0`` itself is a pole of the controller (integrators)
 F_MIN_HZ = 1e-5
+#: controllers whose closed-loop poles :meth:`Problem.poles` keeps (the trust method's iterate and its trial)
+POLES_KEPT = 2
 #: a closed loop counts as stable when every pole has real part below this (1/s)
 STABILITY_MARGIN = -1.0e-3
 #: in the smoothed maximum, a point with less than ``exp(-NEGLIGIBLE_LOG_WEIGHT)`` of the
@@ -275,6 +277,7 @@ class Problem:
         self.resonances = {rpm: np.zeros(0) for rpm in self.stability_speeds_rpm}
         self.peak_hz = {}
         self._cache = {}
+        self._poles_kept = {}
         self.systems = []
         self.refresh(theta)
         self.evaluations = 0
@@ -465,19 +468,25 @@ class Problem:
     def poles(self, theta, st: S.Structure | None = None) -> list:
         """Closed-loop poles at every design speed (open loop for ``theta`` None).
 
-        The last controller's are kept: the stability check and the refresh at the same ``theta``
-        share one eigenvalue problem per speed (the largest cost of an evaluation at several speeds).
+        The last :data:`POLES_KEPT` controllers' are kept: the stability check and the refresh at the same
+        ``theta`` share one eigenvalue problem per speed (the largest cost of an evaluation at several
+        speeds), and the trust method's return to its iterate after a rejected trial finds them again.
         """
         st = st or self.st
         key = (None if theta is None else np.asarray(theta, float).tobytes(), st, tuple(self.stability_speeds_rpm))
-        if getattr(self, "_poles_key", None) != key:
-            K = None if theta is None else S.controller_ss(theta, st)
-            out = []
-            for rpm in self.stability_speeds_rpm:
-                A = self.A0 + rpm * RPM * self.A1
-                out.append(eigenvalues(A if K is None else loop_matrix(A, self.B, self.C, *K)))
-            self._poles_key, self._poles = key, out
-        return self._poles
+        kept = self._poles_kept
+        if key in kept:
+            kept[key] = kept.pop(key)                   # the most recently used last
+            return kept[key]
+        K = None if theta is None else S.controller_ss(theta, st)
+        out = []
+        for rpm in self.stability_speeds_rpm:
+            A = self.A0 + rpm * RPM * self.A1
+            out.append(eigenvalues(A if K is None else loop_matrix(A, self.B, self.C, *K)))
+        kept[key] = out
+        while len(kept) > POLES_KEPT:
+            kept.pop(next(iter(kept)))
+        return out
 
     def abscissa(self, theta, st: S.Structure | None = None) -> np.ndarray:
         """Closed-loop spectral abscissa (1/s) at every design speed."""
