@@ -21,8 +21,8 @@ class Functions:
     def values(self, x):
         return np.array([f(x) for f in self.fs]) if self.admissible(x) else None
 
-    def jacobian(self, x, idx):
-        if not self.admissible(x):
+    def jacobian(self, x, idx, check=True):
+        if check and not self.admissible(x):
             return None
         return np.array([self.fs[i](x) for i in idx]), np.array([self.gs[i](x) for i in idx])
 
@@ -65,6 +65,40 @@ def test_smallest_enclosing_circle_of_an_acute_triangle(x0, method):
     assert max(vals) - min(vals) < 1e-4                                  # three equal peaks
 
 
+class Recording(Functions):
+    """:class:`Functions` that records the points asked for without the admissibility test."""
+
+    def __init__(self, *a, **k):
+        super().__init__(*a, **k)
+        self.unchecked = []
+
+    def jacobian(self, x, idx, check=True):
+        if not check:
+            self.unchecked.append(np.array(x))
+        return super().jacobian(x, idx, check)
+
+
+@METHODS
+@pytest.mark.parametrize("x0", [[3.0, 2.0], [4.0, -3.0]])
+def test_an_inadmissible_minimax_point_is_never_the_result(x0, method):
+    """The circle's centre (1/3, 0) made inadmissible (``x[0] <= 1``): the result is admissible, below the start
+    and not below the minimum over the admissible half-plane (5 at (1, 0)). The epigraph method's SLSQP runs
+    did propose inadmissible points, unchecked: its runs' results are judged by ``values``."""
+    P = np.array([[2.0, 0.0], [-1.0, 1.0], [-1.0, -1.0]])
+    fs = [lambda x, p=p: float(((x - p) ** 2).sum()) for p in P]
+    gs = [lambda x, p=p: 2 * (x - p) for p in P]
+    ok = lambda x: x[0] > 1.0
+    o = Recording(fs, gs, admissible=ok)
+    r = method(o, np.array(x0), *BOX, step=2.0)
+    assert ok(r.x)
+    assert 5.0 - 1e-9 <= r.f < max(f(np.array(x0)) for f in fs)
+    assert r.f == pytest.approx(max(f(r.x) for f in fs), rel=1e-12)
+    if method is epigraph_sqp:
+        assert any(not ok(x) for x in o.unchecked)
+    else:
+        assert not o.unchecked                  # the trust method judges every trial itself
+
+
 class TwoBlocks:
     """``max(||1/(s^2 + 2 zeta s + 1)||_inf, ||k zeta/(s + 1)||_inf)`` over ``zeta`` on a frequency grid.
 
@@ -88,8 +122,8 @@ class TwoBlocks:
     def values(self, x):
         return self._blocks(x[0])[0] if x[0] > 0 else None
 
-    def jacobian(self, x, idx):
-        if x[0] <= 0:
+    def jacobian(self, x, idx, check=True):
+        if x[0] <= 0:                       # not defined there: refused even where not checked
             return None
         v, g = self._blocks(x[0])
         return v[idx], g[idx][:, None]

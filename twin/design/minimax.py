@@ -29,8 +29,15 @@ stops when the best ``F`` (on the refreshed points) fell by less than ``ftol`` r
 ``min_step``, or after ``max_outer`` runs.
 
 A point that is not admissible (for Eq. 22: a controller that does not stabilise every
-design speed, where the grid values mean nothing) returns ``None``; SLSQP then sees every
-constraint violated by ``BIG`` times ``F`` and its line search backs off.
+design speed, where the grid values mean nothing) returns ``None``. SLSQP's own trial points
+inside a run are asked for without that test (``jacobian(..., check=False)``): a run only
+proposes a point, and its result and the backtracking along it are judged by ``values``,
+which tests it, so an inadmissible point is never accepted. Where an oracle refuses an
+inner point anyway (``None``), SLSQP sees every constraint violated by ``BIG`` times ``F``
+and its line search backs off. For Eq. 22 the test is a closed-loop eigenvalue problem
+per design speed, and at SLSQP's inner points it was most of the run's cost (measured on
+the issue's dense sets at 4.3 A: 4,860 of the 6,024 eigenvalue problems of the whole sets'
+stage, none of its 431 inner points unstable).
 
 :func:`trust_sqp` is the second method on the same epigraph form: one QP per iteration with a
 quasi-Newton Hessian of the Lagrangian kept over all iterations (a trust-region SQP), each trial
@@ -57,8 +64,10 @@ class Oracle(Protocol):
     def values(self, x: np.ndarray) -> np.ndarray | None:
         """``sigma_k(x)`` at every point (concatenated segments), None if ``x`` is not admissible."""
 
-    def jacobian(self, x: np.ndarray, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
-        """``(sigma_k(x), d sigma_k/dx)`` for the points ``idx``: ``(m,)``, ``(m, n)``; None if not admissible."""
+    def jacobian(self, x: np.ndarray, idx: np.ndarray, check: bool = True) -> tuple[np.ndarray, np.ndarray] | None:
+        """``(sigma_k(x), d sigma_k/dx)`` for the points ``idx``: ``(m,)``, ``(m, n)``; None if not admissible.
+
+        ``check`` False: an SLSQP run's inner point, whose admissibility need not be tested (see the module)."""
 
     def segments(self) -> list[np.ndarray]:
         """Index arrays of the segments (points along one frequency axis, in order)."""
@@ -140,7 +149,10 @@ def epigraph_sqp(oracle: Oracle, x0: np.ndarray, lo: np.ndarray, hi: np.ndarray,
                 nonlocal calls
                 calls += 1
                 memo.clear()
-                memo[key] = oracle.jacobian(z[:n], idx)
+                r = oracle.jacobian(z[:n], idx, check=False)    # a proposal: values() judges it
+                if r is not None and not (np.all(np.isfinite(r[0])) and np.all(np.isfinite(r[1]))):
+                    r = None                    # e.g. a loop unstable on the grid's axis: treated as refused
+                memo[key] = r
             return memo[key]
 
         def cons(z):

@@ -226,10 +226,11 @@ class GridOracle:
         self.f_last = float(sig.max())
         return sig
 
-    def jacobian(self, xa, idx):
+    def jacobian(self, xa, idx, check: bool = True):
+        """``check`` False: without the stability test (an SLSQP run's inner point, see :mod:`twin.design.minimax`)."""
         self.pr.evaluations += 1
         theta = self.theta(xa)
-        if not self.pr.stable(theta):
+        if check and not self.pr.stable(theta):
             return None
         sig, jac = [], []
         for b, o0, o1 in zip(self.batches, self.offsets[:-1], self.offsets[1:]):
