@@ -37,7 +37,8 @@ inner point anyway (``None``), SLSQP sees every constraint violated by ``BIG`` t
 and its line search backs off. For Eq. 22 the test is a closed-loop eigenvalue problem
 per design speed, and at SLSQP's inner points it was most of the run's cost (measured on
 the issue's dense sets at 4.3 A: 4,860 of the 6,024 eigenvalue problems of the whole sets'
-stage, none of its 431 inner points unstable).
+stage). Where no inner point is inadmissible the runs are the same as with the test; where
+one is, SLSQP no longer backs off from it and the path differs (the README has the measurements).
 
 :func:`trust_sqp` is the second method on the same epigraph form: one QP per iteration with a
 quasi-Newton Hessian of the Lagrangian kept over all iterations (a trust-region SQP), each trial
