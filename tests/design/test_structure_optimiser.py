@@ -346,17 +346,21 @@ def test_a_screened_start_ends_on_the_full_problem_with_both_methods_of_the_trus
                                                                                          method, warm_stage):
     """``run_starts(screen_problem=...)``: the chosen start's minimisation on the problem itself is the trust
     method's without its smooth stages (trust, epigraph, trust: :func:`O.minimise_warm`); the other methods are
-    polished as before. Stand-ins for the passes record which ran, on which problem."""
+    polished as before; the tail's first trust pass stops at its first stall (no restarts of its Hessian: the
+    epigraph step follows), its last one restarts as a trust pass alone does. Stand-ins for the passes record
+    which ran, on which problem."""
     theta, _ = S.from_params(pid_start(4.3))
     st = S.Structure(4.3, (True, True))
     theta[[18, 21]] = 15000.0
     full = Problem(plant_43, [20_000.0, 22_500.0], [], st, theta=theta)
     cheap = Problem(plant_43, [22_500.0], [], st, theta=theta)
-    calls = []
+    calls, restarts = [], []
 
     def stand_in(name):
         def run(problem, x, *a, **k):
             calls.append((name, "full" if problem is full else "cheap"))
+            if name == "trust":
+                restarts.append(k.get("restarts", O.TRUST_RESTARTS))
             return (x, None) if name in ("trust", "sqp") else x
         return run
     for name, fn in [("short", "short_pass"), ("minimise", "minimise"), ("polish", "polish"),
@@ -368,6 +372,8 @@ def test_a_screened_start_ends_on_the_full_problem_with_both_methods_of_the_trus
     on_full = [c for c, where in calls if where == "full"]
     assert ("minimise", "cheap") in calls and ("minimise", "full") not in calls
     assert on_full == (["trust", "sqp", "trust"] if warm_stage == "tail" else ["polish"])
+    if warm_stage == "tail":
+        assert restarts == [O.TAIL_LEAD_RESTARTS, O.TRUST_RESTARTS] == [0, 2]
 
 
 def test_a_design_repeats_the_minimisation_unless_a_screened_start_ended_with_both_methods(reference_rig,

@@ -82,6 +82,12 @@ TRUST_MIN_STEP = 1e-3
 #: measured at 4.3 A, 1.0039 -> 0.9959 in 805 evaluations)
 TRUST_FINISH = switches.value("TWIN_TRUST_FINISH")
 TRUST_PEAKS = switches.value("TWIN_TRUST_PEAKS")
+#: fresh starts of the trust method's Hessian after a stall (:func:`twin.design.minimax.trust_sqp`)
+TRUST_RESTARTS = 2
+#: ... in the first pass of :func:`_trust_tail`, which the epigraph step follows: measured on the dense sets
+#: at 4.3 A from the end speeds' best design, the whole sets' stage 30.9 s against 45.6 s, 1.0723295 against
+#: 1.0723250 (the first pass 1.07472 in 14.8 s against 1.07355 in 31.3 s; the epigraph step made up the rest)
+TAIL_LEAD_RESTARTS = 0
 #: a polish starts from a converged design: the sharper stages only
 POLISH_SCHEDULE = (100.0, 500.0)
 #: largest step of the quasi-Newton method in x (0.5: a factor 1.65 on a positive parameter)
@@ -270,13 +276,14 @@ def _trust_iter(max_iter: int) -> int:
 
 
 def trust_pass(problem: Problem, x: np.ndarray, *, max_iter: int = TRUST_ITER, deadline=lambda: False,
-               log=None, peaks: bool | None = None, ftol: float | None = None):
+               log=None, peaks: bool | None = None, ftol: float | None = None, restarts: int = TRUST_RESTARTS):
     """Eq. 22 by the trust-region SQP of :func:`twin.design.minimax.trust_sqp` from a stabilising ``x``.
 
     The grid is refreshed at every accepted iterate: closed-loop resonances and, with ``peaks``
     (default :data:`TRUST_PEAKS`), one point at every refined local maximum
     (:meth:`twin.design.objective.Problem.refine_peaks`), so the grid's gamma is the continuous one
-    at convergence. Returns the full ``x`` and the method's record.
+    at convergence. ``restarts``: fresh starts of its Hessian after a stall. Returns the full ``x`` and
+    the method's record.
     """
     from twin.design.minimax import trust_sqp
     orc = GridOracle(problem, x)
@@ -297,7 +304,7 @@ def trust_pass(problem: Problem, x: np.ndarray, *, max_iter: int = TRUST_ITER, d
         orc._index()
     lo, hi = (v[orc.active] for v in np.array(S.x_bounds()).T)
     r = trust_sqp(orc, x[orc.active], lo, hi, step=MAX_STEP, min_step=TRUST_MIN_STEP, max_iter=max_iter,
-                  ftol=TRUST_FTOL if ftol is None else ftol, width=SQP_WIDTH,
+                  ftol=TRUST_FTOL if ftol is None else ftol, width=SQP_WIDTH, restarts=restarts,
                   refresh=refresh, deadline=deadline, log=log)
     return orc.full(r.x), r
 
@@ -355,10 +362,13 @@ def minimise(problem: Problem, x0: np.ndarray, *, max_iter: int = 40, cycles: in
 
 def _trust_tail(problem: Problem, x: np.ndarray, max_iter: int, deadline=lambda: False) -> np.ndarray:
     """The trust method after its smooth stages: :func:`trust_pass`, then (:data:`TRUST_FINISH`) the
-    epigraph method of :func:`sqp_pass` from its result and the trust method once more."""
-    x = trust_pass(problem, x, max_iter=_trust_iter(max_iter), deadline=deadline)[0]
+    epigraph method of :func:`sqp_pass` from its result and the trust method once more.
+
+    With the finish, the first pass stops at its first stall (:data:`TAIL_LEAD_RESTARTS`): the epigraph
+    step after it is the fresh start its Hessian's restarts would be."""
     if not TRUST_FINISH:
-        return x
+        return trust_pass(problem, x, max_iter=_trust_iter(max_iter), deadline=deadline)[0]
+    x = trust_pass(problem, x, max_iter=_trust_iter(max_iter), deadline=deadline, restarts=TAIL_LEAD_RESTARTS)[0]
     x = sqp_pass(problem, x, inner_iter=max_iter, deadline=deadline)[0]
     # and the trust method again: the epigraph runs stop loosely on a grid without the refined peaks
     # (measured, 4.3 A, G_zw at 0 rpm: a design that ended with them, 0.3057; a trust pass from it 0.3019)
