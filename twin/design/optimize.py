@@ -366,13 +366,14 @@ def _trust_tail(problem: Problem, x: np.ndarray, max_iter: int, deadline=lambda:
 
     With the finish, the first pass stops at its first stall (:data:`TAIL_LEAD_RESTARTS`): the epigraph
     step after it is the fresh start its Hessian's restarts would be."""
+    iters = _trust_iter(max_iter)
     if not TRUST_FINISH:
-        return trust_pass(problem, x, max_iter=_trust_iter(max_iter), deadline=deadline)[0]
-    x = trust_pass(problem, x, max_iter=_trust_iter(max_iter), deadline=deadline, restarts=TAIL_LEAD_RESTARTS)[0]
+        return trust_pass(problem, x, max_iter=iters, deadline=deadline)[0]
+    x = trust_pass(problem, x, max_iter=iters, deadline=deadline, restarts=TAIL_LEAD_RESTARTS)[0]
     x = sqp_pass(problem, x, inner_iter=max_iter, deadline=deadline)[0]
     # and the trust method again: the epigraph runs stop loosely on a grid without the refined peaks
     # (measured, 4.3 A, G_zw at 0 rpm: a design that ended with them, 0.3057; a trust pass from it 0.3019)
-    return trust_pass(problem, x, max_iter=_trust_iter(max_iter), deadline=deadline)[0]
+    return trust_pass(problem, x, max_iter=iters, deadline=deadline)[0]
 
 
 #: the methods whose :func:`minimise_warm` needs no repeated minimisation after it (the trust method's
@@ -387,7 +388,8 @@ def minimise_warm(problem: Problem, x: np.ndarray, max_iter: int, method: str | 
     smooth lead stages, so both methods from the result. The design then does not repeat the
     minimisation (``procedure._continue``): the epigraph step gives what a repeat from the smooth stages
     did. Measured on the issue's dense sets from the end speeds' best start, against the trust method
-    alone followed by the repeat: 4.3 A 1.0772083 against 1.0772073 (3,824 against 4,143 evaluations;
+    alone followed by the repeat (before SLSQP's inner points went unchecked and the tail's first pass lost
+    its restarts; the README has the later figures): 4.3 A 1.0772083 against 1.0772073 (3,824 against 4,143 evaluations;
     750 against about 1,330 on the whole sets before the Tustin polish), 3.0 A 0.9799884 against
     0.9799886, 2.4 A 1.0054803 against 1.0054763 (9,617 against 10,649; there the trust method alone stopped at 1.0306, the epigraph step and the
     repeat both reached 1.0079). The other methods are polished (:func:`polish`) and repeated, as before.
