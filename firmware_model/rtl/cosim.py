@@ -32,7 +32,7 @@ def _run(scn, rig, m, seconds: float | None, rtl: bool, progress: bool):
     ctrl = None
     if rtl:
         ctrl = RtlController(m.regs[0], d.fw_state)
-        d.ext_ctrl[:] = ctrl.controller_hook()
+        d.ext_ctrl[:2] = ctrl.controller_hook()
     duties: list = []
     max_ticks = None if seconds is None else int(round(seconds / m.dt_s))
     t0 = time.perf_counter()

@@ -138,7 +138,8 @@ int64_t rtl_tick(void* p, const int64_t* adc, int64_t* duty) { return tick(stati
 // The simulator's external-controller hook (twin/sim/extctrl.py), all arguments int64:
 // mode 0: write the registers that differ from the last ones written (register-set switches,
 // test signals), run one tick, duties out, the 17 counters read back; mode 1: held in reset
-// (amplifier trip), the state cleared once per episode.
+// (amplifier trip), the state cleared once per episode. Returns 0, or 2 (EXT_STOP: end the run)
+// if a tick never finished; the clocks are counted in h->cycles (rtl_cycles).
 int64_t rtl_fw_step(int64_t p, int64_t mode, int64_t regs_p, int64_t adc_p, int64_t duty_p, int64_t cnt_p) {
     Rtl* h = reinterpret_cast<Rtl*>(p);
     if (mode == 1) {
@@ -158,7 +159,7 @@ int64_t rtl_fw_step(int64_t p, int64_t mode, int64_t regs_p, int64_t adc_p, int6
     int64_t c = tick(h, reinterpret_cast<const int64_t*>(adc_p), reinterpret_cast<int64_t*>(duty_p));
     int64_t* cnt = reinterpret_cast<int64_t*>(cnt_p);
     for (int k = 0; k < NCNT; ++k) cnt[k] = read(h, A_CNT + k);
-    return c;
+    return c < 0 ? 2 : 0;
 }
 
 // n ticks: adc (n, 8); test (n, 8) test signals written before each tick, or null;

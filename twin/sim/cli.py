@@ -97,6 +97,12 @@ LOG_BYTES_PER_S = {"full": 6.0e6, "overview": 6.0e6 / 40, "off": 0.0}
 OTHER_OUTPUT_BYTES = 2e6
 
 
+def duration_text(seconds: float) -> str:
+    """A duration (s) for the screen: a sum of scenario steps without float noise, 0.1 + 0.2 -> "0.3"
+    (rounded to the nanosecond, then as short as reads back)."""
+    return checks.num(round(float(seconds), 9))
+
+
 def run_outputs(out_dir: Path, stem: str, log: str) -> dict[str, Path]:
     """Every file ``twin run`` writes into ``out_dir`` (the log and its blueprint only when logging)."""
     exts = [("summary", ".summary.json"), ("png", ".envelope.png")]
@@ -164,7 +170,7 @@ def _cmd_run(args) -> int:
         require_levitation(rig, scn)
     out_dir.mkdir(parents=True, exist_ok=True)
     log_mb = f", log about {rate * scn.duration_s / 1e6:.3g} MB" if rate else ""
-    print(f"compiling {scn.name} ({checks.num(scn.duration_s)} s, rig {rig.name}{log_mb}) ...", file=sys.stderr)
+    print(f"compiling {scn.name} ({duration_text(scn.duration_s)} s, rig {rig.name}{log_mb}) ...", file=sys.stderr)
     if scn.log == "off":
         res = simulate(scn, rig=rig, progress=not args.quiet, float_controller=args.float_controller,
                        rotor_losses=not args.no_rotor_losses)
@@ -195,8 +201,7 @@ def _cmd_run(args) -> int:
     except OSError as exc:
         raise InputError(str(out_dir), "--out", f"writing the results failed ({exc.strerror}); "
                                                 "the summary is printed above") from None
-    print(f"wrote {paths['summary']}, {paths['png']}"
-          + (f", {paths['mcap']}, {paths['view']}" if scn.log != "off" else ""))
+    print("wrote " + ", ".join(str(p) for p in paths.values()))
     return 0
 
 
@@ -260,12 +265,19 @@ def _cmd_bench(args) -> int:
     return 0
 
 
+#: the scenario ``twin bench`` runs when none is given (the repository's scenarios/ folder)
+DEFAULT_BENCH_SCENARIO = Path(__file__).resolve().parents[2] / "scenarios" / "runup_0_30k.toml"
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     """Add ``twin run`` and ``twin bench``."""
-    p = sub.add_parser("run", help="run a scenario: MCAP log, summary JSON, envelope PNG",
+    p = sub.add_parser("run", help="run a scenario: summary JSON, envelope PNG; with a log also MCAP, "
+                       "Rerun blueprint and view layer",
                        description="Validate a scenario (and its rig and controller files), run it at 40 kHz "
-                                   "with progress, write <name>.mcap, <name>.summary.json and "
-                                   "<name>.envelope.png into --out, and print the summary.")
+                                   "with progress, print the summary and write into --out: <name>.summary.json "
+                                   "and <name>.envelope.png, and when the run is logged (log 'full') also "
+                                   "<name>.mcap (the log), <name>.rbl (its Rerun blueprint) and "
+                                   "<name>.view.rrd (the view layer that twin view opens).")
     p.add_argument("scenario", help="scenario file (TOML)")
     p.add_argument("--out", default="logs", help="output folder (default: logs)")
     p.add_argument("--seed", type=checks.seed, help="override the scenario's noise seed (0 .. 2^31-1)")
@@ -281,8 +293,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="run the float64 reference controller instead of the bit-exact fixed-point firmware")
     p.set_defaults(func=_cmd_run)
     b = sub.add_parser("bench", help="benchmark the full-fidelity loop (steps/s, real-time factor)")
-    b.add_argument("scenario", nargs="?", default=str(Path(__file__).resolve().parents[1] / "scenarios" /
-                                                      "runup_0_30k.toml"))
+    b.add_argument("scenario", nargs="?", default=str(DEFAULT_BENCH_SCENARIO),
+                   help="scenario file (TOML) whose rig and speed profile are run (default "
+                        "scenarios/runup_0_30k.toml)")
     b.add_argument("--seconds", type=checks.positive_float, default=10.0,
                    help="simulated seconds per measurement (> 0, default 10)")
     b.set_defaults(func=_cmd_bench)

@@ -11,7 +11,12 @@ place of ``fw_step``, the C function at ``address``::
 switches and test signals into it, the controller loads what changed), ``adc`` the 8
 codes, ``duty`` the 4 duty codes out, ``counters`` the 17 firmware counters out (as
 ``fw_step`` accumulates them). ``mode`` 1: the controller is held in reset (amplifier
-trip): clear its state. Pointers are passed as int64 addresses. The call is made from
+trip): clear its state. The return value is a bit set: 0 for an ordinary tick,
+:data:`EXT_TRIP` while the controller side has tripped the amplifier (a HIL port's
+watchdog after a run of missing answers, :mod:`twin.hil`: from the next tick on the
+kernel treats it as a ``controller_off`` trip until the bit clears, i.e. re-armed),
+:data:`EXT_STOP` to end the run after this tick (``SimData.counts[K_EXT_STOP]``; a
+strict real-time run's miss limit, a lost controller). Pointers are passed as int64 addresses. The call is made from
 nopython code through :func:`call_controller`, so a compiled controller runs at the
 kernel's speed and the kernel stays cacheable (the address is data, not code).
 """
@@ -20,6 +25,9 @@ from __future__ import annotations
 from llvmlite import ir
 from numba import types
 from numba.extending import intrinsic
+
+EXT_TRIP = 1   # return bit: the amplifier is tripped (watchdog), until the bit clears
+EXT_STOP = 2   # return bit: stop the run after this tick
 
 
 @intrinsic

@@ -63,9 +63,9 @@ from twin.jitcache import invalidate_if_changed
 from twin.magnetics.network import amb_force
 from twin.sim import model as mdl
 from twin.sim.contact import contact_candidates, contact_forces
-from twin.sim.extctrl import call_controller
+from twin.sim.extctrl import EXT_STOP, EXT_TRIP, call_controller
 from twin.sim.state import (DEFL_ROWS, ENV_COLS, E_CONTACT, E_CURRENT_LIMIT, E_FAULT, E_OVERFLOW, E_STEP, E_VOLTAGE_LIMIT,
-                            K_ABORT, K_CON_ON, K_CON_T, K_ILIM_ON, K_ILIM_T, K_SAT_T, K_ULIM_T, LF_IC, LF_POS,
+                            K_ABORT, K_CON_ON, K_EXT_STOP, K_CON_T, K_ILIM_ON, K_ILIM_T, K_SAT_T, K_ULIM_T, LF_IC, LF_POS,
                             LF_RIPPLE, LF_U, S_B, S_DEFL, S_IC, S_U, _add_input, _change_cell,
                             _event, _load_set, _outputs, _write_test_signals)
 from twin.sim.parts import (bias_slew_start, bias_slew_step, centred_decays, gauss_pair, harmonics, profile_at,
@@ -135,8 +135,10 @@ def run_ticks(m, d, nticks, log_on, out):
     sync_acc, sync_n, env_acc, harm = d.sync_acc, d.sync_n, d.env_acc, d.harm
     race_omega, con_scratch = d.race_omega, d.con_scratch
     bias, trip = d.bias, d.trip
-    # an external controller (twin.sim.extctrl; the RTL under Verilator) in place of fw_step
+    # an external controller (twin.sim.extctrl; the RTL under Verilator, the HIL port) in place of fw_step;
+    # ext_ctrl[2] its last return code (bit 0: watchdog trip, bit 1: stop the run)
     ext_fn, ext_h = d.ext_ctrl[0], d.ext_ctrl[1]
+    ext_rc = d.ext_ctrl[2]
     # --- block outputs
     events, nevents = out.events, out.nevents
     log_adc, log_f, log_defl, log_duty, log_speed = out.log_adc, out.log_f, out.log_defl, out.log_duty, out.log_speed
@@ -193,6 +195,11 @@ def run_ticks(m, d, nticks, log_on, out):
                     frag_on = True
                 else:
                     ctrl_off = True
+        if ext_rc & EXT_TRIP:
+            # the external controller's watchdog has tripped the amplifier (twin.sim.extctrl)
+            if trip[0] == 0:
+                _event(events, nevents, tick, E_FAULT, mdl.F_WATCHDOG, 0.0, counts)
+            ctrl_off = True
         # --- amplifier trip (controller_off) and restart: the bias amplifiers follow (parts.bias_slew_start)
         if ctrl_off and trip[0] == 0:
             trip[0] = 1
@@ -227,11 +234,11 @@ def run_ticks(m, d, nticks, log_on, out):
                 duty[ch] = 0
                 duty_f[ch] = 0.0
             if ext_fn != 0:
-                call_controller(ext_fn, ext_h, 1, fw_regs.ctypes.data, adc.ctypes.data, duty.ctypes.data,
-                                fw_counters.ctypes.data)
+                ext_rc = call_controller(ext_fn, ext_h, 1, fw_regs.ctypes.data, adc.ctypes.data, duty.ctypes.data,
+                                         fw_counters.ctypes.data)
         elif ext_fn != 0:
-            call_controller(ext_fn, ext_h, 0, fw_regs.ctypes.data, adc.ctypes.data, duty.ctypes.data,
-                            fw_counters.ctypes.data)
+            ext_rc = call_controller(ext_fn, ext_h, 0, fw_regs.ctypes.data, adc.ctypes.data, duty.ctypes.data,
+                                     fw_counters.ctypes.data)
             for ch in range(4):
                 duty_f[ch] = duty[ch]
         elif float_ctrl:
@@ -451,8 +458,11 @@ def run_ticks(m, d, nticks, log_on, out):
                     shape_xi[nshape, r] = acc
                 shape_tick[nshape] = tick
                 nshape += 1
-        if counts[K_ABORT] > 0:
+        if ext_rc & EXT_STOP and counts[K_EXT_STOP] == 0:
+            counts[K_EXT_STOP] = tick
+        if counts[K_ABORT] > 0 or counts[K_EXT_STOP] > 0:
             break
+    d.ext_ctrl[2] = ext_rc
     d.tick[0] = tick
     d.cell[0] = c
     d.set_idx[0] = s

@@ -69,4 +69,4 @@ def _event_text(kind: str, channel: int, value: float) -> str:
         return f"{int(value)} firmware saturation/overflow counter increments"
     if kind == "scenario_step":
         return f"controller set {channel} loaded, I_B = {value:g} A"
-    return f"fault {('sensor_lost', 'supply_dip', 'unbalance_jump', 'controller_off')[channel]} starts"
+    return f"fault {('sensor_lost', 'supply_dip', 'unbalance_jump', 'controller_off', 'watchdog_trip')[channel]} starts"

@@ -71,6 +71,7 @@ NOUT = 24
 CONTACT_LOCATIONS = ("touchdown_upper", "touchdown_lower", "specimen")
 # fault kinds (kernel codes)
 F_SENSOR_LOST, F_SUPPLY_DIP, F_UNBALANCE_JUMP, F_CONTROLLER_OFF = 0, 1, 2, 3
+F_WATCHDOG = 4  # not a scenario fault: the event an external controller's watchdog trip logs (twin.sim.extctrl)
 FAULT_CODE = {"sensor_lost": F_SENSOR_LOST, "supply_dip": F_SUPPLY_DIP,
               "unbalance_jump": F_UNBALANCE_JUMP, "controller_off": F_CONTROLLER_OFF}
 N_HARMONICS = 12   # runout harmonics 1x..12x

@@ -48,7 +48,7 @@ def make_data(m: mdl.SimModel, seed: int) -> state.SimData:
         adc=np.zeros(8, np.int64), u=np.zeros(mdl.NIN), cycle=np.zeros(12), race_omega=np.zeros(3),
         con_scratch=np.zeros((3, 8)), x_scratch=np.zeros(2 * m.n_xi), harm=np.zeros(mdl.N_HARMONICS, complex),
         bias=np.array([m.set_bias_a[0], m.set_bias_a[0], m.set_bias_a[0], 0.0, 1.0, 0.0]),
-        trip=np.zeros(1, np.int64), ext_ctrl=np.zeros(2, np.int64))
+        trip=np.zeros(1, np.int64), ext_ctrl=np.zeros(3, np.int64))
     parts.harmonics(1.0, 0.0, d.harm)
     for ch in range(4):
         d.sen_in[ch] = parts.runout(m.runout, ch, d.harm)
@@ -250,7 +250,8 @@ def simulate(scn: Scenario, *, rig: RigSpec | None = None, log_writer=None, prog
         env_rows.append(out.env[:out.nenv[0]].copy())
         for row in out.events[:out.nevents[0]]:
             events.append((int(row[0]), state.EVENT_NAMES[int(row[1])], int(row[2]), float(row[3])))
-        if d.counts[state.K_ABORT]:
+        stopped = bool(d.counts[state.K_ABORT] or d.counts[state.K_EXT_STOP])
+        if stopped:
             n = int(d.tick[0]) - first  # the block ended early
         if meter is not None:
             meter.block(out.log_f[:n, state.LF_IC], out.log_defl[:n, 2:6], out.log_speed[:n, 0],
@@ -262,6 +263,8 @@ def simulate(scn: Scenario, *, rig: RigSpec | None = None, log_writer=None, prog
                   f"{m.abort_deflection_m * 1e3:.1f} mm (beyond every clearance of the rig; the contact model "
                   "cannot represent this), or the state was not finite", file=sys.stderr)
             break
+        if d.counts[state.K_EXT_STOP]:
+            break  # the external controller ended the run (its caller says why)
         now = time.perf_counter()
         if progress and (now - last_print > 1.0 or d.tick[0] >= total):
             last_print = now

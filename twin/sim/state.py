@@ -30,7 +30,8 @@ K_ULIM_T = 14   # 4: ticks at the duty limit
 K_SAT_T = 18    # 2: ticks with a pole above 0.9 B_sat
 K_EV_DROP = 20  # events dropped (buffer full)
 K_ABORT = 21    # tick + 1 at which the run was stopped (deflection beyond any clearance, or not finite)
-NCOUNT = 22
+K_EXT_STOP = 22  # tick (after the last one run) at which the external controller stopped the run (extctrl.EXT_STOP)
+NCOUNT = 23
 # event kinds
 E_CONTACT, E_CURRENT_LIMIT, E_VOLTAGE_LIMIT, E_OVERFLOW, E_STEP, E_FAULT = 0, 1, 2, 3, 4, 5
 EVENT_NAMES = ("touchdown_contact", "current_limit", "voltage_limit", "fixed_point_overflow",
@@ -79,7 +80,7 @@ class SimData(NamedTuple):
     harm: np.ndarray          # (N_HARMONICS,) complex: e^{j h phi} of this tick
     bias: np.ndarray          # (6,) bias in force (A) and its transition: from, to (A), start tick, tau_B (s), I_ss (A)
     trip: np.ndarray          # (1,) int64 1 while the amplifiers are tripped (controller_off)
-    ext_ctrl: np.ndarray      # (2,) int64 external controller [step function address, handle]; 0: fw_step (extctrl.py)
+    ext_ctrl: np.ndarray      # (3,) int64 external controller [step function address, handle, last return code]; 0: fw_step (extctrl.py)
 
 
 class BlockOut(NamedTuple):
