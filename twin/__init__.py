@@ -7,3 +7,19 @@ import os
 # the default threads and 6.6 ms with one. Set before numpy loads BLAS; a user's own
 # setting wins.
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+#: the public Python interface (``twin/api.py``), loaded on first use so that ``import twin``
+#: (and with it the command line) stays fast
+_API = ("load_rig", "load_scenario", "load_params", "simulate", "log_channels", "read_log", "campbell",
+        "sensitivity", "measure_sensitivity", "gamma", "design_controller", "record_adc", "run_firmware")
+
+
+def __getattr__(name):
+    if name in _API:
+        from twin import api
+        return getattr(api, name)
+    raise AttributeError(f"module 'twin' has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(list(globals()) + list(_API))
