@@ -42,7 +42,7 @@ class CampbellResult:
     critical_speeds_rpm: list[float] = field(default_factory=list)
 
     def to_json(self) -> dict:
-        """The issue's JSON form: speeds and, per speed, modes sorted by frequency."""
+        """The JSON form (``twin campbell --json``): speeds and, per speed, modes sorted by frequency."""
         return {
             "speeds_rpm": [float(s) for s in self.speeds_rpm],
             "modes": [[{"frequency_hz": m.frequency_hz, "whirl": m.whirl, "damping_ratio": m.damping_ratio}

@@ -18,5 +18,5 @@ Modules, in the order the design uses them:
 * :mod:`twin.design.sweep`: the minimum-bias sweep (Fig. 12) as Dask tasks;
 * :mod:`twin.design.explain`: what limits gamma (binding points, parameter sensitivities);
 * :mod:`twin.design.report`: the files a design writes (parameter TOML, JSON, figures).
-* :mod:`twin.design.bench`: ``twin design bench``, the design's speed on the issue's problems.
+* :mod:`twin.design.bench`: ``twin design bench``, the design's speed on fixed reference problems.
 """

@@ -24,7 +24,7 @@
    ``|sum lambda_k grad sigma_k| / max |grad sigma_k|`` says how stationary the design is (0 at a
    KKT point); this estimate does not depend on how tightly a warm re-optimisation converges.
    ``reoptimise=True`` also re-optimises Eq. 22 warm from the nominal optimum for every
-   perturbation by a local method, the factor applied in :data:`CONTINUATION_STEPS` steps (the issue's
+   perturbation by a local method, the factor applied in :data:`CONTINUATION_STEPS` steps (the
    definition; as accurate as the optimiser's convergence), and the
    change with the nominal controller kept (``fixed``, the largest peak's change) is reported beside
    both: an upper bound of the re-optimised change.

@@ -36,9 +36,9 @@ which tests it, so an inadmissible point is never accepted. Where an oracle refu
 inner point anyway (``None``), SLSQP sees every constraint violated by ``BIG`` times ``F``
 and its line search backs off. For Eq. 22 the test is a closed-loop eigenvalue problem
 per design speed, and at SLSQP's inner points it was most of the run's cost (measured on
-the issue's dense sets at 4.3 A: 4,860 of the 6,024 eigenvalue problems of the whole sets'
+the dense speed sets at 4.3 A: 4,860 of the 6,024 eigenvalue problems of the whole sets'
 stage). Where no inner point is inadmissible the runs are the same as with the test; where
-one is, SLSQP no longer backs off from it and the path differs (the README has the measurements).
+one is, SLSQP no longer backs off from it and the path differs (12-38 % less wall time measured side by side).
 
 :func:`trust_sqp` is the second method on the same epigraph form: one QP per iteration with a
 quasi-Newton Hessian of the Lagrangian kept over all iterations (a trust-region SQP), each trial

@@ -1,6 +1,6 @@
 """Structured H-infinity tuning: first stabilise, then minimise Eq. 22 (as ``hinfstruct`` does).
 
-Method (our choice, stated as the issue asks):
+Method:
 
 1. **Stabilise.** If a start does not stabilise every design speed, minimise the largest
    closed-loop spectral abscissa over the design speeds (L-BFGS-B with finite-difference
@@ -34,7 +34,7 @@ Method (our choice, stated as the issue asks):
    :mod:`twin.design.minimax` on Eq. 22 itself (:func:`sqp_pass`, :class:`GridOracle`: every grid
    point one ``sigma_k``, its gradient from the singular vectors as in
    :meth:`twin.design.objective.Batch.point_gradients`); polishes after a change of the problem
-   use the epigraph method alone. ``method="lse"`` is 2. alone (the method before issue 16).
+   use the epigraph method alone. ``method="lse"`` is 2. alone (the earlier default).
 5. **The default method** (``method="trust"``, :data:`DEFAULT_METHOD`): the screening pass and the
    two smooth stages, then the trust-region SQP of
    :func:`twin.design.minimax.trust_sqp` (:func:`trust_pass`: one QP per iteration with a BFGS
@@ -387,9 +387,9 @@ def minimise_warm(problem: Problem, x: np.ndarray, max_iter: int, method: str | 
     The trust method (:data:`WARM_IS_FINAL`) runs :func:`_trust_tail`: its minimisation without the
     smooth lead stages, so both methods from the result. The design then does not repeat the
     minimisation (``procedure._continue``): the epigraph step gives what a repeat from the smooth stages
-    did. Measured on the issue's dense sets from the end speeds' best start, against the trust method
+    did. Measured on the dense speed sets from the end speeds' best start, against the trust method
     alone followed by the repeat (before SLSQP's inner points went unchecked and the tail's first pass lost
-    its restarts; the README has the later figures): 4.3 A 1.0772083 against 1.0772073 (3,824 against 4,143 evaluations;
+    its restarts): 4.3 A 1.0772083 against 1.0772073 (3,824 against 4,143 evaluations;
     750 against about 1,330 on the whole sets before the Tustin polish), 3.0 A 0.9799884 against
     0.9799886, 2.4 A 1.0054803 against 1.0054763 (9,617 against 10,649; there the trust method alone stopped at 1.0306, the epigraph step and the
     repeat both reached 1.0079). The other methods are polished (:func:`polish`) and repeated, as before.
@@ -476,7 +476,7 @@ def run_starts(problem: Problem, starts: list[tuple[str, np.ndarray]], *, progre
     speeds of ``problem``'s sets) on which the starts are screened and the best ``keep`` minimised in
     full; only the best of those is then stabilised on ``problem`` and minimised there warm
     (:func:`minimise_warm`: both methods, without the smooth stages). An
-    evaluation at the 15 speeds of the issue's dense sets costs about 5 of one at {0, 31,000}.
+    evaluation at the 15 speeds of the dense speed sets costs about 5 of one at {0, 31,000}.
     """
     screen = len(starts) > keep
     cheap = screen_problem or problem

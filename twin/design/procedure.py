@@ -5,7 +5,7 @@
    every start gets a short pass, the best two are minimised in full
    (:func:`twin.design.optimize.run_starts`). With more than two speeds in a given set
    (``exact_speeds``), all of that happens on the sets' end speeds and only the best result is then
-   minimised on the whole sets (measured at 4.3 A on the issue's dense sets: 1.0772 exact in 301 s,
+   minimised on the whole sets (measured at 4.3 A on the dense speed sets: 1.0772 exact in 301 s,
    before polishes ran the trust method to convergence).
    ``warm``: one start, a converged design of a nearby problem, minimised by the trust method alone
    (the sweep's chains; 25-60 evaluations from a neighbour 0.1 A away).
@@ -61,7 +61,7 @@ FLATNESS = 1.01
 MAX_ROUNDS = 12
 EXACT_TOLERANCE = 1e-3
 #: largest difference of gamma between the firmware's Tustin controller and the continuous one
-#: that the design accepts without taking the Tustin loops into Eq. 22 (the issue's 0.5 %)
+#: that the design accepts without taking the Tustin loops into Eq. 22 (0.5 %)
 TUSTIN_TOLERANCE = 5e-3
 
 

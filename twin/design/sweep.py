@@ -7,7 +7,7 @@ Continuation (default): the designs are local optima of a nonconvex problem, so 
 can land in different ones (measured: gamma 1.09, 1.17, 1.14, 1.01 at 3.0, 3.1, 3.2, 3.3 A). Passes
 of continuation over the bias (:class:`Redo`, :func:`refine_task`) redesign every bias whose Fig. 12
 value (:func:`figure_value`) lies more than 1 % above the mean of its two neighbours' (``--redo-rule
-bump``, the default) or, by issue 16's rule (``neighbour``), whose neighbour reached a gamma more than
+bump``, the default) or, by the neighbour rule (``neighbour``), whose neighbour reached a gamma more than
 2 % lower, starting from the better neighbour's set as it was after the pass before, and keep the better
 of the two designs; passes repeat (at most ``--refine-passes``) while they find new pairs, so an
 improvement travels along the bias both ways.
@@ -198,16 +198,16 @@ def figure_value(record: dict) -> float:
 
 
 def rule_value(rule: str):
-    """The value a redo rule compares designs by: the certified gamma ("neighbour", issue 16's rule) or the
+    """The value a redo rule compares designs by: the certified gamma ("neighbour") or the
     Fig. 12 value (:func:`figure_value`, "bump")."""
     if rule not in REDO_RULES:
         raise ValueError(f"redo rule {rule!r}: one of {', '.join(REDO_RULES)}")
     return certified_gamma if rule == "neighbour" else figure_value
 
 
-#: a design more than 2 % worse than a neighbour's is redesigned from the neighbour's set (issue 16)
+#: a design more than 2 % worse than a neighbour's is redesigned from the neighbour's set (the neighbour rule)
 REFINE_GAIN = 0.98
-#: the redo rules (``--redo-rule``): "neighbour", issue 16's (more than 2 % worse than a neighbour, by the
+#: the redo rules (``--redo-rule``): "neighbour" (more than 2 % worse than a neighbour, by the
 #: certified gamma); "bump", by the Fig. 12 value (:func:`figure_value`): more than :data:`BUMP_TOLERANCE`
 #: above the mean of its two neighbours (the curve's second difference), the range's two ends more than 2 %
 #: worse than their neighbour

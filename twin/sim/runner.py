@@ -151,7 +151,7 @@ def critical_speeds_from_sync(speed_rpm: np.ndarray, amp: np.ndarray, *, min_rpm
 
 
 def summarise(scn: Scenario, rig: RigSpec, m: mdl.SimModel, d: state.SimData, wall_s: float) -> dict:
-    """The run summary (the issue's keys; SI values, speeds in rpm)."""
+    """The run summary (``<name>.summary.json``; SI values, speeds in rpm)."""
     gaps = dict(touchdown_upper=rig.touchdown_gaps_m.get("touchdown_upper", math.nan),
                 amb_upper=rig.amb.air_gap_m, amb_lower=rig.amb.air_gap_m,
                 touchdown_lower=rig.touchdown_gaps_m.get("touchdown_lower", math.nan),
