@@ -25,9 +25,11 @@ def register(subparsers) -> None:
     p.add_argument("source", help="scenario file (ADC codes recorded from the simulator running it) or "
                                   "parameter-set file (with --stimulus)")
     p.add_argument("--out", required=True, help="output directory")
-    p.add_argument("--stimulus", choices=("synthetic", "synthetic_full_range"), default="synthetic")
+    p.add_argument("--stimulus", choices=("synthetic", "synthetic_full_range"), default="synthetic",
+                   help="with a parameter-set SOURCE: pseudo-random ADC codes of realistic size (synthetic, "
+                        "default) or over the whole ADC range (synthetic_full_range)")
     p.add_argument("--ticks", type=checks.positive_int, default=4000, help="ticks (>= 1, default 4000)")
-    p.add_argument("--seed", type=checks.seed, default=0)
+    p.add_argument("--seed", type=checks.seed, default=0, help="seed of the synthetic stimulus (default 0)")
     p.add_argument("--force", action="store_true", help="overwrite a non-empty --out")
     p.set_defaults(func=_vectors)
 
@@ -38,7 +40,7 @@ def register(subparsers) -> None:
     p = sub.add_parser("verify", help="bit-exactness, fixed-vs-float error, saturation counts")
     p.add_argument("params", help="parameter-set TOML file")
     p.add_argument("--ticks", type=checks.positive_int, default=20000, help="ticks (>= 1, default 20000)")
-    p.add_argument("--seed", type=checks.seed, default=1)
+    p.add_argument("--seed", type=checks.seed, default=1, help="seed of the random test input (default 1)")
     p.add_argument("--json", dest="json_out", help="also write the report as JSON to this file")
     p.add_argument("--no-closed-loop", dest="closed_loop", action="store_false",
                    help="skip the closed-loop fixed-vs-float comparison on the twin (smoke scenario)")

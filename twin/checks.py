@@ -241,6 +241,17 @@ def _bounded(text: str, kind, expected: str, *, lo=None, hi=None, lo_open=False)
     return v
 
 
+def refuse_decimal_comma(text: str, one: str, two: str) -> None:
+    """Refuse a comma list of bare integers such as ``"2,4"`` (ArgumentTypeError): in many locales it is one
+    number with a decimal comma (2,4 = 2.4), so the list must be written with decimal points (``two``, e.g.
+    2.0,4.0) and the single value with a point (``one``, e.g. 2.4)."""
+    parts = [p.strip() for p in text.split(",")]
+    if len(parts) >= 2 and all(p.isdigit() for p in parts):
+        raise argparse.ArgumentTypeError(
+            f"{text!r} is ambiguous: a decimal comma ({'.'.join(parts[:2])}?) or a list of whole numbers; "
+            f"write decimal points: {one} for one value, {two} for a list")
+
+
 def positive_float(text: str) -> float:
     """A finite number > 0."""
     return _bounded(text, float, "a number > 0", lo=0, lo_open=True)

@@ -25,9 +25,39 @@ _REGISTRARS = (
 )
 
 
+def _version() -> str:
+    """The installed package's version (importlib.metadata), or "unknown" when it is not installed."""
+    from importlib.metadata import PackageNotFoundError, version
+    try:
+        return version("amb-twin")
+    except PackageNotFoundError:
+        return "unknown"
+
+
+def _implicit_subcommand(parser: argparse.ArgumentParser, argv: list[str]) -> list[str]:
+    """``argv`` with a command group's default subcommand inserted where none is named.
+
+    A group that sets ``implicit_subcommand`` (e.g. ``twin design``, where ``twin design RIG ...``
+    means ``twin design single RIG ...``) gets it inserted after the group's name unless the next
+    word is one of its subcommands or asks for help.
+    """
+    top = next((a for a in parser._actions if isinstance(a, argparse._SubParsersAction)), None)
+    if top is None or len(argv) < 2 or argv[0] not in top.choices:
+        return argv
+    group = top.choices[argv[0]]
+    default = group.get_default("implicit_subcommand")
+    subs = next((a for a in group._actions if isinstance(a, argparse._SubParsersAction)), None)
+    if default is None or subs is None or argv[1] in subs.choices or argv[1] in ("-h", "--help"):
+        return argv
+    return [argv[0], default, *argv[1:]]
+
+
 def build_parser() -> argparse.ArgumentParser:
     """Return the ``twin`` argument parser with every available subcommand."""
-    parser = argparse.ArgumentParser(prog="twin", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="twin", description="amb-twin: a digital twin of an active magnetic "
+                                     "bearing spindle for fatigue tests, run at the firmware's 40 kHz.")
+    parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}",
+                        help="print the package version and exit")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in _REGISTRARS:
         try:
@@ -37,7 +67,19 @@ def build_parser() -> argparse.ArgumentParser:
                 raise
             continue
         module.register(sub)
+    _describe(parser)
     return parser
+
+
+def _describe(parser: argparse.ArgumentParser) -> None:
+    """Give every subcommand without a description its one-line help as description (shown by ``--help``)."""
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            helps = {c.dest: c.help for c in action._choices_actions}
+            for name, sub in action.choices.items():
+                if not sub.description and helps.get(name):
+                    sub.description = helps[name][0].upper() + helps[name][1:] + "."
+                _describe(sub)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -49,6 +91,7 @@ def main(argv: list[str] | None = None) -> int:
     one line ``error: <file>: <key>: <problem>`` without a traceback.
     """
     parser = build_parser()
+    argv = _implicit_subcommand(parser, list(sys.argv[1:] if argv is None else argv))
     try:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # argparse has printed usage and the error (or the help)

@@ -23,7 +23,8 @@ def register(sub) -> None:
                                           "vector set")
     p.add_argument("--out", required=True, help="output directory of the RTL dump")
     p.add_argument("--ticks", type=checks.positive_int, default=4000, help="ticks (>= 1, default 4000)")
-    p.add_argument("--seed", type=checks.seed, default=0)
+    p.add_argument("--seed", type=checks.seed, default=0,
+                   help="seed of the random registers, state and stimulus (default 0)")
     p.add_argument("--force", action="store_true", help="overwrite a non-empty --out")
     p.set_defaults(func=_random)
 

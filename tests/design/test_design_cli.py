@@ -57,9 +57,7 @@ def test_bad_input_is_one_line_and_leaves_nothing(tmp_path, capsys, argv, key, w
                                   ["design", "sweep", RIG, "--bias-a", "2.0:2.2:0.1", "--max-evaluations", "1.5"]])
 def test_an_evaluation_budget_must_be_a_positive_integer(tmp_path, capsys, argv):
     out = tmp_path / "out"
-    with pytest.raises(SystemExit) as e:
-        main(argv + ["--out", str(out)])
-    assert e.value.code == 2
+    assert main(argv + ["--out", str(out)]) == 2        # argparse's error, as for every subcommand
     err = capsys.readouterr().err
     assert "--max-evaluations: " in err and "an integer >= 1" in err and not out.exists()
 
@@ -167,9 +165,9 @@ def test_bump_rule_redoes_a_bump_of_the_curve_not_its_steep_slope(tmp_path, caps
     for bad in (lambda: redo_neighbour(rec[2.0], {1.9: rec[1.9]}, rule="smooth"), lambda: Redo(biases, 3, rule="")):
         with pytest.raises(ValueError, match="redo rule"):
             bad()
-    with pytest.raises(SystemExit) as e:
-        main(["design", "sweep", RIG, "--bias-a", "2.0:2.2:0.1", "--redo-rule", "smooth", "--out", str(tmp_path / "o")])
-    assert e.value.code == 2 and "--redo-rule" in capsys.readouterr().err and not (tmp_path / "o").exists()
+    code = main(["design", "sweep", RIG, "--bias-a", "2.0:2.2:0.1", "--redo-rule", "smooth", "--out",
+                 str(tmp_path / "o")])
+    assert code == 2 and "--redo-rule" in capsys.readouterr().err and not (tmp_path / "o").exists()
 
 
 def test_cli_methods_match_the_optimiser():

@@ -105,7 +105,7 @@ def test_plan_bad_input(tmp_path, capsys, case):
     elif case == "limit_below_ambient":
         argv = base[:]
         argv[argv.index("92")] = "15"
-        _bad(tmp_path, argv, capsys, r"--max-rotor-temp-c: 15 C is not above the ambient 20 C")
+        _bad(tmp_path, argv, capsys, r"--max-rotor-temp-c: 15 °C is not above the ambient 20 °C")
     elif case == "limit_unreachable":
         argv = base[:]
         argv[argv.index("92")] = "45"
@@ -139,4 +139,4 @@ def test_thermal_bad_input(tmp_path, capsys, case):
         _bad(tmp_path, ["thermal", str(s), "--out", str(out)], capsys, r"\[cycle\]: missing")
     else:
         _bad(tmp_path, ["thermal", str(FATIGUE), "--out", str(out), "--until-c", "10"], capsys,
-             r"--until-c: 10 C is not above the ambient")
+             r"--until-c: 10 °C is not above the ambient")

@@ -109,6 +109,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("params", help="controller parameter set (firmware_model/params/*.toml)")
     p.add_argument("--speeds-rpm", type=checks.speeds_rpm, default="0,15000,30000",
                    help="start:stop:count or a comma list (rpm)")
-    p.add_argument("--json", metavar="OUT")
-    p.add_argument("--png", metavar="OUT")
+    p.add_argument("--json", metavar="OUT", help="write the peaks, their frequencies and zones per speed as JSON")
+    p.add_argument("--png", metavar="OUT", help="write |S_ii| over frequency with the ISO zone limits as PNG")
     p.set_defaults(func=_cmd_sensitivity)

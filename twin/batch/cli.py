@@ -1,4 +1,4 @@
-"""``twin sweep SCENARIO...``: several twin runs as Dask tasks, a table of their results."""
+"""``twin batch SCENARIO...``: several twin runs as Dask tasks, a table of their results."""
 from __future__ import annotations
 
 import argparse
@@ -58,12 +58,17 @@ def _cmd_sweep(args) -> int:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    """Add ``sweep``."""
-    p = sub.add_parser("sweep", help="several scenario runs as Dask tasks (local cluster or --scheduler)")
-    p.add_argument("scenarios", nargs="+", metavar="SCENARIO")
-    p.add_argument("--out", default="logs", help="output folder (default: logs)")
-    p.add_argument("--scheduler", help="address of an existing Dask scheduler, e.g. tcp://host:8786")
-    p.add_argument("--workers", type=checks.positive_int, default=2, help="local worker processes (default 2)")
-    p.add_argument("--seed", type=checks.seed, help="override every scenario's noise seed")
-    p.add_argument("--log", choices=("off", "full"), default="off", help="log of each run (default off)")
-    p.set_defaults(func=_cmd_sweep)
+    """Add ``batch`` (and ``sweep``, its former name, kept as an alias that ``twin --help`` does not list)."""
+    for name, listed in (("batch", True), ("sweep", False)):
+        kw = {"help": "several scenario runs (e.g. run-ups) as Dask tasks, a table of their results"} if listed else {}
+        p = sub.add_parser(name, description="Run several scenarios as Dask tasks (local worker processes or "
+                           "--scheduler), skip those whose summary exists in --out, print a table of their peak "
+                           "deflections, control currents and critical speeds and write sweep_runs.json.", **kw)
+        p.add_argument("scenarios", nargs="+", metavar="SCENARIO", help="scenario files (TOML), each with its "
+                       "own name (the outputs are named after it)")
+        p.add_argument("--out", default="logs", help="output folder (default: logs)")
+        p.add_argument("--scheduler", help="address of an existing Dask scheduler, e.g. tcp://host:8786")
+        p.add_argument("--workers", type=checks.positive_int, default=2, help="local worker processes (default 2)")
+        p.add_argument("--seed", type=checks.seed, help="override every scenario's noise seed")
+        p.add_argument("--log", choices=("off", "full"), default="off", help="log of each run (default off)")
+        p.set_defaults(func=_cmd_sweep)

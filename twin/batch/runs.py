@@ -1,4 +1,4 @@
-"""Batches of twin runs as Dask tasks (``twin sweep``), e.g. the paper's four Fig. 14 run-ups side by side.
+"""Batches of twin runs as Dask tasks (``twin batch``), e.g. the paper's four Fig. 14 run-ups side by side.
 
 Each scenario is one task that runs ``twin run SCENARIO --out DIR --log off --quiet`` on
 a worker (the same validation, files and summary as a single run). A scenario whose

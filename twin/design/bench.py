@@ -1,9 +1,9 @@
-"""``twin design bench``: the design's speed on the issue's problems (a benchmark prints figures; no test asserts
+"""``twin design bench``: the design's speed on fixed design problems (a benchmark prints figures; no test asserts
 times).
 
 Two measurements: the objective with its gradient on the paper's eight systems at the shipped 4.3 A set
 (evaluations per second, at two sharpnesses of the smoothing), and whole designs (gamma on the grid and
-exact, evaluations, wall and CPU time) per bias, speed sets and optimiser. The targets are issue 16's: at
+exact, evaluations, wall and CPU time) per bias, speed sets and optimiser. The targets: at
 4.3 A with the default starts, Eq. 22 exact <= 1.005 at {0, 31,000} / {0, 31,000} and <= 1.13 at the
 dense sets, each within 120 s on one core.
 """
@@ -12,11 +12,11 @@ from __future__ import annotations
 import os
 import time
 
-#: the issue's dense speed sets at 4.3 A (a flat Gamma with the full S objective)
+#: the dense speed sets at 4.3 A (a flat Gamma with the full S objective)
 DENSE_G_RPM = (0, 9700, 12500, 15500, 18000, 21000, 21750, 22250, 22750, 23250, 31000)
 DENSE_S_RPM = (0, 5500, 9700, 31000)
 
-TARGETS = ("targets (issue 16, 4.3 A, default starts): exact <= 1.005 at {0, 31,000} / {0, 31,000}, "
+TARGETS = ("targets (4.3 A, default starts): exact <= 1.005 at {0, 31,000} / {0, 31,000}, "
            "<= 1.13 at the dense sets, each within 120 s on one core")
 
 
@@ -47,7 +47,7 @@ def cases(biases: list[float], dense: bool) -> list[tuple]:
     """``(bias, label, G rpm, S rpm)``: each bias at {0, 31,000}, and 4.3 A at the dense sets (second)."""
     out = [(b, "0, 31,000 / 0, 31,000", [0.0, 31_000.0], [0.0, 31_000.0]) for b in biases]
     if dense:
-        out.insert(1 if biases and biases[0] == 4.3 else 0, (4.3, "dense (issue 16)", list(DENSE_G_RPM),
+        out.insert(1 if biases and biases[0] == 4.3 else 0, (4.3, "dense", list(DENSE_G_RPM),
                                                              list(DENSE_S_RPM)))
     return out
 

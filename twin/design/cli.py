@@ -19,18 +19,6 @@ from twin.errors import InputError
 #: the optimisers of Eq. 22 (as :data:`twin.design.optimize.METHODS`; kept here so ``twin --help`` stays light)
 METHODS, DEFAULT_METHOD = ("sqp", "lse", "trust"), "trust"
 
-USAGE = """twin design RIG --bias-a A --out DIR [--name N] [--starts 4] [--seed 1] [--start PARAMS] [--single-speed-rpm R]
-                  [--resume DESIGN_JSON] [--max-minutes M] [--max-evaluations N] [--overwrite] [--g-speeds-rpm R,..] [--s-speeds-rpm R,..]
-                  [--max-rounds 12] [--method sqp|lse|trust] [--s-objective full|diagonal] [--s-full-bound 1.6]
-                  [--warm]
-       twin design sweep RIG --bias-a FROM:TO:STEP|A,B,.. --out DIR [--scheduler ADDRESS] [--workers N] [--starts 4] [--seed 1]
-                  [--max-rounds 6] [--anchor-a 4.3[,B..]] [--anchor-start DESIGN_JSON[,..]] [--independent] [--s-objective ..]
-                  [--max-minutes M] [--max-evaluations N] [--trust-ftol 1e-5] [--collect] [--no-refine] [--refine-passes 3]
-                  [--redo-rule neighbour|bump]
-       twin design explain RIG [PARAMS] --bias-a A --out DIR [--g-speeds-rpm R,..] [--s-speeds-rpm R,..] [--only N,..]
-                  [--target 0.99] [--max-outer N] [--no-polish] [--reoptimise] [--s-objective full|diagonal] [--overwrite]
-       twin design bench [RIG] [--starts 4] [--methods sqp,lse] [--biases 4.3,3.0,2.4] [--no-dense] [--json OUT]"""
-
 
 def _bias(text: str, option: str = "--bias-a") -> float:
     from firmware_model.params import BIAS_MAX_A
@@ -46,6 +34,10 @@ def _bias(text: str, option: str = "--bias-a") -> float:
 def bias_range(text: str) -> list[float]:
     """``FROM:TO:STEP`` (A, inclusive) or a comma list ``2.4,2.6,3.0`` -> the bias currents."""
     if "," in text or ":" not in text:
+        try:
+            checks.refuse_decimal_comma(text, "2.4", "2.0,4.0")
+        except argparse.ArgumentTypeError as exc:
+            raise InputError("command line", "--bias-a", str(exc)) from None
         vals = [_bias(v.strip()) for v in text.split(",") if v.strip()]
         if not vals:
             raise InputError("command line", "--bias-a", "empty list; expected FROM:TO:STEP or A,B,...")
@@ -83,26 +75,26 @@ def _progress(prefix=""):
     return show
 
 
-def _cmd_design(argv: list[str]) -> int:
-    p = argparse.ArgumentParser(prog="twin design", usage=USAGE)
-    p.add_argument("rig")
-    p.add_argument("--bias-a", required=True)
-    p.add_argument("--out", required=True)
-    p.add_argument("--name")
-    p.add_argument("--starts", type=checks.nonnegative_int,
+def _args_design(p: argparse.ArgumentParser) -> None:
+    p.add_argument("rig", help="rig file (TOML) with [amb], sensors and amplifier, e.g. scenarios/rigs/reference.toml")
+    p.add_argument("--bias-a", required=True, metavar="A", help="bias current I_B of both bearings (A, in (0, 9.5])")
+    p.add_argument("--out", required=True, metavar="DIR",
+                   help="output folder for N.toml (the parameter set), N.design.json and N.gamma.png")
+    p.add_argument("--name", metavar="N", help="file stem of the outputs (default opt_ib_<bias>, e.g. opt_ib_4p3)")
+    p.add_argument("--starts", type=checks.nonnegative_int, metavar="N",
                    help="random starts besides the PID (default 4; 0 with --resume)")
-    p.add_argument("--seed", type=checks.seed, default=1)
+    p.add_argument("--seed", type=checks.seed, default=1, metavar="N", help="seed of the random starts (default 1)")
     p.add_argument("--overwrite", action="store_true", help="replace existing outputs of the same name")
-    p.add_argument("--start", help="parameter file to start from instead of the scaled run-up PID")
-    p.add_argument("--single-speed-rpm", type=float, help="design for G_zw at this one speed only (paper Fig. 10B)")
-    p.add_argument("--max-minutes", type=checks.positive_float, help="start no new round after this wall time")
+    p.add_argument("--start", metavar="PARAMS", help="parameter file to start from instead of the scaled run-up PID")
+    p.add_argument("--single-speed-rpm", type=float, metavar="R", help="design for G_zw at this one speed only (paper Fig. 10B)")
+    p.add_argument("--max-minutes", type=checks.positive_float, metavar="M", help="start no new round after this wall time")
     _evaluation_budget_option(p)
     p.add_argument("--resume", metavar="DESIGN_JSON",
                    help="continue an earlier design (its N.design.json): its parameters and design speeds")
     p.add_argument("--g-speeds-rpm", metavar="R,R,..", help="design speeds of G_zw to begin with, as given "
                    "(default 0 and the overshoot speed 31,000)")
     p.add_argument("--s-speeds-rpm", metavar="R,R,..", help="design speeds of W_S S to begin with, as given")
-    p.add_argument("--max-rounds", type=checks.positive_int, default=12,
+    p.add_argument("--max-rounds", type=checks.positive_int, default=12, metavar="N",
                    help="rounds of the speed-set iteration (1: the given sets only; default 12)")
     p.add_argument("--method", choices=METHODS, default=DEFAULT_METHOD,
                    help=f"optimiser of Eq. 22 (default {DEFAULT_METHOD}; see the README)")
@@ -111,7 +103,9 @@ def _cmd_design(argv: list[str]) -> int:
                         "it by the trust method alone, no random starts, no repeated optimisation (as a sweep "
                         "continues its designs)")
     _s_objective_options(p)
-    a = p.parse_args(argv)
+
+
+def _cmd_design(a) -> int:
     from firmware_model.params import load_params
     from twin.design.procedure import design
     from twin.design.report import write_design
@@ -168,7 +162,7 @@ def _s_objective_options(p):
     p.add_argument("--s-objective", choices=("full", "diagonal"), default="full",
                    help="W_S S in Eq. 22: the full matrix (the paper's, default) or its diagonal W_S S_ii "
                    "with the full ||W_S S|| bounded by --s-full-bound")
-    p.add_argument("--s-full-bound", type=checks.positive_float, default=1.6,
+    p.add_argument("--s-full-bound", type=checks.positive_float, default=1.6, metavar="B",
                    help="with --s-objective diagonal: the full ||W_S S|| weighted by 1/this in Eq. 22, so "
                    "||W_S S|| <= this whenever gamma <= 1 and about gamma x this at an optimum (default 1.6, the "
                    "largest value of the paper's designs; for a hard limit L at a gamma g give L/g)")
@@ -217,16 +211,20 @@ def _resumed(path: str, bias: float):
     return S.to_params(theta, st, name="resumed"), speeds, continuation(d)[1]
 
 
-def _cmd_sweep(argv: list[str]) -> int:
-    p = argparse.ArgumentParser(prog="twin design sweep", usage=USAGE)
-    p.add_argument("rig")
-    p.add_argument("--bias-a", required=True)
-    p.add_argument("--out", required=True)
+def _args_sweep(p: argparse.ArgumentParser) -> None:
+    p.add_argument("rig", help="rig file (TOML) with [amb], sensors and amplifier")
+    p.add_argument("--bias-a", required=True, metavar="FROM:TO:STEP|A,B,..",
+                   help="bias currents to design for (A): an inclusive range FROM:TO:STEP, e.g. 1.5:6.5:0.1, "
+                   "or a comma list")
+    p.add_argument("--out", required=True, metavar="DIR",
+                   help="output folder: one design per bias (opt_ib_*.toml, .design.json, .gamma.png), "
+                   "sweep.json and sweep.png; the same command resumes from the designs already there")
     p.add_argument("--scheduler", help="address of an existing Dask scheduler, e.g. tcp://host:8786")
     p.add_argument("--workers", type=checks.positive_int, default=2, help="local worker processes (default 2)")
-    p.add_argument("--starts", type=checks.nonnegative_int, default=4)
-    p.add_argument("--seed", type=checks.seed, default=1)
-    p.add_argument("--max-minutes", type=checks.positive_float,
+    p.add_argument("--starts", type=checks.nonnegative_int, default=4, metavar="N",
+                   help="random starts besides the PID of each full design (default 4)")
+    p.add_argument("--seed", type=checks.seed, default=1, metavar="N", help="seed of the random starts (default 1)")
+    p.add_argument("--max-minutes", type=checks.positive_float, metavar="M",
                    help="per design: start no new start, round or repeated optimisation after this wall time")
     _evaluation_budget_option(p)
     p.add_argument("--collect", action="store_true",
@@ -240,7 +238,7 @@ def _cmd_sweep(argv: list[str]) -> int:
     p.add_argument("--redo-rule", choices=REDO_RULES, default=DEFAULT_REDO_RULE,
                    help="which designs a pass redoes: 'bump' (default) one whose Fig. 12 value (the larger of gamma "
                    "and Gamma_max) lies more than 1 %% above the mean of its two neighbours' (the range's ends: 2 %% "
-                   "worse than their neighbour), judged and kept by that value; 'neighbour' (issue 16's rule) any "
+                   "worse than their neighbour), judged and kept by that value; 'neighbour' any "
                    "design more than 2 %% worse than a neighbour, by gamma")
     p.add_argument("--independent", action="store_true",
                    help="every bias from the PID and random starts (default: one full design at the anchor, then "
@@ -251,13 +249,15 @@ def _cmd_sweep(argv: list[str]) -> int:
     p.add_argument("--anchor-start", metavar="DESIGN_JSON[,..]",
                    help="continue the anchor designs from these designs (their sets and speed sets; one per "
                    "anchor, '-' for a full design from the PID and random starts)")
-    p.add_argument("--max-rounds", type=checks.positive_int, default=SWEEP_MAX_ROUNDS,
+    p.add_argument("--max-rounds", type=checks.positive_int, default=SWEEP_MAX_ROUNDS, metavar="N",
                    help=f"speed-set rounds per design (default {SWEEP_MAX_ROUNDS})")
     p.add_argument("--trust-ftol", type=checks.positive_float, default=SWEEP_TRUST_FTOL,
                    help=f"the trust method's relative tolerance in the sweep's polishes (default "
                    f"{SWEEP_TRUST_FTOL:g}; twin design uses 1e-6)")
     _s_objective_options(p)
-    a = p.parse_args(argv)
+
+
+def _cmd_sweep(a) -> int:
     opts = {"max_rounds": a.max_rounds, "s_objective": a.s_objective, "s_bound": a.s_full_bound,
             "trust_ftol": a.trust_ftol}
     if a.max_evaluations is not None:       # only when given: the cache keys of sweeps without it stay
@@ -395,16 +395,19 @@ SWEEP_MAX_ROUNDS = 6
 SWEEP_TRUST_FTOL = 1e-5
 
 
-def _cmd_bench(argv: list[str]) -> int:
-    p = argparse.ArgumentParser(prog="twin design bench", usage=USAGE)
+def _args_bench(p: argparse.ArgumentParser) -> None:
     p.add_argument("rig", nargs="?", default=str(Path(__file__).resolve().parents[2] / "scenarios" / "rigs" /
-                                                  "reference.toml"))
-    p.add_argument("--starts", type=checks.nonnegative_int, default=4)
+                                                  "reference.toml"),
+                   help="rig file (TOML; default scenarios/rigs/reference.toml)")
+    p.add_argument("--starts", type=checks.nonnegative_int, default=4, metavar="N",
+                   help="random starts besides the PID per design (default 4)")
     p.add_argument("--methods", default=",".join(METHODS), help="comma list of optimisers to compare")
     p.add_argument("--biases", default="4.3,3.0,2.4", help="bias currents (A) of the {0, 31,000} designs")
-    p.add_argument("--no-dense", action="store_true", help="skip the 4.3 A design at the issue's dense sets")
-    p.add_argument("--json", help="also write the table as JSON here")
-    a = p.parse_args(argv)
+    p.add_argument("--no-dense", action="store_true", help="skip the 4.3 A design at the dense speed sets (G_zw at 11 speeds, W_S S at 4)")
+    p.add_argument("--json", metavar="OUT", help="also write the table as JSON here")
+
+
+def _cmd_bench(a) -> int:
     methods = [m.strip() for m in a.methods.split(",") if m.strip()]
     for m in methods:
         if m not in METHODS:
@@ -434,13 +437,12 @@ def _cmd_bench(argv: list[str]) -> int:
     return 0
 
 
-def _cmd_explain(argv: list[str]) -> int:
-    p = argparse.ArgumentParser(prog="twin design explain", usage=USAGE)
-    p.add_argument("rig")
+def _args_explain(p: argparse.ArgumentParser) -> None:
+    p.add_argument("rig", help="rig file (TOML) with [amb], sensors and amplifier")
     p.add_argument("params", nargs="?", help="a parameter set (.toml) or a design (.design.json) to start from "
                    "(default: firmware_model/params/opt_ib_<bias>.toml)")
-    p.add_argument("--bias-a", required=True)
-    p.add_argument("--out", required=True, help="directory for N.explain.json and N.tornado.png")
+    p.add_argument("--bias-a", required=True, metavar="A", help="bias current I_B of the design (A, in (0, 9.5])")
+    p.add_argument("--out", required=True, metavar="DIR", help="directory for N.explain.json and N.tornado.png")
     p.add_argument("--g-speeds-rpm", help="design speeds of G_zw (default: the design's, else 0,31000)")
     p.add_argument("--s-speeds-rpm", help="design speeds of W_S S (default: the design's, else 0,31000)")
     p.add_argument("--only", help="comma list of parameter names (default: all; see twin/design/explain.py)")
@@ -453,8 +455,10 @@ def _cmd_explain(argv: list[str]) -> int:
     p.add_argument("--reoptimise", action="store_true",
                    help="also re-optimise every perturbed problem warm (one design per parameter; slow)")
     _s_objective_options(p)
-    p.add_argument("--overwrite", action="store_true")
-    a = p.parse_args(argv)
+    p.add_argument("--overwrite", action="store_true", help="replace existing outputs of the same name")
+
+
+def _cmd_explain(a) -> int:
     from firmware_model.params import PARAMS_DIR, load_params
     from twin.design import explain as E
     from twin.design import structure as S
@@ -516,16 +520,12 @@ def _cmd_explain(argv: list[str]) -> int:
     return 0
 
 
-def _cmd_design_dispatch(args) -> int:
-    switches.active()                   # a bad developer switch stops here, before anything is written
-    argv = list(args.words)
-    if argv and argv[0] == "explain":
-        return _cmd_explain(argv[1:])
-    if argv and argv[0] == "sweep":
-        return _cmd_sweep(argv[1:])
-    if argv and argv[0] == "bench":
-        return _cmd_bench(argv[1:])
-    return _cmd_design(argv)
+def _checked(cmd):
+    """``cmd`` after checking the developer switches (a bad one stops here, before anything is written)."""
+    def run(args) -> int:
+        switches.active()
+        return cmd(args)
+    return run
 
 
 def _cmd_gamma(args) -> int:
@@ -566,16 +566,42 @@ def _cmd_gamma(args) -> int:
     return 0
 
 
+#: the subcommand that ``twin design RIG ...`` stands for (see :func:`twin.cli.main`)
+DEFAULT_DESIGN_SUBCOMMAND = "single"
+
+
 def register(sub: argparse._SubParsersAction) -> None:
-    """Add ``design`` and ``gamma``."""
+    """Add ``design`` (with ``single``, ``sweep``, ``explain`` and ``bench``) and ``gamma``."""
     d = sub.add_parser("design", help="structured multi-speed H-infinity controller design (paper Section 3)",
-                       usage=USAGE, description="Design a Fig. 10A controller for a bias current; "
-                       "`design sweep` for a range of bias currents (Fig. 12); `design bench` for timings.")
-    d.add_argument("words", nargs=argparse.REMAINDER, help="RIG and options, or `sweep ...` / `bench ...`")
-    d.set_defaults(func=_cmd_design_dispatch)
-    g = sub.add_parser("gamma", help="Gamma(Omega) of Eq. 23 for a parameter set over 0-30,000 rpm")
-    g.add_argument("rig")
-    g.add_argument("params")
-    g.add_argument("--json")
-    g.add_argument("--png")
+                       description="Design Fig. 10A controllers by Eq. 22. `twin design RIG ...` is short for "
+                       "`twin design single RIG ...`.")
+    dsub = d.add_subparsers(dest="design_command", metavar="SUBCOMMAND", required=True)
+    d.set_defaults(implicit_subcommand=DEFAULT_DESIGN_SUBCOMMAND)
+    for name, args_of, cmd, help_, desc in (
+            ("single", _args_design, _cmd_design, "one design at one bias current: N.toml, N.design.json, "
+             "N.gamma.png", "Minimise Eq. 22 for one bias current from the scaled run-up PID and random "
+             "starts, growing the design speed sets until Gamma(Omega) is covered; writes the parameter set "
+             "N.toml, N.design.json (the result and its provenance) and N.gamma.png (Gamma over speed)."),
+            ("sweep", _args_sweep, _cmd_sweep, "designs over a range of bias currents (paper Fig. 12): "
+             "sweep.json, sweep.png", "One design per bias current as Dask tasks (local workers or "
+             "--scheduler): a full design at the anchor, then chains continued from their neighbours and "
+             "redone where the curve has a bump; writes every design, sweep.json and sweep.png "
+             "(gamma and Gamma_max over I_B with the permissible range)."),
+            ("explain", _args_explain, _cmd_explain, "which parameters bind a design: sensitivities of gamma "
+             "and the binding systems", "The binding systems and frequencies of a design (Eq. 22's active "
+             "constraints) and d gamma / d ln p for each rig and weight parameter over its plausible range; "
+             "writes N.explain.json and N.tornado.png."),
+            ("bench", _args_bench, _cmd_bench, "timings of the optimisers on fixed design problems",
+             "Objective evaluation rate and, per optimiser and bias, gamma, evaluations and wall time of "
+             "designs at the speed sets {0, 31,000} rpm (and the 4.3 A dense sets); prints a table.")):
+        p = dsub.add_parser(name, help=help_, description=desc)
+        args_of(p)
+        p.set_defaults(func=_checked(cmd))
+    g = sub.add_parser("gamma", help="Gamma(Omega) of Eq. 23 for a parameter set over 0-30,000 rpm, with a verdict",
+                       description="Gamma(Omega) = max(||G_zw||, ||W_S S_ii|| / 10^0.6) of Eq. 23 over "
+                       "0-30,000 rpm for a controller parameter set; permissible when Gamma <= 1 at every speed.")
+    g.add_argument("rig", help="rig file (TOML) with [amb], sensors and amplifier")
+    g.add_argument("params", help="controller parameter set (TOML, e.g. firmware_model/params/opt_ib_4p3.toml)")
+    g.add_argument("--json", metavar="OUT", help="write the curve (speeds, Gamma, ||G_zw||, ||W_S S_ii||) as JSON")
+    g.add_argument("--png", metavar="OUT", help="write the Gamma figure as PNG")
     g.set_defaults(func=_cmd_gamma)

@@ -106,13 +106,13 @@ def register(sub) -> None:
                    help="held speeds, comma list or start:stop:count (default 0,15000)")
     s.add_argument("--params", help="controller parameter set to use (default: the scenario's set at each speed)")
     s.add_argument("--seconds", type=checks.positive_float, default=16.0, help="noise record per channel and speed (s, default 16)")
-    s.add_argument("--amplitude-um", type=checks.positive_float, default=1.0, help="noise RMS / sine RMS at the sensor (um, default 1)")
+    s.add_argument("--amplitude-um", type=checks.positive_float, default=1.0, help="noise RMS / sine RMS at the sensor (µm, default 1)")
     s.add_argument("--overwrite", action="store_true", help="replace existing outputs")
     s.add_argument("--quiet", action="store_true", help="no progress line")
     s.set_defaults(func=_cmd_sensitivity)
     c = msub.add_parser("campbell", help="measured Campbell diagram of the upper sensor from a run-up log (Fig. 7B)",
                         description="Spectrogram of the upper sensor's signal over speed from a run log, colour "
-                                    "cut off at 1 um, with the closed-loop model's eigenfrequencies dashed on top "
+                                    "cut off at 1 µm, with the closed-loop model's eigenfrequencies dashed on top "
                                     "(rig and controller sets from the log's attachments).")
     c.add_argument("log", help="run log (.mcap) of a run-up")
     c.add_argument("--png", required=True, help="output figure")
@@ -120,7 +120,7 @@ def register(sub) -> None:
                    help="sensor channel (default upper_x)")
     c.add_argument("--window-s", type=checks.positive_float, default=0.2, help="spectrogram window (s, default 0.2: 5 Hz resolution)")
     c.add_argument("--fmax", type=checks.positive_float, default=1000.0, help="largest frequency shown (Hz, default 1000)")
-    c.add_argument("--cut-um", type=checks.positive_float, default=1.0, help="colour scale cut-off (um, default 1)")
+    c.add_argument("--cut-um", type=checks.positive_float, default=1.0, help="colour scale cut-off (µm, default 1)")
     c.add_argument("--model-speeds", type=checks.nonnegative_int, default=40, help="speeds of the closed-loop model lines (0: none)")
     c.add_argument("--overwrite", action="store_true", help="replace an existing figure")
     c.set_defaults(func=_cmd_campbell)

@@ -12,6 +12,8 @@ The raw log also opens without this module: ``rerun RUN.mcap RUN.rbl``.
 """
 from __future__ import annotations
 
+import os
+import sys
 import time
 from pathlib import Path
 
@@ -27,19 +29,31 @@ def _window(args) -> tuple[float | None, float | None]:
     return t0, t1
 
 
+def no_display() -> bool:
+    """True on Linux without an X11 or Wayland display (``DISPLAY``, ``WAYLAND_DISPLAY`` unset), where the
+    native viewer cannot open a window."""
+    return sys.platform.startswith("linux") and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
 def cmd_view(args) -> int:
     """Open a log's view layer in the Rerun viewer (or the web viewer with ``--web``).
 
     The whole run is shown from its view layer (built once beside the log);
     ``--from/--to`` adds the full-rate data of that window in its own tab.
+    A Rerun recording (``.rrd``, e.g. from ``twin replay`` or ``twin thermal``)
+    opens as it is.
     """
+    path = Path(args.log)
+    if not args.web and no_display():
+        raise InputError("command line", "--web", "no display for the native viewer (neither DISPLAY nor "
+                         "WAYLAND_DISPLAY is set); add --web to serve the web viewer and open it in a browser")
+    if path.name.endswith(".thermal.rrd"):      # a thermal run (twin thermal): its own recording
+        return _view_thermal(path, args)
+    if path.suffix == ".rrd":                   # a recording (twin replay, a view layer): opened as it is
+        return _view_recording(path, args)
     import rerun as rr
 
     from twin.runlog.viewer import open_view, web_address
-
-    path = Path(args.log)
-    if path.name.endswith(".thermal.rrd"):      # a thermal run (twin thermal): its own recording
-        return _view_thermal(path, args)
     info = check_run_log(path)
     if not info.complete:
         print(f"note: {path} is incomplete (the run did not finish cleanly); showing what was written")
@@ -81,6 +95,31 @@ def _view_thermal(path: Path, args) -> int:
     return 0
 
 
+def _view_recording(path: Path, args) -> int:
+    """``twin view NAME.rrd``: a Rerun recording (its blueprint included) in the Rerun viewer, through the
+    ``rerun`` command: native, or with ``--web`` its web viewer on ``--web-port`` until Ctrl-C."""
+    import subprocess
+
+    from twin.runlog import rerun_cli
+    checks.check_input_file(path, "LOG")
+    if args.t_from is not None or args.t_to is not None:
+        raise InputError("command line", "--from", "a recording (.rrd) holds its data already; drop --from/--to")
+    if not args.web:
+        subprocess.Popen([rerun_cli(), str(path)])
+        print(f"opened {path} in the Rerun viewer")
+        return 0
+    cmd = [rerun_cli(), "--serve-web" if args.no_browser else "--web-viewer", "--web-viewer-port", str(args.web_port)]
+    if args.grpc_port is not None:
+        cmd += ["--port", str(args.grpc_port)]
+    proc = subprocess.Popen(cmd + [str(path)])
+    print(f"web viewer with {path}: http://localhost:{args.web_port}  (Ctrl-C to stop)", flush=True)
+    try:
+        proc.wait()
+    except KeyboardInterrupt:
+        proc.terminate()
+    return 0
+
+
 def cmd_replay(args) -> int:
     """Write a self-contained Rerun recording (.rrd) of a log: its view layer, plus the full-rate window."""
     from twin.runlog.replay import replay
@@ -100,9 +139,10 @@ def cmd_replay(args) -> int:
 
 def register(subparsers) -> None:
     """Add the ``view`` and ``replay`` subcommands to the ``twin`` CLI."""
-    p = subparsers.add_parser("view", help="open a run log (.mcap) in the Rerun viewer",
+    p = subparsers.add_parser("view", help="open a run log (.mcap) or a recording (.rrd) in the Rerun viewer",
                               description=cmd_view.__doc__)
-    p.add_argument("log", metavar="LOG", help="run log (.mcap)")
+    p.add_argument("log", metavar="LOG", help="run log (.mcap), or a Rerun recording (.rrd) from twin replay or "
+                   "twin thermal")
     p.add_argument("--web", action="store_true", help="serve the web viewer instead of the native one")
     p.add_argument("--web-port", type=checks.port, default=9090, help="port of the web viewer (default 9090)")
     p.add_argument("--grpc-port", type=checks.port, default=None, help="with --web: port of the data server (default 9876)")

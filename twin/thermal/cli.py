@@ -11,7 +11,9 @@ from twin.errors import InputError
 
 
 def _biases(text: str) -> list[float]:
-    """Comma-separated bias currents (A), each in (0, 20]."""
+    """Comma-separated bias currents (A), each in (0, 20]; a list of bare integers ("2,4") is refused as a
+    likely decimal comma (2,4 A for 2.4 A)."""
+    checks.refuse_decimal_comma(text, "2.4", "2.0,4.0")
     out = []
     for part in text.split(","):
         try:
@@ -25,7 +27,29 @@ def _biases(text: str) -> list[float]:
 
 
 def _temp_c(text: str) -> float:
-    return checks._bounded(text, float, "a temperature in (-50, 1000] C", lo=-50, hi=1000, lo_open=True)
+    return checks._bounded(text, float, "a temperature in (-50, 1000] °C", lo=-50, hi=1000, lo_open=True)
+
+
+#: the upper rotor's plausible steady limit (°C): the PMSM's magnets "should remain well below 100 °C"
+#: (paper Section 4, which plans at 92 °C); above it a warning, from the kelvin range up an error
+ROTOR_LIMIT_PLAUSIBLE_MAX_C = 100.0
+#: a rotor limit from here up is taken for kelvin typed as Celsius (0 °C = 273.15 K) and refused
+ROTOR_LIMIT_KELVIN_C = 273.15
+
+
+def _rotor_limit_c(text: str) -> float:
+    """``--max-rotor-temp-c``: a temperature (°C) below the kelvin range; above 100 °C a warning."""
+    v = _temp_c(text)
+    if v >= ROTOR_LIMIT_KELVIN_C:
+        raise argparse.ArgumentTypeError(
+            f"{checks.num(v)} °C is not plausible for a rotor with permanent magnets (plausible: above the "
+            f"ambient up to {ROTOR_LIMIT_PLAUSIBLE_MAX_C:g} °C, paper Section 4); a temperature in kelvin? "
+            f"{checks.num(v)} K = {v - 273.15:.2f} °C")
+    if v > ROTOR_LIMIT_PLAUSIBLE_MAX_C:
+        checks.warn("command line", "--max-rotor-temp-c",
+                    f"{checks.num(v)} °C is above the plausible range (ambient .. {ROTOR_LIMIT_PLAUSIBLE_MAX_C:g} °C: "
+                    "the PMSM's magnets should remain well below 100 °C, paper Section 4)")
+    return v
 
 
 def register(sub) -> None:
@@ -34,7 +58,7 @@ def register(sub) -> None:
     p.add_argument("scenario", help="scenario file with a [cycle] table; its rig needs [losses] and [thermal]")
     p.add_argument("--out", required=True, help="output folder (created if missing)")
     p.add_argument("--until-c", type=_temp_c, default=94.0,
-                   help="report the cycles until the upper rotor position reaches this (C, default 94)")
+                   help="report the cycles until the upper rotor position reaches this (°C, default 94)")
     p.add_argument("--overwrite", action="store_true", help="replace existing outputs of the same name")
     p.set_defaults(func=_thermal)
 
@@ -43,13 +67,15 @@ def register(sub) -> None:
     pl.set_defaults(func=lambda args: (pl.print_help(), 2)[1])
     p = psub.add_parser("fatigue", help="shortest t15k per bias below a rotor temperature, and the test days")
     p.add_argument("rig", help="rig file with [losses] and [thermal]")
-    p.add_argument("--bias-a", type=_biases, required=True, help="bias currents (A), e.g. 2.4,2.6,3.0")
-    p.add_argument("--max-rotor-temp-c", type=_temp_c, required=True, help="limit of the steady upper rotor (C)")
+    p.add_argument("--bias-a", type=_biases, required=True,
+                   help="bias currents (A), a comma list with decimal points, e.g. 2.4,2.6,3.0")
+    p.add_argument("--max-rotor-temp-c", type=_rotor_limit_c, required=True,
+                   help="limit of the steady upper rotor (°C; plausible up to 100 °C, e.g. 92 as in the paper)")
     p.add_argument("--cycles", type=checks.positive_int, default=200000, help="cycles of the test (default 200000)")
     p.add_argument("--t30k-s", type=checks.positive_float, default=1.0, help="hold at 30,000 rpm (s, > 0; default 1)")
     p.add_argument("--sweep", help="design sweep (sweep.json of twin design sweep): plan only its permissible biases")
     p.add_argument("--out", required=True, help="output folder (plan.json, plan.png)")
-    p.add_argument("--overwrite", action="store_true")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing plan.json and plan.png")
     p.set_defaults(func=_plan)
 
     p = sub.add_parser("calibrate-thermal", help="fit [losses]/[thermal] values to the paper's Section 4 facts")
@@ -58,7 +84,7 @@ def register(sub) -> None:
     p.add_argument("--out", help="write the calibrated rig here (only the calibrated lines change)")
     p.add_argument("--report", help="folder for <name>.calibration.json|md")
     p.add_argument("--evaluate", action="store_true", help="only evaluate the targets")
-    p.add_argument("--overwrite", action="store_true")
+    p.add_argument("--overwrite", action="store_true", help="replace existing --out and report files")
     p.set_defaults(func=_calibrate)
 
 
@@ -67,8 +93,8 @@ def _thermal(args) -> int:
     from twin.thermal.run import load_case, run_case
     case = load_case(args.scenario)
     if args.until_c <= case.trig.thermal.ambient_c:
-        raise InputError("command line", "--until-c", f"{args.until_c:g} C is not above the ambient "
-                                                       f"{case.trig.thermal.ambient_c:g} C of the rig's [thermal]")
+        raise InputError("command line", "--until-c", f"{args.until_c:g} °C is not above the ambient "
+                                                       f"{case.trig.thermal.ambient_c:g} °C of the rig's [thermal]")
     out = checks.check_output_dir(args.out, "--out")
     paths = {k: out / f"{case.name}.thermal.{k}" for k in ("json", "png", "rrd")}
     checks.check_new_outputs(paths.values(), "--out", overwrite=args.overwrite)
@@ -83,12 +109,12 @@ def _thermal(args) -> int:
     write_thermal_rrd(res, paths["rrd"], png=paths["png"].read_bytes())
     dt = time.perf_counter() - t0
     n = res["cycles_to_limit"]
-    print(f"  upper rotor reaches {args.until_c:g} C "
+    print(f"  upper rotor reaches {args.until_c:g} °C "
           + (f"in cycle {n} ({res['cycles_to_limit_fractional']:.1f} cycles, {res['hours_to_limit']:.2f} h)"
              if n is not None else
-             f"in none of the {case.cycles} cycles (it ends at {res['rotor_upper_c'][-1]:.1f} C)"))
-    print(f"  periodic steady state: upper {res['steady_rotor_upper_c']:.1f} C, lower "
-          f"{res['steady_rotor_lower_c']:.1f} C; rotor losses {res['rotor_loss_cycle_mean_w']:.1f} W (cycle mean)")
+             f"in none of the {case.cycles} cycles (it ends at {res['rotor_upper_c'][-1]:.1f} °C)"))
+    print(f"  periodic steady state: upper {res['steady_rotor_upper_c']:.1f} °C, lower "
+          f"{res['steady_rotor_lower_c']:.1f} °C; rotor losses {res['rotor_loss_cycle_mean_w']:.1f} W (cycle mean)")
     print(f"  {dt:.2f} s; wrote " + ", ".join(str(p) for p in paths.values()))
     return 0
 
@@ -100,7 +126,7 @@ def _plan(args) -> int:
     trig = load_thermal_rig(args.rig)
     if args.max_rotor_temp_c <= trig.thermal.ambient_c:
         raise InputError("command line", "--max-rotor-temp-c",
-                         f"{args.max_rotor_temp_c:g} C is not above the ambient {trig.thermal.ambient_c:g} C "
+                         f"{args.max_rotor_temp_c:g} °C is not above the ambient {trig.thermal.ambient_c:g} °C "
                          f"of the rig's [thermal]")
     excluded = []
     biases = args.bias_a
@@ -120,8 +146,8 @@ def _plan(args) -> int:
     out.mkdir(parents=True, exist_ok=True)
     paths[0].write_text(json.dumps(res, indent=1))
     plan_figure(res, paths[1])
-    print(f"{'I_B (A)':>8} {'t15k (s)':>9} {'t30k (s)':>9} {'cycle (s)':>10} {'steady (C)':>11} "
-          f"{'max (C)':>8} {'days':>7}   {'whole s: t15k':>13} {'cycle':>6} {'days':>6}")
+    print(f"{'I_B (A)':>8} {'t15k (s)':>9} {'t30k (s)':>9} {'cycle (s)':>10} {'steady (°C)':>11} "
+          f"{'max (°C)':>8} {'days':>7}   {'whole s: t15k':>13} {'cycle':>6} {'days':>6}")
     for r in res["biases"]:
         print(f"{r['bias_current_a']:8.2f} {r['t15k_s']:9.1f} {r['t30k_s']:9.1f} {r['cycle_s']:10.1f} "
               f"{r['steady_rotor_upper_c']:11.2f} {r['rotor_upper_max_c']:8.2f} {r['test_days']:7.1f}   "
