@@ -49,9 +49,15 @@ def test_the_network_uses_the_exchange_formula_and_the_rig_masses(setup):
     length = r.z_to_m - r.z_from_m
     a1 = math.pi * r.radiating_diameter_m * length
     a2 = math.pi * (r.radiating_diameter_m + 2 * r.radial_gap_m) * length
-    k = (_radiosity_exchange(a1, a2, tp.rotor_emissivity, tp.stator_emissivity, 2.0, 1.0)
-         + _radiosity_exchange(r.face_area_m2, r.face_area_m2, tp.rotor_emissivity, tp.stator_emissivity, 2.0, 1.0)) / 15
-    assert net.rad_k[1] == pytest.approx(k, rel=1e-12)
+    eps = r.emissivity if r.emissivity is not None else tp.rotor_emissivity
+    k_cyl = _radiosity_exchange(a1, a2, eps, tp.stator_emissivity, 2.0, 1.0) / 15
+    k_face = _radiosity_exchange(r.face_area_m2, r.face_area_m2, eps, tp.stator_emissivity, 2.0, 1.0) / 15
+    fv = tp.stator_nodes[0].coil_view_fraction
+    to_stator = (net.rad_i == 1) & (net.rad_j == net.index("stator_amb_upper"))
+    to_coil = (net.rad_i == 1) & (net.rad_j == net.index("coil_amb_upper"))
+    assert net.rad_k[to_stator].sum() == pytest.approx((1 - fv) * k_cyl + k_face, rel=1e-12)
+    assert net.rad_k[to_coil].sum() == pytest.approx(fv * k_cyl, rel=1e-12)
+    assert 0 < fv < 1
     # lamination stack 100/48 mm x 40 mm SiFe on the 48 mm steel shaft
     m = (7650 * math.pi / 4 * (0.1 ** 2 - 0.048 ** 2) + 7850 * math.pi / 4 * 0.048 ** 2) * 0.04
     assert net.capacity_j_per_k[1] == pytest.approx(m * r.specific_heat_j_per_kg_k, rel=1e-9)

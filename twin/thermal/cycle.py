@@ -58,8 +58,8 @@ def segment_mean_components(model, dur_s: float, w0: float, w1: float) -> np.nda
 
 
 def cycle_mean_components(model, cyc: CycleTimes) -> np.ndarray:
-    """Cycle-mean loss of every component (W), shape ``(len(COMPONENTS),)``."""
-    tot = np.zeros(len(COMPONENTS))
+    """Cycle-mean loss of every component (W), shape ``(len(model.names),)``."""
+    tot = np.zeros(len(model.names))
     for dur, a, b in cyc.segments():
         tot += dur * segment_mean_components(model, dur, a, b)
     return tot / cyc.cycle_s
@@ -85,6 +85,32 @@ def resolved_steps(net, model, segments, dt_max_s: float):
         dts.append(np.full(k, h))
     pa = np.concatenate(pa)
     return pa, pa.copy(), np.concatenate(dts)
+
+
+#: cycles between two updates of the temperature-dependent losses in :func:`simulate` (~8 min of 24 s cycles,
+#: against rotor time constants of hours)
+FEEDBACK_CYCLES = 20
+
+
+def component_temps_c(net, t_k: np.ndarray) -> np.ndarray:
+    """Temperature (deg C) of the node each loss component heats, :data:`COMPONENTS` order."""
+    return np.asarray(t_k)[net.component_node[:len(COMPONENTS)]] - KELVIN
+
+
+def steady_with_feedback(net, model, cyc: CycleTimes, t_guess_k=None, iters: int = 12, tol_w: float = 1e-6):
+    """Steady state (K) of the cycle-mean losses with the losses at its own temperatures (fixed point:
+    the temperature coefficients are small, it contracts by ~0.1 per pass). Returns ``(T, model at T)``."""
+    t = np.full(net.n, net.ambient_k + 50.0) if t_guess_k is None else np.asarray(t_guess_k, dtype=float)
+    m = model
+    p_old = None
+    for _ in range(iters):
+        p = net.node_losses(cycle_mean_components(m, cyc))
+        t = steady_state(p, t, *net_args(net)[1:])
+        m = model.at_temperatures(component_temps_c(net, t))
+        if p_old is not None and np.max(np.abs(p - p_old)) < tol_w:
+            break
+        p_old = p
+    return t, m
 
 
 def integrate(net, t_start_k: np.ndarray, steps, ncycles: int):
@@ -196,10 +222,25 @@ def simulate(net, model_at, cyc: CycleTimes, ncycles: int, *, prefix=(), start_c
         t = integrate(net, t, st, 1)[0][1]
         prefix_s += dur
     model = model_at(None)
-    comp = cycle_mean_components(model, cyc)
-    steps = averaged_steps(net, comp, cyc, steps_per_cycle)
-    hist, e_in, e_out = integrate(net, t, steps, ncycles)
-    steady, _ = periodic_steady_state(net, steps)
+    # the cycles in chunks of FEEDBACK_CYCLES, the losses at the temperatures of each chunk's start
+    hist_parts, e_in, e_out = [t[None, :]], [], []
+    done = 0
+    while done < ncycles:
+        k = min(FEEDBACK_CYCLES, ncycles - done)
+        m = model.at_temperatures(component_temps_c(net, t))
+        steps = averaged_steps(net, cycle_mean_components(m, cyc), cyc, steps_per_cycle)
+        h, a, b = integrate(net, t, steps, k)
+        hist_parts.append(h[1:])
+        e_in.append(a)
+        e_out.append(b)
+        t = h[-1]
+        done += k
+    hist = np.vstack(hist_parts)
+    e_in = np.concatenate(e_in) if e_in else np.zeros(0)
+    e_out = np.concatenate(e_out) if e_out else np.zeros(0)
+    t_ss, m_ss = steady_with_feedback(net, model, cyc)
+    comp = cycle_mean_components(m_ss, cyc)
+    steady, _ = periodic_steady_state(net, averaged_steps(net, comp, cyc, steps_per_cycle), t_ss)
     cycles = np.arange(ncycles + 1)
     return CycleResult(names=net.names, cycles=cycles, time_s=prefix_s + cycles * cyc.cycle_s,
                        temps_c=hist - KELVIN, steady_c=steady - KELVIN, comp_mean_w=comp, upper=net.upper,
@@ -207,7 +248,7 @@ def simulate(net, model_at, cyc: CycleTimes, ncycles: int, *, prefix=(), start_c
 
 
 def steady_upper_c(net, model, cyc: CycleTimes) -> float:
-    """Periodic steady state of the upper rotor position (deg C) with the cycle-mean losses."""
-    p = net.node_losses(cycle_mean_components(model, cyc))
-    t = steady_state(p, np.full(net.n, net.ambient_k + 50.0), *net_args(net)[1:])
+    """Periodic steady state of the upper rotor position (deg C) with the cycle-mean losses at their own
+    temperatures (:func:`steady_with_feedback`)."""
+    t, _ = steady_with_feedback(net, model, cyc)
     return float(t[net.upper] - KELVIN)

@@ -56,6 +56,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from twin.thermal.params import STATOR_NODES
+
 OMEGA_30K = 30000.0 * 2.0 * math.pi / 60.0
 #: mean of |cos|^1.5 over a period: Gamma(5/4) / (sqrt(pi) Gamma(7/4))
 _MEAN_ABS_COS_1P5 = math.gamma(1.25) / (math.sqrt(math.pi) * math.gamma(1.75))
@@ -230,6 +232,89 @@ def polar_inertia_kg_m2(rig) -> float:
     return j + sum(d.polar_inertia_kg_m2 for d in rig.rotor.disks)
 
 
+T_REF_C = 20.0   # the temperature of the rig's resistances and loss coefficients
+
+
+def temperature_scales(lp, temps_c):
+    """Scale factors of the temperature-dependent losses at the temperatures ``temps_c`` (deg C, per
+    component, :data:`COMPONENTS` order; ``None``: all at :data:`T_REF_C`), linear about 20 C:
+
+    * copper ``R(T) = R_20 (1 + alpha_Cu (T - 20))``, alpha_Cu = 3.93e-3 /K (annealed copper, IEC 60028);
+    * SiFe lamination conductivity ``sigma(T) = sigma_20 / (1 + alpha_rho (T - 20))``: the classical eddy part
+      ``~ sigma``, the excess part ``~ sqrt(sigma)`` (Bertotti 1998, Eq. 12.49); alpha_rho ~ 1.3e-3 /K
+      [est: Matthiessen's rule, the 3 % Si alloy's 48 uOhm cm at 20 C plus pure iron's 0.063 uOhm cm/K];
+      hysteresis falls slightly with T and is held (conservative);
+    * the PMSM rotor's slot-harmonic eddy losses ``~ B_r^2``, ``B_r(T) = B_r,20 (1 + alpha_Br (T - 20))``,
+      alpha_Br = -0.12 %/K (sintered NdFeB, e.g. VAC VACODYM 745 data sheet: -0.08 to -0.12 %/K).
+
+    Returns ``(sigma_scale upper, sigma_scale lower, copper scale per component, remanence^2 scale)``.
+    """
+    if temps_c is None:
+        return 1.0, 1.0, np.ones(len(COMPONENTS)), 1.0
+    t = np.asarray(temps_c, dtype=float) - T_REF_C
+    i = COMPONENTS.index
+    sig = [1.0 / (1.0 + lp.lamination_resistivity_temp_coeff_per_k * t[i(c)])
+           for c in ("amb_rotor_upper", "amb_rotor_lower")]
+    cu = 1.0 + lp.copper_resistance_temp_coeff_per_k * t
+    br2 = max(0.0, 1.0 + lp.magnet_remanence_temp_coeff_per_k * t[i("pmsm_rotor")]) ** 2
+    return sig[0], sig[1], cu, br2
+
+
+def windage_coefficients(tp, rotor_nodes):
+    """Gas shear on each rotor lump (W per (rad/s)^2): ``P = k omega^2``, and its gas-conduction
+    conductance to the surface it faces (W/K), at the chamber pressure of ``[thermal]``.
+
+    Shear, transition regime by Sherman's interpolation (Sherman, "A survey of experimental results and
+    methods for the transition regime of rarefied gas dynamics", Rarefied Gas Dynamics 1963; Bird,
+    *Molecular Gas Dynamics* 1994): ``1/tau = 1/tau_fm + 1/tau_c`` with the free-molecular
+    ``tau_fm = a_t p u / sqrt(2 pi R_s T)`` (a surface moving tangentially at ``u`` through gas at rest,
+    tangential accommodation ``a_t``) and the laminar Couette ``tau_c = mu u / g`` (gap ``g``). So
+    ``tau = k_tau u``, and ``P = k_tau omega^2 (A_cyl R^2 + A_face r_f^2 / 2)`` (cylinder at R, faces as
+    disks of outer radius r_f). Gas conduction alike: free molecular ``h_fm = a_e (g+1)/(g-1)
+    sqrt(R_s / (8 pi T)) p`` (Kennard, *Kinetic Theory of Gases* 1938; ~1.2 W/(m^2 K Pa) for air at
+    300 K with a_e = 1), ``a_e = a^2 / (2 a - a^2)`` between two surfaces of energy accommodation ``a``;
+    continuum ``h_c = k_gas / g``; ``1/h = 1/h_fm + 1/h_c``. ``p = 0``: perfect vacuum, both zero.
+    """
+    p = tp.chamber_pressure_pa
+    kw, kg = np.zeros(len(rotor_nodes)), np.zeros(len(rotor_nodes))
+    if p <= 0:
+        return kw, kg
+    t_gas = tp.ambient_c + 273.15
+    rs = 8.314462618 / tp.gas_molar_mass_kg_per_mol
+    c = math.sqrt(2 * math.pi * rs * t_gas)
+    g_ = tp.gas_heat_capacity_ratio
+    a = tp.gas_accommodation
+    a_e = a * a / (2 * a - a * a)
+    h_fm = a_e * (g_ + 1) / (g_ - 1) * math.sqrt(rs / (8 * math.pi * t_gas)) * p
+    for k, r in enumerate(rotor_nodes):
+        gap = r.radial_gap_m
+        k_tau = 1.0 / (c / (a * p) + gap / tp.gas_viscosity_pa_s)
+        length = r.z_to_m - r.z_from_m
+        rr = r.radiating_diameter_m / 2
+        rf = (r.face_outer_diameter_m or r.radiating_diameter_m) / 2
+        kw[k] = k_tau * (2 * math.pi * rr * length * rr * rr + r.face_area_m2 * rf * rf / 2)
+        h = 1.0 / (1.0 / h_fm + gap / tp.gas_conductivity_w_per_m_k)
+        kg[k] = h * (2 * math.pi * rr * length + r.face_area_m2)
+    return kw, kg
+
+
+def component_names(tp) -> tuple[str, ...]:
+    """All loss components of a rig: :data:`COMPONENTS` then the windage of each rotor lump (the rotor's
+    half) and, for a lump facing a stator node, the half the gas carries to that stator."""
+    names = list(COMPONENTS)
+    for r in tp.rotor_nodes:
+        names.append(f"windage_{r.name}")
+    for r in tp.rotor_nodes:
+        if r.faces in STATOR_NODES:
+            names.append(f"windage_{r.name}_wall")
+    return tuple(names)
+
+
+#: share of the windage power that heats the moving surface (the rest the molecules carry to the wall:
+#: in free-molecular Couette flow a molecule takes m u^2 of work, keeps 1/2 m u^2 as kinetic energy)
+WINDAGE_ROTOR_SHARE = 0.5
+
+
 @dataclass(frozen=True)
 class LossModel:
     """Everything the loss components need, compiled once per rig and bias (SI)."""
@@ -243,14 +328,40 @@ class LossModel:
     bias_resistance_ohm: float
     control_resistance_ohm: float
     lp: object
+    depth_upper: object = None          # twin.thermal.fluxdepth.DepthLoss (amb_rotor_model = "flux_depth")
+    depth_lower: object = None
+    names: tuple = COMPONENTS
+    windage_w_per_rad2: np.ndarray = None   # per rotor lump: P = k omega^2
+    wall_of: tuple = ()                     # rotor lump index of each *_wall component
+    temps_c: np.ndarray = None              # per component (COMPONENTS order), None: 20 C
+
+    def at_temperatures(self, temps_c) -> "LossModel":
+        """The same model with the temperature-dependent parts at ``temps_c`` (deg C, per component)."""
+        from dataclasses import replace as _r
+        return _r(self, temps_c=None if temps_c is None else np.asarray(temps_c, dtype=float)[:len(COMPONENTS)])
+
+    def amb_rotor_parts_w(self, omega_rad_s, which: int = 0):
+        """``(hysteresis, eddy, excess, shaft)`` (W) of one bearing's rotor (0 upper, 1 lower)."""
+        f = np.abs(np.asarray(omega_rad_s, dtype=float)) / (2.0 * math.pi)
+        s_up, s_lo, _, _ = temperature_scales(self.lp, self.temps_c)
+        d = (self.depth_upper, self.depth_lower)[which]
+        if d is not None:
+            return d.parts_w(f, sigma_scale=(s_up, s_lo)[which])
+        dens = (self.amb_upper_1hz, self.amb_lower_1hz)[which]
+        m = (self.lam_mass_upper_kg, self.lam_mass_lower_kg)[which] * self.lp.amb_rotor_loss_factor
+        sc = (s_up, s_lo)[which]
+        return (m * dens.hysteresis * f, m * dens.eddy * sc * f * f, m * dens.excess * math.sqrt(sc) * f ** 1.5,
+                0.0 * f)
 
     def components_w(self, omega_rad_s, domega_dt_rad_s2) -> np.ndarray:
-        """Loss of every component (W), shape ``(len(COMPONENTS),) + omega.shape``."""
+        """Loss of every component (W), shape ``(len(self.names),) + omega.shape``."""
         lp = self.lp
         w = np.abs(np.asarray(omega_rad_s, dtype=float))
         f = w / (2.0 * math.pi)
         torque = self.polar_inertia_kg_m2 * np.abs(np.asarray(domega_dt_rad_s2, dtype=float)) + 0.0 * w
         s2 = (w / OMEGA_30K) ** 2
+        _, _, cu, br2 = temperature_scales(lp, self.temps_c)
+        i = COMPONENTS.index
         a, b, c = self.amb_stator_iron_w_per_hz
         iron_amb = a * f + b * f * f + c * f ** 1.5
         cu_amb = self.i_b ** 2 * self.bias_resistance_ohm + 2.0 * lp.amb_control_current_rms_a ** 2 \
@@ -261,39 +372,65 @@ class LossModel:
             + lp.eddy_kc_w_per_kg * (fe * lp.pmsm_stator_flux_density_t) ** 2
             + lp.excess_ke_w_per_kg * (fe * lp.pmsm_stator_flux_density_t) ** 1.5)
         i_ph = torque / lp.pmsm_torque_constant_n_m_per_a
-        return np.stack([
-            amb_rotor_loss_w(self.amb_upper_1hz, f, self.lam_mass_upper_kg, lp.amb_rotor_loss_factor),
-            amb_rotor_loss_w(self.amb_lower_1hz, f, self.lam_mass_lower_kg, lp.amb_rotor_loss_factor),
+        rows = [
+            sum(self.amb_rotor_parts_w(w, 0)), sum(self.amb_rotor_parts_w(w, 1)),
             lp.thrust_disk_loss_standstill_w + lp.thrust_disk_loss_30k_w * s2,
-            lp.pmsm_rotor_loss_30k_w * s2 + lp.pmsm_rotor_loss_per_torque2_w_per_n2m2 * torque ** 2,
-            cu_amb, cu_amb, iron_amb, iron_amb,
-            lp.axial_amb_copper_w + 0.0 * w,
-            1.5 * lp.pmsm_phase_resistance_ohm * i_ph ** 2,
+            br2 * lp.pmsm_rotor_loss_30k_w * s2 + lp.pmsm_rotor_loss_per_torque2_w_per_n2m2 * torque ** 2,
+            cu[i("amb_copper_upper")] * cu_amb, cu[i("amb_copper_lower")] * cu_amb, iron_amb, iron_amb,
+            cu[i("axial_amb_copper")] * lp.axial_amb_copper_w + 0.0 * w,
+            cu[i("pmsm_copper")] * 1.5 * lp.pmsm_phase_resistance_ohm * i_ph ** 2,
             pm_iron,
-        ])
+        ]
+        if self.windage_w_per_rad2 is not None:
+            kw = self.windage_w_per_rad2
+            rows += [WINDAGE_ROTOR_SHARE * k * w * w for k in kw]
+            rows += [(1.0 - WINDAGE_ROTOR_SHARE) * kw[j] * w * w for j in self.wall_of]
+        return np.stack(rows)
 
 
-def loss_model(trig, i_b: float, lp=None) -> LossModel:
+def loss_model(trig, i_b: float, lp=None, tp=None) -> LossModel:
     """Compile the loss model of a :class:`twin.thermal.params.ThermalRig` at bias ``i_b`` (A).
 
-    ``lp`` overrides the rig's ``[losses]`` (calibration).
+    ``lp`` / ``tp`` override the rig's ``[losses]`` / ``[thermal]`` (calibration).
     """
     from twin.magnetics.spec import compile_amb
+    from twin.thermal.fluxdepth import bearing_depth_loss
     lp = trig.losses if lp is None else lp
+    tp = trig.thermal if tp is None else tp
     rig = trig.rig
     amb = compile_amb(rig.amb)
     dens = amb_rotor_density_per_hz(amb, i_b, lp)
+    poles = amb_pole_flux_t(amb, i_b)
+    depth = (None, None)
+    if lp.amb_rotor_model == "flux_depth":
+        depth = tuple(bearing_depth_loss(rig, lp, loc, poles) for loc in ("amb_upper", "amb_lower"))
     # stator iron: the control flux swing at 1x, sinusoid of amplitude B(I_B + sqrt2 I_rms) - B(I_B)
-    b0 = abs(amb_pole_flux_t(amb, i_b)[0])
+    b0 = abs(poles[0])
     b1 = abs(amb_pole_flux_t(amb, i_b, math.sqrt(2.0) * lp.amb_control_current_rms_a)[0])
     bc = abs(b1 - b0)
     m = lp.amb_stator_iron_mass_kg
     iron = (m * lp.steinmetz_kh_w_per_kg * bc ** lp.steinmetz_alpha, m * lp.eddy_kc_w_per_kg * bc * bc,
             m * lp.excess_ke_w_per_kg * bc ** 1.5)
+    kw, _ = windage_coefficients(tp, tp.rotor_nodes)
+    wall_of = tuple(k for k, r in enumerate(tp.rotor_nodes) if r.faces in STATOR_NODES)
     return LossModel(
         i_b=i_b, amb_upper_1hz=dens, amb_lower_1hz=dens,
         lam_mass_upper_kg=lamination_mass_kg(rig, "amb_upper", lp.amb_stack_length_m),
         lam_mass_lower_kg=lamination_mass_kg(rig, "amb_lower", lp.amb_stack_length_m),
         polar_inertia_kg_m2=polar_inertia_kg_m2(rig), amb_stator_iron_w_per_hz=iron,
         bias_resistance_ohm=rig.amb.bias_coil_resistance_ohm,
-        control_resistance_ohm=rig.amb.control_coil_resistance_ohm, lp=lp)
+        control_resistance_ohm=rig.amb.control_coil_resistance_ohm, lp=lp,
+        depth_upper=depth[0], depth_lower=depth[1], names=component_names(tp),
+        windage_w_per_rad2=kw, wall_of=wall_of)
+
+
+def meter_factor(trig, i_b: float = 2.4, rpm: float = 30000.0) -> float:
+    """The factor the time-domain meter (:mod:`twin.thermal.rotorloss`, the pole-face waveform on the
+    whole stack mass) needs to give the flux-depth loss of the upper bearing at ``i_b`` and ``rpm``:
+    ``P_depth / (m_stack p_surface)``. 0.27 (at 15,000 rpm 0.34) for the reference rig at 2.4 A; it is
+    a single scalar because the meter keeps its one coefficient per bearing."""
+    m = loss_model(trig, i_b)
+    w = rpm * math.pi / 30.0
+    f = w / (2 * math.pi)
+    surf = amb_rotor_loss_w(m.amb_upper_1hz, f, m.lam_mass_upper_kg, 1.0)
+    return float(sum(m.amb_rotor_parts_w(w, 0)) / surf)

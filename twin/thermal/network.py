@@ -122,13 +122,25 @@ def _lump_of(rotor_nodes, z: float) -> int:
     raise ValueError(f"z = {z} m is outside the rotor nodes")
 
 
+def coil_name(stator: str) -> str:
+    """The coil node of a stator node (``stator_amb_upper`` -> ``coil_amb_upper``)."""
+    return "coil_" + stator[len("stator_"):]
+
+
 def build_network(trig, tp=None) -> Network:
-    """Compile the network of a :class:`twin.thermal.params.ThermalRig` (``tp`` overrides its ``[thermal]``)."""
-    from twin.thermal.losses import COMPONENT_NODE, COMPONENTS
+    """Compile the network of a :class:`twin.thermal.params.ThermalRig` (``tp`` overrides its ``[thermal]``).
+
+    Nodes: the rotor lumps, the three stator nodes, a coil node for each stator with
+    ``coil_capacity_j_per_k > 0`` (its copper losses; it sees ``coil_view_fraction`` of the facing
+    rotor cylinders' radiation, the slots between the poles), the water. Gas conduction at the chamber
+    pressure (:func:`twin.thermal.losses.windage_coefficients`) in parallel with each lump's radiation.
+    """
+    from twin.thermal.losses import COMPONENT_NODE, COMPONENTS, component_names, windage_coefficients
     rig = trig.rig
     tp = trig.thermal if tp is None else tp
     rotors = tp.rotor_nodes
-    names = tuple(r.name for r in rotors) + STATOR_NODES + ("water",)
+    coils = [s for s in tp.stator_nodes if s.coil]
+    names = tuple(r.name for r in rotors) + STATOR_NODES + tuple(coil_name(s.name) for s in coils) + ("water",)
     n = len(names)
     nr = len(rotors)
     cap = np.zeros(n)
@@ -140,6 +152,10 @@ def build_network(trig, tp=None) -> Network:
     iw = n - 1
     cap[iw] = tp.water_capacity_j_per_k
     g = np.zeros((n, n))
+    for s in coils:
+        i, j = names.index(coil_name(s.name)), names.index(s.name)
+        cap[i] = s.coil_capacity_j_per_k
+        g[i, j] = g[j, i] = s.coil_to_stator_w_per_k
     for i in range(1, nr):
         a, b = rotors[i - 1], rotors[i]
         if b.conductance_to_previous_w_per_k is not None:
@@ -154,6 +170,8 @@ def build_network(trig, tp=None) -> Network:
     gb = np.zeros(n)
     tb = np.full(n, tp.water_inlet_c + KELVIN)
     gb[iw] = tp.water_flow_kg_per_s * WATER_CP
+    _, g_gas = windage_coefficients(tp, rotors)
+    stator_of = {s.name: s for s in tp.stator_nodes}
     ri, rj, rk = [], [], []
     for i, r in enumerate(rotors):
         length = r.z_to_m - r.z_from_m
@@ -162,18 +180,35 @@ def build_network(trig, tp=None) -> Network:
         a1 = math.pi * r.radiating_diameter_m * length
         a2 = math.pi * (r.radiating_diameter_m + 2 * r.radial_gap_m) * length
         k = concentric_cylinders_k(a1, a2, eps1, eps2)
-        if r.face_area_m2 > 0:
-            k += concentric_cylinders_k(r.face_area_m2, r.face_area_m2, eps1, eps2)
+        kf = concentric_cylinders_k(r.face_area_m2, r.face_area_m2, eps1, eps2) if r.face_area_m2 > 0 else 0.0
+        j = -1 if r.faces == CONTAINMENT else names.index(r.faces)
+        st = stator_of.get(r.faces)
+        fv = st.coil_view_fraction if (st is not None and st.coil) else 0.0
         ri.append(i)
-        rj.append(-1 if r.faces == CONTAINMENT else names.index(r.faces))
-        rk.append(k)
+        rj.append(j)
+        rk.append((1.0 - fv) * k + kf)
+        if fv > 0:
+            ri.append(i)
+            rj.append(names.index(coil_name(st.name)))
+            rk.append(fv * k)
+        if g_gas[i] > 0:
+            if j < 0:
+                gb[i] += g_gas[i]
+                tb[i] = tp.ambient_c + KELVIN
+            else:
+                g[i, j] += g_gas[i]
+                g[j, i] += g_gas[i]
     comp = []
     z = np.asarray(rig.rotor.node_z_m)
     td = [d for d in rig.rotor.disks if "thrust" in d.name.lower()]
+    coil_of = {s.name: names.index(coil_name(s.name)) for s in coils}
     for c in COMPONENTS:
         kind, where = COMPONENT_NODE[c]
         if kind == "stator":
-            comp.append(names.index(where))
+            if "copper" in c and where in coil_of:
+                comp.append(coil_of[where])
+            else:
+                comp.append(names.index(where))
             continue
         if where == "thrust_disk":
             zc = z[td[0].node] if td else z[0]
@@ -182,6 +217,9 @@ def build_network(trig, tp=None) -> Network:
         else:
             zc = z[rig.rotor.locations[where]]
         comp.append(_lump_of(rotors, zc))
+    comp += list(range(nr))                                              # windage, the rotor's half
+    comp += [names.index(r.faces) for r in rotors if r.faces in STATOR_NODES]   # and the wall's
+    assert len(comp) == len(component_names(tp))
     return Network(
         names=names, capacity_j_per_k=cap, conductance_w_per_k=g, boundary_w_per_k=gb, boundary_k=tb,
         rad_i=np.asarray(ri, dtype=np.int64), rad_j=np.asarray(rj, dtype=np.int64), rad_k=np.asarray(rk),

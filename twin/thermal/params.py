@@ -56,6 +56,19 @@ class LossParams:
     pmsm_pole_pairs: int
     pmsm_stator_iron_mass_kg: float
     pmsm_stator_flux_density_t: float
+    # flux-depth AMB rotor model (twin.thermal.fluxdepth)
+    amb_rotor_model: str = "flux_depth"          # "flux_depth" | "surface" (the pole-face waveform on the whole stack)
+    amb_pole_length_m: float = 0.024
+    amb_rotor_outer_diameter_m: float = 0.100
+    amb_rotor_inner_diameter_m: float = 0.048
+    lamination_thickness_m: float = 0.35e-3
+    lamination_conductivity_s_per_m: float = 2.0e6
+    shaft_conductivity_s_per_m: float = 4.0e6
+    shaft_relative_permeability: float = 300.0
+    # temperature dependence (per K, about 20 C)
+    lamination_resistivity_temp_coeff_per_k: float = 1.3e-3
+    copper_resistance_temp_coeff_per_k: float = 3.93e-3
+    magnet_remanence_temp_coeff_per_k: float = -1.2e-3
 
     def with_value(self, name: str, value: float) -> "LossParams":
         return replace(self, **{name: value})
@@ -75,6 +88,7 @@ class RotorNode:
     face_area_m2: float = 0.0        # extra plane faces (disk faces) towards the same stator
     emissivity: float | None = None  # None: the rotor_emissivity
     conductance_to_previous_w_per_k: float | None = None  # None: from the shaft geometry
+    face_outer_diameter_m: float | None = None   # outer diameter of the plane faces (windage); None: radiating
 
 
 @dataclass(frozen=True)
@@ -84,6 +98,13 @@ class StatorNode:
     mass_fraction_of_housing: float
     specific_heat_j_per_kg_k: float
     water_conductance_w_per_k: float
+    coil_capacity_j_per_k: float = 0.0      # > 0: a coil node of its own (the Pt100s of Fig. A4 sit on the coils)
+    coil_to_stator_w_per_k: float = 0.0     # coil to the stator iron and housing (slot insulation, potting)
+    coil_view_fraction: float = 0.0         # share of the facing rotor's cylinder that sees the coils (slots)
+
+    @property
+    def coil(self) -> bool:
+        return self.coil_capacity_j_per_k > 0
 
 
 @dataclass(frozen=True)
@@ -100,6 +121,13 @@ class ThermalParams:
     lower_measurement_z_m: float
     rotor_nodes: tuple[RotorNode, ...]
     stator_nodes: tuple[StatorNode, ...]
+    # rarefied gas in the vacuum chamber (twin.thermal.losses.windage_coefficients); 0 Pa: perfect vacuum
+    chamber_pressure_pa: float = 0.0
+    gas_molar_mass_kg_per_mol: float = 0.02897     # air
+    gas_heat_capacity_ratio: float = 1.4
+    gas_viscosity_pa_s: float = 1.81e-5            # air, 20 C
+    gas_conductivity_w_per_m_k: float = 0.0257     # air, 20 C
+    gas_accommodation: float = 0.9                 # tangential momentum and energy, engineering surfaces
 
     def with_value(self, name: str, value: float) -> "ThermalParams":
         return replace(self, **{name: value})
@@ -126,7 +154,27 @@ def _read_losses(t: Table) -> LossParams:
         pmsm_pole_pairs=t.integer("pmsm_pole_pairs", lo=1, hi=64),
         pmsm_stator_iron_mass_kg=t.number("pmsm_stator_iron_mass_kg", lo=0, hi=500),
         pmsm_stator_flux_density_t=t.number("pmsm_stator_flux_density_t", lo=0, hi=2.5),
+        amb_rotor_model=t.string("amb_rotor_model", choices=("flux_depth", "surface"), default="flux_depth"),
+        amb_pole_length_m=t.number("amb_pole_length_m", lo=0, lo_open=True, hi=1.0, default=0.024),
+        amb_rotor_outer_diameter_m=t.number("amb_rotor_outer_diameter_m", lo=0, lo_open=True, hi=2.0, default=0.100),
+        amb_rotor_inner_diameter_m=t.number("amb_rotor_inner_diameter_m", lo=0, lo_open=True, hi=2.0, default=0.048),
+        lamination_thickness_m=t.number("lamination_thickness_m", lo=1e-5, hi=5e-3, default=0.35e-3),
+        lamination_conductivity_s_per_m=t.number("lamination_conductivity_s_per_m", lo=1e5, hi=1e8, default=2.0e6),
+        shaft_conductivity_s_per_m=t.number("shaft_conductivity_s_per_m", lo=1e5, hi=1e8, default=4.0e6),
+        shaft_relative_permeability=t.number("shaft_relative_permeability", lo=1, hi=1e5, default=300.0),
+        lamination_resistivity_temp_coeff_per_k=t.number("lamination_resistivity_temp_coeff_per_k", lo=0, hi=0.01,
+                                                         default=1.3e-3),
+        copper_resistance_temp_coeff_per_k=t.number("copper_resistance_temp_coeff_per_k", lo=0, hi=0.01,
+                                                    default=3.93e-3),
+        magnet_remanence_temp_coeff_per_k=t.number("magnet_remanence_temp_coeff_per_k", lo=-0.01, hi=0,
+                                                   default=-1.2e-3),
     )
+    if p.amb_rotor_inner_diameter_m >= p.amb_rotor_outer_diameter_m:
+        raise t.error("amb_rotor_inner_diameter_m", f"{p.amb_rotor_inner_diameter_m:g} must be below "
+                                                    f"amb_rotor_outer_diameter_m = {p.amb_rotor_outer_diameter_m:g}")
+    if p.amb_pole_length_m > p.amb_stack_length_m:
+        raise t.error("amb_pole_length_m", f"{p.amb_pole_length_m:g} m is longer than the stack "
+                                           f"(amb_stack_length_m = {p.amb_stack_length_m:g} m)")
     t.done()
     return p
 
@@ -149,7 +197,12 @@ def _read_thermal(t: Table, node_names_ok) -> ThermalParams:
             name=name,
             mass_fraction_of_housing=s.number("mass_fraction_of_housing", lo=0, lo_open=True, hi=1.0),
             specific_heat_j_per_kg_k=s.number("specific_heat_j_per_kg_k", lo=100, hi=5000),
-            water_conductance_w_per_k=s.number("water_conductance_w_per_k", lo=0, hi=1e5)))
+            water_conductance_w_per_k=s.number("water_conductance_w_per_k", lo=0, hi=1e5),
+            coil_capacity_j_per_k=s.number("coil_capacity_j_per_k", lo=0, hi=1e6, default=0.0),
+            coil_to_stator_w_per_k=s.number("coil_to_stator_w_per_k", lo=0, hi=1e4, default=0.0),
+            coil_view_fraction=s.number("coil_view_fraction", lo=0, hi=1.0, default=0.0)))
+        if stators[-1].coil and stators[-1].coil_to_stator_w_per_k <= 0:
+            raise s.error("coil_to_stator_w_per_k", "must be > 0 (up to 1e4 W/K) when coil_capacity_j_per_k > 0")
         s.done()
     if sum(s.mass_fraction_of_housing for s in stators) > 1.0 + 1e-12:
         raise t.error(f"{STATOR_NODES[-1]}.mass_fraction_of_housing",
@@ -180,14 +233,23 @@ def _read_thermal(t: Table, node_names_ok) -> ThermalParams:
             emissivity=r.number("emissivity", **eps) if r.has("emissivity") else None,
             conductance_to_previous_w_per_k=(r.number("conductance_to_previous_w_per_k", lo=0, lo_open=True,
                                                       hi=1e4) if r.has("conductance_to_previous_w_per_k")
-                                             else None)))
+                                             else None),
+            face_outer_diameter_m=(r.number("face_outer_diameter_m", lo=0, lo_open=True, hi=5.0)
+                                   if r.has("face_outer_diameter_m") else None)))
         r.done()
     node_names_ok(t, rotors, z_up, z_lo)
+    gas = dict(
+        chamber_pressure_pa=t.number("chamber_pressure_pa", lo=0, hi=100.0, default=0.0),
+        gas_molar_mass_kg_per_mol=t.number("gas_molar_mass_kg_per_mol", lo=0.002, hi=0.2, default=0.02897),
+        gas_heat_capacity_ratio=t.number("gas_heat_capacity_ratio", lo=1.0, lo_open=True, hi=1.67, default=1.4),
+        gas_viscosity_pa_s=t.number("gas_viscosity_pa_s", lo=1e-6, hi=1e-4, default=1.81e-5),
+        gas_conductivity_w_per_m_k=t.number("gas_conductivity_w_per_m_k", lo=1e-3, hi=1.0, default=0.0257),
+        gas_accommodation=t.number("gas_accommodation", lo=0, lo_open=True, hi=1.0, default=0.9))
     t.done()
     return ThermalParams(ambient_c=amb, water_inlet_c=water, water_flow_kg_per_s=flow, water_capacity_j_per_k=wcap,
                          rotor_emissivity=eps_r, stator_emissivity=eps_s, containment_emissivity=eps_c,
                          upper_measurement_z_m=z_up, lower_measurement_z_m=z_lo,
-                         rotor_nodes=tuple(rotors), stator_nodes=tuple(stators))
+                         rotor_nodes=tuple(rotors), stator_nodes=tuple(stators), **gas)
 
 
 def _check_measurement(t: Table, rotors, z_up, z_lo) -> None:

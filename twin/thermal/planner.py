@@ -21,7 +21,7 @@ from scipy.optimize import brentq
 from twin.errors import InputError
 from twin.thermal import cycle as C
 from twin.thermal.losses import loss_model
-from twin.thermal.network import KELVIN, build_network, net_args, steady_state
+from twin.thermal.network import KELVIN, build_network
 
 MIN_HOLD_S = 1.0
 MAX_HOLD_S = 3600.0
@@ -29,9 +29,8 @@ MAX_HOLD_S = 3600.0
 
 def lowest_reachable_c(net, model, cyc: C.CycleTimes) -> float:
     """Steady upper rotor temperature (deg C) for ``t_15k -> inf``: a continuous hold at the low speed."""
-    p = net.node_losses(model.components_w(cyc.low_rad_s, 0.0))
-    t = steady_state(p, np.full(net.n, net.ambient_k + 50.0), *net_args(net)[1:])
-    return float(t[net.upper] - KELVIN)
+    hold = C.CycleTimes(cyc.low_rad_s, cyc.high_rad_s, 0.0, 0.0, 0.0, 1.0)
+    return C.steady_upper_c(net, model, hold)
 
 
 def plan_bias(trig, i_b: float, *, max_c: float, cycles: int, t30k_s: float, net=None, source="command line",
@@ -74,7 +73,9 @@ def plan_bias(trig, i_b: float, *, max_c: float, cycles: int, t30k_s: float, net
     row["cycle_whole_s"] = cyc(t_whole).cycle_s
     row["test_days_whole_s"] = cycles * cyc(t_whole).cycle_s / 86400.0
     if integrate:
-        steps = C.averaged_steps(net, C.cycle_mean_components(model, c), c, 1)
+        # the losses at the periodic steady state's temperatures throughout (the hot end of the test)
+        _, m_hot = C.steady_with_feedback(net, model, c)
+        steps = C.averaged_steps(net, C.cycle_mean_components(m_hot, c), c, 1)
         hist = C.integrate(net, np.full(net.n, net.ambient_k), steps, cycles)[0]
         up = hist[:, net.upper] - KELVIN
         row["rotor_upper_max_c"] = float(up.max())

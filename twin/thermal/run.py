@@ -14,7 +14,7 @@ import numpy as np
 
 from twin.errors import InputError
 from twin.thermal import cycle as C
-from twin.thermal.losses import COMPONENTS, ROTOR_COMPONENTS, loss_model
+from twin.thermal.losses import ROTOR_COMPONENTS, loss_model
 from twin.thermal.network import build_network
 
 DEFAULT_UNTIL_C = 94.0        # paper Section 4: the heating runs went to about 94 C
@@ -76,9 +76,10 @@ def loss_split(model, cyc: C.CycleTimes) -> dict:
     lo = model.components_w(cyc.low_rad_s, 0.0)
     hi = model.components_w(cyc.high_rad_s, 0.0)
     out = {}
-    for k, name in enumerate(COMPONENTS):
+    for k, name in enumerate(model.names):
+        on_rotor = name in ROTOR_COMPONENTS or (name.startswith("windage_") and not name.endswith("_wall"))
         out[name] = {"cycle_mean_w": float(mean[k]), "at_low_speed_w": float(lo[k]),
-                     "at_high_speed_w": float(hi[k]), "on_rotor": name in ROTOR_COMPONENTS}
+                     "at_high_speed_w": float(hi[k]), "on_rotor": on_rotor}
     return out
 
 
@@ -97,7 +98,8 @@ def run_case(case: ThermalCase, *, until_c: float = DEFAULT_UNTIL_C, trig=None, 
     res = C.simulate(net, model_at, case.cycle, case.cycles, prefix=case.prefix)
     n_lim = C.cycles_to_limit(res.upper_c, until_c)
     cyc = case.cycle
-    stators = {name: res.temps_c[:, k].tolist() for k, name in enumerate(net.names) if name.startswith("stator")}
+    stators = {name: res.temps_c[:, k].tolist() for k, name in enumerate(net.names)
+               if name.startswith(("stator", "coil"))}
     return {
         "name": case.name, "scenario": case.source, "rig": trig.rig.source,
         "bias_current_a": case.bias_a,
@@ -118,9 +120,11 @@ def run_case(case: ThermalCase, *, until_c: float = DEFAULT_UNTIL_C, trig=None, 
         "steady_rotor_upper_c": float(res.steady_c[net.upper]),
         "steady_rotor_lower_c": float(res.steady_c[net.lower]),
         "steady_c": {name: float(res.steady_c[k]) for k, name in enumerate(net.names)},
-        "loss_split": loss_split(model_at(None), cyc),
-        "rotor_loss_cycle_mean_w": float(sum(res.comp_mean_w[k] for k, c in enumerate(COMPONENTS)
-                                             if c in ROTOR_COMPONENTS)),
+        "loss_split": loss_split(model_at(None).at_temperatures(C.component_temps_c(net, res.steady_c + C.KELVIN)),
+                                 cyc),
+        "rotor_loss_cycle_mean_w": float(sum(res.comp_mean_w[k] for k, c in enumerate(model_at(None).names)
+                                             if c in ROTOR_COMPONENTS
+                                             or (c.startswith("windage_") and not c.endswith("_wall")))),
         "energy_balance": {"in_j": float(np.sum(res.e_in_j)), "out_j": float(np.sum(res.e_out_j)),
                            "stored_j": float(net.capacity_j_per_k @ (res.temps_c[-1] - res.temps_c[0]))},
     }
