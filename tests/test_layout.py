@@ -1,4 +1,4 @@
-"""The house: no import circle in ``twin/`` and ``firmware_model/``; the README's layout table matches the tree."""
+"""The house: no import circle in ``twin/`` and ``firmware_model/``; the layout table of docs/layout.md matches the tree."""
 from __future__ import annotations
 
 import ast
@@ -97,9 +97,10 @@ def test_commands_live_in_their_packages():
 
 
 def test_readme_layout_table_matches_the_tree():
-    """Every path in the "What is here" table exists, and every module of ``twin/`` is named by it (or its package)."""
-    readme = (ROOT / "README.md").read_text()
-    table = readme[readme.index("## What is here"):readme.index("## The `twin` command")]
+    """Every path in the "What is here" table of docs/layout.md exists, and every module of ``twin/`` is named by it
+    (or its package)."""
+    layout = (ROOT / "docs" / "layout.md").read_text()
+    table = layout[layout.index("## What is here"):]
     paths = set(re.findall(r"`((?:twin|firmware_model|scenarios)/[\w/.]*)`", table))
     missing = sorted(p for p in paths if not (ROOT / p).exists())
     assert not missing, f"README names paths that do not exist: {missing}"
