@@ -1,4 +1,4 @@
-"""Tests of twin.magnetics against closed forms (PHYSICS.md 1, paper Eqs. 2-6)."""
+"""Tests of twin.magnetics against closed forms (docs/physics.md 1, paper Eqs. 2-6)."""
 import math
 
 import numpy as np
@@ -210,7 +210,7 @@ def test_ideal_coil_inductance_and_back_emf():
 def test_reference_coil_electrics():
     s = AmbSpec.reference()
     L = coil_inductance_h(s, 4.3)
-    # per horseshoe coil L/2 in the 5-10 mH range of PHYSICS.md 1.6
+    # per horseshoe coil L/2 in the 5-10 mH range of docs/physics.md 1.6
     assert 5e-3 < L / 2 < 10e-3
     # saturation lowers L
     assert coil_inductance_h(s, 7.6) < coil_inductance_h(s, 2.4)
@@ -285,7 +285,7 @@ def test_bad_pmsm_table_names_key(key, value):
 
 def test_reference_max_forces_order():
     s = AmbSpec.reference()
-    # at 7.6 A the DWS limit is saturation-limited (PHYSICS.md 1.6: ~800 N)
+    # at 7.6 A the DWS limit is saturation-limited (docs/physics.md 1.6: ~800 N)
     assert amb_max_force_n(s, 7.6) < amb_max_force_unsaturated_n(s, 7.6)
     assert amb_max_force_n(s, 7.6) < amb_max_force_saturated_n(s)
     assert amb_max_force_n(s, 2.4) == pytest.approx(amb_max_force_unsaturated_n(s, 2.4), rel=2e-2)

@@ -67,7 +67,7 @@ def test_the_sheet_skin_factor_limits():
 
 def test_the_reference_rig_level_and_the_uncalibrated_steady_state():
     """The flux-depth loss at 2.4 A is some 7 x below the pole-face waveform on the whole stack, and without
-    calibration (factor 1.5, the middle of PHYSICS.md's 1.3-2) the steady state of the paper's Fig. 16 cycle
+    calibration (factor 1.5, the middle of docs/physics.md's 1.3-2) the steady state of the paper's Fig. 16 cycle
     (t30k 1 s, t15k 12 s) lies within 20 K of the paper's 91.5 C."""
     from dataclasses import replace
 

@@ -12,7 +12,7 @@ one, summed over the nodes, names the whirl.
 
 Branches are tracked from speed to speed by eigenvector correlation
 (modal assurance criterion), and critical speeds are where a forward branch
-crosses the synchronous ``1x`` line (PHYSICS.md 2.3; paper Section 2.1).
+crosses the synchronous ``1x`` line (docs/physics.md 2.3; paper Section 2.1).
 """
 from __future__ import annotations
 

@@ -2,7 +2,7 @@
 
 At a constant spin speed ``Omega`` the unbalance ``u_j = m_j e_j e^{j phi_j}``
 (kg m) at plane ``j`` exerts ``F_x = m_j e_j Omega^2 cos(Omega t + phi_j)``,
-``F_y = m_j e_j Omega^2 sin(Omega t + phi_j)`` (PHYSICS.md 3.5), i.e. the
+``F_y = m_j e_j Omega^2 sin(Omega t + phi_j)`` (docs/physics.md 3.5), i.e. the
 phasors (``f(t) = Re(F e^{j Omega t})``)::
 
     F_x = u_j Omega^2,   F_y = -j u_j Omega^2

@@ -97,7 +97,7 @@ def _args_design(p: argparse.ArgumentParser) -> None:
     p.add_argument("--max-rounds", type=checks.positive_int, default=12, metavar="N",
                    help="rounds of the speed-set iteration (1: the given sets only; default 12)")
     p.add_argument("--method", choices=METHODS, default=DEFAULT_METHOD,
-                   help=f"optimiser of Eq. 22 (default {DEFAULT_METHOD}; see the README)")
+                   help=f"optimiser of Eq. 22 (default {DEFAULT_METHOD}; see docs/design.md)")
     p.add_argument("--warm", action="store_true",
                    help="with --start or --resume: the start is a converged design of a nearby problem; minimise "
                         "it by the trust method alone, no random starts, no repeated optimisation (as a sweep "

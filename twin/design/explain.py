@@ -172,7 +172,7 @@ PERTURBATIONS = (
                  f"{_RIG} [amb] air_gap_m 0.4389 mm, calibrated; paper Section 2.2: 0.4 mm nominal",
                  _amb_gap),
     Perturbation("pmsm_gap", "PMSM magnetic gap (its negative stiffness)", 0.05, (2.5 / 2.899, 1.15),
-                 f"{_RIG} [pmsm] magnetic_gap_m 2.899 mm, calibrated (was 2.5 mm, PHYSICS.md 5.3 [est])",
+                 f"{_RIG} [pmsm] magnetic_gap_m 2.899 mm, calibrated (was 2.5 mm, docs/physics.md 5.3 [est])",
                  _pmsm_gap),
     Perturbation("base_springs", "stator base springs (4 k_h, k_v l^2)", 0.2, (0.5, 2.0),
                  f"{_RIG} [[stator.springs]] ground-frame [est], a 3.6 Hz rigid-body mode", _spring(0, (

@@ -212,7 +212,7 @@ REFINE_GAIN = 0.98
 #: above the mean of its two neighbours (the curve's second difference), the range's two ends more than 2 %
 #: worse than their neighbour
 REDO_RULES = ("neighbour", "bump")
-#: measured on the 51-bias full-S Fig. 12 (README): 23.3 min against 27.3, 6 redos against 14, no bump left
+#: measured on the 51-bias full-S Fig. 12 (docs/design.md): 23.3 min against 27.3, 6 redos against 14, no bump left
 #: against two (``Gamma_max`` 18.9 % above its neighbours' mean at 1.8 A, 1.4 % at 3.5 A), gamma at most 0.6 %
 #: higher where the neighbour rule's extra redos had gained that much
 DEFAULT_REDO_RULE = "bump"

@@ -1,6 +1,6 @@
 """Developer switches of the design's optimiser: environment variables for experiments, read once.
 
-The README's method comparisons name them (``TWIN_TRUST_FINISH=0``: the trust method without its
+The method comparisons in CHANGELOG.md name them (``TWIN_TRUST_FINISH=0``: the trust method without its
 epigraph finish). A switch is never needed to reproduce a shipped result. So that one set by hand is
 never mistaken for the default:
 

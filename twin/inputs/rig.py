@@ -4,7 +4,7 @@ A rig file is TOML with SI units in every key name. The minimal form (a
 plain rotor on linear supports, for cross-checks with other rotordynamics
 codes) needs only ``[[rotor.elements]]``, optionally ``[[rotor.disks]]``
 and ``[[supports]]``. The full form adds the stator, the magnetic bearings,
-the PMSM, the sensor chain and the amplifier. README.md lists every key.
+the PMSM, the sensor chain and the amplifier. docs/rig-and-scenarios.md lists every key.
 
 Everything is validated here, before any computation: a missing key, an
 unknown key (which is also how a wrong unit suffix shows up), a value out of
@@ -222,7 +222,7 @@ class RigSpec:
     amplifier: AmplifierSpec | None = None
     runout: RunoutSpec | None = None
     touchdown_gaps_m: dict[str, float] = field(default_factory=dict)
-    #: contact law of the touchdown bearings and the specimen catcher (PHYSICS.md 4)
+    #: contact law of the touchdown bearings and the specimen catcher (docs/physics.md 4)
     contact_stiffness_n_per_m: float = 1.0e8
     contact_damping_n_s_per_m: float = 2.0e3
     friction_coefficient: float = 0.2

@@ -1,5 +1,5 @@
 """The AMB's coil electrics from the network: control channel inductance L and back-EMF
-constant k_ind (paper Eq. 3), and the bias winding's flux linkage (PHYSICS.md 1.3).
+constant k_ind (paper Eq. 3), and the bias winding's flux linkage (docs/physics.md 1.3).
 """
 from __future__ import annotations
 
@@ -27,7 +27,7 @@ def coil_inductance_h(spec: AmbSpec, i_b: float) -> float:
     ``L = dpsi/dI_c + L_leak`` of the series control winding of one axis
     (both horseshoe coils) from the network. Ideal bearing:
     ``L = mu0 N^2 A / g0 = 2 L0`` with ``L0 = mu0 N^2 A / (2 g0)`` of one
-    horseshoe coil (PHYSICS.md 1.4, channel form); the iron adds
+    horseshoe coil (docs/physics.md 1.4, channel form); the iron adds
     ``l_fe / (2 mu_r)`` to g0. Saturation lowers L (the incremental pole
     permeance falls with the slope of the B limit) so L drops with I_B at
     high bias. The bias winding is decoupled at the centre.
@@ -75,7 +75,7 @@ def bias_flux_linkage_v_s(spec: AmbSpec, i_b: float) -> float:
     """Flux linkage of a bearing's bias winding at the centre, no control current (V s).
 
     The four horseshoe bias coils in series: ``psi_B = sum_p (N/2) s_p A B_p``
-    (PHYSICS.md 1.3, last line) from the network with iron and saturation.
+    (docs/physics.md 1.3, last line) from the network with iron and saturation.
     ``psi_B / I_B`` is the bias winding's inductance (ideal bearing:
     ``2 mu0 N^2 A / g0``, twice a control channel's). At the centre the bias
     winding is decoupled from both control channels.

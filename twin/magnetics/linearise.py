@@ -1,5 +1,5 @@
 """The AMB's linearisation and force limits: k_i, k_x (paper Eq. 2) from the network, their
-textbook closed forms (Schweitzer & Maslen 2009, Ch. 4; PHYSICS.md 1.2), and the largest force.
+textbook closed forms (Schweitzer & Maslen 2009, Ch. 4; docs/physics.md 1.2), and the largest force.
 """
 from __future__ import annotations
 
@@ -59,7 +59,7 @@ def amb_linearisation(spec_or_p, i_b: float) -> tuple[float, float]:
 def amb_force_constant_n_m2_per_a2(spec: AmbSpec) -> float:
     """Horseshoe force constant ``k = mu0 N^2 A cos(alpha) / 4`` (N m^2/A^2).
 
-    PHYSICS.md 1.1; Schweitzer & Maslen 2009, Ch. 4 (ROSS cites p. 343).
+    docs/physics.md 1.1; Schweitzer & Maslen 2009, Ch. 4 (ROSS cites p. 343).
 
     Parameters
     ----------
@@ -78,7 +78,7 @@ def amb_force_constant_n_m2_per_a2(spec: AmbSpec) -> float:
 def amb_ideal_current_gain_n_per_a(spec: AmbSpec, i_b: float) -> float:
     """Textbook current gain ``k_i = 4 k I_B / g0^2`` (N/A).
 
-    Ideal bearing (no iron, saturation or derating); PHYSICS.md 1.2,
+    Ideal bearing (no iron, saturation or derating); docs/physics.md 1.2,
     Schweitzer & Maslen 2009, Ch. 4. The network gives exactly this.
 
     Parameters
@@ -100,7 +100,7 @@ def amb_ideal_stiffness_n_per_m(spec: AmbSpec, i_b: float) -> float:
     """Textbook stiffness coefficient ``k_x = -4 k I_B^2 / g0^3`` (N/m).
 
     Ideal opposing horseshoe pair with the gap closing by the full dx and the
-    other axis ignored; PHYSICS.md 1.2, Schweitzer & Maslen 2009, Ch. 4,
+    other axis ignored; docs/physics.md 1.2, Schweitzer & Maslen 2009, Ch. 4,
     ROSS ``MagneticBearingElement``. The 8-pole network gives
     :func:`amb_network_stiffness_n_per_m`, 1/cos(alpha) times this.
 
@@ -149,7 +149,7 @@ def amb_max_force_unsaturated_n(spec: AmbSpec, i_b: float) -> float:
     """DWS force limit without saturation, ``F_max = 4 k I_B^2 / g_eff^2 eps_F`` (N).
 
     At ``I_c = I_B`` (far horseshoe unexcited), ``g_eff = g0 + l_fe/(2 mu_r)``;
-    equals ``k_i I_B`` for the ideal bearing. PHYSICS.md 1.2.
+    equals ``k_i I_B`` for the ideal bearing. docs/physics.md 1.2.
 
     Parameters
     ----------
@@ -170,7 +170,7 @@ def amb_max_force_unsaturated_n(spec: AmbSpec, i_b: float) -> float:
 def amb_max_force_saturated_n(spec: AmbSpec) -> float:
     """Saturation-limited force ``F_sat = eps_F B_sat^2 A cos(alpha) / mu0`` (N).
 
-    One horseshoe at B_sat, the opposite one at zero; PHYSICS.md 1.2,
+    One horseshoe at B_sat, the opposite one at zero; docs/physics.md 1.2,
     Schweitzer & Maslen 2009, Ch. 4. The network approaches it only
     asymptotically (the B limit is smooth).
 

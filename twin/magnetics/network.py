@@ -1,10 +1,10 @@
 """The radial AMB's nonlinear reluctance network: pole fluxes, forces and flux linkages (numba).
 
-Radial AMB (paper Sec. 2.2, Eqs. 2-3; PHYSICS.md Sec. 1)
+Radial AMB (paper Sec. 2.2, Eqs. 2-3; docs/physics.md Sec. 1)
 ---------------------------------------------------------
 Both radial bearings are heteropolar with 8 poles (4 horseshoes) and a
 differential winding scheme (DWS). The nonlinear force is the 8-pole
-reluctance network of PHYSICS.md 1.3:
+reluctance network of docs/physics.md 1.3:
 
 * pole ``p`` sits at angle ``theta_p = -22.5 deg + p * 45 deg`` (p = 0..7),
   horseshoes are the pole pairs (0, 1) = +x, (2, 3) = +y, (4, 5) = -x,
@@ -22,7 +22,7 @@ reluctance network of PHYSICS.md 1.3:
   amplifier (the "channel" of paper Eq. 3, current I_c);
 * pole gap ``g_p = g0 - dx cos(theta_p) - dy sin(theta_p)`` (dx, dy: rotor
   minus stator at the bearing), plus a constant iron share
-  ``l_fe / (2 mu_r)`` per pole (PHYSICS.md 1.2, "effective gap");
+  ``l_fe / (2 mu_r)`` per pole (docs/physics.md 1.2, "effective gap");
 * the stator yoke and the rotor are each one magnetic node; the rotor-yoke
   potential ``V`` follows from flux conservation ``sum_p Phi_p = 0``;
 * saturation is a smooth, odd, monotone flux-density limit on each pole
@@ -37,7 +37,7 @@ reluctance network of PHYSICS.md 1.3:
 * pole force ``eps_F B_p^2 A / (2 mu0)`` along the pole axis, towards the
   pole, ``eps_F`` the lumped fringing/leakage derating.
 
-Sign convention (the paper's and PHYSICS.md's): ``F = k_i I_c - k_x dq`` with
+Sign convention (the paper's and docs/physics.md's): ``F = k_i I_c - k_x dq`` with
 ``k_i = dF/dI_c > 0`` and ``k_x = -dF/d(dq) < 0``; a positive control
 current pulls the rotor towards the positive horseshoe, a positive
 displacement gives a positive (destabilising) force.
@@ -47,7 +47,7 @@ Textbook values and what the network gives
 At the centre the network reduces exactly to two opposing horseshoes,
 ``F = k [(I_B + I_c)^2 - (I_B - I_c)^2] / g0^2`` with
 ``k = mu0 N^2 A cos(alpha) / 4``, so ``k_i = 4 k I_B / g0^2`` (textbook,
-Schweitzer & Maslen 2009, Ch. 4; PHYSICS.md 1.2). The negative stiffness is
+Schweitzer & Maslen 2009, Ch. 4; docs/physics.md 1.2). The negative stiffness is
 different: with the gaps taken along the pole axes and all eight poles
 sharing the yoke and rotor potentials, the bias flux of the y-horseshoes also
 stiffens x, and the ideal network gives the isotropic
@@ -124,7 +124,7 @@ def _sat(b_lin, inv_bsat):
 def _network(p, a, m, extrapolate):
     """Solve the network: yoke-rotor potential V (A) and the raw pole sums.
 
-    Flux conservation ``sum_p A B_p(V) = 0`` (PHYSICS.md 1.3). Starts from
+    Flux conservation ``sum_p A B_p(V) = 0`` (docs/physics.md 1.3). Starts from
     the linear network ``V = sum(a_p Theta_p) / sum(a_p)`` (exact without
     saturation, then one pass only) and takes up to AMB_NEWTON_STEPS Newton
     steps on the monotone decreasing ``sum_p B_p(V)``, kept inside the
@@ -211,7 +211,7 @@ def amb_force(p, dx, dy, ic_x, ic_y, i_b):
 
     ``F = eps_F sum_p B_p^2 A / (2 mu0) [cos theta_p, sin theta_p]`` with the
     pole flux densities of the saturable network described in the module
-    docstring (PHYSICS.md 1.3; Schweitzer & Maslen 2009, Ch. 4). Never
+    docstring (docs/physics.md 1.3; Schweitzer & Maslen 2009, Ch. 4). Never
     linearised. The kernel's version: one network pass in normal operation,
     the last Newton step taken to first order (``AMB_EXTRAPOLATE_STEP``;
     :func:`amb_force_converged` iterates to 1e-12). No allocation; about
@@ -294,7 +294,7 @@ def amb_pole_flux_density(p, dx, dy, ic_x, ic_y, i_b, out):
 def amb_flux_linkage(p, dx, dy, ic_x, ic_y, i_b):
     """Flux linkage of the x and y control channels from the network (V s).
 
-    ``psi_j = sum_p (N/2) s_p w_jp A B_p`` (PHYSICS.md 1.3, last line),
+    ``psi_j = sum_p (N/2) s_p w_jp A B_p`` (docs/physics.md 1.3, last line),
     without leakage inductance and without derating.
 
     Parameters

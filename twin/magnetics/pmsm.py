@@ -50,14 +50,14 @@ class PmsmSpec:
 
     @classmethod
     def reference(cls) -> "PmsmSpec":
-        """The PMSM of PHYSICS.md 5.3 [est]: B = 0.835 T, k = -1.1e6 N/m."""
+        """The PMSM of docs/physics.md 5.3 [est]: B = 0.835 T, k = -1.1e6 N/m."""
         return cls(
-            airgap_radius_m=0.040,            # PHYSICS 5.3: 30 kW at 15 krpm needs ~24 kPa shear
-            active_length_m=0.080,            # PHYSICS 5.3
-            magnetic_gap_m=2.5e-3,            # PHYSICS 5.3: mechanical gap + CFRP sleeve
-            magnet_thickness_m=6e-3,          # PHYSICS 5.3: NdFeB
-            remanence_t=1.2,                  # PHYSICS 5.3: NdFeB
-            magnet_relative_permeability=1.05,  # PHYSICS 5.3: NdFeB
+            airgap_radius_m=0.040,            # docs/physics.md 5.3: 30 kW at 15 krpm needs ~24 kPa shear
+            active_length_m=0.080,            # docs/physics.md 5.3
+            magnetic_gap_m=2.5e-3,            # docs/physics.md 5.3: mechanical gap + CFRP sleeve
+            magnet_thickness_m=6e-3,          # docs/physics.md 5.3: NdFeB
+            remanence_t=1.2,                  # docs/physics.md 5.3: NdFeB
+            magnet_relative_permeability=1.05,  # docs/physics.md 5.3: NdFeB
         )
 
     @classmethod

@@ -1,4 +1,4 @@
-"""The radial AMB's description and its flat parameter array (paper Sec. 2.2, Table 1; PHYSICS.md 1).
+"""The radial AMB's description and its flat parameter array (paper Sec. 2.2, Table 1; docs/physics.md 1).
 
 :class:`AmbSpec` is one 8-pole DWS bearing as the rig file gives it (SI units);
 :func:`compile_amb` lays it out as the float64 array ``p`` that every numba kernel of
@@ -110,21 +110,21 @@ class AmbSpec:
 
     @classmethod
     def reference(cls) -> "AmbSpec":
-        """The reference bearing of PHYSICS.md 1.6 [est].
+        """The reference bearing of docs/physics.md 1.6 [est].
 
         Gives k = 1.41e-6 N m^2/A^2, textbook k_i = 152 N/A at I_B = 4.3 A
         before iron, derating and saturation.
         """
         return cls(
             air_gap_m=0.4e-3,                 # paper Sec. 2.2, nominal radial gap
-            pole_area_m2=6.0e-4,              # PHYSICS 1.6: ~25 mm x 24 mm pole face
-            turns_per_horseshoe=90.0,         # PHYSICS 1.6: 45 per pole, k = 1.41e-6 N m^2/A^2
+            pole_area_m2=6.0e-4,              # docs/physics.md 1.6: ~25 mm x 24 mm pole face
+            turns_per_horseshoe=90.0,         # docs/physics.md 1.6: 45 per pole, k = 1.41e-6 N m^2/A^2
             pole_half_angle_rad=math.pi / 8,  # 8 poles: 22.5 deg
-            iron_path_length_m=0.15,          # PHYSICS 1.2: l_fe ~ 0.15 m (+25 um effective gap)
-            iron_relative_permeability=3000.0,  # PHYSICS 1.2: SiFe laminations, unsaturated
-            saturation_flux_density_t=1.5,    # PHYSICS 1.2/1.6: SiFe, lower end of 1.5-1.8 T
-            force_derating=0.9,               # PHYSICS 1.2: common 0.8-0.95, middle; not identified
-            control_coil_resistance_ohm=0.4,  # PHYSICS 1.6/5.3: 2 x 0.17 Ohm Cu + leads
+            iron_path_length_m=0.15,          # docs/physics.md 1.2: l_fe ~ 0.15 m (+25 um effective gap)
+            iron_relative_permeability=3000.0,  # docs/physics.md 1.2: SiFe laminations, unsaturated
+            saturation_flux_density_t=1.5,    # docs/physics.md 1.2/1.6: SiFe, lower end of 1.5-1.8 T
+            force_derating=0.9,               # docs/physics.md 1.2: common 0.8-0.95, middle; not identified
+            control_coil_resistance_ohm=0.4,  # docs/physics.md 1.6/5.3: 2 x 0.17 Ohm Cu + leads
             leakage_inductance_h=0.0,         # not identified; network inductance only
         )
 

@@ -1,7 +1,7 @@
 """Timoshenko beam finite elements for a rotating shaft, and their assembly.
 
 Conventions (Nelson & McVaugh 1976; Friswell et al., *Dynamics of Rotating
-Machines*, 2010, ch. 5; PHYSICS.md section 2):
+Machines*, 2010, ch. 5; docs/physics.md section 2):
 
 * z is the shaft axis; spin Omega > 0 about +z turns x towards y.
 * Every node has 4 DOFs ordered as the paper's Eq. (1):
@@ -48,7 +48,7 @@ def beam_plane_matrices(length_m, youngs_pa, shear_pa, density_kg_m3, outer_d_m,
 
     DOFs ``[x1, phi_y1, x2, phi_y2]``. Stiffness with shear parameter
     ``Phi = 12 E I / (kappa G A L^2)``; consistent mass with rotary inertia
-    (Friswell et al. 2010, eqs. 5.106-5.110; PHYSICS.md 2.1).
+    (Friswell et al. 2010, eqs. 5.106-5.110; docs/physics.md 2.1).
 
     A mass without stiffness carried by the element (laminations, magnets,
     segments) is added as extra translational mass per length (kg/m) and
@@ -107,7 +107,7 @@ def element_matrices(length_m, youngs_pa, shear_pa, density_kg_m3, outer_d_m, in
     ``G_yx = -T P`` with the polar rotary matrix ``P = 2 M_R`` (polar
     inertia of a thin slice = 2 x diametral). Derivation: the kinetic
     energy term ``Omega I_p' phi_x' phi_y`` with ``phi_y = N' q_x`` and
-    ``phi_x = -N' T q_y`` (PHYSICS.md 2.2).
+    ``phi_x = -N' T q_y`` (docs/physics.md 2.2).
 
     Returns
     -------

@@ -1,6 +1,6 @@
 """Modal reduction of the rotor in a basis that stays valid as supports and speed change.
 
-Basis (Rayleigh-Ritz; PHYSICS.md 2.5, after ROSS's PseudoModal and the
+Basis (Rayleigh-Ritz; docs/physics.md 2.5, after ROSS's PseudoModal and the
 "modal truncation augmentation" of Dickens, Nakagawa & Wittbrodt 1997):
 
 1. Undamped, non-rotating modes of the rotor on its reference supports

@@ -90,7 +90,7 @@ def format_summary(s: dict) -> str:
     return "\n".join(lines)
 
 
-#: log size per simulated second (bytes), measured with twin bench (README "The simulator"); "overview"
+#: log size per simulated second (bytes), measured with twin bench (docs/performance.md); "overview"
 #: keeps only the 1 kHz view streams, taken as 1/40 of the full log
 LOG_BYTES_PER_S = {"full": 6.0e6, "overview": 6.0e6 / 40, "off": 0.0}
 #: summary JSON and envelope PNG (bytes, generous)
@@ -111,7 +111,7 @@ def run_outputs(out_dir: Path, stem: str, log: str) -> dict[str, Path]:
     return {k: out_dir / f"{stem}{ext}" for k, ext in exts}
 
 
-#: wall time per simulated second on the 2-core development machine (27x real time, README)
+#: wall time per simulated second on the 2-core development machine (27x real time, docs/performance.md)
 WALL_S_PER_SIM_S = 1.0 / 27.0
 
 

@@ -1,4 +1,4 @@
-"""Touchdown bearings and the specimen catcher: contact forces for one tick (PHYSICS.md 4).
+"""Touchdown bearings and the specimen catcher: contact forces for one tick (docs/physics.md 4).
 
 Called by the kernel after the contact-free modal update; the forces it
 returns are held over the tick like every other input.
@@ -68,7 +68,7 @@ def contact_forces(czT_re, czT_im, H, y, zr, zi, u, cs, race_omega, gaps, radius
     stiffness). Coulomb friction ``mu F_n`` opposes the slip of the rotor
     surface against the race, ``Omega R + t.v - w_race R``, capped at the
     force that stops the slip within the tick (stick without chatter). A
-    touchdown bearing's race spins up, ``J w_race' = -F_t R`` (PHYSICS.md 4);
+    touchdown bearing's race spins up, ``J w_race' = -F_t R`` (docs/physics.md 4);
     the specimen catcher has no race.
     Call after the contact-free modal update, for the candidates that
     :func:`contact_candidates` marked in ``cs`` at the tick's start (``y`` still

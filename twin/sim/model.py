@@ -21,7 +21,7 @@ Everything here runs once, in Python, before the first tick:
   force remainder per channel (4), contact forces at the two touchdown
   bearings and the specimen catcher (6), and the unbalance as two
   directions ``a``, ``b`` with scalar weights ``Omega^2 cos(phi) + Omega' sin(phi)``
-  and ``Omega^2 sin(phi) - Omega' cos(phi)`` (PHYSICS.md 3.5), twice (the
+  and ``Omega^2 sin(phi) - Omega' cos(phi)`` (docs/physics.md 3.5), twice (the
   rig's unbalance and a fragment that a fault may add).
 * **Outputs** ``y = C x``: relative deflection and velocity at the AMBs,
   the sensors and the contact locations.

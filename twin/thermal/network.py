@@ -1,4 +1,4 @@
-"""Lumped thermal network of the spindle and its numba integrator (PHYSICS.md 8.3). SI: K, W, J/K.
+"""Lumped thermal network of the spindle and its numba integrator (docs/physics.md 8.3). SI: K, W, J/K.
 
 Nodes (``[thermal]`` of the rig): the rotor lumps along z (each isothermal, e.g.
 the upper measurement position with the thrust disk, the AMB stacks, the PMSM
