@@ -63,7 +63,14 @@ log = "full"
     loss = np.vstack([a for a, _ in rows])[4000:]      # after the first 0.1 s of lift-off
     ic = np.vstack([b for _, b in rows])[4000:]
     trig = load_thermal_rig(RIG)
-    ref = L.loss_model(trig, 2.4).components_w(15000 * math.pi / 30, 0.0)[:2]
+    # the meter follows the pole-face waveform over the stack with its own factor (the flux-depth model's
+    # equivalent, twin.thermal.losses.meter_factor, once the meter reads it): the map with that factor
+    from twin.thermal.rotorloss import RotorLossMeter
+    meter = RotorLossMeter.for_rig(trig.rig, 25e-6)
+    m = L.loss_model(trig, 2.4)
+    f15 = 250.0
+    ref = [L.amb_rotor_loss_w(m.amb_upper_1hz, f15, m.lam_mass_upper_kg, meter.coef[4] / m.lam_mass_upper_kg),
+           L.amb_rotor_loss_w(m.amb_lower_1hz, f15, m.lam_mass_lower_kg, meter.coef[5] / m.lam_mass_lower_kg)]
     rms = np.sqrt((ic ** 2).mean(axis=0))
     for b in range(2):
         second_order = (np.sqrt(0.5 * (rms[2 * b] ** 2 + rms[2 * b + 1] ** 2)) / 2.4) ** 2

@@ -209,10 +209,16 @@ class Fit:
     nfev: int
     serves: dict
     trig_after: object
+    cost: float = 0.0               # half the sum of squared residuals at the optimum
+    jac_values: object = None       # d residual / d tunable value at the optimum (targets, then priors)
+    residuals: object = None
 
 
-def calibrate(trig, cal: Calibration, *, max_evals: int = 200) -> Fit:
-    """Least squares of the tunables against the targets (see the module docstring)."""
+def calibrate(trig, cal: Calibration, *, max_evals: int = 200, start=None) -> Fit:
+    """Least squares of the tunables against the targets (see the module docstring).
+
+    ``start``: the tunables' values to start from (default the rig's); the priors stay centred on the rig's.
+    """
     from scipy.optimize import least_squares
     names = [t.name for t in cal.tunables]
     lo = np.array([t.lo for t in cal.tunables])
@@ -236,7 +242,7 @@ def calibrate(trig, cal: Calibration, *, max_evals: int = 200) -> Fit:
         r += list(cal.prior_weight * (v - v0) / sig)
         return np.array(r)
 
-    x0 = (v0 - lo) / (hi - lo)
+    x0 = (v0 - lo) / (hi - lo) if start is None else (np.asarray(start, dtype=float) - lo) / (hi - lo)
     sol = least_squares(resid, x0, bounds=(0.0, 1.0), diff_step=1e-3, max_nfev=max_evals, x_scale=1.0)
     after = setup(sol.x)
     v1 = lo + sol.x * (hi - lo)
@@ -248,7 +254,8 @@ def calibrate(trig, cal: Calibration, *, max_evals: int = 200) -> Fit:
     for j, n in enumerate(names):
         order = [i for i in np.argsort(-share[:, j]) if share[i, j] >= 0.2][:3]
         serves[n] = [cal.targets[i].name for i in order]
-    return Fit(list(v0), list(v1), evaluate(trig, cal), evaluate(after, cal), int(sol.nfev), serves, after)
+    return Fit(list(v0), list(v1), evaluate(trig, cal), evaluate(after, cal), int(sol.nfev), serves, after,
+               cost=float(sol.cost), jac_values=sol.jac / (hi - lo)[None, :], residuals=sol.fun)
 
 
 def _fmt(v) -> str:
@@ -322,6 +329,10 @@ def run_calibration(args) -> int:
         get_value(trig, t.name)
     if args.out:
         checks.check_output_file(args.out, "--out", overwrite=args.overwrite)
+    if getattr(args, "posterior", None):
+        checks.check_output_file(args.posterior, "--posterior", overwrite=args.overwrite)
+        if args.evaluate:
+            raise InputError("command line", "--posterior", "needs a fit (drop --evaluate)")
     rep = None
     if args.report:
         rep = checks.check_output_dir(args.report, "--report")
@@ -334,6 +345,21 @@ def run_calibration(args) -> int:
     else:
         print(f"calibrating {len(cal.tunables)} tunables against {len(cal.targets)} targets ...", flush=True)
         fit = calibrate(trig, cal)
+        starts = [{"start": [float(v) for v in fit.before], "after": [float(v) for v in fit.after],
+                   "cost": fit.cost, "nfev": fit.nfev}]
+        if getattr(args, "second_start", False):
+            lo = np.array([t.lo for t in cal.tunables])
+            hi = np.array([t.hi for t in cal.tunables])
+            x2 = np.clip(lo + hi - np.asarray(fit.after), lo, hi)
+            print("second start " + ", ".join(f"{v:.4g}" for v in x2) + " ...", flush=True)
+            fit2 = calibrate(trig, cal, start=x2)
+            starts.append({"start": x2.tolist(), "after": [float(v) for v in fit2.after], "cost": fit2.cost,
+                           "nfev": fit2.nfev})
+            print(f"  first start: cost {fit.cost:.4g} at " + ", ".join(f"{v:.4g}" for v in fit.after))
+            print(f"  second start: cost {fit2.cost:.4g} at " + ", ".join(f"{v:.4g}" for v in fit2.after))
+            if fit2.cost < fit.cost:
+                fit = fit2
+        fit.starts = starts
         rows = report_rows(cal, fit.metrics_before, fit.metrics_after)
     print(text_table(rows, fit, cal))
     if fit is not None:
@@ -342,11 +368,25 @@ def run_calibration(args) -> int:
         rep.mkdir(parents=True, exist_ok=True)
         extra = {} if fit is None else {"tunables": [
             {"tunable": t.name, "lo": t.lo, "hi": t.hi, "before": float(a), "after": float(b), "serves": fit.serves[t.name],
-             "reason": t.reason} for t, a, b in zip(cal.tunables, fit.before, fit.after)], "nfev": fit.nfev}
+             "reason": t.reason, "on_bound": bool(min(b - t.lo, t.hi - b) < 1e-3 * (t.hi - t.lo))}
+            for t, a, b in zip(cal.tunables, fit.before, fit.after)], "nfev": fit.nfev,
+            "starts": getattr(fit, "starts", [])}
         (rep / f"{cal.name}.calibration.json").write_text(json.dumps(
             {"calibration": cal.name, "source": cal.source, "rig": str(args.rig), "targets": rows, **extra}, indent=1))
         (rep / f"{cal.name}.calibration.md").write_text(markdown(rows, fit, cal))
         print(f"wrote {rep / (cal.name + '.calibration.json')}, .md")
+    if getattr(args, "posterior", None) and fit is not None:
+        from twin.thermal.uncertainty import check_samples, laplace_posterior
+        post = laplace_posterior(cal, fit)
+        print("posterior (Laplace): " + ", ".join(f"{n} {m:.4g} +- {s:.2g}" for n, m, s in
+                                                   zip(post["tunables"], post["mean"], post["sd"])))
+        post["target_check"] = check_samples(fit.trig_after, cal, post)
+        for name, c in post["target_check"].items():
+            print(f"  {name:34s} samples {c['samples_mean']:.4g} +- {c['samples_sd']:.2g} "
+                  f"(paper {c['paper']:g} +- {c['tolerance']:g})")
+        post["calibration"] = cal.name
+        Path(args.posterior).write_text(json.dumps(post, indent=1))
+        print(f"wrote {args.posterior}")
     if args.out and fit is not None:
         text = rig_text(Path(args.rig).read_text(), cal, fit)
         part = Path(args.out).with_name(Path(args.out).name + ".part")

@@ -74,6 +74,10 @@ def register(sub) -> None:
     p.add_argument("--cycles", type=checks.positive_int, default=200000, help="cycles of the test (default 200000)")
     p.add_argument("--t30k-s", type=checks.positive_float, default=1.0, help="hold at 30,000 rpm (s, > 0; default 1)")
     p.add_argument("--sweep", help="design sweep (sweep.json of twin design sweep): plan only its permissible biases")
+    p.add_argument("--posterior", help="posterior of the thermal calibration (twin calibrate-thermal --posterior): "
+                                       "adds the 5-95 %% band of every hold time, cycle time and test days")
+    p.add_argument("--posterior-samples", type=checks.positive_int, default=100,
+                   help="posterior samples to plan with (default 100)")
     p.add_argument("--out", required=True, help="output folder (plan.json, plan.png)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing plan.json and plan.png")
     p.set_defaults(func=_plan)
@@ -84,6 +88,10 @@ def register(sub) -> None:
     p.add_argument("--out", help="write the calibrated rig here (only the calibrated lines change)")
     p.add_argument("--report", help="folder for <name>.calibration.json|md")
     p.add_argument("--evaluate", action="store_true", help="only evaluate the targets")
+    p.add_argument("--posterior", help="write the Laplace posterior of the tunables here (JSON, for twin plan "
+                                       "fatigue --posterior)")
+    p.add_argument("--second-start", action="store_true",
+                   help="repeat the fit from a second start (the optimum reflected in the bounds), keep the better")
     p.add_argument("--overwrite", action="store_true", help="replace existing --out and report files")
     p.set_defaults(func=_calibrate)
 
@@ -140,7 +148,19 @@ def _plan(args) -> int:
     checks.check_new_outputs(paths, "--out", overwrite=args.overwrite)
     # every bias is checked (limit reachable) before anything is written
     t0 = time.perf_counter()
+    post = None
+    if args.posterior:
+        from twin.thermal.uncertainty import load_posterior
+        post = load_posterior(args.posterior, trig)
     res = plan(trig, biases, max_c=args.max_rotor_temp_c, cycles=args.cycles, t30k_s=args.t30k_s)
+    if post is not None:
+        from twin.thermal.uncertainty import plan_bands
+        bands = plan_bands(trig, post, biases, max_c=args.max_rotor_temp_c, cycles=args.cycles,
+                           t30k_s=args.t30k_s, k=args.posterior_samples)
+        for r in res["biases"]:
+            r["band"] = bands[r["bias_current_a"]]
+        res["posterior"] = {"source": post["source"], "method": post["method"],
+                            "samples": min(len(post["samples"]), args.posterior_samples)}
     res["excluded"] = excluded
     res["sweep"] = args.sweep
     out.mkdir(parents=True, exist_ok=True)
@@ -153,6 +173,18 @@ def _plan(args) -> int:
               f"{r['steady_rotor_upper_c']:11.2f} {r['rotor_upper_max_c']:8.2f} {r['test_days']:7.1f}   "
               f"{r['t15k_whole_s']:13.0f} {r['cycle_whole_s']:6.0f} {r['test_days_whole_s']:6.1f}"
               + ("" if r["limit_binding"] else "  (limit not binding: shortest hold)"))
+    if post is not None:
+        print(f"5-95 % bands over {res['posterior']['samples']} posterior samples ({args.posterior}):")
+        print(f"{'I_B (A)':>8} {'t15k exact (s)':>16} {'t15k (s)':>12} {'cycle (s)':>14} {'days':>12} "
+              f"{'whole s: t15k':>14} {'days':>12}")
+        for r in res["biases"]:
+            b = r["band"]
+            print(f"{r['bias_current_a']:8.2f} {b['t15k_exact_s'][0]:7.2f}-{b['t15k_exact_s'][1]:<8.2f} "
+                  f"{b['t15k_s'][0]:5.1f}-{b['t15k_s'][1]:<6.1f} {b['cycle_s'][0]:6.1f}-{b['cycle_s'][1]:<7.1f} "
+                  f"{b['test_days'][0]:5.1f}-{b['test_days'][1]:<6.1f} "
+                  f"{b['t15k_whole_s'][0]:6.0f}-{b['t15k_whole_s'][1]:<7.0f} "
+                  f"{b['test_days_whole_s'][0]:5.1f}-{b['test_days_whole_s'][1]:<6.1f}"
+                  + (f"  ({b['limit_out_of_reach']} samples cannot reach the limit)" if b["limit_out_of_reach"] else ""))
     for r in excluded:
         print(f"{r['bias_current_a']:8.2f}  excluded: {r['reason']}")
     print(f"{time.perf_counter() - t0:.2f} s; wrote {paths[0]}, {paths[1]}")

@@ -28,7 +28,7 @@ air-gap flux density as time harmonics, mechanical order ``n`` at ``n f_rot``.
    for hysteresis and excess): each harmonic turns the field vector at constant magnitude, a
    rotating flux. The alternating-flux (Epstein) coefficients are applied to each of the two
    components' waveforms and the mean of the two is the alternating equivalent; the rotating-
-   flux excess over it is ``amb_rotor_loss_factor`` (PHYSICS.md 8.1: 1.3-2; for the classical eddy
+   flux excess over it is ``amb_rotor_loss_factor`` (docs/physics.md 8.1: 1.3-2; for the classical eddy
    part it is exactly 2). Classical eddy currents per harmonic with the lamination's own skin effect
    (Stoll, *The analysis of eddy currents*, 1974; Bertotti 1998, Eq. 12.13)::
 
@@ -233,12 +233,12 @@ def harmonics_loss(amps: np.ndarray, lp, *, outer_radius_m: float, inner_radius_
         shaft = h ** 2 / (2 * lp.shaft_conductivity_s_per_m * delta_1hz) * 2 * math.pi * inner_radius_m * length_m
     else:
         shaft = np.zeros(n.size)
-    # the orders that carry the eddy loss (all but 1e-9 of it)
+    # the orders that carry the eddy loss (all but 1e-6 of it)
     order = np.argsort(-eddy_w)
     cum = np.cumsum(eddy_w[order])
     keep = np.zeros(n.size, dtype=bool)
     if cum[-1] > 0:
-        keep[order[:int(np.searchsorted(cum, (1 - 1e-9) * cum[-1])) + 1]] = True
+        keep[order[:int(np.searchsorted(cum, (1 - 1e-6) * cum[-1])) + 1]] = True
     mass = density_kg_m3 * length_m * math.pi * (outer_radius_m ** 2 - inner_radius_m ** 2)
     return DepthLoss(hysteresis_w=float(hyst @ w) * to_w, excess_w=float(exc @ w) * to_w,
                      eddy_order=n[keep], eddy_w=eddy_w[keep], xi_1hz=xi_1hz[keep],

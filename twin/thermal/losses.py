@@ -1,4 +1,4 @@
-"""Loss models of the spindle (paper Section 1 and 4; PHYSICS.md 8.1-8.2). SI inside: W, W/kg, T, Hz, rad/s.
+"""Loss models of the spindle (paper Section 1 and 4; docs/physics.md 8.1-8.2). SI inside: W, W/kg, T, Hz, rad/s.
 
 Remagnetisation (Steinmetz/Bertotti, Bertotti 1998; Schweitzer & Maslen 2009, ch. on losses)
 ---------------------------------------------------------------------------------------------
@@ -26,12 +26,12 @@ major loops per revolution (remagnetisation at 2 f_rot, 1 kHz at 30,000 rpm)
 and, between equal poles, four minor loops of half the swing. The bearing's
 loss is ``amb_rotor_loss_factor * m_lam * p``, ``m_lam`` the lamination mass
 of the stack (rig: the added mass over ``amb_stack_length_m`` at the AMB
-location) and the factor the rotating-flux / lumped-flux excess (PHYSICS.md
+location) and the factor the rotating-flux / lumped-flux excess (docs/physics.md
 8.1: 1.3-2; calibrated). For a fixed bias and control current the waveform
 in the rotor's angle is fixed, so ``p = a f + b f^2 + c f^1.5`` in the
 rotational frequency: :func:`amb_rotor_coefficients`.
 
-Other losses [est, PHYSICS.md 8.2]
+Other losses [est, docs/physics.md 8.2]
 ----------------------------------
 * thrust disk (solid, homopolar bias, independent of the radial I_B):
   ``P = P_0 + P_30k (Omega/Omega_30k)^2`` (ripple; eddy currents from runout and
@@ -424,13 +424,20 @@ def loss_model(trig, i_b: float, lp=None, tp=None) -> LossModel:
         windage_w_per_rad2=kw, wall_of=wall_of)
 
 
-def meter_factor(trig, i_b: float = 2.4, rpm: float = 30000.0) -> float:
-    """The factor the time-domain meter (:mod:`twin.thermal.rotorloss`, the pole-face waveform on the
-    whole stack mass) needs to give the flux-depth loss of the upper bearing at ``i_b`` and ``rpm``:
-    ``P_depth / (m_stack p_surface)``. 0.27 (at 15,000 rpm 0.34) for the reference rig at 2.4 A; it is
-    a single scalar because the meter keeps its one coefficient per bearing."""
-    m = loss_model(trig, i_b)
-    w = rpm * math.pi / 30.0
-    f = w / (2 * math.pi)
-    surf = amb_rotor_loss_w(m.amb_upper_1hz, f, m.lam_mass_upper_kg, 1.0)
-    return float(sum(m.amb_rotor_parts_w(w, 0)) / surf)
+def meter_factor(rig, lp, i_b: float = 2.4, rpm: float = 30000.0) -> float:
+    """The factor the time-domain meter (:mod:`twin.thermal.rotorloss`: the pole-face waveform on the whole
+    stack mass, one coefficient per bearing) needs in place of ``amb_rotor_loss_factor`` to give the
+    flux-depth loss of the upper bearing at ``i_b`` (A) and ``rpm``: ``P_depth / (m_stack p_surface)``.
+    For the reference rig at 2.4 A: 0.20 at 30,000 rpm, 0.24 at 15,000 rpm (factor 1.5); with
+    ``amb_rotor_model = "surface"`` it is ``amb_rotor_loss_factor`` itself."""
+    from twin.magnetics.spec import compile_amb
+    from twin.thermal.fluxdepth import bearing_depth_loss
+    if lp.amb_rotor_model != "flux_depth":
+        return float(lp.amb_rotor_loss_factor)
+    amb = compile_amb(rig.amb)
+    poles = amb_pole_flux_t(amb, i_b)
+    f = rpm / 60.0
+    depth = bearing_depth_loss(rig, lp, "amb_upper", poles).total_w(f)
+    surf = amb_rotor_loss_w(amb_rotor_density_per_hz(amb, i_b, lp), f,
+                            lamination_mass_kg(rig, "amb_upper", lp.amb_stack_length_m), 1.0)
+    return float(depth / surf)
