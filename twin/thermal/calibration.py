@@ -300,8 +300,14 @@ def markdown(rows, fit: Fit | None, cal: Calibration) -> str:
     if fit is not None:
         md += ["", "| tunable | bounds | before | after | serves most | why tunable |", "| --- | --- | --- | --- | --- | --- |"]
         for t, a, b in zip(cal.tunables, fit.before, fit.after):
+            bound = " **On its bound**: the targets would move it further; the bound is physical (see the reason)." \
+                if min(b - t.lo, t.hi - b) < 1e-3 * (t.hi - t.lo) else ""
             md.append(f"| `{t.name}` | [{_fmt(t.lo)}, {_fmt(t.hi)}] | {_fmt(a)} | {_fmt(b)} | "
-                      f"{', '.join(fit.serves[t.name])} | {t.reason} |")
+                      f"{', '.join(fit.serves[t.name])} | {t.reason}{bound} |")
+        for k, st in enumerate(getattr(fit, "starts", [])):
+            md.append(("" if k else "\nStarts of the least squares (cost = half the sum of squared residuals):\n\n")
+                      + f"- start {k + 1}: " + ", ".join(_fmt(v) for v in st["start"]) + f" -> "
+                      + ", ".join(_fmt(v) for v in st["after"]) + f", cost {st['cost']:.4g}, {st['nfev']} evaluations")
     return "\n".join(md) + "\n"
 
 

@@ -140,6 +140,8 @@ class DepthLoss:
     shaft_w_per_hz_half: np.ndarray  # shaft loss per order at 1 Hz (x f^0.5)
     active_mass_kg: float
     factor: float
+    eddy_log_u: np.ndarray = None  # ln of sigma_scale x f_rot (Hz) on a grid: the eddy sum tabulated,
+    eddy_table: np.ndarray = None  # sum_n eddy_n F(xi_n sqrt(u)) (linear in ln u between; error < 1e-4)
 
     def parts_w(self, f_rot_hz, sigma_scale: float = 1.0):
         """``(hysteresis, eddy, excess, shaft)`` (W) at ``f_rot_hz`` (scalar or array), the factor applied
@@ -149,8 +151,12 @@ class DepthLoss:
         ``~ sigma``, ``xi ~ sqrt(sigma)``, the excess part ``~ sqrt(sigma)``.
         """
         f = np.abs(np.asarray(f_rot_hz, dtype=float))
-        xi = self.xi_1hz[None, :] * np.sqrt(sigma_scale * f.reshape(-1, 1))
-        eddy = (f.reshape(-1, 1) ** 2 * self.eddy_w[None, :] * lamination_skin_factor(xi)).sum(axis=1)
+        if self.eddy_table is not None:
+            lu = np.log(np.maximum(sigma_scale * f.reshape(-1), 1e-300))
+            eddy = f.reshape(-1) ** 2 * np.interp(lu, self.eddy_log_u, self.eddy_table)
+        else:
+            xi = self.xi_1hz[None, :] * np.sqrt(sigma_scale * f.reshape(-1, 1))
+            eddy = (f.reshape(-1, 1) ** 2 * self.eddy_w[None, :] * lamination_skin_factor(xi)).sum(axis=1)
         shaft = (np.sqrt(f.reshape(-1, 1)) * self.shaft_w_per_hz_half[None, :]).sum(axis=1)
         shp = f.shape
         return (self.factor * self.hysteresis_w * f, self.factor * sigma_scale * eddy.reshape(shp),
@@ -240,9 +246,13 @@ def harmonics_loss(amps: np.ndarray, lp, *, outer_radius_m: float, inner_radius_
     if cum[-1] > 0:
         keep[order[:int(np.searchsorted(cum, (1 - 1e-6) * cum[-1])) + 1]] = True
     mass = density_kg_m3 * length_m * math.pi * (outer_radius_m ** 2 - inner_radius_m ** 2)
+    log_u = np.linspace(math.log(1e-3), math.log(1e5), 600)
+    table = (eddy_w[keep][None, :] * lamination_skin_factor(xi_1hz[keep][None, :]
+                                                           * np.sqrt(np.exp(log_u))[:, None])).sum(axis=1)
     return DepthLoss(hysteresis_w=float(hyst @ w) * to_w, excess_w=float(exc @ w) * to_w,
                      eddy_order=n[keep], eddy_w=eddy_w[keep], xi_1hz=xi_1hz[keep],
-                     shaft_w_per_hz_half=shaft[keep], active_mass_kg=mass, factor=lp.amb_rotor_loss_factor)
+                     shaft_w_per_hz_half=shaft[keep], active_mass_kg=mass, factor=lp.amb_rotor_loss_factor,
+                     eddy_log_u=log_u, eddy_table=table)
 
 
 @functools.lru_cache(maxsize=256)
