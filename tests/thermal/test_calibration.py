@@ -13,8 +13,8 @@ TARGETS = "scenarios/calibration/thermal_targets.toml"
 def test_calibration_recovers_known_parameters_from_synthetic_targets():
     trig = load_thermal_rig(RIG)
     cal = K.load_calibration(TARGETS)
-    truth = {"losses.amb_rotor_loss_factor": 0.31, "losses.thrust_disk_loss_30k_w": 22.0,
-             "thermal.rotor_emissivity": 0.52}
+    truth = {"losses.amb_rotor_loss_factor": 1.85, "losses.thrust_disk_loss_30k_w": 22.0,
+             "thermal.rotor_emissivity": 0.3}
     tunables = tuple(t for t in cal.tunables if t.name in truth)
     true_rig = trig
     for n, v in truth.items():

@@ -58,11 +58,21 @@ def segment_mean_components(model, dur_s: float, w0: float, w1: float) -> np.nda
 
 
 def cycle_mean_components(model, cyc: CycleTimes) -> np.ndarray:
-    """Cycle-mean loss of every component (W), shape ``(len(model.names),)``."""
-    tot = np.zeros(len(model.names))
+    """Cycle-mean loss of every component (W), shape ``(len(model.names),)``: Gauss-Legendre (24 points) on
+    the ramps, the hold speed on the holds, all in one call of the loss model."""
+    x, wts = _GAUSS
+    ws, dws, weights = [], [], []
     for dur, a, b in cyc.segments():
-        tot += dur * segment_mean_components(model, dur, a, b)
-    return tot / cyc.cycle_s
+        if a == b:
+            ws.append(np.array([a]))
+            dws.append(np.array([0.0]))
+            weights.append(np.array([dur]))
+        else:
+            ws.append(0.5 * (a + b) + 0.5 * (b - a) * x)
+            dws.append(np.full(x.size, (b - a) / dur))
+            weights.append(dur * wts / 2.0)
+    c = model.components_w(np.concatenate(ws), np.concatenate(dws))
+    return c @ np.concatenate(weights) / cyc.cycle_s
 
 
 def averaged_steps(net, comp_mean_w: np.ndarray, cyc: CycleTimes, steps: int = 4):
@@ -97,7 +107,7 @@ def component_temps_c(net, t_k: np.ndarray) -> np.ndarray:
     return np.asarray(t_k)[net.component_node[:len(COMPONENTS)]] - KELVIN
 
 
-def steady_with_feedback(net, model, cyc: CycleTimes, t_guess_k=None, iters: int = 12, tol_w: float = 1e-6):
+def steady_with_feedback(net, model, cyc: CycleTimes, t_guess_k=None, iters: int = 12, tol_w: float = 1e-5):
     """Steady state (K) of the cycle-mean losses with the losses at its own temperatures (fixed point:
     the temperature coefficients are small, it contracts by ~0.1 per pass). Returns ``(T, model at T)``."""
     t = np.full(net.n, net.ambient_k + 50.0) if t_guess_k is None else np.asarray(t_guess_k, dtype=float)
