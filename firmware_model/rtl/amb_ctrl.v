@@ -11,7 +11,7 @@
 //   0x00        version (read-only, reads 2)
 //   0x01-0x3d   registers 1..61 of regmap.py (write; read back as stored, sign-extended)
 //   0x40 + 16*ch + w   state word w (0..14) of channel ch (regmap.STATE_NAMES_CH), read/write
-//   0x80 + k    counter k (0..16, regmap.COUNTER_NAMES), 32 bit, read/write
+//   0x80 + k    counter k (0..16, regmap.COUNTER_NAMES), 32 bit, read/write, read back zero-extended
 // host_rdata is combinational in host_addr.
 `default_nettype none
 
@@ -26,7 +26,7 @@ module amb_ctrl (
     input  wire [127:0] adc,          // s16 codes: [16*j +: 16], j = pos ux,uy,lx,ly, cur ux,uy,lx,ly
     output wire         busy,
     output reg          done,         // set when a tick ends, cleared by the next start
-    output wire [63:0]  duty          // s16 duty codes [16*ch +: 16], held until the next tick ends
+    output wire [63:0]  duty          // s16 duty codes [16*ch +: 16]; channel ch changes at clock 103 + 26 ch of a tick
 );
     localparam integer W = 50;                       // ALU width (every intermediate < 2^49)
     localparam signed [W-1:0] ONE = {{(W-1){1'b0}}, 1'b1};

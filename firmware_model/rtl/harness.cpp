@@ -183,4 +183,28 @@ int64_t rtl_run(void* p, int64_t n, const int64_t* adc, const int64_t* test, int
     return worst;
 }
 
+// One tick like rtl_tick, with the duty port read after every clock: duty (max, 4) holds the four
+// s16 codes after clock c (c = 1 is the edge that samples start) in row c - 1. Returns the clocks
+// from start to done, -1 if done did not come within max clocks. For the timing of DATAPATH.md 7.
+int64_t rtl_tick_clocks(void* p, const int64_t* adc, int64_t* duty, int64_t max) {
+    Rtl* h = static_cast<Rtl*>(p);
+    for (int w = 0; w < 4; ++w) {
+        uint32_t lo = static_cast<uint32_t>(adc[2 * w]) & 0xFFFFu;
+        uint32_t hi = static_cast<uint32_t>(adc[2 * w + 1]) & 0xFFFFu;
+        h->m->adc[w] = lo | (hi << 16);
+    }
+    h->m->start = 1;
+    for (int64_t n = 1; n <= max; ++n) {
+        clock(h);
+        h->m->start = 0;
+        uint64_t d = h->m->duty;
+        for (int ch = 0; ch < 4; ++ch) duty[4 * (n - 1) + ch] = static_cast<int16_t>((d >> (16 * ch)) & 0xFFFFu);
+        if (h->m->done) {
+            h->last_tick = n;
+            return n;
+        }
+    }
+    return -1;
+}
+
 }  // extern "C"

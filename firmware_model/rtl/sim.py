@@ -168,6 +168,8 @@ def load_library(progress: bool = False) -> ctypes.CDLL:
         lib.rtl_fw_step.restype = I
         lib.rtl_run.argtypes = [P, I, P, P, P, P]
         lib.rtl_run.restype = I
+        lib.rtl_tick_clocks.argtypes = [P, P, P, I]
+        lib.rtl_tick_clocks.restype = I
         _LIBS[path] = lib
     return _LIBS[path]
 
@@ -249,6 +251,24 @@ class RtlController:
         if cyc < 0:
             raise RuntimeError("the RTL never raised done")
         return duty, tr, int(cyc)
+
+    def tick_clocks(self, adc, max_clocks: int = 1000) -> np.ndarray:
+        """One tick with the ``duty`` port read after every clock: ``(clocks, 4)``, row ``c - 1`` after
+        clock ``c`` (clock 1 samples ``start``; the last row is the clock that sets ``done``)."""
+        a = _i64(adc, (8,))
+        duty = np.zeros((max_clocks, 4), np.int64)
+        n = self.lib.rtl_tick_clocks(self.handle, _ptr(a), _ptr(duty), max_clocks)
+        if n < 0:
+            raise RuntimeError(f"the RTL did not raise done within {max_clocks} clocks")
+        return duty[:n]
+
+    def read(self, addr: int) -> int:
+        """One host-port read (``host_rdata`` at ``addr``, as the harness sign-extends the 48-bit port)."""
+        return int(self.lib.rtl_read(self.handle, addr))
+
+    def write(self, addr: int, value: int) -> None:
+        """One host-port write (one clock)."""
+        self.lib.rtl_write(self.handle, addr, value)
 
     def controller_hook(self) -> np.ndarray:
         """``[address of rtl_fw_step, handle]`` for ``SimData.ext_ctrl`` (``twin.sim.extctrl``)."""

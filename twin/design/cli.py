@@ -562,7 +562,13 @@ def _cmd_gamma(args) -> int:
             "Gamma_min": c.Gamma_min if np.isfinite(c.Gamma_min) else None, "unstable_speeds_rpm": unstable},
             indent=1))
     if args.png:
-        plot_gamma(c, Path(args.png), title=f"{ps.name}: I_B = {ps.bias_current_a:g} A")
+        plot_gamma(c, Path(args.png), name=ps.name, bias_a=ps.bias_current_a)
+    ok = bool(np.isfinite(c.Gamma_max) and c.Gamma_max <= 1.0)
+    print(f"verdict: Gamma_max {c.Gamma_max:.4g} {'<=' if ok else '>'} 1 over 0-30,000 rpm: "
+          + ("permissible (Eq. 23)" if ok else "not permissible (Eq. 23)"))
+    written = [v for v in (args.json, args.png) if v]
+    if written:
+        print("wrote " + ", ".join(written))
     return 0
 
 

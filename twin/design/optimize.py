@@ -110,39 +110,54 @@ class StartResult:
     gamma_screen_problem: float = np.inf
 
 
-def stabilise(problem: Problem, x0: np.ndarray, *, max_iter: int = 40, max_fun: int = 600) -> np.ndarray | None:
+class _Deadline(Exception):
+    """Raised inside scipy's minimiser when the caller's ``deadline()`` has come (see :func:`stabilise`)."""
+
+
+def stabilise(problem: Problem, x0: np.ndarray, *, max_iter: int = 40, max_fun: int = 600,
+              deadline=lambda: False) -> np.ndarray | None:
     """A stabilising ``x`` near ``x0``, or None (after at most ``max_fun`` abscissa evaluations).
 
     Measured at 1.5 A: a random start that cannot be stabilised used 5,359 evaluations
-    (a fifth of that design's time) without ``max_fun``.
+    (a fifth of that design's time) without ``max_fun``. ``deadline()``: checked before every
+    evaluation; once true the search stops at the lowest abscissa it has seen.
     """
     if problem.stable(S.to_theta(x0)):
         return x0
     target = 2.0 * STABILITY_MARGIN
     active = problem.st.active()
+    best = [np.inf, x0[active].copy()]
 
     def fun(xa):
+        if deadline():
+            raise _Deadline
         x = x0.copy()
         x[active] = xa
         problem.evaluations += 1
-        return max(float(problem.abscissa(S.to_theta(x)).max()), target)
+        f = max(float(problem.abscissa(S.to_theta(x)).max()), target)
+        if f < best[0]:
+            best[:] = [f, np.array(xa, float)]
+        return f
 
     bounds = [b for b, a in zip(S.x_bounds(), active) if a]
-    res = so.minimize(fun, x0[active], method="L-BFGS-B", bounds=bounds,
-                      options={"maxiter": max_iter, "maxfun": max_fun, "eps": 1e-4})
     x = x0.copy()
-    x[active] = res.x
+    try:
+        res = so.minimize(fun, x0[active], method="L-BFGS-B", bounds=bounds,
+                          options={"maxiter": max_iter, "maxfun": max_fun, "eps": 1e-4})
+        x[active] = res.x
+    except _Deadline:
+        x[active] = best[1]
     return x if problem.stable(S.to_theta(x)) else None
 
 
 def bfgs(fun, x0: np.ndarray, lo: np.ndarray, hi: np.ndarray, *, max_iter: int = 60,
-         ftol: float = 1e-7) -> tuple[np.ndarray, float]:
+         ftol: float = 1e-7, deadline=lambda: False) -> tuple[np.ndarray, float]:
     """Projected BFGS on ``fun(x) -> (f, g)`` within ``[lo, hi]``; ``f = inf`` is rejected.
 
     Inverse-Hessian update (Nocedal & Wright, *Numerical Optimization*, 2006, Eq. 6.17),
     skipped when ``s^T y <= 0``; a variable at a bound whose step points outward is held;
     stops after ``max_iter`` iterations or when three iterations in a row lower ``f`` by
-    less than ``ftol`` relatively.
+    less than ``ftol`` relatively, or before an iteration once ``deadline()`` is true.
     """
     x = np.clip(x0, lo, hi)
     f, g = fun(x)
@@ -150,6 +165,8 @@ def bfgs(fun, x0: np.ndarray, lo: np.ndarray, hi: np.ndarray, *, max_iter: int =
     H = np.eye(n) * (0.05 / max(np.abs(g).max(), 1e-30))
     slow = 0
     for _ in range(max_iter):
+        if deadline():
+            break
         d = -H @ g
         held = ((x <= lo) & (d < 0)) | ((x >= hi) & (d > 0))
         d[held] = 0.0
@@ -346,15 +363,17 @@ def minimise(problem: Problem, x0: np.ndarray, *, max_iter: int = 40, cycles: in
     """
     method = method or DEFAULT_METHOD
     if method == "sqp":
-        x = schedule_pass(problem, x0, max_iter, SQP_LEAD_SCHEDULE)
+        x = schedule_pass(problem, x0, max_iter, SQP_LEAD_SCHEDULE, deadline=deadline)
         return sqp_pass(problem, x, inner_iter=max_iter, deadline=deadline)[0]
     if method == "trust":
-        x = schedule_pass(problem, x0, max_iter, SQP_LEAD_SCHEDULE)
+        x = schedule_pass(problem, x0, max_iter, SQP_LEAD_SCHEDULE, deadline=deadline)
         return _trust_tail(problem, x, max_iter, deadline)
     x = x0.copy()
     for _ in range(cycles):
+        if deadline():
+            break
         before = problem.value(S.to_theta(x))
-        x = schedule_pass(problem, x, max_iter)
+        x = schedule_pass(problem, x, max_iter, deadline=deadline)
         if problem.value(S.to_theta(x)) > 0.99 * before:
             break
     return x
@@ -381,7 +400,8 @@ def _trust_tail(problem: Problem, x: np.ndarray, max_iter: int, deadline=lambda:
 WARM_IS_FINAL = ("trust",) if TRUST_FINISH else ()
 
 
-def minimise_warm(problem: Problem, x: np.ndarray, max_iter: int, method: str | None = None) -> np.ndarray:
+def minimise_warm(problem: Problem, x: np.ndarray, max_iter: int, method: str | None = None,
+                  deadline=lambda: False) -> np.ndarray:
     """Minimise Eq. 22 from the converged design of a nearby, cheaper problem (:func:`run_starts`' screen).
 
     The trust method (:data:`WARM_IS_FINAL`) runs :func:`_trust_tail`: its minimisation without the
@@ -396,16 +416,20 @@ def minimise_warm(problem: Problem, x: np.ndarray, max_iter: int, method: str | 
     """
     method = method or DEFAULT_METHOD
     if method in WARM_IS_FINAL:
-        return _trust_tail(problem, x, max_iter)
-    return polish(problem, x, max_iter, method)
+        return _trust_tail(problem, x, max_iter, deadline)
+    return polish(problem, x, max_iter, method, deadline=deadline)
 
 
-def schedule_pass(problem: Problem, x: np.ndarray, max_iter: int, schedule=P_SCHEDULE) -> np.ndarray:
-    """One pass of a ``p`` schedule (:data:`P_SCHEDULE`, or a shorter one for a short pass or a polish)."""
+def schedule_pass(problem: Problem, x: np.ndarray, max_iter: int, schedule=P_SCHEDULE,
+                  deadline=lambda: False) -> np.ndarray:
+    """One pass of a ``p`` schedule (:data:`P_SCHEDULE`, or a shorter one for a short pass or a polish);
+    no new stage or BFGS iteration begins once ``deadline()`` is true."""
     active = problem.st.active()
     lo, hi = (v[active] for v in np.array(S.x_bounds()).T)
     gamma = problem.value(S.to_theta(x))
     for c in schedule:
+        if deadline():
+            break
         problem.refresh(S.to_theta(x))
         gamma = problem.value(S.to_theta(x))
         p = c / gamma
@@ -416,7 +440,7 @@ def schedule_pass(problem: Problem, x: np.ndarray, max_iter: int, schedule=P_SCH
             f, g = problem.smooth(xf, p)
             return f, g[active]
 
-        xa, _ = bfgs(fun, x[active], lo, hi, max_iter=max_iter)
+        xa, _ = bfgs(fun, x[active], lo, hi, max_iter=max_iter, deadline=deadline)
         xn = x.copy()
         xn[active] = xa
         problem.refresh(S.to_theta(xn))          # the result's own resonances: no peak hidden between points
@@ -436,14 +460,14 @@ def random_start(x_ref: np.ndarray, rng: np.random.Generator, *, spread: float =
     return np.clip(x, lo, hi)
 
 
-def short_pass(problem: Problem, x: np.ndarray, method: str | None = None) -> np.ndarray:
+def short_pass(problem: Problem, x: np.ndarray, method: str | None = None, deadline=lambda: False) -> np.ndarray:
     """The screening pass of a start (:func:`run_starts`): the smooth stages of the ``p`` schedule, both methods.
 
     Far from an optimum the smoothed maximum is the better guide (measured at 4.3 A: the epigraph
     method's 3-run short pass left the random starts at gamma 8.7-34, its full run from the PID
     stopped at 1.99 after 2,835 evaluations).
     """
-    return schedule_pass(problem, x, SCREEN_ITER, SCREEN_SCHEDULE)
+    return schedule_pass(problem, x, SCREEN_ITER, SCREEN_SCHEDULE, deadline=deadline)
 
 
 def polish(problem: Problem, x: np.ndarray, max_iter: int, method: str | None = None,
@@ -458,7 +482,7 @@ def polish(problem: Problem, x: np.ndarray, max_iter: int, method: str | None = 
         return sqp_pass(problem, x, max_outer=POLISH_OUTER, inner_iter=max_iter, deadline=deadline)[0]
     if method == "trust":
         return trust_converged(problem, x, max_iter=_trust_iter(max_iter), deadline=deadline, ftol=ftol)
-    return schedule_pass(problem, x, max_iter, POLISH_SCHEDULE)
+    return schedule_pass(problem, x, max_iter, POLISH_SCHEDULE, deadline=deadline)
 
 
 def run_starts(problem: Problem, starts: list[tuple[str, np.ndarray]], *, progress=None,
@@ -469,8 +493,9 @@ def run_starts(problem: Problem, starts: list[tuple[str, np.ndarray]], *, progre
     With more than ``keep`` starts, every stabilised start first gets a short pass
     (:data:`SCREEN_SCHEDULE`, :data:`SCREEN_ITER` iterations per stage, about a fifth of a
     full minimisation) and only the ``keep`` lowest continue: a multistart with early
-    pruning. Once ``over_budget()``, the remaining starts are skipped (``skipped``) and only
-    the best one is minimised. ``progress(done, total, result)`` after every pass.
+    pruning. Once ``over_budget()``, the remaining starts are skipped (``skipped``), only the
+    best one is minimised, and every stabilisation and minimisation under way stops at its next
+    iteration (a budget is a cap). ``progress(done, total, result)`` after every pass.
 
     ``screen_problem``: a cheaper problem of the same controller (fewer design speeds, e.g. the end
     speeds of ``problem``'s sets) on which the starts are screened and the best ``keep`` minimised in
@@ -487,11 +512,12 @@ def run_starts(problem: Problem, starts: list[tuple[str, np.ndarray]], *, progre
             out.append(StartResult(label, x0, x0, np.inf, 0, False, skipped=True))
             continue
         e0 = cheap.evaluations
-        xs = stabilise(cheap, x0)
+        xs = stabilise(cheap, x0, deadline=over_budget)
         if xs is None:
             out.append(StartResult(label, x0, x0, np.inf, cheap.evaluations - e0, False))
         else:
-            x = short_pass(cheap, xs, method) if screen else minimise(cheap, xs, max_iter=max_iter, method=method)
+            x = (short_pass(cheap, xs, method, deadline=over_budget) if screen
+                 else minimise(cheap, xs, max_iter=max_iter, method=method, deadline=over_budget))
             g = cheap.value(S.to_theta(x))
             out.append(StartResult(label, x0, x, g, cheap.evaluations - e0, True, g, not screen))
         done += 1
@@ -503,7 +529,7 @@ def run_starts(problem: Problem, starts: list[tuple[str, np.ndarray]], *, progre
             if k and over_budget():
                 break
             e0 = cheap.evaluations
-            r.x = minimise(cheap, r.x, max_iter=max_iter, method=method)
+            r.x = minimise(cheap, r.x, max_iter=max_iter, method=method, deadline=over_budget)
             r.gamma_grid = cheap.value(S.to_theta(r.x))
             r.evaluations += cheap.evaluations - e0
             r.refined = True
@@ -515,11 +541,11 @@ def run_starts(problem: Problem, starts: list[tuple[str, np.ndarray]], *, progre
             r.gamma_screen_problem = r.gamma_grid
         for r in sorted((r for r in out if r.stabilised), key=lambda r: r.gamma_grid):
             e0 = problem.evaluations
-            xs = stabilise(problem, r.x)
+            xs = stabilise(problem, r.x, deadline=over_budget)
             if xs is None:
                 r.evaluations += problem.evaluations - e0
                 continue
-            r.x = minimise_warm(problem, xs, max_iter, method)
+            r.x = minimise_warm(problem, xs, max_iter, method, deadline=over_budget)
             r.gamma_grid = problem.value(S.to_theta(r.x))
             r.evaluations += problem.evaluations - e0
             r.refined = True

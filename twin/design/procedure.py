@@ -288,7 +288,7 @@ def design(rig, bias_a: float, *, name: str, starts: int = 4, seed: int = 1,
         repeat = not warm               # optimise again from the result (_continue)
         if x_best is not None and not problem.stable(S.to_theta(x_best)):
             # the speed that joined was the worst because the loop is unstable there: stabilise it first
-            xs = O.stabilise(problem, x_best)
+            xs = O.stabilise(problem, x_best, deadline=over_budget)
             if xs is None:
                 stop = f"the set could not be made to stabilise {worst:,.0f} rpm as well"
                 log(f"  {stop}")
@@ -298,7 +298,7 @@ def design(rig, bias_a: float, *, name: str, starts: int = 4, seed: int = 1,
                 break
             x_best = xs
         if x_best is None and warm:
-            xs = O.stabilise(problem, x_pid)
+            xs = O.stabilise(problem, x_pid, deadline=over_budget)
             if xs is None:
                 stop = "the given start could not be stabilised"
                 log(f"  {stop}")
@@ -338,9 +338,9 @@ def design(rig, bias_a: float, *, name: str, starts: int = 4, seed: int = 1,
         elif warm:
             x_best = O.polish(problem, x_best, max_iter, method, deadline=over_budget, ftol=trust_ftol)
         else:
-            x_best = O.minimise(problem, x_best, max_iter=max_iter, method=method)
+            x_best = O.minimise(problem, x_best, max_iter=max_iter, method=method, deadline=over_budget)
         if repeat and not over_budget():
-            x_best = _continue(problem, x_best, max_iter, log, method=method)
+            x_best = _continue(problem, x_best, max_iter, log, method=method, deadline=over_budget)
         if problem.stable(S.to_theta(x_best)):
             x_best, exact, confirmed, tust = _finish(pm, problem, x_best, st, max_polish, max_iter, over_budget, log,
                                                      method=method, ftol=trust_ftol)
@@ -425,6 +425,8 @@ def next_speed(curve: GammaCurve, sets: dict, *, last_round: bool = False, over_
     """
     c = criterion(curve, s_bound)
     flat = c.max() <= FLATNESS * c.min()
+    if flat and c.max() > 1.0 and over_budget:     # not a verdict on the bias: the minimisation was cut short
+        return f"budget of {budget} used before the minimisation converged (Gamma flat, above 1)", "", None
     if flat:
         return ("Gamma_max <= 1 and flat" if c.max() <= 1.0
                 else "Gamma flat and above 1: no permissible controller found"), "", None
@@ -494,7 +496,8 @@ def _finish(pm, problem: Problem, x, st, max_polish: int, max_iter: int, over_bu
     return x, exact, confirmed, tust
 
 
-def _continue(problem: Problem, x, max_iter: int, log, *, max_runs: int = 2, method=None):
+def _continue(problem: Problem, x, max_iter: int, log, *, max_runs: int = 2, method=None,
+              deadline=lambda: False):
     """Optimise again from the result while a run still lowers gamma by more than 1 %.
 
     The paper's answer to ``Gamma_min > 1`` is to "repeat the optimization"; a nonsmooth
@@ -503,7 +506,9 @@ def _continue(problem: Problem, x, max_iter: int, log, *, max_runs: int = 2, met
     """
     g = problem.value(S.to_theta(x))
     for _ in range(max_runs):
-        xn = O.minimise(problem, x, max_iter=max_iter, method=method)
+        if deadline():
+            break
+        xn = O.minimise(problem, x, max_iter=max_iter, method=method, deadline=deadline)
         gn = problem.value(S.to_theta(xn))
         if gn > 0.99 * g:
             return xn if gn < g else x

@@ -21,10 +21,11 @@ def _atomic_write(path: Path, text: str) -> None:
     os.replace(tmp, path)
 
 
-def _save(fig, path: Path) -> None:
+def _save(fig, path: Path, *, tight: bool = True) -> None:
     """Save a figure under a temporary name, then rename it into place."""
     import matplotlib.pyplot as plt
-    fig.tight_layout()
+    if tight:
+        fig.tight_layout()
     tmp = path.with_name(path.name + ".part.png")
     fig.savefig(tmp)
     plt.close(fig)
@@ -76,35 +77,100 @@ def write_design(result, out_dir: Path, *, rig_source: str, extra: dict | None =
     on = switches.active()          # developer switches set by hand: never taken for the default method
     _atomic_write(paths["json"], json.dumps({**result.to_json(), "rig": rig_source,
                                              **({"switches": on} if on else {}), **(extra or {})}, indent=1))
-    plot_gamma(result.curve, paths["png"], G=result.speeds_G_rpm, S=result.speeds_S_rpm,
-               title=f"{n}: I_B = {result.bias_current_a:g} A, gamma = {result.gamma_exact:.3f}")
+    plot_gamma(result.curve, paths["png"], G=result.speeds_G_rpm, S=result.speeds_S_rpm, name=n,
+               bias_a=result.bias_current_a, permissible=result.feasible, gamma=result.gamma_exact)
     return paths
 
 
-def plot_gamma(curve, path: Path, *, G=(), S=(), title: str = "") -> None:
-    """``||G_zw||``, ``||W_S S_uu||``, ``||W_S S_ll||`` over speed (like the paper's Figs. 10B and 11B)."""
+#: what the sensitivity curves are, for the figures' captions (paper Eq. 21 and Section 3.3)
+S_CAPTION = ("S curves: ||W_S S_ii|| with the weight of Eq. 21, which is 10^-0.6 at the frequencies where S peaks, "
+             "i.e. |S_ii| / 10^0.6: below 1 means |S_ii| below 12 dB (ISO 14839-3 zone B).")
+
+
+def gamma_title(name: str, bias_a: float, Gamma_max: float, permissible: bool, gamma: float | None = None) -> str:
+    """The Gamma figure's title: the verdict of Eq. 23 (``Gamma_max`` and permissible or not) first."""
+    gm = "inf (unstable at some speed)" if not np.isfinite(Gamma_max) else f"{Gamma_max:.3f}"
+    rel = "<=" if permissible else ">"
+    verdict = "permissible" if permissible else "not permissible"
+    tail = "" if gamma is None or not np.isfinite(gamma) else f"\n(gamma = {gamma:.3f} at the design speeds)"
+    return f"{name}, I_B = {bias_a:g} A: Gamma_max = {gm} {rel} 1, {verdict}{tail}"
+
+
+def _value_axis(ax, values, *, floor: float = 0.0) -> None:
+    """A readable value axis: linear with plain ticks, or logarithmic with plain ticks when the finite
+    values span more than a factor of 5; 1 (the limit of Eq. 23) always inside."""
+    from matplotlib.ticker import FuncFormatter, LogLocator
+    v = np.asarray(values, float)
+    v = v[np.isfinite(v) & (v > 0)]
+    lo, hi = (float(v.min()), float(v.max())) if v.size else (1.0, 1.0)
+    lo, hi = min(lo, 1.0), max(hi, 1.0)
+    if hi / lo > 5.0:
+        ax.set_yscale("log")
+        ax.set_ylim(lo / 1.3, hi * 1.3)
+        ax.yaxis.set_major_locator(LogLocator(base=10, subs=(1.0, 2.0, 5.0)))
+        ax.yaxis.set_minor_locator(LogLocator(base=10, subs=np.arange(1, 10)))
+        ax.yaxis.set_minor_formatter(FuncFormatter(lambda y, _: ""))
+        ax.yaxis.set_major_formatter(FuncFormatter(lambda y, _: f"{y:g}"))
+    else:
+        pad = 0.06 * (hi - lo) if hi > lo else 0.05
+        ax.set_ylim(max(floor, lo - pad), hi + 2 * pad)      # room for the design-speed ticks at the top
+
+
+def plot_gamma(curve, path: Path, *, G=(), S=(), title: str = "", name: str | None = None,
+               bias_a: float | None = None, permissible: bool | None = None, gamma: float | None = None) -> str:
+    """``||G_zw||``, ``||W_S S_uu||``, ``||W_S S_ll||`` over speed (like the paper's Figs. 10B and 11B); returns the title.
+
+    With ``name`` and ``bias_a`` the title states the verdict (:func:`gamma_title`: ``Gamma_max`` and
+    permissible or not; ``permissible`` defaults to ``Gamma_max <= 1``); else ``title`` as given. A
+    line at 1 (the limit of Eq. 23), the legend below the axes, the design speeds as ticks at the top,
+    and a caption that says what the S curves are.
+    """
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    fig, ax = plt.subplots(figsize=(8, 4.2), dpi=110)
-    sp = curve.speeds_rpm
-    ax.semilogy(sp, curve.G_norm, lw=1.4, label=r"$\|G_{zw}(s,\Omega)\|_\infty$")
-    ax.semilogy(sp, curve.S_weighted_channels[:, :2].max(axis=1), lw=1.1,
-                label=r"$\|S_{uu}\|_\infty / 10^{0.6}$ (with $W_S$)")
-    ax.semilogy(sp, curve.S_weighted_channels[:, 2:].max(axis=1), lw=1.1,
-                label=r"$\|S_{ll}\|_\infty / 10^{0.6}$ (with $W_S$)")
-    ax.axhline(1.0, color="k", lw=0.8, ls="--")
+    sp = np.asarray(curve.speeds_rpm, float)
+    su = curve.S_weighted_channels[:, :2].max(axis=1)
+    sl = curve.S_weighted_channels[:, 2:].max(axis=1)
+    gmax = float(np.max(curve.Gamma)) if len(sp) else np.inf
+    if name is not None and bias_a is not None:
+        title = gamma_title(name, bias_a, gmax, bool(gmax <= 1.0) if permissible is None else permissible, gamma)
+    fig, ax = plt.subplots(figsize=(8, 4.9), dpi=110)
+    ax.plot(sp, curve.G_norm, lw=1.5, color="C0", label=r"$\|G_{zw}(s,\Omega)\|_\infty$")
+    ax.plot(sp, su, lw=1.1, color="C1", label=r"$\|W_S S_{uu}\|_\infty$ (upper AMB)")
+    ax.plot(sp, sl, lw=1.1, color="C2", label=r"$\|W_S S_{ll}\|_\infty$ (lower AMB)")
+    ax.axhline(1.0, color="k", lw=1.0, ls="--", label="1: the limit of Eq. 23")
+    bad = ~np.isfinite(np.asarray(curve.Gamma, float))
+    if bad.any():
+        ax.plot(sp[bad], np.full(bad.sum(), 1.0), "|", color="C3", ms=12, label="unstable")
+    _value_axis(ax, np.concatenate([np.asarray(curve.G_norm, float), su, sl]))
+    ax.set_xlim(0, max(31_500, float(sp.max()) if len(sp) else 0.0))
+    tr = ax.get_xaxis_transform()
     for v in G:
-        ax.axvline(v, color="C0", lw=0.6, ls=":")
+        ax.plot([v, v], [0.97, 1.0], color="C0", lw=1.4, transform=tr, clip_on=False)
     for v in S:
-        ax.axvline(v, color="C1", lw=0.6, ls="-.")
-    ax.set_xlim(0, max(31_500, sp.max()))
-    ax.set_xlabel("speed (rpm)   [dotted: G_zw design speeds, dash-dot: S design speeds]")
-    ax.set_ylabel("largest singular value")
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8, loc="upper right")
-    ax.set_title(title, fontsize=10)
-    _save(fig, path)
+        ax.plot([v, v], [0.0, 0.03], color="C1", lw=1.4, transform=tr, clip_on=False)
+    ax.set_xlabel("speed (rpm)")
+    ax.set_ylabel(r"largest singular value $\|\cdot\|_\infty$")
+    ax.grid(True, which="major", alpha=0.3)
+    ax.set_title(title, fontsize=9.5)
+    ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=4, frameon=False)
+    marks = ("Ticks at the top: G_zw design speeds; at the bottom: W_S S design speeds. " if len(G) or len(S)
+             else "")
+    fig.text(0.01, 0.01, marks + S_CAPTION, fontsize=7, wrap=True, va="bottom", ha="left")
+    fig.tight_layout(rect=(0, 0.05, 1, 1))
+    _save(fig, path, tight=False)
+    return title
+
+
+def sweep_verdict(bias, gamma, feasible) -> str:
+    """One line: the permissible bias range of a sweep, or that there is none, and the smallest gamma."""
+    b, g = np.asarray(bias, float), np.asarray(gamma, float)
+    ok = np.asarray(feasible, bool)
+    k = int(np.argmin(np.where(np.isfinite(g), g, np.inf)))
+    best = f"smallest gamma {g[k]:.3f} at {b[k]:g} A"
+    if not ok.any():
+        return f"no permissible bias current; {best}"
+    return f"permissible at {b[ok].min():g} .. {b[ok].max():g} A ({ok.sum()} of {len(b)}); {best}"
 
 
 def plot_sweep(bias, gamma, feasible, path: Path, *, title: str = "", gamma_max=None,
@@ -112,35 +178,37 @@ def plot_sweep(bias, gamma, feasible, path: Path, *, title: str = "", gamma_max=
     """Smallest gamma over the bias current (like the paper's Fig. 12), and ``Gamma_max`` over speed beside it.
 
     ``gamma`` is Eq. 22 at the design speeds, ``gamma_max`` (optional) the largest ``Gamma`` over
-    0-30,000 rpm, which decides permissibility; ``permissible``: the legend's criterion.
+    0-30,000 rpm, which decides permissibility; ``permissible``: the legend's criterion. Every finite
+    value is drawn where it lies (a logarithmic axis when they span more than a factor of 5) and the
+    line at 1 is always inside the axes; a bias with no stabilising design is marked at the top.
     """
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     b, g, ok = (np.asarray(v, float) for v in (bias, gamma, feasible))
     ok = ok.astype(bool)
-    fig, ax = plt.subplots(figsize=(7, 4), dpi=110)
+    gm = (None if gamma_max is None else np.asarray([np.inf if v is None else v for v in gamma_max], float))
+    fig, ax = plt.subplots(figsize=(7.5, 5.0), dpi=110)
     fin = np.isfinite(g)
-    top = max(1.5, float(np.nanmin(np.where(fin, g, np.nan))) * 1.5) if fin.any() else 1.5
-    off = ~fin | (g > top)                  # the lowest biases are orders of magnitude off: mark them at the edge
-    gc = np.where(off, top, g)
-    ax.plot(b, gc, "-", color="0.6", lw=0.8)
-    if gamma_max is not None:
-        gm = np.asarray([np.inf if v is None else v for v in gamma_max], float)
-        ax.plot(b, np.where(np.isfinite(gm) & (gm <= top), gm, np.nan), "--", color="C0", lw=0.8,
+    _value_axis(ax, np.concatenate([g[fin]] + ([gm[np.isfinite(gm)]] if gm is not None else [])))
+    ax.plot(b[fin], g[fin], "-", color="0.6", lw=0.8)
+    if gm is not None:
+        ax.plot(b, np.where(np.isfinite(gm), gm, np.nan), "--", color="C0", lw=0.9,
                 label="Gamma_max over 0-30,000 rpm")
-    ax.plot(b[ok & ~off], g[ok & ~off], "o", color="C2", ms=4, label=f"permissible ({permissible})")
-    ax.plot(b[~ok & ~off], g[~ok & ~off], "x", color="C3", ms=5, label="not permissible")
-    if off.any():
-        ax.plot(b[off], gc[off], "^", color="C3", ms=5, label=f"not permissible, gamma > {top:.2f} (value above)")
-        for bi, gi in zip(b[off], g[off]):
-            ax.annotate("inf" if not np.isfinite(gi) else f"{gi:.3g}", (bi, top), textcoords="offset points",
-                        xytext=(0, 4), ha="center", fontsize=6, rotation=90)
-        ax.set_ylim(top=top * 1.12)
-    ax.axhline(1.0, color="k", lw=0.8, ls="--")
+    if (ok & fin).any():
+        ax.plot(b[ok & fin], g[ok & fin], "o", color="C2", ms=4, label=f"gamma, permissible ({permissible})")
+    if (~ok & fin).any():
+        ax.plot(b[~ok & fin], g[~ok & fin], "x", color="C3", ms=5, label="gamma, not permissible")
+    if (~fin).any():
+        top = ax.get_ylim()[1]
+        ax.plot(b[~fin], np.full((~fin).sum(), top), "^", color="C3", ms=6, clip_on=False,
+                label="no stabilising design (gamma = inf)")
+    ax.axhline(1.0, color="k", lw=1.0, ls="--", label="1: permissible below")
     ax.set_xlabel("bias current I_B (A)")
-    ax.set_ylabel("gamma")
+    ax.set_ylabel("gamma (Eq. 22), Gamma_max (Eq. 23)")
     ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=8)
-    ax.set_title(title, fontsize=10)
-    _save(fig, path)
+    ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.15), ncol=1 if len(permissible) > 20 else 2,
+              frameon=False)
+    ax.set_title(title + "\n" + sweep_verdict(b, g, ok), fontsize=10)
+    fig.tight_layout()
+    _save(fig, path, tight=False)
