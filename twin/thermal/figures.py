@@ -5,7 +5,7 @@ from pathlib import Path
 
 import numpy as np
 
-LIMIT_LINES_C = ((94.0, "94 C (the paper's heating runs)"), (92.0, "92 C (magnet limit, paper Section 4)"))
+LIMIT_LINES_C = ((94.0, "94 °C: the paper's heating runs"), (92.0, "92 °C: magnet limit (paper Section 4)"))
 
 
 def _plt():
@@ -15,11 +15,16 @@ def _plt():
     return plt
 
 
-def thermal_figure(results: list[dict], path: Path, *, title: str = "") -> None:
+def thermal_figure(results: list[dict], path, *, title: str = "") -> None:
     """Fig. 15-like: rotor temperature at the upper and lower position over cycles (bottom axis) and
-    hours (top axis), one colour per run, with the 94 C and 92 C lines and each run's steady state."""
+    hours (top axis), one colour per run, with the 94 °C and 92 °C lines and each run's steady state.
+
+    The two limit lines, 2 °C apart, are named in the legend (labels on the axes collided with each
+    other and with the curves); the cycle at which a run reaches its limit is written in a boxed label
+    in the empty lower part of the axes, one row per run, with a line to the crossing.
+    """
     plt = _plt()
-    fig, ax = plt.subplots(figsize=(9.5, 5.0), dpi=110)
+    fig, ax = plt.subplots(figsize=(9.5, 5.2), dpi=110)
     for k, r in enumerate(results):
         c = f"C{k}"
         cyc = np.asarray(r["cycles"])
@@ -30,15 +35,17 @@ def thermal_figure(results: list[dict], path: Path, *, title: str = "") -> None:
         if r.get("cycles_to_limit") is not None:
             n = r["cycles_to_limit_fractional"]
             ax.plot([n], [r["until_c"]], "o", color=c, ms=4)
-            ax.annotate(f"{r['cycles_to_limit']} cycles", (n, r["until_c"]), textcoords="offset points",
-                        xytext=(4, -12), fontsize=7, color=c)
+            ax.annotate(f"{r['until_c']:g} °C in cycle {r['cycles_to_limit']:,} ({r['hours_to_limit']:.1f} h)",
+                        (n, r["until_c"]), textcoords="axes fraction", xytext=(0.25, 0.08 + 0.07 * k), fontsize=7,
+                        color=c, arrowprops={"arrowstyle": "-", "color": c, "lw": 0.6},
+                        bbox={"boxstyle": "round,pad=0.2", "fc": "white", "ec": c, "lw": 0.5, "alpha": 0.9})
     for t, lab in LIMIT_LINES_C:
-        ax.axhline(t, color="k", lw=0.8, ls="-." if t == 94.0 else "--", alpha=0.7)
-        ax.annotate(lab, (0, t), textcoords="offset points", xytext=(4, 2 if t == 94.0 else -9), fontsize=7)
+        ax.axhline(t, color="k", lw=0.8, ls="-." if t == 94.0 else "--", alpha=0.7, label=lab)
+    ax.plot([], [], color="0.4", lw=0.6, ls=":", label="periodic steady state (upper)")
     ax.set_xlabel("cycles")
-    ax.set_ylabel("rotor temperature (C)")
+    ax.set_ylabel("rotor temperature (°C)")
     ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=7, loc="lower right")
+    ax.legend(fontsize=7, loc="lower right", framealpha=0.95)
     if results:
         r = results[0]
         cyc_s = r["cycle"]["cycle_s"]
@@ -46,31 +53,43 @@ def thermal_figure(results: list[dict], path: Path, *, title: str = "") -> None:
         top = ax.secondary_xaxis("top", functions=(lambda n: (off + n * cyc_s) / 3600.0,
                                                    lambda h: (h * 3600.0 - off) / cyc_s))
         top.set_xlabel(f"time (h) of the first run ({cyc_s:g} s cycles)")
-    fig.suptitle(title or "rotor temperature over fatigue cycles (dotted: periodic steady state)", fontsize=9)
+    fig.suptitle(title or "rotor temperature over fatigue cycles", fontsize=9)
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
 
 
-def plan_figure(plan: dict, path: Path) -> None:
-    """Test days over bias (bars) with the shortest t_15k and the steady temperature annotated."""
+def plan_figure(plan: dict, path) -> None:
+    """Test days per bias as categorical bars (one bar per planned bias, in the order given), each with its
+    shortest t_15k, cycle time and steady upper rotor temperature; biases a design sweep excluded are
+    named in their own hatched slot."""
     plt = _plt()
     rows = [r for r in plan["biases"] if r.get("test_days") is not None]
-    fig, ax = plt.subplots(figsize=(7.5, 4.2), dpi=110)
-    x = [r["bias_current_a"] for r in rows]
+    excl = list(plan.get("excluded") or [])
+    fig, ax = plt.subplots(figsize=(max(5.5, 1.3 * (len(rows) + len(excl)) + 2.5), 4.4), dpi=110)
+    labels = [f"{r['bias_current_a']:g} A" for r in rows] + [f"{r['bias_current_a']:g} A" for r in excl]
+    x = np.arange(len(labels))
     d = [r["test_days"] for r in rows]
-    ax.bar(x, d, width=0.12, color="C0")
-    for r in rows:
-        ax.annotate(f"t15k {r['t15k_s']:.1f} s\n{r['steady_rotor_upper_c']:.1f} C",
-                    (r["bias_current_a"], r["test_days"]), textcoords="offset points", xytext=(0, 3),
-                    ha="center", fontsize=7)
-    ax.set_xlabel("bias current I_B (A)")
+    ax.bar(x[:len(rows)], d, width=0.6, color="C0")
+    for xi, r in zip(x, rows):
+        ax.annotate(f"{r['test_days']:.1f} days\nt15k {r['t15k_s']:.1f} s, cycle {r['cycle_s']:.1f} s\n"
+                    f"steady {r['steady_rotor_upper_c']:.1f} °C"
+                    + ("" if r.get("limit_binding", True) else "\n(limit not binding)"),
+                    (xi, r["test_days"]), textcoords="offset points", xytext=(0, 3), ha="center", fontsize=7)
+    top = max(d) * 1.3 if d else 1.0
+    for xi, r in zip(x[len(rows):], excl):
+        ax.bar([xi], [top * 0.25], width=0.6, color="none", edgecolor="C3", hatch="//")
+        ax.annotate("excluded:\nnot permissible", (xi, top * 0.25), textcoords="offset points", xytext=(0, 3),
+                    ha="center", fontsize=7, color="C3")
+    ax.set_xticks(x)
+    ax.set_xticklabels(labels)
+    ax.set_xlabel("bias current I_B")
     ax.set_ylabel(f"test time for {plan['cycles']:,} cycles (days)")
-    ax.set_title(f"shortest t15k with the upper rotor below {plan['max_rotor_temp_c']:g} C, "
+    ax.set_title(f"shortest t15k with the upper rotor below {plan['max_rotor_temp_c']:g} °C, "
                  f"t30k = {plan['t30k_s']:g} s", fontsize=9)
     ax.grid(True, axis="y", alpha=0.3)
-    if d:
-        ax.set_ylim(0, max(d) * 1.2)
+    ax.set_ylim(0, top)
+    ax.set_xlim(-0.6, len(labels) - 0.4)
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
