@@ -22,6 +22,7 @@ _REGISTRARS = (
     "twin.batch.cli",
     "twin.measure.cli",
     "twin.thermal.cli",
+    "twin.hil.cli",
 )
 
 

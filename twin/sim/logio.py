@@ -11,8 +11,8 @@ from twin.inputs.scenario import Scenario
 from twin.sim import state
 
 
-def open_log(path: Path, scn: Scenario, rig: RigSpec, *, overwrite: bool):
-    """A :class:`twin.runlog.RunLogWriter` with the twin's channels, metadata and attachments."""
+def open_log(path: Path, scn: Scenario, rig: RigSpec, *, overwrite: bool, extra_channels=()):
+    """A :class:`twin.runlog.RunLogWriter` with the twin's channels (and ``extra_channels``), metadata and attachments."""
     from twin.runlog import RunLogWriter, standard_channels, standard_limits
 
     # software versions and the git revision are recorded by the writer itself (twin.run metadata)
@@ -24,7 +24,7 @@ def open_log(path: Path, scn: Scenario, rig: RigSpec, *, overwrite: bool):
     attachments = {Path(scn.source).name: scn.text.encode(), Path(rig.source).name: rig.text.encode()}
     for p in {scn.controller, *(s.controller for s in scn.switches)}:
         attachments[Path(p).name] = Path(p).read_bytes()
-    return RunLogWriter(path, channels=standard_channels(), tick_ns=tick_ns, metadata=meta, attachments=attachments,
+    return RunLogWriter(path, channels=standard_channels() + tuple(extra_channels), tick_ns=tick_ns, metadata=meta, attachments=attachments,
                         overwrite=overwrite, limits=standard_limits())
 
 
@@ -33,6 +33,7 @@ class BlockLogger:
 
     def __init__(self, writer):
         self.w = writer
+        self.extra: dict[str, np.ndarray] = {}   # rows of extra channels for the next block (open_log)
 
     def __call__(self, out: state.BlockOut, first: int, n: int, m) -> None:
         f = out.log_f[:n]
@@ -47,6 +48,7 @@ class BlockLogger:
             "speed": out.log_speed[:n, 0:1].astype(np.float64),
             "bias_current": out.log_speed[:n, 1:2].astype(np.float32),
             "amb_rotor_loss": out.log_rloss[:n].astype(np.float32),
+            **self.extra,
         })
         nn = m.shape_z_m.shape[0]
         for k in range(out.nshape[0]):
