@@ -66,10 +66,11 @@ from twin.sim.contact import contact_candidates, contact_forces
 from twin.sim.extctrl import EXT_STOP, EXT_TRIP, call_controller
 from twin.sim.state import (DEFL_ROWS, ENV_COLS, E_CONTACT, E_CURRENT_LIMIT, E_FAULT, E_OVERFLOW, E_STEP, E_VOLTAGE_LIMIT,
                             K_ABORT, K_CON_ON, K_EXT_STOP, K_CON_T, K_ILIM_ON, K_ILIM_T, K_SAT_T, K_ULIM_T, LF_IC, LF_POS,
-                            LF_RIPPLE, LF_U, S_B, S_DEFL, S_IC, S_U, _add_input, _change_cell,
+                            LF_RIPPLE, LF_U, METER_EVERY, S_B, S_DEFL, S_IC, S_U, _add_input, _change_cell,
                             _event, _load_set, _outputs, _write_test_signals)
-from twin.sim.parts import (bias_slew_start, bias_slew_step, centred_decays, gauss_pair, harmonics, profile_at,
-                            pwm_coil, runout, sensor_step, trip_coil)
+from firmware_model.regmap import R_ANGLE
+from twin.sim.parts import (bias_slew_start, bias_slew_step, centred_decays, encoder_word, gauss_pair, harmonics,
+                            profile_at, pwm_coil, runout, sensor_step, trip_coil)
 
 # The tick loop compiled without reference counting: arrays that numba's inliner
 # hands to helpers otherwise get an atomic incref/decref pair per use, ~20 % of a
@@ -88,7 +89,7 @@ invalidate_if_changed(__file__, [str(f) for f in (
     _HERE / "contact.py", _HERE / "model.py", _HERE / "parts.py", _HERE / "state.py", _HERE / "extctrl.py")])
 
 
-@njit(cache=True, **_NO_REFCOUNT)
+@njit(cache=True, nogil=True, **_NO_REFCOUNT)
 def run_ticks(m, d, nticks, log_on, out):
     """Advance the run by ``nticks`` main cycles, writing logs/envelopes/events into ``out``.
 
@@ -104,6 +105,11 @@ def run_ticks(m, d, nticks, log_on, out):
     log_on : bool
         Fill the full-rate ``out.log_*`` arrays (rows 0..nticks-1).
     out : BlockOut
+        With ``out.meter`` rows for the block, also the rotor-loss meter's samples (every
+        ``METER_EVERY``-th tick; :mod:`twin.thermal.rotorloss`).
+
+    ``nogil``: the loop runs without Python's lock, so independent runs on threads advance in
+    parallel (``twin bench --lanes``); it touches only the arrays of its own ``m``, ``d`` and ``out``.
     """
     dt = m.dt_s
     # --- model arrays and scalars
@@ -143,6 +149,8 @@ def run_ticks(m, d, nticks, log_on, out):
     events, nevents = out.events, out.nevents
     log_adc, log_f, log_defl, log_duty, log_speed = out.log_adc, out.log_f, out.log_defl, out.log_duty, out.log_speed
     env_out, shape_xi, shape_tick = out.env, out.shape_xi, out.shape_tick
+    met = out.meter
+    met_on = met.shape[0] * METER_EVERY >= nticks
     nevents[0] = 0
     out.nshape[0] = 0
     out.nenv[0] = 0
@@ -208,6 +216,15 @@ def run_ticks(m, d, nticks, log_on, out):
             trip[0] = 0
             bias_slew_start(bias, tick, set_bias_a[s], supply, bias_r, psi_grid, psi_b)
         i_b = bias_slew_step(bias, tick, dt) if bias[0] != bias[2] else bias[0]
+        # --- the rotor-loss meter's sample of t_k (the values the log rows hold), every METER_EVERY-th tick
+        if met_on and kk % METER_EVERY == 0:
+            jm = kk // METER_EVERY
+            for ch in range(4):
+                met[jm, ch] = coil_i[ch]
+                met[jm, 4 + ch] = y[mdl.Y_AMB + ch]
+            w_t, _, _ = profile_at(seg_tick0, seg_omega0, seg_alpha, seg_phi0, dt, tick, t)
+            met[jm, 8] = w_t
+            met[jm, 9] = i_b
         # --- 1. sense: ADC codes of position and current
         for ch in range(4):
             v = pos_next[ch]
@@ -225,6 +242,10 @@ def run_ticks(m, d, nticks, log_on, out):
         # the excitation written into its test-signal registers
         if exc_on:
             _write_test_signals(exc, tick % exc.shape[0], fw_regs, fw_fregs)
+        # the drive encoder's angle word (latency and resolution of the rig's [encoder]) into the angle register
+        _, _, phi_enc = profile_at(seg_tick0, seg_omega0, seg_alpha, seg_phi0, dt, tick, t - m.enc_delay_s)
+        fw_regs[R_ANGLE] = encoder_word(phi_enc, m.enc_bits)
+        fw_fregs[R_ANGLE] = fw_regs[R_ANGLE]
         if ctrl_off:
             # tripped: the controller is held in reset (a restart starts from the reset state)
             for q in range(fw_state.shape[0]):

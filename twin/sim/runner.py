@@ -55,9 +55,11 @@ def make_data(m: mdl.SimModel, seed: int) -> state.SimData:
     return d
 
 
-def make_block(m: mdl.SimModel, n: int, *, log_on: bool, shapes_per_block: int) -> state.BlockOut:
-    """Preallocate one block's outputs."""
+def make_block(m: mdl.SimModel, n: int, *, log_on: bool, shapes_per_block: int,
+               meter: bool = False) -> state.BlockOut:
+    """Preallocate one block's outputs (with ``meter`` the rotor-loss meter's sample rows too)."""
     nl = n if log_on else 0
+    nm = -(-n // state.METER_EVERY) if meter else 0
     nwin = n // m.env_every_ticks + 1
     return state.BlockOut(
         log_adc=np.zeros((nl, 8), np.int64), log_f=np.zeros((nl, state.NLOGF, 4)), log_defl=np.zeros((nl, 10)),
@@ -65,7 +67,7 @@ def make_block(m: mdl.SimModel, n: int, *, log_on: bool, shapes_per_block: int) 
         env=np.zeros((nwin, state.ENV_COLS)),
         shape_xi=np.zeros((shapes_per_block, m.n_xi)), shape_tick=np.zeros(shapes_per_block, np.int64),
         events=np.zeros((4096, 4)), nevents=np.zeros(1, np.int64), nshape=np.zeros(1, np.int64),
-        nenv=np.zeros(1, np.int64))
+        nenv=np.zeros(1, np.int64), meter=np.zeros((nm, state.METER_COLS)))
 
 
 @dataclass
@@ -219,8 +221,9 @@ def simulate(scn: Scenario, *, rig: RigSpec | None = None, log_writer=None, prog
         Run the float64 reference controller instead of the fixed-point firmware.
     rotor_losses : bool
         For a rig with ``[losses]``: the AMB rotor losses from the run's own pole fluxes
-        (:class:`twin.thermal.rotorloss.RotorLossMeter`, per tick into the log's ``amb_rotor_loss``,
-        binned over speed into the summary's ``amb_rotor_loss_w``; about +0.4 us per tick).
+        (:class:`twin.thermal.rotorloss.RotorLossMeter`, from the kernel's samples every
+        ``state.METER_EVERY``-th tick, held per tick in the log's ``amb_rotor_loss``, binned over speed
+        into the summary's ``amb_rotor_loss_w``; about +0.1 us per tick at 15,000 rpm).
     """
     rig = rig or load_rig(scn.rig_path)
     m = model or mdl.compile_model(rig, scn, float_controller=float_controller)
@@ -233,10 +236,13 @@ def simulate(scn: Scenario, *, rig: RigSpec | None = None, log_writer=None, prog
     if rotor_losses:
         from twin.thermal.rotorloss import RotorLossMeter
         meter = RotorLossMeter.for_rig(rig, m.dt_s, window_ticks=m.env_every_ticks)
-    # the rotor losses need the per-tick currents, deflections and speed: the kernel fills its log rows
-    tick_rows = log_on or meter is not None
+    # the rotor losses need the currents, deflections and speed every METER_EVERY-th tick: the kernel
+    # writes those sample rows (out.meter), the full-rate rows only when the run is logged
+    if meter is not None and meter.decimation != state.METER_EVERY:
+        raise ValueError(f"the rotor-loss meter samples every {meter.decimation} ticks, the kernel every "
+                         f"{state.METER_EVERY}")
     shapes = max(1, int(round(scn.shape_rate_hz * block_ticks * m.dt_s)))
-    out = make_block(m, block_ticks, log_on=tick_rows, shapes_per_block=shapes)
+    out = make_block(m, block_ticks, log_on=log_on, shapes_per_block=shapes, meter=meter is not None)
     # what the writer gets when the scenario does not log at full rate: the block without its tick rows
     out_writer = out if log_on else out._replace(**{f: getattr(out, f)[:0] for f in (
         "log_adc", "log_f", "log_defl", "log_duty", "log_speed", "log_rloss")})
@@ -246,7 +252,7 @@ def simulate(scn: Scenario, *, rig: RigSpec | None = None, log_writer=None, prog
     while d.tick[0] < total:
         first = int(d.tick[0])
         n = min(block_ticks, total - first)
-        kn.run_ticks(m, d, n, tick_rows, out)
+        kn.run_ticks(m, d, n, log_on, out)
         env_rows.append(out.env[:out.nenv[0]].copy())
         for row in out.events[:out.nevents[0]]:
             events.append((int(row[0]), state.EVENT_NAMES[int(row[1])], int(row[2]), float(row[3])))
@@ -254,8 +260,7 @@ def simulate(scn: Scenario, *, rig: RigSpec | None = None, log_writer=None, prog
         if stopped:
             n = int(d.tick[0]) - first  # the block ended early
         if meter is not None:
-            meter.block(out.log_f[:n, state.LF_IC], out.log_defl[:n, 2:6], out.log_speed[:n, 0],
-                        out.log_speed[:n, 1], out.log_rloss)
+            meter.samples(out.meter, n, out.log_rloss if log_on else None)
         if log_writer is not None:
             log_writer(out_writer, first, n, m)
         if d.counts[state.K_ABORT]:

@@ -41,6 +41,11 @@ ENV_COLS = 15
 # rows of BlockOut.log_f
 LF_POS, LF_IC, LF_RIPPLE, LF_U = 0, 1, 2, 3
 NLOGF = 4
+# the rotor-loss meter's sample rows (twin.thermal.rotorloss: NCOLS, DECIMATION), written by the kernel at
+# block ticks 0, METER_EVERY, 2 METER_EVERY, ...: control currents (4, A), rotor minus stator at the AMBs
+# upper x, y, lower x, y (4, m), spin speed (rad/s), bias (A), all at t_k as in the log rows
+METER_EVERY = 8
+METER_COLS = 10
 
 
 class SimData(NamedTuple):
@@ -99,6 +104,7 @@ class BlockOut(NamedTuple):
     nevents: np.ndarray       # (1,) int64
     nshape: np.ndarray        # (1,) int64
     nenv: np.ndarray          # (1,) int64
+    meter: np.ndarray         # (ceil(n / METER_EVERY), METER_COLS) the rotor-loss meter's samples (or (0, METER_COLS))
 
 
 @njit(cache=True)

@@ -23,7 +23,9 @@ import math
 import numpy as np
 from numba import njit
 
-from twin.magnetics.network import amb_pole_flux_density
+# the network's own pole and pass helpers (inlined), the same equations as amb_pole_flux_density
+from twin.magnetics.network import AMB_EXTRAPOLATE_STEP, _network, _poles, _sat
+from twin.magnetics.spec import AMB_INV_BSAT_PER_T, AMB_NPOLE
 
 N_POINTS = 4             # material points round the lamination (a quarter turn apart)
 DECIMATION = 8           # the pole fluxes every 8th tick (5 kHz; the path between is walked exactly)
@@ -61,126 +63,159 @@ def new_state() -> np.ndarray:
     return st
 
 
-@njit(cache=True, inline="always")
-def _corner_values(b, v):
-    for p in range(8):
-        v[3 * p] = b[p]
-        v[3 * p + 1] = b[p]
-        v[3 * p + 2] = 0.0
-
-
-@njit(cache=True)
-def _segment(corners, u):
-    k = 0
-    while k < 23 and corners[k + 1] <= u:
-        k += 1
-    return k
-
-
-@njit(cache=True)
-def _value(corners, v, k, u):
-    """B at angle u inside segment k (corner k to k+1, cyclic)."""
-    a = corners[k]
-    b = corners[k + 1] if k < 23 else 2 * math.pi
-    vb = v[k + 1] if k < 23 else v[0]
-    s = (u - a) / (b - a)
-    return v[k] + s * (vb - v[k])
+#: columns of a meter sample row (the state at the tick it samples): control currents upper x, y,
+#: lower x, y (A), rotor minus stator at the AMBs upper x, y, lower x, y (m), spin speed (rad/s), bias (A);
+#: the simulator's kernel writes these rows itself every DECIMATION-th tick (twin.sim.state.METER_COLS)
+NCOLS = 10
 
 
 @njit(cache=True, inline="always")
-def _visit(st, value, coef, acc):
-    """Reversal bookkeeping of one new waveform value; adds the hysteresis energy (J/kg) to acc[0]."""
-    d = value - st[2]
-    if d == 0.0:
-        return
-    sd = 1.0 if d > 0 else -1.0
-    if st[4] != 0.0 and sd != st[4]:
-        x = 0.5 * abs(st[2] - st[3])
-        acc[0] += 0.5 * coef[0] * (x * x if coef[1] == 2.0 else x ** coef[1])
-        st[3] = st[2]
-    st[4] = sd
-    st[2] = value
+def _pole_fluxes(p, dx, dy, ic_x, ic_y, i_b, out):
+    """Pole flux densities (T) into ``out`` (8,): :func:`twin.magnetics.network.amb_pole_flux_density`
+    with its Newton iteration stopped as the kernel's force does (``AMB_EXTRAPOLATE_STEP``: the last
+    step taken, the pass after it left out), so one or two network passes instead of three to five;
+    the flux densities differ from the converged ones by the square of that step (below 1e-8)."""
+    a, m = _poles(p, dx, dy, ic_x, ic_y, i_b)
+    v = _network(p, a, m, AMB_EXTRAPOLATE_STEP)[0]
+    inv = p[AMB_INV_BSAT_PER_T]
+    for k in range(AMB_NPOLE):
+        out[k] = _sat(a[k] * (m[k] - v), inv)[0]
 
 
-@njit(cache=True)
-def rotor_loss_ticks(amb_p, coef, corners, ic, defl, omega, i_b, dts, state, v0, v1, bpole, out):
-    """AMB rotor loss (W) of both bearings for each tick of a block, written to ``out`` (n, 2).
+@njit(cache=True, nogil=True)
+def rotor_loss_samples(amb_p, coef, corners, rows, dts, state, v0, v1, bpole, out):
+    """AMB rotor loss (W) of both bearings for each sample row of a block, written to ``out`` (n, 2).
 
-    ``ic`` (n, 4) control currents upper x, y, lower x, y (A); ``defl`` (n, 4) rotor minus stator
-    at the bearings (m); ``omega`` (n,) spin speed (rad/s); ``i_b`` (n,) bias (A); ``dts`` (n,) the
-    length of each step (s); ``state`` from
-    :func:`new_state`, carried over blocks (the pole fluxes of the previous tick in ``state`` too:
-    ``v0`` (2, 24) holds them as corner values). ``v1`` (24,), ``bpole`` (8,) scratch.
+    ``rows`` (n, NCOLS) the state at each sample (see :data:`NCOLS`); ``dts`` (n,) the time each
+    sample stands for (s), over which the pole fluxes are interpolated linearly to the next sample;
+    ``state`` from :func:`new_state`, carried over blocks (the pole fluxes of the previous sample in
+    ``v0`` (2, 24) as corner values). ``v1`` (24,), ``bpole`` (8,) scratch.
+
+    Per material point and sample the path over the corners passed is walked exactly: a piece of
+    length ``h`` with change ``dB`` adds ``dB^2 / h`` (eddy) and ``|dB|^1.5 / h^0.5`` (excess), a
+    reversal of the waveform's direction closes a half cycle of amplitude ``x`` (``k_h/2 x^alpha``).
     """
-    n = omega.shape[0]
+    n = dts.shape[0]
     npt = state.shape[1]
-    acc = np.zeros(1)
+    kh_half = 0.5 * coef[0]
+    alpha = coef[1]
     two_pi = 2 * math.pi
     for t in range(n):
         dt = dts[t]
+        w = rows[t, 8]
+        du = w * dt
         for b in range(2):
-            amb_pole_flux_density(amb_p, defl[t, 2 * b], defl[t, 2 * b + 1], ic[t, 2 * b], ic[t, 2 * b + 1],
-                                  i_b[t], bpole)
-            _corner_values(bpole, v1)
-            du = omega[t] * dt
+            _pole_fluxes(amb_p, rows[t, 4 + 2 * b], rows[t, 5 + 2 * b], rows[t, 2 * b], rows[t, 2 * b + 1],
+                         rows[t, 9], bpole)
+            for p in range(8):
+                v1[3 * p] = bpole[p]
+                v1[3 * p + 1] = bpole[p]
+                v1[3 * p + 2] = 0.0
             e_c = 0.0
             e_e = 0.0
-            acc[0] = 0.0
-            for m in range(npt):
-                st = state[b, m]
-                u = st[0]
-                if st[1] < 0:          # first tick: start on the waveform, no history
-                    k = _segment(corners, u)
-                    st[1] = k
-                    st[2] = _value(corners, v1, k, u)
-                    st[3] = st[2]
-                    st[4] = 0.0
+            e_h = 0.0
+            for mp in range(npt):
+                u = state[b, mp, 0]
+                if state[b, mp, 1] < 0:          # first sample: start on the waveform, no history
+                    k = 0
+                    while k < 23 and corners[k + 1] <= u:
+                        k += 1
+                    ca = corners[k]
+                    cb = corners[k + 1] if k < 23 else two_pi
+                    vb = v1[k + 1] if k < 23 else v1[0]
+                    val = v1[k] + (u - ca) / (cb - ca) * (vb - v1[k])
+                    state[b, mp, 1] = k
+                    state[b, mp, 2] = val
+                    state[b, mp, 3] = val
+                    state[b, mp, 4] = 0.0
                     continue
-                k = int(st[1])
+                k = int(state[b, mp, 1])
+                b_last = state[b, mp, 2]      # the waveform's last visited value
+                b_ext = state[b, mp, 3]       # its last extreme
+                sdir = state[b, mp, 4]        # its direction (+-1, 0 before the first move)
                 remaining = du
                 s_done = 0.0
-                b_prev_t = st[2]
+                b_prev_t = b_last
                 t_prev = 0.0
-                # walk the corners passed in this tick
+                last = False
                 while True:
                     end = corners[k + 1] if k < 23 else two_pi
                     if u + remaining < end or remaining <= 0.0:
-                        break
-                    step = end - u
-                    s_done += step / du
-                    kk = k + 1 if k < 23 else 0
-                    val = (1.0 - s_done) * v0[b, kk] + s_done * v1[kk]
-                    h = s_done * dt - t_prev
+                        # the rest of the sample inside segment k: the value where the point ends
+                        last = True
+                        u += remaining
+                        if u >= two_pi:
+                            u -= two_pi
+                        ca = corners[k]
+                        cb = corners[k + 1] if k < 23 else two_pi
+                        vb = v1[k + 1] if k < 23 else v1[0]
+                        val = v1[k] + (u - ca) / (cb - ca) * (vb - v1[k])
+                        h = dt - t_prev
+                    else:
+                        step = end - u
+                        s_done += step / du
+                        kk = k + 1 if k < 23 else 0
+                        val = (1.0 - s_done) * v0[b, kk] + s_done * v1[kk]
+                        t_now = s_done * dt
+                        h = t_now - t_prev
+                        t_prev = t_now
+                        remaining -= step
+                        u = end if k < 23 else 0.0
+                        k = kk
                     dbv = val - b_prev_t
                     if h > 0:
                         e_c += dbv * dbv / h
                         e_e += abs(dbv) * math.sqrt(abs(dbv) / h)
-                    _visit(st, val, coef, acc)
                     b_prev_t = val
-                    t_prev = s_done * dt
-                    remaining -= step
-                    u = end if k < 23 else 0.0
-                    k = kk
-                u += remaining
-                if u >= two_pi:
-                    u -= two_pi
-                val = _value(corners, v1, k, u)
-                h = dt - t_prev
-                dbv = val - b_prev_t
-                if h > 0:
-                    e_c += dbv * dbv / h
-                    e_e += abs(dbv) * math.sqrt(abs(dbv) / h)
-                _visit(st, val, coef, acc)
-                st[0] = u
-                st[1] = k
+                    # reversal bookkeeping (half-cycle counting)
+                    d = val - b_last
+                    if d != 0.0:
+                        sd = 1.0 if d > 0 else -1.0
+                        if sdir != 0.0 and sd != sdir:
+                            x = 0.5 * abs(b_last - b_ext)
+                            e_h += kh_half * (x * x if alpha == 2.0 else x ** alpha)
+                            b_ext = b_last
+                        sdir = sd
+                        b_last = val
+                    if last:
+                        break
+                state[b, mp, 0] = u
+                state[b, mp, 1] = k
+                state[b, mp, 2] = b_last
+                state[b, mp, 3] = b_ext
+                state[b, mp, 4] = sdir
             for q in range(24):
                 v0[b, q] = v1[q]
-            energy = (acc[0] + coef[2] * e_c + coef[3] * e_e) / npt     # J/kg, this tick, mean over points
+            energy = (e_h + coef[2] * e_c + coef[3] * e_e) / npt     # J/kg, this sample, mean over points
             out[t, b] = coef[4 + b] * energy / dt
 
 
+@njit(cache=True, nogil=True)
+def _windows(p, w, steps, win, acc, res):
+    """Window means of held samples: ``p`` (n, 2) W and ``w`` (n,) rad/s, each held for ``steps`` ticks;
+    ``acc`` (4,) the unfinished window (ticks, sums) carried over blocks; finished windows of ``win``
+    ticks go to ``res`` (rows: mean P upper, lower, mean speed). Returns their number."""
+    nw = 0
+    for j in range(steps.shape[0]):
+        left = steps[j]
+        while left > 0:
+            take = min(left, win - int(acc[0]))
+            acc[0] += take
+            acc[1] += p[j, 0] * take
+            acc[2] += p[j, 1] * take
+            acc[3] += w[j] * take
+            left -= take
+            if int(acc[0]) == win:
+                res[nw, 0] = acc[1] / win
+                res[nw, 1] = acc[2] / win
+                res[nw, 2] = acc[3] / win
+                nw += 1
+                acc[:] = 0.0
+    return nw
+
+
 class RotorLossMeter:
-    """Runs :func:`rotor_loss_ticks` over the simulator's blocks and bins the losses over speed.
+    """Runs :func:`rotor_loss_samples` over the simulator's blocks and bins the losses over speed.
 
     The summary (:meth:`summary`) holds, per AMB and per speed bin, the mean loss (energy over
     time) and the largest mean over a window of ``window_ticks`` (the run's envelope window).
@@ -200,7 +235,8 @@ class RotorLossMeter:
         self.win = max(1, int(window_ticks))
         self.energy = {}      # bin -> [E_upper, E_lower, time]
         self.peak = {}        # bin -> [max window mean upper, lower]
-        self.tail = np.zeros((0, 3))   # (P_u, P_l, omega) of an unfinished window
+        self.wacc = np.zeros(4)        # the unfinished window: ticks, sums of P_u, P_l, omega
+        self.decimation = DECIMATION   # the ticks per sample row (the kernel's twin.sim.state.METER_EVERY)
 
     @classmethod
     def for_rig(cls, rig, dt_s: float, *, window_ticks: int = 400):
@@ -221,34 +257,54 @@ class RotorLossMeter:
         if n == 0:
             return
         idx = np.arange(0, n, DECIMATION)
-        res = np.zeros((idx.size, 2))
-        # each sample stands for the ticks up to the next one
-        steps = np.diff(np.append(idx, n))
-        rotor_loss_ticks(self.p, self.coef, self.corners, np.ascontiguousarray(ic[idx]),
-                         np.ascontiguousarray(defl_amb[idx]), np.ascontiguousarray(omega[idx]),
-                         np.ascontiguousarray(i_b[idx]), steps * self.dt, self.state, self.v0, self.v1, self.bp, res)
-        out[:n] = np.repeat(res, steps, axis=0)
-        self._bin(out[:n], omega)
+        rows = np.empty((idx.size, NCOLS))
+        rows[:, 0:4] = ic[idx]
+        rows[:, 4:8] = defl_amb[idx]
+        rows[:, 8] = omega[idx]
+        rows[:, 9] = i_b[idx]
+        self.samples(rows, n, out)
 
-    def _bin(self, p: np.ndarray, omega: np.ndarray) -> None:
+    def samples(self, rows: np.ndarray, n: int, out: np.ndarray | None = None) -> np.ndarray:
+        """Losses of a block of ``n`` ticks from its sample rows (``rows`` (ceil(n / DECIMATION), NCOLS),
+        the state at block ticks 0, DECIMATION, 2 DECIMATION, ...: what the kernel writes). Each sample
+        stands for the ticks up to the next one; with ``out`` (n, 2) the held per-tick losses (W) are
+        written there too (the log's ``amb_rotor_loss``). Returns the per-sample losses (ns, 2)."""
+        ns = (n + DECIMATION - 1) // DECIMATION
+        steps = np.full(ns, DECIMATION, np.int64)
+        if ns:
+            steps[-1] = n - DECIMATION * (ns - 1)
+        rows = np.ascontiguousarray(rows[:ns])
+        res = np.empty((ns, 2))
+        rotor_loss_samples(self.p, self.coef, self.corners, rows, steps * self.dt, self.state, self.v0, self.v1,
+                           self.bp, res)
+        if out is not None:
+            out[:n] = np.repeat(res, steps, axis=0)
+        self._bin(res, rows[:, 8], steps)
+        return res
+
+    def _bin(self, p: np.ndarray, omega: np.ndarray, steps: np.ndarray) -> None:
+        """Energy and time per speed bin, and the window means, of held samples (each sample's
+        speed stands for its ticks: a bin boundary is placed to within DECIMATION - 1 ticks)."""
         rpm = np.abs(omega) * 60.0 / (2 * math.pi)
         b = np.floor(rpm / self.bin_rpm + 0.5).astype(np.int64)     # bins centred on multiples of bin_rpm
-        for k in np.unique(b):
-            sel = b == k
-            e = self.energy.setdefault(int(k), [0.0, 0.0, 0.0])
-            e[0] += float(p[sel, 0].sum()) * self.dt
-            e[1] += float(p[sel, 1].sum()) * self.dt
-            e[2] += float(sel.sum()) * self.dt
-        buf = np.vstack([self.tail, np.column_stack([p, omega])])
-        nw = buf.shape[0] // self.win
+        t = steps * self.dt
+        lo = int(b.min())
+        eu = np.bincount(b - lo, weights=p[:, 0] * t)
+        el = np.bincount(b - lo, weights=p[:, 1] * t)
+        et = np.bincount(b - lo, weights=t)
+        for j in np.flatnonzero(et):
+            e = self.energy.setdefault(lo + int(j), [0.0, 0.0, 0.0])
+            e[0] += float(eu[j])
+            e[1] += float(el[j])
+            e[2] += float(et[j])
+        res = np.empty((int(steps.sum()) // self.win + 1, 3))
+        nw = _windows(p, omega, steps, self.win, self.wacc, res)
         if nw:
-            w = buf[:nw * self.win].reshape(nw, self.win, 3).mean(axis=1)
-            wb = np.floor(np.abs(w[:, 2]) * 60.0 / (2 * math.pi) / self.bin_rpm + 0.5).astype(np.int64)
-            for (pu, pl, _), k in zip(w, wb):
+            wb = np.floor(np.abs(res[:nw, 2]) * 60.0 / (2 * math.pi) / self.bin_rpm + 0.5).astype(np.int64)
+            for (pu, pl, _), k in zip(res[:nw], wb):
                 pk = self.peak.setdefault(int(k), [0.0, 0.0])
                 pk[0] = max(pk[0], pu)
                 pk[1] = max(pk[1], pl)
-        self.tail = buf[nw * self.win:]
 
     def summary(self) -> dict:
         """``amb_rotor_loss_w`` of the run summary."""
