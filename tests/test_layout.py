@@ -103,7 +103,7 @@ def test_readme_layout_table_matches_the_tree():
     table = layout[layout.index("## What is here"):]
     paths = set(re.findall(r"`((?:twin|firmware_model|scenarios)/[\w/.]*)`", table))
     missing = sorted(p for p in paths if not (ROOT / p).exists())
-    assert not missing, f"README names paths that do not exist: {missing}"
+    assert not missing, f"docs/layout.md names paths that do not exist: {missing}"
     unnamed = []
     for p in (ROOT / "twin").rglob("*.py"):
         rel = p.relative_to(ROOT).as_posix()
@@ -111,4 +111,4 @@ def test_readme_layout_table_matches_the_tree():
             continue  # package faces, and the shared root modules the text above the table names
         if rel not in paths and not any(rel.startswith(d) for d in paths if d.endswith("/")):
             unnamed.append(rel)
-    assert not unnamed, f"modules the README's layout table does not name: {sorted(unnamed)}"
+    assert not unnamed, f"modules the layout table of docs/layout.md does not name: {sorted(unnamed)}"
