@@ -21,6 +21,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -273,3 +274,39 @@ def test_input_reference_units_follow_the_key_suffixes():
     assert unit_of("thermal.ambient_c") == "°C"
     assert unit_of("rotor.unbalances[].unbalance_g_mm") == "g mm"
     assert unit_of("amb.force_derating") == ""
+
+
+def test_readme_results_are_the_shipped_results():
+    """The README's "Results at a glance" quotes the shipped result files, not numbers typed once."""
+    text = (ROOT / "README.md").read_text()
+    section = text[text.index("## Results at a glance"):text.index("## Where to read on")]
+    load = lambda rel: json.loads((ROOT / rel).read_text())  # noqa: E731
+    runup = load("docs/runups/runup_0_30k.summary.json")
+    first, third = runup["critical_speeds_rpm"][0], runup["critical_speeds_rpm"][-1]
+    defl = runup["max_abs_deflection_m"]
+    sweep, diag = load("docs/design/sweep.json"), load("docs/design/diagonal/sweep.json")
+    gmax = np.array([np.inf if v is None else v for v in sweep["Gamma_max"]])
+    dmax = np.array([np.inf if v is None else v for v in diag["Gamma_max"]])
+    plan = {b["bias_current_a"]: b for b in load("docs/thermal/plan.json")["biases"]}
+    expected = [
+        f"{first:,.0f} rpm", f"(critical {third:,.0f} rpm)",
+        f"largest {1e6 * defl['node8_touchdown_lower']:.0f} um of 200 um",
+        f"{gmax.min():.3f} at {sweep['bias_current_a'][int(gmax.argmin())]:g} A",
+        f"{diag['min_feasible_bias_a']:g}-{diag['max_feasible_bias_a']:g} A",
+        f"{dmax.min():.3f} at {diag['bias_current_a'][int(dmax.argmin())]:g} A",
+        f"| {plan[2.6]['t15k_whole_s']:.0f} s (predicted) |",
+    ]
+    missing = [e for e in expected if e not in section]
+    assert not missing, f"README results differ from the shipped files: {missing}"
+
+
+def test_readme_results_campbell_matches_the_model():
+    """The Fig. 3 row: the reference rig's standstill frequencies and critical speeds, recomputed."""
+    from twin.analysis.campbell import run_campbell
+    from twin.inputs.rig import load_rig
+    text = (ROOT / "README.md").read_text()
+    res = run_campbell(load_rig(ROOT / "scenarios" / "rigs" / "reference.toml"), np.linspace(0.0, 30_000.0, 31))
+    f0 = sorted({round(m.frequency_hz, 1) for m in res.modes[0]})[:4]
+    assert ", ".join(f"{f:.1f}" for f in f0) + " Hz" in text, f0
+    crit = ", ".join(f"{c:,.0f}" for c in res.critical_speeds_rpm)
+    assert f"({crit} rpm below it)" in text, crit
