@@ -63,3 +63,13 @@ W_COEF = 18           # coefficient port, signed
 W_SUM = 26            # pre-low-pass sums
 W_ACC = 48            # accumulator / state registers
 COEF_SHIFT_MAX = 40   # largest right shift a coefficient may use
+
+# --- synchronous compensation (datapath version 3, DATAPATH.md section 3, step 0b) ----
+ANGLE_BITS = 32       # encoder angle word: 2^32 = one revolution, unsigned
+PHASE_BITS = 16       # phase register: 2^16 = one revolution, unsigned
+SINCOS_BITS = 10      # sine table index: the angle's top 10 bits (1024 entries per turn)
+SINCOS_ONE = 1 << 16  # table amplitude: sin/cos in s18 with 16 fraction bits (cos 0 = 65536)
+GUARD_COMP = 24       # fraction bits of the compensator's integrator states (position code * 2^-24)
+COMP_DEMOD_SHIFT = 6  # e * table >> 6: the demodulated error at the gain multiplier (code * 2^-10)
+COMP_EST_SHIFT = 15   # state >> 15: the states at the remodulation multiplier (code * 2^-9)
+COMP_INT_MAX = (1 << 40) - 1   # |integrator state| limit: 65536 codes, the whole ADC span

@@ -16,11 +16,13 @@ from numba import njit
 from firmware_model import formats as _fm
 from firmware_model import regmap as _rm
 from firmware_model.fixed import clamp_count, mul_shr, sat_count, shr_round
+from firmware_model.sincos import QUARTER as _QUARTER
+from firmware_model.sincos import SIN_TABLE as _SIN_TABLE
 from twin.jitcache import invalidate_if_changed
 
-# fw_step inlines the integer helpers and index constants of these modules
+# fw_step inlines the integer helpers, index constants and the sine table of these modules
 _HERE = Path(__file__).resolve().parent
-invalidate_if_changed(__file__, [str(_HERE / f) for f in ("fixed.py", "formats.py", "regmap.py")])
+invalidate_if_changed(__file__, [str(_HERE / f) for f in ("fixed.py", "formats.py", "regmap.py", "sincos.py")])
 
 # structural constants (bit widths of the design; frozen at compile time on purpose)
 G = _fm.GUARD_STATE
@@ -32,6 +34,53 @@ W_ACC = _fm.W_ACC
 W_ADC = _fm.ADC_BITS
 NCH = _fm.NCHANNEL
 NS = _rm.NSTATE_CH
+SIN_TAB = _SIN_TABLE          # a global array: numba freezes it into the compiled code (the ROM)
+TAB_MASK = (1 << _fm.SINCOS_BITS) - 1
+ANG_TO_PH = _fm.ANGLE_BITS - _fm.PHASE_BITS          # angle word -> 16-bit phase
+PH_TO_IDX = _fm.PHASE_BITS - _fm.SINCOS_BITS          # 16-bit phase -> table index
+PH_MASK = (1 << _fm.PHASE_BITS) - 1
+EST_TO_CODE = _fm.GUARD_COMP - _fm.COMP_EST_SHIFT + 16   # (state >> 15) * table: code * 2^-25
+
+
+@njit(cache=True, inline="always")
+def _compensate(regs, state, counters, ch, y):
+    """Synchronous compensation of channel ``ch`` (DATAPATH.md step 0b); returns ``y_c``.
+
+    A generalized notch filter (Herzog et al., IEEE TCST 4(5), 1996) in the rotating frame:
+    ``y_hat = a cos(theta + xi) + b sin(theta + xi)``, ``y_c = y - y_hat``; the error
+    ``e`` (``y_c`` force-free, ``y`` runout) is demodulated, ``a += mu e cos theta``,
+    ``b += mu e sin theta``. Switched off, the states are held at 0 and ``y_c = y``.
+    """
+    ia = _rm.S_COMP + ch * _rm.NSTATE_COMP_CH
+    if regs[_rm.R_COMP_EN] == 0:
+        state[ia + _rm.SQ_A] = 0
+        state[ia + _rm.SQ_B] = 0
+        state[ia + _rm.SQ_YHAT] = 0
+        return y
+    rq = _rm.R_COMP + (ch // 2) * _rm.COMP_STRIDE
+    ph = regs[_rm.R_ANGLE] >> ANG_TO_PH
+    kd = ph >> PH_TO_IDX
+    kr = ((ph + regs[rq + _rm.QPH]) & PH_MASK) >> PH_TO_IDX
+    sd = SIN_TAB[kd]
+    cd = SIN_TAB[(kd + _QUARTER) & TAB_MASK]
+    sr = SIN_TAB[kr]
+    cr = SIN_TAB[(kr + _QUARTER) & TAB_MASK]
+    a = state[ia + _rm.SQ_A]
+    b = state[ia + _rm.SQ_B]
+    est = shr_round(a, _fm.COMP_EST_SHIFT) * cr + shr_round(b, _fm.COMP_EST_SHIFT) * sr
+    yhat = shr_round(est, EST_TO_CODE)
+    yc = sat_count(y - yhat, W_ADC, counters, _rm.C_COMP_SAT)
+    e = y if regs[_rm.R_COMP_MODE] != 0 else yc
+    gm = regs[rq + _rm.QG_M]
+    gf = regs[rq + _rm.QG_F]
+    a, _ = clamp_count(a + mul_shr(shr_round(e * cd, _fm.COMP_DEMOD_SHIFT), gm, gf), _fm.COMP_INT_MAX,
+                       counters, _rm.C_COMP_INT_CLAMP)
+    b, _ = clamp_count(b + mul_shr(shr_round(e * sd, _fm.COMP_DEMOD_SHIFT), gm, gf), _fm.COMP_INT_MAX,
+                       counters, _rm.C_COMP_INT_CLAMP)
+    state[ia + _rm.SQ_A] = a
+    state[ia + _rm.SQ_B] = b
+    state[ia + _rm.SQ_YHAT] = yhat
+    return yc
 
 
 @njit(cache=True, inline="always")
@@ -163,6 +212,9 @@ def fw_step(regs, state, counters, adc_in, duty_out):
         cl = a + 2
         yu = sat_count(adc_in[cu] + regs[_rm.R_TST_POS + cu], W_ADC, counters, _rm.C_TST_SAT)
         yl = sat_count(adc_in[cl] + regs[_rm.R_TST_POS + cl], W_ADC, counters, _rm.C_TST_SAT)
+        # synchronous compensation (step 0b): y_c = y - y_hat; y itself when switched off
+        yu = _compensate(regs, state, counters, cu, yu)
+        yl = _compensate(regs, state, counters, cl, yl)
         # position controllers and couplings (all use last tick's y_prev)
         puu = _position_pid(regs, state, counters, cu, yu)
         pll = _position_pid(regs, state, counters, cl, yl)
@@ -212,15 +264,19 @@ def fw_run_excited(regs, state, counters, adc_block, test_block, duty_block, tra
 
     ``test_block`` int64 ``(N, 8)``: per tick the position then current test
     signals (``R_TST_POS``, ``R_TST_CUR``), as a host writes them between
-    main cycles. ``regs`` is not modified (a copy is loaded).
+    main cycles; ``(N, 9)``: column 8 is the encoder angle word (``R_ANGLE``).
+    ``regs`` is not modified (a copy is loaded).
     """
     r = regs.copy()
     n = adc_block.shape[0]
     record = trace.shape[0] == n
+    angle = test_block.shape[1] > 8
     for k in range(n):
         for j in range(4):
             r[_rm.R_TST_POS + j] = test_block[k, j]
             r[_rm.R_TST_CUR + j] = test_block[k, 4 + j]
+        if angle:
+            r[_rm.R_ANGLE] = test_block[k, 8]
         fw_step(r, state, counters, adc_block[k], duty_block[k])
         if record:
             for j in range(state.shape[0]):

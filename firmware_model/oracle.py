@@ -60,6 +60,24 @@ def _product(x: int, m: int, f: int, what: str) -> int:
     return _round_shift(_fits(x * m, fm.W_ACC, what + " product"), f)
 
 
+def _sin_entry(k: int) -> int:
+    # the sine table's definition (DATAPATH.md step 0b), written out again: round half away
+    # from zero of 2^16 sin(2 pi k / 1024), by symmetry from the first quadrant
+    import math
+    n = 1 << fm.SINCOS_BITS
+    k %= n
+    sign = 1
+    if k >= n // 2:
+        k, sign = k - n // 2, -1
+    if k > n // 4:
+        k = n // 2 - k
+    x = fm.SINCOS_ONE * math.sin(math.pi * k / (n // 2))
+    return sign * int(math.floor(x + 0.5))
+
+
+_SIN = [_sin_entry(k) for k in range(1 << fm.SINCOS_BITS)]
+
+
 class OracleController:
     """Pure-Python-int controller with the same registers, state and counters.
 
@@ -90,6 +108,38 @@ class OracleController:
         self.state[idx] = s
         return _round_shift(s, g - mul_guard)
 
+    def _notch(self, ch: int, y: int) -> int:
+        R, st, cn = self._reg, self.state, self.counters
+        base = rm.S_COMP + rm.NSTATE_COMP_CH * ch
+        if R(rm.R_COMP_EN) == 0:
+            st[base:base + 3] = [0, 0, 0]
+            return y
+        bear = 0 if ch < 2 else 1
+        angle = R(rm.R_ANGLE)
+        assert 0 <= angle < 2 ** fm.ANGLE_BITS
+        turn16 = angle // 2 ** (fm.ANGLE_BITS - fm.PHASE_BITS)
+        n = 1 << fm.SINCOS_BITS
+        per = 2 ** (fm.PHASE_BITS - fm.SINCOS_BITS)
+        k_dem = turn16 // per
+        k_rem = ((turn16 + R(rm.comp_reg(bear, rm.QPH))) % 2 ** fm.PHASE_BITS) // per
+        s_dem, c_dem = _SIN[k_dem], _SIN[(k_dem + n // 4) % n]
+        s_rem, c_rem = _SIN[k_rem], _SIN[(k_rem + n // 4) % n]
+        a, b = st[base + rm.SQ_A], st[base + rm.SQ_B]
+        a9 = _fits(_round_shift(a, fm.COMP_EST_SHIFT), fm.W_DATA, "notch cos state")
+        b9 = _fits(_round_shift(b, fm.COMP_EST_SHIFT), fm.W_DATA, "notch sin state")
+        est = _fits(a9 * c_rem, fm.W_ACC, "notch a cos") + _fits(b9 * s_rem, fm.W_ACC, "notch b sin")
+        y_hat = _fits(_round_shift(_fits(est, fm.W_ACC, "notch sum"),
+                                   fm.GUARD_COMP - fm.COMP_EST_SHIFT + 16), 18, "y_hat")
+        y_c = _saturate(y - y_hat, fm.ADC_BITS, cn, rm.C_COMP_SAT)
+        err = y if R(rm.R_COMP_MODE) else y_c
+        m, f = R(rm.comp_reg(bear, rm.QG_M)), R(rm.comp_reg(bear, rm.QG_F))
+        for idx, table in ((base + rm.SQ_A, c_dem), (base + rm.SQ_B, s_dem)):
+            demod = _round_shift(_fits(err * table, fm.W_ACC, "notch demod"), fm.COMP_DEMOD_SHIFT)
+            st[idx], _ = _limit(st[idx] + _product(demod, m, f, "notch gain"), fm.COMP_INT_MAX, cn,
+                                rm.C_COMP_INT_CLAMP)
+        st[base + rm.SQ_YHAT] = y_hat
+        return y_c
+
     def step(self, adc) -> list[int]:
         """One tick; ``adc`` 8 ints; returns the 4 duties."""
         g, gp = fm.GUARD_STATE, fm.GUARD_P_MUL
@@ -102,6 +152,9 @@ class OracleController:
         for t in tests:
             _fits(t, fm.ADC_BITS, "test signal")
         adc = [_saturate(a + t, fm.ADC_BITS, cn, rm.C_TST_SAT) for a, t in zip(adc, tests)]
+        # step 0b: synchronous compensation (generalized notch filter), per channel
+        for ch in (0, 2, 1, 3):
+            adc[ch] = self._notch(ch, adc[ch])
         pid_out, cpl_out = [0] * 4, [0] * 4
         for ch in range(4):
             bear = 0 if ch < 2 else 1
@@ -181,7 +234,7 @@ class OracleController:
         """Run over ``(N, 8)`` codes; returns ``(duties (N,4) list, states (N,NSTATE) list)``.
 
         ``test_block`` ``(N, 8)``, optional: the test-signal registers (positions,
-        then currents) written before each tick.
+        then currents) written before each tick; ``(N, 9)``: column 8 the angle word.
         """
         duties, states = [], []
         for k, row in enumerate(adc_block):
@@ -189,6 +242,8 @@ class OracleController:
                 for j in range(4):
                     self.regs[rm.R_TST_POS + j] = int(test_block[k][j])
                     self.regs[rm.R_TST_CUR + j] = int(test_block[k][4 + j])
+                if len(test_block[k]) > 8:
+                    self.regs[rm.R_ANGLE] = int(test_block[k][8])
             duties.append(self.step(row))
             if trace:
                 states.append(list(self.state))

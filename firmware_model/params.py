@@ -45,6 +45,8 @@ POS_KI_MIN = 1.0e3        # A/(m s)
 CUR_KI_MIN = 1.0          # V/(A s)
 QUANT_REL_TOL = 1.0e-4    # a coefficient quantised worse than this does not fit its format
 BIAS_MAX_A = 9.5          # command limit must stay inside the +/-10 A current ADC range
+COMP_GAIN_MAX_PER_S = 4000.0   # notch integral gain k (1/s): k T <= 0.1, far inside the discrete limit
+COMP_MODES = ("force_free", "runout")
 
 PARAMS_DIR = Path(__file__).parent / "params"
 
@@ -77,6 +79,30 @@ class CurrentPi:
 
 
 @dataclass(frozen=True)
+class NotchBearing:
+    """Generalized notch filter of one bearing (both its channels): gain and phase."""
+    gain_per_s: float       # k: integral gain of the rotating-frame integrators, 1/s (mu = k T per tick)
+    phase_deg: float        # xi: remodulation phase (stability: |xi + arg G(j Omega)| < 90 deg)
+
+
+@dataclass(frozen=True)
+class Compensation:
+    """Synchronous (1x) compensation, datapath version 3 (DATAPATH.md step 0b).
+
+    ``mode`` ``force_free``: the 1x of the controller input is removed (no 1x control
+    current, the rotor spins about its inertia axis); ``runout``: the 1x of the measured
+    sensor signal is driven to zero.
+    """
+    enabled: bool
+    mode: str
+    upper: NotchBearing
+    lower: NotchBearing
+
+
+COMP_OFF = Compensation(False, "force_free", NotchBearing(0.0, 0.0), NotchBearing(0.0, 0.0))
+
+
+@dataclass(frozen=True)
 class ParameterSet:
     """One controller parameter set (one TOML file)."""
     name: str
@@ -89,6 +115,7 @@ class ParameterSet:
     cpl_lower_from_upper: CouplingPd
     cur_upper: CurrentPi
     cur_lower: CurrentPi
+    compensation: Compensation = COMP_OFF   # a version-2 file (no [compensation]): off
 
     def to_dict(self) -> dict:
         """Plain-dict view (for JSON)."""
@@ -202,6 +229,20 @@ def _read_cur(t: Table) -> CurrentPi:
     return p
 
 
+def _read_notch(t: Table) -> NotchBearing:
+    p = NotchBearing(gain_per_s=t.number("gain_per_s", lo=0.0, hi=COMP_GAIN_MAX_PER_S),
+                     phase_deg=t.number("phase_deg", lo=-180.0, hi=180.0))
+    t.done()
+    return p
+
+
+def _read_comp(t: Table) -> Compensation:
+    c = Compensation(enabled=t.boolean("enabled"), mode=t.string("mode", choices=COMP_MODES),
+                     upper=_read_notch(t.table("upper")), lower=_read_notch(t.table("lower")))
+    t.done()
+    return c
+
+
 def load_params(path: str | Path) -> ParameterSet:
     """Read and validate a parameter-set TOML file.
 
@@ -228,12 +269,14 @@ def load_params(path: str | Path) -> ParameterSet:
     pos = top.table("position")
     cpl = top.table("coupling")
     cur = top.table("current")
+    comp = top.table("compensation", required=False)
     ps = ParameterSet(
         name=name, source=str(path), bias_current_a=ib, command_limit_a=ib * frac,
         pos_upper=_read_pos(pos.table("upper")), pos_lower=_read_pos(pos.table("lower")),
         cpl_upper_from_lower=_read_cpl(cpl.table("upper_from_lower")),
         cpl_lower_from_upper=_read_cpl(cpl.table("lower_from_upper")),
-        cur_upper=_read_cur(cur.table("upper")), cur_lower=_read_cur(cur.table("lower")))
+        cur_upper=_read_cur(cur.table("upper")), cur_lower=_read_cur(cur.table("lower")),
+        compensation=COMP_OFF if comp is None else _read_comp(comp))
     pos.done(); cpl.done(); cur.done(); top.done()
     build_registers(ps)  # raises InputError if a coefficient does not fit
     return ps
@@ -411,6 +454,26 @@ def _coef_table(ps: ParameterSet, amp: Amplifier):
     return rows, d
 
 
+def compensation_values(ps: ParameterSet, amp: Amplifier = DEFAULT_AMPLIFIER) -> dict[str, float]:
+    """The compensation's discrete values: ``enable``, ``mode`` (0/1), ``mu{b}`` (``k T``), ``phase{b}_rad``."""
+    c = ps.compensation
+    d = {"enable": 1.0 if c.enabled else 0.0, "mode": float(COMP_MODES.index(c.mode))}
+    for b, nb in enumerate((c.upper, c.lower)):
+        d[f"mu{b}"] = nb.gain_per_s * amp.dt_s
+        d[f"phase{b}_rad"] = math.radians(nb.phase_deg)
+    return d
+
+
+def phase_word(phase_deg: float) -> int:
+    """The u16 phase register of ``phase_deg``: ``round(phase / 360 * 2^16) mod 2^16`` (half away from zero)."""
+    return _round_away(phase_deg / 360.0 * 2 ** fm.PHASE_BITS) % (1 << fm.PHASE_BITS)
+
+
+#: register value per unit of mu: the gain multiplies the demodulated error (code * 2^-10)
+#: into the integrator (code * 2^-GUARD_COMP)
+COMP_GAIN_SCALE = 2.0 ** (fm.GUARD_COMP - 10)
+
+
 def build_registers(ps: ParameterSet, amp: Amplifier = DEFAULT_AMPLIFIER) -> RegisterSet:
     """Quantise a parameter set into the FPGA register array for the amplifier ``amp``.
 
@@ -455,6 +518,21 @@ def build_registers(ps: ParameterSet, amp: Amplifier = DEFAULT_AMPLIFIER) -> Reg
     limits[rm.R_UMAX] = ("amplifier.max_mean_voltage_v", amp.voltage_max_v, "V, duty_max << 10")
     limits[rm.R_CINT] = ("amplifier.max_mean_voltage_v", amp.voltage_max_v, "V, duty_max << 26 (integrator)")
     limits[rm.R_DUTY] = ("amplifier.max_mean_voltage_v", float(amp.duty_max), "counts")
+    q = compensation_values(ps, amp)
+    regs[rm.R_COMP_EN] = int(q["enable"])
+    regs[rm.R_COMP_MODE] = int(q["mode"])
+    limits[rm.R_COMP_EN] = ("compensation.enabled", q["enable"], "1 = on")
+    limits[rm.R_COMP_MODE] = ("compensation.mode", q["mode"], "0 force_free, 1 runout")
+    for b, (bn, nb) in enumerate((("upper", ps.compensation.upper), ("lower", ps.compensation.lower))):
+        im, if_ = rm.comp_reg(b, rm.QG_M), rm.comp_reg(b, rm.QG_F)
+        key = f"compensation.{bn}.gain_per_s"
+        m, f = quantise(q[f"mu{b}"] * COMP_GAIN_SCALE, key=key, source=ps.source)
+        regs[im], regs[if_] = m, f
+        if ps.compensation.enabled:  # the 22 of the controller, plus these two when in use
+            coefs[im] = Coefficient(key, q[f"mu{b}"], "1 (mu = k T)", COMP_GAIN_SCALE, m, f)
+        regs[rm.comp_reg(b, rm.QPH)] = phase_word(nb.phase_deg)
+        limits[rm.comp_reg(b, rm.QPH)] = (f"compensation.{bn}.phase_deg", nb.phase_deg,
+                                          "deg, u16 round(phase/360*2^16) mod 2^16")
     rm.check_registers(regs, ps.source)
     return RegisterSet(ps, regs, coefs, limits)
 

@@ -10,22 +10,29 @@ coefficient's mantissa index the *unquantised* discrete coefficient in
 physical units (see :func:`firmware_model.params.discrete_coefficients`),
 at the limit indices the limits in A or V, at ``R_VERSION`` the volts per
 duty count of the amplifier, at the test-signal indices the test signals in
-ADC codes (added to the codes, not saturated). ``fstate`` is float64
+ADC codes (added to the codes, not saturated); for the compensation (version 3) the
+enable and mode as 0/1, each bearing's gain ``mu`` at ``QG_M`` and its phase in radians
+at ``QPH``, and the encoder angle word at ``R_ANGLE`` (as the host writes it; the angle
+is ``word 2 pi / 2^32``, sine and cosine exact). ``fstate`` is float64
 ``(NSTATE,)`` with the integer state's layout, in physical units
-(positions m, currents A, voltages V, duty in counts, unrounded).
+(positions m, currents A, voltages V, duty in counts, unrounded; the compensation's
+states and estimate in m).
 """
 from __future__ import annotations
+
+import math
 
 import numpy as np
 from numba import njit
 
 from firmware_model import formats as _fm
 from firmware_model import regmap as _rm
-from firmware_model.params import DEFAULT_AMPLIFIER, Amplifier, ParameterSet, discrete_coefficients
+from firmware_model.params import DEFAULT_AMPLIFIER, Amplifier, ParameterSet, compensation_values, discrete_coefficients
 
 NS = _rm.NSTATE_CH
 LSB_P = _fm.POSITION_LSB_M
 LSB_I = _fm.CURRENT_LSB_A
+ANGLE_TO_RAD = 2.0 * math.pi / 2.0 ** _fm.ANGLE_BITS
 
 
 def build_float_registers(ps: ParameterSet, amp: Amplifier = DEFAULT_AMPLIFIER) -> np.ndarray:
@@ -51,7 +58,37 @@ def build_float_registers(ps: ParameterSet, amp: Amplifier = DEFAULT_AMPLIFIER) 
     f[_rm.R_UMAX] = amp.voltage_max_v
     f[_rm.R_CINT] = amp.voltage_max_v
     f[_rm.R_DUTY] = float(amp.duty_max)
+    q = compensation_values(ps, amp)
+    f[_rm.R_COMP_EN] = q["enable"]
+    f[_rm.R_COMP_MODE] = q["mode"]
+    for b in range(2):
+        f[_rm.comp_reg(b, _rm.QG_M)] = q[f"mu{b}"]
+        f[_rm.comp_reg(b, _rm.QPH)] = q[f"phase{b}_rad"]
     return f
+
+
+@njit(cache=True, inline="always")
+def _notch(fregs, fstate, ch, y):
+    """Float compensation of channel ``ch`` (as ``kernel._compensate``); returns ``y_c`` (m)."""
+    ia = _rm.S_COMP + ch * _rm.NSTATE_COMP_CH
+    if fregs[_rm.R_COMP_EN] == 0.0:
+        fstate[ia + _rm.SQ_A] = 0.0
+        fstate[ia + _rm.SQ_B] = 0.0
+        fstate[ia + _rm.SQ_YHAT] = 0.0
+        return y
+    rq = _rm.R_COMP + (ch // 2) * _rm.COMP_STRIDE
+    th = fregs[_rm.R_ANGLE] * ANGLE_TO_RAD
+    thr = th + fregs[rq + _rm.QPH]
+    a = fstate[ia + _rm.SQ_A]
+    b = fstate[ia + _rm.SQ_B]
+    yhat = a * math.cos(thr) + b * math.sin(thr)
+    yc = y - yhat
+    e = y if fregs[_rm.R_COMP_MODE] != 0.0 else yc
+    mu = fregs[rq + _rm.QG_M]
+    fstate[ia + _rm.SQ_A] = a + mu * e * math.cos(th)
+    fstate[ia + _rm.SQ_B] = b + mu * e * math.sin(th)
+    fstate[ia + _rm.SQ_YHAT] = yhat
+    return yc
 
 
 @njit(cache=True, inline="always")
@@ -93,7 +130,7 @@ def float_step(fregs, fstate, adc_in, duty_out):
     for ch in range(4):
         b = ch // 2
         o = ch * NS
-        y = (adc_in[ch] + fregs[_rm.R_TST_POS + ch]) * LSB_P
+        y = _notch(fregs, fstate, ch, (adc_in[ch] + fregs[_rm.R_TST_POS + ch]) * LSB_P)
         yp = fstate[o + _rm.S_Y_PREV]
         rb = _rm.R_POS + b * _rm.POS_STRIDE
         p = fregs[rb + _rm.PKP_M] * y
@@ -112,7 +149,8 @@ def float_step(fregs, fstate, adc_in, duty_out):
         lp = _lp(fstate, o + _rm.S_CLP, y, yp, fregs[rc + _rm.CA_M])
         duty_out[ch ^ 2] += fregs[rc + _rm.CKP_M] * lp + fregs[rc + _rm.CKDW_M] * (y - lp)
     for ch in range(4):
-        fstate[ch * NS + _rm.S_Y_PREV] = (adc_in[ch] + fregs[_rm.R_TST_POS + ch]) * LSB_P
+        fstate[ch * NS + _rm.S_Y_PREV] = ((adc_in[ch] + fregs[_rm.R_TST_POS + ch]) * LSB_P
+                                          - fstate[_rm.S_COMP + ch * _rm.NSTATE_COMP_CH + _rm.SQ_YHAT])
     for ch in range(4):
         b = ch // 2
         o = ch * NS

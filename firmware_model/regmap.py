@@ -23,7 +23,10 @@ from __future__ import annotations
 
 # --- registers ----------------------------------------------------------------
 R_VERSION = 0                 # datapath format version, must equal DATAPATH_VERSION
-DATAPATH_VERSION = 2
+DATAPATH_VERSION = 3
+#: the previous version, whose register sets and vector files load as compensation off
+DATAPATH_VERSION_V2 = 2
+NREG_V2, NSTATE_V2, NCOUNTER_V2 = 62, 60, 17
 
 # position PID blocks C_q,uu (b=0) and C_q,ll (b=1)
 R_POS = 1
@@ -62,7 +65,17 @@ R_DUTY = 53                   # |duty| limit, counts
 # test signals (excitation), s16 codes added to the ADC codes, per channel ch
 R_TST_POS = 54                # 4: added to the position codes [ux, uy, lx, ly]
 R_TST_CUR = 58                # 4: added to the current codes
-NREG = 62
+
+# synchronous compensation (datapath version 3; DATAPATH.md step 0b): a generalized notch
+# filter per channel, demodulated and remodulated with the encoder angle
+R_COMP_EN = 62                # 1: compensation on; 0: off (its states held at 0, y passes unchanged)
+R_COMP_MODE = 63              # 0: force-free (error = compensated y), 1: runout (error = measured y)
+R_COMP = 64                   # per bearing b: gain (mantissa, shift), phase
+COMP_STRIDE = 3
+QG_M, QG_F = 0, 1             # gain mu = k T (k the notch's integral gain, 1/s), scale 2^(GUARD_COMP - 10)
+QPH = 2                       # remodulation phase, u16 (2^16 = 360 deg)
+R_ANGLE = 70                  # encoder angle word, u32 (2^32 = one revolution), written by the host every tick
+NREG = 71
 
 # --- state (per channel) --------------------------------------------------------
 S_Y_PREV = 0      # position code of the previous tick (P, Q16.0)
@@ -81,11 +94,18 @@ S_ICMD = 12       # current command I* of this tick (I-format)
 S_U = 13          # set voltage U of this tick (U-format)
 S_DUTY = 14       # duty of this tick (counts)
 NSTATE_CH = 15
-NSTATE = 4 * NSTATE_CH
+# compensation states (version 3), after the 60 of version 2: per channel ch at S_COMP + 3 ch + k
+S_COMP = 4 * NSTATE_CH
+SQ_A = 0          # cosine integrator (position code * 2^-GUARD_COMP)
+SQ_B = 1          # sine integrator
+SQ_YHAT = 2       # this tick's estimate subtracted from y (position code, s18)
+NSTATE_COMP_CH = 3
+NSTATE = 4 * NSTATE_CH + 4 * NSTATE_COMP_CH
 
 STATE_NAMES_CH = ("y_prev", "pos_int", "d_lp", "pos_sum_prev", "pos_lp", "cpl_lp",
                   "pos_clamp_flag", "err_prev", "cur_int", "cur_sum_prev", "cur_lp",
                   "volt_clamp_flag", "i_cmd", "u_set", "duty")
+STATE_NAMES_COMP_CH = ("comp_a", "comp_b", "comp_yhat")
 
 # --- counters ----------------------------------------------------------------------
 C_PDIFF_SAT = 0    # P-domain low-pass difference saturated (27 bit)
@@ -105,11 +125,13 @@ C_U_CLAMP = 13     # set voltage clamped at +/-DUTY_MAX counts
 C_DUTY_CLAMP = 14  # duty clamp (never active when R_UMAX = R_DUTY << FRAC_U)
 C_STATE_SAT = 15   # a state register saturated at 48 bit (only with unstable registers)
 C_TST_SAT = 16     # ADC code + test signal saturated to s16
-NCOUNTER = 17
+C_COMP_INT_CLAMP = 17  # a compensation integrator at +/-COMP_INT_MAX
+C_COMP_SAT = 18    # y - y_hat saturated to s16
+NCOUNTER = 19
 COUNTER_NAMES = ("pdiff_sat", "dop_sat", "pos_sum_sat", "pos_int_clamp", "pos_aw_freeze",
                  "pos_lp_diff_sat", "cmd_sum_sat", "i_cmd_clamp", "err_sat", "cur_int_clamp",
                  "cur_aw_freeze", "cur_sum_sat", "cur_lp_diff_sat", "u_clamp", "duty_clamp",
-                 "state_sat", "test_signal_sat")
+                 "state_sat", "test_signal_sat", "comp_int_clamp", "comp_sat")
 
 
 def pos_reg(b: int, off: int) -> int:
@@ -120,6 +142,16 @@ def pos_reg(b: int, off: int) -> int:
 def cpl_reg(c: int, off: int) -> int:
     """Index of register ``off`` of coupling block ``c`` (0 C_q,ul, 1 C_q,lu)."""
     return R_CPL + c * CPL_STRIDE + off
+
+
+def comp_reg(b: int, off: int) -> int:
+    """Index of compensation register ``off`` of bearing ``b`` (``QG_M``, ``QG_F``, ``QPH``)."""
+    return R_COMP + b * COMP_STRIDE + off
+
+
+def comp_state(ch: int, k: int) -> int:
+    """Index of compensation state ``k`` (``SQ_A``, ``SQ_B``, ``SQ_YHAT``) of channel ``ch``."""
+    return S_COMP + ch * NSTATE_COMP_CH + k
 
 
 def cur_reg(b: int, off: int) -> int:
@@ -159,6 +191,13 @@ def register_names() -> list[str]:
     for ch, cn in enumerate(CHANNEL_NAMES):
         names[R_TST_POS + ch] = f"test_pos.{cn}"
         names[R_TST_CUR + ch] = f"test_cur.{cn}"
+    names[R_COMP_EN] = "comp.enable"
+    names[R_COMP_MODE] = "comp.mode"
+    for b, bn in enumerate(("upper", "lower")):
+        names[comp_reg(b, QG_M)] = f"comp_{bn}.gain_m"
+        names[comp_reg(b, QG_F)] = f"comp_{bn}.gain_f"
+        names[comp_reg(b, QPH)] = f"comp_{bn}.phase"
+    names[R_ANGLE] = "angle"
     assert all(names), "every register must be named"
     return names
 
@@ -204,6 +243,13 @@ def register_ranges() -> list[tuple[int, int]]:
     for ch in range(4):
         r[R_TST_POS + ch] = _signed(f.ADC_BITS)
         r[R_TST_CUR + ch] = _signed(f.ADC_BITS)
+    r[R_COMP_EN] = (0, 1)
+    r[R_COMP_MODE] = (0, 1)
+    for b in range(2):
+        r[comp_reg(b, QG_M)] = mant
+        r[comp_reg(b, QG_F)] = shift
+        r[comp_reg(b, QPH)] = (0, (1 << f.PHASE_BITS) - 1)
+    r[R_ANGLE] = (0, (1 << f.ANGLE_BITS) - 1)
     return r
 
 
@@ -213,7 +259,8 @@ def state_ranges() -> list[tuple[int, int]]:
     acc, flag = _signed(f.W_ACC), (-1, 1)
     per = [_signed(f.ADC_BITS), acc, acc, _signed(f.W_SUM), acc, acc, flag, _signed(f.W_SUM),
            acc, _signed(f.W_SUM), acc, flag, _signed(f.W_SUM), _signed(f.W_DATA), _signed(16)]
-    return per * 4
+    comp = [(-f.COMP_INT_MAX, f.COMP_INT_MAX)] * 2 + [_signed(18)]
+    return per * 4 + comp * 4
 
 
 def _check(values, ranges, names, source: str, what: str) -> None:
@@ -242,11 +289,32 @@ def check_state(state, source: str, what: str = "initial_state") -> None:
 def state_names() -> list[str]:
     """Names of all ``NSTATE`` state registers, ``'<channel>.<register>'``."""
     from firmware_model.formats import CHANNEL_NAMES
-    return [f"{ch}.{n}" for ch in CHANNEL_NAMES for n in STATE_NAMES_CH]
+    return ([f"{ch}.{n}" for ch in CHANNEL_NAMES for n in STATE_NAMES_CH]
+            + [f"{ch}.{n}" for ch in CHANNEL_NAMES for n in STATE_NAMES_COMP_CH])
+
+
+def upgrade_v2(regs=None, state=None):
+    """A version-2 register set / state as version 3: the compensation registers and states 0 (off).
+
+    Returns ``(regs, state)`` as int64 arrays (``None`` stays ``None``); ``regs[R_VERSION]``
+    becomes 3. Arrays that already have the version-3 length are returned unchanged (copies).
+    """
+    import numpy as np
+    r = s = None
+    if regs is not None:
+        r = np.asarray(regs, dtype=np.int64).copy()
+        if r.shape == (NREG_V2,):
+            r = np.concatenate([r, np.zeros(NREG - NREG_V2, np.int64)])
+            r[R_VERSION] = DATAPATH_VERSION
+    if state is not None:
+        s = np.asarray(state, dtype=np.int64).copy()
+        if s.shape == (NSTATE_V2,):
+            s = np.concatenate([s, np.zeros(NSTATE - NSTATE_V2, np.int64)])
+    return r, s
 
 
 def state_formats() -> list[str]:
-    """Human-readable format of each per-channel state register."""
+    """Human-readable format of each state register (``NSTATE_CH`` per channel, then the compensation's)."""
     from firmware_model import formats as f
     g = f.GUARD_STATE
     return [
@@ -266,3 +334,10 @@ def state_formats() -> list[str]:
         f"s{f.W_DATA}, duty count * 2^-{f.FRAC_U}",
         "s16, duty count",
     ]
+
+
+def state_formats_comp() -> list[str]:
+    """Format of each per-channel compensation state (``STATE_NAMES_COMP_CH``)."""
+    from firmware_model import formats as f
+    return [f"s41 (|v| <= 2^40 - 1), position code * 2^-{f.GUARD_COMP}",
+            f"s41 (|v| <= 2^40 - 1), position code * 2^-{f.GUARD_COMP}", "s18, position code"]

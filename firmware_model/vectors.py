@@ -98,6 +98,8 @@ def make_header(regs, initial_state, counters, amp: Amplifier, params_file: str,
                 meta: dict) -> dict:
     """The ``header.json`` of a vector set (DATAPATH.md section 6) as a dict."""
     fmts = rm.state_formats()
+    fq = rm.state_formats_comp()
+    nv2 = rm.NSTATE_V2
     return {
         "format": FORMAT_NAME, "format_version": FORMAT_VERSION,
         "datapath_version": rm.DATAPATH_VERSION, "ticks": None,
@@ -106,7 +108,8 @@ def make_header(regs, initial_state, counters, amp: Amplifier, params_file: str,
                            **{c: "s16 ADC code" for c in ADC_COLUMNS},
                            **{c: "s16 PWM compare, FPGA counts (100 MHz), |duty| <= duty_max"
                               for c in DUTY_COLUMNS},
-                           **{n_: fmts[i % rm.NSTATE_CH] for i, n_ in enumerate(rm.state_names())}},
+                           **{n_: (fmts[i % rm.NSTATE_CH] if i < nv2 else fq[(i - nv2) % rm.NSTATE_COMP_CH])
+                              for i, n_ in enumerate(rm.state_names())}},
         "state_columns_are": "state registers after the tick",
         "registers": [int(r) for r in regs],
         "amplifier": {"supply_voltage_v": amp.supply_voltage_v, "main_cycle_hz": amp.main_cycle_hz,
@@ -173,17 +176,28 @@ def load_checked(vec_dir) -> tuple[dict, np.ndarray, np.ndarray, np.ndarray, np.
 
     Refuses (:class:`twin.errors.InputError`, naming file, entry and range) another datapath
     version, registers or an initial state outside their allowed ranges (DATAPATH.md
-    sections 4, 5) and ADC codes outside s16.
+    sections 4, 5) and ADC codes outside s16. A version-2 set (62 registers, 60 state
+    words) is read as version 3 with the compensation off (:func:`regmap.upgrade_v2`);
+    its table keeps its 60 state columns.
     """
     header, table = read_vectors(vec_dir)
     src = str(Path(vec_dir) / "header.json")
-    if header.get("datapath_version") != rm.DATAPATH_VERSION:
-        raise InputError(src, "datapath_version", f"{header.get('datapath_version')!r}: this model implements "
-                                                  f"datapath version {rm.DATAPATH_VERSION} (DATAPATH.md)")
-    rm.check_registers(header.get("registers", []), src)
-    rm.check_state(header.get("initial_state", []), src)
-    regs = np.array(header["registers"], dtype=np.int64)
-    state = np.array(header["initial_state"], dtype=np.int64)
+    ver = header.get("datapath_version")
+    if ver not in (rm.DATAPATH_VERSION, rm.DATAPATH_VERSION_V2):
+        raise InputError(src, "datapath_version", f"{ver!r}: this model implements datapath version "
+                                                  f"{rm.DATAPATH_VERSION} (and reads {rm.DATAPATH_VERSION_V2}; DATAPATH.md)")
+    regs_in, state_in = header.get("registers", []), header.get("initial_state", [])
+    if ver == rm.DATAPATH_VERSION_V2:
+        if len(regs_in) != rm.NREG_V2 or len(state_in) != rm.NSTATE_V2:
+            raise InputError(src, "registers", f"a datapath version {ver} header holds {rm.NREG_V2} registers and "
+                                               f"{rm.NSTATE_V2} state words, found {len(regs_in)} and {len(state_in)}")
+        if regs_in[rm.R_VERSION] != ver:
+            raise InputError(src, "registers[0] (version)", f"{regs_in[rm.R_VERSION]!r}, the header says {ver}")
+        regs_in, state_in = (list(map(int, v)) for v in rm.upgrade_v2(regs_in, state_in))
+    rm.check_registers(regs_in, src)
+    rm.check_state(state_in, src)
+    regs = np.array(regs_in, dtype=np.int64)
+    state = np.array(state_in, dtype=np.int64)
     adc = np.ascontiguousarray(table[:, 1:1 + fm.NADC])
     if adc.size and (adc.min() < fm.ADC_MIN or adc.max() > fm.ADC_MAX):
         k, j = np.argwhere((adc < fm.ADC_MIN) | (adc > fm.ADC_MAX))[0]
@@ -204,7 +218,7 @@ def check_vectors(vec_dir) -> CheckResult:
     duty = np.zeros((n, fm.NCHANNEL), np.int64)
     trace = np.zeros((n, rm.NSTATE), np.int64)
     fw_run(regs, state, make_counters(), adc, duty, trace)
-    expect = np.hstack([np.arange(n, dtype=np.int64)[:, None], adc, duty, trace])
+    expect = np.hstack([np.arange(n, dtype=np.int64)[:, None], adc, duty, trace])[:, :table.shape[1]]
     bad = expect != table
     count = int(bad.sum())
     if count == 0:

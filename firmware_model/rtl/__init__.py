@@ -22,3 +22,5 @@ RTL_SOURCE = RTL_DIR / "amb_ctrl.v"
 HARNESS_SOURCE = RTL_DIR / "harness.cpp"
 #: clocks from the rising edge that samples ``start`` to the one after which ``done`` is high
 TICK_CYCLES = 182
+#: the datapath version ``amb_ctrl.v`` implements (version 3's synchronous compensation is not in it yet)
+RTL_DATAPATH_VERSION = 2

@@ -5,6 +5,7 @@ import json
 
 import numpy as np
 
+from firmware_model import regmap as rm
 from firmware_model.oracle import OracleController
 from firmware_model.params import registers_from_file
 from firmware_model.vectors import check_vectors, read_vectors
@@ -18,14 +19,18 @@ HI = str(PARAMS_DIR / "pid_runup_high_speed.toml")
 def test_golden_vectors_match_model_and_oracle():
     gold = DATA_DIR / "golden_high_speed"
     header, table = read_vectors(gold)
+    # a datapath version 2 pair: read as version 3 with the compensation off
+    assert header["datapath_version"] == 2 and len(header["registers"]) == 62
+    regs, state0 = rm.upgrade_v2(header["registers"], header["initial_state"])
     # registers in the golden header are still what the frozen parameter file quantises to
-    assert header["registers"] == [int(r) for r in registers_from_file(DATA_DIR / "golden_params.toml")]
+    assert [int(r) for r in regs] == [int(r) for r in registers_from_file(DATA_DIR / "golden_params.toml")]
     assert check_vectors(gold).ok
     # independent: the oracle reproduces the stored duties and states
-    oc = OracleController(header["registers"], header["initial_state"])
+    oc = OracleController(regs, state0)
     duties, states = oc.run(table[:, 1:9], trace=True)
     assert np.array_equal(np.array(duties), table[:, 9:13])
-    assert np.array_equal(np.array(states), table[:, 13:])
+    assert np.array_equal(np.array(states)[:, :60], table[:, 13:])
+    assert not np.array(states)[:, 60:].any()
 
 
 def test_vectors_check_roundtrip_and_mismatch(tmp_path, capsys):
@@ -53,7 +58,7 @@ def test_registers_and_verify_cli(tmp_path, capsys):
     js = tmp_path / "r.json"
     assert main(["firmware", "registers", HI, "--json", str(js)]) == 0
     m = json.loads(js.read_text())
-    assert m["nreg"] == 62 and sum("rel_error" in r for r in m["registers"]) == 22
+    assert m["nreg"] == 71 and sum("rel_error" in r for r in m["registers"]) == 22
     vj = tmp_path / "v.json"
     assert main(["firmware", "verify", HI, "--ticks", "1500", "--json", str(vj)]) == 0
     rep = json.loads(vj.read_text())
@@ -91,4 +96,4 @@ def test_check_refuses_registers_outside_their_range(tmp_path, capsys):
     bad = dict(header, datapath_version=1)
     (out / "header.json").write_text(json.dumps(bad))
     assert main(["firmware", "check", str(out)]) == 2
-    assert "datapath_version: 1: this model implements datapath version 2" in capsys.readouterr().err
+    assert "datapath_version: 1: this model implements datapath version 3" in capsys.readouterr().err

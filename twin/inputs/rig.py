@@ -191,6 +191,19 @@ class RunoutSpec:
 
 
 @dataclass(frozen=True)
+class EncoderSpec:
+    """The drive's rotor angle encoder as the controller's FPGA reads it (synchronous compensation).
+
+    The FPGA receives an angle word ``floor(frac(phi(t - delay_s) / 2 pi) 2^resolution_bits)``
+    per main cycle (left-aligned in the 32-bit angle register, DATAPATH.md step 0b):
+    ``resolution_bits`` per revolution and the transfer's latency ``delay_s``. Defaults [est]:
+    a 16-bit absolute encoder whose word arrives one 25 us main cycle late.
+    """
+    resolution_bits: int = 16
+    delay_s: float = 25.0e-6
+
+
+@dataclass(frozen=True)
 class AmplifierSpec:
     """PWM amplifier timing (paper Section 2.2)."""
     supply_voltage_v: float
@@ -221,6 +234,7 @@ class RigSpec:
     sensors: SensorSpec | None = None
     amplifier: AmplifierSpec | None = None
     runout: RunoutSpec | None = None
+    encoder: EncoderSpec = EncoderSpec()
     touchdown_gaps_m: dict[str, float] = field(default_factory=dict)
     #: contact law of the touchdown bearings and the specimen catcher (docs/physics.md 4)
     contact_stiffness_n_per_m: float = 1.0e8
@@ -336,6 +350,13 @@ def load_rig(path: str | Path) -> RigSpec:
                 gaps[loc] = td_t.number(key, lo=0, lo_open=True, hi=0.05, plausible=PLAUSIBLE_GAP)
         td_t.done()
 
+    encoder = EncoderSpec()
+    enc_t = top.table("encoder", required=False)
+    if enc_t is not None:
+        encoder = EncoderSpec(resolution_bits=enc_t.integer("resolution_bits", lo=8, hi=32, default=16),
+                              delay_s=enc_t.number("delay_s", lo=0.0, hi=1e-3, default=25.0e-6))
+        enc_t.done()
+
     red_t = top.table("reduction", required=False)
     k_ref, cutoff = 1.0e6, 5000.0
     if red_t is not None:
@@ -347,7 +368,7 @@ def load_rig(path: str | Path) -> RigSpec:
     top.done()
     return RigSpec(name=name, source=str(path), text=text, rotor=rotor, supports=supports,
                    max_speed_rad_s=units.rpm_to_rad_s(max_speed_rpm), stator=stator, amb=amb,
-                   pmsm=pmsm, sensors=sensors, amplifier=amplifier, runout=runout, touchdown_gaps_m=gaps,
+                   pmsm=pmsm, sensors=sensors, amplifier=amplifier, runout=runout, encoder=encoder, touchdown_gaps_m=gaps,
                    reference_support_stiffness_n_per_m=k_ref, reduction_cutoff_hz=cutoff, **contact)
 
 

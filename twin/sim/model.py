@@ -175,6 +175,9 @@ class SimModel(NamedTuple):
     sync_rows: np.ndarray         # (len(SYNC_LOCATIONS),) int64 output row of each location's x (y = x + 1)
     sync_bin_width_rad_s: float
     nsync: int
+    # the drive's encoder (rig [encoder]): angle word into the firmware's angle register every tick
+    enc_bits: int                 # counts per revolution 2^enc_bits
+    enc_delay_s: float            # latency of the word (s)
 
 
 def _cells(A0, A1, B, C, omegas, dt):
@@ -492,4 +495,5 @@ def compile_model(rig: RigSpec, scn: Scenario, *, n_cells_min: int = 1, float_co
         sync_rows=np.array([Y_SEN, Y_SEN + 2, Y_CON + 4, Y_AMB, Y_AMB + 2, Y_CON, Y_CON + 2], np.int64),
         sync_bin_width_rad_s=2 * math.pi / 60 * 50.0,
         nsync=int(scn.max_speed_rad_s / (2 * math.pi / 60 * 50.0)) + 2,
+        enc_bits=int(rig.encoder.resolution_bits), enc_delay_s=float(rig.encoder.delay_s),
     )

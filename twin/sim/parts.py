@@ -58,6 +58,23 @@ def profile_at(seg_tick0, seg_omega0, seg_alpha, seg_phi0, dt, tick, t_s):
     return w, a, phi
 
 
+@njit(cache=True, inline="always")
+def encoder_word(phi_rad, bits):
+    """The drive encoder's angle word of spin angle ``phi_rad`` (rig ``[encoder]``, DATAPATH.md step 0b).
+
+    ``n = floor(frac(phi / 2 pi) 2^bits)`` counts per revolution (the encoder truncates),
+    left-aligned in the 32-bit angle register: ``n << (32 - bits)``. The caller passes the
+    angle at ``t - delay_s`` (the transfer's latency).
+    """
+    turns = phi_rad / (2.0 * math.pi)
+    frac = turns - math.floor(turns)
+    full = 1 << bits
+    n = int(frac * full)
+    if n >= full:  # frac rounded up to 1.0
+        n = 0
+    return n << (32 - bits)
+
+
 @njit(cache=True)
 def speed_phase(m, tick, t_s):
     """:func:`profile_at` of the model's speed profile (for callers outside the kernel)."""
