@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from firmware_model import regmap as rm
 from twin.errors import InputError
 from twin.hil import native
 from twin.hil.url import Url
@@ -24,7 +25,7 @@ NHIST = 32
 #: field order of ``port_config`` in hilport.c (all int64)
 CONFIG_FIELDS = ("mode", "period_ns", "answer_budget_ns", "lockstep_timeout_ns", "vanish_ns", "connect_ns",
                  "hold_ticks", "trip_ticks", "max_misses", "max_late_ticks", "late_start_ns", "nreg", "start_tick",
-                 "angle_reg", "spin_yield", "udp", "port", "bind_port")
+                 "angle_reg", "spin_yield", "udp", "port", "bind_port", "ncounter")
 #: scalar fields of ``port_stats`` in hilport.c (all int64), then the histograms
 STAT_FIELDS = ("ticks", "on_time", "late", "missing", "stale", "duplicate", "malformed", "bad_crc",
                "wrong_session", "wrong_sender", "future", "deadline_misses", "late_starts", "overruns",
@@ -105,7 +106,7 @@ class TwinPort:
                       max_late_ticks=settings.max_late_ticks, late_start_ns=ns(settings.late_start_s),
                       nreg=self.regs.shape[0], start_tick=start_tick, angle_reg=angle_reg,
                       spin_yield=256 if settings.mode == "lockstep" else 0, udp=int(url.scheme == "udp"),
-                      port=url.port, bind_port=bind_port)
+                      port=url.port, bind_port=bind_port, ncounter=rm.NCOUNTER)
         err = ctypes.create_string_buffer(256)
         target = (url.name if url.scheme == "shm" else url.host).encode()
         self.handle = lib.hil_port_open(ctypes.byref(cfg), target, bind.encode(),

@@ -75,6 +75,7 @@ def run_hil(scn, rig, url: Url, settings: PortSettings, *, log_writer=None, prog
         ``exit_code`` 0, or 2 when the run ended because the controller was lost or the strict miss
         limit was reached (``message`` says which, in one line).
     """
+    from firmware_model import regmap as rm
     from twin.hil import realtime as rt
     from twin.hil import stats as hs
     from twin.sim import model as mdl
@@ -106,11 +107,10 @@ def run_hil(scn, rig, url: Url, settings: PortSettings, *, log_writer=None, prog
             if settings.mode != "lockstep":
                 rt.release_realtime()
         raw = port.stats()
-        if raw["stop_reason"] == 0:
-            port.stop()
+        port.stop()   # also after a lost controller: one that is still there ends its session
         bye = None
         if port.bye_counters is not None:
-            bye = {"answers": port.bye_answers, "counters": [int(v) for v in port.bye_counters[:17]]}
+            bye = {"answers": port.bye_answers, "counters": [int(v) for v in port.bye_counters[:rm.NCOUNTER]]}
     finally:
         port.close()
     h = hs.summarise(raw, mode=settings.mode, url=str(url), settings=settings, granted=granted, preflight=pf, bye=bye)

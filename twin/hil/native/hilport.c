@@ -291,6 +291,7 @@ typedef struct {            /* all int64: mirrored by twin/hil/port.py PortConfi
     int64_t udp;            /* 1 UDP, 0 shm */
     int64_t port;           /* UDP: controller port */
     int64_t bind_port;      /* UDP: the twin's own port (0 ephemeral) */
+    int64_t ncounter;       /* firmware counters carried as per-tick increments (<= NCNT_DELTA) */
 } port_config;
 
 #define NHIST 32
@@ -384,6 +385,7 @@ int64_t hil_port_open(const port_config *cfg, const char *target, const char *bi
     p->s.stop_tick = -1;
     p->tick = cfg->start_tick;
     p->last_applied = cfg->start_tick - 1;
+    if (cfg->ncounter < 0 || cfg->ncounter > NCNT_DELTA) { snprintf(err, 256, "counter count %lld outside 0..%d", (long long)cfg->ncounter, NCNT_DELTA); free(p); return 0; }
     if (cfg->nreg <= 0 || cfg->nreg > MAXREG) { snprintf(err, 256, "register count %lld outside 1..%d", (long long)cfg->nreg, MAXREG); free(p); return 0; }
     int64_t deadline = now_ns() + cfg->connect_ns;
     if (!cfg->udp) {
@@ -491,7 +493,7 @@ static void apply_duty(port *p, const uint8_t *b, int64_t age, int64_t *duty, in
         duty[ch] = d;
         p->last_duty[ch] = d;
     }
-    for (int q = 0; q < NCNT_DELTA && q < 17; ++q) counters[q] += b[HDR + 24 + q];
+    for (int q = 0; q < p->c.ncounter; ++q) counters[q] += b[HDR + 24 + q];
     if (get32(b, HDR + 20) != p->regs_crc) p->s.regs_mismatch++;
     uint16_t st = get16(b, HDR + 16);
     if (st & C_FAULT) p->s.ctrl_status_faults++;

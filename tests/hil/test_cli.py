@@ -1,0 +1,89 @@
+"""``twin hil`` on the command line: bad input, a controller that never comes or vanishes, a soft real-time run."""
+from __future__ import annotations
+
+import json
+import socket
+import subprocess
+import sys
+import threading
+
+import pytest
+
+from .conftest import PARAMS, ROOT, SCN, controller, shm_url
+
+TWIN = [sys.executable, "-m", "twin.cli"]
+
+
+def _twin(*args, timeout=600):
+    return subprocess.run(TWIN + list(args), capture_output=True, text=True, cwd=ROOT, timeout=timeout)
+
+
+@pytest.mark.parametrize("url,says", [("tcp://127.0.0.1:5000", "unknown scheme 'tcp'"),
+                                      ("udp://127.0.0.1:70000", "outside 1..65535"),
+                                      ("udp://127.0.0.1:0", "outside 1..65535"),
+                                      ("shm://", "needs a name"),
+                                      ("shm://../etc/x", "letters, digits"),
+                                      ("udp://my-board:4000", "not an IPv4 address")])
+def test_bad_controller_url_is_one_line_exit_2_nothing_written(tmp_path, capsys, url, says):
+    from twin.cli import main
+    assert main(["hil", str(SCN / "smoke.toml"), "--controller", url, "--out", str(tmp_path / "out")]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and says in lines[0] and "--controller" in lines[0], lines
+    assert not (tmp_path / "out").exists()
+
+
+def test_controller_that_never_connects(tmp_path):
+    out = tmp_path / "out"
+    r = _twin("hil", str(SCN / "smoke.toml"), "--controller", "shm://nobody-listens-here", "--connect-s", "1",
+              "--out", str(out), "--quiet")
+    assert r.returncode == 2
+    assert r.stderr.strip().splitlines()[-1] == ("error: no controller is listening at shm://nobody-listens-here "
+                                                 "(waited 1.0 s)")
+    assert not out.exists() or not any(out.iterdir())
+
+
+def test_peer_speaking_another_protocol_version(tmp_path):
+    """A peer that answers the handshake in protocol version 2: one line, exit 2, nothing written."""
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", 0))
+    sock.settimeout(120)
+    port = sock.getsockname()[1]
+
+    def peer():
+        try:
+            data, addr = sock.recvfrom(2048)
+            ack = bytearray(52)
+            ack[0:4] = b"AMBH"
+            ack[4] = 2        # another version
+            ack[5] = 0x81
+            ack[8:12] = data[8:12]
+            sock.sendto(bytes(ack), addr)
+        except OSError:
+            pass
+
+    th = threading.Thread(target=peer, daemon=True)
+    th.start()
+    out = tmp_path / "out"
+    r = _twin("hil", str(SCN / "smoke.toml"), "--controller", f"udp://127.0.0.1:{port}", "--out", str(out),
+              "--quiet", "--connect-s", "120")
+    sock.close()
+    assert r.returncode == 2
+    assert r.stderr.strip().splitlines()[-1] == ("error: the controller speaks HIL protocol version 2, the twin "
+                                                 "speaks version 1")
+    assert not out.exists() or not any(out.iterdir())
+
+
+def test_vanishing_controller_leaves_a_complete_log_and_exit_2(tmp_path):
+    from twin.runlog import read_log
+    url = shm_url()
+    out = tmp_path / "out"
+    with controller(url, PARAMS / "pid_runup_low_speed.toml", "--fault", "stop@2000"):
+        r = _twin("hil", str(SCN / "smoke.toml"), "--controller", url, "--out", str(out), "--quiet",
+                  "--trip-ticks", "5", "--vanish-s", "0.5", "--lockstep-timeout-s", "0.1", "--connect-s", "120")
+    assert r.returncode == 2
+    assert r.stderr.strip().splitlines()[-1].startswith(f"error: the controller at {url} is lost")
+    h = json.loads((out / "smoke.hil.hil.json").read_text())
+    ticks, trace = read_log(out / "smoke.hil.mcap", "hil_trace")
+    _, duty = read_log(out / "smoke.hil.mcap", "duty")
+    assert len(ticks) == len(duty) == h["stop_tick"] + 1 and ticks[-1] == h["stop_tick"]
+    assert int((trace[:, 0] & 1).sum()) == h["on_time"] == 2000
