@@ -86,7 +86,7 @@ def plot(cmp: dict, path: Path, *, title: str) -> None:
         ax.plot(sp, np.asarray(cmp["linear_m"][loc]) * 1e6, color=color, lw=1.0, ls="--",
                 label=f"{loc}: linear steady state")
     ax.set_xlabel("speed (rpm)")
-    ax.set_ylabel("forward 1x amplitude (um)")
+    ax.set_ylabel("forward 1x amplitude (µm)")
     ax.set_yscale("log")
     ax.set_ylim(bottom=0.05)  # below: noise and runout of the first revolutions, not unbalance response
     ax.grid(True, which="both", alpha=0.3)

@@ -136,7 +136,7 @@ def plot(meas: MeasuredCampbell, model, path: Path, *, cut_um: float = 1.0) -> N
     fig, ax = plt.subplots(figsize=(8, 5.5), dpi=120)
     mesh = ax.pcolormesh(meas.speed_rpm[order], meas.frequency_hz, 1e6 * meas.amplitude_m[order].T,
                          shading="nearest", vmin=0.0, vmax=cut_um, cmap="viridis")
-    fig.colorbar(mesh, ax=ax, label=f"amplitude (um), cut off at {cut_um:g} um")
+    fig.colorbar(mesh, ax=ax, label=f"amplitude (µm), cut off at {cut_um:g} µm")
     if model is not None:
         for k, (f, wh) in enumerate(zip(model.branches_hz, model.branch_whirl)):
             ax.plot(model.speeds_rpm, f, "--", color="r", lw=1.0, label="closed-loop model" if k == 0 else None)

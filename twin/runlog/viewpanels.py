@@ -44,7 +44,7 @@ def summary_markdown(info, d: ViewData, summary: dict | None) -> str:
     else:
         verdict = "**within the clearances**" if not over else "**beyond a clearance**: " + ", ".join(over)
         verdict += " (no summary file: verdict from the deflections only)"
-    lines += ["", f"Verdict: {verdict}", "", "| location | peak radial deflection (um) | clearance (um) | use |",
+    lines += ["", f"Verdict: {verdict}", "", "| location | peak radial deflection (µm) | clearance (µm) | use |",
               "|---|---:|---:|---:|"]
     for n, p, g in zip(d.node_ids, defl, gaps):
         lines.append(f"| {LOCATIONS[n][1]} | {p:.1f} | {g * 1e6:.0f} | {p / (g * 1e6):.0%} |")
@@ -68,6 +68,9 @@ def summary_markdown(info, d: ViewData, summary: dict | None) -> str:
         for k in range(0, len(rl["speeds_rpm"]), step):
             lines.append(f"| {rl['speeds_rpm'][k]:.0f} | {rl['upper']['mean'][k]:.2f} | {rl['upper']['max'][k]:.2f} | "
                          f"{rl['lower']['mean'][k]:.2f} | {rl['lower']['max'][k]:.2f} |")
+    hil = (summary or {}).get("hil")
+    if hil:
+        lines += ["", hil_markdown(hil)]
     lines.append("\n**Milestones**\n")
     lines += [f"- {m.tick * ts:.3f} s — {m.kind}: {m.text}" for m in d.milestones] or ["- none"]
     lines.append(f"\n**Limit episodes** (gaps under {HOLD_S:g} s merged)\n")
@@ -81,6 +84,38 @@ def summary_markdown(info, d: ViewData, summary: dict | None) -> str:
     if not kinds:
         lines.append("- none")
     return "\n".join(lines) + "\n"
+
+
+def hil_markdown(h: dict) -> str:
+    """The ``hil`` section of a HIL run's summary (``twin.hil.stats``) as a small table."""
+    rows = [("controller", f"{h['controller']}, {h['mode']}"), ("ticks", f"{h['ticks']:,}"),
+            ("answers on time / late / missing", f"{h['on_time']:,} / {h['late']:,} / {h['missing']:,}"),
+            ("discarded: stale, duplicate, malformed, bad CRC, wrong session, wrong sender",
+             f"{h['stale']}, {h['duplicate']}, {h['malformed']}, {h['bad_crc']}, {h['wrong_session']}, "
+             f"{h['wrong_sender']}"),
+            ("held / zeroed duties, longest run of misses", f"{h['holds']:,} / {h['zeroed']:,}, {h['longest_miss_run']:,}"),
+            ("watchdog trips / re-arms", f"{h['watchdog_trips']} / {h['rearms']}"),
+            ("loop delay: own tick / one tick late / older",
+             f"{h['loop_delay_ticks']['applied_in_own_tick']:,} / {h['loop_delay_ticks']['applied_one_tick_late']:,}"
+             f" / {h['loop_delay_ticks']['older']:,}")]
+    al = h["answer_latency_us"]
+    if al.get("mean") is not None:
+        rows.append(("answer latency (us): mean, p99 <=, max", f"{al['mean']:.2f}, {al['p99_le']:.2f}, {al['max']:.1f}"))
+    if h["mode"] != "lockstep":
+        rows.append(("deadline misses (per million ticks)",
+                     f"{h['deadline_misses']:,} ({h['deadline_miss_per_million']:,.0f})"))
+        rows.append(("late starts / overruns", f"{h['late_starts']:,} / {h['overruns']:,}"))
+        if h.get("min_headroom_percent") is not None:
+            rows.append(("smallest headroom (% of 25 us)", f"{h['min_headroom_percent']:.0f}"))
+        pf = h.get("preflight")
+        if pf:
+            rt = pf["round_trip"]
+            rows.append(("pre-flight: load, scheduler", f"{pf['load_1min']:.2f} on {pf['cores']} cores, {pf['scheduler']}"))
+            rows.append(("pre-flight: pacing alone, late > 1 us", f"{pf['pacing_late_over_1us']:,} of {pf['pacing_periods']:,}"))
+            rows.append(("pre-flight: round trip p50 / p99 (us)", f"{rt['p50_us']:.1f} / {rt['p99_us']:.1f}"))
+    if h.get("stop_reason"):
+        rows.append(("run stopped", f"tick {h['stop_tick']:,}: {h['stop_reason']}"))
+    return "\n".join(["**Hardware in the loop**", "", "| | |", "|---|---:|"] + [f"| {a} | {b} |" for a, b in rows])
 
 
 def _scenario_description(info, name: str) -> str:
@@ -142,11 +177,11 @@ def figure_over_speed(d: ViewData, summary: dict | None) -> bytes:
     for j, n in enumerate(d.node_ids):
         ax = axs[1] if n == 9 else axs[0]
         line, = ax.plot(rpm, defl[:, j], lw=0.9, color=_color(j),
-                        label=f"{LOCATIONS[n][1]} (gap {gaps[j] * 1e6:.0f} um)")
+                        label=f"{LOCATIONS[n][1]} (gap {gaps[j] * 1e6:.0f} µm)")
         if gaps[j] * 1e6 < 3 * np.max(defl[:, j]):
             ax.axhline(gaps[j] * 1e6, color=line.get_color(), ls=":", lw=0.9)
-    axs[0].set_ylabel("peak radial\ndeflection (um)")
-    axs[1].set_ylabel("specimen peak\ndeflection (um)")
+    axs[0].set_ylabel("peak radial\ndeflection (µm)")
+    axs[1].set_ylabel("specimen peak\ndeflection (µm)")
     rpm_i, ic = over_speed(d, "current")
     for k, name in enumerate(("upper x", "upper y", "lower x", "lower y")):
         axs[2].plot(rpm_i, ic[:, k], lw=0.9, color=_color(k), label=name)
