@@ -33,15 +33,15 @@ def plot_envelopes(env: np.ndarray, summary: dict, path: Path, *, title: str, sy
     def panel(ax, cols, labels, limits, ylabel):
         top = max(float(np.max(env[:, c])) if len(env) else 0.0 for c in cols) * 1e6
         for c, lab, lim in zip(cols, labels, limits):
-            line, = ax.plot(rpm, env[:, c] * 1e6, lw=0.8, label=f"{lab}, gap {lim * 1e6:.0f} um")
+            line, = ax.plot(rpm, env[:, c] * 1e6, lw=0.8, label=f"{lab}, gap {lim * 1e6:.0f} µm")
             if lim * 1e6 < 3 * max(top, 1e-3):
                 ax.axhline(lim * 1e6, color=line.get_color(), ls=":", lw=0.9)
         ax.set_ylim(0, max(1.2 * top, 1e-3) if top < min(limits) * 1e6 / 3 else 1.1 * max(limits) * 1e6)
         ax.set_ylabel(ylabel)
         ax.legend(fontsize=7, ncol=2, loc="upper right")
 
-    panel(axs[0], range(2, 6), names[:4], lims[:4], "max radial deflection (um)")
-    panel(axs[1], [6], names[4:], lims[4:], "specimen deflection (um)")
+    panel(axs[0], range(2, 6), names[:4], lims[:4], "max radial deflection (µm)")
+    panel(axs[1], [6], names[4:], lims[4:], "specimen deflection (µm)")
     for i, ch in enumerate(("upper x", "upper y", "lower x", "lower y")):
         axs[2].plot(rpm, env[:, 7 + i], lw=0.8, label=f"|I_c| {ch}")
     for ib in summary["bias_current_a"]:
@@ -51,7 +51,7 @@ def plot_envelopes(env: np.ndarray, summary: dict, path: Path, *, title: str, sy
     if n == 4:
         for a, lab in zip(sync_amp, ("upper sensor", "lower sensor", "specimen")):
             axs[3].plot(sync_rpm, a * 1e6, lw=0.9, label=lab)
-        axs[3].set_ylabel("1x forward response (um)")
+        axs[3].set_ylabel("1x forward response (µm)")
         axs[3].legend(fontsize=7, loc="upper right")
     for c in summary.get("critical_speeds_rpm", []):
         for ax in axs:
@@ -69,7 +69,7 @@ def format_summary(s: dict) -> str:
     """The summary as a short human-readable table."""
     lines = [f"scenario {s['scenario']} on rig {s['rig']}, seed {s['seed']}: "
              f"{s['sim_time_s']:.2f} s simulated in {s['wall_time_s']:.1f} s (real-time factor {s['real_time_factor']:.1f})"]
-    lines.append("  max radial deflection (um) / limit (um):")
+    lines.append("  max radial deflection (µm) / limit (µm):")
     for k, v in s["max_abs_deflection_m"].items():
         lim = s["limits_m"][k]
         flag = "" if v < lim else "   <-- beyond the gap"
