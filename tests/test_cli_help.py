@@ -50,8 +50,8 @@ def test_every_argument_has_a_help_text(path, parser):
 
 
 #: words that speak of the project's development, not of the tool
-PROCESS = re.compile(r"\bissues?\b|\bsessions?\b|\bhelpers?\b|\brehears|\bprevious (designer|pass|run)|"
-                     r"\bwe\b|\bTODO\b", re.I)
+PROCESS = re.compile(r"\bissues?\b|\bthis session\b|\bhelpers?\b|\brehears|\bprevious (designer|pass|run)|"
+                     r"\bwe\b|\bTODO\b|\bfor now\b", re.I)
 
 
 def _texts():
