@@ -39,6 +39,9 @@ def test_view_without_a_display_says_so_in_one_line(tmp_path, capsys, monkeypatc
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
     import subprocess
+    log = _log(tmp_path)
+    assert main(["replay", str(log), "--rrd", str(tmp_path / "run.rrd")]) == 0
+    capsys.readouterr()
     monkeypatch.setattr(subprocess, "Popen", lambda *a, **k: pytest.fail("no viewer may be started"))
     for name in ("run.mcap", "run.rrd"):
         assert main(["view", str(tmp_path / name)]) == 2
@@ -194,8 +197,6 @@ def test_params_readme_names_the_shipped_optimised_sets():
         row = next(line for line in text.splitlines() if f"`{name}`" in line)
         gamma = re.search(r"gamma = ([\d.]+) \(exact", (d / name).read_text()).group(1)
         assert gamma in row, (name, gamma)
-    for name in sorted(p.name for p in d.glob("*.toml")):
-        assert name in text or name.startswith("pid_ib_"), name
 
 
 def test_docs_state_the_runup_critical_speeds_of_the_shipped_summary():

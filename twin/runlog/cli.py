@@ -35,6 +35,14 @@ def no_display() -> bool:
     return sys.platform.startswith("linux") and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
 
 
+def _require_display(args) -> None:
+    """Refuse the native viewer without a display, in one line that suggests ``--web`` (checked after the
+    inputs, before any viewer starts)."""
+    if not args.web and no_display():
+        raise InputError("command line", "--web", "no display for the native viewer (neither DISPLAY nor "
+                         "WAYLAND_DISPLAY is set); add --web to serve the web viewer and open it in a browser")
+
+
 def cmd_view(args) -> int:
     """Open a log's view layer in the Rerun viewer (or the web viewer with ``--web``).
 
@@ -44,9 +52,6 @@ def cmd_view(args) -> int:
     opens as it is.
     """
     path = Path(args.log)
-    if not args.web and no_display():
-        raise InputError("command line", "--web", "no display for the native viewer (neither DISPLAY nor "
-                         "WAYLAND_DISPLAY is set); add --web to serve the web viewer and open it in a browser")
     if path.name.endswith(".thermal.rrd"):      # a thermal run (twin thermal): its own recording
         return _view_thermal(path, args)
     if path.suffix == ".rrd":                   # a recording (twin replay, a view layer): opened as it is
@@ -58,6 +63,7 @@ def cmd_view(args) -> int:
     if not info.complete:
         print(f"note: {path} is incomplete (the run did not finish cleanly); showing what was written")
     t0, t1 = _window(args)
+    _require_display(args)
     session = open_view(path, sink="web" if args.web else "spawn", t_from=t0, t_to=t1, grpc_port=args.grpc_port,
                         rebuild=args.rebuild)
     if args.web:
@@ -82,6 +88,7 @@ def _view_thermal(path: Path, args) -> int:
     checks.check_input_file(path, "LOG")
     if args.t_from is not None or args.t_to is not None:
         raise InputError("command line", "--from", "a thermal run has no full-rate data; drop --from/--to")
+    _require_display(args)
     rec, uri = open_thermal(path, sink="web" if args.web else "spawn", grpc_port=args.grpc_port)
     if args.web:
         rr.serve_web_viewer(web_port=args.web_port, open_browser=not args.no_browser, connect_to=uri)
@@ -104,6 +111,7 @@ def _view_recording(path: Path, args) -> int:
     checks.check_input_file(path, "LOG")
     if args.t_from is not None or args.t_to is not None:
         raise InputError("command line", "--from", "a recording (.rrd) holds its data already; drop --from/--to")
+    _require_display(args)
     if not args.web:
         subprocess.Popen([rerun_cli(), str(path)])
         print(f"opened {path} in the Rerun viewer")
