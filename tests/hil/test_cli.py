@@ -3,19 +3,11 @@ from __future__ import annotations
 
 import json
 import socket
-import subprocess
-import sys
 import threading
 
 import pytest
 
-from .conftest import PARAMS, ROOT, SCN, controller, shm_url
-
-TWIN = [sys.executable, "-m", "twin.cli"]
-
-
-def _twin(*args, timeout=600):
-    return subprocess.run(TWIN + list(args), capture_output=True, text=True, cwd=ROOT, timeout=timeout)
+from .conftest import PARAMS, SCN, controller, shm_url
 
 
 @pytest.mark.parametrize("url,says", [("tcp://127.0.0.1:5000", "unknown scheme 'tcp'"),
@@ -32,17 +24,24 @@ def test_bad_controller_url_is_one_line_exit_2_nothing_written(tmp_path, capsys,
     assert not (tmp_path / "out").exists()
 
 
-def test_controller_that_never_connects(tmp_path):
+def _main(capsys, *args):
+    """``twin`` in this process (shares its compiled kernel with the other tests): (exit code, stderr lines)."""
+    from twin.cli import main
+    code = main(list(args))
+    return code, capsys.readouterr().err.strip().splitlines()
+
+
+def test_controller_that_never_connects(tmp_path, capsys):
     out = tmp_path / "out"
-    r = _twin("hil", str(SCN / "smoke.toml"), "--controller", "shm://nobody-listens-here", "--connect-s", "1",
-              "--out", str(out), "--quiet")
-    assert r.returncode == 2
-    assert r.stderr.strip().splitlines()[-1] == ("error: no controller is listening at shm://nobody-listens-here "
+    code, err = _main(capsys, "hil", str(SCN / "smoke.toml"), "--controller", "shm://nobody-listens-here",
+                      "--connect-s", "1", "--out", str(out), "--quiet")
+    assert code == 2
+    assert err[-1] == ("error: no controller is listening at shm://nobody-listens-here "
                                                  "(waited 1.0 s)")
     assert not out.exists() or not any(out.iterdir())
 
 
-def test_peer_speaking_another_protocol_version(tmp_path):
+def test_peer_speaking_another_protocol_version(tmp_path, capsys):
     """A peer that answers the handshake in protocol version 2: one line, exit 2, nothing written."""
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.bind(("127.0.0.1", 0))
@@ -64,24 +63,24 @@ def test_peer_speaking_another_protocol_version(tmp_path):
     th = threading.Thread(target=peer, daemon=True)
     th.start()
     out = tmp_path / "out"
-    r = _twin("hil", str(SCN / "smoke.toml"), "--controller", f"udp://127.0.0.1:{port}", "--out", str(out),
-              "--quiet", "--connect-s", "120")
+    code, err = _main(capsys, "hil", str(SCN / "smoke.toml"), "--controller", f"udp://127.0.0.1:{port}", "--out",
+                      str(out), "--quiet", "--connect-s", "120")
     sock.close()
-    assert r.returncode == 2
-    assert r.stderr.strip().splitlines()[-1] == ("error: the controller speaks HIL protocol version 2, the twin "
+    assert code == 2
+    assert err[-1] == ("error: the controller speaks HIL protocol version 2, the twin "
                                                  "speaks version 1")
     assert not out.exists() or not any(out.iterdir())
 
 
-def test_vanishing_controller_leaves_a_complete_log_and_exit_2(tmp_path):
+def test_vanishing_controller_leaves_a_complete_log_and_exit_2(tmp_path, capsys):
     from twin.runlog import read_log
     url = shm_url()
     out = tmp_path / "out"
     with controller(url, PARAMS / "pid_runup_low_speed.toml", "--fault", "stop@2000"):
-        r = _twin("hil", str(SCN / "smoke.toml"), "--controller", url, "--out", str(out), "--quiet",
-                  "--trip-ticks", "5", "--vanish-s", "0.5", "--lockstep-timeout-s", "0.1", "--connect-s", "120")
-    assert r.returncode == 2
-    assert r.stderr.strip().splitlines()[-1].startswith(f"error: the controller at {url} is lost")
+        code, err = _main(capsys, "hil", str(SCN / "smoke.toml"), "--controller", url, "--out", str(out), "--quiet",
+                          "--trip-ticks", "5", "--vanish-s", "0.5", "--lockstep-timeout-s", "0.1", "--connect-s", "120")
+    assert code == 2
+    assert err[-1].startswith(f"error: the controller at {url} is lost")
     h = json.loads((out / "smoke.hil.hil.json").read_text())
     ticks, trace = read_log(out / "smoke.hil.mcap", "hil_trace")
     _, duty = read_log(out / "smoke.hil.mcap", "duty")

@@ -16,6 +16,13 @@ def _positive_s(text: str) -> float:
     return checks.positive_float(text)
 
 
+def _priority(text: str) -> int:
+    v = checks.nonnegative_int(text)
+    if v > 99:
+        raise argparse.ArgumentTypeError(f"{text}: a SCHED_FIFO priority is 1..99 (0: do not ask)")
+    return v
+
+
 def _settings(args):
     from twin.hil.port import PortSettings
     return PortSettings(mode=args.mode, answer_budget_s=args.answer_budget_us * 1e-6,
@@ -196,8 +203,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="udp: the twin's own IPv4 address (default 127.0.0.1; required for a non-loopback controller)")
     p.add_argument("--core", type=checks.nonnegative_int,
                    help="soft/strict: pin the loop to this core (default: the last allowed core)")
-    p.add_argument("--fifo", type=checks.nonnegative_int, default=0,
-                   help="soft/strict: ask for SCHED_FIFO at this priority 1-99 and lock memory (default 0: do not ask)")
+    p.add_argument("--fifo", type=_priority, default=80,
+                   help="soft/strict: ask for SCHED_FIFO at this priority 1-99 and lock memory (mlockall); "
+                        "0: do not ask (default 80; a refusal is reported, not an error)")
     p.add_argument("--no-preflight", action="store_true", help="soft/strict: skip the pre-flight check")
     p.set_defaults(func=_cmd_hil)
 
@@ -223,3 +231,25 @@ def register(sub: argparse._SubParsersAction) -> None:
     c.add_argument("--core", type=checks.nonnegative_int, help="pin the controller to this core")
     c.add_argument("--allow-remote", action="store_true", help="allow listening on a non-loopback UDP address")
     c.set_defaults(func=_cmd_controller)
+
+    b = sub.add_parser("hil-bench", help="benchmark: lockstep ticks per second over shm and UDP against the "
+                                         "in-process loop (prints figures)",
+                       description="Run a scenario with logging off in process, then in lockstep with the "
+                                   "reference controller in its own process over each transport, and print the "
+                                   "ticks per second (median and best of the repeats).")
+    b.add_argument("scenario", nargs="?", default=str(_bench_default()),
+                   help="scenario file (TOML; default: scenarios/hold_15k.toml)")
+    b.add_argument("--seconds", type=_positive_s, default=5.0, help="simulated time per run (s; default 5)")
+    b.add_argument("--transports", default="shm,udp", help="comma-separated transports (default: shm,udp)")
+    b.add_argument("--repeats", type=checks.positive_int, default=3, help="runs per row (default 3)")
+    b.set_defaults(func=_cmd_bench)
+
+
+def _bench_default():
+    from twin.hil.bench import DEFAULT_SCENARIO
+    return DEFAULT_SCENARIO
+
+
+def _cmd_bench(args) -> int:
+    from twin.hil.bench import main
+    return main(args)
