@@ -382,13 +382,14 @@ def run_calibration(args) -> int:
         (rep / f"{cal.name}.calibration.md").write_text(markdown(rows, fit, cal))
         print(f"wrote {rep / (cal.name + '.calibration.json')}, .md")
     if getattr(args, "posterior", None) and fit is not None:
-        from twin.thermal.uncertainty import check_samples, laplace_posterior
-        post = laplace_posterior(cal, fit)
-        print("posterior (Laplace): " + ", ".join(f"{n} {m:.4g} +- {s:.2g}" for n, m, s in
-                                                   zip(post["tunables"], post["mean"], post["sd"])))
-        post["target_check"] = check_samples(fit.trig_after, cal, post)
+        from twin.thermal.uncertainty import importance_posterior
+        print("sampling the posterior (importance sampling with the full model) ...", flush=True)
+        post = importance_posterior(trig, cal, fit)
+        print(f"posterior ({post['proposals']} proposals, effective sample size {post['effective_sample_size']:.1f}): "
+              + ", ".join(f"{n} {m:.4g} +- {s:.2g}" for n, m, s in
+                          zip(post["tunables"], post["posterior_mean"], post["posterior_sd"])))
         for name, c in post["target_check"].items():
-            print(f"  {name:34s} samples {c['samples_mean']:.4g} +- {c['samples_sd']:.2g} "
+            print(f"  {name:34s} posterior {c['samples_mean']:.4g} +- {c['samples_sd']:.2g} "
                   f"(paper {c['paper']:g} +- {c['tolerance']:g})")
         post["calibration"] = cal.name
         Path(args.posterior).write_text(json.dumps(post, indent=1))

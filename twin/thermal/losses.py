@@ -31,6 +31,22 @@ location) and the factor the rotating-flux / lumped-flux excess (docs/physics.md
 in the rotor's angle is fixed, so ``p = a f + b f^2 + c f^1.5`` in the
 rotational frequency: :func:`amb_rotor_coefficients`.
 
+Flux-depth model (default, ``amb_rotor_model = "flux_depth"``)
+--------------------------------------------------------------
+The waveform above is the rotor *surface*. :mod:`twin.thermal.fluxdepth` decomposes it into
+spatial harmonics, lets each decay into the laminated yoke on the screening shaft, integrates the
+loss density over the active (pole-length) annulus and applies ``amb_rotor_loss_factor`` as the
+rotating-flux factor; ``amb_rotor_model = "surface"`` keeps the surface waveform on the whole stack
+mass (the time-domain meter of :mod:`twin.thermal.rotorloss` still does; :func:`meter_factor` is the
+scalar that makes it agree).
+
+Temperature, windage
+--------------------
+:func:`temperature_scales` (copper, lamination conductivity, magnet remanence; the losses are
+evaluated at their nodes' temperatures, :func:`twin.thermal.cycle.steady_with_feedback`) and
+:func:`windage_coefficients` (gas shear and conduction at the chamber pressure; half of the windage
+heats the rotor, half the wall it faces).
+
 Other losses [est, docs/physics.md 8.2]
 ----------------------------------
 * thrust disk (solid, homopolar bias, independent of the radial I_B):

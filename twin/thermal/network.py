@@ -23,8 +23,23 @@ stator masses as shares of the housing body)::
   ``K = sigma A_1 / (1/eps_1 + (A_1/A_2)(1/eps_2 - 1))``, ``A = pi D L``, plus its plane
   faces as parallel plates (the same with ``A_1 = A_2``).
 
+* each stator node may have a coil node (``coil_capacity_j_per_k > 0``): the AMB copper losses
+  heat it, it conducts to its stator through ``coil_to_stator_w_per_k`` (slot liners and potting;
+  in vacuum the only path, 0.5-5 W/K [est]) and sees ``coil_view_fraction`` of the facing rotor
+  cylinders' radiation (the slots); the paper's Pt100s sit on the coils (Fig. A4);
+* gas conduction at the chamber pressure in parallel with the radiation (free molecular to continuum,
+  :func:`twin.thermal.losses.windage_coefficients`).
+
+Surface parameters of the reference rig (``[thermal]``, each lump's ``emissivity``; ranges from
+Incropera, *Fundamentals of Heat and Mass Transfer*, Table A.11, and docs/physics.md 8.3):
+bare shaft and thrust disk (machined/ground steel) 0.35 [0.1, 0.6] (polished 0.07-0.1, oxidised 0.8),
+ground lamination stacks 0.6 [0.3, 0.8], PMSM rotor (CFRP sleeve 0.85-0.9 over half, steel over the
+rest) 0.75 [0.6, 0.8], FRP specimen 0.9 [0.85, 0.95], stator bores (coated laminations, varnished
+coils) 0.7 [0.6, 0.9], containment liner (oxidised steel) 0.8 [0.6, 0.9]; shaft steel 45 W/(m K)
+(42CrMo4 40-45), the aluminium taper 150 W/(m K) (7075-T6 130-150).
+
 Time stepping: implicit trapezoidal rule, Newton on the nodal residual (dense,
-10 nodes). The discrete energy balance ``sum_i C_i (T_i^1 - T_i^0) = dt/2 (P^0 + P^1
+12 nodes). The discrete energy balance ``sum_i C_i (T_i^1 - T_i^0) = dt/2 (P^0 + P^1
 - Q_out^0 - Q_out^1)`` holds to the Newton tolerance: the integrator returns the energy
 in (losses) and out (to the inlet water and the containment) of every cycle.
 """

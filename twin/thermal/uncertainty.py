@@ -38,7 +38,14 @@ def laplace_posterior(cal, fit, *, samples: int = 200, seed: int = 1) -> dict:
     prec = jt.T @ jt + np.diag(1.0 / sig ** 2)
     cov = np.linalg.inv(prec)
     cov = 0.5 * (cov + cov.T)
-    mean = np.asarray(fit.after, dtype=float)
+    opt = np.asarray(fit.after, dtype=float)
+    # the quadratic model about the optimum with its gradient: the priors at full weight (the fit's
+    # prior_weight only regularises) and a tunable held by its bound (the gradient does not vanish there)
+    # shift the Gaussian's centre by one Gauss-Newton step, -H^-1 g; the bounds then truncate it
+    r_t = np.zeros(nt) if getattr(fit, "residuals", None) is None else np.asarray(fit.residuals)[:nt]
+    v_prior = np.asarray(fit.before, dtype=float) if hasattr(fit, "before") else opt
+    grad = jt.T @ r_t + (opt - v_prior) / sig ** 2
+    mean = opt - cov @ grad
     rng = np.random.default_rng(seed)
     chol = np.linalg.cholesky(cov)
     out, tries = [], 0
@@ -47,12 +54,15 @@ def laplace_posterior(cal, fit, *, samples: int = 200, seed: int = 1) -> dict:
         tries += 1
         if np.all(v >= lo) and np.all(v <= hi):
             out.append(v)
+    samp = np.asarray(out) if out else np.zeros((0, len(names)))
     sd = np.sqrt(np.diag(cov))
-    on_bound = [n for n, v, a, b in zip(names, mean, lo, hi) if min(v - a, b - v) < 1e-3 * (b - a)]
+    on_bound = [n for n, v, a, b in zip(names, opt, lo, hi) if min(v - a, b - v) < 1e-3 * (b - a)]
     identified = {n: bool(s < 0.5 * p) for n, s, p in zip(names, sd, sig)}
     return {"method": "Laplace (Gauss-Newton) about the calibrated optimum; targets' tolerances as 1-sigma reading "
                       "uncertainty; Gaussian priors (prior_sigma) and the bounds (rejection)",
-            "tunables": names, "mean": mean.tolist(), "sd": sd.tolist(), "cov": cov.tolist(),
+            "tunables": names, "optimum": opt.tolist(), "centre": mean.tolist(), "sd": sd.tolist(),
+            "cov": cov.tolist(), "samples_mean": samp.mean(axis=0).tolist() if len(samp) else None,
+            "samples_sd": samp.std(axis=0, ddof=1).tolist() if len(samp) > 1 else None,
             "prior_sigma": sig.tolist(), "lo": lo.tolist(), "hi": hi.tolist(),
             "identified_by_targets": identified, "on_bound": on_bound,
             "acceptance": len(out) / max(tries, 1), "samples": [v.tolist() for v in out]}
@@ -86,9 +96,12 @@ def load_posterior(path, trig) -> dict:
     except (ValueError, KeyError, TypeError):
         raise InputError(str(path), "samples", "not a posterior file (needs tunables and samples lists)") from None
     for n in names:
-        if not _TUNABLE.match(n):
-            raise InputError(str(path), "tunables", f"{n!r} is not a losses./thermal. key")
-        get_value(trig, n)
+        try:
+            ok = bool(_TUNABLE.match(n)) and get_value(trig, n) is not None
+        except (AttributeError, IndexError, InputError):
+            ok = False
+        if not ok:
+            raise InputError(str(path), "tunables", f"{n!r} is not a numeric losses./thermal. value of the rig")
     if len(samples) < 10 or any(len(s) != len(names) for s in samples):
         raise InputError(str(path), "samples", f"needs at least 10 samples of {len(names)} values each")
     return {"tunables": names, "samples": samples, "source": str(path), "method": d.get("method", "")}
@@ -139,3 +152,64 @@ def plan_bands(trig, post: dict, biases, *, max_c: float, cycles: int, t30k_s: f
                   "t15k_whole_s": band([r["t15k_whole_s"] for r in rows]),
                   "test_days_whole_s": band([r["test_days_whole_s"] for r in rows])}
     return out
+
+
+def importance_posterior(trig, cal, fit, *, proposals: int = 120, samples: int = 200, inflate: float = 1.5,
+                         seed: int = 1) -> dict:
+    """The posterior sampled with the full model: proposals from the Laplace Gaussian about the optimum
+    (covariance x ``inflate``^2, inside the bounds), each weighted by its exact posterior over the proposal
+    density (importance sampling; Bishop 2006, Sec. 11.1.4): ``-2 ln p = sum_targets r^2 + sum ((v - v_0) /
+    sigma_prior)^2`` (the targets' residuals with their tolerance as 1 sigma; the priors at full weight,
+    centred on the rig's values before calibration). ``samples`` equally weighted draws (with replacement)
+    carry it to the planner; the effective sample size says how well the proposals covered it.
+    """
+    from twin.thermal.calibration import evaluate, set_value
+    lap = laplace_posterior(cal, fit, samples=0)
+    names = lap["tunables"]
+    lo, hi, sig = np.array(lap["lo"]), np.array(lap["hi"]), np.array(lap["prior_sigma"])
+    opt = np.asarray(fit.after, dtype=float)
+    v0 = np.asarray(fit.before, dtype=float)
+    cov = np.asarray(lap["cov"]) * inflate ** 2
+    chol = np.linalg.cholesky(cov)
+    icov = np.linalg.inv(cov)
+    rng = np.random.default_rng(seed)
+    props, logw, tvals = [], [], []
+    tries = 0
+    while len(props) < proposals and tries < 100 * proposals:
+        tries += 1
+        v = opt + chol @ rng.standard_normal(len(names))
+        if np.any(v < lo) or np.any(v > hi):
+            continue
+        s = trig
+        for n, x in zip(names, v):
+            s = set_value(s, n, float(x))
+        m = evaluate(s, cal)
+        r = np.array([t.residual(x) for t, x in zip(cal.targets, m)])
+        log_p = -0.5 * (r @ r + np.sum(((v - v0) / sig) ** 2))
+        d = v - opt
+        log_q = -0.5 * d @ icov @ d                # truncation is the same for every accepted proposal
+        props.append(v)
+        logw.append(log_p - log_q)
+        tvals.append(m)
+    props, tvals = np.asarray(props), np.asarray(tvals)
+    w = np.exp(np.asarray(logw) - max(logw))
+    w /= w.sum()
+    ess = float(1.0 / np.sum(w ** 2))
+    pick = rng.choice(len(props), size=samples, replace=True, p=w)
+    mean = w @ props
+    sd = np.sqrt(w @ (props - mean) ** 2)
+    tmean = w @ tvals
+    tsd = np.sqrt(w @ (tvals - tmean) ** 2)
+    check = {t.name: {"paper": t.value, "tolerance": t.tolerance, "compare": t.compare,
+                      "samples_mean": float(tmean[i]), "samples_sd": float(tsd[i])}
+             for i, t in enumerate(cal.targets)}
+    on_bound = [n for n, v, a, b in zip(names, opt, lo, hi) if min(v - a, b - v) < 1e-3 * (b - a)]
+    return {"method": "importance sampling of the exact posterior (targets' tolerances as 1-sigma reading "
+                      "uncertainty, Gaussian priors at full weight about the rig's values before calibration, "
+                      f"the bounds) with {len(props)} proposals from the Laplace Gaussian about the optimum "
+                      f"(x {inflate:g} in sd); {samples} draws with replacement",
+            "tunables": names, "optimum": opt.tolist(), "prior_mean": v0.tolist(), "prior_sigma": sig.tolist(),
+            "lo": lo.tolist(), "hi": hi.tolist(), "laplace_sd": lap["sd"],
+            "posterior_mean": mean.tolist(), "posterior_sd": sd.tolist(),
+            "effective_sample_size": ess, "proposals": len(props), "on_bound": on_bound,
+            "target_check": check, "samples": [props[k].tolist() for k in pick]}
