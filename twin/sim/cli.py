@@ -205,63 +205,118 @@ def _cmd_run(args) -> int:
     return 0
 
 
+def _spread_text(rtf: list[float]) -> str:
+    """Median, range and spread ((max - min) / median) of repeated real-time factors."""
+    med = float(np.median(rtf))
+    return (f"median {med:.1f} (min {min(rtf):.1f}, max {max(rtf):.1f}, spread {100 * (max(rtf) - min(rtf)) / med:.0f} %"
+            f", {len(rtf)} runs)")
+
+
+def bench_pass(scn, rig, m, ticks: int, *, rotor_losses: bool, log_dir: Path | None = None, seed: int | None = None):
+    """One measured run of ``ticks`` ticks as ``twin run`` makes it (``simulate``: kernel, rotor-loss
+    meter, progress bookkeeping, summary; with ``log_dir`` the full-rate MCAP log too). Returns
+    (wall s, simulated s, log bytes or 0, CPU s of the whole process)."""
+    from twin.sim.logio import BlockLogger, open_log
+    from twin.sim.runner import simulate
+
+    scn = dataclasses.replace(scn, log="full" if log_dir else "off", seed=scn.seed if seed is None else seed)
+    t0, c0 = time.perf_counter(), time.process_time()
+    if log_dir is None:
+        res = simulate(scn, rig=rig, model=m, progress=False, max_ticks=ticks, rotor_losses=rotor_losses)
+        size = 0
+    else:
+        path = Path(log_dir) / f"bench{seed or 0}.mcap"
+        writer = open_log(path, scn, rig, overwrite=True)
+        res = simulate(scn, rig=rig, model=m, log_writer=BlockLogger(writer), progress=False, max_ticks=ticks,
+                       rotor_losses=rotor_losses)
+        writer.close()
+        size = path.stat().st_size
+        path.unlink()
+    return time.perf_counter() - t0, float(res.data.tick[0] * m.dt_s), size, time.process_time() - c0
+
+
+def bench_lanes(scn, rig, m, ticks: int, lanes: int, *, rotor_losses: bool = True) -> tuple[float, float]:
+    """``lanes`` independent runs (seeds ``seed, seed + 1, ...``) on as many threads in one process
+    (the kernel runs without Python's lock). Returns (wall s, simulated s summed over the runs, CPU s)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    t0, c0 = time.perf_counter(), time.process_time()
+    with ThreadPoolExecutor(max_workers=lanes) as pool:
+        runs = list(pool.map(lambda k: bench_pass(scn, rig, m, ticks, rotor_losses=rotor_losses, seed=scn.seed + k),
+                             range(lanes)))
+    return time.perf_counter() - t0, sum(r[1] for r in runs), time.process_time() - c0
+
+
 def _cmd_bench(args) -> int:
-    """Benchmark the full loop (prints figures; it asserts nothing)."""
+    """Benchmark the loop as ``twin run`` runs it (prints figures; it asserts nothing)."""
+    import os
     import tempfile
 
     from twin.inputs.rig import load_rig
     from twin.inputs.scenario import load_scenario
-    from twin.sim import kernel as kn
     from twin.sim import model as mdl
-    from twin.sim.logio import BlockLogger, open_log
-    from twin.sim.runner import BLOCK_TICKS, make_block, make_data
 
     scn = load_scenario(args.scenario)
     rig = load_rig(scn.rig_path)
-    checks.check_free_space(tempfile.gettempdir(), LOG_BYTES_PER_S["full"] * args.seconds + OTHER_OUTPUT_BYTES,
-                            "--seconds", what=f"the logging pass ({checks.num(args.seconds)} s, full log)")
+    if args.log_pass:
+        checks.check_free_space(tempfile.gettempdir(), LOG_BYTES_PER_S["full"] * args.seconds + OTHER_OUTPUT_BYTES,
+                                "--seconds", what=f"the logging pass ({checks.num(args.seconds)} s, full log)")
     t0 = time.perf_counter()
     m = mdl.compile_model(rig, scn)
     print(f"compile (Python, once per run): {time.perf_counter() - t0:.2f} s; modal states {m.n_z}, "
           f"speed cells {m.cell_lam_re.shape[0]}")
     ticks = max(1, int(round(args.seconds / m.dt_s)))
-    for log_on in (False, True):
-        d = make_data(m, scn.seed)
-        out = make_block(m, BLOCK_TICKS, log_on=log_on, shapes_per_block=10)
+    ticks = min(ticks, int(round(scn.duration_s / m.dt_s)))
+    sim = ticks * m.dt_s
+    print(f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores; {checks.num(sim)} s of "
+          f"{scn.name} per run, {args.repeats} runs of each kind, interleaved")
+    t0 = time.perf_counter()
+    for losses in (True, False):
+        bench_pass(scn, rig, m, min(ticks, 400), rotor_losses=losses)  # warm up (JIT from cache)
+    kinds = [("meter on, log off (twin run --log off)", dict(rotor_losses=True)),
+             ("meter off, log off (--no-rotor-losses)", dict(rotor_losses=False))]
+    tmpdir = None
+    if args.log_pass:
         tmpdir = tempfile.TemporaryDirectory(prefix="twin-bench-")
-        tmp = tmpdir.name
-        kn.run_ticks(m, d, 400, log_on, out)  # warm up (JIT from cache), the log writer's too
-        if log_on:
-            warm = open_log(Path(tmp) / "warmup.mcap", scn, rig, overwrite=True)
-            BlockLogger(warm)(out, 0, 400, m)
-            warm.close()
-        d = make_data(m, scn.seed)
-        writer = open_log(Path(tmp) / "bench.mcap", scn, rig, overwrite=True) if log_on else None
-        logger = BlockLogger(writer) if log_on else None
-        t_kernel = t_log = 0.0
-        done = 0
-        while done < ticks:
-            n = min(BLOCK_TICKS, ticks - done)
-            a = time.perf_counter()
-            kn.run_ticks(m, d, n, log_on, out)
-            b = time.perf_counter()
-            if logger:
-                logger(out, done, n, m)
-            t_kernel += b - a
-            t_log += time.perf_counter() - b
-            done += n
-        if writer:
-            a = time.perf_counter()
-            writer.close()
-            t_log += time.perf_counter() - a
-            size = (Path(tmp) / "bench.mcap").stat().st_size
+        bench_pass(scn, rig, m, min(ticks, 400), rotor_losses=True, log_dir=Path(tmpdir.name))
+        kinds.append(("meter on, full log (twin run)", dict(rotor_losses=True, log_dir=Path(tmpdir.name))))
+    print(f"warm-up (compilation or cache load): {time.perf_counter() - t0:.2f} s")
+    # a run's setup (the meter's rig tables, the summary; once per twin run) measured on one-tick runs and
+    # taken off, so that short measurements give the loop's rate
+    setup = {}
+    for name, kw in kinds:
+        one = [bench_pass(scn, rig, m, 1, **kw) for _ in range(3)]
+        setup[name] = (float(np.median([r[0] for r in one])), float(np.median([r[3] for r in one])))
+    rtf = {k: [] for k, _ in kinds}
+    cpu = {k: [] for k, _ in kinds}
+    size = 0
+    for _ in range(args.repeats):
+        for name, kw in kinds:
+            wall, simulated, nbytes, cpu_s = bench_pass(scn, rig, m, ticks, **kw)
+            rtf[name].append(simulated / max(wall - setup[name][0], 1e-9))
+            cpu[name].append(max(cpu_s - setup[name][1], 0.0) / simulated * m.dt_s * 1e6)
+            size = max(size, nbytes)
+    print("real-time factor: simulated s per wall s; CPU: the process's CPU time per tick (what a loaded machine "
+          "changes least); a run's setup (" + ", ".join(f"{w:.2f}" for w, _ in setup.values())
+          + " s) taken off")
+    for name, _ in kinds:
+        med = float(np.median(rtf[name]))
+        print(f"{name}: real-time factor {_spread_text(rtf[name])}; {1e6 / (med / m.dt_s):.2f} us per tick wall, "
+              f"{float(np.median(cpu[name])):.2f} us CPU (median)")
+    if args.log_pass:
+        print(f"  full log: {size / 1e6:.1f} MB = {size / 1e6 / sim:.1f} MB per simulated s")
         tmpdir.cleanup()
-        total = t_kernel + t_log
-        sim = ticks * m.dt_s
-        print(f"logging {'on ' if log_on else 'off'}: {ticks / total:,.0f} steps/s, real-time factor "
-              f"{sim / total:.1f} ({sim:g} s simulated in {total:.2f} s; kernel {t_kernel:.2f} s"
-              + (f", logging {t_log:.2f} s, {size / 1e6:.1f} MB = {size / 1e6 / sim:.1f} MB per simulated s)"
-                 if log_on else ")"))
+    if args.lanes > 1:
+        tput, par = [], []
+        for _ in range(args.repeats):
+            wall, simulated, cpu_s = bench_lanes(scn, rig, m, ticks, args.lanes)
+            tput.append(simulated / wall)
+            par.append(cpu_s / wall)
+        med = float(np.median(tput))
+        one = float(np.median(rtf[kinds[0][0]]))
+        print(f"{args.lanes} lanes (threads, independent runs, meter on, log off): {_spread_text(tput)} simulated s "
+              f"per wall s in all, {med / one:.2f} x one run; CPU s per wall s {float(np.median(par)):.2f} "
+              f"(the cores the lanes got)")
     return 0
 
 
@@ -292,10 +347,18 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--float-controller", action="store_true",
                    help="run the float64 reference controller instead of the bit-exact fixed-point firmware")
     p.set_defaults(func=_cmd_run)
-    b = sub.add_parser("bench", help="benchmark the full-fidelity loop (steps/s, real-time factor)")
+    b = sub.add_parser("bench", help="benchmark the loop as twin run runs it (real-time factor with the rotor-loss "
+                       "meter on and off, repeated; --lanes N for N runs on threads)")
     b.add_argument("scenario", nargs="?", default=str(DEFAULT_BENCH_SCENARIO),
                    help="scenario file (TOML) whose rig and speed profile are run (default "
                         "scenarios/runup_0_30k.toml)")
-    b.add_argument("--seconds", type=checks.positive_float, default=10.0,
-                   help="simulated seconds per measurement (> 0, default 10)")
+    b.add_argument("--seconds", type=checks.positive_float, default=2.0,
+                   help="simulated seconds per measured run (> 0, default 2; at most the scenario's length)")
+    b.add_argument("--repeats", type=checks.positive_int, default=5,
+                   help="measured runs of each kind, interleaved (>= 1, default 5): median, range and spread")
+    b.add_argument("--lanes", type=checks.positive_int, default=1,
+                   help="also run N independent runs (seeds seed, seed + 1, ...) on N threads in one process and "
+                        "report their throughput in simulated seconds per wall second (default 1: not measured)")
+    b.add_argument("--no-log-pass", dest="log_pass", action="store_false",
+                   help="leave out the pass with the full-rate log")
     b.set_defaults(func=_cmd_bench)
