@@ -11,7 +11,6 @@ import os
 import socket
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -24,7 +23,7 @@ def _free_udp() -> str:
         return f"udp://127.0.0.1:{s.getsockname()[1]}"
 
 
-def bench(scenario=DEFAULT_SCENARIO, *, seconds: float = 5.0, transports=("shm", "udp"), repeats: int = 3) -> list[dict]:
+def bench(scenario=DEFAULT_SCENARIO, *, seconds: float = 2.0, transports=("shm", "udp"), repeats: int = 3) -> list[dict]:
     """Ticks per second of ``seconds`` simulated, in process and over each transport (best and median of repeats)."""
     import numpy as np
 
@@ -37,15 +36,14 @@ def bench(scenario=DEFAULT_SCENARIO, *, seconds: float = 5.0, transports=("shm",
 
     scn = dataclasses.replace(load_scenario(scenario), log="off")
     rig = load_rig(scn.rig_path)
-    ticks = int(round(seconds * rig.amplifier.main_cycle_hz))
+    ticks = int(round(min(seconds, scn.duration_s) * rig.amplifier.main_cycle_hz))
+    seconds = ticks / rig.amplifier.main_cycle_hz
     cores = sorted(os.sched_getaffinity(0))
     rows = []
-    simulate(scn, rig=rig, progress=False, max_ticks=10, rotor_losses=False)
+    simulate(scn, rig=rig, progress=False, max_ticks=10)   # compiled (or loaded from the cache) first
     walls = []
     for _ in range(repeats):
-        t0 = time.perf_counter()
-        simulate(scn, rig=rig, progress=False, max_ticks=ticks, rotor_losses=True)
-        walls.append(time.perf_counter() - t0)
+        walls.append(simulate(scn, rig=rig, progress=False, max_ticks=ticks).summary["wall_time_s"])
     rows.append({"transport": "in process", "walls": walls})
     for tr in transports:
         walls = []
@@ -60,10 +58,10 @@ def bench(scenario=DEFAULT_SCENARIO, *, seconds: float = 5.0, transports=("shm",
             if len(cores) > 1:
                 os.sched_setaffinity(0, {cores[-1]})
             try:
-                t0 = time.perf_counter()
                 res = run_hil(scn, rig, parse_url(url), PortSettings(connect_s=120.0), progress=False, max_ticks=ticks)
-                walls.append(time.perf_counter() - t0 - 0.0)
-                assert res.hil["on_time"] == ticks
+                walls.append(res.run.summary["wall_time_s"])   # the tick loop alone
+                if res.hil["on_time"] != ticks:
+                    raise RuntimeError(f"{tr}: {res.hil['on_time']} of {ticks} answers on time")
             finally:
                 os.sched_setaffinity(0, cores)
                 proc.communicate(timeout=60)
@@ -78,12 +76,12 @@ def bench(scenario=DEFAULT_SCENARIO, *, seconds: float = 5.0, transports=("shm",
 def main(args) -> int:
     rows = bench(args.scenario, seconds=args.seconds, transports=tuple(args.transports.split(",")),
                  repeats=args.repeats)
-    print(f"lockstep speed, {Path(args.scenario).name}, {args.seconds:g} s simulated, logging off, "
+    print(f"lockstep speed, {Path(args.scenario).name}, {rows[0]['ticks']:,} ticks, logging off, "
           f"{args.repeats} repeats, load {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
     print(f"  {'transport':<11} {'ticks/s (median)':>17} {'ticks/s (best)':>15} {'real-time factor':>17}")
     for r in rows:
         print(f"  {r['transport']:<11} {r['median_ticks_per_s']:>17,.0f} {r['best_ticks_per_s']:>15,.0f} "
               f"{r['rtf_median']:>17.1f}")
-    print("  (the HIL rows include the handshake and the kernel's warm-up run; the controller and the twin "
+    print("  (wall time of the tick loop alone, rotor-loss meter on, as twin run; the controller and the twin "
           "are pinned to different cores)")
     return 0

@@ -239,7 +239,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                                    "ticks per second (median and best of the repeats).")
     b.add_argument("scenario", nargs="?", default=str(_bench_default()),
                    help="scenario file (TOML; default: scenarios/hold_15k.toml)")
-    b.add_argument("--seconds", type=_positive_s, default=5.0, help="simulated time per run (s; default 5)")
+    b.add_argument("--seconds", type=_positive_s, default=2.0,
+                   help="simulated time per run (s; default 2, at most the scenario's duration)")
     b.add_argument("--transports", default="shm,udp", help="comma-separated transports (default: shm,udp)")
     b.add_argument("--repeats", type=checks.positive_int, default=3, help="runs per row (default 3)")
     b.set_defaults(func=_cmd_bench)
