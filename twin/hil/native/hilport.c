@@ -735,14 +735,25 @@ int64_t hil_serve(const serve_config *c, const char *name_or_host, const int64_t
     t.fd = t.alt_fd = -1;
     memset(st, 0, sizeof *st);
     st->stopped_at = -1;
-    signal(SIGTERM, on_term);
-    signal(SIGINT, on_term);
-    serve_interrupted = 0;
     if (!c->udp) {
         t.kind = 1;
         t.owner = 1;
         snprintf(t.shm_name, sizeof t.shm_name, "/amb-hil-%s", name_or_host);
-        shm_unlink(t.shm_name); /* a stale segment of a controller that died */
+        int old = shm_open(t.shm_name, O_RDONLY, 0);
+        if (old >= 0) { /* a segment of this name: refuse if its listener lives, else it is stale */
+            struct stat st;
+            int64_t pid = 0;
+            if (fstat(old, &st) == 0 && (size_t)st.st_size >= shm_len()) {
+                void *m = mmap(NULL, shm_len(), PROT_READ, MAP_SHARED, old, 0);
+                if (m != MAP_FAILED) { pid = (int64_t)get64(m, 32); munmap(m, shm_len()); }
+            }
+            close(old);
+            if (pid > 0 && pid != getpid() && kill((pid_t)pid, 0) == 0) {
+                snprintf(err, 256, "shm://%s is served by process %lld", name_or_host, (long long)pid);
+                return -1;
+            }
+            shm_unlink(t.shm_name);
+        }
         int fd = shm_open(t.shm_name, O_RDWR | O_CREAT | O_EXCL, 0600);
         if (fd < 0) { snprintf(err, 256, "shm://%s: cannot create (%s)", name_or_host, strerror(errno)); return -1; }
         t.len = shm_len();
@@ -764,6 +775,12 @@ int64_t hil_serve(const serve_config *c, const char *name_or_host, const int64_t
         if (t.fd < 0) { snprintf(err, 256, "udp://%s:%lld: cannot bind (%s)", name_or_host, (long long)c->port, t.fd == -2 ? "not an IPv4 address" : strerror(errno)); return -1; }
         t.alt_fd = udp_socket(name_or_host, 0);
     }
+    struct sigaction on, old_term, old_int;
+    memset(&on, 0, sizeof on);
+    on.sa_handler = on_term;
+    sigaction(SIGTERM, &on, &old_term);
+    sigaction(SIGINT, &on, &old_int);
+    serve_interrupted = 0;
     int64_t regs[MAXREG], counters[NCNT_BYE], before[NCNT_BYE], adc[8], duty[4];
     memcpy(regs, regs_expected, c->nreg * 8);
     memset(counters, 0, sizeof counters);
@@ -932,6 +949,8 @@ int64_t hil_serve(const serve_config *c, const char *name_or_host, const int64_t
     st->wrong_sender = t.wrong_sender;
     st->end_reason = rc;
     tp_close(&t);
+    sigaction(SIGTERM, &old_term, NULL);
+    sigaction(SIGINT, &old_int, NULL);
     return rc;
 }
 
