@@ -197,7 +197,7 @@ def test_no_file_refers_outside_the_repository():
 
 
 #: development-history words, for every user-facing text (code strings and comments included)
-PROCESS = re.compile(r"\bissue\s*#?\d+|\b(the|this|that) issue('s)?\b|previous designer|rehears"
+PROCESS = re.compile(r"\bissue\s*#?\d+|\b(the|this|that) issue('s)?\b|previous designer|\brehearsals\b"
                      r"|\bthis (pass|round|session)('s)?\b|\b(previous|earlier) (session|round)s?\b"
                      r"|\blead's\b|\bfresh[- ]clone rehearsal", re.IGNORECASE)
 #: and, in the documents only, words that name the project's own workflow
@@ -232,7 +232,7 @@ def test_process_word_patterns_catch_what_they_should():
               "after this round's changes", "in the previous session"):
         assert PROCESS.search(s), s
     for s in ("a product issued in step s", "the multiplier issue slot", "every round of the iteration",
-              "the last round (--max-rounds) is done", "refine passes"):
+              "the last round (--max-rounds) is done", "refine passes", "a real-time rehearsal on a host"):
         assert not PROCESS.search(s), s
     assert PROCESS_DOCS.search("the session's start") and PROCESS_DOCS.search("a session later")
     assert PROCESS_DOCS.search("measured in the last session") and PROCESS_DOCS.search("other agents")
