@@ -12,6 +12,12 @@ iff every eigenvalue ``lambda`` of ``E G`` (``K`` > 0 scales them) has ``Re lamb
 ``|arg lambda| < 90 deg``; the *phase margin* is ``90 deg - max |arg lambda|``, the convergence
 rate of the slowest direction ``(k/2) min Re lambda`` (1/s).
 
+Near a closed-loop mode close to ``Omega`` (on the reference rig mode 4's backward branch crosses
+1x at about 21,500 rpm) ``S`` changes quickly and the first-order criterion is not enough: at a
+fixed speed the notch is linear and time-invariant, so :meth:`_FrequencyModel.closed_loop_poles`
+gives the exact poles of the loop with the notch, and :func:`require_notch_stability` refuses a
+set whose notch makes the loop unstable at any speed it is used at (every :data:`CHECK_STEP_RPM`).
+
 ``S(j Omega)`` is evaluated from the plant ``P`` (:func:`twin.analysis.linear.plant`, affine in
 ``Omega``: built at two speeds, ``A(Omega) = A_0 + Omega A_1``) and the controller ``C``
 (:func:`twin.analysis.closedloop.controller`) by the loop algebra, ``z = [y_sen; i_f] = P_u u``,
@@ -118,7 +124,7 @@ def notch_stability(rig, ps, speeds_rpm) -> NotchStability:
     comp = ps.compensation
     fm_ = _FrequencyModel(rig, ps)
     xi = [math.radians(comp.upper.phase_deg)] * 2 + [math.radians(comp.lower.phase_deg)] * 2
-    k = [comp.upper.gain_per_s] * 2 + [comp.lower.gain_per_s] * 2
+    k = [max(comp.upper.gain_per_s, 1e-9)] * 2 + [max(comp.lower.gain_per_s, 1e-9)] * 2
     KE = np.diag(np.array(k) * np.exp(1j * np.array(xi)))
     eig = []
     for rpm in np.asarray(speeds_rpm, float):
@@ -130,19 +136,55 @@ def notch_stability(rig, ps, speeds_rpm) -> NotchStability:
 
 
 #: speed step of the check over a set's speed range (rpm)
-CHECK_STEP_RPM = 250.0
+CHECK_STEP_RPM = 100.0
+
+
+@dataclass
+class NotchPoles:
+    """Exact closed-loop poles with and without the notch, per speed (the refusal's basis)."""
+    speeds_rpm: np.ndarray
+    max_re_with: np.ndarray         # (nspeed,) largest pole real part with the notch (1/s)
+    max_re_without: np.ndarray      # (nspeed,) the same without it
+    slowest_near_1x: np.ndarray     # (nspeed,) largest real part of the poles within 600 rad/s of +-j Omega
+
+    @property
+    def destabilised(self) -> np.ndarray:
+        """Speeds (indices) at which the loop is stable without the notch and unstable with it."""
+        return np.nonzero((self.max_re_with >= 0.0) & (self.max_re_without < 0.0))[0]
+
+
+def notch_poles(rig, ps, speeds_rpm, model: _FrequencyModel | None = None) -> NotchPoles:
+    """:class:`NotchPoles` of parameter set ``ps`` (its compensation registers) at ``speeds_rpm``."""
+    comp = ps.compensation
+    fm_ = model or _FrequencyModel(rig, ps)
+    xi = [math.radians(comp.upper.phase_deg)] * 2 + [math.radians(comp.lower.phase_deg)] * 2
+    k = [comp.upper.gain_per_s] * 2 + [comp.lower.gain_per_s] * 2
+    w_, wo, near = [], [], []
+    for rpm in np.asarray(speeds_rpm, float):
+        om = rpm * math.pi / 30
+        p = fm_.closed_loop_poles(om, comp.mode, k, xi)
+        p0 = fm_.closed_loop_poles(om, comp.mode, [0.0] * 4, xi)
+        w_.append(p.real.max())
+        # the notch's own states without gain: a pair at +-j Omega per channel, not the loop's
+        p0 = p0[np.abs(np.abs(p0.imag) - om) > 1e-6 * max(om, 1.0)] if om > 0 else p0
+        wo.append(p0.real.max())
+        sel = np.abs(np.abs(p.imag) - om) < 600.0
+        near.append(p[sel].real.max() if sel.any() else -np.inf)
+    return NotchPoles(np.asarray(speeds_rpm, float), np.array(w_), np.array(wo), np.array(near))
 
 
 def require_notch_stability(rig, scn) -> None:
-    """Refuse a scenario with a compensated set whose notch is unstable at a speed it is used at.
+    """Refuse a scenario with a compensated set whose notch destabilises the loop at a speed it is used at.
 
     Each set with the compensation on is checked every :data:`CHECK_STEP_RPM` over the speed range
-    the scenario runs it (:meth:`twin.inputs.scenario.Scenario.controller_speed_ranges`).
+    the scenario runs it (:meth:`twin.inputs.scenario.Scenario.controller_speed_ranges`), by the
+    exact closed-loop poles with the notch (:func:`notch_poles`); the message also gives the
+    first-order phase of :func:`notch_stability` there.
 
     Raises
     ------
     InputError
-        Naming the parameter file, the first failing speed, the eigenvalue phase and the mode.
+        Naming the parameter file, the first failing speed, the largest pole real part and the mode.
     """
     from firmware_model.params import load_params
     for ctrl, lo, hi in scn.controller_speed_ranges():
@@ -151,15 +193,19 @@ def require_notch_stability(rig, scn) -> None:
             continue
         lo_rpm, hi_rpm = (w * 30 / math.pi for w in (lo, hi))
         n = max(2, int(math.ceil((hi_rpm - lo_rpm) / CHECK_STEP_RPM)) + 1)
-        speeds = np.linspace(lo_rpm, hi_rpm, n)
-        st = notch_stability(rig, ps, speeds)
-        bad = np.nonzero(st.phase_margin_deg <= 0.0)[0]
+        speeds = np.linspace(max(lo_rpm, 1.0), max(hi_rpm, 1.0), n)
+        model = _FrequencyModel(rig, ps)
+        poles = notch_poles(rig, ps, speeds, model)
+        bad = poles.destabilised
         if bad.size:
             j = int(bad[0])
-            worst = float(np.degrees(np.abs(np.angle(st.eig[j]))).max())
+            st = notch_stability(rig, ps, speeds[j:j + 1])
+            worst = float(np.degrees(np.abs(np.angle(st.eig[0]))).max())
             raise InputError(str(ctrl), "compensation",
-                             f"the {ps.compensation.mode} notch is unstable at {num(round(float(speeds[j]), 1))} rpm "
-                             f"on rig {rig.name}: an eigenvalue of E G(j Omega) has phase {worst:.1f} deg "
-                             f"(|phase| < 90 deg is required; adjust compensation.upper/lower.phase_deg); "
-                             f"scenario {scn.name} uses this set from {num(round(lo_rpm, 1))} to "
+                             f"the {ps.compensation.mode} notch makes the loop unstable at "
+                             f"{num(round(float(speeds[j]), 1))} rpm on rig {rig.name} (largest pole real part "
+                             f"{poles.max_re_with[j]:+.3g} 1/s, {poles.max_re_without[j]:+.3g} without it; first-order "
+                             f"phase max |arg eig(E G)| = {worst:.1f} deg, < 90 required): change "
+                             f"compensation.upper/lower.phase_deg or gain_per_s, or switch the compensation on "
+                             f"elsewhere; scenario {scn.name} uses this set from {num(round(lo_rpm, 1))} to "
                              f"{num(round(hi_rpm, 1))} rpm")
