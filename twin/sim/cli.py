@@ -56,6 +56,9 @@ def plot_envelopes(env: np.ndarray, summary: dict, path: Path, *, title: str, sy
     for c in summary.get("critical_speeds_rpm", []):
         for ax in axs:
             ax.axvline(c, color="0.5", lw=0.7, ls="--")
+        right = len(rpm) and c > 0.3 * float(np.max(rpm))      # the label beside its line, inside the axes
+        axs[0].text(c, 0.97, f"{c:,.0f} rpm " if right else f" {c:,.0f} rpm", transform=axs[0].get_xaxis_transform(),
+                    ha="right" if right else "left", va="top", fontsize=7, color="0.3")
     axs[-1].set_xlabel("spin speed (rpm); dashed: critical speeds from the 1x response")
     for ax in axs:
         ax.grid(True, alpha=0.3)
@@ -342,8 +345,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="run even if a controller set cannot levitate the rotor on the linear model")
     p.add_argument("--quiet", action="store_true", help="no progress line")
     p.add_argument("--no-rotor-losses", action="store_true",
-                   help="skip the AMB rotor-loss meter (twin.thermal.rotorloss); with --log off it makes the "
-                        "kernel write per-tick rows, about 40 %% slower at 30,000 rpm")
+                   help="skip the AMB rotor-loss meter (twin.thermal.rotorloss; it samples the run every 8th "
+                        "tick, about 10 %% of a tick at 15,000 rpm)")
     p.add_argument("--float-controller", action="store_true",
                    help="run the float64 reference controller instead of the bit-exact fixed-point firmware")
     p.set_defaults(func=_cmd_run)
