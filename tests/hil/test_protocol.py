@@ -22,11 +22,12 @@ def crc32c(data: bytes) -> int:
 
 def test_crc32c_check_value_and_random_frames():
     from twin.hil.native import crc32c as port_crc
+    from twin.hil.native import lib
     assert port_crc(b"123456789") == crc32c(b"123456789") == 0xE3069283
     rng = np.random.default_rng(1)
-    for n in (0, 1, 52, 72, 1060):
+    for n in (0, 1, 7, 9, 52, 72, 1060):
         data = rng.integers(0, 256, n, dtype=np.uint8).tobytes()
-        assert port_crc(data) == crc32c(data)
+        assert port_crc(data) == crc32c(data) == lib().hil_crc32c_table(data, n)   # instruction and table
 
 
 def _frame(ftype: int, nonce: int, tick: int, payload: bytes, size: int) -> bytes:

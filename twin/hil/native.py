@@ -65,6 +65,7 @@ def lib() -> ctypes.CDLL:
     so = ctypes.CDLL(str(build()))
     p = ctypes.c_void_p
     so.hil_crc32c.argtypes, so.hil_crc32c.restype = [ctypes.c_char_p, I64], ctypes.c_uint32
+    so.hil_crc32c_table.argtypes, so.hil_crc32c_table.restype = [ctypes.c_char_p, I64], ctypes.c_uint32
     so.hil_now_ns.argtypes, so.hil_now_ns.restype = [], I64
     so.hil_port_open.argtypes = [p, ctypes.c_char_p, ctypes.c_char_p, p, ctypes.c_char_p]
     so.hil_port_open.restype = I64

@@ -83,12 +83,41 @@ static void crc_init(void) {
     crc_ready = 1;
 }
 
-uint32_t hil_crc32c(const uint8_t *p, int64_t n) {
+static uint32_t crc_soft(const uint8_t *p, int64_t n) {
     if (!crc_ready) crc_init();
     uint32_t c = 0xFFFFFFFFu;
     for (int64_t i = 0; i < n; ++i) c = crc_table[(c ^ p[i]) & 0xFF] ^ (c >> 8);
     return c ^ 0xFFFFFFFFu;
 }
+
+#if defined(__x86_64__)
+/* the SSE4.2 crc32 instruction computes the same CRC32C, 8 bytes per instruction */
+__attribute__((target("sse4.2"))) static uint32_t crc_hw(const uint8_t *p, int64_t n) {
+    uint64_t c = 0xFFFFFFFFu;
+    int64_t i = 0;
+    for (; i + 8 <= n; i += 8) {
+        uint64_t v;
+        memcpy(&v, p + i, 8);
+        c = __builtin_ia32_crc32di(c, v);
+    }
+    uint32_t c32 = (uint32_t)c;
+    for (; i < n; ++i) c32 = __builtin_ia32_crc32qi(c32, p[i]);
+    return c32 ^ 0xFFFFFFFFu;
+}
+#endif
+
+static int crc_mode = -1; /* -1 undecided, 0 table, 1 SSE4.2 */
+
+uint32_t hil_crc32c(const uint8_t *p, int64_t n) {
+#if defined(__x86_64__)
+    if (crc_mode < 0) crc_mode = __builtin_cpu_supports("sse4.2") ? 1 : 0;
+    if (crc_mode == 1) return crc_hw(p, n);
+#endif
+    return crc_soft(p, n);
+}
+
+/* the table version alone (tests compare both) */
+uint32_t hil_crc32c_table(const uint8_t *p, int64_t n) { return crc_soft(p, n); }
 
 /* ------------------------------------------------------------------ little-endian field access */
 static inline void put16(uint8_t *b, int o, uint16_t v) { memcpy(b + o, &v, 2); }
