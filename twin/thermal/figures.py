@@ -72,11 +72,18 @@ def plan_figure(plan: dict, path) -> None:
     d = [r["test_days"] for r in rows]
     ax.bar(x[:len(rows)], d, width=0.6, color="C0")
     for xi, r in zip(x, rows):
-        ax.annotate(f"{r['test_days']:.1f} days\nt15k {r['t15k_s']:.1f} s, cycle {r['cycle_s']:.1f} s\n"
-                    f"steady {r['steady_rotor_upper_c']:.1f} °C"
+        b = r.get("band")       # the posterior's 5-95 % band (twin plan fatigue --posterior)
+        if b:
+            ax.errorbar([xi], [r["test_days"]], yerr=[[r["test_days"] - b["test_days"][0]],
+                                                      [b["test_days"][1] - r["test_days"]]],
+                        color="k", capsize=4, lw=1.0)
+        y = max(r["test_days"], b["test_days"][1]) if b else r["test_days"]
+        ax.annotate(f"{r['test_days']:.1f} days" + (f" ({b['test_days'][0]:.1f}-{b['test_days'][1]:.1f})" if b else "")
+                    + f"\nt15k {r['t15k_s']:.1f} s" + (f" ({b['t15k_s'][0]:.1f}-{b['t15k_s'][1]:.1f})" if b else "")
+                    + f", cycle {r['cycle_s']:.1f} s\nsteady {r['steady_rotor_upper_c']:.1f} °C"
                     + ("" if r.get("limit_binding", True) else "\n(limit not binding)"),
-                    (xi, r["test_days"]), textcoords="offset points", xytext=(0, 3), ha="center", fontsize=7)
-    top = max(d) * 1.3 if d else 1.0
+                    (xi, y), textcoords="offset points", xytext=(0, 3), ha="center", fontsize=7)
+    top = max([r["band"]["test_days"][1] if r.get("band") else r["test_days"] for r in rows]) * 1.3 if d else 1.0
     for xi, r in zip(x[len(rows):], excl):
         ax.bar([xi], [top * 0.25], width=0.6, color="none", edgecolor="C3", hatch="//")
         ax.annotate("excluded:\nnot permissible", (xi, top * 0.25), textcoords="offset points", xytext=(0, 3),
@@ -86,7 +93,8 @@ def plan_figure(plan: dict, path) -> None:
     ax.set_xlabel("bias current I_B")
     ax.set_ylabel(f"test time for {plan['cycles']:,} cycles (days)")
     ax.set_title(f"shortest t15k with the upper rotor below {plan['max_rotor_temp_c']:g} °C, "
-                 f"t30k = {plan['t30k_s']:g} s", fontsize=9)
+                 f"t30k = {plan['t30k_s']:g} s" + ("\nerror bars: 5-95 % over the calibration's posterior"
+                                                   if any(r.get("band") for r in rows) else ""), fontsize=9)
     ax.grid(True, axis="y", alpha=0.3)
     ax.set_ylim(0, top)
     ax.set_xlim(-0.6, len(labels) - 0.4)
