@@ -101,7 +101,9 @@ def test_readme_layout_table_matches_the_tree():
     (or its package)."""
     layout = (ROOT / "docs" / "layout.md").read_text()
     table = layout[layout.index("## What is here"):]
-    paths = set(re.findall(r"`((?:twin|firmware_model|scenarios)/[\w/.]*)`", table))
+    # the paths of the table's rows (the text above it names `twin/` itself, which would cover everything)
+    rows = "\n".join(line for line in table.splitlines() if line.startswith("|"))
+    paths = set(re.findall(r"`((?:twin|firmware_model|scenarios)/[\w/.]*)`", rows))
     missing = sorted(p for p in paths if not (ROOT / p).exists())
     assert not missing, f"docs/layout.md names paths that do not exist: {missing}"
     unnamed = []
