@@ -51,10 +51,16 @@ class Collector:
     """A log writer for simulate/run_hil that keeps the duty codes of every tick."""
 
     def __init__(self):
-        self.duty, self.extra = [], {}
+        self.duty, self.extra, self.trace = [], {}, []
 
     def __call__(self, out, first, n, model):
         self.duty.append(out.log_duty[:n].copy())
+        if "hil_trace" in self.extra:    # the HIL runner's per-tick trace of this block
+            self.trace.append(self.extra["hil_trace"].copy())
+
+    @property
+    def flags(self) -> np.ndarray:
+        return np.concatenate(self.trace)[:, 0]
 
     @property
     def codes(self) -> np.ndarray:
@@ -93,4 +99,5 @@ def run_hil(name: str, url: str, ticks: int, **settings):
     col = Collector()
     res = _run(scn, rig, parse_url(url), PortSettings(**{"connect_s": 120.0, **settings}), log_writer=col,
                progress=False, max_ticks=ticks)
+    res.collector = col
     return col.codes, res

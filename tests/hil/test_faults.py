@@ -1,4 +1,8 @@
-"""Each fault of the reference controller, in lockstep, gives exactly the expected counters, holds and trip."""
+"""Each fault of the reference controller, in lockstep, gives exactly the expected counters, holds and trip.
+
+One run carries the faults that leave the amplifier running, each in its own window of ticks; its
+per-tick trace tells which tick did what. The trip, the re-arm and the lost controller run apart.
+"""
 from __future__ import annotations
 
 import numpy as np
@@ -7,8 +11,10 @@ import pytest
 from .conftest import PARAMS, controller, run_hil, shm_url, udp_url
 
 LO = PARAMS / "pid_runup_low_speed.toml"
-TICKS = 1_200
+TICKS = 900
 FAST = {"lockstep_timeout_s": 0.15}   # a missing answer costs this much wall time in lockstep
+ON, LATE, HELD, ZEROED, TRIPPED = 1, 2, 4, 8, 16
+FAULTS = ["drop@200:3", "corrupt@300:2", "duplicate@400:4", "old@500:2:3", "delay@600:1:1", "sender@700:2"]
 
 
 def _run(fault: list[str], url=None, ticks=TICKS, extra=(), **settings):
@@ -19,66 +25,67 @@ def _run(fault: list[str], url=None, ticks=TICKS, extra=(), **settings):
     return duty, res, proc
 
 
-def _only(h: dict, **expected):
-    """The listed counters have these values and every other fault counter is zero."""
-    keys = ("late", "missing", "stale", "duplicate", "malformed", "bad_crc", "wrong_session", "wrong_sender",
-            "future", "holds", "zeroed", "watchdog_trips", "rearms")
-    got = {k: h[k] for k in keys}
-    want = {k: expected.get(k, 0) for k in keys}
-    assert got == want
-
-
-def test_drop_holds_the_last_duty_then_zeroes_it(reference_runs):
+@pytest.fixture(scope="module")
+def faulted(reference_runs):
     ref, _, _ = reference_runs("smoke.toml", TICKS)
-    duty, res, proc = _run(["drop@600:3"])
+    duty, res, proc = _run(FAULTS, url=udp_url())
+    return ref, duty, res, res.collector.flags, proc.report
+
+
+def _window(flags, first, n):
+    return [int(f) for f in flags[first:first + n]]
+
+
+def test_counters_of_all_faults_together(faulted):
+    _, _, res, flags, report = faulted
     h = res.hil
-    _only(h, missing=3, holds=2, zeroed=1)
-    assert h["longest_miss_run"] == 3 and h["on_time"] == TICKS - 3
-    # ticks 600 and 601 hold tick 599's duty, tick 602 applies zero; before the drop the run is the reference
-    np.testing.assert_array_equal(duty[:600], ref[:600])
-    np.testing.assert_array_equal(duty[600], duty[599])
-    np.testing.assert_array_equal(duty[601], duty[599])
-    np.testing.assert_array_equal(duty[602], 0)
-    assert "injected 3 drops" in proc.report
+    want = {"missing": 3 + 2 + 2 + 1 + 2, "holds": 2 + 2 + 2 + 1 + 2, "zeroed": 1, "bad_crc": 2, "duplicate": 4,
+            "stale": 2, "late": 1, "wrong_sender": 2, "malformed": 0, "wrong_session": 0, "future": 0,
+            "watchdog_trips": 0, "rearms": 0, "longest_miss_run": 3}
+    assert {k: h[k] for k in want} == want
+    assert h["on_time"] == TICKS - want["missing"]
+    assert int((flags == ON).sum()) == TICKS - want["missing"] - 1   # and the tick with the late answer: ON|LATE
+    assert ("injected 3 drops, 1 delays, 2 corrupt CRCs, 4 duplicates, 2 old ticks, 2 from another address"
+            in report)
 
 
-def test_corrupt_crc_is_discarded_and_counted():
-    _, res, _ = _run(["corrupt@300:2"])
-    _only(res.hil, bad_crc=2, missing=2, holds=2)
+def test_drop_holds_the_last_duty_then_zeroes_it(faulted):
+    ref, duty, _, flags, _ = faulted
+    assert _window(flags, 199, 5) == [ON, HELD, HELD, ZEROED, ON]
+    np.testing.assert_array_equal(duty[:200], ref[:200])   # before the first fault: the in-process run
+    np.testing.assert_array_equal(duty[200], duty[199])
+    np.testing.assert_array_equal(duty[201], duty[199])
+    np.testing.assert_array_equal(duty[202], 0)
 
 
-def test_duplicate_is_discarded_and_counted(reference_runs):
-    ref, _, _ = reference_runs("smoke.toml", TICKS)
-    duty, res, _ = _run(["duplicate@300:4"])
-    _only(res.hil, duplicate=4)
-    np.testing.assert_array_equal(duty, ref)   # a duplicate is never applied
+def test_corrupt_crc_old_tick_and_other_sender_are_missing_answers(faulted):
+    _, _, _, flags, _ = faulted
+    for first in (300, 500, 700):
+        assert _window(flags, first - 1, 4) == [ON, HELD, HELD, ON]
 
 
-def test_answer_of_an_old_tick_is_stale():
-    _, res, _ = _run(["old@300:2:3"])
-    _only(res.hil, stale=2, missing=2, holds=2)
+def test_duplicates_are_never_applied(faulted):
+    """The duplicate of tick k arrives during tick k+1 and is discarded: tick k+1 applies its own answer."""
+    _, _, res, flags, _ = faulted
+    assert _window(flags, 400, 5) == [ON] * 5
+    assert res.hil["loop_delay_ticks"]["older"] == 0
 
 
-def test_delayed_answer_is_applied_at_the_next_pwm_update():
-    _, res, _ = _run(["delay@300:1:1"])
-    h = res.hil
-    _only(h, missing=1, holds=1, late=1)
-    assert h["loop_delay_ticks"]["applied_one_tick_late"] == 1
-    assert h["loop_delay_ticks"]["applied_in_own_tick"] == TICKS - 1
-
-
-def test_answer_from_another_address_is_discarded():
-    _, res, _ = _run(["sender@300:2"], url=udp_url())
-    _only(res.hil, wrong_sender=2, missing=2, holds=2)
+def test_delayed_answer_is_applied_at_the_next_pwm_update(faulted):
+    _, _, res, flags, _ = faulted
+    assert _window(flags, 600, 2) == [HELD, ON | LATE]
+    assert res.hil["loop_delay_ticks"]["applied_one_tick_late"] == 1
 
 
 def test_watchdog_trips_and_the_controller_rearms():
     """Six answers dropped: the 4th missing in a row (tick 603) trips; the controller asks for a re-arm on
     its 3rd tripped sample (tick 606) and the amplifier runs again."""
-    _, res, _ = _run(["drop@600:6"], extra=["--rearm-after", "3"], trip_ticks=4)
+    _, res, _ = _run(["drop@600:6"], ticks=700, extra=["--rearm-after", "3"], trip_ticks=4)
     h = res.hil
-    _only(h, missing=6, holds=2, zeroed=4, watchdog_trips=1, rearms=1)
+    assert (h["missing"], h["holds"], h["zeroed"], h["watchdog_trips"], h["rearms"]) == (6, 2, 4, 1, 1)
     assert h["first_trip_tick"] == 603 and h["tripped_ticks"] == 3
+    assert _window(res.collector.flags, 599, 9) == [ON, HELD, HELD, ZEROED, ZEROED | TRIPPED, ZEROED | TRIPPED,
+                                                    ZEROED | TRIPPED, ON, ON]
     events = [e for e in res.run.events if e[1] == "fault"]
     assert [e[0] for e in events] == [604]   # the kernel trips the amplifier from the next tick on
 
@@ -88,7 +95,7 @@ def test_controller_that_stops_answering_trips_then_is_lost(transport):
     """From tick 500 no answers: the 5th missing in a row (tick 504) trips the amplifier; after 0.65 s of
     waiting in all (time-outs of 0.1 s) the controller is lost and the run ends after that tick."""
     url = shm_url() if transport == "shm" else udp_url()
-    _, res, _ = _run(["stop@500"], url=url, trip_ticks=5, vanish_s=0.65, lockstep_timeout_s=0.1)
+    _, res, _ = _run(["stop@500"], url=url, ticks=600, trip_ticks=5, vanish_s=0.65, lockstep_timeout_s=0.1)
     h = res.hil
     assert res.exit_code == 2 and "is lost" in res.message
     assert h["first_trip_tick"] == 504 and h["watchdog_trips"] == 1
