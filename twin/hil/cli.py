@@ -60,8 +60,10 @@ def _cmd_hil(args) -> int:
     scn = load_scenario(args.scenario)
     if args.log is not None:
         scn = dataclasses.replace(scn, log=args.log)
+    if args.seed is not None:
+        scn = dataclasses.replace(scn, seed=args.seed)
     rig = load_rig(scn.rig_path)
-    stem = f"{scn.name}.hil"
+    stem = f"{scn.name}.hil" if args.seed is None else f"{scn.name}.seed{scn.seed}.hil"
     paths = run_outputs(out_dir, stem, scn.log)
     paths["hil"] = out_dir / f"{stem}.hil.json"
     checks.check_new_outputs(paths.values(), "--out", overwrite=args.overwrite)
@@ -179,6 +181,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seconds", type=_positive_s, help="simulate at most this long (s; default: the whole scenario)")
     p.add_argument("--out", default="logs", help="output folder (default: logs)")
     p.add_argument("--log", choices=("full", "off"), help="override the scenario's logging")
+    p.add_argument("--seed", type=checks.seed, help="override the scenario's noise seed (0 .. 2^31-1)")
     p.add_argument("--overwrite", action="store_true", help="replace existing outputs of the same name")
     p.add_argument("--force", action="store_true",
                    help="run even if a controller set cannot levitate the rotor on the linear model")
