@@ -69,12 +69,17 @@ def test_the_reference_rig_level_and_the_uncalibrated_steady_state():
     """The flux-depth loss at 2.4 A is some 7 x below the pole-face waveform on the whole stack, and without
     calibration (factor 1.5, the middle of docs/physics.md's 1.3-2) the steady state of the paper's Fig. 16 cycle
     (t30k 1 s, t15k 12 s) lies within 20 K of the paper's 91.5 C."""
-    from dataclasses import replace
+    import json
 
+    from twin.thermal import calibration as K
     from twin.thermal import cycle as C
     from twin.thermal.network import build_network
     trig = load_thermal_rig(RIG)
-    trig = replace(trig, losses=replace(trig.losses, amb_rotor_loss_factor=1.5, thrust_disk_loss_30k_w=10.0))
+    # every calibrated value back at its value before calibration (the shipped report's "before")
+    rep = json.loads(open("scenarios/calibration/thermal_section4.calibration.json").read())
+    for t in rep["tunables"]:
+        trig = K.set_value(trig, t["tunable"], t["before"])
+    assert trig.losses.amb_rotor_loss_factor == 1.5
     m = L.loss_model(trig, 2.4)
     w30 = 30000 * math.pi / 30
     depth = sum(m.amb_rotor_parts_w(w30, 0))
@@ -82,4 +87,4 @@ def test_the_reference_rig_level_and_the_uncalibrated_steady_state():
     assert 5.0 < surface / depth < 10.0
     assert 10.0 < depth < 30.0
     t = C.steady_upper_c(build_network(trig), m, C.CycleTimes.paper(1.0, 12.0))
-    assert abs(t - 91.5) < 20.0
+    assert abs(t - 91.5) < 20.0          # measured: 82.4 C
