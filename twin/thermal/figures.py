@@ -103,16 +103,42 @@ def plan_figure(plan: dict, path) -> None:
     plt.close(fig)
 
 
+def stator_figure(results: list[dict], path) -> None:
+    """Fig. A4-like: the AMB coil and stator temperatures over the cycles, one colour per run (the paper's
+    Pt100s sit on the coils; solid: coils, dashed: the stator iron they conduct to)."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(11.0, 4.6), dpi=110)
+    for k, r in enumerate(results):
+        c = f"C{k}"
+        cyc = np.asarray(r["cycles"])
+        lab = f"I_B = {r['bias_current_a']:g} A"
+        for name, ls, lw in (("coil_amb_upper", "-", 1.6), ("coil_amb_lower", "-", 0.9),
+                             ("stator_amb_upper", "--", 1.2), ("stator_amb_lower", "--", 0.7)):
+            if name in r["stator_c"]:
+                ax.plot(cyc, r["stator_c"][name], color=c, ls=ls, lw=lw, label=f"{lab}: {name.replace('_', ' ')}")
+    ax.set_xlabel("cycles")
+    ax.set_ylabel("temperature (°C)")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    fig.suptitle("AMB coils and stators over fatigue cycles (Fig. A4-like)", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
 def main(argv=None) -> int:
-    """``python -m twin.thermal.figures OUT.png RUN.thermal.json ...``: several runs in one Fig. 15-like figure."""
+    """``python -m twin.thermal.figures [--stators] OUT.png RUN.thermal.json ...``: several runs in one Fig. 15-like
+    figure (``--stators``: the Fig. A4-like coil and stator temperatures)."""
     import json
     import sys
     argv = sys.argv[1:] if argv is None else argv
+    stators = bool(argv) and argv[0] == "--stators"
+    argv = argv[1:] if stators else argv
     if len(argv) < 2:
-        print("usage: python -m twin.thermal.figures OUT.png RUN.thermal.json [...]", file=sys.stderr)
+        print("usage: python -m twin.thermal.figures [--stators] OUT.png RUN.thermal.json [...]", file=sys.stderr)
         return 2
     runs = [json.loads(Path(p).read_text()) for p in argv[1:]]
-    thermal_figure(runs, Path(argv[0]))
+    (stator_figure if stators else thermal_figure)(runs, Path(argv[0]))
     return 0
 
 
