@@ -8,7 +8,7 @@ import pytest
 from twin.errors import InputError
 from twin.thermal import cycle as C
 from twin.thermal import losses as L
-from twin.thermal.network import KELVIN, build_network
+from twin.thermal.network import build_network
 from twin.thermal.params import load_thermal_rig
 
 RIG = "scenarios/rigs/reference.toml"

@@ -1,6 +1,5 @@
 """The calibration's posterior and the plan's bands (paper Section 4: 17 s at 2.6 A is the hold-out)."""
 import json
-import math
 from pathlib import Path
 
 import numpy as np
