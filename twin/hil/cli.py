@@ -145,10 +145,10 @@ def _cmd_controller(args) -> int:
     faults = parse_faults(args.fault)
     if url.scheme == "udp" and not url.loopback and not args.allow_remote:
         raise InputError("--listen", str(url), "is not a loopback address; add --allow-remote to listen on it")
-    if args.core is not None:
-        import os
-        os.sched_setaffinity(0, {args.core})
     what = f"{'RTL' if args.rtl else 'firmware'} {params}"
+    if args.core is not None or args.fifo:
+        from twin.hil.realtime import request_realtime
+        what += "; " + "; ".join(request_realtime(args.core, args.fifo).values())
     res = serve(url, regs, rtl=bool(args.rtl), faults=faults, accept_s=args.accept_timeout_s,
                 idle_s=args.idle_timeout_s, rearm_after=args.rearm_after,
                 ready=lambda: print(f"listening at {url} ({what})", flush=True))
@@ -232,6 +232,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     c.add_argument("--idle-timeout-s", type=_positive_s, default=60.0,
                    help="end the session when the twin is silent this long (s; default 60)")
     c.add_argument("--core", type=checks.nonnegative_int, help="pin the controller to this core")
+    c.add_argument("--fifo", type=_priority, default=0,
+                   help="ask for SCHED_FIFO at this priority 1-99 and lock memory, for paced runs (default 0: do not ask)")
     c.add_argument("--allow-remote", action="store_true", help="allow listening on a non-loopback UDP address")
     c.set_defaults(func=_cmd_controller)
 

@@ -69,7 +69,9 @@ def summarise(raw: dict, *, mode: str, url: str, settings, granted: dict | None,
         out["start_lateness_us"] = {"max": raw["max_lateness_ns"] / 1e3,
                                     "p50_le": _quantile_us(raw["h_lateness"], 0.5),
                                     "p99_le": _quantile_us(raw["h_lateness"], 0.99), "hist": _hist(raw["h_lateness"])}
-        out["min_headroom_percent"] = (100.0 * head / PERIOD_NS) if head != np.iinfo(np.int64).max else None
+        # 0 %: at least one tick started late (no headroom left); the lateness figures say by how much
+        out["min_headroom_percent"] = (max(0.0, 100.0 * head / PERIOD_NS) if head != np.iinfo(np.int64).max
+                                       else None)
         out["deadline_miss_per_million"] = 1e6 * raw["deadline_misses"] / ticks if ticks else None
     if granted:
         out["realtime"] = granted
@@ -89,7 +91,7 @@ def report(h: dict) -> str:
                  f"longest run of misses {h['longest_miss_run']:,}")
     lines.append(f"  discarded: {h['stale']:,} stale, {h['duplicate']:,} duplicate, {h['malformed']:,} malformed, "
                  f"{h['bad_crc']:,} bad CRC, {h['wrong_session']:,} wrong session, {h['wrong_sender']:,} wrong "
-                 f"sender, {h['future']:,} future")
+                 f"sender, {h['future']:,} future; {h['tx_full']:,} samples not sent (ring full)")
     lines.append(f"  loop delay applied: {ld['applied_in_own_tick']:,} in their own tick, "
                  f"{ld['applied_one_tick_late']:,} one tick late, {ld['older']:,} older")
     lines.append(f"  watchdog: {h['watchdog_trips']} trip(s)"
