@@ -9,7 +9,8 @@ compensation over the same turns, so the start transient is the same in both.
   Not within 50: at 22,000 rpm the loop gain at 1x is small (eig(S - I) about 0.1) and a closed-loop
   mode at 356 Hz sits next to 1x, so the fastest stable notch found converges at 4.9 1/s
   (twin.comp.stability.notch_poles; 20 dB in about 0.47 s = 170 revolutions), and removing the
-  sensor's 1x costs 1x current: about 1.0 A (upper) and 1.4 A (lower) against 0.16 and 0.26 A without.
+  sensor's 1x costs 1x current: 1.35 A (upper) and 2.0 A (lower) at 200 revolutions, against 0.16
+  and 0.26 A without (measured with this test's runs).
 """
 from __future__ import annotations
 

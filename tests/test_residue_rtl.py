@@ -25,11 +25,6 @@ def _section7() -> str:
     return text[text.index("## 7. RTL"):]
 
 
-# the RTL still implements datapath version 2 (no synchronous compensation): its tests wait for version 3
-pytestmark = pytest.mark.skipif(
-    __import__("firmware_model.rtl", fromlist=["x"]).RTL_DATAPATH_VERSION
-    != __import__("firmware_model.regmap", fromlist=["x"]).DATAPATH_VERSION,
-    reason="amb_ctrl.v implements datapath version 2; version 3 (synchronous compensation) is not in the RTL yet")
 
 @pytest.fixture(scope="module")
 def rtl_lib():

@@ -105,6 +105,7 @@ def random_registers(rng: np.random.Generator) -> np.ndarray:
                                 (rm.R_CUR, rm.CUR_STRIDE, 3)):
         for blk in range(2):
             shift_regs.update(base + blk * stride + 2 * k + 1 for k in range(npair))
+    shift_regs.update(rm.comp_reg(b, rm.QG_F) for b in range(2))
     for i in shift_regs:
         typical[i] = (12, fm.COEF_SHIFT_MAX)
     regs = np.array([_draw(rng, lo, hi, typical.get(i)) for i, (lo, hi) in enumerate(ranges)], np.int64)
@@ -121,7 +122,9 @@ def random_state(rng: np.random.Generator) -> np.ndarray:
 
 
 def random_stimulus(rng: np.random.Generator, ticks: int) -> tuple[np.ndarray, np.ndarray]:
-    """ADC codes and test signals ``(ticks, 8)`` each: small, full-range and extreme codes mixed."""
+    """ADC codes ``(ticks, 8)`` and host writes ``(ticks, 9)``: test signals (small, full-range and
+    extreme codes mixed) and the encoder angle word (a turning 16-bit encoder at a random speed,
+    or uniformly random words)."""
     def block():
         small = rng.integers(-400, 401, (ticks, 8))
         full = rng.integers(fm.ADC_MIN, fm.ADC_MAX + 1, (ticks, 8))
@@ -133,7 +136,11 @@ def random_stimulus(rng: np.random.Generator, ticks: int) -> tuple[np.ndarray, n
     adc = block().astype(np.int64)
     test = block().astype(np.int64)
     test[rng.random(ticks) < 0.5] = 0          # half the ticks without excitation
-    return adc, test
+    turns = rng.uniform() + rng.uniform(0, 0.05) * np.arange(ticks)
+    angle = (np.floor((turns % 1.0) * 65536).astype(np.int64) << 16)
+    wild = rng.random(ticks) < 0.2
+    angle[wild] = rng.integers(0, 1 << 32, int(wild.sum()))
+    return adc, np.hstack([test, angle[:, None]])
 
 
 def random_case(seed: int, ticks: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -160,13 +167,17 @@ def replay(vec_dir, out_dir) -> dict:
     with RtlController(regs, state) as rtl:
         duty, trace, cyc = rtl.run(adc)
         back, counters = rtl.registers(), rtl.counters
-    dump = dict(header, registers=[int(r) for r in back],
-                counters_final=dict(zip(rm.COUNTER_NAMES, map(int, counters))),
-                meta={"source": "RTL (amb_ctrl.v, Verilator)", "replayed": str(vec_dir),
-                      "cycles_per_tick": cyc, "replayed_meta": header.get("meta")})
+    # the dump is a version-3 set (a version-2 input is read as version 3, compensation off)
+    dump = make_header(back, state, counters, DEFAULT_AMPLIFIER, header.get("params_file", ""),
+                       header.get("params_name", ""),
+                       {"source": "RTL (amb_ctrl.v, Verilator)", "replayed": str(vec_dir),
+                        "cycles_per_tick": cyc, "replayed_meta": header.get("meta")})
+    if "amplifier" in header:
+        dump["amplifier"] = header["amplifier"]
     _dump(Path(out_dir), dump, adc, duty, trace)
     return {"ticks": int(adc.shape[0]), "cycles_per_tick": cyc, "out": str(out_dir),
-            "counters_equal": dump["counters_final"] == header.get("counters_final")}
+            "counters_equal": all(dump["counters_final"].get(k) == v
+                                  for k, v in (header.get("counters_final") or {}).items())}
 
 
 def random_dump(out_dir, *, seed: int, ticks: int) -> dict:

@@ -3,7 +3,7 @@
 The simulator's tick loop (``twin.sim.kernel.run_ticks``) calls an external
 controller through ``SimData.ext_ctrl`` (``twin.sim.extctrl``) in place of
 ``fw_step``: here ``rtl_fw_step`` of the harness, which writes the registers
-the kernel changed (register-set switches, test signals), runs one 182-clock
+the kernel changed (register-set switches, test signals), runs one 191-clock
 tick of the Verilated ``amb_ctrl`` and returns its duty codes and counters.
 The call is made from the compiled kernel, so there is no Python per tick.
 :func:`run_cosim` runs a scenario that way and, with ``compare``, once more

@@ -30,6 +30,9 @@ from twin.errors import InputError
 
 #: Verilator options of the simulation build (also part of the cache key)
 VERILATOR_FLAGS = ("-O3", "--x-assign", "fast", "--x-initial", "fast", "--noassert")
+#: make variables of the Verilated build: the PyPI wheel's verilated.mk leaves the precompiled-header
+#: include flag empty, which breaks a build that Verilator splits into several C++ files
+MAKE_VARS = ("CFG_CXXFLAGS_PCH_I=-include",)
 CXXFLAGS = ("-O2", "-fPIC", "--std=c++20", "-DVL_TIME_CONTEXT")
 LIB_NAME = "libamb_rtl.so"
 
@@ -108,7 +111,7 @@ def build_key() -> str:
         h.update(f.read_bytes())
     h.update(verilator_version(exe).encode())
     h.update(subprocess.run([cxx, "--version"], capture_output=True, text=True).stdout.encode())
-    h.update(" ".join(VERILATOR_FLAGS + CXXFLAGS).encode())
+    h.update(" ".join(VERILATOR_FLAGS + CXXFLAGS + MAKE_VARS).encode())
     return h.hexdigest()[:16]
 
 
@@ -125,7 +128,8 @@ def build(progress: bool = False) -> Path:
         if progress:
             print(f"building the RTL simulation (Verilator + g++) in {out} ...", file=sys.stderr, flush=True)
         obj = work / "obj"
-        _run([exe, "--cc", str(RTL_SOURCE), "--Mdir", str(obj), *VERILATOR_FLAGS, "--build", "-j", "2",
+        _run([exe, "--cc", str(RTL_SOURCE), "--Mdir", str(obj), *VERILATOR_FLAGS, "-MAKEFLAGS", " ".join(MAKE_VARS),
+              "--build", "-j", "2",
               "-CFLAGS", " ".join(CXXFLAGS)], work, "Verilator build")
         root = Path(subprocess.run([exe, "--getenv", "VERILATOR_ROOT"], capture_output=True, text=True,
                                    env=_tool_env()).stdout.strip())
@@ -166,7 +170,7 @@ def load_library(progress: bool = False) -> ctypes.CDLL:
         lib.rtl_tick.restype = I
         lib.rtl_fw_step.argtypes = [I] * 6
         lib.rtl_fw_step.restype = I
-        lib.rtl_run.argtypes = [P, I, P, P, P, P]
+        lib.rtl_run.argtypes = [P, I, P, P, I, P, P]
         lib.rtl_run.restype = I
         lib.rtl_tick_clocks.argtypes = [P, P, P, I]
         lib.rtl_tick_clocks.restype = I
@@ -217,14 +221,14 @@ class RtlController:
 
     @property
     def state(self) -> np.ndarray:
-        """The 60 state words read through the host port."""
+        """The 72 state words read through the host port."""
         s = np.zeros(rm.NSTATE, np.int64)
         self.lib.rtl_dump(self.handle, None, _ptr(s), None)
         return s
 
     @property
     def counters(self) -> np.ndarray:
-        """The 17 event counters (32 bit in the RTL)."""
+        """The 19 event counters (32 bit in the RTL)."""
         c = np.zeros(rm.NCOUNTER, np.int64)
         self.lib.rtl_dump(self.handle, None, None, _ptr(c))
         return c
@@ -238,16 +242,18 @@ class RtlController:
         """Run ``N`` ticks; returns ``(duty (N, 4), trace (N, NSTATE) or None, cycles per tick)``.
 
         ``test`` ``(N, 8)``, optional: test-signal registers written before each tick
-        (as ``kernel.fw_run_excited``).
+        (as ``kernel.fw_run_excited``); ``(N, 9)``: column 8 the angle word (register 70).
         """
         a = _i64(adc)
         if a.ndim != 2 or a.shape[1] != 8:
             raise ValueError(f"adc must be (N, 8), got {a.shape}")
         n = a.shape[0]
-        t = None if test is None else _i64(test, (n, 8))
+        t = None if test is None else _i64(test)
+        if t is not None and (t.ndim != 2 or t.shape[0] != n or t.shape[1] not in (8, 9)):
+            raise ValueError(f"test must be (N, 8) or (N, 9), got {t.shape}")
         duty = np.zeros((n, 4), np.int64)
         tr = np.zeros((n, rm.NSTATE), np.int64) if trace else None
-        cyc = self.lib.rtl_run(self.handle, n, _ptr(a), _ptr(t), _ptr(duty), _ptr(tr))
+        cyc = self.lib.rtl_run(self.handle, n, _ptr(a), _ptr(t), 0 if t is None else t.shape[1], _ptr(duty), _ptr(tr))
         if cyc < 0:
             raise RuntimeError("the RTL never raised done")
         return duty, tr, int(cyc)

@@ -58,9 +58,10 @@ def _v2_digest(path: Path) -> str:
 
 
 def test_every_shipped_set_is_v2_bit_for_bit_with_compensation_off():
-    files = sorted(ROOT.glob("firmware_model/params/*.toml")) + sorted(ROOT.glob("docs/design/*.toml"))
-    names = {str(f.relative_to(ROOT)) for f in files}
-    assert names <= set(DIGESTS) and len(names) >= 15
+    # the sets shipped with datapath version 2 (data/v2_digests.json); sets added later carry their own
+    # [compensation] table
+    files = [ROOT / name for name in sorted(DIGESTS) if (ROOT / name).exists()]
+    assert len(files) >= 15
     for f in files:
         assert load_params(f).compensation.enabled is False
         assert _v2_digest(f) == DIGESTS[str(f.relative_to(ROOT))]["sha256"], f
@@ -113,7 +114,12 @@ def test_sine_table_against_numpy():
     ref = np.round(65536 * np.sin(2 * np.pi * k / 1024))
     assert np.array_equal(SIN_TABLE, ref.astype(np.int64))  # no ties: numpy's half-even = half away here
     assert SIN_TABLE.max() == 65536 and SIN_TABLE.min() == -65536
-    assert (ROOT / "firmware_model" / "rtl" / "sincos_rom.vh").exists()
+    # the RTL's ROM is the same table (generated into amb_ctrl.v by sincos.verilog_rom)
+    from firmware_model.sincos import verilog_rom
+    v = (ROOT / "firmware_model" / "rtl" / "amb_ctrl.v").read_text()
+    body = v[v.index("// BEGIN SINCOS ROM\n") + len("// BEGIN SINCOS ROM\n"):v.index("    // END SINCOS ROM")]
+    assert [ln.strip() for ln in body.splitlines() if ln.strip()] == \
+        [ln.strip() for ln in verilog_rom().splitlines() if ln.strip()]
 
 
 # --- an independent fixed-point library: apytypes ------------------------------------------------

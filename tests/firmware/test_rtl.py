@@ -25,11 +25,6 @@ SMOKE = str(PARAMS_DIR.parents[1] / "scenarios" / "smoke.toml")
 LO = str(PARAMS_DIR / "pid_runup_low_speed.toml")
 
 
-# the RTL still implements datapath version 2 (no synchronous compensation): its tests wait for version 3
-pytestmark = pytest.mark.skipif(
-    __import__("firmware_model.rtl", fromlist=["x"]).RTL_DATAPATH_VERSION
-    != __import__("firmware_model.regmap", fromlist=["x"]).DATAPATH_VERSION,
-    reason="amb_ctrl.v implements datapath version 2; version 3 (synchronous compensation) is not in the RTL yet")
 
 @pytest.fixture(scope="module")
 def rtl_lib():
@@ -47,9 +42,10 @@ def test_golden_vectors_replay_and_check(rtl_lib, tmp_path, capsys):
     assert main(["firmware", "rtl-replay", str(DATA_DIR / "golden_high_speed"), "--out", str(out)]) == 0
     dump = json.loads((out / "header.json").read_text())
     gold = json.loads((DATA_DIR / "golden_high_speed" / "header.json").read_text())
-    # the registers read back from the RTL are the ones loaded; its counters are the model's
-    assert dump["registers"] == gold["registers"]
-    assert dump["counters_final"] == gold["counters_final"]
+    # the registers read back from the RTL are the ones loaded (the version-2 pair read as version 3,
+    # compensation off); its counters are the model's
+    assert dump["registers"] == [int(r) for r in rm.upgrade_v2(gold["registers"])[0]]
+    assert dump["counters_final"] == dict(gold["counters_final"], comp_int_clamp=0, comp_sat=0)
     assert dump["meta"]["cycles_per_tick"] == TICK_CYCLES <= 200
     capsys.readouterr()
     assert main(["firmware", "check", str(out)]) == 0
@@ -79,12 +75,14 @@ def test_firmware_vectors_output_replays_bit_exact(rtl_lib, tmp_path, capsys, pa
 
 
 def test_random_register_sets_bit_exact(rtl_lib):
-    """8 seeded random register sets x 2500 ticks, with per-tick test signals; every saturation hit."""
+    """8 seeded random register sets x 12,500 ticks (100,000 in all), with per-tick test signals and
+    encoder angles, the compensation on or off at random; every saturation hit."""
     hit = np.zeros(rm.NCOUNTER, np.int64)
     from firmware_model.kernel import fw_run_excited, make_counters
     extremes = set()
+    comp_on = 0
     for seed in range(8):
-        regs, st0, adc, test = random_case(seed, 2500)
+        regs, st0, adc, test = random_case(seed, 12500)
         r = compare(regs, st0, adc, test)
         assert r.ok, (seed, r)
         assert r.cycles_per_tick == TICK_CYCLES
@@ -94,12 +92,14 @@ def test_random_register_sets_bit_exact(rtl_lib):
                        np.zeros((n, rm.NSTATE), np.int64))
         hit += ct
         extremes.update(int(v) for v in regs[rm.R_TST_POS:rm.R_TST_CUR + 4])
-        extremes.update(int(v) for v in test.ravel() if abs(v) >= 32767)
+        extremes.update(int(v) for v in test[:, :8].ravel() if abs(v) >= 32767)
+        comp_on += int(regs[rm.R_COMP_EN])
     # every saturation, clamp and anti-windup site is exercised, except err_sat, which no register
     # set inside the allowed ranges can reach (DATAPATH.md section 7)
     missed = [n for n, c in zip(rm.COUNTER_NAMES, hit) if c == 0]
     assert missed == ["err_sat"], missed
     assert {-32768, 32767} <= extremes
+    assert 0 < comp_on < 8
 
 
 def test_random_dump_checks_clean(rtl_lib, tmp_path, capsys):
@@ -114,7 +114,7 @@ def test_replay_refuses_bad_input(rtl_lib, tmp_path, capsys):
     vec = tmp_path / "vec"
     assert main(["firmware", "vectors", HI, "--out", str(vec), "--ticks", "20"]) == 0
     header = json.loads((vec / "header.json").read_text())
-    cases = ((dict(header, datapath_version=1), "datapath_version: 1: this model implements datapath version 2"),
+    cases = ((dict(header, datapath_version=1), "datapath_version: 1: this model implements datapath version 3"),
              (dict(header, registers=header["registers"][:53] + [1 << 15] + header["registers"][54:]),
               "registers[53] (duty_max): 32768 outside the allowed range [0, 32767]"))
     for bad, needle in cases:
@@ -155,10 +155,10 @@ def test_synthesis_maps_dsp_and_infers_no_latch(tmp_path, capsys, yosys_warmed):
     rep = json.loads((out / "report.json").read_text())
     assert rep["ok"] and rep["tick_cycles"] == TICK_CYCLES
     x = rep["xcup"]
-    assert x["dsp48e2"] >= 1 and x["latch"] == 0
+    assert x["dsp48e2"] == 2 and x["latch"] == 0     # the controller's multiplier and the compensation's
     assert x["cells"].get("DSP48E2", 0) == x["dsp48e2"]
     assert not any("dlatch" in k or k.startswith("LD") for k in x["cells"])
-    assert "DSP48E2 1" in capsys.readouterr().out
+    assert "DSP48E2 2" in capsys.readouterr().out
 
 
 def test_cosim_smoke_duty_codes_identical_to_numba(rtl_lib, tmp_path, capsys):
