@@ -106,7 +106,7 @@ def serve(url: Url, regs: np.ndarray, *, rtl: bool = False, faults: np.ndarray |
     ready : callable, optional
         Called once the port is about to listen (a test's or the CLI's "listening" line).
     """
-    from twin.hil.runner import angle_register
+    from twin.hil.port import angle_register
     angle_reg = angle_register()
     regs = np.ascontiguousarray(regs, np.int64)
     faults = np.zeros((0, 4), np.int64) if faults is None else np.ascontiguousarray(faults, np.int64)

@@ -40,6 +40,11 @@ TRACE_FLAGS = {"on_time": 1, "late": 2, "held": 4, "zeroed": 8, "tripped": 16, "
                "deadline_miss": 64}
 
 
+def angle_register() -> int:
+    """Index of the encoder-angle register (sent in each SAMPLE, not as a register write), -1 if none."""
+    return int(getattr(rm, "R_ANGLE", -1))
+
+
 class _Config(ctypes.Structure):
     _fields_ = [(f, ctypes.c_int64) for f in CONFIG_FIELDS]
 
