@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from twin.hil.port import TRACE_FLAGS, PortSettings, TwinPort, angle_register
+from twin.hil.port import PortSettings, TwinPort, angle_register
 from twin.hil.url import Url
 
 #: kernel block length of a HIL run (ticks): 0.1 s, as ``twin run``
@@ -129,8 +129,3 @@ def run_hil(scn, rig, url: Url, settings: PortSettings, *, log_writer=None, prog
         else:
             msg = f"the controller at {url} ended the session (run stopped at {t_s:.4f} s)"
     return HilResult(res, h, code, msg)
-
-
-def trace_names() -> dict[str, int]:
-    """The bits of the ``hil_trace`` channel's ``flags`` field."""
-    return dict(TRACE_FLAGS)
