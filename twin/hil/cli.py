@@ -5,8 +5,6 @@ import argparse
 import dataclasses
 import json
 import sys
-import time
-from pathlib import Path
 
 from twin import checks
 from twin.errors import InputError

@@ -11,9 +11,7 @@ pre-flight check first and count every deadline. The log gains a per-tick trace 
 from __future__ import annotations
 
 import sys
-import time
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
