@@ -56,13 +56,13 @@ def plot_envelopes(env: np.ndarray, summary: dict, path: Path, *, title: str, sy
     for c in summary.get("critical_speeds_rpm", []):
         for ax in axs:
             ax.axvline(c, color="0.5", lw=0.7, ls="--")
-        right = len(rpm) and c > 0.3 * float(np.max(rpm))      # the label beside its line, inside the axes
-        axs[0].text(c, 0.97, f"{c:,.0f} rpm " if right else f" {c:,.0f} rpm", transform=axs[0].get_xaxis_transform(),
-                    ha="right" if right else "left", va="top", fontsize=7, color="0.3")
+        # the value just above the top panel's frame, clear of the curves and the legends
+        axs[0].text(c, 1.005, f"{c:,.0f} rpm", transform=axs[0].get_xaxis_transform(), ha="center", va="bottom",
+                    fontsize=7, color="0.3")
     axs[-1].set_xlabel("spin speed (rpm); dashed: critical speeds from the 1x response")
     for ax in axs:
         ax.grid(True, alpha=0.3)
-    axs[0].set_title(title)
+    axs[0].set_title(title, pad=14)
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
