@@ -95,6 +95,10 @@ def test_plan_refuses_a_decimal_comma(tmp_path, capsys):
 def test_design_sweep_refuses_a_decimal_comma(tmp_path, capsys):
     assert main(["design", "sweep", str(RIG), "--bias-a", "2,4", "--out", str(tmp_path / "d")]) == 2
     assert "decimal comma" in capsys.readouterr().err
+    assert main(["design", "sweep", str(RIG), "--bias-a", "2.0:6.0:0.1", "--anchor-a", "4,3", "--out",
+                 str(tmp_path / "d")]) == 2
+    err = capsys.readouterr().err
+    assert "--anchor-a" in err and "decimal comma" in err
 
 
 def test_plan_refuses_a_rotor_limit_in_kelvin_and_warns_above_the_magnets(tmp_path, capsys):

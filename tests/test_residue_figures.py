@@ -58,3 +58,20 @@ def test_plan_bars_are_categorical_per_bias(tmp_path, monkeypatch):
     plan_figure({"biases": rows, "cycles": 200_000, "max_rotor_temp_c": 92.0, "t30k_s": 1.0}, tmp_path / "p.png")
     assert list(seen["x"]) == [0, 1, 2] and seen["labels"] == ["2.4 A", "2.6 A", "3 A"]
     assert (tmp_path / "p.png").stat().st_size > 0
+
+
+def test_shipped_design_figures_redraw_from_their_json(tmp_path, monkeypatch):
+    # `python -m twin.design.report N.design.json sweep.json` draws the shipped figures again without a design
+    import shutil
+    from pathlib import Path
+
+    from twin.design import report
+    docs = Path(__file__).resolve().parents[1] / "docs" / "design"
+    for name in ("opt_ib_2p4.design.json", "sweep.json"):
+        shutil.copy(docs / name, tmp_path / name)
+    titles = []
+    real = report.plot_gamma
+    monkeypatch.setattr(report, "plot_gamma", lambda *a, **k: titles.append(real(*a, **k)) or titles[-1])
+    assert report.main([str(tmp_path / "opt_ib_2p4.design.json"), str(tmp_path / "sweep.json")]) == 0
+    assert (tmp_path / "opt_ib_2p4.gamma.png").stat().st_size > 0 and (tmp_path / "sweep.png").stat().st_size > 0
+    assert titles[0].startswith("opt_ib_2p4, I_B = 2.4 A: Gamma_max = 1.198 > 1, not permissible")

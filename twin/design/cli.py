@@ -350,6 +350,10 @@ def _cmd_sweep(a) -> int:
 def _anchors(anchor_text: str, start_text: str | None, biases: list[float]) -> tuple[list[float], list]:
     """``--anchor-a`` and ``--anchor-start`` checked: the anchors (A) and per anchor a design file or None."""
     from twin.design.sweep import anchor_of
+    try:
+        checks.refuse_decimal_comma(anchor_text, "4.3", "2.0,4.0")
+    except argparse.ArgumentTypeError as exc:
+        raise InputError("command line", "--anchor-a", str(exc)) from None
     anchors = [_bias(v.strip(), "--anchor-a") for v in anchor_text.split(",") if v.strip()]
     if not anchors:
         raise InputError("command line", "--anchor-a", "empty list; expected A or A,B,.. in A")

@@ -212,3 +212,51 @@ def plot_sweep(bias, gamma, feasible, path: Path, *, title: str = "", gamma_max=
     ax.set_title(title + "\n" + sweep_verdict(b, g, ok), fontsize=10)
     fig.tight_layout()
     _save(fig, path, tight=False)
+
+
+def curve_from_json(d: dict):
+    """The :class:`twin.design.gamma.GammaCurve` stored in a ``N.design.json`` (``null`` read as inf)."""
+    from twin.design.gamma import GammaCurve
+
+    def f(k):
+        return np.array([np.inf if v is None else v for v in d[k]], float)
+    u, lo = f("S_weighted_upper"), f("S_weighted_lower")
+    return GammaCurve(f("speeds_rpm"), f("G_norm"), np.maximum(u, lo), np.stack([u, u, lo, lo], axis=1),
+                      None if d.get("S_full_weighted") is None else f("S_full_weighted"))
+
+
+def redraw(path: Path) -> Path:
+    """Draw the figure of a stored result again, beside it: ``N.design.json`` -> ``N.gamma.png``,
+    ``sweep.json`` -> ``sweep.png`` (no design is run)."""
+    path = Path(path)
+    d = json.loads(path.read_text())
+    if path.name.endswith(".design.json"):
+        png = path.with_name(path.name[:-len(".design.json")] + ".gamma.png")
+        plot_gamma(curve_from_json(d), png, G=d["design_speeds_G_rpm"], S=d["design_speeds_S_rpm"], name=d["name"],
+                   bias_a=d["bias_current_a"], permissible=d["feasible"],
+                   gamma=np.inf if d["gamma_exact"] is None else d["gamma_exact"])
+        return png
+    png = path.with_suffix(".png")
+    g = [np.inf if v is None else v for v in d["gamma"]]
+    bound = d.get("s_full_bound", 1.6)
+    perm = ("Gamma_max <= 1" if d["s_objective"] == "full" else
+            f"Gamma_max <= 1, ||W_S S|| <= {bound:g} at every speed")
+    plot_sweep(d["bias_current_a"], g, d["feasible"], png, gamma_max=d["Gamma_max"], permissible=perm,
+               title=f"smallest gamma over I_B ({Path(d['rig']).name}, {d['s_objective']} W_S S)")
+    return png
+
+
+def main(argv=None) -> int:
+    """``python -m twin.design.report RESULT.json ...``: redraw the Gamma or Fig. 12 figure of stored results."""
+    import sys
+    argv = sys.argv[1:] if argv is None else argv
+    if not argv:
+        print("usage: python -m twin.design.report N.design.json|sweep.json [...]", file=sys.stderr)
+        return 2
+    for p in argv:
+        print(f"wrote {redraw(Path(p))}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
