@@ -157,9 +157,6 @@ def require_levitation(rig, scn, *, speeds_per_set: int = 3) -> None:
                              f"cannot levitate the rotor: the linear closed loop on rig {rig.name} is unstable at "
                              f"{num(round(rpm, 3))} rpm (largest pole real part {re:+.3g} 1/s); scenario {scn.name} "
                              f"uses this set from {num(lo_rpm)} to {num(hi_rpm)} rpm (pass --force to run anyway)")
-    # a set with the synchronous compensation on: its notch must not destabilise the loop (twin.comp)
-    from twin.comp.stability import require_notch_stability
-    require_notch_stability(rig, scn)
 
 
 def frequency_response(sys: control.StateSpace, freqs_hz, rows, cols) -> np.ndarray:

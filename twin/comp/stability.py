@@ -16,7 +16,8 @@ Near a closed-loop mode close to ``Omega`` (on the reference rig mode 4's backwa
 1x at about 21,500 rpm) ``S`` changes quickly and the first-order criterion is not enough: at a
 fixed speed the notch is linear and time-invariant, so :meth:`_FrequencyModel.closed_loop_poles`
 gives the exact poles of the loop with the notch, and :func:`require_notch_stability` refuses a
-set whose notch makes the loop unstable at any speed it is used at (every :data:`CHECK_STEP_RPM`).
+set whose notch makes the loop unstable at any speed it is used at (every :data:`CHECK_STEP_RPM`; ``twin run`` and ``twin hil`` call it after the
+levitation check).
 
 ``S(j Omega)`` is evaluated from the plant ``P`` (:func:`twin.analysis.linear.plant`, affine in
 ``Omega``: built at two speeds, ``A(Omega) = A_0 + Omega A_1``) and the controller ``C``

@@ -68,6 +68,8 @@ def _cmd_hil(args) -> int:
     if not args.force:
         from twin.analysis.closedloop import require_levitation
         require_levitation(rig, scn)
+        from twin.comp.stability import require_notch_stability  # a compensated set's notch
+        require_notch_stability(rig, scn)
     settings = _settings(args)
     from twin.hil.native import build
     build()

@@ -171,6 +171,8 @@ def _cmd_run(args) -> int:
     if not args.force:
         from twin.analysis.closedloop import require_levitation
         require_levitation(rig, scn)
+        from twin.comp.stability import require_notch_stability  # a compensated set's notch
+        require_notch_stability(rig, scn)
     out_dir.mkdir(parents=True, exist_ok=True)
     log_mb = f", log about {rate * scn.duration_s / 1e6:.3g} MB" if rate else ""
     print(f"compiling {scn.name} ({duration_text(scn.duration_s)} s, rig {rig.name}{log_mb}) ...", file=sys.stderr)
