@@ -79,3 +79,37 @@ log = "full"
     assert s["speeds_rpm"] == [15000.0]
     assert s["upper"]["mean"][0] == pytest.approx(ref[0], rel=0.05)
     assert s["lower"]["max"][0] >= s["lower"]["mean"][0]
+
+
+def test_the_kernels_meter_samples_are_the_log_rows_every_eighth_tick():
+    """The meter's sample rows that the kernel writes (no full-rate log needed) hold exactly what the full-rate
+    log rows hold at block ticks 0, 8, 16, ...: the control currents, the AMB deflections, the speed and the bias;
+    a run with the log off reports the same rotor losses as the same run logged."""
+    from twin.inputs.rig import load_rig
+    from twin.inputs.scenario import load_scenario
+    from twin.sim import kernel as kn
+    from twin.sim import model as mdl
+    from twin.sim import state
+    from twin.sim.runner import make_block, make_data, simulate
+    scn = load_scenario(ROOT / "scenarios" / "hold_15k.toml")
+    rig = load_rig(scn.rig_path)
+    m = mdl.compile_model(rig, scn)
+    d = make_data(m, scn.seed)
+    n = 1003                                       # a block that does not end on a sample
+    out = make_block(m, n, log_on=True, shapes_per_block=1, meter=True)
+    kn.run_ticks(m, d, n, True, out)
+    idx = np.arange(0, n, state.METER_EVERY)
+    assert out.meter.shape == (idx.size, state.METER_COLS)
+    np.testing.assert_array_equal(out.meter[:, 0:4], out.log_f[idx, state.LF_IC])
+    np.testing.assert_array_equal(out.meter[:, 4:8], out.log_defl[idx, 2:6])
+    np.testing.assert_array_equal(out.meter[:, 8:10], out.log_speed[idx])
+    assert np.all(out.meter[:, 8] > 1500.0) and np.all(out.meter[:, 9] > 0.0)   # 15,000 rpm, a bias
+    logged = []
+    runs = [simulate(scn, rig=rig, model=m, progress=False, max_ticks=6000),
+            simulate(dataclasses.replace(scn, log="full"), rig=rig, model=m, progress=False, max_ticks=6000,
+                     log_writer=lambda o, first, k, mm: logged.append(o.log_rloss[:k].copy()))]
+    a, b = (r.summary["amb_rotor_loss_w"] for r in runs)
+    assert a == b
+    per_tick = np.vstack(logged)
+    assert per_tick.shape == (6000, 2)
+    assert per_tick[4000:, 0].mean() == pytest.approx(a["upper"]["mean"][0], rel=0.05)
