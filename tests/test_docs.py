@@ -14,6 +14,7 @@
 """
 from __future__ import annotations
 
+import fnmatch
 import json
 import os
 import re
@@ -310,3 +311,16 @@ def test_readme_results_campbell_matches_the_model():
     assert ", ".join(f"{f:.1f}" for f in f0) + " Hz" in text, f0
     crit = ", ".join(f"{c:,.0f}" for c in res.critical_speeds_rpm)
     assert f"({crit} rpm below it)" in text, crit
+
+
+def test_every_shipped_scenario_is_listed():
+    """docs/simulator.md's table names every scenario file shipped in scenarios/ (a glob like
+    ``runup_opt_ib_*.toml`` counts for the files it covers)."""
+    page = (ROOT / "docs" / "simulator.md").read_text()
+    names = re.findall(r"`(?:scenarios/)?([\w*./-]+\.toml)`", page)
+    unlisted = []
+    for p in sorted((ROOT / "scenarios").glob("*.toml")) + sorted((ROOT / "scenarios" / "faults").glob("*.toml")):
+        rel = p.relative_to(ROOT / "scenarios").as_posix()
+        if not any(fnmatch.fnmatch(rel, n) or fnmatch.fnmatch(p.name, n) for n in names):
+            unlisted.append(rel)
+    assert not unlisted, f"scenarios docs/simulator.md does not list: {unlisted}"
