@@ -247,6 +247,10 @@ class RotorLossMeter:
         lp = load_losses(rig.source)
         if lp is None or rig.amb is None:
             return None
+        # the surface waveform over the whole stack, scaled to the flux-depth model of the steady path
+        # (twin.thermal.losses.meter_factor: one scalar per rig, at 2.4 A and 30,000 rpm)
+        from twin.thermal.losses import meter_factor
+        lp = lp.with_value("amb_rotor_loss_factor", meter_factor(rig, lp))
         return cls(compile_amb(rig.amb), lp, lamination_mass_kg(rig, "amb_upper", lp.amb_stack_length_m),
                    lamination_mass_kg(rig, "amb_lower", lp.amb_stack_length_m), dt_s, window_ticks=window_ticks)
 
