@@ -444,7 +444,7 @@ def meter_factor(rig, lp, i_b: float = 2.4, rpm: float = 30000.0) -> float:
     """The factor the time-domain meter (:mod:`twin.thermal.rotorloss`: the pole-face waveform on the whole
     stack mass, one coefficient per bearing) needs in place of ``amb_rotor_loss_factor`` to give the
     flux-depth loss of the upper bearing at ``i_b`` (A) and ``rpm``: ``P_depth / (m_stack p_surface)``.
-    For the reference rig at 2.4 A: 0.20 at 30,000 rpm, 0.24 at 15,000 rpm (factor 1.5); with
+    For the reference rig at 2.4 A (factor 1.377): 0.185 at 30,000 rpm, 0.217 at 15,000 rpm; with
     ``amb_rotor_model = "surface"`` it is ``amb_rotor_loss_factor`` itself."""
     from twin.magnetics.spec import compile_amb
     from twin.thermal.fluxdepth import bearing_depth_loss
