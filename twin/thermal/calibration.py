@@ -325,8 +325,9 @@ def rig_text(text: str, cal: Calibration, fit: Fit) -> str:
     return text
 
 
-def run_calibration(args) -> int:
-    """``twin calibrate-thermal``."""
+def run_calibration(args, posterior=None) -> int:
+    """``twin calibrate-thermal``; ``posterior(trig, cal, fit) -> dict`` samples the posterior for ``--posterior``
+    (:func:`twin.thermal.uncertainty.importance_posterior`, passed in by the command)."""
     from twin import checks
     from twin.thermal.params import load_thermal_rig
     trig = load_thermal_rig(args.rig)
@@ -382,9 +383,10 @@ def run_calibration(args) -> int:
         (rep / f"{cal.name}.calibration.md").write_text(markdown(rows, fit, cal))
         print(f"wrote {rep / (cal.name + '.calibration.json')}, .md")
     if getattr(args, "posterior", None) and fit is not None:
-        from twin.thermal.uncertainty import importance_posterior
+        if posterior is None:
+            raise InputError("command line", "--posterior", "this entry point has no posterior sampler")
         print("sampling the posterior (importance sampling with the full model) ...", flush=True)
-        post = importance_posterior(trig, cal, fit)
+        post = posterior(trig, cal, fit)
         print(f"posterior ({post['proposals']} proposals, effective sample size {post['effective_sample_size']:.1f}): "
               + ", ".join(f"{n} {m:.4g} +- {s:.2g}" for n, m, s in
                           zip(post["tunables"], post["posterior_mean"], post["posterior_sd"])))

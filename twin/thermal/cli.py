@@ -193,4 +193,5 @@ def _plan(args) -> int:
 
 def _calibrate(args) -> int:
     from twin.thermal.calibration import run_calibration
-    return run_calibration(args)
+    from twin.thermal.uncertainty import importance_posterior
+    return run_calibration(args, posterior=importance_posterior)

@@ -87,7 +87,7 @@ def skin_depth_m(f_hz, mu_r: float, sigma_s_per_m: float):
 def surface_harmonics(pole_b_t: np.ndarray, slot_fraction: float, nsamp: int = N_SAMPLES) -> np.ndarray:
     """Complex amplitudes ``A_n`` (T), n = 0 .. nsamp/2, of the rotor surface waveform
     ``B_r(theta) = Re sum_n A_n e^{i n theta}`` (``A_0`` the mean, real)."""
-    from twin.thermal.losses import rotor_waveform
+    from twin.thermal.remag import rotor_waveform
     ang, b = rotor_waveform(np.asarray(pole_b_t, dtype=float), slot_fraction)
     th = np.arange(nsamp) * 2 * math.pi / nsamp
     x = np.interp(th, np.append(ang, 2 * math.pi), np.append(b, b[0]))
@@ -182,7 +182,7 @@ def _fast_turning(x: np.ndarray) -> np.ndarray:
 def density_at_depths(amps: np.ndarray, rho: np.ndarray, rho_i: float, lp, *, screened: bool = True):
     """Per depth: alternating-equivalent hysteresis and excess densities (W/kg at 1 Hz), the mean of
     the radial and circumferential components' Bertotti values; shape ``(len(rho),)`` each."""
-    from twin.thermal.losses import C_EXCESS, rainflow_ranges
+    from twin.thermal.remag import C_EXCESS, rainflow_ranges
     nmax = amps.size - 1
     n = np.arange(1, nmax + 1)
     gr, gt = depth_profiles(n, rho, rho_i, screened)
@@ -272,10 +272,10 @@ def bearing_depth_loss(rig, lp, location: str, pole_b_t: np.ndarray) -> DepthLos
 
     Geometry from ``[losses]`` (``amb_rotor_outer_diameter_m``, ``amb_rotor_inner_diameter_m``,
     ``amb_pole_length_m``); the lamination density from the rig's added mass over the stack
-    (:func:`twin.thermal.losses.lamination_mass_kg`); ``mu_r`` from ``[amb]``. At 20 C; the temperature
+    (:func:`twin.thermal.remag.lamination_mass_kg`); ``mu_r`` from ``[amb]``. At 20 C; the temperature
     enters through :meth:`DepthLoss.parts_w`.
     """
-    from twin.thermal.losses import lamination_mass_kg
+    from twin.thermal.remag import lamination_mass_kg
     ro, ri = lp.amb_rotor_outer_diameter_m / 2, lp.amb_rotor_inner_diameter_m / 2
     m_stack = lamination_mass_kg(rig, location, lp.amb_stack_length_m)
     rho = m_stack / (math.pi * (ro * ro - ri * ri) * lp.amb_stack_length_m)
