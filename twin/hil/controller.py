@@ -25,6 +25,7 @@ import firmware_model
 from firmware_model import regmap as rm
 from firmware_model.kernel import fw_step
 from twin.hil import native
+from twin.hil.port import LOCKSTEP_SPIN_YIELD
 from twin.hil.url import Url
 from twin.jitcache import invalidate_if_changed
 
@@ -122,7 +123,7 @@ def serve(url: Url, regs: np.ndarray, *, rtl: bool = False, faults: np.ndarray |
     cfg = _Serve(udp=int(url.scheme == "udp"), port=url.port, nreg=regs.shape[0], angle_reg=angle_reg,
                  accept_ns=int(accept_s * 1e9), idle_ns=int(idle_s * 1e9), rearm_after=rearm_after,
                  kind=KIND_RTL if rtl else KIND_FIRMWARE, datapath_version=int(regs[rm.R_VERSION]),
-                 nfaults=faults.shape[0], spin_yield=256)
+                 nfaults=faults.shape[0], spin_yield=LOCKSTEP_SPIN_YIELD)
     st = _ServeStats()
     err = ctypes.create_string_buffer(256)
     target = (url.name if url.scheme == "shm" else url.host).encode()

@@ -20,6 +20,10 @@ from twin.hil.url import Url
 
 MODES = ("lockstep", "soft", "strict")
 PERIOD_NS = 25_000              # the 40 kHz main cycle
+#: lockstep: give the core away (sched_yield) after this many empty polls; on a shared machine this was
+#: faster than pure spinning (hil-bench over shm at load 6: 35,100 ticks/s against 24,900 spinning, 19,500
+#: yielding every 256 polls); a paced run never yields
+LOCKSTEP_SPIN_YIELD = 16
 NHIST = 32
 
 #: field order of ``port_config`` in hilport.c (all int64)
@@ -110,7 +114,7 @@ class TwinPort:
                       trip_ticks=settings.trip_ticks, max_misses=settings.max_misses,
                       max_late_ticks=settings.max_late_ticks, late_start_ns=ns(settings.late_start_s),
                       nreg=self.regs.shape[0], start_tick=start_tick, angle_reg=angle_reg,
-                      spin_yield=256 if settings.mode == "lockstep" else 0, udp=int(url.scheme == "udp"),
+                      spin_yield=LOCKSTEP_SPIN_YIELD if settings.mode == "lockstep" else 0, udp=int(url.scheme == "udp"),
                       port=url.port, bind_port=bind_port, ncounter=rm.NCOUNTER)
         err = ctypes.create_string_buffer(256)
         target = (url.name if url.scheme == "shm" else url.host).encode()
