@@ -25,7 +25,7 @@ import firmware_model
 from firmware_model import regmap as rm
 from firmware_model.kernel import fw_step
 from twin.hil import native
-from twin.hil.port import LOCKSTEP_SPIN_YIELD
+from twin.hil.port import LOCKSTEP_SPIN_YIELD, angle_register
 from twin.hil.url import Url
 from twin.jitcache import invalidate_if_changed
 
@@ -107,7 +107,6 @@ def serve(url: Url, regs: np.ndarray, *, rtl: bool = False, faults: np.ndarray |
     ready : callable, optional
         Called once the port is about to listen (a test's or the CLI's "listening" line).
     """
-    from twin.hil.port import angle_register
     angle_reg = angle_register()
     regs = np.ascontiguousarray(regs, np.int64)
     faults = np.zeros((0, 4), np.int64) if faults is None else np.ascontiguousarray(faults, np.int64)
