@@ -489,7 +489,7 @@ int64_t hil_port_open(const port_config *cfg, const char *target, const char *bi
 
 static void port_send_regs(port *p, const int64_t *regs) {
     int idx[REGS_PER_FRAME];
-    int n = 0;
+    int n = 0, sent = 0;
     for (int i = 0; i <= p->c.nreg; ++i) {
         int flush = (i == p->c.nreg);
         if (!flush && i != p->c.angle_reg && regs[i] != p->shadow[i]) {
@@ -509,11 +509,11 @@ static void port_send_regs(port *p, const int64_t *regs) {
             tp_send(&p->t, b, SZ_REGS);
             p->s.reg_frames++;
             p->s.reg_writes += n;
-            p->regs_crc = 0xFFFFFFFFu; /* recomputed below */
+            sent = 1;
             n = 0;
         }
     }
-    if (p->regs_crc == 0xFFFFFFFFu) p->regs_crc = regs_crc_of(p->shadow, p->c.nreg, p->c.angle_reg);
+    if (sent) p->regs_crc = regs_crc_of(p->shadow, p->c.nreg, p->c.angle_reg);
 }
 
 static void apply_duty(port *p, const uint8_t *b, int64_t age, int64_t *duty, int64_t *counters) {
