@@ -31,7 +31,11 @@ def check_scheduler(address: str) -> None:
 def client_for(scheduler: str | None, workers: int):
     """``(client, cluster)``: an existing scheduler (cluster None), or a local cluster of ``workers`` processes."""
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-    from dask.distributed import Client, LocalCluster
+    try:
+        from dask.distributed import Client, LocalCluster
+    except ModuleNotFoundError:
+        raise InputError("dask", "(batch runs)", "not installed; batches of runs and of designs need the extra "
+                                                "'batch': pip install -e '.[batch]'") from None
     if scheduler:
         return Client(scheduler, timeout="10s"), None
     cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=":0")
