@@ -202,51 +202,61 @@ def test_a_design_minimises_again_after_switching_a_current_lowpass_off(referenc
 def test_an_evaluation_budget_stops_the_design_at_the_same_point_on_every_run(reference_rig):
     """``--max-evaluations``: counted over every round's problem, honoured within one trust iteration and
     the end's checks, and (unlike a wall-time budget) the same design twice. Warm from the shipped 2.4 A set
-    at 2.5 A, G at 0 rpm, Gamma at three speeds (not flat: the iteration wants a second round). Without a
-    larger budget, the speed that joins is one the 0 rpm design does not stabilise: the round stabilises it
-    first."""
+    at 2.5 A, G at 0 rpm, Gamma at three speeds (not flat: the iteration wants a second round).
+
+    The unbudgeted design (two rounds) is the reference: how many evaluations its round 1 needs to converge
+    depends on round-off (measured from this start: 954 where this test was written, 1,173, 1,341 and 1,353
+    with three BLAS kernels of OpenBLAS 0.3.31 and scipy 1.17), so no budget is asserted to let a round end;
+    the budgets of 12 and 30 stop inside round 1 whatever its length. Its round 2 adds a speed the 0 rpm
+    design does not stabilise (Gamma inf there): the round stabilises it first, so its gamma is finite."""
     from firmware_model.params import load_params
     ps = load_params(ROOT / "firmware_model" / "params" / "opt_ib_2p4.toml")
 
-    def run(budget):
-        return design(reference_rig, 2.5, name="b", starts=0, start_params=ps, warm=True, max_rounds=3,
+    def run(budget, rounds=3):
+        return design(reference_rig, 2.5, name="b", starts=0, start_params=ps, warm=True, max_rounds=rounds,
                       max_polish=0, design_speeds={"G": [0.0], "S": []}, exact_speeds=True,
                       gamma_speeds_rpm=[0.0, 15_000.0, 30_000.0], max_evaluations=budget, log=lambda *a: None)
-    free = run(1200)                                  # round 1 converges (954 evaluations), round 2 begins
     a, b, more = run(12), run(12), run(30)
-    assert free.evaluations > 30 + 8                  # the budgets do cut this design short
     assert 12 <= a.evaluations <= 12 + 8 and "budget of 12 evaluations used" in a.stop_reason
     assert 30 <= more.evaluations <= 30 + 8 and more.gamma < a.gamma       # measured: 0.597 against 0.702
+    assert "budget of 30 evaluations used" in more.stop_reason and len(a.rounds) == len(more.rounds) == 1
     assert a.evaluations == b.evaluations and a.stop_reason == b.stop_reason
     np.testing.assert_array_equal(a.theta, b.theta)
-    # the larger budget's round 2 adds a speed (9,270 rpm) its 0 rpm design does not stabilise: stabilised,
-    # not inf
-    assert len(free.rounds) > 1 and all(np.isfinite(r["gamma"]) for r in free.rounds)
+    free = run(None, rounds=2)                        # round 1 converges (954-1,353 evaluations), round 2 runs
+    assert free.evaluations > 30 + 8 and "budget" not in free.stop_reason    # the budgets cut this design short
+    assert [r["G_rpm"][0] for r in free.rounds] == [0.0, 0.0] and len(free.rounds[1]["G_rpm"]) == 2
+    assert not np.isfinite(free.rounds[0]["Gamma_max"])       # round 1's design is unstable at some speed ...
+    assert all(np.isfinite(r["gamma"]) and r["gamma"] > 0 for r in free.rounds)    # ... round 2 stabilised it
 
 
 def test_a_round_whose_new_speed_cannot_be_stabilised_ends_on_the_round_before(reference_rig, monkeypatch):
-    """The speed that joins in round 2 (9,270 rpm, which the 0 rpm design does not stabilise, see above) and a
-    stabilisation that fails: the design stops, drops that speed and ships the round-1 set on round 1's problem
-    (finite gamma, the exact norms of that problem), with the evaluations of both rounds counted once."""
+    """The speed that joins in round 2 (one the 0 rpm design does not stabilise, see above; 9,270 rpm, the
+    golden-section point between the 0 and 15,000 rpm of the Gamma grid) and a stabilisation that fails: the
+    design stops, drops that speed and ships the round-1 set on round 1's problem (finite gamma, the exact
+    norms of that problem), with round 1's evaluations counted once. No evaluation budget: round 1 converges
+    however many evaluations round-off makes it take (see above)."""
     from firmware_model.params import load_params
     from twin.design import procedure as P
     ps = load_params(ROOT / "firmware_model" / "params" / "opt_ib_2p4.toml")
     real = P.O.stabilise
     calls = []
 
-    def stabilise(problem, x):
+    def stabilise(problem, x, **kw):
         calls.append(list(problem.speeds["G"]))
-        return None if len(problem.speeds["G"]) > 1 else real(problem, x)
+        return None if len(problem.speeds["G"]) > 1 else real(problem, x, **kw)
     monkeypatch.setattr(P.O, "stabilise", stabilise)
     r = design(reference_rig, 2.5, name="b", starts=0, start_params=ps, warm=True, max_rounds=3,
                max_polish=0, design_speeds={"G": [0.0], "S": []}, exact_speeds=True,
-               gamma_speeds_rpm=[0.0, 15_000.0, 30_000.0], max_evaluations=1200, log=lambda *a: None)
+               gamma_speeds_rpm=[0.0, 15_000.0, 30_000.0], log=lambda *a: None)
     assert calls[-1] == [0.0, pytest.approx(9270.0, abs=50.0)]
-    assert r.stop_reason.startswith("the set could not be made to stabilise 9,2")
-    assert r.speeds_G_rpm == [0.0] and len(r.rounds) == 1
+    assert r.stop_reason == f"the set could not be made to stabilise {calls[-1][1]:,.0f} rpm as well"
+    assert r.speeds_G_rpm == [0.0] and len(r.rounds) == 1 and not np.isfinite(r.rounds[0]["Gamma_max"])
     assert np.isfinite(r.gamma) and r.gamma == pytest.approx(r.rounds[0]["gamma"], rel=0.02)
     assert [e["speed_rpm"] for e in r.exact if e["kind"] == "G"] == [0.0]
-    assert r.rounds[0]["gamma"] > 0 and r.evaluations > 900        # round 1 converged (954), counted once
+    # round 1 converged (its warm minimisation's own count) and is counted once: the failed round 2 (stabilise
+    # refused at once) adds none (a low-pass switched off at the end adds a polish); a double count gives twice
+    n1 = r.starts[0]["evaluations"]
+    assert r.rounds[0]["gamma"] > 0 and n1 > 900 and n1 <= r.evaluations < 1.5 * n1
 
 
 def test_an_independent_sweep_redoes_from_the_better_neighbour_and_reports_each_redo(tmp_path, monkeypatch, capsys):
