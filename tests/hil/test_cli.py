@@ -38,7 +38,7 @@ def test_controller_that_never_connects(tmp_path, capsys):
     assert code == 2
     assert err[-1] == ("error: no controller is listening at shm://nobody-listens-here "
                                                  "(waited 1.0 s)")
-    assert not out.exists() or not any(out.iterdir())
+    assert not out.exists()
 
 
 def test_peer_speaking_another_protocol_version(tmp_path, capsys):
@@ -69,7 +69,7 @@ def test_peer_speaking_another_protocol_version(tmp_path, capsys):
     assert code == 2
     assert err[-1] == ("error: the controller speaks HIL protocol version 2, the twin "
                                                  "speaks version 1")
-    assert not out.exists() or not any(out.iterdir())
+    assert not out.exists()
 
 
 def test_vanishing_controller_leaves_a_complete_log_and_exit_2(tmp_path, capsys):
@@ -81,7 +81,7 @@ def test_vanishing_controller_leaves_a_complete_log_and_exit_2(tmp_path, capsys)
                           "--trip-ticks", "5", "--vanish-s", "0.5", "--lockstep-timeout-s", "0.1", "--connect-s", "120")
     assert code == 2
     assert err[-1].startswith(f"error: the controller at {url} is lost")
-    h = json.loads((out / "smoke.hil.hil.json").read_text())
+    h = json.loads((out / "smoke.hil.json").read_text())
     ticks, trace = read_log(out / "smoke.hil.mcap", "hil_trace")
     _, duty = read_log(out / "smoke.hil.mcap", "duty")
     assert len(ticks) == len(duty) == h["stop_tick"] + 1 and ticks[-1] == h["stop_tick"]

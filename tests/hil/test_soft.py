@@ -24,7 +24,7 @@ def test_soft_real_time_run_reports_consistent_statistics(tmp_path):
     assert r.returncode == 0, r.stderr
     assert "pre-flight check" in r.stderr and "busy-wait pacing" in r.stderr
     assert "deadlines:" in r.stdout and "smallest headroom" in r.stdout
-    h = json.loads((out / "hold_15k.hil.hil.json").read_text())
+    h = json.loads((out / "hold_15k.hil.json").read_text())
     summary = json.loads((out / "hold_15k.hil.summary.json").read_text())
     assert summary["hil"] == h and h["mode"] == "soft" and h["ticks"] == 40_000
     # a tick has its own answer on time, or misses it; a late answer of the tick before may apply as well

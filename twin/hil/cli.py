@@ -63,7 +63,7 @@ def _cmd_hil(args) -> int:
     rig = load_rig(scn.rig_path)
     stem = f"{scn.name}.hil" if args.seed is None else f"{scn.name}.seed{scn.seed}.hil"
     paths = run_outputs(out_dir, stem, scn.log)
-    paths["hil"] = out_dir / f"{stem}.hil.json"
+    paths["hil"] = out_dir / f"{stem}.json"
     checks.check_new_outputs(paths.values(), "--out", overwrite=args.overwrite)
     if not args.force:
         from twin.analysis.closedloop import require_levitation
@@ -73,6 +73,7 @@ def _cmd_hil(args) -> int:
     settings = _settings(args)
     from twin.hil.native import build
     build()
+    made_dir = not out_dir.exists()
     out_dir.mkdir(parents=True, exist_ok=True)
     seconds = scn.duration_s if args.seconds is None else min(scn.duration_s, args.seconds)
     max_ticks = int(round(seconds * rig.amplifier.main_cycle_hz))
@@ -94,6 +95,8 @@ def _cmd_hil(args) -> int:
             writer.close(complete=False, reason=str(exc))
             for p in paths.values():
                 p.unlink(missing_ok=True)
+        if made_dir and not any(out_dir.iterdir()):
+            out_dir.rmdir()   # nothing was written
         print(f"error: {exc}", file=sys.stderr)
         return 2
     except BaseException as exc:
@@ -168,7 +171,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                        description="Run a scenario with the controller on the other side of the HIL port "
                                    "(twin/hil/PROTOCOL.md): each 40 kHz tick the 8 ADC codes go out and the 4 duty "
                                    "codes come back. Writes what twin run writes (summary, envelope, with a log "
-                                   "also MCAP, blueprint and view layer) plus <name>.hil.hil.json, the port's "
+                                   "also MCAP, blueprint and view layer) plus <name>.hil.json, the port's "
                                    "statistics. Exit 2 if the controller cannot be reached or is lost, or a strict "
                                    "run reaches its miss limit.")
     p.add_argument("scenario", help="scenario file (TOML)")
