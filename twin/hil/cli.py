@@ -49,8 +49,7 @@ def _cmd_hil(args) -> int:
     from twin.hil.url import parse_url
     from twin.inputs.rig import load_rig
     from twin.inputs.scenario import load_scenario
-    from twin.sim.cli import duration_text, format_summary, plot_envelopes, run_outputs
-    from twin.sim.runner import write_summary
+    from twin.sim.cli import duration_text, run_outputs, write_run_results
 
     url = parse_url(args.controller)
     bind = _check_bind(url, args.bind)
@@ -111,16 +110,9 @@ def _cmd_hil(args) -> int:
         writer.close(complete=res.exit_code == 0, reason=res.message)
         summary["log_path"] = str(paths["mcap"])
     from twin.hil.stats import report
-    print(format_summary(summary))
-    print(report(res.hil))
-    write_summary(paths["summary"], summary)
-    paths["hil"].write_text(json.dumps(res.hil, indent=1))
-    if scn.log != "off":
-        from twin.runlog.viewlayer import build_view_layer
-        build_view_layer(paths["mcap"], paths["view"], summary=summary, progress=(lambda _: None) if args.quiet else None)
-    plot_envelopes(res.run.envelope, summary, paths["png"], title=f"{scn.name} (HIL, {args.mode}): envelopes over speed",
-                   sync_rpm=res.run.sync_rpm, sync_amp=res.run.sync_amp_m)
-    print("wrote " + ", ".join(str(p) for p in paths.values()))
+    write_run_results(res.run, scn, paths, out_dir, quiet=args.quiet, report=report(res.hil),
+                      title=f"{scn.name} (HIL, {args.mode}): envelopes over speed",
+                      texts={"hil": json.dumps(res.hil, indent=1)})
     if res.exit_code:
         print(f"error: {res.message}", file=sys.stderr)
     return res.exit_code

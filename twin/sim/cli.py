@@ -152,7 +152,7 @@ def _cmd_run(args) -> int:
     from twin.inputs.rig import load_rig
     from twin.inputs.scenario import load_scenario
     from twin.sim.logio import BlockLogger, open_log
-    from twin.sim.runner import simulate, write_summary
+    from twin.sim.runner import simulate
 
     out_dir = checks.check_output_dir(args.out, "--out")
     scn = load_scenario(args.scenario)
@@ -193,21 +193,35 @@ def _cmd_run(args) -> int:
         res.summary["log_close_s"] = time.perf_counter() - t0
         res.summary["log_path"] = str(paths["mcap"])
         res.summary["log_bytes"] = paths["mcap"].stat().st_size
-    # the summary goes to the screen first: a failing write below cannot lose the run's result
+    write_run_results(res, scn, paths, out_dir, quiet=args.quiet, title=f"{scn.name}: envelopes over speed")
+    return 0
+
+
+def write_run_results(res, scn, paths: dict[str, Path], out_dir: Path, *, quiet: bool, title: str,
+                      report: str = "", texts: dict[str, str] | None = None) -> None:
+    """Print a run's summary (and ``report``), then write its summary JSON, view layer (when logged),
+    envelope PNG and ``texts`` (``{paths key: file contents}``) into ``paths``; print what was written.
+
+    The summary goes to the screen first: a failing write cannot lose the run's result.
+    """
+    from twin.sim.runner import write_summary
     print(format_summary(res.summary))
+    if report:
+        print(report)
     try:
         write_summary(paths["summary"], res.summary)
+        for key, text in (texts or {}).items():
+            paths[key].write_text(text)
         if scn.log != "off":
             from twin.runlog.viewlayer import build_view_layer
             build_view_layer(paths["mcap"], paths["view"], summary=res.summary,
-                             progress=(lambda _: None) if args.quiet else None)
-        plot_envelopes(res.envelope, res.summary, paths["png"], title=f"{scn.name}: envelopes over speed",
-                       sync_rpm=res.sync_rpm, sync_amp=res.sync_amp_m)
+                             progress=(lambda _: None) if quiet else None)
+        plot_envelopes(res.envelope, res.summary, paths["png"], title=title, sync_rpm=res.sync_rpm,
+                       sync_amp=res.sync_amp_m)
     except OSError as exc:
         raise InputError(str(out_dir), "--out", f"writing the results failed ({exc.strerror}); "
                                                 "the summary is printed above") from None
     print("wrote " + ", ".join(str(p) for p in paths.values()))
-    return 0
 
 
 def _spread_text(rtf: list[float]) -> str:
