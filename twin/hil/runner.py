@@ -38,14 +38,19 @@ def hil_channels():
 
 
 class _TraceLogger:
-    """Wraps the run's block logger: adds the port's trace rows and its events to each block."""
+    """Wraps the run's block logger: adds the port's trace rows of each block.
 
-    def __init__(self, inner, flags: np.ndarray, lat: np.ndarray):
-        self.inner, self.flags, self.lat = inner, flags, lat
+    The port writes tick k's trace at ``(k - start) % (2 BLOCK_TICKS)``: the block being logged (on the
+    writer's thread) and the block the kernel is filling are the two halves.
+    """
+
+    def __init__(self, inner, flags: np.ndarray, lat: np.ndarray, start: int):
+        self.inner, self.flags, self.lat, self.start = inner, flags, lat, start
 
     def __call__(self, out, first, n, m):
-        block = {"flags": self.flags[:n].astype(np.int32), "latency": self.lat[:n].astype(np.int32)}
-        self.inner.extra = {"hil_trace": np.stack([block["flags"], block["latency"]], axis=1)}
+        i = (first - self.start) % self.flags.shape[0]
+        rows = np.stack([self.flags[i:i + n].astype(np.int32), self.lat[i:i + n].astype(np.int32)], axis=1)
+        self.inner.extra = {"hil_trace": rows}
         self.inner(out, first, n, m)
 
 
@@ -88,8 +93,8 @@ def run_hil(scn, rig, url: Url, settings: PortSettings, *, log_writer=None, prog
     port = TwinPort(url, m.regs[0], settings, start_tick=int(d.tick[0]), bind=bind, angle_reg=angle_register())
     granted = pf = None
     try:
-        flags = np.zeros(BLOCK_TICKS, np.int16)
-        lat = np.zeros(BLOCK_TICKS, np.int32)
+        flags = np.zeros(2 * BLOCK_TICKS, np.int16)
+        lat = np.zeros(2 * BLOCK_TICKS, np.int32)
         port.trace(flags, lat)
         d.ext_ctrl[:2] = port.hook()
         if settings.mode != "lockstep":
@@ -97,7 +102,7 @@ def run_hil(scn, rig, url: Url, settings: PortSettings, *, log_writer=None, prog
             if preflight:
                 pf = rt.preflight(port, granted)
                 print(rt.preflight_table(pf), file=sys.stderr)
-        writer = _TraceLogger(log_writer, flags, lat) if log_writer is not None else None
+        writer = _TraceLogger(log_writer, flags, lat, int(d.tick[0])) if log_writer is not None else None
         try:
             res = simulate(scn, rig=rig, model=m, data=d, log_writer=writer, progress=progress, max_ticks=max_ticks,
                            block_ticks=BLOCK_TICKS)

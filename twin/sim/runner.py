@@ -11,6 +11,7 @@ import json
 import math
 import sys
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -242,45 +243,55 @@ def simulate(scn: Scenario, *, rig: RigSpec | None = None, log_writer=None, prog
         raise ValueError(f"the rotor-loss meter samples every {meter.decimation} ticks, the kernel every "
                          f"{state.METER_EVERY}")
     shapes = max(1, int(round(scn.shape_rate_hz * block_ticks * m.dt_s)))
-    out = make_block(m, block_ticks, log_on=log_on, shapes_per_block=shapes, meter=meter is not None)
+    # two blocks when a writer consumes them: the kernel (which releases the GIL) fills one while a
+    # worker thread hands the other to the rotor-loss meter and the log writer, in block order
+    outs = [make_block(m, block_ticks, log_on=log_on, shapes_per_block=shapes, meter=meter is not None)
+            for _ in range(2 if log_writer is not None else 1)]
     # what the writer gets when the scenario does not log at full rate: the block without its tick rows
-    out_writer = out if log_on else out._replace(**{f: getattr(out, f)[:0] for f in (
-        "log_adc", "log_f", "log_defl", "log_duty", "log_speed", "log_rloss")})
+    writer_views = [out if log_on else out._replace(**{f: getattr(out, f)[:0] for f in (
+        "log_adc", "log_f", "log_defl", "log_duty", "log_speed", "log_rloss")}) for out in outs]
+
+    def consume(j: int, first: int, n: int) -> None:
+        if meter is not None:
+            meter.samples(outs[j].meter, n, outs[j].log_rloss if log_on else None)
+        if log_writer is not None:
+            log_writer(writer_views[j], first, n, m)
+
+    pool = ThreadPoolExecutor(1, thread_name_prefix="twin-writer") if len(outs) == 2 else None
+    jobs: list = [None, None]
     env_rows, events = [], []
     t_wall = time.perf_counter()
     last_print = 0.0
-    while d.tick[0] < total:
-        first = int(d.tick[0])
-        n = min(block_ticks, total - first)
-        kn.run_ticks(m, d, n, log_on, out)
-        env_rows.append(out.env[:out.nenv[0]].copy())
-        for row in out.events[:out.nevents[0]]:
-            events.append((int(row[0]), state.EVENT_NAMES[int(row[1])], int(row[2]), float(row[3])))
-        stopped = bool(d.counts[state.K_ABORT] or d.counts[state.K_EXT_STOP])
-        if stopped:
-            n = int(d.tick[0]) - first  # the block ended early
-        if meter is not None:
-            meter.samples(out.meter, n, out.log_rloss if log_on else None)
-        if log_writer is not None:
-            log_writer(out_writer, first, n, m)
-        if d.counts[state.K_ABORT]:
-            print(f"\nrun stopped at {d.tick[0] * m.dt_s:.4f} s: a relative deflection exceeded "
-                  f"{m.abort_deflection_m * 1e3:.1f} mm (beyond every clearance of the rig; the contact model "
-                  "cannot represent this), or the state was not finite", file=sys.stderr)
-            break
-        if d.counts[state.K_EXT_STOP]:
-            break  # the external controller ended the run (its caller says why)
-        now = time.perf_counter()
-        if progress and (now - last_print > 1.0 or d.tick[0] >= total):
-            last_print = now
-            t_s = d.tick[0] * m.dt_s
-            w = parts.speed_phase(m, int(d.tick[0]), t_s)[0]
-            el = now - t_wall
-            frac = (d.tick[0]) / total
-            eta = el / max(frac, 1e-9) - el
-            print(f"\r  {t_s:8.2f} / {total * m.dt_s:.2f} s  {units.rad_s_to_rpm(w):7.0f} rpm  "
-                  f"{100 * frac:5.1f} %  RTF {t_s / max(el, 1e-9):6.1f}  ETA {eta:6.1f} s", end="",
-                  file=sys.stderr, flush=True)
+    k_block = 0
+    try:
+        while d.tick[0] < total:
+            j = k_block % len(outs)
+            k_block += 1
+            if jobs[j] is not None:
+                jobs[j].result()           # that block has been written: it may be filled again
+            out = outs[j]
+            first = int(d.tick[0])
+            n = min(block_ticks, total - first)
+            kn.run_ticks(m, d, n, log_on, out)
+            env_rows.append(out.env[:out.nenv[0]].copy())
+            for row in out.events[:out.nevents[0]]:
+                events.append((int(row[0]), state.EVENT_NAMES[int(row[1])], int(row[2]), float(row[3])))
+            stopped = bool(d.counts[state.K_ABORT] or d.counts[state.K_EXT_STOP])
+            if stopped:
+                n = int(d.tick[0]) - first  # the block ended early
+            if pool is not None:
+                jobs[j] = pool.submit(consume, j, first, n)
+            else:
+                consume(j, first, n)
+            last_print = _after_block(d, m, stopped, progress, total, t_wall, last_print)
+            if last_print is None:
+                break
+    finally:
+        if pool is not None:
+            pool.shutdown(wait=True)       # every block handed on before the caller closes its writer
+    for job in jobs:
+        if job is not None:
+            job.result()                   # a writer's error surfaces here
     if progress:
         print(file=sys.stderr)
     wall = time.perf_counter() - t_wall
@@ -289,6 +300,29 @@ def simulate(scn: Scenario, *, rig: RigSpec | None = None, log_writer=None, prog
     summary = summarise(scn, rig, m, d, wall)
     summary["amb_rotor_loss_w"] = meter.summary() if meter is not None else None
     return RunResult(summary, env, sync_rpm, sync_amp[:3], events, d, m)
+
+
+def _after_block(d, m, stopped: bool, progress: bool, total: int, t_wall: float, last_print: float):
+    """After a kernel block: say why a run stopped (None: stop), or print the progress line at most once a
+    second (returns the time it was last printed)."""
+    if stopped:
+        if d.counts[state.K_ABORT]:
+            print(f"\nrun stopped at {d.tick[0] * m.dt_s:.4f} s: a relative deflection exceeded "
+                  f"{m.abort_deflection_m * 1e3:.1f} mm (beyond every clearance of the rig; the contact model "
+                  "cannot represent this), or the state was not finite", file=sys.stderr)
+        return None  # (an external controller that ended the run: its caller says why)
+    now = time.perf_counter()
+    if progress and (now - last_print > 1.0 or d.tick[0] >= total):
+        last_print = now
+        t_s = d.tick[0] * m.dt_s
+        w = parts.speed_phase(m, int(d.tick[0]), t_s)[0]
+        el = now - t_wall
+        frac = (d.tick[0]) / total
+        eta = el / max(frac, 1e-9) - el
+        print(f"\r  {t_s:8.2f} / {total * m.dt_s:.2f} s  {units.rad_s_to_rpm(w):7.0f} rpm  "
+              f"{100 * frac:5.1f} %  RTF {t_s / max(el, 1e-9):6.1f}  ETA {eta:6.1f} s", end="",
+              file=sys.stderr, flush=True)
+    return last_print
 
 
 def write_summary(path: Path, summary: dict) -> None:
