@@ -2,16 +2,11 @@
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import sys
 
 from twin import checks
 from twin.errors import InputError
-
-
-def _positive_s(text: str) -> float:
-    return checks.positive_float(text)
 
 
 def _priority(text: str) -> int:
@@ -47,20 +42,13 @@ def _check_bind(url, bind: str | None) -> str:
 
 def _cmd_hil(args) -> int:
     from twin.hil.url import parse_url
-    from twin.inputs.rig import load_rig
-    from twin.inputs.scenario import load_scenario
-    from twin.sim.cli import duration_text, run_outputs, write_run_results
+    from twin.sim.cli import duration_text, load_run_inputs, run_outputs, write_run_results
 
     url = parse_url(args.controller)
     bind = _check_bind(url, args.bind)
     out_dir = checks.check_output_dir(args.out, "--out")
-    scn = load_scenario(args.scenario)
-    if args.log is not None:
-        scn = dataclasses.replace(scn, log=args.log)
-    if args.seed is not None:
-        scn = dataclasses.replace(scn, seed=args.seed)
-    rig = load_rig(scn.rig_path)
-    stem = f"{scn.name}.hil" if args.seed is None else f"{scn.name}.seed{scn.seed}.hil"
+    scn, rig, stem = load_run_inputs(args)
+    stem += ".hil"
     paths = run_outputs(out_dir, stem, scn.log)
     paths["hil"] = out_dir / f"{stem}.json"
     checks.check_new_outputs(paths.values(), "--out", overwrite=args.overwrite)
@@ -173,7 +161,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="lockstep: every tick waits for its answer, no wall clock (deterministic); soft: locked "
                         "to the wall clock at 25 us, misses counted; strict: soft, stopped at the miss limit "
                         "(default: lockstep)")
-    p.add_argument("--seconds", type=_positive_s, help="simulate at most this long (s; default: the whole scenario)")
+    p.add_argument("--seconds", type=checks.positive_float, help="simulate at most this long (s; default: the whole scenario)")
     p.add_argument("--out", default="logs", help="output folder (default: logs)")
     p.add_argument("--log", choices=("full", "off"), help="override the scenario's logging")
     p.add_argument("--seed", type=checks.seed, help="override the scenario's noise seed (0 .. 2^31-1)")
@@ -191,11 +179,11 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="this many missing answers in a row trip the amplifier (default 40 = 1 ms)")
     p.add_argument("--max-late-ticks", type=checks.nonnegative_int, default=1,
                    help="an answer up to this many ticks old is applied late; older ones are stale (default 1)")
-    p.add_argument("--lockstep-timeout-s", type=_positive_s, default=0.5,
+    p.add_argument("--lockstep-timeout-s", type=checks.positive_float, default=0.5,
                    help="lockstep: a tick whose answer has not come after this long counts as missing (s; default 0.5)")
-    p.add_argument("--vanish-s", type=_positive_s, default=2.0,
+    p.add_argument("--vanish-s", type=checks.positive_float, default=2.0,
                    help="no valid frame for this long: the controller is lost and the run ends, exit 2 (s; default 2)")
-    p.add_argument("--connect-s", type=_positive_s, default=5.0,
+    p.add_argument("--connect-s", type=checks.positive_float, default=5.0,
                    help="time-out of the start handshake (s; default 5)")
     p.add_argument("--bind", metavar="ADDR",
                    help="udp: the twin's own IPv4 address (default 127.0.0.1; required for a non-loopback controller)")
@@ -224,7 +212,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="after a watchdog trip, request a re-arm after this many samples (default 0: never)")
     c.add_argument("--accept-timeout-s", type=checks.nonnegative_float, default=0.0,
                    help="give up if no twin connects within this time (s; default 0: wait for ever)")
-    c.add_argument("--idle-timeout-s", type=_positive_s, default=60.0,
+    c.add_argument("--idle-timeout-s", type=checks.positive_float, default=60.0,
                    help="end the session when the twin is silent this long (s; default 60)")
     c.add_argument("--core", type=checks.nonnegative_int, help="pin the controller to this core")
     c.add_argument("--fifo", type=_priority, default=0,
@@ -239,7 +227,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                                    "ticks per second (median and best of the repeats).")
     b.add_argument("scenario", nargs="?", default=str(_bench_default()),
                    help="scenario file (TOML; default: scenarios/hold_15k.toml)")
-    b.add_argument("--seconds", type=_positive_s, default=2.0,
+    b.add_argument("--seconds", type=checks.positive_float, default=2.0,
                    help="simulated time per run (s; default 2, at most the scenario's duration)")
     b.add_argument("--transports", default="shm,udp", help="comma-separated transports (default: shm,udp)")
     b.add_argument("--repeats", type=checks.positive_int, default=3, help="runs per row (default 3)")

@@ -176,12 +176,10 @@ def software_versions() -> dict[str, str]:
     """Versions of the software that produced a log, and the git revision of the checkout."""
     import numba
     import rerun
-    import twin
 
-    versions = {"numpy": np.__version__, "numba": numba.__version__,
-                "twin": getattr(twin, "__version__", _dist_version("amb-twin")),
+    versions = {"numpy": np.__version__, "numba": numba.__version__, "twin": _dist_version("amb-twin"),
                 "rerun_sdk": rerun.__version__, "mcap": _dist_version("mcap")}
-    root = Path(twin.__file__).resolve().parent.parent
+    root = Path(__file__).resolve().parents[2]   # the checkout holding twin/
     try:
         rev = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True,
                              timeout=5).stdout.strip()

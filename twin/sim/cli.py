@@ -148,20 +148,27 @@ def _check_run_length(scn, source: str, out_dir: Path, rate: float) -> None:
                          f"--out {out_dir}, more than is free there{cause}; shorten the run or use --log off") from exc
 
 
-def _cmd_run(args) -> int:
+def load_run_inputs(args):
+    """``(scenario, rig, output stem)`` of a run command: ``args.scenario`` with its ``--seed`` and ``--log``
+    overrides, its rig, and the stem of its output files (``NAME`` or ``NAME.seedS``)."""
     from twin.inputs.rig import load_rig
     from twin.inputs.scenario import load_scenario
-    from twin.sim.logio import BlockLogger, open_log
-    from twin.sim.runner import simulate
 
-    out_dir = checks.check_output_dir(args.out, "--out")
     scn = load_scenario(args.scenario)
     if args.seed is not None:
         scn = dataclasses.replace(scn, seed=args.seed)
     if args.log is not None:
         scn = dataclasses.replace(scn, log=args.log)
-    rig = load_rig(scn.rig_path)
     stem = f"{scn.name}" if args.seed is None else f"{scn.name}.seed{scn.seed}"
+    return scn, load_rig(scn.rig_path), stem
+
+
+def _cmd_run(args) -> int:
+    from twin.sim.logio import BlockLogger, open_log
+    from twin.sim.runner import simulate
+
+    out_dir = checks.check_output_dir(args.out, "--out")
+    scn, rig, stem = load_run_inputs(args)
     if args.float_controller:
         stem += ".float"
     paths = run_outputs(out_dir, stem, scn.log)
