@@ -83,6 +83,8 @@ def format_summary(s: dict) -> str:
     lines.append("  touchdown contacts: " + ", ".join(f"{k} {v}" for k, v in s["touchdown_contacts"].items()))
     lines.append("  critical speeds from the 1x response (rpm): "
                  + (", ".join(f"{c:.0f}" for c in s["critical_speeds_rpm"]) or "none"))
+    from twin.sim.onex import format_table
+    lines += format_table(s.get("synchronous_1x"))
     lines.append(f"  within all limits: {'yes' if s['within_limits'] else 'NO'}")
     rl = s.get("amb_rotor_loss_w")
     if rl:

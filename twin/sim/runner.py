@@ -242,10 +242,13 @@ def simulate(scn: Scenario, *, rig: RigSpec | None = None, log_writer=None, prog
     if meter is not None and meter.decimation != state.METER_EVERY:
         raise ValueError(f"the rotor-loss meter samples every {meter.decimation} ticks, the kernel every "
                          f"{state.METER_EVERY}")
+    # the 1x table (twin.sim.onex) demodulates the same sample rows: the kernel writes them on every run
+    from twin.sim.onex import OneXMeter, set_names_of
+    onex = OneXMeter(m, set_names_of(scn))
     shapes = max(1, int(round(scn.shape_rate_hz * block_ticks * m.dt_s)))
     # two blocks when a writer consumes them: the kernel (which releases the GIL) fills one while a
     # worker thread hands the other to the rotor-loss meter and the log writer, in block order
-    outs = [make_block(m, block_ticks, log_on=log_on, shapes_per_block=shapes, meter=meter is not None)
+    outs = [make_block(m, block_ticks, log_on=log_on, shapes_per_block=shapes, meter=True)
             for _ in range(2 if log_writer is not None else 1)]
     # what the writer gets when the scenario does not log at full rate: the block without its tick rows
     writer_views = [out if log_on else out._replace(**{f: getattr(out, f)[:0] for f in (
@@ -254,6 +257,7 @@ def simulate(scn: Scenario, *, rig: RigSpec | None = None, log_writer=None, prog
     def consume(j: int, first: int, n: int) -> None:
         if meter is not None:
             meter.samples(outs[j].meter, n, outs[j].log_rloss if log_on else None)
+        onex.samples(outs[j].meter, first, n)
         if log_writer is not None:
             log_writer(writer_views[j], first, n, m)
 
@@ -299,6 +303,7 @@ def simulate(scn: Scenario, *, rig: RigSpec | None = None, log_writer=None, prog
     sync_rpm, sync_amp = synchronous_response(m, d)
     summary = summarise(scn, rig, m, d, wall)
     summary["amb_rotor_loss_w"] = meter.summary() if meter is not None else None
+    summary["synchronous_1x"] = onex.summary()
     return RunResult(summary, env, sync_rpm, sync_amp[:3], events, d, m)
 
 
