@@ -48,6 +48,49 @@ def test_closed_loop_matches_python_control_feedback(setup):
                                atol=0.05)
 
 
+def _interconnect(blocks, inplist, outlist, *, name=None):
+    import control
+    return control.interconnect(blocks, inplist=inplist, outlist=outlist, inputs=inplist, outputs=outlist, name=name)
+
+
+@pytest.mark.parametrize("params", ["pid_runup_high_speed.toml", "pid_runup_low_speed.toml"])
+def test_algebraic_connection_equals_python_controls_interconnect(setup, params, monkeypatch):
+    """:func:`closed_loop` and :func:`controller` (algebraic connection) against python-control's ``interconnect``.
+
+    The reference is the same block diagram connected by ``control.interconnect`` (which
+    linearises the connected system numerically): the same signals and state order, the same
+    matrices to round-off, the same poles and frequency responses.
+    """
+    import scipy.linalg as sla
+    import twin.analysis.closedloop as clm
+    rig, _ = setup
+    ps = load_params(ROOT / "firmware_model" / "params" / params)
+    w = 12000 * np.pi / 30
+    P = plant(rig, speed_rad_s=w, bias_current_a=ps.bias_current_a)
+    cl, c = closed_loop(rig, ps, speed_rad_s=w, plant_sys=P), controller(ps)
+    with monkeypatch.context() as m:
+        m.setattr(clm, "connect", _interconnect)
+        m.setattr(clm, "_controller_matrices", clm._controller_matrices.__wrapped__)
+        ref, c_ref = closed_loop(rig, ps, speed_rad_s=w, plant_sys=P), controller(ps)
+    for new, old in ((cl, ref), (c, c_ref)):
+        assert new.input_labels == old.input_labels and new.output_labels == old.output_labels
+        for name in "ABCD":
+            a, b = getattr(new, name), getattr(old, name)
+            assert a.shape == b.shape
+            np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-12 * np.abs(b).max())
+    # poles: the eigenvalues of these badly scaled loops move by ~1e-7 (relative) under round-off
+    p_new, p_ref = sla.eigvals(cl.A), sla.eigvals(ref.A)
+    assert len(p_new) == len(p_ref) == P.nstates + c.nstates
+    for p in p_ref:
+        assert np.min(np.abs(p_new - p)) <= 1e-5 * abs(p) + 1e-6
+    assert max_real_pole(cl) < 0 and max_real_pole(ref) < 0
+    ins = [cl.input_labels.index(n) for n in ("f_un[0]", "f_un[3]", "n[0]", "n[2]")]
+    outs = [cl.output_labels.index(n) for n in ("dq[4]", "i_c[1]", "y_meas[0]", "u_set[2]")]
+    f = [1.0, 37.0, 203.0, 1000.0, 5000.0]
+    H_new, H_ref = frequency_response(cl, f, outs, ins), frequency_response(ref, f, outs, ins)
+    np.testing.assert_allclose(H_new, H_ref, rtol=1e-6, atol=1e-9 * np.abs(H_ref).max())
+
+
 def test_iso_zones():
     assert [iso_zone(x) for x in (3.0, 9.4, 9.6, 11.9, 13.0, 20.0)] == ["A", "A", "B", "B", "C", "D"]
 

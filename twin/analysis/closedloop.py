@@ -9,11 +9,25 @@ as continuous transfer functions, per radial direction (same set for x and y):
 * ``U_set = C_I(s) (I* - I_f)``, ``C_I(s) = (Kp + Ki/s)/(1 + s/w_lp)`` (current PI)
 
 The command limit and the voltage clamp are not part of the linear model.
+
+The blocks are connected by signal name as python-control's ``interconnect`` does (same
+signals, same state order: the blocks' states one after the other), but algebraically
+(:func:`connect`): with all blocks stacked, ``x' = A x + B u_b``, ``y_b = C x + D u_b``, and the
+connections ``u_b = H y_b + G r`` (``r`` the external inputs),
+
+    y_b = M (C x + D G r),  M = (I - D H)^-1
+    x'  = (A + B H M C) x + B (G + H M D G) r
+
+``interconnect`` linearises the connected system numerically (one evaluation per state and
+input), which took about 0.2 s per closed loop; ``tests/test_closedloop.py`` checks the two
+against each other (matrices, poles and frequency response).
 Sensitivity (paper Eq. 7, ISO 14839-3): noise ``n_i`` added to the measured
 position ``i``; ``S_ii = (y_i + n_i)/n_i``. ISO 14839-3 zones on the peak of
 ``|S_ii|``: A < 9.5 dB (3), B < 12 dB (4), C < 14 dB (5), D above.
 """
 from __future__ import annotations
+
+import functools
 
 import control
 import numpy as np
@@ -59,12 +73,76 @@ def _pi(p):
     return (p.kp_v_per_a + p.ki_v_per_a_s / s) * _lp(p.lowpass_hz, p.lowpass_enabled)
 
 
+def connect(blocks, inplist, outlist, *, name: str | None = None) -> control.StateSpace:
+    """The blocks (python-control ``StateSpace`` with named signals) connected by signal name.
+
+    A block input is driven by the block output of the same name, or else by the external
+    input of that name (``inplist``); ``outlist`` names block outputs. The result has the
+    inputs ``inplist`` and outputs ``outlist``, and the blocks' states in the order of
+    ``blocks`` (as ``control.interconnect(blocks, inplist=..., outlist=..., inputs=inplist,
+    outputs=outlist)``), built algebraically (module docstring).
+
+    Raises
+    ------
+    ValueError
+        A signal output by two blocks, a block input that nothing drives, an unknown
+        output name, or an algebraic loop without a solution (``I - D H`` singular).
+    """
+    A = sla.block_diag(*[np.atleast_2d(b.A) if b.nstates else np.zeros((0, 0)) for b in blocks])
+    B = sla.block_diag(*[b.B if b.nstates else np.zeros((0, b.ninputs)) for b in blocks])
+    C = sla.block_diag(*[b.C if b.nstates else np.zeros((b.noutputs, 0)) for b in blocks])
+    D = sla.block_diag(*[b.D for b in blocks])
+    in_labels = [lab for b in blocks for lab in b.input_labels]
+    out_labels = [lab for b in blocks for lab in b.output_labels]
+    out_index = {}
+    for k, lab in enumerate(out_labels):
+        if lab in out_index:
+            raise ValueError(f"signal {lab} is an output of two blocks")
+        out_index[lab] = k
+    ext_index = {lab: k for k, lab in enumerate(inplist)}
+    H = np.zeros((len(in_labels), len(out_labels)))
+    G = np.zeros((len(in_labels), len(inplist)))
+    for i, lab in enumerate(in_labels):
+        if lab in out_index:
+            H[i, out_index[lab]] = 1.0
+        elif lab in ext_index:
+            G[i, ext_index[lab]] = 1.0
+        else:
+            raise ValueError(f"block input {lab} is driven by no block output and no external input")
+    try:
+        S = np.array([out_index[lab] for lab in outlist], int)
+    except KeyError as e:
+        raise ValueError(f"output {e.args[0]} is no block's output") from None
+    # the static loop of the direct terms: y_b = C x + D (H y_b + G r)
+    I_DH = np.eye(len(out_labels)) - D @ H
+    if np.linalg.cond(I_DH) > 1e12:
+        raise ValueError("the connection has an algebraic loop without a unique solution")
+    sol = np.linalg.solve(I_DH, np.hstack([C, D @ G]))
+    MC, MDG = sol[:, :C.shape[1]], sol[:, C.shape[1]:]
+    Acl = A + B @ H @ MC
+    Bcl = B @ (G + H @ MDG)
+    return control.ss(Acl, Bcl, MC[S], MDG[S], inputs=list(inplist), outputs=list(outlist), name=name)
+
+
 def controller(ps) -> control.StateSpace:
     """Continuous controller: inputs ``y_sen[0..3]``, ``i_f[0..3]``; outputs ``u_set[0..3]``.
 
     Channel order ``[upper_x, upper_y, lower_x, lower_y]``. ``ps`` is a
-    ``firmware_model.params.ParameterSet``.
+    ``firmware_model.params.ParameterSet`` (frozen: the realisation is kept per set's values,
+    the transfer-function algebra took 0.15 s per call).
     """
+    try:
+        mats = _controller_matrices(ps)
+    except TypeError:               # a set with an unhashable field: no caching
+        mats = _controller_matrices.__wrapped__(ps)
+    inputs = [f"y_sen[{i}]" for i in range(4)] + [f"i_f[{i}]" for i in range(4)]
+    outputs = [f"u_set[{i}]" for i in range(4)]
+    return control.ss(*(m.copy() for m in mats), inputs=inputs, outputs=outputs, name="controller")
+
+
+@functools.lru_cache(maxsize=128)
+def _controller_matrices(ps):
+    """``(A, B, C, D)`` of :func:`controller` (read-only)."""
     blocks = []
     c_uu, c_ll = _pid(ps.pos_upper), _pid(ps.pos_lower)
     c_ul, c_lu = _pd(ps.cpl_upper_from_lower), _pd(ps.cpl_lower_from_upper)
@@ -82,8 +160,11 @@ def controller(ps) -> control.StateSpace:
             blocks.append(control.ss(ci, inputs=f"e[{ch}]", outputs=f"u_set[{ch}]", name=f"current{ch}"))
     inputs = [f"y_sen[{i}]" for i in range(4)] + [f"i_f[{i}]" for i in range(4)]
     outputs = [f"u_set[{i}]" for i in range(4)]
-    return control.interconnect(blocks, inplist=inputs, outlist=outputs, inputs=inputs, outputs=outputs,
-                                name="controller")
+    c = connect(blocks, inputs, outputs, name="controller")
+    mats = tuple(np.array(m, float) for m in (c.A, c.B, c.C, c.D))
+    for m in mats:
+        m.flags.writeable = False
+    return mats
 
 
 def closed_loop(rig, ps, *, speed_rad_s: float, bias_current_a: float | None = None,
@@ -104,8 +185,31 @@ def closed_loop(rig, ps, *, speed_rad_s: float, bias_current_a: float | None = N
     outs = ([f"dq[{i}]" for i in range(10)] + [f"i_c[{i}]" for i in range(4)] + [f"y_sen[{i}]" for i in range(4)]
             + [f"i_f[{i}]" for i in range(4)] + [f"y_meas[{i}]" for i in range(4)] + [f"u_set[{i}]" for i in range(4)])
     ins = [f"f_un[{i}]" for i in range(8)] + [f"n[{i}]" for i in range(4)]
-    return control.interconnect([P, C, noise], inplist=ins, outlist=outs, inputs=ins, outputs=outs,
-                                name="closed_loop")
+    return connect([P, C, noise], ins, outs, name="closed_loop")
+
+
+#: speed (rad/s) of the second plant build of :func:`plant_over_speed`
+_SECOND_SPEED_RAD_S = 1000.0
+
+
+def plant_over_speed(rig, bias_current_a, mech=None):
+    """``omega -> plant(rig, speed_rad_s=omega, ...)`` from two builds of :func:`twin.analysis.linear.plant`.
+
+    Only the gyroscopic block depends on the speed, linearly: ``A(Omega) = A_0 + Omega A_1``
+    with ``A_1 = (A(Omega_1) - A_0) / Omega_1``; ``B``, ``C``, ``D`` and the signal names are
+    those of the plant. ``tests/test_unbalance_response.py`` checks the affinity of the closed loop.
+    """
+    from twin.analysis.linear import mechanics
+    if mech is None:
+        mech = mechanics(rig, with_stator=True, bias_current_a=bias_current_a, include_pmsm=True)
+    p0 = plant(rig, speed_rad_s=0.0, bias_current_a=bias_current_a, mech=mech)
+    p1 = plant(rig, speed_rad_s=_SECOND_SPEED_RAD_S, bias_current_a=bias_current_a, mech=mech)
+    A1 = (p1.A - p0.A) / _SECOND_SPEED_RAD_S
+
+    def at(speed_rad_s: float) -> control.StateSpace:
+        return control.ss(p0.A + speed_rad_s * A1, p0.B, p0.C, p0.D, inputs=p0.input_labels,
+                          outputs=p0.output_labels, name="plant")
+    return at
 
 
 def max_real_pole(cl: control.StateSpace) -> float:
@@ -122,12 +226,10 @@ def first_unstable_speed(rig, ps, speeds_rpm) -> tuple[float, float] | None:
     largest real part in 1/s)``, or ``None`` if the loop is stable at
     every speed given.
     """
-    from twin.analysis.linear import mechanics
-    mech = mechanics(rig, with_stator=True, bias_current_a=ps.bias_current_a, include_pmsm=True)
+    plant_at = plant_over_speed(rig, ps.bias_current_a)
     for rpm in speeds_rpm:
         w = float(rpm) * np.pi / 30
-        P = plant(rig, speed_rad_s=w, bias_current_a=ps.bias_current_a, mech=mech)
-        re = max_real_pole(closed_loop(rig, ps, speed_rad_s=w, plant_sys=P))
+        re = max_real_pole(closed_loop(rig, ps, speed_rad_s=w, plant_sys=plant_at(w)))
         if re >= 0:
             return float(rpm), re
     return None
@@ -209,15 +311,15 @@ def closed_loop_campbell(rig, schedule, speeds_rpm, *, fmax_hz: float = 1000.0):
     """
     from twin.analysis.campbell import campbell
     from twin.analysis.linear import mechanics
-    mechs = {}
+    mechs, plants = {}, {}
 
     def A_at(w):
         ps = schedule(w * 30 / np.pi)
         ib = ps.bias_current_a
         if ib not in mechs:
             mechs[ib] = mechanics(rig, with_stator=True, bias_current_a=ib, include_pmsm=True)
-        P = plant(rig, speed_rad_s=w, bias_current_a=ib, mech=mechs[ib])
-        return closed_loop(rig, ps, speed_rad_s=w, plant_sys=P).A
+            plants[ib] = plant_over_speed(rig, ib, mechs[ib])
+        return closed_loop(rig, ps, speed_rad_s=w, plant_sys=plants[ib](w)).A
 
     A0 = A_at(0.0)
     mech = next(iter(mechs.values()))
@@ -239,8 +341,10 @@ def sensitivity_curves(rig, ps, speeds_rpm, freqs_hz):
     Returns ``(nspeed, 4, nfreq)`` in dB (paper Eq. 7).
     """
     out = np.zeros((len(speeds_rpm), 4, len(freqs_hz)))
+    plant_at = plant_over_speed(rig, ps.bias_current_a) if len(speeds_rpm) > 1 else None
     for k, rpm in enumerate(speeds_rpm):
-        cl = closed_loop(rig, ps, speed_rad_s=rpm * np.pi / 30)
+        w = rpm * np.pi / 30
+        cl = closed_loop(rig, ps, speed_rad_s=w, plant_sys=plant_at(w) if plant_at else None)
         eig = sla.eigvals(cl.A, check_finite=False)
         if eig.real.max() >= 0:
             raise InputError(ps.source, "(closed loop)", f"the linear closed loop on rig {rig.name} is unstable at "
