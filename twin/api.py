@@ -346,7 +346,7 @@ def measure_sensitivity(scenario, *, speed_rpm, channels=("upper_x",), seconds=1
                    controller=None if params is None else Path(params), seed=seed, progress=progress)
 
 
-def gamma(rig, params, speeds_rpm=None, *, refine=True):
+def gamma(rig, params, speeds_rpm=None, *, refine=True, comp_from_rpm=13_000.0):
     """``Gamma(Omega) = max(||G_zw||, max_i |W_S S_ii|)`` of one parameter set (paper Eq. 23).
 
     Parameters
@@ -359,6 +359,8 @@ def gamma(rig, params, speeds_rpm=None, *, refine=True):
     refine : bool
         Refine every local maximum in speed (golden section), so ``Gamma_max`` is the maximum over
         the continuous range.
+    comp_from_rpm : float
+        For a set with its force-free compensation on: the speed (rpm) from which the notch runs.
 
     Returns
     -------
@@ -374,7 +376,8 @@ def gamma(rig, params, speeds_rpm=None, *, refine=True):
     require_controlled_rig(rig, "Gamma(Omega)")
     ps = _params(params)
     theta, st = S.from_params(ps)
-    pm = PlantModel(rig, ps.bias_current_a)
+    from twin.design.compensation import DesignCompensation
+    pm = PlantModel(rig, ps.bias_current_a, compensation=DesignCompensation.of_params(ps, comp_from_rpm))
     return gamma_curve(pm, theta, st, SPEEDS_RPM if speeds_rpm is None else np.asarray(speeds_rpm, float),
                        refine=refine)
 
@@ -408,7 +411,10 @@ def design_controller(rig, bias_a, *, out=None, name=None, starts=4, seed=1, max
     log : callable, optional
         Progress messages (default: none).
     **options
-        Passed to :func:`twin.design.procedure.design` (``method``, ``s_bound``, ``start_params``, ...).
+        Passed to :func:`twin.design.procedure.design` (``method``, ``s_bound``, ``start_params``, ...), and
+        the levers below the paper's bias: ``lower_bias_a`` (the lower bearing's bias, A),
+        ``compensation`` (the force-free notch, e.g. ``{"mode": "force_free", "gain_per_s": [60, 60],
+        "phase_deg": [-30, -60], "from_rpm": 13000}``), ``position_noise_m`` (Eq. 14's level, m).
 
     Returns
     -------

@@ -88,6 +88,27 @@ class Mechanics:
                          [-minv @ self.K, -minv @ (self.D + omega_rad_s * self.G)]])
 
 
+def bias_per_bearing(bias_current_a) -> dict:
+    """``{"upper": I_B,u, "lower": I_B,l}`` (A) from one bias for both bearings or a pair ``(upper, lower)``."""
+    if np.ndim(bias_current_a) == 0:
+        return {"upper": float(bias_current_a), "lower": float(bias_current_a)}
+    upper, lower = (float(v) for v in bias_current_a)
+    return {"upper": upper, "lower": lower}
+
+
+def channel_constants(amb, bias_current_a):
+    """``(k_i, L, k_ind)`` per channel of :data:`CHANNELS` (each ``(4,)``) at the bearings' bias currents.
+
+    ``k_i`` force-current factor (N/A, paper Eq. 2), ``L`` control-coil inductance (H), ``k_ind`` back-EMF
+    constant (V s/m), each at its bearing's bias (:func:`bias_per_bearing`).
+    """
+    b = bias_per_bearing(bias_current_a)
+    per = {k: (amb_linearisation(amb, v)[0], coil_inductance_h(amb, v), coil_back_emf_constant_v_s_per_m(amb, v))
+           for k, v in b.items()}
+    rows = [per[c.split("_")[0]] for c in CHANNELS]
+    return tuple(np.array([r[j] for r in rows]) for j in range(3))
+
+
 def mechanics(rig: RigSpec, *, with_stator: bool = False, amb_spring_n_per_m: float | None = None,
               bias_current_a: float | None = None, include_pmsm: bool = False,
               reduced: bool = True, residual: bool = True) -> Mechanics:
@@ -100,8 +121,8 @@ def mechanics(rig: RigSpec, *, with_stator: bool = False, amb_spring_n_per_m: fl
         Couple the stator bodies (otherwise the stator is rigid ground).
     amb_spring_n_per_m : float, optional
         Replace each AMB by an isotropic spring (N/m). Exclusive with ``bias_current_a``.
-    bias_current_a : float, optional
-        Linearise the AMBs at this bias current: adds ``k_x`` (negative) on the
+    bias_current_a : float or (float, float), optional
+        Linearise the AMBs at this bias current (or ``(upper, lower)``): adds ``k_x`` (negative) on the
         AMB relative deflection. The control force ``k_i I_c`` is an input.
     include_pmsm : bool
         Add the PMSM's negative stiffness (paper Eqs. 4-6).
@@ -130,13 +151,13 @@ def mechanics(rig: RigSpec, *, with_stator: bool = False, amb_spring_n_per_m: fl
     K[:n_rotor, :n_rotor] += ks
     D[:n_rotor, :n_rotor] += ds
     if rig.is_full:
-        if amb_spring_n_per_m is not None:
-            k_amb = amb_spring_n_per_m
-        elif bias_current_a is not None:
-            k_amb = amb_linearisation(rig.amb, bias_current_a)[1]
-        else:
-            k_amb = 0.0
-        for loc in CHANNEL_LOCATION.values():
+        for bearing, loc in CHANNEL_LOCATION.items():
+            if amb_spring_n_per_m is not None:
+                k_amb = amb_spring_n_per_m
+            elif bias_current_a is not None:
+                k_amb = amb_linearisation(rig.amb, bias_per_bearing(bias_current_a)[bearing])[1]
+            else:
+                k_amb = 0.0
             add_relative(loc, k_amb)
         if include_pmsm and rig.pmsm is not None:
             k_p = pmsm_negative_stiffness_n_per_m(rig.pmsm)
@@ -205,9 +226,7 @@ def plant(rig: RigSpec, *, speed_rad_s: float, bias_current_a: float, with_stato
     if mech is None:
         mech = mechanics(rig, with_stator=with_stator, bias_current_a=bias_current_a,
                          include_pmsm=include_pmsm, reduced=reduced, residual=residual)
-    k_i, _ = amb_linearisation(rig.amb, bias_current_a)
-    L = coil_inductance_h(rig.amb, bias_current_a)
-    k_ind = coil_back_emf_constant_v_s_per_m(rig.amb, bias_current_a)
+    k_i, L, k_ind = channel_constants(rig.amb, bias_current_a)
     R = rig.amb.control_coil_resistance_ohm
     n = mech.M.shape[0]
     minv = np.linalg.inv(mech.M)
@@ -225,12 +244,12 @@ def plant(rig: RigSpec, *, speed_rad_s: float, bias_current_a: float, with_stato
     A[:n, n:2 * n] = np.eye(n)
     A[n:2 * n, :n] = -minv @ mech.K
     A[n:2 * n, n:2 * n] = -minv @ (mech.D + speed_rad_s * mech.G)
-    A[n:2 * n, 2 * n:] = minv @ s_amb.T * k_i
-    A[2 * n:, n:2 * n] = -k_ind / L * s_amb
-    A[2 * n:, 2 * n:] = -R / L * np.eye(4)
+    A[n:2 * n, 2 * n:] = minv @ s_amb.T * k_i[None, :]
+    A[2 * n:, n:2 * n] = -(k_ind / L)[:, None] * s_amb
+    A[2 * n:, 2 * n:] = np.diag(-R / L)
     B = np.zeros((2 * n + 4, 12))
     B[n:2 * n, 4:] = minv @ b_un
-    B[2 * n:, :4] = np.eye(4) / L
+    B[2 * n:, :4] = np.diag(1.0 / L)
     C = np.zeros((18, 2 * n + 4))
     C[:10, :n] = s_dq
     C[10:14, :n] = s_sen

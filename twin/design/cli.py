@@ -31,29 +31,29 @@ def _bias(text: str, option: str = "--bias-a") -> float:
     return v
 
 
-def bias_range(text: str) -> list[float]:
+def bias_range(text: str, option: str = "--bias-a") -> list[float]:
     """``FROM:TO:STEP`` (A, inclusive) or a comma list ``2.4,2.6,3.0`` -> the bias currents."""
     if "," in text or ":" not in text:
         try:
             checks.refuse_decimal_comma(text, "2.4", "2.0,4.0")
         except argparse.ArgumentTypeError as exc:
-            raise InputError("command line", "--bias-a", str(exc)) from None
-        vals = [_bias(v.strip()) for v in text.split(",") if v.strip()]
+            raise InputError("command line", option, str(exc)) from None
+        vals = [_bias(v.strip(), option) for v in text.split(",") if v.strip()]
         if not vals:
-            raise InputError("command line", "--bias-a", "empty list; expected FROM:TO:STEP or A,B,...")
+            raise InputError("command line", option, "empty list; expected FROM:TO:STEP or A,B,...")
         return vals
     parts = text.split(":")
     if len(parts) != 3:
-        raise InputError("command line", "--bias-a", f"{text!r}: expected FROM:TO:STEP in A, e.g. 1.5:6.5:0.1")
-    lo, hi = _bias(parts[0]), _bias(parts[1])
+        raise InputError("command line", option, f"{text!r}: expected FROM:TO:STEP in A, e.g. 1.5:6.5:0.1")
+    lo, hi = _bias(parts[0], option), _bias(parts[1], option)
     try:
         step = float(parts[2])
     except ValueError:
-        raise InputError("command line", "--bias-a", f"step {parts[2]!r} is not a number") from None
+        raise InputError("command line", option, f"step {parts[2]!r} is not a number") from None
     if not step > 0:
-        raise InputError("command line", "--bias-a", f"step {step!r} A must be > 0")
+        raise InputError("command line", option, f"step {step!r} A must be > 0")
     if hi < lo:
-        raise InputError("command line", "--bias-a", f"{text!r} is an inverted range (TO {hi!r} < FROM {lo!r})")
+        raise InputError("command line", option, f"{text!r} is an inverted range (TO {hi!r} < FROM {lo!r})")
     n = int(np.floor((hi - lo) / step + 1e-9)) + 1
     return [round(lo + k * step, 9) for k in range(n)]
 
@@ -103,6 +103,7 @@ def _args_design(p: argparse.ArgumentParser) -> None:
                         "it by the trust method alone, no random starts, no repeated optimisation (as a sweep "
                         "continues its designs)")
     _s_objective_options(p)
+    _lever_options(p)
 
 
 def _cmd_design(a) -> int:
@@ -111,6 +112,7 @@ def _cmd_design(a) -> int:
     from twin.design.report import write_design
     from twin.design.sweep import bias_tag
     bias = _bias(a.bias_a)
+    levers = lever_opts(a)
     if a.single_speed_rpm is not None and not 0 <= a.single_speed_rpm <= 40_000:
         raise InputError("command line", "--single-speed-rpm", f"{a.single_speed_rpm!r} outside 0 .. 40,000 rpm")
     rig = _design_rig(a.rig)
@@ -143,9 +145,10 @@ def _cmd_design(a) -> int:
                s_objective=a.s_objective, s_bound=a.s_full_bound, warm=a.warm,
                firmware_loops=bool(a.warm and tustin_in_objective),
                time_budget_s=None if a.max_minutes is None else 60 * a.max_minutes,
-               max_evaluations=a.max_evaluations)
+               max_evaluations=a.max_evaluations, **levers)
     paths = write_design(r, out, rig_source=a.rig, extra={"resumed_from": a.resume} if a.resume else None)
-    print(f"{name}: I_B {bias:g} A, gamma {r.gamma:.4f} (grid) / {r.gamma_exact:.4f} (exact), Gamma "
+    lower = "" if r.lower_bias_a is None else f" (lower bearing {r.lower_bias_a:g} A)"
+    print(f"{name}: I_B {bias:g} A{lower}, gamma {r.gamma:.4f} (grid) / {r.gamma_exact:.4f} (exact), Gamma "
           f"{r.curve.Gamma_min:.4f} .. {r.curve.Gamma_max:.4f}, {'feasible' if r.feasible else 'not feasible'}, "
           f"{r.evaluations} evaluations, {r.wall_time_s:.0f} s")
     print("wrote " + ", ".join(str(v) for v in paths.values()))
@@ -156,6 +159,63 @@ def _evaluation_budget_option(p):
     p.add_argument("--max-evaluations", type=checks.positive_int, metavar="N",
                    help="per design: start no new start, round or repeated optimisation after N objective "
                    "evaluations (unlike --max-minutes, the same result on any machine and load)")
+
+
+def _lever_options(p, *, lower_bias: bool = True):
+    """The levers below the paper's bias (its Section 5): synchronous compensation, less position noise, and
+    (``lower_bias``) a different bias in the lower bearing."""
+    if lower_bias:
+        p.add_argument("--lower-bias-a", metavar="A", help="bias current of the lower bearing where it differs "
+                       "from --bias-a, which is then the upper one's (A, in (0, 9.5]; dissimilar bias)")
+    p.add_argument("--compensation", choices=("off", "force-free"), default="off",
+                   help="the firmware's synchronous notch in the design model: force-free (the 1x of the position "
+                   "signals removed before the controller, at every speed from --comp-from-rpm; default off)")
+    p.add_argument("--comp-gain-per-s", default="60", metavar="K[,K]",
+                   help="with --compensation: notch gain k of the upper[,lower] bearing (1/s, in [0, 4000]; "
+                   "default 60, the shipped force-free set's)")
+    p.add_argument("--comp-phase-deg", default="-30,-60", metavar="XI[,XI]",
+                   help="with --compensation: notch phase xi of the upper[,lower] bearing (deg, in [-180, 180]; "
+                   "default -30,-60, the shipped force-free set's)")
+    p.add_argument("--comp-from-rpm", type=float, default=13_000.0, metavar="R",
+                   help="with --compensation: the notch runs from this speed up (rpm, in [0, 40,000]; default "
+                   "13,000: above the rigid-body criticals, which the run-up passes with the bearings' 1x force)")
+    p.add_argument("--position-noise-um", type=checks.positive_float, metavar="U",
+                   help="position noise level n_q,max of Eq. 14 (µm; default the paper's 1.0, which includes the "
+                   "sensor target's scratches; 0.4 is the paper's sensor noise without them)")
+
+
+def _pair(text: str, option: str, lo: float, hi: float, unit: str) -> tuple[float, float]:
+    """``"V"`` or ``"U,L"`` -> ``(upper, lower)`` in ``[lo, hi]``."""
+    parts = [v.strip() for v in text.split(",") if v.strip()]
+    if len(parts) not in (1, 2):
+        raise InputError("command line", option, f"{text!r}: expected one value or upper,lower")
+    vals = []
+    for v in parts:
+        try:
+            x = float(v)
+        except ValueError:
+            raise InputError("command line", option, f"{v!r} is not a number ({unit})") from None
+        if not lo <= x <= hi:
+            raise InputError("command line", option, f"{x:g} {unit} is outside the allowed range [{lo:g}, {hi:g}]")
+        vals.append(x)
+    return (vals[0], vals[-1])
+
+
+def lever_opts(a) -> dict:
+    """The ``design()`` keywords of :func:`_lever_options` (only those given: cache keys stay as they were)."""
+    opts = {}
+    if getattr(a, "lower_bias_a", None) is not None:
+        opts["lower_bias_a"] = _bias(a.lower_bias_a, "--lower-bias-a")
+    if a.compensation != "off":
+        if not 0.0 <= a.comp_from_rpm <= 40_000.0:
+            raise InputError("command line", "--comp-from-rpm", f"{a.comp_from_rpm:g} rpm is outside 0 .. 40,000 rpm")
+        opts["compensation"] = {"mode": "force_free",
+                                "gain_per_s": list(_pair(a.comp_gain_per_s, "--comp-gain-per-s", 0.0, 4000.0, "1/s")),
+                                "phase_deg": list(_pair(a.comp_phase_deg, "--comp-phase-deg", -180.0, 180.0, "deg")),
+                                "from_rpm": float(a.comp_from_rpm)}
+    if a.position_noise_um is not None:
+        opts["position_noise_m"] = a.position_noise_um * 1e-6
+    return opts
 
 
 def _s_objective_options(p):
@@ -255,6 +315,7 @@ def _args_sweep(p: argparse.ArgumentParser) -> None:
                    help=f"the trust method's relative tolerance in the sweep's polishes (default "
                    f"{SWEEP_TRUST_FTOL:g}; twin design uses 1e-6)")
     _s_objective_options(p)
+    _lever_options(p, lower_bias=False)
 
 
 def _cmd_sweep(a) -> int:
@@ -262,6 +323,7 @@ def _cmd_sweep(a) -> int:
             "trust_ftol": a.trust_ftol}
     if a.max_evaluations is not None:       # only when given: the cache keys of sweeps without it stay
         opts["max_evaluations"] = a.max_evaluations
+    opts.update(lever_opts(a))
     from twin.batch import cluster
     from twin.design import sweep as SW
     from twin.design.report import plot_sweep
@@ -328,7 +390,8 @@ def _cmd_sweep(a) -> int:
     g = [SW.certified_gamma(r) for r in rows]
     ok = [bool(r["feasible"]) for r in rows]
     feas = [b for b, f in zip(biases, ok) if f]
-    res = {"rig": a.rig, "s_objective": a.s_objective, "mode": "independent" if a.independent else "continuation",
+    res = {"rig": a.rig, "s_objective": a.s_objective,
+           "compensation": opts.get("compensation"), "position_noise_m": opts.get("position_noise_m", 1.0e-6), "mode": "independent" if a.independent else "continuation",
            "trust_ftol": a.trust_ftol, "max_minutes": a.max_minutes, "max_evaluations": a.max_evaluations,
            "redo_rule": None if passes == 0 else a.redo_rule, "bias_current_a": biases, "gamma": [v if np.isfinite(v) else None for v in g],
            "feasible": ok,
@@ -344,6 +407,92 @@ def _cmd_sweep(a) -> int:
                f"Gamma_max <= 1, ||W_S S|| <= {a.s_full_bound:g} at every speed")
     print(f"permissible {res['min_feasible_bias_a']} .. {res['max_feasible_bias_a']} A, smallest gamma at "
           f"{res['best_bias_a']} A; wrote {out / 'sweep.json'}, {out / 'sweep.png'}")
+    return 0
+
+
+def _args_map(p: argparse.ArgumentParser) -> None:
+    p.add_argument("rig", help="rig file (TOML) with [amb], sensors and amplifier")
+    p.add_argument("--upper-bias-a", required=True, metavar="FROM:TO:STEP|A,B,..",
+                   help="bias currents of the upper bearing (A, each in (0, 9.5]), e.g. 2.0:4.0:0.5")
+    p.add_argument("--lower-bias-a", required=True, metavar="FROM:TO:STEP|A,B,..",
+                   help="bias currents of the lower bearing (A, each in (0, 9.5])")
+    p.add_argument("--out", required=True, metavar="DIR", help="directory for every point's design, map.json and "
+                   "map.png (an interrupted map resumes from the designs there)")
+    p.add_argument("--start-dir", default=str(Path(__file__).resolve().parents[2] / "docs" / "design"),
+                   metavar="DIR", help="equal-bias designs (opt_ib_*.design.json with their .toml) to start each "
+                   "point from: the one nearest to the point's mean bias (default docs/design, the shipped designs)")
+    p.add_argument("--scheduler", help="address of an existing Dask scheduler, e.g. tcp://host:8786")
+    p.add_argument("--workers", type=checks.positive_int, default=2, help="local worker processes (default 2)")
+    p.add_argument("--max-rounds", type=checks.positive_int, default=SWEEP_MAX_ROUNDS, metavar="N",
+                   help=f"speed-set rounds per point (default {SWEEP_MAX_ROUNDS})")
+    p.add_argument("--trust-ftol", type=checks.positive_float, default=SWEEP_TRUST_FTOL,
+                   help=f"the trust method's relative tolerance (default {SWEEP_TRUST_FTOL:g})")
+    _evaluation_budget_option(p)
+    _lever_options(p, lower_bias=False)
+
+
+def _cmd_map(a) -> int:
+    from twin.batch import cluster
+    from twin.design import bias_map as BM
+    upper = bias_range(a.upper_bias_a, "--upper-bias-a")
+    lower = bias_range(a.lower_bias_a, "--lower-bias-a")
+    rig = _design_rig(a.rig)
+    starts = BM.start_designs(Path(a.start_dir))
+    if not starts:
+        raise InputError(a.start_dir, "*.design.json", "no equal-bias designs (opt_ib_<bias>.design.json with its "
+                         ".toml) to start the points from")
+    opts = {"max_rounds": a.max_rounds, "trust_ftol": a.trust_ftol, **lever_opts(a)}
+    if a.max_evaluations is not None:
+        opts["max_evaluations"] = a.max_evaluations
+    out = checks.check_output_dir(a.out, "--out")
+    out.mkdir(parents=True, exist_ok=True)
+    if a.scheduler:
+        cluster.check_scheduler(a.scheduler)
+    t0 = time.perf_counter()
+    rig_path, out_path = str(Path(a.rig).resolve()), str(out.resolve())
+    done, todo = {}, []
+    for u in upper:
+        for v in lower:
+            start = BM.nearest_start(starts, u, v)
+            key = BM.point_key(rig.text, u, v, start, opts)
+            c = BM.cached(out, u, v, key)
+            if c:
+                done[(u, v)] = c
+            else:
+                todo.append((BM.point_tag(u, v), BM.point_task, (rig_path, u, v, out_path, str(start), opts, key)))
+    print(f"{len(upper) * len(lower)} points, {len(done)} already done, {len(todo)} to design", file=sys.stderr)
+
+    def prog(k, n, label, r):
+        print(f"[{k}/{n}] {label}: Gamma_max {r['Gamma_max']:.4f}, "
+              f"{'permissible' if r['feasible'] else 'not permissible'} ({r['wall_time_s']:.0f} s)",
+              file=sys.stderr, flush=True)
+    client = local = None
+    try:
+        if todo:
+            client, local = cluster.client_for(a.scheduler, a.workers)
+            for r in cluster.run_tasks(client, todo, progress=prog):
+                done[(r["bias_current_a"], r["lower_bias_current_a"])] = r
+    except Exception as e:          # a point's design failed on its worker: its error, and how to resume
+        print(f"error: a design failed ({type(e).__name__}: {e}). The points finished so far are in {out} (the "
+              "same command resumes from them); no map.json written.", file=sys.stderr)
+        return 1
+    finally:
+        if client is not None:
+            client.close()
+        if local is not None:
+            local.close()
+    res = {"rig": a.rig, "compensation": opts.get("compensation"),
+           "position_noise_m": opts.get("position_noise_m", 1.0e-6), "max_evaluations": a.max_evaluations,
+           **BM.summary(upper, lower, done), "wall_time_s": time.perf_counter() - t0}
+    (out / "map.json").write_text(json.dumps(res, indent=1))
+    levers = "" if res["compensation"] is None else ", force-free notch"
+    BM.plot_map(res, out / "map.png", title=f"dissimilar bias: Gamma_max over upper x lower I_B "
+                f"({Path(a.rig).name}{levers})")
+    p = res["lowest_permissible_sum_a"]
+    print(("no permissible point" if p is None else f"lowest permissible: upper {p[0]:g} A, lower {p[1]:g} A")
+          + f"; smallest Gamma_max {res['smallest_Gamma_max']['Gamma_max']:.4f} at upper "
+          f"{res['smallest_Gamma_max']['upper_bias_a']:g} A, lower {res['smallest_Gamma_max']['lower_bias_a']:g} A; "
+          f"wrote {out / 'map.json'}, {out / 'map.png'}")
     return 0
 
 
@@ -544,7 +693,16 @@ def _cmd_gamma(args) -> int:
     rig = _design_rig(args.rig)
     ps = load_params(args.params)
     theta, st = S.from_params(ps)
-    pm = PlantModel(rig, ps.bias_current_a)
+    from twin.design.compensation import DesignCompensation
+    if not 0.0 <= args.comp_from_rpm <= 40_000.0:
+        raise InputError("command line", "--comp-from-rpm", f"{args.comp_from_rpm:g} rpm is outside 0 .. 40,000 rpm")
+    try:
+        comp = DesignCompensation.of_params(ps, args.comp_from_rpm)
+    except ValueError as e:
+        raise InputError(args.params, "compensation.mode", str(e)) from None
+    pm = PlantModel(rig, ps.bias_current_a, compensation=comp)
+    if comp is not None:
+        print(f"with the set's force-free notch from {args.comp_from_rpm:,.0f} rpm", file=sys.stderr)
     t0 = time.perf_counter()
 
     def prog(k, n):
@@ -581,7 +739,7 @@ DEFAULT_DESIGN_SUBCOMMAND = "single"
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    """Add ``design`` (with ``single``, ``sweep``, ``explain`` and ``bench``) and ``gamma``."""
+    """Add ``design`` (with ``single``, ``sweep``, ``map``, ``explain`` and ``bench``) and ``gamma``."""
     d = sub.add_parser("design", help="structured multi-speed H-infinity controller design (paper Section 3)",
                        description="Design Fig. 10A controllers by Eq. 22. `twin design RIG ...` is short for "
                        "`twin design single RIG ...`.")
@@ -597,6 +755,10 @@ def register(sub: argparse._SubParsersAction) -> None:
              "--scheduler): a full design at the anchor, then chains continued from their neighbours and "
              "redone where the curve has a bump; writes every design, sweep.json and sweep.png "
              "(gamma and Gamma_max over I_B with the permissible range)."),
+            ("map", _args_map, _cmd_map, "designs over upper x lower bias currents (dissimilar bias): map.json, "
+             "map.png", "One warm design per grid point of upper and lower bias currents as Dask tasks, each "
+             "from the nearest equal-bias design; writes every point's design, map.json (Gamma_max, permissible "
+             "points, the lowest permissible pair) and map.png (the two-dimensional Fig. 12)."),
             ("explain", _args_explain, _cmd_explain, "which parameters bind a design: sensitivities of gamma "
              "and the binding systems", "The binding systems and frequencies of a design (Eq. 22's active "
              "constraints) and d gamma / d ln p for each rig and weight parameter over its plausible range; "
@@ -614,4 +776,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     g.add_argument("params", help="controller parameter set (TOML, e.g. firmware_model/params/opt_ib_4p3.toml)")
     g.add_argument("--json", metavar="OUT", help="write the curve (speeds, Gamma, ||G_zw||, ||W_S S_ii||) as JSON")
     g.add_argument("--png", metavar="OUT", help="write the Gamma figure as PNG")
+    g.add_argument("--comp-from-rpm", type=float, default=13_000.0, metavar="R",
+                   help="for a set with its force-free compensation on: the speed from which the notch runs "
+                   "(rpm, in [0, 40,000]; default 13,000, as scenarios/runup_comp_ff.toml switches it on)")
     g.set_defaults(func=_cmd_gamma)

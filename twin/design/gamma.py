@@ -56,8 +56,14 @@ class GammaCurve:
 def _norms(pm, rpm, f, theta, st):
     """``sigma_max(G_zw)`` (nf,), ``|W_S S_ii|`` (nf, 4) and ``sigma_max(W_S S)`` (nf,) at the frequencies ``f`` (one
     plant evaluation); the two ``sigma_max`` are computed only where they may reach their maximum, ``-inf`` elsewhere."""
-    fb = pm.frequency_response(rpm * RPM, f)
-    sig, (_, Q, _, _) = Batch([System("G", rpm, np.asarray(f, float), fb)]).values(theta, st, within=0.0)
+    f = np.asarray(f, float)
+    raw = pm.frequency_response(rpm * RPM, f)
+    fb = pm.compensated(raw, rpm * RPM)
+    sig, (_, Q, _, _) = Batch([System("G", rpm, f, fb)]).values(theta, st, within=0.0)
+    if fb is not raw:       # with the notch, (I - F P K)^-1 is not the sensitivity at the sensor: close P_W,S
+        sb = pm.compensated(pm.sensitivity_response(raw.P_yu, raw.s), rpm * RPM)
+        sf, (_, _, _, H) = Batch([System("S", rpm, f, sb)]).values(theta, st)
+        return sig, np.abs(np.einsum("kii->ki", H)), sf
     ws = np.abs(W.w_sensitivity(pm.spec).at(fb.s))
     return sig, np.abs(np.einsum("kii->ki", Q[:, :4, :4])) * ws[:, None], sigma_max_pruned(Q[:, :4, :4], scale=ws)
 
@@ -126,8 +132,8 @@ def refine_maxima(fun, speeds: np.ndarray, values: np.ndarray, *, xtol_rpm: floa
 
 def gamma_at(pm: PlantModel, theta, st, rpm: float, loop=None):
     """``(||G_zw||, |W_S S_ii| (4,), ||W_S S||)`` at one speed, all ``inf`` where the closed loop is not stable."""
-    A0, A1, B, C = loop or pm.loop_matrices()
-    lam = eigenvalues(loop_matrix(A0 + rpm * RPM * A1, B, C, *S.controller_ss(theta, st)))
+    A, B, C = pm.loop_at(rpm * RPM, loop)
+    lam = eigenvalues(loop_matrix(A, B, C, *S.controller_ss(theta, st)))
     if lam.real.max() >= STABILITY_MARGIN:
         return np.inf, np.full(4, np.inf), np.inf
     return _peaks(pm, rpm, theta, st, resonance_points(lam))

@@ -100,9 +100,9 @@ class System:
 
 
 def system_blocks(pm: PlantModel, kind: str, speed_rpm: float, freqs_hz: np.ndarray) -> FrequencyBlocks:
-    """Frequency response of the plant a system is closed on (``P_W`` or ``P_W,S``)."""
+    """Frequency response of the plant a system is closed on (``P_W`` or ``P_W,S``), with the notch where it is on."""
     fb = pm.frequency_response(speed_rpm * RPM, freqs_hz)
-    return fb if kind == "G" else pm.sensitivity_response(fb.P_yu, fb.s)
+    return pm.compensated(fb if kind == "G" else pm.sensitivity_response(fb.P_yu, fb.s), speed_rpm * RPM)
 
 
 class Batch:
@@ -273,7 +273,7 @@ class Problem:
         self.extra = {} if extra_hz is None else {k: list(v) for k, v in extra_hz.items()}
         self.speeds = {"G": sorted(set(float(v) for v in speeds_G_rpm)),
                        "S": sorted(set(float(v) for v in speeds_S_rpm))}
-        self.A0, self.A1, self.B, self.C = pm.loop_matrices()
+        self.loop = pm.loop_matrices()
         self.resonances = {rpm: np.zeros(0) for rpm in self.stability_speeds_rpm}
         self.peak_hz = {}
         self._cache = {}
@@ -402,6 +402,7 @@ class Problem:
         fb1 = FrequencyBlocks(*(getattr(pu, n)[j] for n in ("s", "P_zw", "P_zu", "P_yw", "P_yu")))
         if kind == "S":
             fb1 = self.pm.sensitivity_response(fb1.P_yu, fb1.s)
+        fb1 = self.pm.compensated(fb1, rpm * RPM)
         f = np.concatenate([f0, new])
         order = np.argsort(f, kind="stable")
         return f[order], FrequencyBlocks(*(np.concatenate([getattr(fb0, n), getattr(fb1, n)])[order]
@@ -481,8 +482,8 @@ class Problem:
         K = None if theta is None else S.controller_ss(theta, st)
         out = []
         for rpm in self.stability_speeds_rpm:
-            A = self.A0 + rpm * RPM * self.A1
-            out.append(eigenvalues(A if K is None else loop_matrix(A, self.B, self.C, *K)))
+            A, B, C = self.pm.loop_at(rpm * RPM, self.loop)
+            out.append(eigenvalues(A if K is None else loop_matrix(A, B, C, *K)))
         kept[key] = out
         while len(kept) > POLES_KEPT:
             kept.pop(next(iter(kept)))

@@ -32,9 +32,8 @@ import control
 import numpy as np
 
 from twin.analysis import linear
-from twin.magnetics.coil import coil_back_emf_constant_v_s_per_m, coil_inductance_h
-from twin.magnetics.linearise import amb_linearisation
 from twin.design import weights as W
+from twin.design.compensation import DesignCompensation, augment_loop
 from twin.inputs.rig import RigSpec
 
 N_W, N_U, N_Z, N_Y = 20, 4, 18, 8
@@ -74,23 +73,35 @@ class PlantModel:
     rig : RigSpec
         A full rig (AMBs, sensors, amplifier; stator and PMSM are included when present).
     bias_current_a : float
+        The bias current of both bearings, or of the upper one when ``lower_bias_a`` is given (A).
     spec : DesignSpec
+    lower_bias_a : float, optional
+        A different bias current of the lower bearing (A): dissimilar bias, paper Section 5.
+    compensation : DesignCompensation, optional
+        The firmware's synchronous notch in the loop (:mod:`twin.design.compensation`): the plant's
+        measured positions ``y[0..3]`` pass through ``F(s)`` at every speed it is active at, so every
+        system, stability test and exact norm closes ``K F`` instead of ``K``.
     """
 
-    def __init__(self, rig: RigSpec, bias_current_a: float, spec: W.DesignSpec | None = None):
+    def __init__(self, rig: RigSpec, bias_current_a: float, spec: W.DesignSpec | None = None, *,
+                 lower_bias_a: float | None = None, compensation: DesignCompensation | None = None):
         if not rig.is_full or rig.sensors is None or rig.amplifier is None:
             raise ValueError(f"{rig.source}: controller design needs [amb], [sensors] and [amplifier]")
         self.rig, self.bias, self.spec = rig, float(bias_current_a), spec or W.DesignSpec()
+        #: ``(upper, lower)`` bias currents (A)
+        self.biases = (self.bias, self.bias if lower_bias_a is None else float(lower_bias_a))
+        #: per channel ``[ux, uy, lx, ly]`` (4,)
+        self.channel_bias = np.repeat(np.asarray(self.biases), 2)
+        self.compensation = compensation
         #: the weighted plants' state spaces per speed (:func:`weighted_plant`, :func:`sensitivity_plant`):
         #: controller-independent, and python-control's interconnection was a sixth of a sweep design's time
         self.ss_cache: dict = {}
         #: the modal expansion of the mechanics per speed (:meth:`_modal`)
         self._modal_cache: dict = {}
-        self.mech = linear.mechanics(rig, with_stator=True, bias_current_a=self.bias, include_pmsm=True)
+        self.mech = linear.mechanics(rig, with_stator=True, bias_current_a=self.biases, include_pmsm=True)
         amb = rig.amb
-        self.k_i = amb_linearisation(amb, self.bias)[0]
-        self.L = coil_inductance_h(amb, self.bias)
-        self.k_ind = coil_back_emf_constant_v_s_per_m(amb, self.bias)
+        #: per channel (4,): force-current factor (N/A), coil inductance (H), back-EMF constant (V s/m)
+        self.k_i, self.L, self.k_ind = linear.channel_constants(amb, self.biases)
         self.R = amb.control_coil_resistance_ohm
         self.u_max = rig.amplifier.max_mean_voltage_v
         m = self.mech
@@ -120,16 +131,17 @@ class PlantModel:
         na, nd = len(self.s_amb), len(self.s_dq)
         H, Hf = Y[:, :na, :4], Y[:, :na, 4:]                             # (nf, 4, 4), (nf, 4, 8)
         rows = {"dq": Y[:, na:na + nd], "q": Y[:, na + nd:]}
-        coil = ((self.L * s + self.R)[:, None, None] * np.eye(4)[None]
-                + (self.k_ind * self.k_i * s)[:, None, None] * H)
+        # (L s + R) i + k_ind s q_amb = U, q_amb = H k_i i + Hf f, per channel
+        coil = ((s[:, None] * self.L[None] + self.R)[:, :, None] * np.eye(4)[None]
+                + s[:, None, None] * self.k_ind[None, :, None] * H * self.k_i[None, None, :])
         Yc = np.linalg.inv(coil)                                         # i = Yc (U - k_ind s Hf f)
         i_u = Yc
-        i_f = -(self.k_ind * s)[:, None, None] * (Yc @ Hf)
+        i_f = -(Yc * self.k_ind[None, None, :] * s[:, None, None]) @ Hf
         out = {"i_u": i_u, "i_f": i_f}
         for key, SX in rows.items():
             SXa, SXb = SX[:, :, :4], SX[:, :, 4:]
-            out[f"{key}_u"] = self.k_i * SXa @ i_u
-            out[f"{key}_f"] = self.k_i * SXa @ i_f + SXb
+            out[f"{key}_u"] = (SXa * self.k_i[None, None, :]) @ i_u
+            out[f"{key}_f"] = (SXa * self.k_i[None, None, :]) @ i_f + SXb
         sen, amp = self.rig.sensors, self.rig.amplifier
         out["amp"] = _pade_at(amp.delay_s, s)
         out["sen"] = (_pade_at(sen.delay_s, s) * _lp_at(sen.analog_lowpass_hz, s)
@@ -172,7 +184,7 @@ class PlantModel:
               * W.unbalance_gains(self.unbalance_kg_m, omega)[None, None, :])      # (nf, 1, 8)
         wud = W.w_voltage_disturbance(sp, self.u_max).gain
         wdq = W.w_dq(sp)[None, :, None]
-        wi = W.w_current(sp, self.bias).at(s)[:, None, None]
+        wi = np.stack([W.w_current(sp, b).at(s) for b in self.channel_bias], axis=1)[:, :, None]
         wu = W.w_voltage(sp, self.u_max).at(s)
         wnq = W.w_noise(sp.n_q_max_m, sp).at(s)
         wni = W.w_noise(sp.n_i_max_a, sp).at(s)
@@ -198,6 +210,22 @@ class PlantModel:
         P_yu[:, 4:8] = cur * b["i_u"] * amp
         return FrequencyBlocks(s, P_zw, P_zu, P_yw, P_yu)
 
+    def compensated(self, fb: FrequencyBlocks, omega: float) -> FrequencyBlocks:
+        """``fb`` (of ``P_W`` or ``P_W,S``) with the notch on the measured positions at ``omega`` (rad/s).
+
+        The controller sees ``y_c = F y`` (:mod:`twin.design.compensation`): rows 0..3 of ``P_yw`` and
+        ``P_yu`` times ``F``; ``z`` (deflections, currents, voltages, ``W_S`` times the measured position
+        before the notch) is unchanged. Unchanged without a compensation or where it is off.
+        """
+        comp = self.compensation
+        if comp is None or not comp.active(omega * 30.0 / np.pi):
+            return fb
+        F = comp.response(omega, fb.s)[:, :, None]
+        P_yw, P_yu = fb.P_yw.astype(complex), fb.P_yu.astype(complex)     # P_W,S's P_yw is real (a selector)
+        P_yw[:, :4] *= F
+        P_yu[:, :4] *= F
+        return FrequencyBlocks(fb.s, fb.P_zw, fb.P_zu, P_yw, P_yu)
+
     def sensitivity_response(self, P_yu: np.ndarray, s: np.ndarray) -> FrequencyBlocks:
         """``P_W,S(j w)`` (Fig. 11A) from ``P_yu``: ``z = W_S (y_q)``, ``w = n_q``."""
         nf = len(s)
@@ -213,8 +241,8 @@ class PlantModel:
     def _base(self):
         """Realisations of :func:`twin.analysis.linear.plant` at 0 and 1 rad/s (same interconnection, same state order)."""
         if not hasattr(self, "_p01"):
-            p0 = linear.plant(self.rig, speed_rad_s=0.0, bias_current_a=self.bias, mech=self.mech)
-            p1 = linear.plant(self.rig, speed_rad_s=1.0, bias_current_a=self.bias, mech=self.mech)
+            p0 = linear.plant(self.rig, speed_rad_s=0.0, bias_current_a=self.biases, mech=self.mech)
+            p1 = linear.plant(self.rig, speed_rad_s=1.0, bias_current_a=self.biases, mech=self.mech)
             self._p01 = (p0, p1.A - p0.A)
         return self._p01
 
@@ -235,6 +263,22 @@ class PlantModel:
               + [p0.output_labels.index(f"i_f[{i}]") for i in range(4)])
         return p0.A, A1, p0.B[:, iu], p0.C[iy]
 
+    def loop_at(self, omega: float, loop=None):
+        """``(A, B, C)`` of the ``u_set -> y`` plant the controller is closed on at ``omega`` (rad/s), with the
+        notch's states where the compensation is active (:func:`twin.design.compensation.augment_loop`)."""
+        A0, A1, B, C = loop or self.loop_matrices()
+        return augment_loop(A0 + omega * A1, B, C, self.compensation, omega)
+
+    def notch_ss(self, omega: float, i: int, inp: str, out: str):
+        """The notch of channel ``i`` at ``omega`` as a block ``inp -> out`` (identity where it is off)."""
+        comp = self.compensation
+        if comp is None or not comp.active(omega * 30.0 / np.pi):
+            return control.ss([], [], [], [[1.0]], inputs=inp, outputs=out, name=f"notch{i}")
+        A, B, C = comp.realisation(omega)
+        j = slice(2 * i, 2 * i + 2)
+        return control.ss(A[j, j], B[j, i:i + 1], C[i:i + 1, j], [[1.0]], inputs=inp, outputs=out,
+                          name=f"notch{i}")
+
 
 def _cached(build):
     """``build(pm, omega)`` once per plant model and speed (kept in ``pm.ss_cache``)."""
@@ -252,7 +296,7 @@ def weighted_plant(pm: PlantModel, omega: float) -> control.StateSpace:
     """``P_W(s, Omega, I_B)`` (Fig. 8, Eqs. 8-16) as a ``StateSpace``: inputs ``w, u``, outputs ``z, y``."""
     sp = pm.spec
     P = pm.plant_ss(omega)
-    ib, umax = pm.bias, pm.u_max
+    umax = pm.u_max
     blocks = [P]
     bp = W.unbalance_bandpass_tf(omega, sp)
     g_un = W.unbalance_gains(pm.unbalance_kg_m, omega)
@@ -266,11 +310,13 @@ def weighted_plant(pm: PlantModel, omega: float) -> control.StateSpace:
         blocks += [
             control.summing_junction([f"u[{i}]", f"ud[{i}]"], f"u_set[{i}]", name=f"uset{i}"),
             control.ss([], [], [], [[wud]], inputs=f"w_ud[{i}]", outputs=f"ud[{i}]", name=f"W_ud{i}"),
-            control.ss(W.w_current(sp, ib).tf(), inputs=f"i_c[{i}]", outputs=f"z_i[{i}]", name=f"W_i{i}"),
+            control.ss(W.w_current(sp, pm.channel_bias[i]).tf(), inputs=f"i_c[{i}]", outputs=f"z_i[{i}]",
+                       name=f"W_i{i}"),
             control.ss(W.w_voltage(sp, umax).tf(), inputs=f"u[{i}]", outputs=f"z_u[{i}]", name=f"W_u{i}"),
             control.ss(W.w_noise(sp.n_q_max_m, sp).tf(), inputs=f"w_nq[{i}]", outputs=f"nq[{i}]", name=f"W_nq{i}"),
             control.ss(W.w_noise(sp.n_i_max_a, sp).tf(), inputs=f"w_ni[{i}]", outputs=f"ni[{i}]", name=f"W_ni{i}"),
-            control.summing_junction([f"y_sen[{i}]", f"nq[{i}]"], f"y[{i}]", name=f"yq{i}"),
+            control.summing_junction([f"y_sen[{i}]", f"nq[{i}]"], f"yr[{i}]", name=f"yq{i}"),
+            pm.notch_ss(omega, i, f"yr[{i}]", f"y[{i}]"),
             control.summing_junction([f"i_f[{i}]", f"ni[{i}]"], f"y[{4 + i}]", name=f"yi{i}"),
         ]
     ins, outs = W_NAMES + U_NAMES, Z_NAMES + Y_NAMES
@@ -286,9 +332,10 @@ def sensitivity_plant(pm: PlantModel, omega: float) -> control.StateSpace:
     blocks = [P]
     for i in range(4):
         blocks += [
-            control.summing_junction([f"y_sen[{i}]", f"n_q[{i}]"], f"y[{i}]", name=f"yq{i}"),
+            control.summing_junction([f"y_sen[{i}]", f"n_q[{i}]"], f"yr[{i}]", name=f"yq{i}"),
+            pm.notch_ss(omega, i, f"yr[{i}]", f"y[{i}]"),
             control.ss([], [], [], [[1.0]], inputs=f"i_f[{i}]", outputs=f"y[{4 + i}]", name=f"yi{i}"),
-            control.ss(ws, inputs=f"y[{i}]", outputs=f"z_s[{i}]", name=f"W_s{i}"),
+            control.ss(ws, inputs=f"yr[{i}]", outputs=f"z_s[{i}]", name=f"W_s{i}"),
             control.ss([], [], [], [[1.0]], inputs=f"u[{i}]", outputs=f"u_set[{i}]", name=f"uset{i}"),
         ]
     ins = [f"n_q[{i}]" for i in range(4)] + U_NAMES

@@ -43,6 +43,7 @@
 from __future__ import annotations
 
 import copy
+import dataclasses
 import time
 from dataclasses import dataclass, field
 
@@ -51,10 +52,12 @@ import numpy as np
 from firmware_model.params import PARAMS_DIR, ParameterSet, load_params
 from twin.design import optimize as O
 from twin.design import structure as S
+from twin.design.compensation import DesignCompensation
 from twin.design.gamma import SPEEDS_RPM, GammaCurve, gamma_curve
 from twin.design.lft import hinf_norm, lft
 from twin.design.objective import F_MIN_HZ, RPM, S_FULL_BOUND, Problem, System, Batch, system_blocks
 from twin.design.plant import N_W, N_Z, FrequencyBlocks, PlantModel, sensitivity_plant, weighted_plant
+from twin.design.weights import DesignSpec
 
 FLATNESS = 1.01
 #: rounds of the speed-set iteration (an infeasible bias keeps adding speeds too, see :func:`next_speed`)
@@ -91,6 +94,12 @@ class DesignResult:
     method: str = ""
     s_objective: str = "full"
     s_bound: float | None = None
+    #: the lower bearing's bias where it differs (dissimilar bias), else None
+    lower_bias_a: float | None = None
+    #: the notch in the design model (:class:`twin.design.compensation.DesignCompensation`), else None
+    compensation: DesignCompensation | None = None
+    #: the position-noise level of Eq. 14 (m)
+    position_noise_m: float = 1.0e-6
 
     def to_json(self) -> dict:
         def fin(a):
@@ -113,6 +122,9 @@ class DesignResult:
             "S_full_weighted_max": None if c.S_full is None else float(np.max(c.S_full)),
             "parameters": {n: float(v) for n, v in zip(S.NAMES, self.theta)},
             "current_lowpass_enabled": list(self.structure.current_lowpass),
+            "lower_bias_current_a": self.lower_bias_a,
+            "compensation": None if self.compensation is None else self.compensation.record(),
+            "position_noise_m": self.position_noise_m,
         }
 
 
@@ -122,7 +134,6 @@ def pid_start(bias_a: float) -> ParameterSet:
     ``k_x`` grows with ``I_B^2`` and ``k_i`` with ``I_B``, so the gain that holds the
     negative stiffness, ``|k_x|/k_i``, grows with ``I_B``; the current loop is kept.
     """
-    import dataclasses
     ps = load_params(PARAMS_DIR / "pid_runup_high_speed.toml")
     r = bias_a / ps.bias_current_a
 
@@ -206,7 +217,8 @@ def design(rig, bias_a: float, *, name: str, starts: int = 4, seed: int = 1,
            time_budget_s: float | None = None, design_speeds: dict | None = None,
            method: str | None = None, exact_speeds: bool = False, s_objective: str = "full",
            s_bound: float = S_FULL_BOUND, spec=None, warm: bool = False, firmware_loops: bool = False,
-           trust_ftol: float | None = None, max_evaluations: int | None = None, log=print) -> DesignResult:
+           trust_ftol: float | None = None, max_evaluations: int | None = None, lower_bias_a: float | None = None,
+           compensation: dict | None = None, position_noise_m: float | None = None, log=print) -> DesignResult:
     """A structured multi-speed H-infinity design at one bias current (see the module docstring).
 
     ``gamma_speeds_rpm`` replaces the 300 speeds of ``Gamma(Omega)`` (for quick looks and tests).
@@ -227,6 +239,11 @@ def design(rig, bias_a: float, *, name: str, starts: int = 4, seed: int = 1,
     :data:`twin.design.optimize.TRUST_FTOL`, 1e-6; the sweep's chains use 1e-5, see ``twin design sweep``).
     ``firmware_loops``: the firmware's Tustin loops are in Eq. 22 from the start (the start's design
     had them there), instead of joining after the first check and costing a second minimisation.
+    ``lower_bias_a``: the lower bearing's bias current where it differs from ``bias_a`` (the upper one's).
+    ``compensation``: the synchronous notch in the loop, as :meth:`DesignCompensation.record` gives it
+    (``mode``, ``gain_per_s`` and ``phase_deg`` per bearing, ``from_rpm``).
+    ``position_noise_m``: the position noise of Eq. 14 instead of the paper's 1 um (its 0.4 um is the
+    sensor noise without the target's scratches, which a runout compensation would remove).
     With ``starts`` and more than two speeds in a set (``exact_speeds``), the starts are screened on the
     sets' end speeds only (:func:`twin.design.optimize.run_starts`, ``screen_problem``), and the best
     is minimised on the whole sets by :func:`twin.design.optimize.minimise_warm`; with the trust method
@@ -247,9 +264,11 @@ def design(rig, bias_a: float, *, name: str, starts: int = 4, seed: int = 1,
     speeds_gamma = SPEEDS_RPM if gamma_speeds_rpm is None else np.asarray(gamma_speeds_rpm, float)
     bound = s_bound if s_objective == "diagonal" else None      # the full ||W_S S|| bounded over all speeds
     t0 = time.perf_counter()
-    pm = PlantModel(rig, bias_a, spec)
+    comp = DesignCompensation.from_record(compensation)
+    if position_noise_m is not None:
+        spec = dataclasses.replace(spec or DesignSpec(), n_q_max_m=float(position_noise_m))
+    pm = PlantModel(rig, bias_a, spec, lower_bias_a=lower_bias_a, compensation=comp)
     ps0 = start_params or pid_start(bias_a)
-    import dataclasses
     ps0 = dataclasses.replace(ps0, bias_current_a=bias_a, command_limit_a=bias_a)
     theta0, st = S.from_params(ps0)
     st = S.Structure(bias_a, (True, True))          # the optimiser may use both current low-passes
@@ -384,6 +403,8 @@ def design(rig, bias_a: float, *, name: str, starts: int = 4, seed: int = 1,
     # its weights at 22,500 rpm and is far from permissible elsewhere)
     feasible = bool(criterion(curve, bound).max() <= 1.0)
     ps = S.to_params(theta, st, name=name)
+    if comp is not None:
+        ps = dataclasses.replace(ps, compensation=comp.firmware())
     log(f"gamma {gamma:.4f} (grid), {gamma_exact:.4f} (exact); Gamma {curve.Gamma_min:.4f} .. "
         f"{curve.Gamma_max:.4f}; Tustin controller {100 * tust.get('relative_difference', np.nan):+.2f} %; "
         f"{'feasible' if feasible else 'not feasible'}")
@@ -398,7 +419,8 @@ def design(rig, bias_a: float, *, name: str, starts: int = 4, seed: int = 1,
     return DesignResult(name, bias_a, ps, theta, st, feasible, float(gamma), float(gamma_exact), curve,
                         list(problem.speeds["G"]), list(problem.speeds["S"]), start_summary,
                         spent(), time.perf_counter() - t0, exact, tust, rounds, stop, confirmed,
-                        why, method or O.DEFAULT_METHOD, s_objective, s_bound if s_objective == "diagonal" else None)
+                        why, method or O.DEFAULT_METHOD, s_objective, s_bound if s_objective == "diagonal" else None,
+                        lower_bias_a, comp, pm.spec.n_q_max_m)
 
 
 def criterion(curve: GammaCurve, s_bound: float | None = None) -> np.ndarray:
