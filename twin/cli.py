@@ -23,6 +23,7 @@ _REGISTRARS = (
     "twin.measure.cli",
     "twin.thermal.cli",
     "twin.hil.cli",
+    "twin.comp.cli",
 )
 
 

@@ -47,11 +47,14 @@ def cmd_view(args) -> int:
     """Open a log's view layer in the Rerun viewer (or the web viewer with ``--web``).
 
     The whole run is shown from its view layer (built once beside the log);
-    ``--from/--to`` adds the full-rate data of that window in its own tab.
+    ``--from/--to`` adds the full-rate data of that window in its own tab;
+    ``--compare OTHER`` draws another run's 1x per AMB beside this run's (tab "over speed").
     A Rerun recording (``.rrd``, e.g. from ``twin replay`` or ``twin thermal``)
     opens as it is.
     """
     path = Path(args.log)
+    if path.suffix == ".rrd" and args.compare:
+        raise InputError("command line", "--compare", "compares run logs (.mcap); a recording opens as it is")
     if path.name.endswith(".thermal.rrd"):      # a thermal run (twin thermal): its own recording
         return _view_thermal(path, args)
     if path.suffix == ".rrd":                   # a recording (twin replay, a view layer): opened as it is
@@ -63,9 +66,15 @@ def cmd_view(args) -> int:
     if not info.complete:
         print(f"note: {path} is incomplete (the run did not finish cleanly); showing what was written")
     t0, t1 = _window(args)
+    one_x = _comparison_figure(path, args.compare) if args.compare else None
     _require_display(args)
     session = open_view(path, sink="web" if args.web else "spawn", t_from=t0, t_to=t1, grpc_port=args.grpc_port,
                         rebuild=args.rebuild)
+    if one_x is not None:
+        session.rec.log("/figures/one_x", rr.EncodedImage(contents=one_x, media_type="image/png"), static=True)
+        session.params["has_one_x"] = True
+        session.show_tab(session.tab_names().index("over speed"))
+        session.rec.flush()
     if args.web:
         rr.serve_web_viewer(web_port=args.web_port, open_browser=not args.no_browser, connect_to=session.grpc_uri)
         print(f"web viewer with the data: {web_address(args.web_port, session.grpc_uri)}  (Ctrl-C to stop)",
@@ -77,6 +86,35 @@ def cmd_view(args) -> int:
             pass
     session.rec.disconnect()
     return 0
+
+
+def _comparison_figure(path: Path, other: str) -> bytes:
+    """The 1x figure of the log's run and of the run ``other`` (its summary JSON, or a log with its
+    ``<stem>.summary.json`` beside it), checked before any viewer starts."""
+    import json
+
+    from twin.runlog.viewlayer import load_summary
+    from twin.runlog.viewpanels import figure_one_x
+
+    this = load_summary(path)
+    if not (this or {}).get("synchronous_1x"):
+        raise InputError(str(path), "--compare", f"no summary with a 1x table beside the log "
+                         f"({path.with_name(path.stem + '.summary.json').name}; written by twin run)")
+    p = Path(other)
+    if p.suffix == ".mcap":
+        p = p.with_name(p.stem + ".summary.json")
+    checks.check_input_file(p, "--compare")
+    try:
+        summary = json.loads(p.read_text())
+    except (OSError, ValueError) as exc:
+        raise InputError(str(p), "--compare", f"not a run summary (JSON): {exc}") from None
+    if not isinstance(summary, dict) or not summary.get("synchronous_1x"):
+        raise InputError(str(p), "--compare", "holds no 1x table (synchronous_1x); run it again with twin run")
+    png = figure_one_x(this, summary)
+    if png is None:
+        raise InputError(str(path), "--compare", "the run's 1x table holds no value (no speed bin with at least "
+                         "3 revolutions above 300 rpm)")
+    return png
 
 
 def _view_thermal(path: Path, args) -> int:
@@ -159,6 +197,10 @@ def register(subparsers) -> None:
     p.add_argument("--from", dest="t_from", type=checks.nonnegative_float, default=None, metavar="T",
                    help="start of a full-rate window (s), sent besides the whole run")
     p.add_argument("--to", dest="t_to", type=checks.nonnegative_float, default=None, metavar="T", help="end of the full-rate window (s)")
+    p.add_argument("--compare", metavar="OTHER", default=None,
+                   help="another run's summary (OTHER.summary.json, or its log OTHER.mcap): its 1x control current "
+                        "and displacement per AMB are drawn dashed beside this run's in the 'over speed' tab, "
+                        "which opens first (e.g. the same run-up without compensation)")
     p.set_defaults(func=cmd_view)
 
     p = subparsers.add_parser("replay", help="write a run log's view layer (+ a full-rate window) as a Rerun recording",

@@ -7,7 +7,8 @@
 * **orbits**: XY orbits at the upper and lower sensors (um, with rulers, the
   air gap ring shown when the orbit comes within a third of it), the rotor
   deflection shape and the speed.
-* **over speed**: peaks over speed and the Campbell map (images with axes).
+* **over speed**: peaks over speed, the Campbell map and the 1x control current and displacement per AMB
+  (images with axes; ``twin view --compare`` adds another run's 1x).
 * **summary**: the run's Markdown summary, milestones and events.
 * **signals**: sensor positions, current ripple, duty codes, bias current.
 
@@ -107,7 +108,7 @@ def view_blueprint(params: dict, extra_tabs=(), active_tab: int = 0):
     """Blueprint of a view layer (``extra_tabs``, e.g. a full-rate window, go last).
 
     ``params``: ``ranges`` (y range per plot), ``visible`` (limit entities shown by
-    default), ``has_shapes``, ``has_campbell``; stored in the view layer (``/meta/view``)
+    default), ``has_shapes``, ``has_campbell``, ``has_one_x``; stored in the view layer (``/meta/view``)
     so that ``twin view`` can add tabs to the same layout.
     """
     import rerun.blueprint as rrb
@@ -119,6 +120,8 @@ def view_blueprint(params: dict, extra_tabs=(), active_tab: int = 0):
     figs = [rrb.Spatial2DView(name="peaks over speed", origin="/figures/over_speed")]
     if params["has_campbell"]:
         figs.append(rrb.Spatial2DView(name="Campbell map", origin="/figures/campbell"))
+    if params.get("has_one_x"):
+        figs.append(rrb.Spatial2DView(name="1x per AMB (compensated: filled)", origin="/figures/one_x"))
     summary = rrb.Horizontal(
         rrb.TextDocumentView(name="summary", origin="/summary"),
         rrb.Vertical(_log_view("milestones", "/milestones"), _log_view("events", "/events")), name="summary")

@@ -30,8 +30,9 @@ What the layer holds (time line ``time``, a duration from the start of the run):
   once at their end, see :mod:`twin.runlog.episodes`), ``/milestones`` (text
   log), ``/states/...`` (state lanes) and ``/markers/<plot>`` (a point per
   milestone at the top of each time plot).
-* **summary** ``/summary`` (Markdown) and ``/figures/{over_speed,campbell}``
-  (images with axes: peaks over speed and the Campbell map).
+* **summary** ``/summary`` (Markdown) and ``/figures/{over_speed,campbell,one_x}``
+  (images with axes: peaks over speed, the Campbell map, and the summary's 1x control current and
+  displacement per AMB over speed, compensated bins filled: :mod:`twin.sim.onex`).
 """
 from __future__ import annotations
 

@@ -68,6 +68,7 @@ def summary_markdown(info, d: ViewData, summary: dict | None) -> str:
         for k in range(0, len(rl["speeds_rpm"]), step):
             lines.append(f"| {rl['speeds_rpm'][k]:.0f} | {rl['upper']['mean'][k]:.2f} | {rl['upper']['max'][k]:.2f} | "
                          f"{rl['lower']['mean'][k]:.2f} | {rl['lower']['max'][k]:.2f} |")
+    lines += one_x_markdown((summary or {}).get("synchronous_1x"))
     hil = (summary or {}).get("hil")
     if hil:
         lines += ["", hil_markdown(hil)]
@@ -84,6 +85,29 @@ def summary_markdown(info, d: ViewData, summary: dict | None) -> str:
     if not kinds:
         lines.append("- none")
     return "\n".join(lines) + "\n"
+
+
+def one_x_markdown(t: dict | None) -> list[str]:
+    """The summary's 1x table (:mod:`twin.sim.onex`) as Markdown lines, or [] without one."""
+    if not t or not t.get("speed_rpm"):
+        return []
+
+    def v(x, scale, digits):
+        return "–" if x is None else f"{x * scale:.{digits}f}"
+
+    out = ["", "**1x per AMB** (control current mA, displacement at the AMB µm; amplitude per axis, RMS of x "
+               "and y; the figure in the tab *over speed*)", "",
+           "| speed (rpm) | window | revolutions | compensation | I upper | I lower | d upper | d lower |",
+           "|---:|---|---:|---|---:|---:|---:|---:|"]
+    for k in range(len(t["speed_rpm"])):
+        lo, hi = t["speed_min_rpm"][k], t["speed_max_rpm"][k]
+        speed = f"{t['speed_rpm'][k]:,.0f}" if t["window"][k] == "hold" else f"{lo:,.0f}–{hi:,.0f}"
+        comp = t["compensation"][k]
+        out.append(f"| {speed} | {t['window'][k]} | {t['revolutions'][k]:,.0f} | "
+                   + (f"**{comp}**" if comp != "off" else comp)
+                   + f" | {v(t['current_a']['upper'][k], 1e3, 1)} | {v(t['current_a']['lower'][k], 1e3, 1)} | "
+                   f"{v(t['displacement_m']['upper'][k], 1e6, 2)} | {v(t['displacement_m']['lower'][k], 1e6, 2)} |")
+    return out
 
 
 def hil_markdown(h: dict) -> str:
@@ -198,6 +222,20 @@ def figure_over_speed(d: ViewData, summary: dict | None) -> bytes:
     axs[0].set_title("peaks over speed (from the full-rate extremes, 100 rpm bins)")
     fig.tight_layout()
     return _png(fig)
+
+
+def figure_one_x(summary: dict | None, other: dict | None = None) -> bytes | None:
+    """PNG: the run's 1x control current and displacement per AMB over speed (the summary's ``synchronous_1x``,
+    :mod:`twin.sim.onex`), compensated bins filled; with ``other`` (a comparison run's summary) that run's too,
+    dashed. None when the summary holds no 1x value."""
+    from twin.sim.onex import figure
+
+    t = (summary or {}).get("synchronous_1x")
+    if not t or all(v is None for v in t["current_a"]["upper"]):
+        return None
+    o = (other or {}).get("synchronous_1x")
+    return _png(figure(t, name=summary.get("scenario", "this run"), other=o,
+                       other_name=(other or {}).get("scenario", ""), colors=(_color(0), _color(3))))
 
 
 def stft_campbell(x: np.ndarray, speed_rad_s: np.ndarray, fs_hz: float, *, fmax_hz: float = 1000.0,

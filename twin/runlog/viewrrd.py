@@ -18,7 +18,7 @@ from twin.runlog.episodes import episode_lines
 from twin.runlog.viewdata import LOCATIONS, QUANTITIES, SHAPE_RATE_HZ, TIMELINE, ViewData, bias_transitions
 
 #: bumped when the layout of the view layer changes; older layers are rebuilt by ``twin view``
-VIEW_LAYER_VERSION = 10
+VIEW_LAYER_VERSION = 11
 LIMIT_COLOR = (230, 40, 40)
 MARKER_COLOR = (60, 60, 60)
 #: severity of each episode kind in the event log
@@ -99,7 +99,7 @@ def write_rrd(out, log_path, info, d: ViewData, shapes, summary: dict | None) ->
     import rerun as rr
 
     from twin.runlog.viewblueprint import view_blueprint
-    from twin.runlog.viewpanels import figure_campbell, figure_over_speed, summary_markdown
+    from twin.runlog.viewpanels import figure_campbell, figure_one_x, figure_over_speed, summary_markdown
 
     rec = rr.RecordingStream(application_id(log_path), recording_id=f"{log_path.stem}-view")
     rec.save(str(out))
@@ -115,8 +115,11 @@ def write_rrd(out, log_path, info, d: ViewData, shapes, summary: dict | None) ->
     camp = figure_campbell(d)
     if camp is not None:
         rec.log("/figures/campbell", rr.EncodedImage(contents=camp, media_type="image/png"), static=True)
+    one_x = figure_one_x(summary)
+    if one_x is not None:
+        rec.log("/figures/one_x", rr.EncodedImage(contents=one_x, media_type="image/png"), static=True)
     params = {"version": VIEW_LAYER_VERSION, "end_s": d.end_tick * d.tick_s, "ranges": ranges, "visible": visible,
-              "has_shapes": has_shapes, "has_campbell": camp is not None}
+              "has_shapes": has_shapes, "has_campbell": camp is not None, "has_one_x": one_x is not None}
     rec.log("/meta/view", rr.AnyValues(blueprint_params=json.dumps(params)), static=True)
     rec.send_blueprint(view_blueprint(params))
     rec.flush()
