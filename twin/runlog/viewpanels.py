@@ -228,10 +228,10 @@ def figure_one_x(summary: dict | None, other: dict | None = None) -> bytes | Non
     """PNG: the run's 1x control current and displacement per AMB over speed (the summary's ``synchronous_1x``,
     :mod:`twin.sim.onex`), compensated bins filled; with ``other`` (a comparison run's summary) that run's too,
     dashed. None when the summary holds no 1x value."""
-    from twin.sim.onex import figure
+    from twin.sim.onex import figure, has_values
 
     t = (summary or {}).get("synchronous_1x")
-    if not t or all(v is None for v in t["current_a"]["upper"]):
+    if not has_values(t):
         return None
     o = (other or {}).get("synchronous_1x")
     return _png(figure(t, name=summary.get("scenario", "this run"), other=o,

@@ -23,8 +23,12 @@ def plot_envelopes(env: np.ndarray, summary: dict, path: Path, *, title: str, sy
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from twin.sim import onex
+
     rpm = units.rad_s_to_rpm(env[:, 1])
     n = 4 if sync_rpm is not None and len(sync_rpm) else 3
+    one_x = summary.get("synchronous_1x")
+    n += onex.has_values(one_x)
     fig, axs = plt.subplots(n, 1, figsize=(9, 2.8 * n + 0.6), dpi=110, sharex=True)
     names = ("node 2 (TDB upper)", "node 3 (AMB upper)", "node 6 (AMB lower)", "node 8 (TDB lower)",
              "node 9 (specimen)")
@@ -48,11 +52,18 @@ def plot_envelopes(env: np.ndarray, summary: dict, path: Path, *, title: str, sy
         axs[2].axhline(ib, color="k", ls=":", lw=0.8)
     axs[2].set_ylabel("max |I_c| (A); dotted: I_B")
     axs[2].legend(fontsize=7, ncol=4, loc="upper right")
-    if n == 4:
+    if sync_rpm is not None and len(sync_rpm):
         for a, lab in zip(sync_amp, ("upper sensor", "lower sensor", "specimen")):
             axs[3].plot(sync_rpm, a * 1e6, lw=0.9, label=lab)
         axs[3].set_ylabel("1x forward response (µm)")
         axs[3].legend(fontsize=7, loc="upper right")
+    if onex.has_values(one_x):
+        # the summary's 1x table: per AMB, compensated bins filled and shaded (twin.sim.onex)
+        onex.shade_compensated([axs[-1]], one_x)
+        onex.draw([axs[-1], None], one_x, label="1x", colors=("C0", "C3"))
+        axs[-1].set_yscale("log")
+        axs[-1].set_ylabel("1x control current\nper AMB (mA)")
+        axs[-1].legend(fontsize=7, ncol=2, loc="upper right")
     for c in summary.get("critical_speeds_rpm", []):
         for ax in axs:
             ax.axvline(c, color="0.5", lw=0.7, ls="--")

@@ -225,10 +225,12 @@ def _series(t: dict, quantity: str, bearing: str):
 
 def draw(axes, t: dict, *, label: str, colors, compared: bool = False) -> None:
     """Draw the 1x table ``t`` (a summary's ``synchronous_1x``) on two axes: control current (mA) and
-    displacement at the AMB (um) over speed, one colour per AMB (``colors``: upper, lower). Bins with the
-    compensation on have filled markers (squares for runout mode), off hollow; ``compared``: the other run of
-    a comparison, dashed and lighter."""
+    displacement at the AMB (um) over speed (``axes[1]`` None: the current only), one colour per AMB
+    (``colors``: upper, lower). Bins with the compensation on have filled markers (squares for runout mode),
+    off hollow; ``compared``: the other run of a comparison, dashed and lighter."""
     for ax, q, scale in ((axes[0], "current_a", 1e3), (axes[1], "displacement_m", 1e6)):
+        if ax is None:
+            continue
         for b, bearing in enumerate(BEARINGS):
             for kind, rpm, val, comp in _series(t, q, bearing):
                 col = colors[b]
@@ -261,6 +263,20 @@ def compensated_spans(t: dict) -> list[tuple[float, float, str]]:
     return [tuple(s) for s in spans]
 
 
+def shade_compensated(axes, t: dict) -> None:
+    """Shade the speeds where the compensation was on, its mode written above ``axes[0]``."""
+    for lo, hi, mode in compensated_spans(t):
+        for ax in axes:
+            ax.axvspan(lo, hi, color="0.85", alpha=0.6, lw=0)
+        axes[0].text(0.5 * (lo + hi), 1.005, f"{mode} compensation on", transform=axes[0].get_xaxis_transform(),
+                     ha="center", va="bottom", fontsize=7, color="0.3")
+
+
+def has_values(t: dict | None) -> bool:
+    """True if the table holds at least one 1x value."""
+    return bool(t) and any(v is not None for v in t["current_a"]["upper"])
+
+
 def figure(t: dict, *, name: str, other: dict | None = None, other_name: str = "", colors=("C0", "C3")):
     """Matplotlib figure of the run's 1x table (and of ``other``, a comparison run's table, dashed)."""
     import matplotlib
@@ -268,11 +284,7 @@ def figure(t: dict, *, name: str, other: dict | None = None, other_name: str = "
     import matplotlib.pyplot as plt
 
     fig, axs = plt.subplots(2, 1, figsize=(9, 6.4), dpi=100, sharex=True)
-    for lo, hi, mode in compensated_spans(t):
-        for ax in axs:
-            ax.axvspan(lo, hi, color="0.85", alpha=0.6, lw=0)
-        axs[0].text(0.5 * (lo + hi), 1.005, f"{mode} compensation on", transform=axs[0].get_xaxis_transform(),
-                    ha="center", va="bottom", fontsize=7, color="0.3")
+    shade_compensated(axs, t)
     if other is not None:
         draw(axs, other, label=other_name or "comparison run", colors=colors, compared=True)
     draw(axs, t, label=name, colors=colors)
