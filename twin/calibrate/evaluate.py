@@ -42,6 +42,8 @@ LOW_STEP_RPM = 20.0
 HIGH_STEP_RPM = 100.0
 MIN_SPEED_RPM = 200.0
 _S_FREQS_HZ = np.logspace(0.0, math.log10(3000.0), 240)
+#: tunables of one controller set (``low.position.lower.kd_a_s_per_m``): they change only that set's loop
+_SET_PREFIXES = ("low.", "high.")
 
 
 def speed_grid(setup: Setup, top_rpm: float) -> np.ndarray:
@@ -125,6 +127,7 @@ class Evaluator:
         tops = [t.range_rpm[1] for t in self.targets if t.range_rpm[1] > 0] + [t.speed_rpm for t in self.targets]
         self.top_rpm = top_rpm or max(30000.0, *tops)
         self._cache: dict = {}
+        self._set_cache: dict = {}
         self._s_cache: dict = {}
 
     def _loops(self, setup: Setup):
@@ -133,13 +136,23 @@ class Evaluator:
         key = (tuple(get_value(setup, n) for n in self.names if not is_phase(n)), id(setup.rig.rotor.elements))
         hit = self._cache.get(key)
         if hit is None:
-            loops = {"low": loop_at_bias(setup.rig, setup.low), "high": loop_at_bias(setup.rig, setup.high)}
+            # each set's loop (and its stability) is kept per rig state and set values: a tunable of one
+            # set (a finite-difference step of the fit) leaves the other set's loop as it was
+            rig_key = (tuple(get_value(setup, n) for n in self.names if not is_phase(n) and not n.startswith(_SET_PREFIXES)),
+                       id(setup.rig.rotor.elements), setup.switch_rpm)
+            w_sets = {"low": np.linspace(0.0, setup.switch_rpm, 4) * np.pi / 30,
+                      "high": np.concatenate([[0.0], np.linspace(setup.switch_rpm, self.top_rpm, 6)]) * np.pi / 30}
+            loops, poles = {}, {}
+            for name, ps in (("low", setup.low), ("high", setup.high)):
+                skey = (name, rig_key, ps)
+                if skey not in self._set_cache:
+                    if len(self._set_cache) > 64:
+                        self._set_cache.clear()
+                    loop = loop_at_bias(setup.rig, ps)
+                    self._set_cache[skey] = (loop, max(loop.max_real_pole(w) for w in w_sets[name]))
+                loops[name], poles[name] = self._set_cache[skey]
             speeds = speed_grid(setup, self.top_rpm)
             ic = influence_coefficients(loops, lambda s: "low" if s < setup.switch_rpm else "high", speeds)
-            w_low = np.linspace(0.0, setup.switch_rpm, 4) * np.pi / 30
-            w_high = np.concatenate([[0.0], np.linspace(setup.switch_rpm, self.top_rpm, 6)]) * np.pi / 30
-            poles = {"low": max(loops["low"].max_real_pole(w) for w in w_low),
-                     "high": max(loops["high"].max_real_pole(w) for w in w_high)}
             hit = (loops, ic, poles, key)
             if len(self._cache) > 64:
                 self._cache.clear()
