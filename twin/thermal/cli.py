@@ -10,19 +10,40 @@ from twin import checks
 from twin.errors import InputError
 
 
-def _biases(text: str) -> list[float]:
-    """Comma-separated bias currents (A), each in (0, 20]; a list of bare integers ("2,4") is refused as a
-    likely decimal comma (2,4 A for 2.4 A)."""
+#: the bias currents ``--bias-a`` accepts (A): each in (0, BIAS_MAX_A]
+BIAS_MAX_A = 20.0
+_BIAS_RANGE = f"(0, {BIAS_MAX_A:g}] A"
+
+
+def _bias_value(part: str, entry: str, which: str = "") -> float:
+    try:
+        v = float(part)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"{entry!r} is not a bias: expected a number or upper/lower, e.g. 2.4 or 2.0/3.0 (A, each in "
+            f"{_BIAS_RANGE})") from None
+    if not 0 < v <= BIAS_MAX_A:
+        raise argparse.ArgumentTypeError(f"{which}{part.strip()} A is not allowed; expected bias currents in "
+                                         f"{_BIAS_RANGE}")
+    return v
+
+
+def _biases(text: str) -> list:
+    """Comma-separated bias currents (A), each in (0, 20]: a number for both radial bearings or ``U/L`` for
+    upper ``U`` and lower ``L`` (dissimilar bias, paper Section 5), e.g. ``2.4,2.0/3.0`` -> ``[2.4, (2.0, 3.0)]``;
+    a list of bare integers ("2,4") is refused as a likely decimal comma (2,4 A for 2.4 A)."""
     checks.refuse_decimal_comma(text, "2.4", "2.0,4.0")
     out = []
     for part in text.split(","):
-        try:
-            v = float(part)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{part!r} is not a number; expected e.g. 2.4,2.6,3.0 (A)") from None
-        if not 0 < v <= 20:
-            raise argparse.ArgumentTypeError(f"{part} A is not allowed; expected bias currents in (0, 20] A")
-        out.append(v)
+        if "/" not in part:
+            out.append(_bias_value(part, part))
+            continue
+        sides = part.split("/")
+        if len(sides) != 2:
+            raise argparse.ArgumentTypeError(
+                f"{part!r} has {len(sides)} values; a dissimilar bias is upper/lower, e.g. 2.0/3.0 (A, each in "
+                f"{_BIAS_RANGE})")
+        out.append((_bias_value(sides[0], part, "upper "), _bias_value(sides[1], part, "lower ")))
     return out
 
 
@@ -68,12 +89,14 @@ def register(sub) -> None:
     p = psub.add_parser("fatigue", help="shortest t15k per bias below a rotor temperature, and the test days")
     p.add_argument("rig", help="rig file with [losses] and [thermal]")
     p.add_argument("--bias-a", type=_biases, required=True,
-                   help="bias currents (A), a comma list with decimal points, e.g. 2.4,2.6,3.0")
+                   help="bias currents (A, each in (0, 20]), a comma list with decimal points, e.g. 2.4,2.6,3.0; "
+                        "U/L for a different bias in the upper and lower radial AMB, e.g. 2.4,2.0/3.0")
     p.add_argument("--max-rotor-temp-c", type=_rotor_limit_c, required=True,
                    help="limit of the steady upper rotor (°C; plausible up to 100 °C, e.g. 92 as in the paper)")
     p.add_argument("--cycles", type=checks.positive_int, default=200000, help="cycles of the test (default 200000)")
     p.add_argument("--t30k-s", type=checks.positive_float, default=1.0, help="hold at 30,000 rpm (s, > 0; default 1)")
-    p.add_argument("--sweep", help="design sweep (sweep.json of twin design sweep): plan only its permissible biases")
+    p.add_argument("--sweep", help="design sweep (sweep.json of twin design sweep) or dissimilar-bias map (map.json "
+                                   "of twin design map, for U/L entries): plan only its permissible biases")
     p.add_argument("--posterior", help="posterior of the thermal calibration (twin calibrate-thermal --posterior): "
                                        "adds the 5-95 %% band of every hold time, cycle time and test days")
     p.add_argument("--posterior-samples", type=checks.positive_int, default=100,
@@ -130,7 +153,7 @@ def _thermal(args) -> int:
 def _plan(args) -> int:
     from twin.thermal.figures import plan_figure
     from twin.thermal.params import load_thermal_rig
-    from twin.thermal.planner import plan, sweep_permissible
+    from twin.thermal.planner import bias_label, plan, sweep_permissible
     trig = load_thermal_rig(args.rig)
     if args.max_rotor_temp_c <= trig.thermal.ambient_c:
         raise InputError("command line", "--max-rotor-temp-c",
@@ -141,7 +164,7 @@ def _plan(args) -> int:
     if args.sweep:
         biases, excluded = sweep_permissible(args.sweep, biases)
         if not biases:
-            raise InputError(args.sweep, "feasible", "none of " + ", ".join(f"{b:g}" for b in args.bias_a)
+            raise InputError(args.sweep, "feasible", "none of " + ", ".join(bias_label(b) for b in args.bias_a)
                              + " A is permissible in the sweep (no controller with gamma <= 1)")
     out = checks.check_output_dir(args.out, "--out")
     paths = [out / "plan.json", out / "plan.png"]
@@ -157,8 +180,8 @@ def _plan(args) -> int:
         from twin.thermal.uncertainty import plan_bands
         bands = plan_bands(trig, post, biases, max_c=args.max_rotor_temp_c, cycles=args.cycles,
                            t30k_s=args.t30k_s, k=args.posterior_samples)
-        for r in res["biases"]:
-            r["band"] = bands[r["bias_current_a"]]
+        for r, b in zip(res["biases"], biases):
+            r["band"] = bands[b]
         res["posterior"] = {"source": post["source"], "method": post["method"],
                             "samples": min(len(post["samples"]), args.posterior_samples)}
     res["excluded"] = excluded
@@ -166,29 +189,38 @@ def _plan(args) -> int:
     out.mkdir(parents=True, exist_ok=True)
     paths[0].write_text(json.dumps(res, indent=1))
     plan_figure(res, paths[1])
-    print(f"{'I_B (A)':>8} {'t15k (s)':>9} {'t30k (s)':>9} {'cycle (s)':>10} {'steady (°C)':>11} "
-          f"{'max (°C)':>8} {'days':>7}   {'whole s: t15k':>13} {'cycle':>6} {'days':>6}")
+    print(f"{'I_B (A)':>9} {'t15k (s)':>9} {'t30k (s)':>9} {'cycle (s)':>10} {'steady (°C)':>11} "
+          f"{'lower (°C)':>10} {'max (°C)':>8} {'days':>7}   {'whole s: t15k':>13} {'cycle':>6} {'days':>6}")
+    if any(r["lower_bias_current_a"] != r["bias_current_a"] for r in res["biases"]):
+        print("  (U/L: upper/lower radial AMB; steady: the upper rotor position, lower: the lower one)")
     for r in res["biases"]:
-        print(f"{r['bias_current_a']:8.2f} {r['t15k_s']:9.1f} {r['t30k_s']:9.1f} {r['cycle_s']:10.1f} "
-              f"{r['steady_rotor_upper_c']:11.2f} {r['rotor_upper_max_c']:8.2f} {r['test_days']:7.1f}   "
+        print(f"{_bias_cell(r):>9} {r['t15k_s']:9.1f} {r['t30k_s']:9.1f} {r['cycle_s']:10.1f} "
+              f"{r['steady_rotor_upper_c']:11.2f} {r['steady_rotor_lower_c']:10.2f} {r['rotor_upper_max_c']:8.2f} "
+              f"{r['test_days']:7.1f}   "
               f"{r['t15k_whole_s']:13.0f} {r['cycle_whole_s']:6.0f} {r['test_days_whole_s']:6.1f}"
               + ("" if r["limit_binding"] else "  (limit not binding: shortest hold)"))
     if post is not None:
         print(f"5-95 % bands over {res['posterior']['samples']} posterior samples ({args.posterior}):")
-        print(f"{'I_B (A)':>8} {'t15k exact (s)':>16} {'t15k (s)':>12} {'cycle (s)':>14} {'days':>12} "
+        print(f"{'I_B (A)':>9} {'t15k exact (s)':>16} {'t15k (s)':>12} {'cycle (s)':>14} {'days':>12} "
               f"{'whole s: t15k':>14} {'days':>12}")
         for r in res["biases"]:
             b = r["band"]
-            print(f"{r['bias_current_a']:8.2f} {b['t15k_exact_s'][0]:7.2f}-{b['t15k_exact_s'][1]:<8.2f} "
+            print(f"{_bias_cell(r):>9} {b['t15k_exact_s'][0]:7.2f}-{b['t15k_exact_s'][1]:<8.2f} "
                   f"{b['t15k_s'][0]:5.1f}-{b['t15k_s'][1]:<6.1f} {b['cycle_s'][0]:6.1f}-{b['cycle_s'][1]:<7.1f} "
                   f"{b['test_days'][0]:5.1f}-{b['test_days'][1]:<6.1f} "
                   f"{b['t15k_whole_s'][0]:6.0f}-{b['t15k_whole_s'][1]:<7.0f} "
                   f"{b['test_days_whole_s'][0]:5.1f}-{b['test_days_whole_s'][1]:<6.1f}"
                   + (f"  ({b['limit_out_of_reach']} samples cannot reach the limit)" if b["limit_out_of_reach"] else ""))
     for r in excluded:
-        print(f"{r['bias_current_a']:8.2f}  excluded: {r['reason']}")
+        print(f"{_bias_cell(r):>9}  excluded: {r['reason']}")
     print(f"{time.perf_counter() - t0:.2f} s; wrote {paths[0]}, {paths[1]}")
     return 0
+
+
+def _bias_cell(row: dict) -> str:
+    """A plan row's bias for the table: ``2.40``, or ``2.00/3.00`` (upper/lower) for a dissimilar pair."""
+    u, lo = row["bias_current_a"], row.get("lower_bias_current_a", row["bias_current_a"])
+    return f"{u:.2f}" if u == lo else f"{u:.2f}/{lo:.2f}"
 
 
 def _calibrate(args) -> int:

@@ -59,28 +59,41 @@ def thermal_figure(results: list[dict], path, *, title: str = "") -> None:
     plt.close(fig)
 
 
+def _dissimilar(row: dict) -> bool:
+    """A plan row with a different bias in the upper and lower radial AMB."""
+    return row.get("lower_bias_current_a", row["bias_current_a"]) != row["bias_current_a"]
+
+
+def _bias_tick(row: dict) -> str:
+    """``2.4 A``, or ``2.0/3.0 A`` (upper/lower) for a dissimilar bias."""
+    from twin.thermal.planner import bias_label
+    return f"{bias_label((row['bias_current_a'], row.get('lower_bias_current_a', row['bias_current_a'])))} A"
+
+
 def plan_figure(plan: dict, path) -> None:
-    """Test days per bias as categorical bars (one bar per planned bias, in the order given), each with its
-    shortest t_15k, cycle time and steady upper rotor temperature; biases a design sweep excluded are
-    named in their own hatched slot."""
+    """Test days per bias as categorical bars (one bar per planned bias, in the order given; a dissimilar bias
+    as upper/lower), each with its shortest t_15k, cycle time and steady upper rotor temperature (and the
+    lower one's for a dissimilar bias); biases a design sweep excluded are named in their own hatched slot."""
     plt = _plt()
     rows = [r for r in plan["biases"] if r.get("test_days") is not None]
     excl = list(plan.get("excluded") or [])
     fig, ax = plt.subplots(figsize=(max(5.5, 1.3 * (len(rows) + len(excl)) + 2.5), 4.4), dpi=110)
-    labels = [f"{r['bias_current_a']:g} A" for r in rows] + [f"{r['bias_current_a']:g} A" for r in excl]
+    labels = [_bias_tick(r) for r in rows] + [_bias_tick(r) for r in excl]
     x = np.arange(len(labels))
     d = [r["test_days"] for r in rows]
     ax.bar(x[:len(rows)], d, width=0.6, color="C0")
     for xi, r in zip(x, rows):
         b = r.get("band")       # the posterior's 5-95 % band (twin plan fatigue --posterior)
         if b:
-            ax.errorbar([xi], [r["test_days"]], yerr=[[r["test_days"] - b["test_days"][0]],
-                                                      [b["test_days"][1] - r["test_days"]]],
+            # the band itself, drawn about its centre (with few samples it need not contain the nominal value)
+            lo_d, hi_d = b["test_days"]
+            ax.errorbar([xi], [0.5 * (lo_d + hi_d)], yerr=[[0.5 * (hi_d - lo_d)], [0.5 * (hi_d - lo_d)]],
                         color="k", capsize=4, lw=1.0)
         y = max(r["test_days"], b["test_days"][1]) if b else r["test_days"]
         ax.annotate(f"{r['test_days']:.1f} days" + (f" ({b['test_days'][0]:.1f}-{b['test_days'][1]:.1f})" if b else "")
                     + f"\nt15k {r['t15k_s']:.1f} s" + (f" ({b['t15k_s'][0]:.1f}-{b['t15k_s'][1]:.1f})" if b else "")
                     + f", cycle {r['cycle_s']:.1f} s\nsteady {r['steady_rotor_upper_c']:.1f} °C"
+                    + (f" (lower {r['steady_rotor_lower_c']:.1f} °C)" if _dissimilar(r) else "")
                     + ("" if r.get("limit_binding", True) else "\n(limit not binding)"),
                     (xi, y), textcoords="offset points", xytext=(0, 3), ha="center", fontsize=7)
     top = max([r["band"]["test_days"][1] if r.get("band") else r["test_days"] for r in rows]) * 1.3 if d else 1.0
@@ -90,7 +103,8 @@ def plan_figure(plan: dict, path) -> None:
                     ha="center", fontsize=7, color="C3")
     ax.set_xticks(x)
     ax.set_xticklabels(labels)
-    ax.set_xlabel("bias current I_B")
+    ax.set_xlabel("bias current I_B" + (" (upper/lower radial AMB where they differ)"
+                                        if any(_dissimilar(r) for r in rows + excl) else ""))
     ax.set_ylabel(f"test time for {plan['cycles']:,} cycles (days)")
     ax.set_title(f"shortest t15k with the upper rotor below {plan['max_rotor_temp_c']:g} °C, "
                  f"t30k = {plan['t30k_s']:g} s" + ("\nerror bars: 5-95 % over the calibration's posterior"

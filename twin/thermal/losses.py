@@ -64,6 +64,16 @@ Other losses [est, docs/physics.md 8.2]
 * radial AMB stator copper ``I_B^2 R_bias + 2 I_c,rms^2 R_c`` per bearing (rig's coil
   resistances); AMB stator iron: the control flux swing at 1x (the bias flux is DC in the stator);
 * the axial AMB's stator copper, a constant.
+
+Dissimilar bias (paper Section 5: "allowing dissimilar I_B for the upper and lower AMB")
+----------------------------------------------------------------------------------------
+:func:`loss_model` takes one bias for both radial bearings or a pair ``(I_B,u, I_B,l)`` (A). The two
+bearings are separate magnetic circuits (the same ``[amb]`` reluctance network each), so every
+bias-dependent part of a bearing is that bearing's own: its rotor loss (pole fluxes at its own bias,
+surface or flux-depth model), its bias copper ``I_B,k^2 R_bias`` and its stator iron (the control swing
+``B(I_B,k + sqrt2 I_c,rms) - B(I_B,k)`` about its own bias). The control current's rms
+(``amb_control_current_rms_a``) is the same in both: the loss model does not scale it with the
+bearing's force-current factor. An equal pair is the single bias, bit for bit.
 """
 from __future__ import annotations
 
@@ -254,16 +264,28 @@ def component_names(tp) -> tuple[str, ...]:
 WINDAGE_ROTOR_SHARE = 0.5
 
 
+def bias_pair(i_b) -> tuple[float, float]:
+    """``(upper, lower)`` bias (A) of ``i_b``: one number for both radial bearings, or a pair."""
+    if isinstance(i_b, (tuple, list, np.ndarray)):
+        if len(i_b) != 2:
+            raise ValueError(f"a bias pair is (upper, lower) in A, not {len(i_b)} values")
+        return float(i_b[0]), float(i_b[1])
+    return float(i_b), float(i_b)
+
+
 @dataclass(frozen=True)
 class LossModel:
-    """Everything the loss components need, compiled once per rig and bias (SI)."""
-    i_b: float
+    """Everything the loss components need, compiled once per rig and bias (SI); each radial bearing at
+    its own bias ``i_b_upper`` / ``i_b_lower`` (A)."""
+    i_b_upper: float
+    i_b_lower: float
     amb_upper_1hz: LossDensity
     amb_lower_1hz: LossDensity
     lam_mass_upper_kg: float
     lam_mass_lower_kg: float
     polar_inertia_kg_m2: float
-    amb_stator_iron_w_per_hz: tuple[float, float, float]   # the sine closed form's f, f^2, f^1.5 parts
+    #: per bearing (upper, lower): the sine closed form's f, f^2, f^1.5 parts of the stator iron (W)
+    amb_stator_iron_w_per_hz: tuple[tuple[float, float, float], tuple[float, float, float]]
     bias_resistance_ohm: float
     control_resistance_ohm: float
     lp: object
@@ -273,6 +295,11 @@ class LossModel:
     windage_w_per_rad2: np.ndarray = None   # per rotor lump: P = k omega^2
     wall_of: tuple = ()                     # rotor lump index of each *_wall component
     temps_c: np.ndarray = None              # per component (COMPONENTS order), None: 20 C
+
+    @property
+    def i_b(self):
+        """The bias (A): one number when both bearings carry the same, else the pair ``(upper, lower)``."""
+        return self.i_b_upper if self.i_b_upper == self.i_b_lower else (self.i_b_upper, self.i_b_lower)
 
     def at_temperatures(self, temps_c) -> "LossModel":
         """The same model with the temperature-dependent parts at ``temps_c`` (deg C, per component)."""
@@ -301,10 +328,9 @@ class LossModel:
         s2 = (w / OMEGA_30K) ** 2
         _, _, cu, br2 = temperature_scales(lp, self.temps_c)
         i = COMPONENTS.index
-        a, b, c = self.amb_stator_iron_w_per_hz
-        iron_amb = a * f + b * f * f + c * f ** 1.5
-        cu_amb = self.i_b ** 2 * self.bias_resistance_ohm + 2.0 * lp.amb_control_current_rms_a ** 2 \
-            * self.control_resistance_ohm + 0.0 * w
+        iron_amb = [a * f + b * f * f + c * f ** 1.5 for a, b, c in self.amb_stator_iron_w_per_hz]
+        cu_amb = [i_b ** 2 * self.bias_resistance_ohm + 2.0 * lp.amb_control_current_rms_a ** 2
+                  * self.control_resistance_ohm + 0.0 * w for i_b in (self.i_b_upper, self.i_b_lower)]
         fe = lp.pmsm_pole_pairs * f
         pm_iron = lp.pmsm_stator_iron_mass_kg * (
             lp.steinmetz_kh_w_per_kg * fe * lp.pmsm_stator_flux_density_t ** lp.steinmetz_alpha
@@ -315,7 +341,7 @@ class LossModel:
             sum(self.amb_rotor_parts_w(w, 0)), sum(self.amb_rotor_parts_w(w, 1)),
             lp.thrust_disk_loss_standstill_w + lp.thrust_disk_loss_30k_w * s2,
             br2 * lp.pmsm_rotor_loss_30k_w * s2 + lp.pmsm_rotor_loss_per_torque2_w_per_n2m2 * torque ** 2,
-            cu[i("amb_copper_upper")] * cu_amb, cu[i("amb_copper_lower")] * cu_amb, iron_amb, iron_amb,
+            cu[i("amb_copper_upper")] * cu_amb[0], cu[i("amb_copper_lower")] * cu_amb[1], iron_amb[0], iron_amb[1],
             cu[i("axial_amb_copper")] * lp.axial_amb_copper_w + 0.0 * w,
             cu[i("pmsm_copper")] * 1.5 * lp.pmsm_phase_resistance_ohm * i_ph ** 2,
             pm_iron,
@@ -327,8 +353,22 @@ class LossModel:
         return np.stack(rows)
 
 
-def loss_model(trig, i_b: float, lp=None, tp=None) -> LossModel:
-    """Compile the loss model of a :class:`twin.thermal.params.ThermalRig` at bias ``i_b`` (A).
+def _stator_iron_w_per_hz(amb: np.ndarray, i_b: float, b_bias_t: float, lp) -> tuple[float, float, float]:
+    """One bearing's stator iron (W at 1 Hz, parts in ``f``, ``f^2``, ``f^1.5``): the control flux swing at 1x,
+    a sinusoid of amplitude ``B_c = |B(I_B + sqrt2 I_c,rms) - B(I_B)|`` about the bearing's own bias ``I_B`` (A)
+    in ``amb_stator_iron_mass_kg``: ``m (k_h B_c^alpha f + k_c B_c^2 f^2 + k_e B_c^1.5 f^1.5)`` (the
+    Steinmetz/Bertotti sine closed form, :func:`steinmetz_sine_w_per_kg`)."""
+    b1 = abs(amb_pole_flux_t(amb, i_b, math.sqrt(2.0) * lp.amb_control_current_rms_a)[0])
+    bc = abs(b1 - b_bias_t)
+    m = lp.amb_stator_iron_mass_kg
+    return (m * lp.steinmetz_kh_w_per_kg * bc ** lp.steinmetz_alpha, m * lp.eddy_kc_w_per_kg * bc * bc,
+            m * lp.excess_ke_w_per_kg * bc ** 1.5)
+
+
+def loss_model(trig, i_b, lp=None, tp=None) -> LossModel:
+    """Compile the loss model of a :class:`twin.thermal.params.ThermalRig` at bias ``i_b`` (A): one number for
+    both radial bearings or a pair ``(upper, lower)``, each bearing's rotor loss, bias copper and stator iron
+    at its own bias (module docstring, "Dissimilar bias").
 
     ``lp`` / ``tp`` override the rig's ``[losses]`` / ``[thermal]`` (calibration).
     """
@@ -338,22 +378,18 @@ def loss_model(trig, i_b: float, lp=None, tp=None) -> LossModel:
     tp = trig.thermal if tp is None else tp
     rig = trig.rig
     amb = compile_amb(rig.amb)
-    dens = amb_rotor_density_per_hz(amb, i_b, lp)
-    poles = amb_pole_flux_t(amb, i_b)
+    biases = bias_pair(i_b)
+    locs = ("amb_upper", "amb_lower")
+    dens = tuple(amb_rotor_density_per_hz(amb, b, lp) for b in biases)
+    poles = tuple(amb_pole_flux_t(amb, b) for b in biases)
     depth = (None, None)
     if lp.amb_rotor_model == "flux_depth":
-        depth = tuple(bearing_depth_loss(rig, lp, loc, poles) for loc in ("amb_upper", "amb_lower"))
-    # stator iron: the control flux swing at 1x, sinusoid of amplitude B(I_B + sqrt2 I_rms) - B(I_B)
-    b0 = abs(poles[0])
-    b1 = abs(amb_pole_flux_t(amb, i_b, math.sqrt(2.0) * lp.amb_control_current_rms_a)[0])
-    bc = abs(b1 - b0)
-    m = lp.amb_stator_iron_mass_kg
-    iron = (m * lp.steinmetz_kh_w_per_kg * bc ** lp.steinmetz_alpha, m * lp.eddy_kc_w_per_kg * bc * bc,
-            m * lp.excess_ke_w_per_kg * bc ** 1.5)
+        depth = tuple(bearing_depth_loss(rig, lp, loc, pb) for loc, pb in zip(locs, poles))
+    iron = tuple(_stator_iron_w_per_hz(amb, b, abs(pb[0]), lp) for b, pb in zip(biases, poles))
     kw, _ = windage_coefficients(tp, tp.rotor_nodes)
     wall_of = tuple(k for k, r in enumerate(tp.rotor_nodes) if r.faces in STATOR_NODES)
     return LossModel(
-        i_b=i_b, amb_upper_1hz=dens, amb_lower_1hz=dens,
+        i_b_upper=biases[0], i_b_lower=biases[1], amb_upper_1hz=dens[0], amb_lower_1hz=dens[1],
         lam_mass_upper_kg=lamination_mass_kg(rig, "amb_upper", lp.amb_stack_length_m),
         lam_mass_lower_kg=lamination_mass_kg(rig, "amb_lower", lp.amb_stack_length_m),
         polar_inertia_kg_m2=polar_inertia_kg_m2(rig), amb_stator_iron_w_per_hz=iron,

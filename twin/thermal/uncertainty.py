@@ -127,7 +127,8 @@ def band(values) -> list[float]:
 
 def plan_bands(trig, post: dict, biases, *, max_c: float, cycles: int, t30k_s: float, k: int | None = 100) -> dict:
     """Per bias: the band of ``t15k_s`` (exact, and rounded up to 0.1 s), ``cycle_s`` and ``test_days`` over
-    the posterior samples. Returns ``{bias: {...}}``."""
+    the posterior samples. A bias is one number (A) or a pair ``(upper, lower)`` (a tuple: a dissimilar bias,
+    :func:`twin.thermal.planner.plan_bias`). Returns ``{bias: {...}}``, keyed by the biases as given."""
     from twin.thermal.network import build_network
     from twin.thermal.planner import plan_bias
     per = {b: [] for b in biases}
