@@ -81,7 +81,8 @@ class OneXMeter:
         hold = m.seg_alpha == 0.0
         self._seg_window = np.where(hold, np.arange(len(hold)), np.where(m.seg_alpha > 0, RAMP_UP, RAMP_DOWN))
         self._sw_tick, self._sw_set = np.asarray(m.sw_tick), np.asarray(m.sw_set)
-        self.acc: dict[tuple[int, int, int], list] = {}   # (window, set, fine bin) -> [sum (8,), n, t0 s, t1 s, sum of rpm, min, max rpm]
+        # (window, set, sub-bin) -> [sum of x e^{-j phi} (8,), samples, t0 s, t1 s, sum of rpm, min rpm, max rpm]
+        self.acc: dict[tuple[int, int, int], list] = {}
 
     def samples(self, rows: np.ndarray, first_tick: int, n: int) -> None:
         """Add a block of ``n`` ticks from ``first_tick``: its sample rows (ceil(n / 8), >= 9 columns:
@@ -202,7 +203,8 @@ def format_table(t: dict | None) -> list[str]:
         speed = f"{t['speed_rpm'][k]:,.0f}" if t["window"][k] == "hold" else f"{lo:,.0f}-{hi:,.0f}"
         lines.append(f"    {speed:>13s}  {t['window'][k]:9s} {t['revolutions'][k]:6.0f}  "
                      f"{t['compensation'][k]:12s}  {v(t['current_a']['upper'][k], 1e3, '9.1f')} "
-                     f"{v(t['current_a']['lower'][k], 1e3, '6.1f')}    {v(t['displacement_m']['upper'][k], 1e6, '9.2f')} "
+                     f"{v(t['current_a']['lower'][k], 1e3, '6.1f')}    "
+                     f"{v(t['displacement_m']['upper'][k], 1e6, '9.2f')} "
                      f"{v(t['displacement_m']['lower'][k], 1e6, '6.2f')}")
     return lines
 
