@@ -89,6 +89,22 @@ invalidate_if_changed(__file__, [str(f) for f in (
     _HERE / "contact.py", _HERE / "model.py", _HERE / "parts.py", _HERE / "state.py", _HERE / "extctrl.py")])
 
 
+# Two rarely taken paths are compiled as calls, not inlined into the tick loop: the float64 reference
+# controller (only with --float-controller) and the contact forces (only when a contact can be near).
+# Inlined, they made the tick loop's cold compile 85.0 s CPU instead of 76.8 s; the loop's results are
+# the same to the bit (no fast-math: the same operations in the same order).
+@njit(cache=True, nogil=True, **_NO_REFCOUNT)
+def _float_step_call(fregs, fstate, adc, duty_f):
+    float_step(fregs, fstate, adc, duty_f)
+
+
+@njit(cache=True, nogil=True, **_NO_REFCOUNT)
+def _contact_forces_call(czT_re, czT_im, H, y, zr, zi, u, cs, race_omega, gaps, radius, race_inertia, k_c, c_c, mu,
+                         omega, dt):
+    return contact_forces(czT_re, czT_im, H, y, zr, zi, u, cs, race_omega, gaps, radius, race_inertia, k_c, c_c, mu,
+                          omega, dt)
+
+
 @njit(cache=True, nogil=True, **_NO_REFCOUNT)
 def run_ticks(m, d, nticks, log_on, out):
     """Advance the run by ``nticks`` main cycles, writing logs/envelopes/events into ``out``.
@@ -263,7 +279,7 @@ def run_ticks(m, d, nticks, log_on, out):
             for ch in range(4):
                 duty_f[ch] = duty[ch]
         elif float_ctrl:
-            float_step(fw_fregs, fw_fstate, adc, duty_f)
+            _float_step_call(fw_fregs, fw_fstate, adc, duty_f)
             for ch in range(4):
                 duty[ch] = int(round(duty_f[ch]))
         else:
@@ -417,8 +433,8 @@ def run_ticks(m, d, nticks, log_on, out):
         if frag_on:
             _add_input(bzr, bzi, mdl.U_FRAG, u[mdl.U_FRAG], zr, zi)
             _add_input(bzr, bzi, mdl.U_FRAG + 1, u[mdl.U_FRAG + 1], zr, zi)
-        if near and contact_forces(czr, czi, hcon, y, zr, zi, u, con_scratch, race_omega, con_gap, con_radius,
-                                   con_inertia, m.con_k, m.con_c, m.con_mu, w_mid, dt):
+        if near and _contact_forces_call(czr, czi, hcon, y, zr, zi, u, con_scratch, race_omega, con_gap, con_radius,
+                                         con_inertia, m.con_k, m.con_c, m.con_mu, w_mid, dt):
             for r in range(mdl.U_CONTACT, mdl.U_CONTACT + 6):
                 _add_input(bzr, bzi, r, u[r], zr, zi)
         for j in range(3):

@@ -107,7 +107,9 @@ class BlockOut(NamedTuple):
     meter: np.ndarray         # (ceil(n / METER_EVERY), METER_COLS) the rotor-loss meter's samples (or (0, METER_COLS))
 
 
-@njit(cache=True)
+# one signature: the kernel passes each event kind as a constant, which numba otherwise compiled
+# as a separate specialisation per kind (six)
+@njit("void(float64[:, ::1], int64[::1], int64, int64, int64, float64, int64[::1])", cache=True)
 def _event(events, nevents, tick, kind, channel, value, counts):
     j = nevents[0]
     if j < events.shape[0]:
