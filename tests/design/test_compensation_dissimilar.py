@@ -111,3 +111,11 @@ def test_force_free_notch_takes_the_unbalance_out_of_the_control_current(referen
         out[c is not None] = np.abs(H[:, 10:14, 0:8]).max(axis=(1, 2))       # z_i from w_fun
     assert out[True][0] < 0.1 * out[False][0]
     assert abs(out[True][1] / out[False][1] - 1) < 0.05
+
+
+def test_a_compensated_set_is_written_with_its_compensation_table(tmp_path):
+    from twin.design.report import params_toml
+    ps = load_params(PARAMS_DIR / "pid_runup_high_speed_comp_ff.toml")
+    (tmp_path / "c.toml").write_text(params_toml(ps, header=["test"]))
+    assert load_params(tmp_path / "c.toml").compensation == ps.compensation
+    assert "[compensation]" not in params_toml(load_params(PARAMS_DIR / "opt_ib_2p4.toml"), header=[])

@@ -412,9 +412,9 @@ def _cmd_sweep(a) -> int:
 
 def _args_map(p: argparse.ArgumentParser) -> None:
     p.add_argument("rig", help="rig file (TOML) with [amb], sensors and amplifier")
-    p.add_argument("--upper-bias-a", required=True, metavar="FROM:TO:STEP|A,B,..",
+    p.add_argument("--upper-bias-a", required=True, dest="upper_bias_range", metavar="FROM:TO:STEP|A,B,..",
                    help="bias currents of the upper bearing (A, each in (0, 9.5]), e.g. 2.0:4.0:0.5")
-    p.add_argument("--lower-bias-a", required=True, metavar="FROM:TO:STEP|A,B,..",
+    p.add_argument("--lower-bias-a", required=True, dest="lower_bias_range", metavar="FROM:TO:STEP|A,B,..",
                    help="bias currents of the lower bearing (A, each in (0, 9.5])")
     p.add_argument("--out", required=True, metavar="DIR", help="directory for every point's design, map.json and "
                    "map.png (an interrupted map resumes from the designs there)")
@@ -434,8 +434,8 @@ def _args_map(p: argparse.ArgumentParser) -> None:
 def _cmd_map(a) -> int:
     from twin.batch import cluster
     from twin.design import bias_map as BM
-    upper = bias_range(a.upper_bias_a, "--upper-bias-a")
-    lower = bias_range(a.lower_bias_a, "--lower-bias-a")
+    upper = bias_range(a.upper_bias_range, "--upper-bias-a")
+    lower = bias_range(a.lower_bias_range, "--lower-bias-a")
     rig = _design_rig(a.rig)
     starts = BM.start_designs(Path(a.start_dir))
     if not starts:
@@ -609,6 +609,7 @@ def _args_explain(p: argparse.ArgumentParser) -> None:
                    help="also re-optimise every perturbed problem warm (one design per parameter; slow)")
     _s_objective_options(p)
     p.add_argument("--overwrite", action="store_true", help="replace existing outputs of the same name")
+    _lever_options(p)
 
 
 def _cmd_explain(a) -> int:
@@ -626,8 +627,14 @@ def _cmd_explain(a) -> int:
             raise InputError("command line", "--only", f"{v!r} is not a parameter; one of {', '.join(sorted(known))}")
     path = a.params or str(PARAMS_DIR / f"{bias_tag(bias)}.toml")
     sets = {"G": [0.0, 31_000.0], "S": [0.0, 31_000.0]}
+    levers = lever_opts(a)
     if path.endswith(".json"):
         ps, sets, _ = _resumed(path, bias)
+        d = checks.read_json(path, "PARAMS")
+        for key, opt in (("lower_bias_current_a", "lower_bias_a"), ("compensation", "compensation"),
+                         ("position_noise_m", "position_noise_m")):     # the design's own levers, unless given
+            if d.get(key) is not None and opt not in levers:
+                levers[opt] = d[key]
     else:
         if not Path(path).exists():
             raise InputError("command line", "PARAMS", f"{path}: not found (give a parameter set or a design JSON)")
@@ -646,7 +653,7 @@ def _cmd_explain(a) -> int:
     t0 = time.perf_counter()
     res = E.explain(rig, bias, theta, st, sets, tick_s=tick, names=only, target=a.target, max_outer=a.max_outer,
                     polish=not a.no_polish, reoptimise=a.reoptimise, s_objective=a.s_objective,
-                    s_bound=a.s_full_bound, log=_progress())
+                    s_bound=a.s_full_bound, log=_progress(), **levers)
     res["wall_time_s"] = time.perf_counter() - t0
     res["start"] = path
     (out / f"{name}.explain.json").write_text(json.dumps(res, indent=1, default=float))

@@ -43,6 +43,7 @@ import numpy as np
 
 from twin.design import optimize as O
 from twin.design import structure as S
+from twin.design.compensation import DesignCompensation
 from scipy.optimize import nnls
 
 from twin.design.objective import F_MIN_HZ, S_FULL_BOUND, Batch, Problem, System, system_blocks, top_singular_vectors
@@ -339,23 +340,25 @@ def free_parameters(theta, st: S.Structure) -> np.ndarray:
     return st.active() & (x > lo + 1e-6) & (x < hi - 1e-6)
 
 
-def peak_values(peaks: list[Peak], theta, st, rig, spec, bias_a: float, p: Perturbation, factor: float):
+def peak_values(peaks: list[Peak], theta, st, rig, spec, bias_a: float, p: Perturbation, factor: float,
+                plant_kw: dict | None = None):
     """Every binding peak's value (re-found in frequency) with ``p`` times ``factor`` and the controller held."""
     rig_p, spec_p = p.apply(rig, spec, factor)
-    pm = PlantModel(rig_p, bias_a, spec_p)
+    pm = PlantModel(rig_p, bias_a, spec_p, **(plant_kw or {}))
     return np.array([local_peak(pm, k.system, theta, st, k.frequency_hz)[0] for k in peaks]), (rig_p, spec_p, pm)
 
 
-def peak_derivatives(peaks: list[Peak], theta, st, rig, spec, bias_a: float, p: Perturbation):
+def peak_derivatives(peaks: list[Peak], theta, st, rig, spec, bias_a: float, p: Perturbation,
+                     plant_kw: dict | None = None):
     """``(d sigma_k / d ln p, sigma_k(p (1 + step)), perturbed (rig, spec, plant))`` with the controller held.
 
     Central differences; one-sided where ``p / (1 + step)`` is not a valid rig (an amplifier delay below
     its acquisition window).
     """
     f = 1.0 + p.step
-    up, perturbed = peak_values(peaks, theta, st, rig, spec, bias_a, p, f)
+    up, perturbed = peak_values(peaks, theta, st, rig, spec, bias_a, p, f, plant_kw)
     try:
-        down, span = peak_values(peaks, theta, st, rig, spec, bias_a, p, 1.0 / f)[0], 2.0 * np.log(f)
+        down, span = peak_values(peaks, theta, st, rig, spec, bias_a, p, 1.0 / f, plant_kw)[0], 2.0 * np.log(f)
     except ValueError:
         down, span = np.array([k.sigma for k in peaks]), np.log(f)
     return (up - down) / span, up, perturbed
@@ -386,15 +389,19 @@ def binding(pr: Problem, theta, peaks: list[Peak] | None = None, lam: np.ndarray
 def explain(rig, bias_a: float, theta0: np.ndarray, st: S.Structure, sets: dict, *, tick_s: float | None,
             names=None, target: float = 0.99, polish: bool = True, reoptimise: bool = False,
             max_outer: int | None = None, s_objective: str = "full", s_bound: float = S_FULL_BOUND,
-            log=print) -> dict:
+            lower_bias_a: float | None = None, compensation: dict | None = None,
+            position_noise_m: float | None = None, log=print) -> dict:
     """Nominal optimum, binding peaks, and the sensitivity of gamma to every perturbation (see the module).
 
     ``tick_s``: the firmware's Tustin loops join Eq. 22 at this tick (None: continuous loops only).
     ``polish``: first re-minimise warm from ``theta0`` (the multipliers need a stationary point);
     ``reoptimise``: also re-optimise every perturbed problem (slow: one design per parameter).
+    ``lower_bias_a``, ``compensation``, ``position_noise_m``: the design model's levers below the paper's bias,
+    as :func:`twin.design.procedure.design` takes them.
     """
-    spec = DesignSpec()
-    pm = PlantModel(rig, bias_a, spec)
+    spec = DesignSpec() if position_noise_m is None else DesignSpec(n_q_max_m=float(position_noise_m))
+    plant_kw = {"lower_bias_a": lower_bias_a, "compensation": DesignCompensation.from_record(compensation)}
+    pm = PlantModel(rig, bias_a, spec, **plant_kw)
     pr = Problem(pm, sets["G"], sets["S"], st, theta=theta0, firmware_dt_s=tick_s, s_objective=s_objective, s_bound=s_bound)
     x0 = S.to_x(theta0)
     g_start = pr.value(theta0)
@@ -414,7 +421,7 @@ def explain(rig, bias_a: float, theta0: np.ndarray, st: S.Structure, sets: dict,
         if names and p.name not in names:
             continue
         f = 1.0 + p.step
-        dsig, up, (rig_p, spec_p, pm_p) = peak_derivatives(peaks, theta, st, rig, spec, bias_a, p)
+        dsig, up, (rig_p, spec_p, pm_p) = peak_derivatives(peaks, theta, st, rig, spec, bias_a, p, plant_kw)
         sens = float(lam @ dsig)
         rate_down, rate_up = derivative_range(grads, dsig, lam)
         pr_p = Problem(pm_p, sets["G"], sets["S"], st, theta=theta, firmware_dt_s=tick_s, s_objective=s_objective,
@@ -429,7 +436,7 @@ def explain(rig, bias_a: float, theta0: np.ndarray, st: S.Structure, sets: dict,
             xk = x0
             for k in range(1, CONTINUATION_STEPS + 1):
                 rig_k, spec_k = p.apply(rig, spec, f ** (k / CONTINUATION_STEPS))
-                pr_k = Problem(PlantModel(rig_k, bias_a, spec_k), sets["G"], sets["S"], st, theta=S.to_theta(xk),
+                pr_k = Problem(PlantModel(rig_k, bias_a, spec_k, **plant_kw), sets["G"], sets["S"], st, theta=S.to_theta(xk),
                                firmware_dt_s=tick_s, s_objective=s_objective, s_bound=s_bound)
                 xk, g = optimum(pr_k, xk, max_outer=max_outer)
             row["gamma_reoptimised"] = min(g, fixed)
@@ -456,7 +463,8 @@ def explain(rig, bias_a: float, theta0: np.ndarray, st: S.Structure, sets: dict,
                 end = int(np.argmin(r["gamma_at_plausible_ends"]))
                 comb += np.log(r["plausible"][end]) * np.asarray(r["peak_derivatives"])
         return g0 + derivative_range(grads, comb, lam)[1]
-    return {"bias_current_a": bias_a, "speed_sets": sets, "gamma": g0, "gamma_start": g_start, "target": target,
+    return {"bias_current_a": bias_a, "lower_bias_current_a": lower_bias_a, "compensation": compensation,
+            "position_noise_m": spec.n_q_max_m, "speed_sets": sets, "gamma": g0, "gamma_start": g_start, "target": target,
             "kkt_residual": resid, "binding": binding(pr, theta, peaks, lam), "sensitivities": rows,
             "gamma_all_favourable_first_order": favourable(("rig", "input")),
             "gamma_rig_favourable_first_order": favourable(("rig",)), "parameters": {n: float(v) for n, v in zip(S.NAMES, theta)}}

@@ -56,7 +56,30 @@ def params_toml(ps: ParameterSet, *, header: list[str]) -> str:
         if p.lowpass_enabled:
             lines.append(f"lowpass_hz = {_num(p.lowpass_hz)}")
         lines.append("")
+    c = ps.compensation
+    if c.enabled:
+        lines += ["[compensation]  # synchronous (1x) compensation, generalized notch filter (DATAPATH.md step 0b)",
+                  "enabled = true", f'mode = "{c.mode}"']
+        for tab, b in (("upper", c.upper), ("lower", c.lower)):
+            lines += [f"[compensation.{tab}]", f"gain_per_s = {_num(b.gain_per_s)}", f"phase_deg = {_num(b.phase_deg)}"]
+        lines.append("")
     return "\n".join(lines)
+
+
+def lever_lines(result) -> list[str]:
+    """Header lines for the levers below the paper's bias a design used (none for the paper's design model)."""
+    out = []
+    if result.lower_bias_a is not None:
+        out.append(f"Dissimilar bias: upper {result.bias_current_a:g} A, lower {result.lower_bias_a:g} A (the firmware "
+                   f"set carries the upper one as bias_current_a).")
+    c = result.compensation
+    if c is not None:
+        out.append(f"Force-free notch in the design model from {c.from_rpm:,.0f} rpm: k {c.gain_per_s[0]:g} / "
+                   f"{c.gain_per_s[1]:g} 1/s, xi {c.phase_deg[0]:g} / {c.phase_deg[1]:g} deg (upper / lower); "
+                   f"switch it on at that speed ([compensation] below).")
+    if abs(result.position_noise_m - 1.0e-6) > 1e-12:
+        out.append(f"Position noise n_q,max {result.position_noise_m * 1e6:g} µm (Eq. 14; the paper's 1 µm).")
+    return out
 
 
 def write_design(result, out_dir: Path, *, rig_source: str, extra: dict | None = None) -> dict[str, Path]:
@@ -72,6 +95,7 @@ def write_design(result, out_dir: Path, *, rig_source: str, extra: dict | None =
               f"Gamma over 0-30,000 rpm {result.curve.Gamma_min:.4f} .. {result.curve.Gamma_max:.4f}; "
               f"{'feasible' if result.feasible else 'NOT feasible (Gamma_max > 1)'}.",
               f"Design speeds: G_zw at {{{G}}} rpm, W_S S at {{{Sx}}} rpm.",
+              *lever_lines(result),
               f"Stop: {result.stop_reason}. {result.evaluations} objective evaluations, {result.wall_time_s:.0f} s.", ""]
     _atomic_write(paths["toml"], params_toml(result.params, header=header))
     on = switches.active()          # developer switches set by hand: never taken for the default method
