@@ -128,7 +128,6 @@ class Evaluator:
         self.top_rpm = top_rpm or max(30000.0, *tops)
         self._cache: dict = {}
         self._set_cache: dict = {}
-        self._s_cache: dict = {}
 
     def _loops(self, setup: Setup):
         # within one calibration only the tunables change the closed loop; the rotor's identity guards
@@ -142,18 +141,19 @@ class Evaluator:
                        id(setup.rig.rotor.elements), setup.switch_rpm)
             w_sets = {"low": np.linspace(0.0, setup.switch_rpm, 4) * np.pi / 30,
                       "high": np.concatenate([[0.0], np.linspace(setup.switch_rpm, self.top_rpm, 6)]) * np.pi / 30}
-            loops, poles = {}, {}
+            loops, poles, sens = {}, {}, {}
             for name, ps in (("low", setup.low), ("high", setup.high)):
                 skey = (name, rig_key, ps)
                 if skey not in self._set_cache:
                     if len(self._set_cache) > 64:
                         self._set_cache.clear()
                     loop = loop_at_bias(setup.rig, ps)
-                    self._set_cache[skey] = (loop, max(loop.max_real_pole(w) for w in w_sets[name]))
-                loops[name], poles[name] = self._set_cache[skey]
+                    # (the loop, its stability, its sensitivity peaks per channel and speed)
+                    self._set_cache[skey] = (loop, max(loop.max_real_pole(w) for w in w_sets[name]), {})
+                loops[name], poles[name], sens[name] = self._set_cache[skey]
             speeds = speed_grid(setup, self.top_rpm)
             ic = influence_coefficients(loops, lambda s: "low" if s < setup.switch_rpm else "high", speeds)
-            hit = (loops, ic, poles, key)
+            hit = (loops, ic, poles, sens)
             if len(self._cache) > 64:
                 self._cache.clear()
             self._cache[key] = hit
@@ -177,20 +177,20 @@ class Evaluator:
 
     def _metrics(self, setup: Setup):
         r = self.response(setup)
-        key = self._loops(setup)[3]
+        sens = self._loops(setup)[3]
         out = []
         for t in self.targets:
-            out.append(self._metric(t, r, key))
+            out.append(self._metric(t, r, sens))
         return out, r
 
-    def _metric(self, t, r: Response, key) -> float:
+    def _metric(self, t, r: Response, sens) -> float:
         sp = r.speeds_rpm
         if t.quantity == "sensitivity_peak_db":
-            k = (key, t.controller, t.channel, t.speed_rpm)
-            if k not in self._s_cache:
+            cache, k = sens[t.controller], (t.channel, t.speed_rpm)
+            if k not in cache:
                 ch = 0 if t.channel == "upper" else 2
-                self._s_cache[k] = _sensitivity_peak_db(r.loops[t.controller], t.speed_rpm * np.pi / 30, ch)
-            return self._s_cache[k]
+                cache[k] = _sensitivity_peak_db(r.loops[t.controller], t.speed_rpm * np.pi / 30, ch)
+            return cache[k]
         sel = (sp >= t.range_rpm[0]) & (sp <= t.range_rpm[1])
 
         def scaled(loc):
