@@ -137,7 +137,8 @@ class Evaluator:
         if hit is None:
             # each set's loop (and its stability) is kept per rig state and set values: a tunable of one
             # set (a finite-difference step of the fit) leaves the other set's loop as it was
-            rig_key = (tuple(get_value(setup, n) for n in self.names if not is_phase(n) and not n.startswith(_SET_PREFIXES)),
+            rig_key = (tuple(get_value(setup, n) for n in self.names
+                             if not is_phase(n) and not n.startswith(_SET_PREFIXES)),
                        id(setup.rig.rotor.elements), setup.switch_rpm)
             w_sets = {"low": np.linspace(0.0, setup.switch_rpm, 4) * np.pi / 30,
                       "high": np.concatenate([[0.0], np.linspace(setup.switch_rpm, self.top_rpm, 6)]) * np.pi / 30}
