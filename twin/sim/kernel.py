@@ -105,6 +105,14 @@ def _contact_forces_call(czT_re, czT_im, H, y, zr, zi, u, cs, race_omega, gaps, 
                           omega, dt)
 
 
+# The firmware step, too, is a call: compiled apart from the loop, it cut the cold compile of a first run
+# from 87.2 to 74.0 s CPU (side by side, load 6.5-7.6) with the same results to the bit and no measurable
+# change of the CPU time per tick (twin bench, four alternating pairs: 1.82-2.16 us against 1.93-2.10 us).
+@njit(cache=True, nogil=True, **_NO_REFCOUNT)
+def _fw_step_call(regs, state, counters, adc, duty):
+    fw_step(regs, state, counters, adc, duty)
+
+
 @njit(cache=True, nogil=True, **_NO_REFCOUNT)
 def run_ticks(m, d, nticks, log_on, out):
     """Advance the run by ``nticks`` main cycles, writing logs/envelopes/events into ``out``.
@@ -283,7 +291,7 @@ def run_ticks(m, d, nticks, log_on, out):
             for ch in range(4):
                 duty[ch] = int(round(duty_f[ch]))
         else:
-            fw_step(fw_regs, fw_state, fw_counters, adc, duty)
+            _fw_step_call(fw_regs, fw_state, fw_counters, adc, duty)
             for ch in range(4):
                 duty_f[ch] = duty[ch]
         # --- 3. amplifier and coils over this cycle: means holds the mean currents (0:4),
