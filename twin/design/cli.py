@@ -401,8 +401,10 @@ def _cmd_sweep(a) -> int:
            "design_wall_time_s": [r.get("wall_time_s") for r in rows],
            "refined_from": {str(b): r["refined_from"] for b, r in zip(biases, rows) if r.get("refined_from")}}
     (out / "sweep.json").write_text(json.dumps(res, indent=1))
+    levers = "".join([", force-free notch" if "compensation" in opts else "",
+                      f", n_q {opts['position_noise_m'] * 1e6:g} µm" if "position_noise_m" in opts else ""])
     plot_sweep(biases, g, ok, out / "sweep.png", title=f"smallest gamma over I_B ({Path(a.rig).name}, "
-               f"{a.s_objective} W_S S)", gamma_max=res["Gamma_max"],
+               f"{a.s_objective} W_S S{levers})", gamma_max=res["Gamma_max"],
                permissible="Gamma_max <= 1" if a.s_objective == "full" else
                f"Gamma_max <= 1, ||W_S S|| <= {a.s_full_bound:g} at every speed")
     print(f"permissible {res['min_feasible_bias_a']} .. {res['max_feasible_bias_a']} A, smallest gamma at "
