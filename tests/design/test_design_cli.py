@@ -222,7 +222,7 @@ def test_an_evaluation_budget_stops_the_design_at_the_same_point_on_every_run(re
     assert "budget of 30 evaluations used" in more.stop_reason and len(a.rounds) == len(more.rounds) == 1
     assert a.evaluations == b.evaluations and a.stop_reason == b.stop_reason
     np.testing.assert_array_equal(a.theta, b.theta)
-    free = run(None, rounds=2)                        # round 1 converges (954-1,353 evaluations), round 2 runs
+    free = run(None, rounds=2)                        # round 1 converges (877-1,353 evaluations), round 2 runs
     assert free.evaluations > 30 + 8 and "budget" not in free.stop_reason    # the budgets cut this design short
     assert [r["G_rpm"][0] for r in free.rounds] == [0.0, 0.0] and len(free.rounds[1]["G_rpm"]) == 2
     assert not np.isfinite(free.rounds[0]["Gamma_max"])       # round 1's design is unstable at some speed ...
@@ -255,8 +255,8 @@ def test_a_round_whose_new_speed_cannot_be_stabilised_ends_on_the_round_before(r
     assert [e["speed_rpm"] for e in r.exact if e["kind"] == "G"] == [0.0]
     # round 1 converged (its warm minimisation's own count) and is counted once: the failed round 2 (stabilise
     # refused at once) adds none (a low-pass switched off at the end adds a polish); a double count gives twice
-    n1 = r.starts[0]["evaluations"]
-    assert r.rounds[0]["gamma"] > 0 and n1 > 900 and n1 <= r.evaluations < 1.5 * n1
+    n1 = r.starts[0]["evaluations"]       # converged: 877-1,353 measured, as round-off and BLAS make it take
+    assert r.rounds[0]["gamma"] > 0 and n1 > 500 and n1 <= r.evaluations < 1.5 * n1
 
 
 def test_an_independent_sweep_redoes_from_the_better_neighbour_and_reports_each_redo(tmp_path, monkeypatch, capsys):

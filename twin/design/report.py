@@ -66,19 +66,30 @@ def params_toml(ps: ParameterSet, *, header: list[str]) -> str:
     return "\n".join(lines)
 
 
+def _shown_path(path: str) -> str:
+    """A rig path as the outputs show it: relative to the repository when it lies inside it (a sweep's workers
+    get absolute paths), else as given."""
+    root = Path(__file__).resolve().parents[2]
+    try:
+        return str(Path(path).resolve().relative_to(root))
+    except ValueError:
+        return str(path)
+
+
 def lever_lines(result) -> list[str]:
     """Header lines for the levers below the paper's bias a design used (none for the paper's design model)."""
     out = []
-    if result.lower_bias_a is not None:
-        out.append(f"Dissimilar bias: upper {result.bias_current_a:g} A, lower {result.lower_bias_a:g} A (the firmware "
+    lower, c = getattr(result, "lower_bias_a", None), getattr(result, "compensation", None)
+    noise = getattr(result, "position_noise_m", 1.0e-6)
+    if lower is not None:
+        out.append(f"Dissimilar bias: upper {result.bias_current_a:g} A, lower {lower:g} A (the firmware "
                    f"set carries the upper one as bias_current_a).")
-    c = result.compensation
     if c is not None:
         out.append(f"Force-free notch in the design model from {c.from_rpm:,.0f} rpm: k {c.gain_per_s[0]:g} / "
                    f"{c.gain_per_s[1]:g} 1/s, xi {c.phase_deg[0]:g} / {c.phase_deg[1]:g} deg (upper / lower); "
                    f"switch it on at that speed ([compensation] below).")
-    if abs(result.position_noise_m - 1.0e-6) > 1e-12:
-        out.append(f"Position noise n_q,max {result.position_noise_m * 1e6:g} µm (Eq. 14; the paper's 1 µm).")
+    if abs(noise - 1.0e-6) > 1e-12:
+        out.append(f"Position noise n_q,max {noise * 1e6:g} µm (Eq. 14; the paper's 1 µm).")
     return out
 
 
@@ -86,6 +97,7 @@ def write_design(result, out_dir: Path, *, rig_source: str, extra: dict | None =
     """``N.toml``, ``N.design.json``, ``N.gamma.png`` of a :class:`twin.design.procedure.DesignResult`."""
     out_dir = Path(out_dir)
     n = result.name
+    rig_source = _shown_path(rig_source)
     paths = {"toml": out_dir / f"{n}.toml", "json": out_dir / f"{n}.design.json", "png": out_dir / f"{n}.gamma.png"}
     G = ", ".join(f"{v:,.0f}" for v in result.speeds_G_rpm)
     Sx = ", ".join(f"{v:,.0f}" for v in result.speeds_S_rpm)
