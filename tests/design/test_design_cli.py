@@ -204,11 +204,10 @@ def test_an_evaluation_budget_stops_the_design_at_the_same_point_on_every_run(re
     the end's checks, and (unlike a wall-time budget) the same design twice. Warm from the shipped 2.4 A set
     at 2.5 A, G at 0 rpm, Gamma at three speeds (not flat: the iteration wants a second round).
 
-    The unbudgeted design (two rounds) is the reference: how many evaluations its round 1 needs to converge
-    depends on round-off (measured from this start: 954 where this test was written, 1,173, 1,341 and 1,353
-    with three BLAS kernels of OpenBLAS 0.3.31 and scipy 1.17), so no budget is asserted to let a round end;
-    the budgets of 12 and 30 stop inside round 1 whatever its length. Its round 2 adds a speed the 0 rpm
-    design does not stabilise (Gamma inf there): the round stabilises it first, so its gamma is finite."""
+    How many evaluations the unbudgeted round 1 needs to converge depends on round-off (measured from this
+    start: 877 to 1,353 with different BLAS kernels and plant assemblies), so no budget is asserted to let a
+    round end; the budgets of 12 and 30 stop inside round 1 whatever its length. The unbudgeted design and
+    its round 2 (which stabilises a speed the 0 rpm design does not) are the next test's."""
     from firmware_model.params import load_params
     ps = load_params(ROOT / "firmware_model" / "params" / "opt_ib_2p4.toml")
 
@@ -222,11 +221,6 @@ def test_an_evaluation_budget_stops_the_design_at_the_same_point_on_every_run(re
     assert "budget of 30 evaluations used" in more.stop_reason and len(a.rounds) == len(more.rounds) == 1
     assert a.evaluations == b.evaluations and a.stop_reason == b.stop_reason
     np.testing.assert_array_equal(a.theta, b.theta)
-    free = run(None, rounds=2)                        # round 1 converges (877-1,353 evaluations), round 2 runs
-    assert free.evaluations > 30 + 8 and "budget" not in free.stop_reason    # the budgets cut this design short
-    assert [r["G_rpm"][0] for r in free.rounds] == [0.0, 0.0] and len(free.rounds[1]["G_rpm"]) == 2
-    assert not np.isfinite(free.rounds[0]["Gamma_max"])       # round 1's design is unstable at some speed ...
-    assert all(np.isfinite(r["gamma"]) and r["gamma"] > 0 for r in free.rounds)    # ... round 2 stabilised it
 
 
 def test_a_round_whose_new_speed_cannot_be_stabilised_ends_on_the_round_before(reference_rig, monkeypatch):
@@ -234,21 +228,30 @@ def test_a_round_whose_new_speed_cannot_be_stabilised_ends_on_the_round_before(r
     golden-section point between the 0 and 15,000 rpm of the Gamma grid) and a stabilisation that fails: the
     design stops, drops that speed and ships the round-1 set on round 1's problem (finite gamma, the exact
     norms of that problem), with round 1's evaluations counted once. No evaluation budget: round 1 converges
-    however many evaluations round-off makes it take (see above)."""
+    however many evaluations round-off makes it take (see above), far beyond the budgets above. The real
+    stabilisation of round 2 is run too (its evaluations kept out of the count) and does stabilise that speed:
+    without the refusal the design would go on with a stable round 2."""
     from firmware_model.params import load_params
     from twin.design import procedure as P
     ps = load_params(ROOT / "firmware_model" / "params" / "opt_ib_2p4.toml")
     real = P.O.stabilise
-    calls = []
+    calls, found = [], []
 
     def stabilise(problem, x, **kw):
         calls.append(list(problem.speeds["G"]))
-        return None if len(problem.speeds["G"]) > 1 else real(problem, x, **kw)
+        if len(problem.speeds["G"]) == 1:
+            return real(problem, x, **kw)
+        e0 = problem.evaluations
+        xs = real(problem, x, **kw)
+        found.append(xs is not None and problem.stable(P.S.to_theta(xs)))
+        problem.evaluations = e0
+        return None
     monkeypatch.setattr(P.O, "stabilise", stabilise)
     r = design(reference_rig, 2.5, name="b", starts=0, start_params=ps, warm=True, max_rounds=3,
                max_polish=0, design_speeds={"G": [0.0], "S": []}, exact_speeds=True,
                gamma_speeds_rpm=[0.0, 15_000.0, 30_000.0], log=lambda *a: None)
     assert calls[-1] == [0.0, pytest.approx(9270.0, abs=50.0)]
+    assert found == [True]                                  # round 2 could have been stabilised
     assert r.stop_reason == f"the set could not be made to stabilise {calls[-1][1]:,.0f} rpm as well"
     assert r.speeds_G_rpm == [0.0] and len(r.rounds) == 1 and not np.isfinite(r.rounds[0]["Gamma_max"])
     assert np.isfinite(r.gamma) and r.gamma == pytest.approx(r.rounds[0]["gamma"], rel=0.02)
