@@ -77,7 +77,8 @@ def plan_figure(plan: dict, path) -> None:
     plt = _plt()
     rows = [r for r in plan["biases"] if r.get("test_days") is not None]
     excl = list(plan.get("excluded") or [])
-    fig, ax = plt.subplots(figsize=(max(5.5, 1.3 * (len(rows) + len(excl)) + 2.5), 4.4), dpi=110)
+    per = 2.1 if any(r.get("band") for r in rows) else 1.3          # inches per bar: its label fits beside the next
+    fig, ax = plt.subplots(figsize=(max(5.5, per * (len(rows) + len(excl)) + 1.5), 4.4), dpi=110)
     labels = [_bias_tick(r) for r in rows] + [_bias_tick(r) for r in excl]
     x = np.arange(len(labels))
     d = [r["test_days"] for r in rows]
