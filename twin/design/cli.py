@@ -420,8 +420,7 @@ def _args_map(p: argparse.ArgumentParser) -> None:
                    help="bias currents of the lower bearing (A, each in (0, 9.5])")
     p.add_argument("--out", required=True, metavar="DIR", help="directory for every point's design, map.json and "
                    "map.png (an interrupted map resumes from the designs there)")
-    p.add_argument("--start-dir", default=str(Path(__file__).resolve().parents[2] / "docs" / "design"),
-                   metavar="DIR", help="equal-bias designs (opt_ib_*.design.json with their .toml) to start each "
+    p.add_argument("--start-dir", metavar="DIR", help="equal-bias designs (opt_ib_*.design.json with their .toml) to start each "
                    "point from: the one nearest to the point's mean bias (default docs/design, the shipped designs)")
     p.add_argument("--scheduler", help="address of an existing Dask scheduler, e.g. tcp://host:8786")
     p.add_argument("--workers", type=checks.positive_int, default=2, help="local worker processes (default 2)")
@@ -439,9 +438,10 @@ def _cmd_map(a) -> int:
     upper = bias_range(a.upper_bias_range, "--upper-bias-a")
     lower = bias_range(a.lower_bias_range, "--lower-bias-a")
     rig = _design_rig(a.rig)
-    starts = BM.start_designs(Path(a.start_dir))
+    start_dir = Path(a.start_dir) if a.start_dir else Path(__file__).resolve().parents[2] / "docs" / "design"
+    starts = BM.start_designs(start_dir)
     if not starts:
-        raise InputError(a.start_dir, "*.design.json", "no equal-bias designs (opt_ib_<bias>.design.json with its "
+        raise InputError(str(start_dir), "*.design.json", "no equal-bias designs (opt_ib_<bias>.design.json with its "
                          ".toml) to start the points from")
     opts = {"max_rounds": a.max_rounds, "trust_ftol": a.trust_ftol, **lever_opts(a)}
     if a.max_evaluations is not None:
