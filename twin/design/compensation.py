@@ -32,8 +32,6 @@ from dataclasses import dataclass
 import numpy as np
 
 MODES = ("force_free",)
-#: gain range of the firmware's register (``[compensation.upper] gain_per_s``, DATAPATH.md)
-GAIN_RANGE_PER_S = (0.0, 4000.0)
 
 
 @dataclass(frozen=True)
