@@ -187,7 +187,7 @@ def _current_pi(regs, state, counters, ch, icmd, i_code):
     return duty
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def fw_step(regs, state, counters, adc_in, duty_out):
     """Advance the controller by one 40 kHz main cycle.
 
