@@ -16,6 +16,7 @@ from twin.design import structure as S
 from twin.design.compensation import DesignCompensation
 from twin.design.objective import Batch, Problem, System, system_blocks
 from twin.design.plant import PlantModel, sensitivity_plant, weighted_plant
+from twin.magnetics.coil import coil_back_emf_constant_v_s_per_m, coil_inductance_h
 from twin.magnetics.linearise import amb_linearisation
 
 RPM = np.pi / 30
@@ -67,9 +68,11 @@ def test_dissimilar_bias_linearises_each_bearing_at_its_own_bias(reference_rig):
     s_l = m.relative(reference_rig, linear.CHANNEL_LOCATION["lower"])
     dk = amb_linearisation(amb, 2.2)[1] - amb_linearisation(amb, 3.0)[1]
     assert np.allclose(m.K - m_u.K, dk * s_l.T @ s_l, rtol=1e-9, atol=1e-6 * abs(dk))
-    k_i, L, _ = linear.channel_constants(amb, (3.0, 2.2))
-    assert np.allclose(k_i, [amb_linearisation(amb, b)[0] for b in (3.0, 3.0, 2.2, 2.2)])
-    assert L[0] != L[2] or amb_linearisation(amb, 3.0)[0] == amb_linearisation(amb, 2.2)[0]
+    k_i, L, k_ind = linear.channel_constants(amb, (3.0, 2.2))
+    per = (3.0, 3.0, 2.2, 2.2)
+    assert np.allclose(k_i, [amb_linearisation(amb, b)[0] for b in per])
+    assert np.allclose(L, [coil_inductance_h(amb, b) for b in per])
+    assert np.allclose(k_ind, [coil_back_emf_constant_v_s_per_m(amb, b) for b in per])
 
 
 def test_design_loop_with_the_notch_has_the_poles_of_the_firmware_notch_analysis(reference_rig):

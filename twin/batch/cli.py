@@ -41,9 +41,7 @@ def _cmd_sweep(args) -> int:
             for (label, _, _), r in zip(todo, cluster.run_tasks(client, todo, progress=prog)):
                 done[label] = r
         finally:
-            client.close()
-            if local is not None:
-                local.close()
+            cluster.close(client, local)
     rows = [done[n] for n in names]
     locs = list(rows[0]["max_abs_deflection_m"])
     print(f"{'scenario':28s} " + " ".join(f"{k[:14]:>14s}" for k in locs) + "   max|I_c| (A)   criticals (rpm)")

@@ -42,6 +42,14 @@ def client_for(scheduler: str | None, workers: int):
     return Client(cluster), cluster
 
 
+def close(client, cluster) -> None:
+    """Close what :func:`client_for` opened (either may be None)."""
+    if client is not None:
+        client.close()
+    if cluster is not None:
+        cluster.close()
+
+
 def run_tasks(client, tasks: list[tuple], *, progress=None) -> list:
     """Submit ``(label, fn, args)`` tasks; ``progress(k, n, label, result)`` as each finishes; results in order."""
     from dask.distributed import as_completed

@@ -65,12 +65,9 @@ def point_key(rig_text: str, upper_a: float, lower_a: float, start: Path, opts: 
 
 def cached(out_dir: Path, upper_a: float, lower_a: float, key: str | None) -> dict | None:
     """The record of a finished grid point with the same inputs (any inputs: ``key`` None), else None."""
-    p = Path(out_dir, f"{point_tag(upper_a, lower_a)}.design.json")
-    try:
-        d = json.loads(p.read_text())
-    except (OSError, ValueError):
-        return None
-    if key is not None and d.get("cache_key") != key:
+    from twin.design.sweep import cached_design
+    d = cached_design(Path(out_dir, f"{point_tag(upper_a, lower_a)}.design.json"), key)
+    if d is None:
         return None
     rec = {k: d.get(k) for k in RECORD_KEYS}
     rec["lower_bias_current_a"] = d.get("lower_bias_current_a") or d.get("bias_current_a")

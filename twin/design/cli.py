@@ -382,16 +382,14 @@ def _cmd_sweep(a) -> int:
               "no sweep.json written.", file=sys.stderr)
         return 1
     finally:
-        if client is not None:
-            client.close()
-        if local is not None:
-            local.close()
+        cluster.close(client, local)
     rows = [done[b] for b in biases]
     g = [SW.certified_gamma(r) for r in rows]
     ok = [bool(r["feasible"]) for r in rows]
     feas = [b for b, f in zip(biases, ok) if f]
-    res = {"rig": a.rig, "s_objective": a.s_objective,
-           "compensation": opts.get("compensation"), "position_noise_m": opts.get("position_noise_m", 1.0e-6), "mode": "independent" if a.independent else "continuation",
+    res = {"rig": a.rig, "s_objective": a.s_objective, "compensation": opts.get("compensation"),
+           "position_noise_m": opts.get("position_noise_m", 1.0e-6),
+           "mode": "independent" if a.independent else "continuation",
            "trust_ftol": a.trust_ftol, "max_minutes": a.max_minutes, "max_evaluations": a.max_evaluations,
            "redo_rule": None if passes == 0 else a.redo_rule, "bias_current_a": biases, "gamma": [v if np.isfinite(v) else None for v in g],
            "feasible": ok,
@@ -479,10 +477,7 @@ def _cmd_map(a) -> int:
               "same command resumes from them); no map.json written.", file=sys.stderr)
         return 1
     finally:
-        if client is not None:
-            client.close()
-        if local is not None:
-            local.close()
+        cluster.close(client, local)
     res = {"rig": a.rig, "compensation": opts.get("compensation"),
            "position_noise_m": opts.get("position_noise_m", 1.0e-6), "max_evaluations": a.max_evaluations,
            **BM.summary(upper, lower, done), "wall_time_s": time.perf_counter() - t0}

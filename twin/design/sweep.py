@@ -385,18 +385,22 @@ def refine_task(rig_path: str, bias_a: float, out_dir: str, neighbour_a: float, 
     return rec
 
 
-def cached(out_dir: Path, bias_a: float, key: str | None) -> dict | None:
-    """The finished record of a design, if its files exist with the same inputs (any inputs: ``key`` None)."""
-    p = Path(out_dir, f"{bias_tag(bias_a)}.design.json")
-    if not p.exists():
-        return None
+def cached_design(path: Path, key: str | None) -> dict | None:
+    """A finished design's ``.design.json`` as a dict, if it exists and was made with the inputs ``key``
+    (any inputs: ``key`` None), else None."""
     try:
-        d = json.loads(p.read_text())
+        d = json.loads(Path(path).read_text())
     except (OSError, ValueError):
         return None
     if key is not None and d.get("cache_key") != key:
         return None
-    return {k: d.get(k) for k in RECORD_KEYS}
+    return d
+
+
+def cached(out_dir: Path, bias_a: float, key: str | None) -> dict | None:
+    """The finished record of a design, if its files exist with the same inputs (any inputs: ``key`` None)."""
+    d = cached_design(Path(out_dir, f"{bias_tag(bias_a)}.design.json"), key)
+    return None if d is None else {k: d.get(k) for k in RECORD_KEYS}
 
 
 def run_continuation(client, rig_text: str, rig_path: str, out: Path, biases: list[float], *,
