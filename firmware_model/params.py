@@ -15,7 +15,12 @@ C_I,ll (3)             ``[current.lower]``        same form
 =====================  =========================  =====================================================
 
 Position law: ``I*_u = -(C_uu y_u + C_ul y_l)``, ``I*_l = -(C_lu y_u + C_ll y_l)``,
-clamped to ``|I*| <= I_c,max = bias_current_a``.
+clamped to ``|I*| <= I_c,max = bias_current_a`` (times ``command_limit_fraction``, default 1).
+
+Bias: ``bias_current_a`` is the upper bearing's bias ``I_B`` (A, in (0, ``BIAS_MAX_A``]); the optional
+``lower_bias_current_a`` (same range) is the lower bearing's, for a dissimilar design (paper Section 5);
+without it the lower bias equals ``bias_current_a``. Each bearing's command limit follows its own bias:
+``I_c,max,lower = lower_bias_current_a x command_limit_fraction`` (registers ``lim_reg(1, ...)``).
 
 Sign and range rules (violations raise :class:`twin.errors.InputError` naming
 the key): decentral Kp, Kd > 0; position Ki >= ``POS_KI_MIN`` (a minimum
@@ -116,10 +121,36 @@ class ParameterSet:
     cur_upper: CurrentPi
     cur_lower: CurrentPi
     compensation: Compensation = COMP_OFF   # a version-2 file (no [compensation]): off
+    # the lower bearing's bias and command limit (A) of a dissimilar set; None: those of the upper bearing
+    lower_bias_current_a: float | None = None
+    lower_command_limit_a: float | None = None
 
     def to_dict(self) -> dict:
         """Plain-dict view (for JSON)."""
         return asdict(self)
+
+    @property
+    def dissimilar(self) -> bool:
+        """True when the lower bearing has a bias of its own, different from the upper one."""
+        return self.lower_bias_current_a is not None and self.lower_bias_current_a != self.bias_current_a
+
+    @property
+    def bias_pair(self) -> tuple[float, float]:
+        """``(upper, lower)`` bias current (A)."""
+        lo = self.bias_current_a if self.lower_bias_current_a is None else self.lower_bias_current_a
+        return (self.bias_current_a, lo)
+
+    @property
+    def command_limits(self) -> tuple[float, float]:
+        """``(upper, lower)`` command limit ``I_c,max`` (A)."""
+        lo = self.command_limit_a if self.lower_command_limit_a is None else self.lower_command_limit_a
+        return (self.command_limit_a, lo)
+
+    @property
+    def plant_bias(self):
+        """The bias as the linear models take it (:func:`twin.analysis.linear.mechanics`): one number for
+        equal bias, the ``(upper, lower)`` pair for a dissimilar set."""
+        return self.bias_pair if self.dissimilar else self.bias_current_a
 
 
 @dataclass(frozen=True)
@@ -265,6 +296,8 @@ def load_params(path: str | Path) -> ParameterSet:
     top = load_toml(path)
     name = top.string("name")
     ib = top.number("bias_current_a", lo=0.0, lo_open=True, hi=BIAS_MAX_A)
+    ib_lo = (top.number("lower_bias_current_a", lo=0.0, lo_open=True, hi=BIAS_MAX_A)
+             if top.has("lower_bias_current_a") else None)
     frac = top.number("command_limit_fraction", lo=0.0, lo_open=True, hi=1.0, default=1.0)
     pos = top.table("position")
     cpl = top.table("coupling")
@@ -276,7 +309,8 @@ def load_params(path: str | Path) -> ParameterSet:
         cpl_upper_from_lower=_read_cpl(cpl.table("upper_from_lower")),
         cpl_lower_from_upper=_read_cpl(cpl.table("lower_from_upper")),
         cur_upper=_read_cur(cur.table("upper")), cur_lower=_read_cur(cur.table("lower")),
-        compensation=COMP_OFF if comp is None else _read_comp(comp))
+        compensation=COMP_OFF if comp is None else _read_comp(comp),
+        lower_bias_current_a=ib_lo, lower_command_limit_a=None if ib_lo is None else ib_lo * frac)
     pos.done(); cpl.done(); cur.done(); top.done()
     build_registers(ps)  # raises InputError if a coefficient does not fit
     return ps
@@ -388,7 +422,8 @@ def discrete_coefficients(ps: ParameterSet, amp: Amplifier = DEFAULT_AMPLIFIER) 
         Keys ``pos{b}.kp`` (A/m), ``pos{b}.ki_t2`` (Ki dt/2, A/m), ``pos{b}.kdw``
         (Kd w_d, A/m), ``pos{b}.alpha_d``, ``pos{b}.alpha_lp``; ``cpl{c}.kp``,
         ``cpl{c}.kdw``, ``cpl{c}.alpha``; ``cur{b}.kp`` (V/A), ``cur{b}.ki_t2`` (V/A),
-        ``cur{b}.alpha``, ``cur{b}.lp_en``; ``icmd_max_a``. b, c = 0 upper, 1 lower.
+        ``cur{b}.alpha``, ``cur{b}.lp_en``; ``icmd_max_a`` (the upper bearing's command limit) and
+        ``icmd{b}_max_a`` per bearing. b, c = 0 upper, 1 lower.
     """
     dt = amp.dt_s
     d: dict[str, float] = {}
@@ -408,6 +443,8 @@ def discrete_coefficients(ps: ParameterSet, amp: Amplifier = DEFAULT_AMPLIFIER) 
         d[f"cur{b}.alpha"] = tustin_alpha(p.lowpass_hz, dt)
         d[f"cur{b}.lp_en"] = 1.0 if p.lowpass_enabled else 0.0
     d["icmd_max_a"] = ps.command_limit_a
+    for b, lim in enumerate(ps.command_limits):
+        d[f"icmd{b}_max_a"] = lim
     return d
 
 
@@ -504,13 +541,14 @@ def build_registers(ps: ParameterSet, amp: Amplifier = DEFAULT_AMPLIFIER) -> Reg
         regs[rm.cur_reg(b, rm.ILP_EN)] = int(d[f"cur{b}.lp_en"])
         limits[rm.cur_reg(b, rm.ILP_EN)] = (f"current.{('upper', 'lower')[b]}.lowpass_enabled",
                                             d[f"cur{b}.lp_en"], "1 = low-pass in use")
-        icmd = math.floor(ps.command_limit_a / fm.CURRENT_LSB_A * 2**FI)
+        # each bearing's command limit from its own bias (the lower one's: lower_bias_current_a when given)
+        lim_a = ps.command_limits[b]
+        key = "lower_bias_current_a" if b == 1 and ps.lower_bias_current_a is not None else "command_limit_a"
+        icmd = math.floor(lim_a / fm.CURRENT_LSB_A * 2**FI)
         regs[rm.lim_reg(b, rm.LIM_ICMD)] = icmd
         regs[rm.lim_reg(b, rm.LIM_PINT)] = icmd << G
-        limits[rm.lim_reg(b, rm.LIM_ICMD)] = ("command_limit_a", ps.command_limit_a,
-                                              "A, I-format floor(I/LSB*2^8)")
-        limits[rm.lim_reg(b, rm.LIM_PINT)] = ("command_limit_a", ps.command_limit_a,
-                                              "A, I-format << 16 (integrator)")
+        limits[rm.lim_reg(b, rm.LIM_ICMD)] = (key, lim_a, "A, I-format floor(I/LSB*2^8)")
+        limits[rm.lim_reg(b, rm.LIM_PINT)] = (key, lim_a, "A, I-format << 16 (integrator)")
     amp.check()
     regs[rm.R_UMAX] = amp.duty_max << FU
     regs[rm.R_CINT] = amp.duty_max << (FU + G)

@@ -1,6 +1,8 @@
-"""A whole 0-30,000 rpm run-up with the synchronous compensation on, at a bias the paper's design model finds
+"""Whole 0-30,000 rpm run-ups with the synchronous compensation on, at biases the paper's design model finds
 no permissible controller for: the 2.4 A set designed with the force-free notch in its model
-(``scenarios/runup_opt_ff_ib_2p4.toml``, notch on from 13,000 rpm)."""
+(``scenarios/runup_opt_ff_ib_2p4.toml``) and the 1.8 A upper / 2.8 A lower set designed with the notch and
+that dissimilar bias (``scenarios/runup_opt_ff_ib_u1p8_l2p8.toml``), each with the notch on from 13,000 rpm
+(about 27 s of CPU per run-up)."""
 import dataclasses
 from pathlib import Path
 
@@ -12,19 +14,26 @@ from twin.sim.runner import simulate
 ROOT = Path(__file__).resolve().parents[1]
 
 
-@pytest.fixture(scope="module")
-def run():
-    scn = dataclasses.replace(load_scenario(ROOT / "scenarios" / "runup_opt_ff_ib_2p4.toml"), log="off")
+#: scenario and (upper, lower) bias of each run-up
+RUNUPS = {"runup_opt_ff_ib_2p4": (2.4, 2.4), "runup_opt_ff_ib_u1p8_l2p8": (1.8, 2.8)}
+
+
+@pytest.fixture(scope="module", params=sorted(RUNUPS))
+def run(request):
+    scn = dataclasses.replace(load_scenario(ROOT / "scenarios" / f"{request.param}.toml"), log="off")
     return simulate(scn, progress=False)
 
 
 def test_compensated_runup_stays_within_every_limit(run):
     s = run.summary
+    upper, lower = RUNUPS[s["scenario"]]
     assert s["sim_time_s"] == pytest.approx(300.0)
     assert s["within_limits"]
     assert all(v == 0 for v in s["touchdown_contacts"].values())
     assert all(v == 0 for v in s["current_limit_ticks"].values())
-    assert max(s["max_abs_control_current_a"].values()) < 2.4          # |I_c| <= I_B
+    ic = s["max_abs_control_current_a"]
+    assert max(ic["upper_x"], ic["upper_y"]) < upper                # |I_c| <= I_B of its own bearing
+    assert max(ic["lower_x"], ic["lower_y"]) < lower
     for key, v in s["max_abs_deflection_m"].items():
         assert v < 0.5 * s["limits_m"][key], key
 

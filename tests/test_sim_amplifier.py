@@ -83,7 +83,8 @@ def trip_run(rig):
 
 def test_trip_decays_bias_and_control_currents_and_drops_the_rotor(rig, trip_run):
     m, t0, t1, first, _ = trip_run
-    ib0 = m.set_bias_a[0]
+    ib0 = m.set_bias_a[0, 0]
+    assert m.set_bias_a[0, 1] == ib0
     i_b = first["i_b"]
     assert np.all(i_b[:t0] == ib0)
     # the bias winding discharges into the DC link: closed form with the chord inductance psi_B(I_B)/I_B
@@ -110,7 +111,7 @@ def test_restart_starts_from_the_reset_state_and_ramps_the_bias_up(rig, trip_run
     # the bias comes back at +U: closed form from 0 A
     n = 400
     t = np.arange(n) * DT
-    exact, t_end, _ = _bias_closed_form(t, 0.0, m.set_bias_a[0], m.supply_v, rig.amb.bias_coil_resistance_ohm,
+    exact, t_end, _ = _bias_closed_form(t, 0.0, m.set_bias_a[0, 0], m.supply_v, rig.amb.bias_coil_resistance_ohm,
                                         lambda i: bias_flux_linkage_v_s(rig.amb, i))
     np.testing.assert_allclose(out2.log_speed[:n, 1], exact, atol=1e-9)
     assert t_end < 3e-3
@@ -125,9 +126,9 @@ def test_bias_switch_slews_and_the_speed_cells_follow_the_bias(rig):
     scn = dataclasses.replace(scn, segments=(seg,), log="off")
     m = mdl.compile_model(rig, scn)
     biases = m.set_bias_a
-    assert list(biases) == [7.6, 4.3]
-    for s, ib in enumerate(biases):
-        assert m.bank_k_ref[m.set_bank[s]] == pytest.approx(amb_linearisation(rig.amb, ib)[1], rel=1e-12)
+    assert biases.tolist() == [[7.6, 7.6], [4.3, 4.3]]
+    for s, (ib, _) in enumerate(biases):
+        assert m.bank_k_ref[m.set_bank[s]] == pytest.approx([amb_linearisation(rig.amb, ib)[1]] * 2, rel=1e-12)
     d = make_data(m, scn.seed)
     n = int(round(0.1 / DT))
     out = make_block(m, n, log_on=True, shapes_per_block=1)

@@ -63,7 +63,7 @@ def test_kernel_matches_linear_plant_frequency_response(speed_rpm):
                                                             omega1_rad_s=speed_rpm * np.pi / 30),))
     rig = load_rig(scn.rig_path)
     m = mdl.compile_model(rig, scn)
-    P = plant(rig, speed_rad_s=speed_rpm * np.pi / 30, bias_current_a=float(m.set_bias_a[0]), residual=False)
+    P = plant(rig, speed_rad_s=speed_rpm * np.pi / 30, bias_current_a=float(m.set_bias_a[0, 0]), residual=False)
     rows = [P.output_labels.index(f"dq[{i}]") for i in (2, 3, 4, 5)] + \
            [P.output_labels.index(f"i_c[{i}]") for i in range(4)]
     cols = [P.input_labels.index(f"u_set[{i}]") for i in range(4)]

@@ -128,13 +128,15 @@ def test_centred_pulse_decays_equal_the_six_exponentials(smoke):
     scn, rig, m = smoke
     dt = m.dt_s
     for s in range(m.set_coil_l_h.shape[0]):
-        for duty in (0, 1, 700, 2187):
-            t_on = duty * dt / m.duty_counts_per_cycle
-            t1 = m.window_start_s + 0.5 * (m.window_s - t_on)
-            t2 = dt - t1 - t_on
-            ref = segment_decays(t1, t_on, t2, m.coil_r_ohm, m.set_coil_l_h[s], m.aa_tau_s)
-            got = parts.centred_decays(t_on, m.set_pwm_edge[s], m.coil_r_ohm, m.set_coil_l_h[s], m.aa_tau_s)
-            np.testing.assert_allclose(got, ref, rtol=1e-14)
+        for bg in range(2):
+            for duty in (0, 1, 700, 2187):
+                t_on = duty * dt / m.duty_counts_per_cycle
+                t1 = m.window_start_s + 0.5 * (m.window_s - t_on)
+                t2 = dt - t1 - t_on
+                ref = segment_decays(t1, t_on, t2, m.coil_r_ohm, m.set_coil_l_h[s, bg], m.aa_tau_s)
+                got = parts.centred_decays(t_on, m.set_pwm_edge[s, bg], m.coil_r_ohm, m.set_coil_l_h[s, bg],
+                                           m.aa_tau_s)
+                np.testing.assert_allclose(got, ref, rtol=1e-14)
 
 
 def test_sensor_chain_matches_lowpasses_and_fractional_delay(smoke):

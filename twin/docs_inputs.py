@@ -202,6 +202,8 @@ DEPENDENT = (
 )
 #: keys the shipped files never exercise (an alternative form), stated by hand
 EXTRA = {"scenario": {"switch[].at_time_s": ("number", {"lo": 0.0})}}
+#: keys whose default is another key's value, stated by hand
+DEFAULT_OF = {"controller": {"lower_bias_current_a": "`bias_current_a`"}}
 
 
 def _table(keys, kind_of_file: str) -> list[str]:
@@ -216,6 +218,7 @@ def _table(keys, kind_of_file: str) -> list[str]:
             default = "the file's name"
         if key.endswith(".at_time_s") or key.endswith(".at_speed_rpm"):
             default = "one of the two"
+        default = DEFAULT_OF.get(kind_of_file, {}).get(key, default)
         rows.append(f"| `{key}` | {KIND_TEXT[kind]} | {unit_of(key)} | {allowed} | {default} |")
     return rows
 

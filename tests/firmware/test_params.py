@@ -34,6 +34,10 @@ def _sub(pattern, repl, count=1):
     (r"ki_a_per_m_s = 5.0e4", "ki_a_per_m_s = 10.0", "position.upper.ki_a_per_m_s", "out of range"),
     (r"kp_v_per_a = 95.0", "kp_v_per_a = -95.0", "current.upper.kp_v_per_a", "out of range"),
     (r"bias_current_a = 4.3", "bias_current_a = 12.0", "bias_current_a", "out of range"),
+    (r"bias_current_a = 4.3", "bias_current_a = 4.3\nlower_bias_current_a = 10.0", "lower_bias_current_a",
+     "out of range"),
+    (r"bias_current_a = 4.3", "bias_current_a = 4.3\nlower_bias_current_a = 0.0", "lower_bias_current_a",
+     "out of range"),
     (r"kp_a_per_m = [^#\n]*", "kp_a_per_m = 1.0e8 ", "position.upper.kp_a_per_m", "does not fit"),
     (r"kp_v_per_a = 95.0", "kp_v_per_a = 1.0e-9", "current.upper.kp_v_per_a", "too small"),
     (r"lowpass_enabled = false", "lowpass_enabled = true", "current.upper.lowpass_hz", "missing"),
@@ -88,3 +92,31 @@ def test_quantise_uses_full_mantissa(value):
 def test_quantise_rejects_too_large():
     with pytest.raises(InputError, match="does not fit"):
         quantise(131072.0, key="x.y", source="s")
+
+
+def test_lower_bias_sets_the_lower_bearings_command_limit_and_its_absence_changes_nothing(tmp_path):
+    """``lower_bias_current_a``: the lower bearing's I_c,max registers follow it, the upper ones and every
+    other register stay; without the key (every version-2 set) the registers are those of one bias."""
+    import numpy as np
+
+    from firmware_model import formats as fm
+    from firmware_model import regmap as rm
+    from firmware_model.kernel import fw_run, make_counters, make_state
+    one = build_registers(load_params(PARAMS_DIR / "pid_runup_high_speed.toml")).regs
+    same = load_params(_write(tmp_path, _sub(r"bias_current_a = 4.3", "bias_current_a = 4.3\nlower_bias_current_a = 4.3")))
+    assert not same.dissimilar and np.array_equal(build_registers(same).regs, one)
+    ps = load_params(_write(tmp_path, _sub(r"bias_current_a = 4.3", "bias_current_a = 1.8\nlower_bias_current_a = 2.8")))
+    assert ps.dissimilar and ps.bias_pair == (1.8, 2.8) and ps.command_limits == (1.8, 2.8)
+    regs = build_registers(ps).regs
+    lims = {rm.lim_reg(b, k) for b in range(2) for k in (rm.LIM_ICMD, rm.LIM_PINT)}
+    for r in set(range(rm.NREG)) - lims:
+        assert regs[r] == one[r], rm.register_names()[r]
+    # the firmware's current command saturates at each bearing's own bias (+-1 LSB of the I-format)
+    n = 200
+    adc = np.zeros((n, 8), np.int64)
+    adc[:, :4] = 20_000                     # far off centre on every axis: the command runs into its limit
+    st, ct = make_state(), make_counters()
+    fw_run(regs, st, ct, adc, np.zeros((n, 4), np.int64), np.zeros((0, rm.NSTATE), np.int64))
+    icmd_a = np.array([st[ch * rm.NSTATE_CH + rm.S_ICMD] for ch in range(4)]) * fm.CURRENT_LSB_A / 2 ** fm.FRAC_I
+    lsb = fm.CURRENT_LSB_A / 2 ** fm.FRAC_I
+    np.testing.assert_allclose(np.abs(icmd_a), [1.8, 1.8, 2.8, 2.8], atol=lsb)

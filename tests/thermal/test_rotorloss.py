@@ -102,7 +102,7 @@ def test_the_kernels_meter_samples_are_the_log_rows_every_eighth_tick():
     assert out.meter.shape == (idx.size, state.METER_COLS)
     np.testing.assert_array_equal(out.meter[:, 0:4], out.log_f[idx, state.LF_IC])
     np.testing.assert_array_equal(out.meter[:, 4:8], out.log_defl[idx, 2:6])
-    np.testing.assert_array_equal(out.meter[:, 8:10], out.log_speed[idx])
+    np.testing.assert_array_equal(out.meter[:, 8:11], out.log_speed[idx])
     assert np.all(out.meter[:, 8] > 1500.0) and np.all(out.meter[:, 9] > 0.0)   # 15,000 rpm, a bias
     logged = []
     runs = [simulate(scn, rig=rig, model=m, progress=False, max_ticks=6000),

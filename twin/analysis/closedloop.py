@@ -174,7 +174,7 @@ def closed_loop(rig, ps, *, speed_rad_s: float, bias_current_a: float | None = N
     Outputs: ``dq[0..9]``, ``i_c[0..3]``, ``y_sen[0..3]``, ``i_f[0..3]``, ``y_meas[0..3]``
     (= y_sen + n, the signal the controller sees) and ``u_set[0..3]``.
     """
-    ib = ps.bias_current_a if bias_current_a is None else bias_current_a
+    ib = ps.plant_bias if bias_current_a is None else bias_current_a
     P = plant_sys if plant_sys is not None else plant(rig, speed_rad_s=speed_rad_s, bias_current_a=ib)
     C = controller(ps)
     C = control.ss(C.A, C.B, C.C, C.D, inputs=[f"y_meas[{i}]" for i in range(4)] + [f"i_f[{i}]" for i in range(4)],
@@ -226,7 +226,7 @@ def first_unstable_speed(rig, ps, speeds_rpm) -> tuple[float, float] | None:
     largest real part in 1/s)``, or ``None`` if the loop is stable at
     every speed given.
     """
-    plant_at = plant_over_speed(rig, ps.bias_current_a)
+    plant_at = plant_over_speed(rig, ps.plant_bias)
     for rpm in speeds_rpm:
         w = float(rpm) * np.pi / 30
         re = max_real_pole(closed_loop(rig, ps, speed_rad_s=w, plant_sys=plant_at(w)))
@@ -315,7 +315,7 @@ def closed_loop_campbell(rig, schedule, speeds_rpm, *, fmax_hz: float = 1000.0):
 
     def A_at(w):
         ps = schedule(w * 30 / np.pi)
-        ib = ps.bias_current_a
+        ib = ps.plant_bias
         if ib not in mechs:
             mechs[ib] = mechanics(rig, with_stator=True, bias_current_a=ib, include_pmsm=True)
             plants[ib] = plant_over_speed(rig, ib, mechs[ib])
@@ -341,7 +341,7 @@ def sensitivity_curves(rig, ps, speeds_rpm, freqs_hz):
     Returns ``(nspeed, 4, nfreq)`` in dB (paper Eq. 7).
     """
     out = np.zeros((len(speeds_rpm), 4, len(freqs_hz)))
-    plant_at = plant_over_speed(rig, ps.bias_current_a) if len(speeds_rpm) > 1 else None
+    plant_at = plant_over_speed(rig, ps.plant_bias) if len(speeds_rpm) > 1 else None
     for k, rpm in enumerate(speeds_rpm):
         w = rpm * np.pi / 30
         cl = closed_loop(rig, ps, speed_rad_s=w, plant_sys=plant_at(w) if plant_at else None)

@@ -111,7 +111,7 @@ def loop_at_bias(rig, ps) -> LoopAtBias:
     The plant is linearised at the set's ``bias_current_a``; ``Ag`` is the
     gyroscopic block ``-M^-1 G`` of the mechanics' ``[xi, xi']`` states.
     """
-    ib = ps.bias_current_a
+    ib = ps.plant_bias
     mech = mechanics(rig, with_stator=True, bias_current_a=ib, include_pmsm=True)
     cl0 = closed_loop(rig, ps, speed_rad_s=0.0, plant_sys=plant(rig, speed_rad_s=0.0, bias_current_a=ib, mech=mech))
     ns, n = cl0.A.shape[0], mech.M.shape[0]

@@ -59,7 +59,7 @@ class _FrequencyModel:
     def __init__(self, rig, ps):
         from twin.analysis.closedloop import controller
         from twin.analysis.linear import mechanics, plant
-        ib = ps.bias_current_a
+        ib = ps.plant_bias
         mech = mechanics(rig, with_stator=True, bias_current_a=ib, include_pmsm=True)
         p0 = plant(rig, speed_rad_s=0.0, bias_current_a=ib, mech=mech)
         p1 = plant(rig, speed_rad_s=1000.0, bias_current_a=ib, mech=mech)

@@ -5,6 +5,7 @@ half-written result behind.
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 from pathlib import Path
@@ -41,7 +42,10 @@ def params_toml(ps: ParameterSet, *, header: list[str]) -> str:
     def cpl_gain(v, scale):
         return 0.0 if abs(v) < 1e-6 * scale else v     # a negligible coupling gain is off
     lines = [f"# {h}" if h else "#" for h in header]
-    lines += [f'name = "{ps.name}"', f"bias_current_a = {_num(ps.bias_current_a)}", ""]
+    lines += [f'name = "{ps.name}"', f"bias_current_a = {_num(ps.bias_current_a)}"]
+    if ps.lower_bias_current_a is not None:
+        lines.append(f"lower_bias_current_a = {_num(ps.lower_bias_current_a)}")
+    lines.append("")
     for tab, p, fig in (("position.upper", ps.pos_upper, "C_q,uu"), ("position.lower", ps.pos_lower, "C_q,ll")):
         lines += [f"[{tab}]  # {fig}", f"kp_a_per_m = {_num(p.kp_a_per_m)}", f"ki_a_per_m_s = {_num(p.ki_a_per_m_s)}",
                   f"kd_a_s_per_m = {_num(p.kd_a_s_per_m)}", f"d_lowpass_hz = {_num(p.d_lowpass_hz)}",
@@ -82,8 +86,8 @@ def lever_lines(result) -> list[str]:
     lower, c = getattr(result, "lower_bias_a", None), getattr(result, "compensation", None)
     noise = getattr(result, "position_noise_m", 1.0e-6)
     if lower is not None:
-        out.append(f"Dissimilar bias: upper {result.bias_current_a:g} A, lower {lower:g} A (the firmware "
-                   f"set carries the upper one as bias_current_a).")
+        out.append(f"Dissimilar bias: upper {result.bias_current_a:g} A, lower {lower:g} A (bias_current_a and "
+                   f"lower_bias_current_a below).")
     if c is not None:
         out.append(f"Force-free notch in the design model from {c.from_rpm:,.0f} rpm: k {c.gain_per_s[0]:g} / "
                    f"{c.gain_per_s[1]:g} 1/s, xi {c.phase_deg[0]:g} / {c.phase_deg[1]:g} deg (upper / lower); "
@@ -109,7 +113,13 @@ def write_design(result, out_dir: Path, *, rig_source: str, extra: dict | None =
               f"Design speeds: G_zw at {{{G}}} rpm, W_S S at {{{Sx}}} rpm.",
               *lever_lines(result),
               f"Stop: {result.stop_reason}. {result.evaluations} objective evaluations, {result.wall_time_s:.0f} s.", ""]
-    _atomic_write(paths["toml"], params_toml(result.params, header=header))
+    # the set carries the bias of each bearing (a dissimilar design: the lower one as lower_bias_current_a)
+    lower = getattr(result, "lower_bias_a", None)
+    ps = result.params
+    if ps is not None and (lower is not None or ps.lower_bias_current_a is not None):
+        ps = dataclasses.replace(ps, lower_bias_current_a=lower, lower_command_limit_a=None if lower is None else
+                                 lower * ps.command_limit_a / ps.bias_current_a)
+    _atomic_write(paths["toml"], params_toml(ps, header=header))
     on = switches.active()          # developer switches set by hand: never taken for the default method
     _atomic_write(paths["json"], json.dumps({**result.to_json(), "rig": rig_source,
                                              **({"switches": on} if on else {}), **(extra or {})}, indent=1))

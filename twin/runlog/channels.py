@@ -39,6 +39,12 @@ def standard_channels() -> tuple[Channel, ...]:
     )
 
 
+def lower_bias_channel() -> Channel:
+    """The lower bearing's bias, logged beside ``bias_current`` (then the upper bearing's) by a run whose
+    parameter sets give the lower bearing a bias of its own (``lower_bias_current_a``)."""
+    return Channel("lower_bias_current", ("lower_bias_current",), "A", "float32", envelope=False)
+
+
 def standard_limits() -> dict[str, object]:
     """Limit lines: the air gap of every deflection node and +/-I_B for the control currents."""
     lim: dict[str, object] = {f"deflection/n{n}": (-g, g) for n, g in AIR_GAP_M.items()}

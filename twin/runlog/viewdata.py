@@ -29,8 +29,8 @@ AXES = ("upper_x", "upper_y", "lower_x", "lower_y")
 AXIS_NAMES = ("upper x", "upper y", "lower x", "lower y")
 NEEDED = ("deflection", "sensor_position", "control_current", "coil_voltage", "current_ripple", "duty",
           "speed", "bias_current")
-#: read when the log has them (older logs do not)
-OPTIONAL = ("amb_rotor_loss",)
+#: read when the log has them (older logs, and runs with one bias for both bearings, do not)
+OPTIONAL = ("amb_rotor_loss", "lower_bias_current")
 
 
 @dataclass(frozen=True)

@@ -153,7 +153,10 @@ class _Collector:
         duty = a["duty"]
         self.volt.add(tick0, np.abs(duty) >= self.duty_max, a["coil_voltage"])
         ic = a["control_current"]
-        self.curr.add(tick0, np.abs(ic) > np.abs(bias)[:, None], ic)
+        # each channel against its own bearing's bias (upper x, y; lower x, y)
+        lim = np.abs(bias)[:, None] if "lower_bias_current" not in a else np.abs(np.repeat(np.column_stack(
+            [bias, a["lower_bias_current"][:, 0].astype(np.float64)]), 2, axis=1))
+        self.curr.add(tick0, np.abs(ic) > lim, ic)
         rad = cols["deflection"] * 1e-6
         self.touch.add(tick0, rad >= self.gaps[None, :], rad)
         # Campbell input: block means of the upper x sensor (the STFT needs far less than 40 kHz)

@@ -48,7 +48,7 @@ def plot_envelopes(env: np.ndarray, summary: dict, path: Path, *, title: str, sy
     panel(axs[1], [6], names[4:], lims[4:], "specimen deflection (µm)")
     for i, ch in enumerate(("upper x", "upper y", "lower x", "lower y")):
         axs[2].plot(rpm, env[:, 7 + i], lw=0.8, label=f"|I_c| {ch}")
-    for ib in summary["bias_current_a"]:
+    for ib in sorted({v for b in summary["bias_current_a"] for v in (b if isinstance(b, list) else [b])}):
         axs[2].axhline(ib, color="k", ls=":", lw=0.8)
     axs[2].set_ylabel("max |I_c| (A); dotted: I_B")
     axs[2].legend(fontsize=7, ncol=4, loc="upper right")
@@ -79,6 +79,11 @@ def plot_envelopes(env: np.ndarray, summary: dict, path: Path, *, title: str, sy
     plt.close(fig)
 
 
+def _bias_text(b) -> str:
+    """One entry of the summary's ``bias_current_a``: a number, or ``upper / lower`` for a dissimilar set."""
+    return f"{b[0]:g} / {b[1]:g} (upper / lower)" if isinstance(b, list) else f"{b:g}"
+
+
 def format_summary(s: dict) -> str:
     """The summary as a short human-readable table."""
     lines = [f"scenario {s['scenario']} on rig {s['rig']}, seed {s['seed']}: "
@@ -89,7 +94,7 @@ def format_summary(s: dict) -> str:
         flag = "" if v < lim else "   <-- beyond the gap"
         lines.append(f"    {k:24s} {v * 1e6:8.1f} / {lim * 1e6:6.0f}{flag}")
     lines.append("  max |I_c| (A): " + ", ".join(f"{k} {v:.2f}" for k, v in s["max_abs_control_current_a"].items())
-                 + f"   I_B: {', '.join(f'{b:g}' for b in s['bias_current_a'])} A")
+                 + f"   I_B: {', '.join(_bias_text(b) for b in s['bias_current_a'])} A")
     lines.append("  voltage use: " + ", ".join(f"{k} {100 * v:.0f} %" for k, v in s["voltage_use"].items()))
     lines.append("  touchdown contacts: " + ", ".join(f"{k} {v}" for k, v in s["touchdown_contacts"].items()))
     lines.append("  critical speeds from the 1x response (rpm): "

@@ -24,10 +24,13 @@ Order of one tick ``k`` (time ``t_k = k dt``), as in the hardware's main cycle
 6. **outputs**, sensor chain update (relative position plus target runout),
    synchronous response, statistics, logging.
 
-Bias and trips: a controller switch starts the bias amplifier's slew to the
-new set's bias (``+-U_supply`` across the bias winding, ~1.5 ms for 7.6 ->
-4.3 A; :func:`twin.sim.parts.bias_slew_start`) and moves the state to the
-speed cells built with that bias's ``k_x``. A ``controller_off`` fault is an
+Bias and trips: each bearing has its own bias amplifier and its own bias (a set
+may give the lower bearing a bias of its own). A controller switch starts each
+bias amplifier's slew to its bearing's bias in the new set (``+-U_supply`` across
+the bias winding, ~1.5 ms for 7.6 -> 4.3 A; :func:`twin.sim.parts.bias_slew_start`)
+and moves the state to the speed cells built with those biases' ``k_x``. Each
+bearing's coil inductance, back-EMF constant, network force and current limit
+``|I_c| > I_B`` are those of its own bias. A ``controller_off`` fault is an
 amplifier trip: all bridges open, control currents freewheel into the DC link
 (:func:`twin.sim.parts.trip_coil`, ``tau = L/R`` = 35 ms towards ``-U/R``,
 zero after ``tau ln(1 + R |I| / U)``, < 0.5 ms), the bias windings likewise
@@ -197,7 +200,7 @@ def run_ticks(m, d, nticks, log_on, out):
     edge = m.set_pwm_edge[s]
     exc_on, exc = m.exc_on, m.exc_codes
     bank = set_bank[s]
-    k_ref = bank_k_ref[bank]
+    k_ref = bank_k_ref[bank]        # (2,) upper, lower
     tick = d.tick[0]
     for kk in range(nticks):
         t = tick * dt
@@ -208,9 +211,10 @@ def run_ticks(m, d, nticks, log_on, out):
             sw_pos += 1
             _load_set(m.regs[s], m.fregs[s], fw_regs, fw_fregs)
             edge = m.set_pwm_edge[s]
-            _event(events, nevents, tick, E_STEP, s, set_bias_a[s], counts)
+            _event(events, nevents, tick, E_STEP, s, set_bias_a[s, 0], counts)
             if trip[0] == 0:
-                bias_slew_start(bias, tick, set_bias_a[s], supply, bias_r, psi_grid, psi_b)
+                for b in range(2):
+                    bias_slew_start(bias[b], tick, set_bias_a[s, b], supply, bias_r, psi_grid, psi_b)
         lost = -1
         ctrl_off = False
         frag_on = False
@@ -235,11 +239,18 @@ def run_ticks(m, d, nticks, log_on, out):
         # --- amplifier trip (controller_off) and restart: the bias amplifiers follow (parts.bias_slew_start)
         if ctrl_off and trip[0] == 0:
             trip[0] = 1
-            bias_slew_start(bias, tick, 0.0, supply, bias_r, psi_grid, psi_b)
+            for b in range(2):
+                bias_slew_start(bias[b], tick, 0.0, supply, bias_r, psi_grid, psi_b)
         elif trip[0] == 1 and not ctrl_off:
             trip[0] = 0
-            bias_slew_start(bias, tick, set_bias_a[s], supply, bias_r, psi_grid, psi_b)
-        i_b = bias_slew_step(bias, tick, dt) if bias[0] != bias[2] else bias[0]
+            for b in range(2):
+                bias_slew_start(bias[b], tick, set_bias_a[s, b], supply, bias_r, psi_grid, psi_b)
+        # each bearing's bias at t_k (bias[b, 0]; stepped only while it slews)
+        for b in range(2):
+            if bias[b, 0] != bias[b, 2]:
+                bias_slew_step(bias[b], tick, dt)
+        i_bu = bias[0, 0]
+        i_bl = bias[1, 0]
         # --- the rotor-loss meter's sample of t_k (the values the log rows hold), every METER_EVERY-th tick
         if met_on and kk % METER_EVERY == 0:
             jm = kk // METER_EVERY
@@ -248,7 +259,8 @@ def run_ticks(m, d, nticks, log_on, out):
                 met[jm, 4 + ch] = y[mdl.Y_AMB + ch]
             w_t, _, _ = profile_at(seg_tick0, seg_omega0, seg_alpha, seg_phi0, dt, tick, t)
             met[jm, 8] = w_t
-            met[jm, 9] = i_b
+            met[jm, 9] = i_bu
+            met[jm, 10] = i_bl
         # --- 1. sense: ADC codes of position and current
         for ch in range(4):
             v = pos_next[ch]
@@ -296,9 +308,11 @@ def run_ticks(m, d, nticks, log_on, out):
                 duty_f[ch] = duty[ch]
         # --- 3. amplifier and coils over this cycle: means holds the mean currents (0:4),
         # ripples (4:8) and mean voltages (8:12) of this cycle
-        l_h = set_coil_l_h[s]
-        k_ind = set_coil_kind[s]
+        coil_lh = set_coil_l_h[s]
+        coil_kind = set_coil_kind[s]
         for ch in range(4):
+            l_h = coil_lh[ch >> 1]
+            k_ind = coil_kind[ch >> 1]
             if ctrl_off:
                 # tripped bridge: the coil current freewheels into the DC link (parts.trip_coil)
                 i_end, i_avg, u_avg, y_end = trip_coil(coil_i[ch], cur_filt[ch], k_ind * y[mdl.Y_AMB_V + ch],
@@ -323,7 +337,7 @@ def run_ticks(m, d, nticks, log_on, out):
                 u_on = supply if duty_f[ch] >= 0 else -supply
             t1 = window_start + 0.5 * (window - t_on)
             t2 = dt - t1 - t_on
-            decay = centred_decays(t_on, edge, r_coil, l_h, tau_aa)
+            decay = centred_decays(t_on, edge[ch >> 1], r_coil, l_h, tau_aa)
             e = k_ind * y[mdl.Y_AMB_V + ch]
             i_end, i_avg, i_lo, i_hi, y_end = pwm_coil(coil_i[ch], cur_filt[ch], u_on, t1, t_on, t2, e,
                                                        r_coil, l_h, tau_aa, decay)
@@ -359,9 +373,9 @@ def run_ticks(m, d, nticks, log_on, out):
         for b in range(2):
             dx = y[mdl.Y_AMB + 2 * b] + 0.5 * dt * y[mdl.Y_AMB_V + 2 * b]
             dy = y[mdl.Y_AMB + 2 * b + 1] + 0.5 * dt * y[mdl.Y_AMB_V + 2 * b + 1]
-            fx, fy, bmax = amb_force(amb_p, dx, dy, means[2 * b], means[2 * b + 1], i_b)
-            u[mdl.U_AMB + 2 * b] = fx + k_ref * dx
-            u[mdl.U_AMB + 2 * b + 1] = fy + k_ref * dy
+            fx, fy, bmax = amb_force(amb_p, dx, dy, means[2 * b], means[2 * b + 1], bias[b, 0])
+            u[mdl.U_AMB + 2 * b] = fx + k_ref[b] * dx
+            u[mdl.U_AMB + 2 * b + 1] = fy + k_ref[b] * dy
             if bmax > stats[S_B + b]:
                 stats[S_B + b] = bmax
             if bmax > m.bsat_count_t:
@@ -389,7 +403,8 @@ def run_ticks(m, d, nticks, log_on, out):
                 log_defl[kk, 6 + r] = y[mdl.Y_CON + 2 + r]
             w_t, _, _ = profile_at(seg_tick0, seg_omega0, seg_alpha, seg_phi0, dt, tick, t)
             log_speed[kk, 0] = w_t
-            log_speed[kk, 1] = i_b
+            log_speed[kk, 1] = i_bu
+            log_speed[kk, 2] = i_bl
         # --- statistics on t_k
         for loc in range(5):
             a0 = DEFL_ROWS[loc]
@@ -411,7 +426,7 @@ def run_ticks(m, d, nticks, log_on, out):
                 stats[S_U + ch] = uabs
             if uabs > env_acc[11 + ch]:
                 env_acc[11 + ch] = uabs
-            over = abs(means[ch]) > i_b and not ctrl_off
+            over = abs(means[ch]) > bias[ch >> 1, 0] and not ctrl_off
             if over:
                 counts[K_ILIM_T + ch] += 1
                 if flags[3 + ch] == 0:

@@ -13,7 +13,9 @@ from twin.sim import state
 
 def open_log(path: Path, scn: Scenario, rig: RigSpec, *, overwrite: bool, extra_channels=()):
     """A :class:`twin.runlog.RunLogWriter` with the twin's channels (and ``extra_channels``), metadata and attachments."""
+    from firmware_model.params import load_params
     from twin.runlog import RunLogWriter, standard_channels, standard_limits
+    from twin.runlog.channels import lower_bias_channel
 
     # software versions and the git revision are recorded by the writer itself (twin.run metadata)
     tick_ns = int(round(1e9 / rig.amplifier.main_cycle_hz))  # the rig's main cycle (25,000 ns at 40 kHz)
@@ -24,7 +26,10 @@ def open_log(path: Path, scn: Scenario, rig: RigSpec, *, overwrite: bool, extra_
     attachments = {Path(scn.source).name: scn.text.encode(), Path(rig.source).name: rig.text.encode()}
     for p in {scn.controller, *(s.controller for s in scn.switches)}:
         attachments[Path(p).name] = Path(p).read_bytes()
-    return RunLogWriter(path, channels=standard_channels() + tuple(extra_channels), tick_ns=tick_ns, metadata=meta, attachments=attachments,
+    # a run with a dissimilar bias also logs the lower bearing's (bias_current is the upper one's)
+    own = (lower_bias_channel(),) if any(load_params(p).dissimilar for p in (scn.controller, *(
+        s.controller for s in scn.switches))) else ()
+    return RunLogWriter(path, channels=standard_channels() + own + tuple(extra_channels), tick_ns=tick_ns, metadata=meta, attachments=attachments,
                         overwrite=overwrite, limits=standard_limits())
 
 
@@ -48,6 +53,8 @@ class BlockLogger:
             "speed": out.log_speed[:n, 0:1].astype(np.float64),
             "bias_current": out.log_speed[:n, 1:2].astype(np.float32),
             "amb_rotor_loss": out.log_rloss[:n].astype(np.float32),
+            **({"lower_bias_current": out.log_speed[:n, 2:3].astype(np.float32)}
+               if np.any(m.set_bias_a[:, 0] != m.set_bias_a[:, 1]) else {}),
             **self.extra,
         })
         nn = m.shape_z_m.shape[0]

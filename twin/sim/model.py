@@ -5,8 +5,9 @@ Everything here runs once, in Python, before the first tick:
 * **Mechanics** (rotor modally reduced, stator rigid bodies, PMSM negative
   stiffness, and a reference AMB stiffness ``k_ref = k_x(I_B) < 0`` so that
   the held remainder of the AMB force is small) as ``x' = A(Omega) x + B u``
-  with ``x = [xi, xi']``. Each bias current of the scenario's controller sets
-  has its own bank of speed cells with its own ``k_ref``, over the speeds the
+  with ``x = [xi, xi']``. Each bias of the scenario's controller sets, a pair
+  ``(I_B,upper, I_B,lower)`` (equal unless a set gives ``lower_bias_current_a``),
+  has its own bank of speed cells with its own ``k_ref`` per bearing, over the speeds the
   run visits while that bias is in force; a switch moves the state to the
   other bank's basis (the same physical ``x``). For every speed cell (width ``speed_cell_rpm``)
   ``A`` is diagonalised, ``A = V Lambda V^-1``, and integrated exactly over
@@ -29,7 +30,10 @@ Everything here runs once, in Python, before the first tick:
   per target, the x and y sensors reading it a quarter turn apart, as
   harmonic coefficients ``c_h`` per channel (:func:`_runout_coefficients`).
 * **Bias winding**: its flux linkage ``psi_B(I_B)`` from the network as a
-  table, for the bias amplifier's voltage-limited slew (:mod:`twin.sim.parts`).
+  table, for the bias amplifier's voltage-limited slew (:mod:`twin.sim.parts`),
+  one amplifier per bearing, each slewing to its own bearing's bias. The coil
+  inductance, back-EMF constant and the network force of each bearing are
+  taken at that bearing's bias.
 * **Sensor chain** (paper 2.3): analog 50 kHz, digital 10 kHz and
   anti-alias 5.6 kHz first-order low-passes in series, driven by the
   relative position as a first-order hold between ticks and integrated
@@ -85,12 +89,13 @@ class SimModel(NamedTuple):
     dt_s: float
     n_xi: int                     # model DOFs (reduced rotor + stator)
     n_z: int                      # modal states kept (one per conjugate pair)
-    # speed cells, in one bank per bias current in force (the reference stiffness k_x(I_B) differs)
+    # speed cells, in one bank per (upper, lower) bias pair in force (the reference stiffness k_x(I_B) differs)
     cell_width_rad_s: float
     bank_first: np.ndarray        # (nbank,) int64 first cell of each bank in the cell arrays
     bank_lo: np.ndarray           # (nbank,) int64 speed cell number (Omega / width) of that first cell
     bank_n: np.ndarray            # (nbank,) int64 cells in the bank
-    bank_k_ref: np.ndarray        # (nbank,) reference AMB stiffness k_x(I_B) in the bank's mechanics (N/m, negative)
+    bank_k_ref: np.ndarray        # (nbank, 2) reference AMB stiffness k_x(I_B) of the upper, lower bearing in the
+                                  # bank's mechanics (N/m, negative)
     cell_vd: np.ndarray           # (ncell, 2 n_xi, n_z) complex: x = Re(vd z)
     cell_w: np.ndarray            # (ncell, n_z, 2 n_xi) complex: z = w x
     cell_hcon: np.ndarray         # (ncell, 6, 6) contact compliance over one tick: dq_con(t+dt) per held contact force
@@ -118,11 +123,12 @@ class SimModel(NamedTuple):
     regs: np.ndarray              # (nset, NREG) int64
     float_ctrl: bool              # run the float64 reference controller instead of the fixed point
     fregs: np.ndarray             # (nset, NREG) float64 registers of the float reference
-    set_bias_a: np.ndarray        # (nset,) bias current of each set (A)
+    set_bias_a: np.ndarray        # (nset, 2) bias current of each set, upper and lower bearing (A)
     set_bank: np.ndarray          # (nset,) int64 speed-cell bank of each set
-    set_coil_l_h: np.ndarray      # (nset,) control channel inductance at that bias (H)
-    set_coil_kind: np.ndarray     # (nset,) back-EMF constant (V s/m)
-    set_pwm_edge: np.ndarray      # (nset, 4) e^{-c R/L}, e^{-(dt-c) R/L}, e^{-c/tau_aa}, e^{-(dt-c)/tau_aa}; c = PWM window centre
+    set_coil_l_h: np.ndarray      # (nset, 2) control channel inductance at each bearing's bias (H)
+    set_coil_kind: np.ndarray     # (nset, 2) back-EMF constant (V s/m)
+    set_pwm_edge: np.ndarray      # (nset, 2, 4) per bearing e^{-c R/L}, e^{-(dt-c) R/L}, e^{-c/tau_aa},
+                                  # e^{-(dt-c)/tau_aa}; c = PWM window centre
     sw_tick: np.ndarray           # (nsw,) int64 ticks at which a set is loaded, ascending
     sw_set: np.ndarray            # (nsw,) int64
     # amplifier
@@ -340,9 +346,11 @@ def compile_model(rig: RigSpec, scn: Scenario, *, n_cells_min: int = 1, float_co
     dt = fw_amp.dt_s
     sets = [scn.controller] + [sw.controller for sw in scn.switches]
     params = [load_params(p) for p in sets]
-    biases = sorted({p.bias_current_a for p in params}, key=[p.bias_current_a for p in params].index)
-    bank_k_ref = np.array([amb_linearisation(rig.amb, ib)[1] for ib in biases])
-    k_ref = bank_k_ref[0]
+    # one bank per (upper, lower) bias pair, in the order the sets first use them
+    biases = sorted({p.bias_pair for p in params}, key=[p.bias_pair for p in params].index)
+    k_of = {ib: amb_linearisation(rig.amb, ib)[1] for pair in biases for ib in pair}
+    bank_k_ref = np.array([[k_of[u], k_of[lo]] for u, lo in biases])
+    k_ref = bank_k_ref[0, 0]  # the mechanics' AMB spring; each bank adds its difference per bearing (d_k)
 
     mech = mechanics(rig, with_stator=True, amb_spring_n_per_m=k_ref, include_pmsm=True, reduced=True,
                      residual=False)
@@ -387,14 +395,19 @@ def compile_model(rig: RigSpec, scn: Scenario, *, n_cells_min: int = 1, float_co
     ncell = max(n_cells_min, int(math.floor(scn.max_speed_rad_s / width + 0.5)) + 2)
     seg_tick0, seg_w0, seg_alpha, seg_phi0 = _speed_profile(scn, dt)
     sw_tick, sw_set = _switch_ticks(scn, dt)
-    set_bank = np.array([biases.index(p.bias_current_a) for p in params], np.int64)
+    set_bank = np.array([biases.index(p.bias_pair) for p in params], np.int64)
     ranges = _bank_ranges(scn, dt, sw_tick, sw_set, set_bank, len(biases), width, ncell)
-    # one bank of speed cells per bias: the mechanics carry k_ref = k_x(I_B) of that bias, so the
-    # held remainder f - k_ref dq of the AMB force stays small whichever bias is in force
+    # one bank of speed cells per bias pair: the mechanics carry k_ref = k_x(I_B) of each bearing's bias, so
+    # the held remainder f - k_ref dq of the AMB force stays small whichever bias is in force
     banks = []
     for b, (lo, hi) in enumerate(ranges):
-        d_k = (bank_k_ref[b] - k_ref) * sum(r.T @ r for r in (mech.relative(rig, loc)
-                                                              for loc in CHANNEL_LOCATION.values()))
+        k_u, k_l = bank_k_ref[b]
+        if k_u == k_l:
+            d_k = (k_u - k_ref) * sum(r.T @ r for r in (mech.relative(rig, loc)
+                                                        for loc in CHANNEL_LOCATION.values()))
+        else:  # each bearing's own k_x on its relative deflection
+            d_k = sum((k_b - k_ref) * (r.T @ r) for k_b, r in zip((k_u, k_l), (mech.relative(rig, loc)
+                                                                               for loc in CHANNEL_LOCATION.values())))
         A0 = np.block([[np.zeros((n, n)), np.eye(n)], [-minv @ (mech.K + d_k), -minv @ mech.D]])
         omegas = np.arange(lo, hi + 1) * width
         if lo == 0:
@@ -407,9 +420,9 @@ def compile_model(rig: RigSpec, scn: Scenario, *, n_cells_min: int = 1, float_co
 
     # controller sets and switches (speed switches become the first tick at that speed)
     regs = np.vstack([build_registers(p, fw_amp).regs for p in params]).astype(np.int64)
-    bias = np.array([p.bias_current_a for p in params])
-    coil_l = np.array([coil_inductance_h(rig.amb, ib) for ib in bias])
-    coil_k = np.array([coil_back_emf_constant_v_s_per_m(rig.amb, ib) for ib in bias])
+    bias = np.array([p.bias_pair for p in params])               # (nset, 2)
+    coil_l = np.array([[coil_inductance_h(rig.amb, ib) for ib in pair] for pair in bias])
+    coil_k = np.array([[coil_back_emf_constant_v_s_per_m(rig.amb, ib) for ib in pair] for pair in bias])
     psi_grid = np.linspace(0.0, max(12.0, 1.5 * bias.max()), 241)
     psi_b = np.array([bias_flux_linkage_v_s(rig.amb, ib) for ib in psi_grid])
 
@@ -458,8 +471,9 @@ def compile_model(rig: RigSpec, scn: Scenario, *, n_cells_min: int = 1, float_co
     window_start = amp.acquisition_s + amp.compute_s
     c_win = 0.5 * (window_start + dt)  # the pulse is centred in the window [window_start, dt]
     r_coil = rig.amb.control_coil_resistance_ohm
-    pwm_edge = np.array([[math.exp(-c_win * r_coil / lh), math.exp(-(dt - c_win) * r_coil / lh),
-                          math.exp(-c_win / taus[2]), math.exp(-(dt - c_win) / taus[2])] for lh in coil_l])
+    pwm_edge = np.array([[[math.exp(-c_win * r_coil / lh), math.exp(-(dt - c_win) * r_coil / lh),
+                           math.exp(-c_win / taus[2]), math.exp(-(dt - c_win) / taus[2])] for lh in pair]
+                         for pair in coil_l])
     return SimModel(
         dt_s=dt, n_xi=n, n_z=cells["lam"].shape[1],
         cell_width_rad_s=width, bank_first=bank_first, bank_lo=bank_lo, bank_n=bank_n, bank_k_ref=bank_k_ref,

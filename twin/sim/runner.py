@@ -48,7 +48,7 @@ def make_data(m: mdl.SimModel, seed: int) -> state.SimData:
         fw_fstate=np.zeros(make_state().shape[0]),
         adc=np.zeros(8, np.int64), u=np.zeros(mdl.NIN), cycle=np.zeros(12), race_omega=np.zeros(3),
         con_scratch=np.zeros((3, 8)), x_scratch=np.zeros(2 * m.n_xi), harm=np.zeros(mdl.N_HARMONICS, complex),
-        bias=np.array([m.set_bias_a[0], m.set_bias_a[0], m.set_bias_a[0], 0.0, 1.0, 0.0]),
+        bias=np.array([[ib, ib, ib, 0.0, 1.0, 0.0] for ib in m.set_bias_a[0]]),
         trip=np.zeros(1, np.int64), ext_ctrl=np.zeros(3, np.int64))
     parts.harmonics(1.0, 0.0, d.harm)
     for ch in range(4):
@@ -64,7 +64,7 @@ def make_block(m: mdl.SimModel, n: int, *, log_on: bool, shapes_per_block: int,
     nwin = n // m.env_every_ticks + 1
     return state.BlockOut(
         log_adc=np.zeros((nl, 8), np.int64), log_f=np.zeros((nl, state.NLOGF, 4)), log_defl=np.zeros((nl, 10)),
-        log_duty=np.zeros((nl, 4), np.int64), log_speed=np.zeros((nl, 2)), log_rloss=np.zeros((nl, 2)),
+        log_duty=np.zeros((nl, 4), np.int64), log_speed=np.zeros((nl, 3)), log_rloss=np.zeros((nl, 2)),
         env=np.zeros((nwin, state.ENV_COLS)),
         shape_xi=np.zeros((shapes_per_block, m.n_xi)), shape_tick=np.zeros(shapes_per_block, np.int64),
         events=np.zeros((4096, 4)), nevents=np.zeros(1, np.int64), nshape=np.zeros(1, np.int64),
@@ -153,6 +153,15 @@ def critical_speeds_from_sync(speed_rpm: np.ndarray, amp: np.ndarray, *, min_rpm
     return merged
 
 
+def bias_summary(set_bias_a: np.ndarray) -> list:
+    """The summary's ``bias_current_a``: the biases in force, ascending; a number per set when both bearings
+    have the same bias, an ``[upper, lower]`` pair for every set when a set's bearings differ."""
+    pairs = {(float(u), float(lo)) for u, lo in set_bias_a}
+    if all(u == lo for u, lo in pairs):
+        return sorted({u for u, _ in pairs})
+    return [list(p) for p in sorted(pairs)]
+
+
 def summarise(scn: Scenario, rig: RigSpec, m: mdl.SimModel, d: state.SimData, wall_s: float) -> dict:
     """The run summary (``<name>.summary.json``; SI values, speeds in rpm)."""
     gaps = dict(touchdown_upper=rig.touchdown_gaps_m.get("touchdown_upper", math.nan),
@@ -179,7 +188,7 @@ def summarise(scn: Scenario, rig: RigSpec, m: mdl.SimModel, d: state.SimData, wa
         "limits_m": limits,
         "within_limits": bool(all(defl[k] < limits[k] for k in defl)) and not d.counts[state.K_ABORT],
         "max_abs_control_current_a": {c: float(d.stats[state.S_IC + i]) for i, c in enumerate(CHANNELS)},
-        "bias_current_a": sorted({float(b) for b in m.set_bias_a}),
+        "bias_current_a": bias_summary(m.set_bias_a),
         "max_abs_voltage_v": {c: float(d.stats[state.S_U + i]) for i, c in enumerate(CHANNELS)},
         "voltage_use": {c: float(d.stats[state.S_U + i] / volt_max) for i, c in enumerate(CHANNELS)},
         "voltage_limit_ticks": {c: int(d.counts[state.K_ULIM_T + i]) for i, c in enumerate(CHANNELS)},

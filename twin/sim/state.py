@@ -43,9 +43,10 @@ LF_POS, LF_IC, LF_RIPPLE, LF_U = 0, 1, 2, 3
 NLOGF = 4
 # the rotor-loss meter's sample rows (twin.thermal.rotorloss: NCOLS, DECIMATION), written by the kernel at
 # block ticks 0, METER_EVERY, 2 METER_EVERY, ...: control currents (4, A), rotor minus stator at the AMBs
-# upper x, y, lower x, y (4, m), spin speed (rad/s), bias (A), all at t_k as in the log rows
+# upper x, y, lower x, y (4, m), spin speed (rad/s), bias of the upper and of the lower bearing (2, A), all at
+# t_k as in the log rows
 METER_EVERY = 8
-METER_COLS = 10
+METER_COLS = 11
 
 
 class SimData(NamedTuple):
@@ -83,7 +84,8 @@ class SimData(NamedTuple):
     con_scratch: np.ndarray   # (3, 8) contact solver scratch
     x_scratch: np.ndarray     # (2 n_xi,) scratch for basis changes and shapes
     harm: np.ndarray          # (N_HARMONICS,) complex: e^{j h phi} of this tick
-    bias: np.ndarray          # (6,) bias in force (A) and its transition: from, to (A), start tick, tau_B (s), I_ss (A)
+    bias: np.ndarray          # (2, 6) per bearing (upper, lower): bias in force (A) and its transition: from, to (A),
+                              # start tick, tau_B (s), I_ss (A)
     trip: np.ndarray          # (1,) int64 1 while the amplifiers are tripped (controller_off)
     ext_ctrl: np.ndarray      # (3,) int64 external controller [step function address, handle, last return code]; 0: fw_step (extctrl.py)
 
@@ -95,7 +97,7 @@ class BlockOut(NamedTuple):
                               # current ripple peak-to-peak within the cycle (A), mean coil voltage (V)
     log_defl: np.ndarray      # (n, 10) deflections at nodes 2, 3, 6, 8, 9 (x, y), m
     log_duty: np.ndarray      # (n, 4) int64
-    log_speed: np.ndarray     # (n, 2) speed rad/s, bias A
+    log_speed: np.ndarray     # (n, 3) speed rad/s, bias of the upper and of the lower bearing A
     log_rloss: np.ndarray     # (n, 2) AMB rotor loss upper, lower (W): filled by the runner (twin.thermal.rotorloss)
     env: np.ndarray           # (nwin, ENV_COLS)
     shape_xi: np.ndarray      # (nshape, n_xi)

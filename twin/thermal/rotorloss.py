@@ -64,9 +64,10 @@ def new_state() -> np.ndarray:
 
 
 #: columns of a meter sample row (the state at the tick it samples): control currents upper x, y,
-#: lower x, y (A), rotor minus stator at the AMBs upper x, y, lower x, y (m), spin speed (rad/s), bias (A);
-#: the simulator's kernel writes these rows itself every DECIMATION-th tick (twin.sim.state.METER_COLS)
-NCOLS = 10
+#: lower x, y (A), rotor minus stator at the AMBs upper x, y, lower x, y (m), spin speed (rad/s), bias of
+#: the upper and of the lower bearing (A); the simulator's kernel writes these rows itself every
+#: DECIMATION-th tick (twin.sim.state.METER_COLS)
+NCOLS = 11
 
 
 @njit(cache=True, inline="always")
@@ -106,7 +107,7 @@ def rotor_loss_samples(amb_p, coef, corners, rows, dts, state, v0, v1, bpole, ou
         du = w * dt
         for b in range(2):
             _pole_fluxes(amb_p, rows[t, 4 + 2 * b], rows[t, 5 + 2 * b], rows[t, 2 * b], rows[t, 2 * b + 1],
-                         rows[t, 9], bpole)
+                         rows[t, 9 + b], bpole)
             for p in range(8):
                 v1[3 * p] = bpole[p]
                 v1[3 * p + 1] = bpole[p]
@@ -256,7 +257,8 @@ class RotorLossMeter:
 
     def block(self, ic: np.ndarray, defl_amb: np.ndarray, omega: np.ndarray, i_b: np.ndarray, out: np.ndarray) -> None:
         """Losses (W) of a block's ticks into ``out`` (n, 2): computed every :data:`DECIMATION` th tick
-        (the pole fluxes there, the path since the last one walked exactly), held in between."""
+        (the pole fluxes there, the path since the last one walked exactly), held in between. ``i_b`` (n,)
+        one bias for both bearings, or (n, 2) upper and lower."""
         n = omega.shape[0]
         if n == 0:
             return
@@ -265,7 +267,8 @@ class RotorLossMeter:
         rows[:, 0:4] = ic[idx]
         rows[:, 4:8] = defl_amb[idx]
         rows[:, 8] = omega[idx]
-        rows[:, 9] = i_b[idx]
+        ib = np.asarray(i_b)[idx]
+        rows[:, 9:11] = ib[:, None] if ib.ndim == 1 else ib
         self.samples(rows, n, out)
 
     def samples(self, rows: np.ndarray, n: int, out: np.ndarray | None = None) -> np.ndarray:
