@@ -377,7 +377,8 @@ def gamma(rig, params, speeds_rpm=None, *, refine=True, comp_from_rpm=13_000.0):
     ps = _params(params)
     theta, st = S.from_params(ps)
     from twin.design.compensation import DesignCompensation
-    pm = PlantModel(rig, ps.bias_current_a, compensation=DesignCompensation.of_params(ps, comp_from_rpm))
+    pm = PlantModel(rig, ps.bias_current_a, lower_bias_a=ps.bias_pair[1] if ps.dissimilar else None,
+                    compensation=DesignCompensation.of_params(ps, comp_from_rpm))
     return gamma_curve(pm, theta, st, SPEEDS_RPM if speeds_rpm is None else np.asarray(speeds_rpm, float),
                        refine=refine)
 

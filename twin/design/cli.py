@@ -704,7 +704,8 @@ def _cmd_gamma(args) -> int:
         comp = DesignCompensation.of_params(ps, args.comp_from_rpm)
     except ValueError as e:
         raise InputError(args.params, "compensation.mode", str(e)) from None
-    pm = PlantModel(rig, ps.bias_current_a, compensation=comp)
+    # each bearing at its own bias (a set with lower_bias_current_a)
+    pm = PlantModel(rig, ps.bias_current_a, lower_bias_a=ps.bias_pair[1] if ps.dissimilar else None, compensation=comp)
     if comp is not None:
         print(f"with the set's force-free notch from {args.comp_from_rpm:,.0f} rpm", file=sys.stderr)
     t0 = time.perf_counter()
@@ -714,7 +715,8 @@ def _cmd_gamma(args) -> int:
             print(f"\r  Gamma: {k}/{n} speeds", end="" if k < n else "\n", file=sys.stderr, flush=True)
     c = gamma_curve(pm, theta, st, progress=prog)
     unstable = [float(v) for v, g in zip(c.speeds_rpm, c.Gamma) if not np.isfinite(g)]
-    print(f"{ps.name} at I_B {ps.bias_current_a:g} A: Gamma {c.Gamma_min:.4g} .. {c.Gamma_max:.4g}; "
+    ib_text = f"{ps.bias_pair[0]:g} / {ps.bias_pair[1]:g} (upper / lower)" if ps.dissimilar else f"{ps.bias_current_a:g}"
+    print(f"{ps.name} at I_B {ib_text} A: Gamma {c.Gamma_min:.4g} .. {c.Gamma_max:.4g}; "
           f"||G_zw|| up to {np.max(c.G_norm):.4g}, ||W_S S_ii|| up to {np.max(c.S_weighted):.4g}"
           + (f"; unstable at {len(unstable)} speeds from {unstable[0]:,.0f} rpm" if unstable else "")
           + f" ({time.perf_counter() - t0:.0f} s)")
