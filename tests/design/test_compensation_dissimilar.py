@@ -122,3 +122,22 @@ def test_a_compensated_set_is_written_with_its_compensation_table(tmp_path):
     (tmp_path / "c.toml").write_text(params_toml(ps, header=["test"]))
     assert load_params(tmp_path / "c.toml").compensation == ps.compensation
     assert "[compensation]" not in params_toml(load_params(PARAMS_DIR / "opt_ib_2p4.toml"), header=[])
+
+
+def test_a_dissimilar_design_is_written_with_both_biases(tmp_path, monkeypatch):
+    """``write_design`` of a design with ``lower_bias_a``: the set carries ``lower_bias_current_a`` (so the
+    lower bearing's command limit is its own) and loads back with that pair; an equal-bias design's does not."""
+    from types import SimpleNamespace
+
+    from twin.design import report
+    monkeypatch.setattr(report, "plot_gamma", lambda *a, **k: None)
+    ps = load_params(PARAMS_DIR / "opt_ib_2p4.toml")
+    for lower in (2.8, None):
+        r = SimpleNamespace(name=f"d{lower}", speeds_G_rpm=[0.0], speeds_S_rpm=[0.0], bias_current_a=2.4,
+                            lower_bias_a=lower, gamma_exact=1.0, tustin={}, curve=SimpleNamespace(
+                                Gamma_min=1.0, Gamma_max=1.0), feasible=False, wall_time_s=1.0, evaluations=1,
+                            stop_reason="x", params=ps, to_json=lambda: {})
+        paths = report.write_design(r, tmp_path, rig_source="rig")
+        back = load_params(paths["toml"])
+        assert back.bias_pair == (2.4, 2.8 if lower else 2.4) and back.command_limits == back.bias_pair
+        assert ("lower_bias_current_a" in paths["toml"].read_text()) == (lower is not None)
