@@ -175,3 +175,33 @@ def test_coil_voltage_plot_keeps_the_legend_headroom_small():
     lo, hi = plot_ranges(d, {"voltage": 5}, {"voltage": [47.25, -47.25]})["voltage"]
     assert hi <= lo + (47.25 - lo) / (1 - LEGEND_MAX_SHARE) + 1e-9
     assert 47.25 < hi < 75.0 and lo < -47.25
+
+
+def test_a_lower_bearings_own_bias_sets_its_current_limit_episodes(tmp_path):
+    """A log with ``lower_bias_current`` (a dissimilar set): each axis is held against its own bearing's bias;
+    a lower-axis current between the upper (1.8 A) and the lower bias (2.8 A) is no current-limit episode,
+    one above 2.8 A is; a log without the channel holds every axis against ``bias_current``."""
+    from twin.runlog import RunLogWriter, standard_channels, standard_limits
+    from twin.runlog.channels import lower_bias_channel
+    from twin.runlog.synthetic import runup_block
+    from twin.runlog.viewlayer import collect
+    n = 4000
+    out = {}
+    for own in (True, False):
+        path = tmp_path / f"own{own}.mcap"
+        chans = standard_channels() + ((lower_bias_channel(),) if own else ())
+        with RunLogWriter(path, channels=chans, limits=standard_limits(), metadata={"seed": "1"}) as w:
+            b = runup_block(0, n, duration_s=0.1, top_rpm=1000.0)
+            b["bias_current"] = np.full(n, 1.8, np.float32)
+            cur = np.zeros((n, 4), np.float32)
+            cur[1000:1100, 2] = 2.2            # lower x: above 1.8, below 2.8
+            cur[2000:2100, 3] = 3.0            # lower y: above both
+            b["control_current"] = cur
+            if own:
+                b["lower_bias_current"] = np.full((n, 1), 2.8, np.float32)
+            w.append(0, b)
+        d = collect(path, progress=lambda m: None)
+        out[own] = sorted(ep.where for ep in d.episodes if ep.kind == "current_limit")
+        assert d.lower_bias_a == ([pytest.approx(2.8)] if own else [])
+    assert out[True] == ["lower y"]
+    assert out[False] == ["lower x", "lower y"]

@@ -154,8 +154,11 @@ class _Collector:
         self.volt.add(tick0, np.abs(duty) >= self.duty_max, a["coil_voltage"])
         ic = a["control_current"]
         # each channel against its own bearing's bias (upper x, y; lower x, y)
-        lim = np.abs(bias)[:, None] if "lower_bias_current" not in a else np.abs(np.repeat(np.column_stack(
-            [bias, a["lower_bias_current"][:, 0].astype(np.float64)]), 2, axis=1))
+        lim = np.abs(bias)[:, None]
+        if "lower_bias_current" in a:
+            lower = a["lower_bias_current"][:, 0].astype(np.float64)
+            lim = np.abs(np.repeat(np.column_stack([bias, lower]), 2, axis=1))
+            self.d.lower_bias_a += [float(v) for v in np.unique(lower) if float(v) not in self.d.lower_bias_a]
         self.curr.add(tick0, np.abs(ic) > lim, ic)
         rad = cols["deflection"] * 1e-6
         self.touch.add(tick0, rad >= self.gaps[None, :], rad)

@@ -51,6 +51,8 @@ def summary_markdown(info, d: ViewData, summary: dict | None) -> str:
     ic = _peaks(d, "current")
     u = _peaks(d, "voltage")
     ib = ", ".join(f"{b:g}" for b in sorted(set(d.bias_a))) or "?"
+    if d.lower_bias_a:
+        ib = f"{ib} (upper), {', '.join(f'{b:g}' for b in sorted(set(d.lower_bias_a)))} (lower)"
     lines += ["", "| axis | peak abs I_c (A) | peak abs U (V) |", "|---|---:|---:|"]
     for k, name in enumerate(("upper x", "upper y", "lower x", "lower y")):
         lines.append(f"| {name} | {ic[k]:.3f} | {u[k]:.2f} |")

@@ -153,9 +153,10 @@ def _write_plots(rec, d: ViewData, gaps: dict, summary: dict | None):
             _series(rec, f"/limits/current/{nm}", bt, np.array(ba) * sign, name=nm, unit="A",
                     quantity="bias current (limit of the current command)", color=LIMIT_COLOR, envelope=False,
                     tick_s=ts, width=1.5, step=True)
-        visible["/limits/current"] = limit_visible(max(d.bias_a), float(np.max(np.abs(d.env_values["current"]))))
+        top = max(d.bias_a + d.lower_bias_a)       # with a lower bearing's own bias: the larger of the two
+        visible["/limits/current"] = limit_visible(top, float(np.max(np.abs(d.env_values["current"]))))
         if visible["/limits/current"]:
-            shown["current"] = [max(d.bias_a), -max(d.bias_a)]
+            shown["current"] = [top, -top]
         _series(rec, "/plot/bias", bt, ba, name="I_B", unit="A", quantity="bias current", color=PALETTE[0],
                 envelope=False, tick_s=ts, step=True)
     u_max = _voltage_limit(summary)
