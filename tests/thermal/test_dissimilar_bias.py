@@ -155,3 +155,21 @@ def test_posterior_bands_of_a_pair(tmp_path, capsys, trig):
     row = json.loads((out / "plan.json").read_text())["biases"][0]
     assert row["band"]["samples"] == 4 and row["band"]["t15k_s"][0] <= row["t15k_s"] + 1.0
     assert re.search(r"^ *2\.00/3\.00 +\d", capsys.readouterr().out.split("5-95 % bands")[1], re.M)
+
+
+def test_twin_thermal_takes_both_biases_from_a_dissimilar_set(tmp_path):
+    """A fatigue scenario whose set gives the lower bearing its own bias (``lower_bias_current_a``): the case
+    carries the pair, and its result the loss model of that pair (each bearing's copper at its own bias,
+    against the single-bias models)."""
+    from twin.thermal.run import load_case, loss_split
+    text = (ROOT / "scenarios" / "fatigue_ib_2p4.toml").read_text()
+    text = text.replace('controller = "../firmware_model/params/opt_ib_2p4.toml"',
+                        f'controller = "{ROOT / "firmware_model" / "params" / "opt_ff_ib_u1p8_l2p8.toml"}"')
+    text = text.replace('rig = "rigs/reference.toml"', f'rig = "{REF}"')
+    (tmp_path / "f.toml").write_text(text)
+    case = load_case(tmp_path / "f.toml")
+    assert case.bias_a == (1.8, 2.8)
+    split = loss_split(L.loss_model(case.trig, case.bias_a), case.cycle)
+    for name, ib in (("amb_copper_upper", 1.8), ("amb_copper_lower", 2.8)):
+        one = loss_split(L.loss_model(case.trig, ib), case.cycle)[name]["cycle_mean_w"]
+        assert split[name]["cycle_mean_w"] == pytest.approx(one, rel=1e-12)

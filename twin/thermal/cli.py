@@ -129,12 +129,13 @@ def _thermal(args) -> int:
     paths = {k: out / f"{case.name}.thermal.{k}" for k in ("json", "png", "rrd")}
     checks.check_new_outputs(paths.values(), "--out", overwrite=args.overwrite)
     t0 = time.perf_counter()
-    print(f"{case.name}: I_B = {case.bias_a:g} A, {case.cycles} cycles of {case.cycle.cycle_s:g} s "
+    from twin.thermal.planner import bias_label
+    print(f"{case.name}: I_B = {bias_label(case.bias_a)} A, {case.cycles} cycles of {case.cycle.cycle_s:g} s "
           f"(t30k {case.cycle.hold_high_s:g} s, t15k {case.cycle.hold_low_s:g} s) ...", flush=True)
     res = run_case(case, until_c=args.until_c)
     out.mkdir(parents=True, exist_ok=True)
     paths["json"].write_text(json.dumps(res, indent=1))
-    thermal_figure([res], paths["png"], title=f"{case.name}: rotor temperature (I_B = {case.bias_a:g} A)")
+    thermal_figure([res], paths["png"], title=f"{case.name}: rotor temperature (I_B = {bias_label(case.bias_a)} A)")
     from twin.thermal.view import write_thermal_rrd
     write_thermal_rrd(res, paths["rrd"], png=paths["png"].read_bytes())
     dt = time.perf_counter() - t0

@@ -14,7 +14,7 @@ import numpy as np
 
 from twin.errors import InputError
 from twin.thermal import cycle as C
-from twin.thermal.losses import ROTOR_COMPONENTS, loss_model
+from twin.thermal.losses import ROTOR_COMPONENTS, bias_pair, loss_model
 from twin.thermal.network import build_network
 
 DEFAULT_UNTIL_C = 94.0        # paper Section 4: the heating runs went to about 94 C
@@ -28,7 +28,7 @@ class ThermalCase:
     trig: object
     cycle: C.CycleTimes
     cycles: int
-    bias_a: float
+    bias_a: float | tuple    # one bias for both bearings, or (upper, lower) of a set with lower_bias_current_a
     prefix: tuple          # (duration, w0, w1, bias) of the speed steps before cycling
 
 
@@ -61,7 +61,7 @@ def load_case(scenario_path) -> ThermalCase:
         for t, c in fired:
             if t <= t_s:
                 ctrl = c
-        return load_params(ctrl).bias_current_a
+        return load_params(ctrl).plant_bias       # a dissimilar set's (upper, lower) pair
 
     prefix = tuple((s.duration_s, s.omega0_rad_s, s.omega1_rad_s, bias_at(s.t0_s + 0.5 * s.duration_s))
                    for s in scn.segments if s.t0_s < cyc.t0_s - 1e-9)
@@ -102,7 +102,8 @@ def run_case(case: ThermalCase, *, until_c: float = DEFAULT_UNTIL_C, trig=None, 
                if name.startswith(("stator", "coil"))}
     return {
         "name": case.name, "scenario": case.source, "rig": trig.rig.source,
-        "bias_current_a": case.bias_a,
+        "bias_current_a": bias_pair(case.bias_a)[0],
+        **({"lower_bias_current_a": bias_pair(case.bias_a)[1]} if isinstance(case.bias_a, tuple) else {}),
         "cycle": {"low_rpm": cyc.low_rad_s * 30 / math.pi, "high_rpm": cyc.high_rad_s * 30 / math.pi,
                   "ramp_up_s": cyc.ramp_up_s, "t30k_s": cyc.hold_high_s, "ramp_down_s": cyc.ramp_down_s,
                   "t15k_s": cyc.hold_low_s, "cycle_s": cyc.cycle_s},

@@ -31,11 +31,17 @@ def _plt_png(res: dict) -> bytes:
     return buf.getvalue()
 
 
+def _bias_text(res: dict) -> str:
+    """The result's bias: one number, or ``upper/lower`` for a set with a lower bearing's own bias."""
+    from twin.thermal.planner import bias_label
+    return bias_label((res["bias_current_a"], res.get("lower_bias_current_a", res["bias_current_a"])))
+
+
 def summary_markdown(res: dict) -> str:
     c = res["cycle"]
     n = res["cycles_to_limit"]
     lines = [f"# {res['name']}: rotor temperature over fatigue cycles", "",
-             f"I_B **{res['bias_current_a']:g} A**, cycle {c['low_rpm']:.0f} -> {c['high_rpm']:.0f} rpm in "
+             f"I_B **{_bias_text(res)} A**, cycle {c['low_rpm']:.0f} -> {c['high_rpm']:.0f} rpm in "
              f"{c['ramp_up_s']:g} s, hold t30k {c['t30k_s']:g} s, back in {c['ramp_down_s']:g} s, hold t15k "
              f"{c['t15k_s']:g} s ({c['cycle_s']:g} s); {len(res['cycles']) - 1} cycles after "
              f"{res['initial_acceleration_s']:g} s of initial acceleration", "",
