@@ -90,9 +90,9 @@ def test_help_prints(argv, capsys):
 
 def test_design_without_a_subcommand_is_a_single_design(monkeypatch):
     # `twin design RIG ...` stays the short form of `twin design single RIG ...`
-    import twin.design.cli as dc
+    from twin.design import cli_single
     seen = {}
-    monkeypatch.setattr(dc, "_cmd_design", lambda a: seen.setdefault("single", a) and 0)
+    monkeypatch.setattr(cli_single, "run", lambda a: seen.setdefault("single", a) and 0)
     parser = build_parser()
     from twin.cli import _implicit_subcommand
     argv = _implicit_subcommand(parser, ["design", "rig.toml", "--bias-a", "4.3", "--out", "o"])

@@ -122,10 +122,10 @@ def test_a_developer_switch_makes_another_sweep_cache_key(monkeypatch):
 def test_resume_takes_the_earlier_designs_parameters_and_speed_sets():
     from firmware_model.params import load_params
     from twin.design import structure as S
-    from twin.design.cli import _resumed
+    from twin.design.cli_options import resumed
     path = ROOT / "docs" / "design" / "opt_ib_4p3.design.json"
     d = json.loads(path.read_text())
-    ps, speeds, tustin_in_objective = _resumed(str(path), 4.3)
+    ps, speeds, tustin_in_objective = resumed(str(path), 4.3)
     assert speeds == {"G": d["design_speeds_G_rpm"], "S": d["design_speeds_S_rpm"]}
     shipped, _ = S.from_params(load_params(ROOT / "docs" / "design" / "opt_ib_4p3.toml"))
     theta, _ = S.from_params(ps)
@@ -171,9 +171,9 @@ def test_bump_rule_redoes_a_bump_of_the_curve_not_its_steep_slope(tmp_path, caps
 
 
 def test_cli_methods_match_the_optimiser():
-    from twin.design import cli as design_cli
+    from twin.design import cli_options
     from twin.design import optimize as O
-    assert design_cli.METHODS == O.METHODS and design_cli.DEFAULT_METHOD == O.DEFAULT_METHOD
+    assert cli_options.METHODS == O.METHODS and cli_options.DEFAULT_METHOD == O.DEFAULT_METHOD
 
 
 def test_a_design_minimises_again_after_switching_a_current_lowpass_off(reference_rig, monkeypatch):

@@ -293,21 +293,21 @@ def test_several_anchors_share_the_range_at_their_midpoints_and_each_chain_waits
 def test_the_sweep_anchor_options_are_checked_before_anything_runs(tmp_path):
     """``--anchor-a`` / ``--anchor-start``: one start per anchor ('-' for a full design), existing files, anchors
     on distinct biases of the range; errors name the option."""
-    from twin.design.cli import _anchors
+    from twin.design.cli_sweep import anchors_of
     from twin.errors import InputError
 
     biases = [round(1.5 + 0.1 * k, 1) for k in range(51)]
     (tmp_path / "a.design.json").write_text("{}")
     (tmp_path / "a.toml").write_text("")
     good = str(tmp_path / "a.design.json")
-    assert _anchors("2.4,4.3", f"{good},-", biases) == ([2.4, 4.3], [good, None])
-    assert _anchors("4.3", None, biases) == ([4.3], [None])
+    assert anchors_of("2.4,4.3", f"{good},-", biases) == ([2.4, 4.3], [good, None])
+    assert anchors_of("4.3", None, biases) == ([4.3], [None])
     for anchors, starts, option, text in [("2.4,4.3", good, "--anchor-start", "1 files for 2 anchors"),
                                           ("2.4", str(tmp_path / "b.design.json"), "--anchor-start", "b.design.json"),
                                           ("2.4,2.41", None, "--anchor-a", "same bias"),
                                           ("2.4,x", None, "--anchor-a", "not a number")]:
         with pytest.raises(InputError) as e:
-            _anchors(anchors, starts, biases)
+            anchors_of(anchors, starts, biases)
         assert option in str(e.value) and text in str(e.value)
 
 

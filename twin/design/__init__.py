@@ -19,4 +19,7 @@ Modules, in the order the design uses them:
 * :mod:`twin.design.explain`: what limits gamma (binding points, parameter sensitivities);
 * :mod:`twin.design.report`: the files a design writes (parameter TOML, JSON, figures).
 * :mod:`twin.design.bench`: ``twin design bench``, the design's speed on fixed reference problems.
+* :mod:`twin.design.cli`: the commands ``twin design`` and ``twin gamma``, one module each
+  (``cli_single``, ``cli_sweep``, ``cli_map``, ``cli_explain``, ``cli_bench``, ``cli_gamma``) on the
+  options they share (:mod:`twin.design.cli_options`).
 """
