@@ -59,11 +59,13 @@ def bias_tag(bias_a: float) -> str:
 def _source_digest() -> bytes:
     h = hashlib.sha256()
     for src in sorted(Path(__file__).parent.glob("*.py")):
-        h.update(src.read_bytes())
+        if not src.name.startswith("cli"):
+            h.update(src.read_bytes())
     return h.digest()
 
 
-#: the design package's source as imported (a worker's key stays that of the code it runs)
+#: the design package's source as imported (a worker's key stays that of the code it runs); the command
+#: modules (``cli*.py``) are left out: they only turn options into the keyword arguments the key holds
 SOURCE_DIGEST = _source_digest()
 
 
