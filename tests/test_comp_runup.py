@@ -1,10 +1,10 @@
 """A whole 0-30,000 rpm run-up with the synchronous compensation on, at a bias the paper's design model finds
-no permissible controller for: the 1.8 A upper / 2.8 A lower set designed with the force-free notch and that
-dissimilar bias in its model (``scenarios/runup_opt_ff_ib_u1p8_l2p8.toml``, the lowest permissible pair found),
-the notch on from 13,000 rpm (about 25 s of CPU). The equal-bias 2.4 A set designed with the notch
-(``scenarios/runup_opt_ff_ib_2p4.toml``) runs the same checks when added to ``RUNUPS``; its run-up is in
-``docs/runups/`` (``twin run scenarios/runup_opt_ff_ib_2p4.toml``); the suite runs the pair, which takes every
-path the equal-bias run takes and the per-bearing bias besides."""
+no permissible controller for: the 1.6 A upper / 3.0 A lower set designed with the force-free notch and that
+dissimilar bias in its model (``scenarios/runup_opt_ff_ib_u1p6_l3p0.toml``, the lowest upper bias found
+permissible), the notch on from 13,000 rpm (about 25 s of CPU). The other compensated run-ups
+(``scenarios/runup_opt_ff_ib_2p4.toml``, ``runup_opt_ff_ib_u1p8_l2p8.toml``; results in ``docs/runups/``) pass the
+same checks when added to ``RUNUPS``; the suite runs one: the dissimilar pair takes every path an equal-bias run
+takes and the per-bearing bias besides."""
 import dataclasses
 from pathlib import Path
 
@@ -17,7 +17,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 #: scenario and (upper, lower) bias of each run-up
-RUNUPS = {"runup_opt_ff_ib_u1p8_l2p8": (1.8, 2.8)}
+RUNUPS = {"runup_opt_ff_ib_u1p6_l3p0": (1.6, 3.0)}
 
 
 @pytest.fixture(scope="module", params=sorted(RUNUPS))
