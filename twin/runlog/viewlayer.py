@@ -202,10 +202,44 @@ def _window_ticks(path, info) -> int:
 
     A log that was not closed has no tick count; its size gives an estimate.
     """
-    ticks = int(info.metadata.get("twin.run.end", {}).get("ticks", 0) or 0)
+    ticks = logged_ticks(info)
     if not ticks:
         ticks = Path(path).stat().st_size // LOG_BYTES_PER_TICK
+    return window_for_ticks(ticks)
+
+
+def logged_ticks(info) -> int:
+    """The run's ticks as its log's ``twin.run.end`` record states them (0 for a log that was not closed)."""
+    return int(info.metadata.get("twin.run.end", {}).get("ticks", 0) or 0)
+
+
+def window_for_ticks(ticks: int) -> int:
+    """Ticks per envelope window of a run of ``ticks`` ticks: ticks / TARGET_WINDOWS up to a multiple of 40."""
     return max(MIN_WINDOW_TICKS, int(math.ceil(ticks / TARGET_WINDOWS / MIN_WINDOW_TICKS)) * MIN_WINDOW_TICKS)
+
+
+def view_gaps(summary: dict | None) -> dict:
+    """Radial clearance (m) per deflection node: the run summary's ``limits_m``, else the channel defaults."""
+    from twin.runlog.channels import AIR_GAP_M
+
+    gaps = dict(AIR_GAP_M)
+    for n, key in SUMMARY_KEYS.items():
+        if summary and key in summary.get("limits_m", {}):
+            gaps[n] = float(summary["limits_m"][key])
+    return gaps
+
+
+def new_collector(tick_s: float, window: int, summary: dict | None) -> "_Collector":
+    """The collector of a run's view data (the clearances from ``summary``, see :func:`view_gaps`)."""
+    from firmware_model.formats import DUTY_MAX
+    from twin.runlog.channels import DEFLECTION_NODES
+
+    return _Collector(tick_s, window, DEFLECTION_NODES, view_gaps(summary), DUTY_MAX)
+
+
+def read_channels(channels) -> tuple[str, ...]:
+    """The channels the view layer reads, of those a log has (``channels``: names)."""
+    return NEEDED + tuple(c for c in OPTIONAL if c in channels)
 
 
 def collect(path, *, summary: dict | None = None, progress: Callable[[str], None] = _progress,
@@ -214,23 +248,16 @@ def collect(path, *, summary: dict | None = None, progress: Callable[[str], None
 
     ``events``: the log's events if already read (:func:`twin.runlog.reader.read_events`).
     """
-    from firmware_model.formats import DUTY_MAX
-    from twin.runlog.channels import AIR_GAP_M, DEFLECTION_NODES
-
     info = log_info(path)
     missing = [c for c in NEEDED if c not in info.channels]
     if missing:
         raise ValueError(f"{path}: the view layer needs channels {missing}, which the log does not have")
     tick_s = info.tick_ns * 1e-9
-    gaps = dict(AIR_GAP_M)
-    for n, key in SUMMARY_KEYS.items():
-        if summary and key in summary.get("limits_m", {}):
-            gaps[n] = float(summary["limits_m"][key])
-    col = _Collector(tick_s, _window_ticks(path, info), DEFLECTION_NODES, gaps, DUTY_MAX)
+    col = new_collector(tick_s, _window_ticks(path, info), summary)
     t0 = time.perf_counter()
     last = t0
     nblocks = 0
-    for first, arrays in iter_blocks(path, NEEDED + tuple(c for c in OPTIONAL if c in info.channels)):
+    for first, arrays in iter_blocks(path, read_channels(info.channels)):
         col.add(first, arrays)
         nblocks += 1
         now = time.perf_counter()
@@ -240,12 +267,18 @@ def collect(path, *, summary: dict | None = None, progress: Callable[[str], None
     if not nblocks:
         raise InputError(str(path), "LOG", f"truncated: the file ({Path(path).stat().st_size:,} bytes) ends before "
                                            "the first block in which every channel was logged; nothing to show")
+    if events is None:
+        events = read_events_and_shapes(path, shapes=False)[0]
+    return finish_view_data(col, events, info, summary)
+
+
+def finish_view_data(col: "_Collector", events: list, info, summary: dict | None) -> ViewData:
+    """The :class:`ViewData` of a collector that has had every block of a run, with the run's ``events``
+    (dicts as :func:`twin.runlog.reader.read_events` returns them, in log order) and its log's ``info``."""
     d = col.finish()
     d.campbell_x = np.concatenate(d.campbell_x) if d.campbell_x else np.zeros(0)
     d.campbell_speed = np.concatenate(d.campbell_speed) if d.campbell_speed else np.zeros(0)
-    if events is None:
-        events = read_events_and_shapes(path, shapes=False)[0]
-    hold = int(round(HOLD_S / tick_s))
+    hold = int(round(HOLD_S / d.tick_s))
     fx = EpisodeTracker("fixed_point_overflow", ["firmware"], hold)
     ov = [e for e in events if e["kind"] == "fixed_point_overflow"]
     fx.add_ticks(0, [e["tick"] for e in ov], [e["value"] for e in ov])
@@ -331,8 +364,6 @@ def build_view_layer(path, out=None, *, summary: dict | None = None,
     ``<stem>.summary.json`` beside the log. The file is written to a temporary
     name and renamed when complete.
     """
-    from twin.runlog.viewrrd import write_rrd
-
     progress = progress or _progress
     path = Path(path)
     out = Path(out) if out is not None else view_path(path)
@@ -340,7 +371,14 @@ def build_view_layer(path, out=None, *, summary: dict | None = None,
     t0 = time.perf_counter()
     events, shapes = read_events_and_shapes(path)
     d = collect(path, summary=summary, progress=progress, events=events)
-    info = log_info(path)
+    return write_view_layer(out, path, log_info(path), d, shapes, summary, progress=progress, t0=t0)
+
+
+def write_view_layer(out: Path, path: Path, info, d: ViewData, shapes, summary: dict | None, *,
+                     progress: Callable[[str], None], t0: float) -> Path:
+    """Write the view layer ``out`` of the log ``path`` from its collected data ``d`` and ``shapes``."""
+    from twin.runlog.viewrrd import write_rrd
+
     with written_atomically(out) as tmp:
         write_rrd(tmp, path, info, d, shapes, summary)
     progress(f"wrote {out} ({out.stat().st_size / 1e6:.1f} MB) in {time.perf_counter() - t0:.1f} s")

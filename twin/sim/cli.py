@@ -206,10 +206,12 @@ def _cmd_run(args) -> int:
                        rotor_losses=not args.no_rotor_losses)
     else:
         writer = open_log(paths["mcap"], scn, rig, overwrite=args.overwrite)
+        live = live_view(writer, scn, rig)
         try:
-            res = simulate(scn, rig=rig, log_writer=BlockLogger(writer), progress=not args.quiet,
+            res = simulate(scn, rig=rig, log_writer=BlockLogger(writer, tap=live), progress=not args.quiet,
                            float_controller=args.float_controller, rotor_losses=not args.no_rotor_losses)
         except BaseException as exc:
+            live.close()
             writer.close(complete=False, reason=f"{type(exc).__name__}: {exc}")
             print(f"run interrupted; {paths['mcap']} is kept, marked incomplete", file=sys.stderr)
             raise
@@ -218,16 +220,29 @@ def _cmd_run(args) -> int:
         res.summary["log_close_s"] = time.perf_counter() - t0
         res.summary["log_path"] = str(paths["mcap"])
         res.summary["log_bytes"] = paths["mcap"].stat().st_size
-    write_run_results(res, scn, paths, out_dir, quiet=args.quiet, title=f"{scn.name}: envelopes over speed")
+    write_run_results(res, scn, paths, out_dir, quiet=args.quiet, title=f"{scn.name}: envelopes over speed",
+                      live=None if scn.log == "off" else live)
     return 0
 
 
+def live_view(writer, scn, rig, ticks: int | None = None):
+    """A :class:`twin.runlog.liveview.LiveView` for a run of ``scn`` logged by ``writer``: the view layer's
+    data collected while the run goes (``ticks``: the run's planned ticks, default the scenario's)."""
+    from twin.runlog.liveview import LiveView
+    from twin.sim.runner import limits_m
+
+    planned = int(round(scn.duration_s / (writer.tick_ns * 1e-9))) if ticks is None else int(ticks)
+    return LiveView(writer.channels, writer.tick_ns, planned, limits_m(rig))
+
+
 def write_run_results(res, scn, paths: dict[str, Path], out_dir: Path, *, quiet: bool, title: str,
-                      report: str = "", texts: dict[str, str] | None = None) -> None:
+                      report: str = "", texts: dict[str, str] | None = None, live=None) -> None:
     """Print a run's summary (and ``report``), then write its summary JSON, view layer (when logged),
     envelope PNG and ``texts`` (``{paths key: file contents}``) into ``paths``; print what was written.
 
-    The summary goes to the screen first: a failing write cannot lose the run's result.
+    The summary goes to the screen first: a failing write cannot lose the run's result. The view layer
+    is written from ``live`` (:func:`live_view`, the data collected during the run) when it matches the
+    closed log, else built by reading the log back.
     """
     from twin.sim.runner import write_summary
     print(format_summary(res.summary))
@@ -238,9 +253,9 @@ def write_run_results(res, scn, paths: dict[str, Path], out_dir: Path, *, quiet:
         for key, text in (texts or {}).items():
             paths[key].write_text(text)
         if scn.log != "off":
-            from twin.runlog.viewlayer import build_view_layer
-            build_view_layer(paths["mcap"], paths["view"], summary=res.summary,
-                             progress=(lambda _: None) if quiet else None)
+            from twin.runlog.liveview import write_live_view_layer
+            write_live_view_layer(live, paths["mcap"], paths["view"], summary=res.summary,
+                                  progress=(lambda _: None) if quiet else None)
         plot_envelopes(res.envelope, res.summary, paths["png"], title=title, sync_rpm=res.sync_rpm,
                        sync_amp=res.sync_amp_m)
     except OSError as exc:

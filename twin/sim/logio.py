@@ -34,15 +34,20 @@ def open_log(path: Path, scn: Scenario, rig: RigSpec, *, overwrite: bool, extra_
 
 
 class BlockLogger:
-    """Callable for :func:`twin.sim.runner.simulate`: hands each block to the writer."""
+    """Callable for :func:`twin.sim.runner.simulate`: hands each block to the writer.
 
-    def __init__(self, writer):
+    ``tap`` (e.g. :class:`twin.runlog.liveview.LiveView`) gets the same blocks, shapes and events
+    as the writer, after it; the block arrays are new for every block and not modified afterwards.
+    """
+
+    def __init__(self, writer, tap=None):
         self.w = writer
+        self.tap = tap
         self.extra: dict[str, np.ndarray] = {}   # rows of extra channels for the next block (open_log)
 
     def __call__(self, out: state.BlockOut, first: int, n: int, m) -> None:
         f = out.log_f[:n]
-        self.w.append(first, {
+        block = {
             "sensor_adc": out.log_adc[:n].astype(np.int16),
             "sensor_position": f[:, state.LF_POS, :].astype(np.float32),
             "control_current": f[:, state.LF_IC, :].astype(np.float32),
@@ -56,14 +61,23 @@ class BlockLogger:
             **({"lower_bias_current": out.log_speed[:n, 2:3].astype(np.float32)}
                if np.any(m.set_bias_a[:, 0] != m.set_bias_a[:, 1]) else {}),
             **self.extra,
-        })
+        }
+        self.w.append(first, block)
+        tap = self.tap
+        if tap is not None:
+            tap.block(first, block)
         nn = m.shape_z_m.shape[0]
         for k in range(out.nshape[0]):
             q = m.shape_map @ out.shape_xi[k]
             self.w.shape(int(out.shape_tick[k]), m.shape_z_m, q[:nn], q[nn:])
+            if tap is not None:
+                tap.shape(int(out.shape_tick[k]), m.shape_z_m, q[:nn], q[nn:])
         for row in out.events[:out.nevents[0]]:
             kind = state.EVENT_NAMES[int(row[1])]
-            self.w.event(int(row[0]), kind, _event_text(kind, int(row[2]), float(row[3])), float(row[3]))
+            text = _event_text(kind, int(row[2]), float(row[3]))
+            self.w.event(int(row[0]), kind, text, float(row[3]))
+            if tap is not None:
+                tap.event(int(row[0]), kind, text, float(row[3]))
 
 
 def _event_text(kind: str, channel: int, value: float) -> str:

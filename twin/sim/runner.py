@@ -162,19 +162,25 @@ def bias_summary(set_bias_a: np.ndarray) -> list:
     return [list(p) for p in sorted(pairs)]
 
 
-def summarise(scn: Scenario, rig: RigSpec, m: mdl.SimModel, d: state.SimData, wall_s: float) -> dict:
-    """The run summary (``<name>.summary.json``; SI values, speeds in rpm)."""
+def limits_m(rig: RigSpec) -> dict:
+    """The summary's ``limits_m``: the radial clearance (m) at every deflection location, from the rig
+    (touchdown and specimen gaps, the AMB air gap; NaN where the rig gives none)."""
     gaps = dict(touchdown_upper=rig.touchdown_gaps_m.get("touchdown_upper", math.nan),
                 amb_upper=rig.amb.air_gap_m, amb_lower=rig.amb.air_gap_m,
                 touchdown_lower=rig.touchdown_gaps_m.get("touchdown_lower", math.nan),
                 specimen=rig.touchdown_gaps_m.get("specimen", math.nan))
+    return {f"node{n}_{loc}": float(gaps[loc]) for n, loc in zip(PAPER_NODES, DEFLECTION_LOCATIONS)}
+
+
+def summarise(scn: Scenario, rig: RigSpec, m: mdl.SimModel, d: state.SimData, wall_s: float) -> dict:
+    """The run summary (``<name>.summary.json``; SI values, speeds in rpm)."""
     sim_t = d.tick[0] * m.dt_s
     sync_rpm, sync_amp = synchronous_response(m, d)
     dwell_ok = sync_revolutions(m, d) >= MIN_SYNC_REVOLUTIONS
     volt_max = m.duty_max * m.supply_v / m.duty_counts_per_cycle
     defl = {f"node{n}_{loc}": float(d.stats[state.S_DEFL + i]) for i, (n, loc) in
             enumerate(zip(PAPER_NODES, DEFLECTION_LOCATIONS))}
-    limits = {f"node{n}_{loc}": float(gaps[loc]) for n, loc in zip(PAPER_NODES, DEFLECTION_LOCATIONS)}
+    limits = limits_m(rig)
     return {
         "scenario": scn.name,
         "controller": "float64 reference" if m.float_ctrl else "fixed-point firmware (bit-exact)",

@@ -1,0 +1,133 @@
+"""The view layer collected while a run is logged (``twin.runlog.liveview``) against reading the log back.
+
+The reference is :func:`twin.runlog.viewlayer.collect` of the written log, an independent pass over the
+stored bytes (the MCAP reader, the chunk decompression, the block decoding): every array of the
+:class:`ViewData` must be equal to the bit, and so must the episodes, milestones, bias lists and shapes.
+"""
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from twin.inputs.rig import load_rig
+from twin.inputs.scenario import load_scenario
+from twin.runlog.liveview import LiveView, write_live_view_layer
+from twin.runlog.reader import log_info, read_shapes
+from twin.runlog.viewdata import ViewData
+from twin.runlog.viewlayer import collect
+from twin.sim.cli import live_view
+from twin.sim.logio import BlockLogger, open_log
+from twin.sim.runner import limits_m, simulate
+
+ROOT = Path(__file__).resolve().parents[2]
+rrc = pytest.importorskip("rerun.chunk")
+
+
+def _trip():
+    """controller_off at 15,000 rpm after 0.05 s, the restart 0.1 s later; 0.25 s in all (touchdowns, a fault,
+    bias changes: events and milestones of every kind the simulator logs)."""
+    scn = load_scenario(ROOT / "scenarios" / "faults" / "controller_off.toml")
+    return dataclasses.replace(scn, segments=(dataclasses.replace(scn.segments[0], duration_s=0.25),),
+                               faults=(dataclasses.replace(scn.faults[0], at_time_s=0.05, duration_s=0.1),))
+
+
+def _logged_run(scn, path: Path, *, max_ticks=None, planned=None):
+    """A logged run as ``twin run`` makes it, with the live view tapping the logger."""
+    rig = load_rig(scn.rig_path)
+    writer = open_log(path, scn, rig, overwrite=True)
+    live = live_view(writer, scn, rig, planned)
+    res = simulate(scn, rig=rig, log_writer=BlockLogger(writer, tap=live), progress=False, max_ticks=max_ticks)
+    writer.close()
+    return res, live
+
+
+def _assert_same(a, b, name=""):
+    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+        assert isinstance(a, np.ndarray) and isinstance(b, np.ndarray), name
+        assert a.dtype == b.dtype and a.shape == b.shape, name
+        assert np.array_equal(a, b), name
+    elif isinstance(a, dict):
+        assert isinstance(b, dict) and list(a) == list(b), name
+        for k in a:
+            _assert_same(a[k], b[k], f"{name}[{k}]")
+    elif isinstance(a, (list, tuple)):
+        assert type(a) is type(b) and len(a) == len(b), name
+        for k, (x, y) in enumerate(zip(a, b)):
+            _assert_same(x, y, f"{name}[{k}]")
+    else:
+        assert type(a) is type(b) and a == b, name
+
+
+@pytest.fixture(scope="module", params=["smoke", "trip"])
+def run(request, tmp_path_factory):
+    scn = load_scenario(ROOT / "scenarios" / "smoke.toml") if request.param == "smoke" else _trip()
+    path = tmp_path_factory.mktemp("live") / f"{request.param}.mcap"
+    res, live = _logged_run(scn, path)
+    return request.param, path, res, live
+
+
+def test_live_view_data_equals_the_read_back_field_by_field(run):
+    name, path, res, live = run
+    d_live = live.view_data(log_info(path), res.summary)
+    assert d_live is not None, live.error
+    d_read = collect(path, summary=res.summary, progress=lambda _: None)
+    for f in dataclasses.fields(ViewData):
+        _assert_same(getattr(d_live, f.name), getattr(d_read, f.name), f.name)
+    assert d_live.end_tick == int(round(0.3 / 25e-6 if name == "smoke" else 0.25 / 25e-6))
+    assert len(d_live.env_ticks["deflection"]) > 200 and len(d_live.orbit_ticks) >= 1
+    _assert_same(live.shapes(), read_shapes(path), "shapes")
+    if name == "trip":   # the run has what the milestones and episodes are made of
+        kinds = {m.kind for m in d_live.milestones}
+        assert {"fault start", "first touchdown", "bias change"} <= kinds, kinds
+        assert any(e.kind == "touchdown_contact" for e in d_live.episodes)
+        assert any(e["kind"] == "touchdown_contact" for e in live.events)
+
+
+def test_view_layer_written_from_the_live_data(run, tmp_path):
+    _, path, res, live = run
+    said = []
+    out = write_live_view_layer(live, path, tmp_path / "live.view.rrd", summary=res.summary, progress=said.append)
+    assert out.stat().st_size > 0 and rrc.RrdReader(str(out)).recordings()
+    assert not any("built from the log" in s for s in said), said
+
+
+def test_a_run_that_stops_early_is_built_from_the_log(tmp_path):
+    """The run logs 4,000 of the scenario's 12,000 ticks (as a run stopped at a clearance would): the live
+    data is not used, the layer is built by reading the log back."""
+    scn = load_scenario(ROOT / "scenarios" / "smoke.toml")
+    path = tmp_path / "short.mcap"
+    res, live = _logged_run(scn, path, max_ticks=4000)
+    assert live.view_data(log_info(path), res.summary) is None
+    assert "4000 of the 12000 planned ticks" in live.error
+    said = []
+    out = write_live_view_layer(live, path, tmp_path / "short.view.rrd", summary=res.summary, progress=said.append)
+    assert out.stat().st_size > 0
+    assert any("built from the log" in s for s in said), said
+
+
+def test_mismatches_are_refused(tmp_path):
+    """A gap between blocks, other clearances and an incomplete log each send the build to the log."""
+    from twin.runlog import standard_channels
+    from twin.runlog.synthetic import runup_block
+    rig = load_rig(ROOT / "scenarios" / "rigs" / "reference.toml")
+    live = LiveView(standard_channels(), 25_000, 2000, limits_m(rig))
+    b = runup_block(0, 1000, duration_s=0.05, top_rpm=3000.0)
+    live.block(0, b)
+    live.block(1001, runup_block(1001, 1000, duration_s=0.05, top_rpm=3000.0))
+    assert "does not continue" in live.error
+    live.close()
+    live = LiveView(standard_channels(), 25_000, 1000, limits_m(rig))
+    live.block(0, b)
+    info = type("Info", (), {})()
+    info.complete, info.tick_ns = True, 25_000
+    info.metadata = {"twin.run.end": {"first_tick": "0", "end_tick": "1000", "ticks": "1000"}}
+    info.channels = {c.name: {} for c in standard_channels()}
+    live.close()
+    assert live.mismatch(info, {"limits_m": limits_m(rig)}) is None
+    other = {k: v * 2 for k, v in limits_m(rig).items()}
+    assert "clearances" in live.mismatch(info, {"limits_m": other})
+    info.complete = False
+    assert "not complete" in live.mismatch(info, {"limits_m": limits_m(rig)})
