@@ -86,3 +86,20 @@ def test_vanishing_controller_leaves_a_complete_log_and_exit_2(tmp_path, capsys)
     _, duty = read_log(out / "smoke.hil.mcap", "duty")
     assert len(ticks) == len(duty) == h["stop_tick"] + 1 and ticks[-1] == h["stop_tick"]
     assert int((trace[:, 0] & 1).sum()) == h["on_time"] == 2000
+
+
+def test_lockstep_run_writes_the_view_layer_from_the_live_data(tmp_path, capsys):
+    """A complete lockstep run (0.1 s of smoke) writes its view layer from the data collected during the run,
+    the same entities and rows as building it from the log (``build_view_layer``)."""
+    from tests.runlog.test_liveview import rrd_content
+    from twin.runlog.viewlayer import build_view_layer
+    url = shm_url()
+    out = tmp_path / "out"
+    with controller(url, PARAMS / "pid_runup_low_speed.toml"):
+        code, err = _main(capsys, "hil", str(SCN / "smoke.toml"), "--controller", url, "--out", str(out),
+                          "--seconds", "0.1", "--connect-s", "120")
+    assert code == 0, err
+    assert not any("built from the log" in line for line in err), err
+    ref = build_view_layer(out / "smoke.hil.mcap", tmp_path / "ref.view.rrd", progress=lambda _: None)
+    live = rrd_content(out / "smoke.hil.view.rrd")
+    assert len(live) > 40 and live == rrd_content(ref)

@@ -131,3 +131,31 @@ def test_mismatches_are_refused(tmp_path):
     assert "clearances" in live.mismatch(info, {"limits_m": other})
     info.complete = False
     assert "not complete" in live.mismatch(info, {"limits_m": limits_m(rig)})
+
+
+def rrd_content(path) -> dict:
+    """Every entity's chunks of a Rerun file as sorted JSON rows, without the recording's start time and the
+    row ids (unique per write)."""
+    import json
+    out: dict[str, list] = {}
+    for chunk in rrc.RrdReader(str(path)).stream():
+        if chunk.entity_path == "/__properties":
+            continue
+        rb = chunk.to_record_batch()
+        out.setdefault(chunk.entity_path, []).append(
+            json.dumps({n: rb.column(n).to_pylist() for n in rb.schema.names
+                        if not n.startswith("rerun.controls")}, sort_keys=True, default=str))
+    return {k: sorted(v) for k, v in out.items()}
+
+
+def test_twin_run_writes_the_layer_twin_view_would_build(tmp_path, capsys):
+    """``twin run`` (live path) against ``build_view_layer`` of the same log (what ``twin view --rebuild``
+    writes): the same entities with the same rows."""
+    from twin.cli import main
+    from twin.runlog.viewlayer import build_view_layer
+    out = tmp_path / "out"
+    assert main(["run", str(ROOT / "scenarios" / "smoke.toml"), "--out", str(out)]) == 0
+    assert "built from the log" not in capsys.readouterr().err
+    ref = build_view_layer(out / "smoke.mcap", tmp_path / "ref.view.rrd", progress=lambda _: None)
+    live, read = rrd_content(out / "smoke.view.rrd"), rrd_content(ref)
+    assert len(live) > 40 and live == read

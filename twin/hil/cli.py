@@ -70,14 +70,22 @@ def _cmd_hil(args) -> int:
     from twin.sim.logio import BlockLogger, open_log
     writer = None
     logger = None
+    live = None
     if scn.log != "off":
         writer = open_log(paths["mcap"], scn, rig, overwrite=args.overwrite, extra_channels=hil_channels())
-        logger = BlockLogger(writer)
+        if args.mode == "lockstep":
+            # the view layer's data collected during the run (a thread of Python work beside the tick loop:
+            # not in the real-time modes, whose runs build it from the log afterwards)
+            from twin.sim.cli import live_view
+            live = live_view(writer, scn, rig, max_ticks)
+        logger = BlockLogger(writer, tap=live)
     try:
         res = run_hil(scn, rig, url, settings, log_writer=logger, progress=not args.quiet,
                       realtime={"core": args.core, "fifo": args.fifo}, preflight=not args.no_preflight, bind=bind,
                       max_ticks=max_ticks)
     except ConnectionError as exc:
+        if live is not None:
+            live.close()
         if writer is not None:
             writer.close(complete=False, reason=str(exc))
             for p in paths.values():
@@ -87,6 +95,8 @@ def _cmd_hil(args) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     except BaseException as exc:
+        if live is not None:
+            live.close()
         if writer is not None:
             writer.close(complete=False, reason=f"{type(exc).__name__}: {exc}")
             print(f"run interrupted; {paths['mcap']} is kept, marked incomplete", file=sys.stderr)
@@ -95,12 +105,14 @@ def _cmd_hil(args) -> int:
     if writer is not None:
         for ev_tick, text in _hil_events(res.hil):
             writer.event(ev_tick, "fault", text)
+            if live is not None:
+                live.event(ev_tick, "fault", text)
         writer.close(complete=res.exit_code == 0, reason=res.message)
         summary["log_path"] = str(paths["mcap"])
     from twin.hil.stats import report
     write_run_results(res.run, scn, paths, out_dir, quiet=args.quiet, report=report(res.hil),
                       title=f"{scn.name} (HIL, {args.mode}): envelopes over speed",
-                      texts={"hil": json.dumps(res.hil, indent=1)})
+                      texts={"hil": json.dumps(res.hil, indent=1)}, live=live)
     if res.exit_code:
         print(f"error: {res.message}", file=sys.stderr)
     return res.exit_code
