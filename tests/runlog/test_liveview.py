@@ -86,6 +86,18 @@ def test_live_view_data_equals_the_read_back_field_by_field(run):
         assert any(e["kind"] == "touchdown_contact" for e in live.events)
 
 
+def test_batching_blocks_does_not_change_the_view_data(run, monkeypatch):
+    """The collector gathers blocks into batches of ``BATCH_TICKS``; processing every block on its own
+    (a batch of 1 tick) gives the same data to the bit."""
+    from twin.runlog import viewlayer
+    _, path, res, _ = run
+    batched = collect(path, summary=res.summary, progress=lambda _: None)
+    monkeypatch.setattr(viewlayer, "BATCH_TICKS", 1)
+    one = collect(path, summary=res.summary, progress=lambda _: None)
+    for f in dataclasses.fields(ViewData):
+        _assert_same(getattr(batched, f.name), getattr(one, f.name), f.name)
+
+
 def test_view_layer_written_from_the_live_data(run, tmp_path):
     _, path, res, live = run
     said = []

@@ -2,8 +2,10 @@
 
 ``build_view_layer(LOG.mcap)`` reads the full-rate log once, block by block, and
 writes ``LOG.view.rrd`` beside it (a few tens of MB for the 300 s run-up
-instead of 1.7 GB); ``twin run`` does it at the end of every logged run and
-``twin view`` for a log that has none yet. The full-rate log is left as it is.
+instead of 1.7 GB); ``twin view`` does it for a log that has none yet, ``twin run``
+for a run that stopped early. A run that logs to its planned end feeds the same
+:class:`_Collector` with its blocks while it runs (:mod:`twin.runlog.liveview`) and
+writes the layer from memory. The full-rate log is left as it is.
 
 What the layer holds (time line ``time``, a duration from the start of the run):
 
@@ -66,6 +68,11 @@ def _progress(msg: str) -> None:
 
 
 
+#: ticks (1 s at 40 kHz) the collector gathers before processing them: its numpy work per block of the
+#: simulator (4,000 ticks) is mostly call overhead
+BATCH_TICKS = 40_000
+
+
 class _Collector:
     """Consumes full-rate blocks in tick order and keeps the decimated view data."""
 
@@ -77,6 +84,9 @@ class _Collector:
         self.duty_max = duty_max
         self.carry: dict[str, np.ndarray] | None = None
         self.carry_tick = 0
+        self.pending: list[dict] = []   # blocks not yet processed, from pending_tick on
+        self.pending_tick = 0
+        self.pending_n = 0
         self.parts: dict[str, list] = {q.key: [] for q in QUANTITIES}
         self.speed_parts: list = []
         hold = int(round(HOLD_S / tick_s))
@@ -90,9 +100,25 @@ class _Collector:
         self.last_bias = None
 
     def add(self, first_tick: int, arrays: dict) -> None:
+        """Take the next block (``first_tick`` continues the previous one); it is processed with the blocks
+        after it once they hold ``BATCH_TICKS`` (fewer, larger array operations)."""
+        if not self.pending:
+            self.pending_tick = first_tick
+        self.pending.append(arrays)
+        self.pending_n += len(arrays["speed"])
+        if self.pending_n >= BATCH_TICKS:
+            self._flush()
+
+    def _flush(self) -> None:
+        parts = self.pending
+        if not parts:
+            return
+        first_tick = self.pending_tick
         if self.carry is not None and len(self.carry["speed"]):
-            arrays = {k: np.concatenate([self.carry[k], arrays[k]]) for k in arrays}
+            parts = [self.carry] + parts
             first_tick = self.carry_tick
+        arrays = parts[0] if len(parts) == 1 else {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+        self.pending, self.pending_n = [], 0
         n = len(arrays["speed"]) // self.w * self.w
         if n:
             self._process(first_tick, {k: v[:n] for k, v in arrays.items()}, self.w)
@@ -100,6 +126,7 @@ class _Collector:
         self.carry_tick = first_tick + n
 
     def finish(self) -> ViewData:
+        self._flush()
         c = self.carry
         if c is not None and len(c["speed"]):
             self._process(self.carry_tick, c, len(c["speed"]))
