@@ -171,3 +171,31 @@ def test_twin_run_writes_the_layer_twin_view_would_build(tmp_path, capsys):
     ref = build_view_layer(out / "smoke.mcap", tmp_path / "ref.view.rrd", progress=lambda _: None)
     live, read = rrd_content(out / "smoke.view.rrd"), rrd_content(ref)
     assert len(live) > 40 and live == read
+
+
+def test_an_interrupted_twin_run_writes_no_view_layer_and_stops_the_collector(tmp_path, monkeypatch):
+    """Interrupted after two blocks: the log is kept, marked incomplete, no view layer is written (as before
+    the live path) and the collector's thread has ended."""
+    import threading
+
+    from twin.cli import main
+    from twin.sim import runner
+    real = runner.simulate
+
+    def interrupted(*args, log_writer=None, **kw):
+        calls = []
+
+        def logger(out, first, n, m):
+            log_writer(out, first, n, m)
+            calls.append(first)
+            if len(calls) == 2:
+                raise KeyboardInterrupt
+        return real(*args, log_writer=logger, **kw)
+
+    monkeypatch.setattr(runner, "simulate", interrupted)
+    out = tmp_path / "out"
+    with pytest.raises(KeyboardInterrupt):
+        main(["run", str(ROOT / "scenarios" / "smoke.toml"), "--out", str(out), "--quiet"])
+    assert not log_info(out / "smoke.mcap").complete
+    assert not (out / "smoke.view.rrd").exists()
+    assert not any(t.name == "twin-view" and t.is_alive() for t in threading.enumerate())
