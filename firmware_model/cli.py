@@ -2,7 +2,6 @@
 (:mod:`firmware_model.rtl.cli`)."""
 from __future__ import annotations
 
-import argparse
 import json
 from pathlib import Path
 

@@ -302,6 +302,7 @@ def design(rig, bias_a: float, *, name: str, starts: int = 4, seed: int = 1,
     stop = ""
     exact, confirmed, tust = [], False, {}
     curve = None
+    kind, worst, prev = None, None, None   # the speed that joined last and the round before (set from round 2)
     for rnd in range(1, max_rounds + 1):
         log(f"round {rnd}: G at {_fmt(sets['G'])} rpm, S at {_fmt(sets['S'])} rpm")
         repeat = not warm               # optimise again from the result (_continue)

@@ -22,7 +22,7 @@ import numpy as np
 from mcap.data_stream import RecordBuilder
 from mcap.opcode import Opcode
 from mcap.records import (Attachment, AttachmentIndex, Channel, Chunk, ChunkIndex, DataEnd, Footer,
-                          Header, MessageIndex, Metadata, MetadataIndex, Schema, Statistics,
+                          Header, Metadata, MetadataIndex, Schema, Statistics,
                           SummaryOffset)
 
 MAGIC = bytes([137, 77, 67, 65, 80, 48, 13, 10])

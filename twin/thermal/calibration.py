@@ -41,7 +41,6 @@ Calibration file::
 from __future__ import annotations
 
 import json
-import math
 import re
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -306,7 +305,7 @@ def markdown(rows, fit: Fit | None, cal: Calibration) -> str:
                       f"{', '.join(fit.serves[t.name])} | {t.reason}{bound} |")
         for k, st in enumerate(getattr(fit, "starts", [])):
             md.append(("" if k else "\nStarts of the least squares (cost = half the sum of squared residuals):\n\n")
-                      + f"- start {k + 1}: " + ", ".join(_fmt(v) for v in st["start"]) + f" -> "
+                      + f"- start {k + 1}: " + ", ".join(_fmt(v) for v in st["start"]) + " -> "
                       + ", ".join(_fmt(v) for v in st["after"]) + f", cost {st['cost']:.4g}, {st['nfev']} evaluations")
     return "\n".join(md) + "\n"
 
