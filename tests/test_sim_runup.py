@@ -74,7 +74,8 @@ def _runout_1x_peak_rpm(rig, ps, speed_rpm=600.0):
     G = position_sensor_tf(rig.sensors)
     rpm = np.arange(200.0, 1600.0, 10.0)
     H = frequency_response(cl, rpm / 60, y_sen, n_in)
-    amp = [abs(0.5 * (d[0] + 1j * d[1])) for d in (H[:, :, k] @ c1 for k in range(len(rpm)))]
+    g = np.array([complex(G(2j * np.pi * f)) for f in rpm / 60])     # the sensor chain at 1x
+    amp = [abs(0.5 * (d[0] + 1j * d[1])) for d in (H[:, :, k] @ c1 / g[k] for k in range(len(rpm)))]
     return float(rpm[int(np.argmax(amp))])
 
 
