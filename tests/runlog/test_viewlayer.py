@@ -205,3 +205,37 @@ def test_a_lower_bearings_own_bias_sets_its_current_limit_episodes(tmp_path):
         assert d.lower_bias_a == ([pytest.approx(2.8)] if own else [])
     assert out[True] == ["lower y"]
     assert out[False] == ["lower x", "lower y"]
+
+
+def test_a_lower_bearings_own_bias_is_its_own_line_in_the_bias_plot(tmp_path):
+    """The lower bearing's bias (``lower_bias_current``) is kept where it changes, as the upper's is, and the view
+    layer plots it as a line of its own (``/plot/bias/lower``) beside the upper bearing's (``/plot/bias``)."""
+    rrc = pytest.importorskip("rerun.chunk")
+    from twin.runlog import RunLogWriter, standard_channels, standard_limits
+    from twin.runlog.channels import lower_bias_channel
+    from twin.runlog.synthetic import runup_block
+    from twin.runlog.viewlayer import collect
+    n = 4000
+    path = tmp_path / "own.mcap"
+    with RunLogWriter(path, channels=standard_channels() + (lower_bias_channel(),), limits=standard_limits(),
+                      metadata={"seed": "1"}) as w:
+        for first in (0, n):                     # two blocks: the change points carry across a block's edge
+            b = runup_block(first, n, duration_s=0.2, top_rpm=1000.0)
+            b["bias_current"] = np.full(n, 1.8, np.float32)
+            low = np.full((n, 1), 2.8, np.float32)
+            if first:
+                low[1500:] = 3.0                 # a step of the lower bias in the second block only
+            b["lower_bias_current"] = low
+            w.append(first, b)
+    d = collect(path, progress=lambda m: None)
+    assert d.bias_ticks == [0] and d.bias_a == [pytest.approx(1.8)]
+    assert d.lower_bias_ticks == [0, n + 1500] and d.lower_bias_a == [pytest.approx(2.8), pytest.approx(3.0)]
+    out = build_view_layer(path, tmp_path / "own.view.rrd", summary={}, progress=lambda m: None)
+    values = {}
+    for c in rrc.RrdReader(out).stream():
+        if c.entity_path in ("/plot/bias", "/plot/bias/lower"):
+            rb = c.to_record_batch()
+            if "Scalars:scalars" in rb.schema.names:
+                values.setdefault(c.entity_path, []).extend(v[0] for v in rb.column("Scalars:scalars").to_pylist())
+    assert values["/plot/bias"] == [pytest.approx(1.8)] * 2
+    assert values["/plot/bias/lower"] == [pytest.approx(2.8), pytest.approx(3.0), pytest.approx(3.0)]

@@ -130,7 +130,7 @@ def view_blueprint(params: dict, extra_tabs=(), active_tab: int = 0):
         _plot("current ripple, peak-to-peak in a cycle [A]", [f"/plot/ripple/{a}" for a in AXES], [], "ripple",
               ranges, visible),
         _plot("duty code [counts]", [f"/plot/duty/{a}" for a in AXES], [], "duty", ranges, visible),
-        _plot("bias current I_B [A]", ["/plot/bias"], [], None, ranges, visible, legend=False),
+        _plot("bias current I_B [A]", ["/plot/bias/**"], [], None, ranges, visible, legend=False),
         *([_plot("AMB rotor loss [W]", ["/plot/rotor_loss/upper", "/plot/rotor_loss/lower"], [], "rotor_loss",
                  ranges, visible)] if "rotor_loss" in ranges else []),
         name="signals")

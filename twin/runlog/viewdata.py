@@ -74,8 +74,10 @@ class ViewData:
     speed_rpm: np.ndarray | None = None
     bias_ticks: list = field(default_factory=list)
     bias_a: list = field(default_factory=list)
-    #: the lower bearing's biases of a run whose sets give it one of its own (its log's lower_bias_current;
-    #: ``bias_a`` is then the upper bearing's); empty for one bias in both bearings
+    #: the lower bearing's bias of a run whose sets give it one of its own (its log's lower_bias_current;
+    #: ``bias_a`` is then the upper bearing's), at every tick where it changed as ``bias_ticks``/``bias_a``;
+    #: empty for one bias in both bearings
+    lower_bias_ticks: list = field(default_factory=list)
     lower_bias_a: list = field(default_factory=list)
     orbit_ticks: list = field(default_factory=list)
     #: per "upper"/"lower" sensor and "upper_rotor"/"lower_rotor" (AMB node): strips (npts, 2) m

@@ -73,6 +73,18 @@ def _progress(msg: str) -> None:
 BATCH_TICKS = 40_000
 
 
+def _changes(values, last, tick0: int, ticks: list, out: list):
+    """Append ``(tick, value)`` where ``values`` (a block from ``tick0``) changes, the first sample too when it
+    differs from ``last`` (the previous block's last value); return this block's last value."""
+    k = np.flatnonzero(np.diff(values)) + 1
+    if last is None or values[0] != last:
+        k = np.concatenate([[0], k])
+    for j in k:
+        ticks.append(tick0 + int(j))
+        out.append(float(values[j]))
+    return float(values[-1])
+
+
 class _Collector:
     """Consumes full-rate blocks in tick order and keeps the decimated view data."""
 
@@ -98,6 +110,7 @@ class _Collector:
         self.tail = np.zeros((0, 8))
         self.next_orbit = self.orbit_every
         self.last_bias = None
+        self.last_lower_bias = None
 
     def add(self, first_tick: int, arrays: dict) -> None:
         """Take the next block (``first_tick`` continues the previous one); it is processed with the blocks
@@ -167,15 +180,9 @@ class _Collector:
             self.parts[key].append((t.astype(np.int64), val))
         omega = a["speed"][:, 0].astype(np.float64)
         self.speed_parts.append((tick0 + np.arange(nw) * w + w - 1, omega[w - 1::w][:nw] * 60 / (2 * np.pi)))
-        # bias current: only where it changes
+        # bias current: only where it changes (the lower bearing's too, where it has its own)
         bias = a["bias_current"][:, 0].astype(np.float64)
-        changes = np.flatnonzero(np.diff(bias)) + 1
-        if self.last_bias is None or bias[0] != self.last_bias:
-            changes = np.concatenate([[0], changes])
-        for k in changes:
-            self.d.bias_ticks.append(tick0 + int(k))
-            self.d.bias_a.append(float(bias[k]))
-        self.last_bias = float(bias[-1])
+        self.last_bias = _changes(bias, self.last_bias, tick0, self.d.bias_ticks, self.d.bias_a)
         # episodes
         duty = a["duty"]
         self.volt.add(tick0, np.abs(duty) >= self.duty_max, a["coil_voltage"])
@@ -185,7 +192,8 @@ class _Collector:
         if "lower_bias_current" in a:
             lower = a["lower_bias_current"][:, 0].astype(np.float64)
             lim = np.abs(np.repeat(np.column_stack([bias, lower]), 2, axis=1))
-            self.d.lower_bias_a += [float(v) for v in np.unique(lower) if float(v) not in self.d.lower_bias_a]
+            self.last_lower_bias = _changes(lower, self.last_lower_bias, tick0, self.d.lower_bias_ticks,
+                                            self.d.lower_bias_a)
         self.curr.add(tick0, np.abs(ic) > lim, ic)
         rad = cols["deflection"] * 1e-6
         self.touch.add(tick0, rad >= self.gaps[None, :], rad)

@@ -157,8 +157,13 @@ def _write_plots(rec, d: ViewData, gaps: dict, summary: dict | None):
         visible["/limits/current"] = limit_visible(top, float(np.max(np.abs(d.env_values["current"]))))
         if visible["/limits/current"]:
             shown["current"] = [top, -top]
-        _series(rec, "/plot/bias", bt, ba, name="I_B", unit="A", quantity="bias current", color=PALETTE[0],
-                envelope=False, tick_s=ts, step=True)
+        own = bool(d.lower_bias_ticks)     # the lower bearing has a bias of its own: one line per bearing
+        _series(rec, "/plot/bias", bt, ba, name="I_B upper" if own else "I_B", unit="A", quantity="bias current",
+                color=PALETTE[0], envelope=False, tick_s=ts, step=True)
+        if own:
+            _series(rec, "/plot/bias/lower", list(d.lower_bias_ticks) + [end],
+                    list(d.lower_bias_a) + [d.lower_bias_a[-1]], name="I_B lower", unit="A",
+                    quantity="bias current of the lower AMB", color=PALETTE[1], envelope=False, tick_s=ts, step=True)
     u_max = _voltage_limit(summary)
     if u_max:
         for sign, nm in ((1, "+U_max"), (-1, "-U_max")):
