@@ -239,3 +239,6 @@ def test_a_lower_bearings_own_bias_is_its_own_line_in_the_bias_plot(tmp_path):
                 values.setdefault(c.entity_path, []).extend(v[0] for v in rb.column("Scalars:scalars").to_pylist())
     assert values["/plot/bias"] == [pytest.approx(1.8)] * 2
     assert values["/plot/bias/lower"] == [pytest.approx(2.8), pytest.approx(3.0), pytest.approx(3.0)]
+    # its change is a milestone and a state lane of its own, named for the bearing
+    assert [m.text.split(" in ")[0] for m in d.milestones if m.kind == "bias change"] == ["I_B lower 2.8 A -> 3 A"]
+    assert "/states/bias_lower" in {c.entity_path for c in rrc.RrdReader(out).stream()}

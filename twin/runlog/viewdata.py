@@ -94,19 +94,20 @@ class ViewData:
 BIAS_TRANSITION_GAP_TICKS = 40
 
 
-def bias_transitions(d: ViewData) -> list[tuple[int, int, float, float]]:
+def bias_transitions(d: ViewData, lower: bool = False) -> list[tuple[int, int, float, float]]:
     """The bias changes of a run as ``(first_tick, last_tick, from_a, to_a)``, one per transition.
 
     ``d.bias_ticks`` / ``d.bias_a`` hold every tick at which I_B changed (the first entry is the
     start value); a slew of 60 ticks becomes one transition from the value before it to the
-    value after it.
+    value after it. ``lower``: the lower bearing's own bias (``d.lower_bias_ticks`` / ``d.lower_bias_a``).
     """
+    ticks, values = (d.lower_bias_ticks, d.lower_bias_a) if lower else (d.bias_ticks, d.bias_a)
     out: list[tuple[int, int, float, float]] = []
-    for k in range(1, len(d.bias_ticks)):
-        t = d.bias_ticks[k]
+    for k in range(1, len(ticks)):
+        t = ticks[k]
         if out and t - out[-1][1] <= BIAS_TRANSITION_GAP_TICKS:
-            out[-1] = (out[-1][0], t, out[-1][2], d.bias_a[k])
+            out[-1] = (out[-1][0], t, out[-1][2], values[k])
         else:
-            out.append((t, t, d.bias_a[k - 1], d.bias_a[k]))
+            out.append((t, t, values[k - 1], values[k]))
     return out
 

@@ -328,9 +328,12 @@ def _milestones(d: ViewData, events: list, info, summary: dict | None) -> list[M
     steps = [e for e in events if e["kind"] == "scenario_step"]
     for e in steps:
         out.append(Milestone(e["tick"], "controller switch", e["text"] + _at_speed(d, e["tick"])))
-    for t0, t1, b0, b1 in bias_transitions(d):
-        ms = (t1 - t0 + 1) * tick_s * 1e3
-        out.append(Milestone(t0, "bias change", f"I_B {b0:.4g} A -> {b1:.4g} A in {ms:.2f} ms" + _at_speed(d, t0)))
+    own = bool(d.lower_bias_ticks)     # the lower bearing has a bias of its own: its changes are named apart
+    for lower, name in ((False, "I_B upper" if own else "I_B"), (True, "I_B lower")):
+        for t0, t1, b0, b1 in bias_transitions(d, lower):
+            ms = (t1 - t0 + 1) * tick_s * 1e3
+            out.append(Milestone(t0, "bias change", f"{name} {b0:.4g} A -> {b1:.4g} A in {ms:.2f} ms"
+                                 + _at_speed(d, t0)))
     for c in (summary or {}).get("critical_speeds_rpm", []):
         if d.speed_ticks is not None:
             t = crossing_tick(d.speed_ticks, d.speed_rpm, c)

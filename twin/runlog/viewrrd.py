@@ -271,10 +271,14 @@ def _states(rec, d: ViewData, ts: float) -> None:
     import rerun as rr
 
     lanes: dict[str, list[tuple[int, str]]] = {}
-    if d.bias_ticks:
-        lanes["/states/bias"] = [(d.bias_ticks[0], f"I_B {d.bias_a[0]:.4g} A")]
-        for t0, t1, b0, b1 in bias_transitions(d):
-            lanes["/states/bias"] += [(t0, f"I_B {b0:.4g} -> {b1:.4g} A"), (t1 + 1, f"I_B {b1:.4g} A")]
+    own = bool(d.lower_bias_ticks)     # the lower bearing has a bias of its own: a lane of its own
+    for lower, lane, ticks, values, name in (
+            (False, "/states/bias", d.bias_ticks, d.bias_a, "I_B upper" if own else "I_B"),
+            (True, "/states/bias_lower", d.lower_bias_ticks, d.lower_bias_a, "I_B lower")):
+        if ticks:
+            lanes[lane] = [(ticks[0], f"{name} {values[0]:.4g} A")]
+            for t0, t1, b0, b1 in bias_transitions(d, lower):
+                lanes[lane] += [(t0, f"{name} {b0:.4g} -> {b1:.4g} A"), (t1 + 1, f"{name} {b1:.4g} A")]
     for ep in d.episodes:
         key = f"/states/{ep.kind}/{ep.where.replace(' ', '_')}"
         lanes.setdefault(key, [])
