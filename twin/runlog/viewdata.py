@@ -94,6 +94,14 @@ class ViewData:
 BIAS_TRANSITION_GAP_TICKS = 40
 
 
+def bias_lines(d: ViewData) -> list[tuple[bool, str, list, list]]:
+    """Each bearing's bias as the view names it: ``(lower, name, change ticks, values)``; one line "I_B" for
+    one bias in both bearings, "I_B upper" and "I_B lower" where the lower bearing has a bias of its own."""
+    if not d.lower_bias_ticks:
+        return [(False, "I_B", d.bias_ticks, d.bias_a)]
+    return [(False, "I_B upper", d.bias_ticks, d.bias_a), (True, "I_B lower", d.lower_bias_ticks, d.lower_bias_a)]
+
+
 def bias_transitions(d: ViewData, lower: bool = False) -> list[tuple[int, int, float, float]]:
     """The bias changes of a run as ``(first_tick, last_tick, from_a, to_a)``, one per transition.
 

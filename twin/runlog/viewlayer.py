@@ -54,7 +54,7 @@ from twin.runlog.reader import iter_blocks, log_info, read_events_and_shapes
 from twin.runlog.viewdata import (AXIS_NAMES, CAMPBELL_DECIMATION, LOCATIONS, MIN_WINDOW_TICKS, NEEDED, OPTIONAL,
                                   ORBIT_EVERY_S,
                                   ORBIT_MAX_S, ORBIT_MIN_S, ORBIT_POINTS, QUANTITIES, SUMMARY_KEYS, TARGET_WINDOWS,
-                                  ViewData, bias_transitions)
+                                  ViewData, bias_lines, bias_transitions)
 
 
 def view_path(log_path) -> Path:
@@ -328,8 +328,7 @@ def _milestones(d: ViewData, events: list, info, summary: dict | None) -> list[M
     steps = [e for e in events if e["kind"] == "scenario_step"]
     for e in steps:
         out.append(Milestone(e["tick"], "controller switch", e["text"] + _at_speed(d, e["tick"])))
-    own = bool(d.lower_bias_ticks)     # the lower bearing has a bias of its own: its changes are named apart
-    for lower, name in ((False, "I_B upper" if own else "I_B"), (True, "I_B lower")):
+    for lower, name, _, _ in bias_lines(d):
         for t0, t1, b0, b1 in bias_transitions(d, lower):
             ms = (t1 - t0 + 1) * tick_s * 1e3
             out.append(Milestone(t0, "bias change", f"{name} {b0:.4g} A -> {b1:.4g} A in {ms:.2f} ms"

@@ -15,7 +15,7 @@ import numpy as np
 
 from twin.runlog.blueprint import PALETTE, application_id
 from twin.runlog.episodes import episode_lines
-from twin.runlog.viewdata import LOCATIONS, QUANTITIES, SHAPE_RATE_HZ, TIMELINE, ViewData, bias_transitions
+from twin.runlog.viewdata import LOCATIONS, QUANTITIES, SHAPE_RATE_HZ, TIMELINE, ViewData, bias_lines, bias_transitions
 
 #: bumped when the layout of the view layer changes; older layers are rebuilt by ``twin view``
 VIEW_LAYER_VERSION = 11
@@ -157,13 +157,12 @@ def _write_plots(rec, d: ViewData, gaps: dict, summary: dict | None):
         visible["/limits/current"] = limit_visible(top, float(np.max(np.abs(d.env_values["current"]))))
         if visible["/limits/current"]:
             shown["current"] = [top, -top]
-        own = bool(d.lower_bias_ticks)     # the lower bearing has a bias of its own: one line per bearing
-        _series(rec, "/plot/bias", bt, ba, name="I_B upper" if own else "I_B", unit="A", quantity="bias current",
-                color=PALETTE[0], envelope=False, tick_s=ts, step=True)
-        if own:
-            _series(rec, "/plot/bias/lower", list(d.lower_bias_ticks) + [end],
-                    list(d.lower_bias_a) + [d.lower_bias_a[-1]], name="I_B lower", unit="A",
-                    quantity="bias current of the lower AMB", color=PALETTE[1], envelope=False, tick_s=ts, step=True)
+        for lower, name, ticks, values in bias_lines(d):     # a line per bearing where the lower has its own
+            if ticks:
+                _series(rec, "/plot/bias/lower" if lower else "/plot/bias", list(ticks) + [end],
+                        list(values) + [values[-1]], name=name, unit="A",
+                        quantity="bias current of the lower AMB" if lower else "bias current",
+                        color=PALETTE[int(lower)], envelope=False, tick_s=ts, step=True)
     u_max = _voltage_limit(summary)
     if u_max:
         for sign, nm in ((1, "+U_max"), (-1, "-U_max")):
@@ -271,10 +270,8 @@ def _states(rec, d: ViewData, ts: float) -> None:
     import rerun as rr
 
     lanes: dict[str, list[tuple[int, str]]] = {}
-    own = bool(d.lower_bias_ticks)     # the lower bearing has a bias of its own: a lane of its own
-    for lower, lane, ticks, values, name in (
-            (False, "/states/bias", d.bias_ticks, d.bias_a, "I_B upper" if own else "I_B"),
-            (True, "/states/bias_lower", d.lower_bias_ticks, d.lower_bias_a, "I_B lower")):
+    for lower, name, ticks, values in bias_lines(d):      # a lane per bearing where the lower has its own
+        lane = "/states/bias_lower" if lower else "/states/bias"
         if ticks:
             lanes[lane] = [(ticks[0], f"{name} {values[0]:.4g} A")]
             for t0, t1, b0, b1 in bias_transitions(d, lower):

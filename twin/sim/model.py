@@ -402,6 +402,8 @@ def compile_model(rig: RigSpec, scn: Scenario, *, n_cells_min: int = 1, float_co
     banks = []
     for b, (lo, hi) in enumerate(ranges):
         k_u, k_l = bank_k_ref[b]
+        # both forms are the same sum; an equal pair keeps the one factored form so that every equal-bias run
+        # is the same to the bit as before bearings could differ
         if k_u == k_l:
             d_k = (k_u - k_ref) * sum(r.T @ r for r in (mech.relative(rig, loc)
                                                         for loc in CHANNEL_LOCATION.values()))
