@@ -235,10 +235,11 @@ def test_a_round_whose_new_speed_cannot_be_stabilised_ends_on_the_round_before(r
     from twin.design import procedure as P
     ps = load_params(ROOT / "firmware_model" / "params" / "opt_ib_2p4.toml")
     real = P.O.stabilise
-    calls, found = [], []
+    calls, found, problems = [], [], []
 
     def stabilise(problem, x, **kw):
         calls.append(list(problem.speeds["G"]))
+        problems.append(problem)
         if len(problem.speeds["G"]) == 1:
             return real(problem, x, **kw)
         e0 = problem.evaluations
@@ -256,10 +257,13 @@ def test_a_round_whose_new_speed_cannot_be_stabilised_ends_on_the_round_before(r
     assert r.speeds_G_rpm == [0.0] and len(r.rounds) == 1 and not np.isfinite(r.rounds[0]["Gamma_max"])
     assert np.isfinite(r.gamma) and r.gamma == pytest.approx(r.rounds[0]["gamma"], rel=0.02)
     assert [e["speed_rpm"] for e in r.exact if e["kind"] == "G"] == [0.0]
-    # round 1 converged (its warm minimisation's own count) and is counted once: the failed round 2 (stabilise
-    # refused at once) adds none (a low-pass switched off at the end adds a polish); a double count gives twice
-    n1 = r.starts[0]["evaluations"]       # converged: 877-1,353 measured, as round-off and BLAS make it take
-    assert r.rounds[0]["gamma"] > 0 and n1 > 500 and n1 <= r.evaluations < 1.5 * n1
+    # round 1 converged (its warm minimisation's own count) and is counted once: the total is round 1's problem
+    # (with whatever it was polished by after the refusal) plus the refused round 2's own (its stabilisation's
+    # evaluations were kept out above); counting round 1 again would add round 1's count at the refusal
+    n1 = r.starts[0]["evaluations"]       # converged: 833-1,353 measured, as round-off and BLAS make it take
+    p1, p2 = problems[0], problems[-1]
+    assert len(problems) == 2 and p1 is not p2 and r.rounds[0]["gamma"] > 0 and n1 > 500
+    assert r.evaluations == p1.evaluations + p2.evaluations >= n1
 
 
 def test_an_independent_sweep_redoes_from_the_better_neighbour_and_reports_each_redo(tmp_path, monkeypatch, capsys):
