@@ -50,6 +50,19 @@ def test_same_seed_is_bit_identical_and_chunking_changes_nothing(smoke):
     assert not np.array_equal(a1[0], a4[0])  # the seed matters (noise on)
 
 
+def test_looked_up_pulse_exponentials_give_the_computed_run_to_the_bit(smoke):
+    """The kernel looks up each duty code's two exponentials (parts.pulse_growth_table); a model whose
+    table is empty (duty_max -1: every code beyond it) computes them in the tick: the same run."""
+    scn, rig, m = smoke
+    d1, a1 = _run(m, 11, [3000])
+    d2, a2 = _run(m._replace(duty_max=-1), 11, [3000])
+    assert np.abs(d1.duty).max() > 100  # the run drives the coils
+    for f in ("zr", "zi", "coil_i", "cur_filt", "duty", "fw_state", "pos_next", "sen_s"):
+        np.testing.assert_array_equal(getattr(d1, f), getattr(d2, f), err_msg=f)
+    for p, q in zip(a1, a2):
+        np.testing.assert_array_equal(p, q)
+
+
 def test_smoke_run_levitates_within_limits(smoke):
     scn, rig, m = smoke
     res = simulate(scn, rig=rig, model=m, progress=False)

@@ -72,8 +72,8 @@ from twin.sim.state import (DEFL_ROWS, ENV_COLS, E_CONTACT, E_CURRENT_LIMIT, E_F
                             LF_RIPPLE, LF_U, METER_EVERY, S_B, S_DEFL, S_IC, S_U, _add_input, _change_cell,
                             _event, _load_set, _outputs, _write_test_signals)
 from firmware_model.regmap import R_ANGLE
-from twin.sim.parts import (bias_slew_start, bias_slew_step, centred_decays, encoder_word, gauss_pair, harmonics,
-                            profile_at, pwm_coil, runout, sensor_step, trip_coil)
+from twin.sim.parts import (bias_slew_start, bias_slew_step, centred_decays, centred_decays_of, encoder_word, gauss_pair,
+                            harmonics, profile_at, pwm_coil, runout, sensor_step, trip_coil)
 
 # The tick loop compiled without reference counting: arrays that numba's inliner
 # hands to helpers otherwise get an atomic incref/decref pair per use, ~20 % of a
@@ -153,6 +153,7 @@ def run_ticks(m, d, nticks, log_on, out):
     counts_per_cycle, duty_max = m.duty_counts_per_cycle, m.duty_max
     window_start, window = m.window_start_s, m.window_s
     r_coil, tau_aa = m.coil_r_ohm, m.aa_tau_s
+    growth = m.set_pulse_growth
     bank_first, bank_lo, bank_n, bank_k_ref, set_bank = m.bank_first, m.bank_lo, m.bank_n, m.bank_k_ref, m.set_bank
     bias_r, psi_grid, psi_b = m.bias_r_ohm, m.bias_psi_grid_a, m.bias_psi_v_s
     sync_rows = m.sync_rows
@@ -332,12 +333,20 @@ def run_ticks(m, d, nticks, log_on, out):
                 u_set = duty_f[ch] * supply / counts_per_cycle + inj_amp_v[ch] * math.sin(m.inj_omega_rad_s * t)
                 t_on = min(abs(u_set) / supply, window / dt) * dt
                 u_on = supply if u_set >= 0 else -supply
+                decay = centred_decays(t_on, edge[ch >> 1], r_coil, l_h, tau_aa)
             else:
                 t_on = abs(duty_f[ch]) * dt / counts_per_cycle
                 u_on = supply if duty_f[ch] >= 0 else -supply
+                code = abs(duty[ch])
+                if float_ctrl or code > duty_max:
+                    # a duty between codes (the float reference) or beyond the amplifier's table
+                    decay = centred_decays(t_on, edge[ch >> 1], r_coil, l_h, tau_aa)
+                else:
+                    # the duty code's two exponentials, looked up (parts.pulse_growth_table: the same bits)
+                    g = growth[s, ch >> 1, code]
+                    decay = centred_decays_of(g[0], g[1], g[2], g[3], edge[ch >> 1])
             t1 = window_start + 0.5 * (window - t_on)
             t2 = dt - t1 - t_on
-            decay = centred_decays(t_on, edge[ch >> 1], r_coil, l_h, tau_aa)
             e = k_ind * y[mdl.Y_AMB_V + ch]
             i_end, i_avg, i_lo, i_hi, y_end = pwm_coil(coil_i[ch], cur_filt[ch], u_on, t1, t_on, t2, e,
                                                        r_coil, l_h, tau_aa, decay)

@@ -55,6 +55,7 @@ from firmware_model.reference_float import build_float_registers
 from twin.magnetics.coil import bias_flux_linkage_v_s, coil_back_emf_constant_v_s_per_m, coil_inductance_h
 from twin.magnetics.linearise import amb_linearisation
 from twin.magnetics.spec import compile_amb
+from twin.sim.parts import pulse_growth_table
 from twin.analysis.linear import CHANNEL_LOCATION, SENSOR_LOCATION, mechanics
 from twin.inputs.rig import RigSpec
 from twin.inputs.scenario import Scenario
@@ -129,6 +130,7 @@ class SimModel(NamedTuple):
     set_coil_kind: np.ndarray     # (nset, 2) back-EMF constant (V s/m)
     set_pwm_edge: np.ndarray      # (nset, 2, 4) per bearing e^{-c R/L}, e^{-(dt-c) R/L}, e^{-c/tau_aa},
                                   # e^{-(dt-c)/tau_aa}; c = PWM window centre
+    set_pulse_growth: np.ndarray  # (nset, 2, duty_max + 1, 4) parts.pulse_growths of each duty code
     sw_tick: np.ndarray           # (nsw,) int64 ticks at which a set is loaded, ascending
     sw_set: np.ndarray            # (nsw,) int64
     # amplifier
@@ -490,7 +492,10 @@ def compile_model(rig: RigSpec, scn: Scenario, *, n_cells_min: int = 1, float_co
         amb_p=compile_amb(rig.amb), coil_r_ohm=rig.amb.control_coil_resistance_ohm,
         bias_r_ohm=rig.amb.bias_coil_resistance_ohm, bias_psi_grid_a=psi_grid, bias_psi_v_s=psi_b,
         regs=regs, float_ctrl=bool(float_controller),
-        fregs=np.vstack([build_float_registers(p, fw_amp) for p in params]), set_bias_a=bias, set_bank=set_bank, set_coil_l_h=coil_l, set_coil_kind=coil_k, set_pwm_edge=pwm_edge,
+        fregs=np.vstack([build_float_registers(p, fw_amp) for p in params]), set_bias_a=bias, set_bank=set_bank,
+        set_coil_l_h=coil_l, set_coil_kind=coil_k, set_pwm_edge=pwm_edge,
+        set_pulse_growth=pulse_growth_table(np.asarray(coil_l, float), r_coil, taus[2], dt, fw_amp.counts_per_cycle,
+                                            fw_amp.duty_max),
         sw_tick=sw_tick, sw_set=sw_set,
         supply_v=amp.supply_voltage_v, window_start_s=window_start, window_s=dt - window_start,
         duty_counts_per_cycle=fw_amp.counts_per_cycle, duty_max=fw_amp.duty_max,

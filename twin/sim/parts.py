@@ -91,7 +91,7 @@ def pwm_coil(i0, y0, u_on, t1, t_on, t2, e_emf, r_ohm, l_h, tau_f, decay):
     taken as linear within a segment (its curvature ``h/tau_L < 1e-3`` is negligible).
     ``decay`` holds the segments' factors ``(e^{-t1 R/L}, e^{-t_on R/L},
     e^{-t2 R/L}, e^{-t1/tau_f}, e^{-t_on/tau_f}, e^{-t2/tau_f})``
-    (the kernel gets them with two exponentials per coil, :func:`centred_decays`).
+    (from the duty code's entry of :func:`pulse_growth_table`, or :func:`centred_decays` for any other pulse).
 
     Returns
     -------
@@ -133,17 +133,57 @@ def pwm_coil(i0, y0, u_on, t1, t_on, t2, e_emf, r_ohm, l_h, tau_f, decay):
 
 
 @njit(cache=True, inline="always")
-def centred_decays(t_on, edge, r_ohm, l_h, tau_f):
-    """:func:`pwm_coil`'s six decay factors for a pulse centred in the PWM window, from two exponentials.
+def pulse_growths(t_on, r_ohm, l_h, tau_f):
+    """The two exponentials of a pulse of length ``t_on`` (s) and their inverse squares.
 
-    With the window centre ``c`` the segments are ``t1 = c - t_on/2`` and
-    ``t2 = (dt - c) - t_on/2``, so ``e^{-t1 x} = e^{-c x} q``, ``e^{-t2 x} =
-    e^{-(dt-c) x} q`` and ``e^{-t_on x} = 1/q^2`` with ``q = e^{t_on x/2}``;
-    ``edge`` holds ``(e^{-c R/L}, e^{-(dt-c) R/L}, e^{-c/tau_f}, e^{-(dt-c)/tau_f})``.
+    ``q = e^{t_on R/(2L)}``, ``1/q^2 = e^{-t_on R/L}`` (coil), ``q_f = e^{t_on/(2 tau_f)}``,
+    ``1/q_f^2`` (anti-alias low-pass), as a 4-tuple for :func:`centred_decays_of`.
     """
     q = math.exp(0.5 * t_on * r_ohm / l_h)
     qf = math.exp(0.5 * t_on / tau_f)
-    return (edge[0] * q, 1.0 / (q * q), edge[1] * q, edge[2] * qf, 1.0 / (qf * qf), edge[3] * qf)
+    return q, 1.0 / (q * q), qf, 1.0 / (qf * qf)
+
+
+@njit(cache=True, inline="always")
+def centred_decays_of(q, q2, qf, qf2, edge):
+    """:func:`pwm_coil`'s six decay factors for a pulse centred in the PWM window.
+
+    With the window centre ``c`` the segments are ``t1 = c - t_on/2`` and
+    ``t2 = (dt - c) - t_on/2``, so ``e^{-t1 x} = e^{-c x} q``, ``e^{-t2 x} =
+    e^{-(dt-c) x} q`` and ``e^{-t_on x} = 1/q^2`` with ``q = e^{t_on x/2}``
+    (:func:`pulse_growths`); ``edge`` holds ``(e^{-c R/L}, e^{-(dt-c) R/L},
+    e^{-c/tau_f}, e^{-(dt-c)/tau_f})``.
+    """
+    return (edge[0] * q, q2, edge[1] * q, edge[2] * qf, qf2, edge[3] * qf)
+
+
+@njit(cache=True, inline="always")
+def centred_decays(t_on, edge, r_ohm, l_h, tau_f):
+    """:func:`centred_decays_of` a pulse of any length ``t_on`` (two exponentials)."""
+    q, q2, qf, qf2 = pulse_growths(t_on, r_ohm, l_h, tau_f)
+    return centred_decays_of(q, q2, qf, qf2, edge)
+
+
+@njit(cache=True)
+def pulse_growth_table(coil_l_h, r_ohm, tau_f, dt, counts_per_cycle, duty_max):
+    """:func:`pulse_growths` of every duty code, ``(nset, 2, duty_max + 1, 4)``.
+
+    Code ``n`` switches the bridge on for ``t_on = |n| dt / counts`` (the kernel's
+    expression, evaluated the same way), so a looked-up entry is the same to the bit as
+    the two exponentials computed in the tick; ``coil_l_h`` (nset, 2) the control
+    channel inductance of each set and bearing (H).
+    """
+    out = np.empty((coil_l_h.shape[0], 2, duty_max + 1, 4))
+    for s in range(coil_l_h.shape[0]):
+        for b in range(2):
+            for n in range(duty_max + 1):
+                t_on = abs(float(n)) * dt / counts_per_cycle
+                q, q2, qf, qf2 = pulse_growths(t_on, r_ohm, coil_l_h[s, b], tau_f)
+                out[s, b, n, 0] = q
+                out[s, b, n, 1] = q2
+                out[s, b, n, 2] = qf
+                out[s, b, n, 3] = qf2
+    return out
 
 
 @njit(cache=True, inline="always")
