@@ -182,9 +182,6 @@ def load_run_inputs(args):
 
 
 def _cmd_run(args) -> int:
-    from twin.sim.logio import BlockLogger, open_log
-    from twin.sim.runner import simulate
-
     out_dir = checks.check_output_dir(args.out, "--out")
     scn, rig, stem = load_run_inputs(args)
     if args.float_controller:
@@ -193,6 +190,20 @@ def _cmd_run(args) -> int:
     checks.check_new_outputs(paths.values(), "--out", overwrite=args.overwrite)
     rate = LOG_BYTES_PER_S[scn.log]
     _check_run_length(scn, args.scenario, out_dir, rate)
+    # a cold cache: the firmware step compiles on the second core meanwhile (twin.sim.warmup)
+    from twin.sim import warmup
+    warm = warmup.start()
+    try:
+        return _run_checked(args, scn, rig, out_dir, paths, rate)
+    finally:
+        warm.close()
+
+
+def _run_checked(args, scn, rig, out_dir: Path, paths: dict[str, Path], rate: float) -> int:
+    """``twin run`` once its inputs and outputs have been checked: the levitation checks, the run, its results."""
+    from twin.sim.logio import BlockLogger, open_log
+    from twin.sim.runner import simulate
+
     if not args.force:
         from twin.analysis.closedloop import require_levitation
         require_levitation(rig, scn)

@@ -1,0 +1,76 @@
+"""Compile the firmware step on a second core while a first run builds its model and compiles the tick loop.
+
+A first run after an install (or after an edit of the firmware or the kernel) compiles the tick loop
+(:func:`twin.sim.kernel.run_ticks`) into numba's on-disk cache: 35-50 s of CPU on the 2-core development
+machine, of which the bit-exact firmware step it calls (:func:`firmware_model.kernel.fw_step`, compiled
+on its own as ``twin.sim.kernel._fw_step_call``) is about half. :func:`start` begins that half in a
+second process (``python -m twin.sim.warmup``) before the run builds its model; the tick loop's compile,
+on reaching the firmware call, waits for the cache entry under :mod:`twin.jitcache`'s inter-process
+lock and loads it instead of compiling it again. With a warm cache, one core, or ``AMB_TWIN_WARMUP=0`` in
+the environment, nothing is started.
+"""
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+import numpy as np
+
+
+def fw_step_arguments() -> tuple:
+    """Arrays of the types the tick loop passes to the firmware step: registers, state, counters, ADC
+    codes, duty codes (as :func:`twin.sim.runner.make_data` allocates them)."""
+    from firmware_model.kernel import make_counters, make_state
+    from firmware_model.regmap import NREG
+    return (np.zeros(NREG, np.int64), make_state(), make_counters(), np.zeros(8, np.int64), np.zeros(4, np.int64))
+
+
+def fw_step_signature() -> tuple:
+    """The numba signature of ``_fw_step_call`` in the tick loop."""
+    from numba import typeof
+    return tuple(typeof(a) for a in fw_step_arguments())
+
+
+def _cold() -> bool:
+    """True if the firmware step has no entry in numba's cache (its index file is missing)."""
+    from twin.sim import kernel as kn
+    index = getattr(getattr(getattr(kn._fw_step_call, "_cache", None), "_cache_file", None), "_index_path", None)
+    return index is not None and not os.path.exists(index)
+
+
+class Warmup:
+    """The background compile (or nothing); :meth:`close` ends it if it still runs."""
+
+    def __init__(self, proc: subprocess.Popen | None = None):
+        self.proc = proc
+
+    @property
+    def started(self) -> bool:
+        return self.proc is not None
+
+    def close(self) -> None:
+        if self.proc is not None and self.proc.poll() is None:
+            self.proc.terminate()  # numba writes its cache files by atomic renames: nothing is left half-written
+            self.proc.wait()
+        self.proc = None
+
+
+def start() -> Warmup:
+    """Start the firmware step's compile in a second process if the cache is cold and a second core exists."""
+    if (os.cpu_count() or 1) < 2 or os.environ.get("AMB_TWIN_WARMUP", "1") == "0" \
+            or os.environ.get("NUMBA_DISABLE_JIT", "0") != "0" or not _cold():
+        return Warmup()
+    proc = subprocess.Popen([sys.executable, "-m", "twin.sim.warmup"], stdin=subprocess.DEVNULL,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    return Warmup(proc)
+
+
+def main() -> int:
+    from twin.sim import kernel as kn
+    kn._fw_step_call.compile(fw_step_signature())
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
