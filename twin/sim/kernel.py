@@ -116,6 +116,24 @@ def _fw_step_call(regs, state, counters, adc, duty):
     fw_step(regs, state, counters, adc, duty)
 
 
+# Compiled as calls too: the AMB network (two calls a tick; inlined, its 20 nested helpers were a fifth of the
+# tick loop's compile) and the rarely taken bias slew start and tripped-bridge coil. The same operations in the
+# same order: the same results to the bit.
+@njit(cache=True, nogil=True, **_NO_REFCOUNT)
+def _amb_force_call(p, dx, dy, ic_x, ic_y, i_b):
+    return amb_force(p, dx, dy, ic_x, ic_y, i_b)
+
+
+@njit(cache=True, nogil=True, **_NO_REFCOUNT)
+def _bias_slew_start_call(bias, tick, i_to, u_supply, r_ohm, psi_grid_a, psi_v_s):
+    bias_slew_start(bias, tick, i_to, u_supply, r_ohm, psi_grid_a, psi_v_s)
+
+
+@njit(cache=True, nogil=True, **_NO_REFCOUNT)
+def _trip_coil_call(i0, y0, e_emf, u_supply, r_ohm, l_h, dt, tau_f):
+    return trip_coil(i0, y0, e_emf, u_supply, r_ohm, l_h, dt, tau_f)
+
+
 @njit(cache=True, nogil=True, **_NO_REFCOUNT)
 def run_ticks(m, d, nticks, log_on, out):
     """Advance the run by ``nticks`` main cycles, writing logs/envelopes/events into ``out``.
@@ -215,7 +233,7 @@ def run_ticks(m, d, nticks, log_on, out):
             _event(events, nevents, tick, E_STEP, s, set_bias_a[s, 0], counts)
             if trip[0] == 0:
                 for b in range(2):
-                    bias_slew_start(bias[b], tick, set_bias_a[s, b], supply, bias_r, psi_grid, psi_b)
+                    _bias_slew_start_call(bias[b], tick, set_bias_a[s, b], supply, bias_r, psi_grid, psi_b)
         lost = -1
         ctrl_off = False
         frag_on = False
@@ -241,11 +259,11 @@ def run_ticks(m, d, nticks, log_on, out):
         if ctrl_off and trip[0] == 0:
             trip[0] = 1
             for b in range(2):
-                bias_slew_start(bias[b], tick, 0.0, supply, bias_r, psi_grid, psi_b)
+                _bias_slew_start_call(bias[b], tick, 0.0, supply, bias_r, psi_grid, psi_b)
         elif trip[0] == 1 and not ctrl_off:
             trip[0] = 0
             for b in range(2):
-                bias_slew_start(bias[b], tick, set_bias_a[s, b], supply, bias_r, psi_grid, psi_b)
+                _bias_slew_start_call(bias[b], tick, set_bias_a[s, b], supply, bias_r, psi_grid, psi_b)
         # each bearing's bias at t_k (bias[b, 0]; stepped only while it slews)
         for b in range(2):
             if bias[b, 0] != bias[b, 2]:
@@ -316,8 +334,8 @@ def run_ticks(m, d, nticks, log_on, out):
             k_ind = coil_kind[ch >> 1]
             if ctrl_off:
                 # tripped bridge: the coil current freewheels into the DC link (parts.trip_coil)
-                i_end, i_avg, u_avg, y_end = trip_coil(coil_i[ch], cur_filt[ch], k_ind * y[mdl.Y_AMB_V + ch],
-                                                       supply, r_coil, l_h, dt, tau_aa)
+                i_end, i_avg, u_avg, y_end = _trip_coil_call(coil_i[ch], cur_filt[ch], k_ind * y[mdl.Y_AMB_V + ch],
+                                                             supply, r_coil, l_h, dt, tau_aa)
                 means[ch] = i_avg
                 means[4 + ch] = abs(i_end - coil_i[ch])
                 means[8 + ch] = u_avg
@@ -382,7 +400,7 @@ def run_ticks(m, d, nticks, log_on, out):
         for b in range(2):
             dx = y[mdl.Y_AMB + 2 * b] + 0.5 * dt * y[mdl.Y_AMB_V + 2 * b]
             dy = y[mdl.Y_AMB + 2 * b + 1] + 0.5 * dt * y[mdl.Y_AMB_V + 2 * b + 1]
-            fx, fy, bmax = amb_force(amb_p, dx, dy, means[2 * b], means[2 * b + 1], bias[b, 0])
+            fx, fy, bmax = _amb_force_call(amb_p, dx, dy, means[2 * b], means[2 * b + 1], bias[b, 0])
             u[mdl.U_AMB + 2 * b] = fx + k_ref[b] * dx
             u[mdl.U_AMB + 2 * b + 1] = fy + k_ref[b] * dy
             if bmax > stats[S_B + b]:
