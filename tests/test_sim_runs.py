@@ -63,17 +63,23 @@ def test_looked_up_pulse_exponentials_give_the_computed_run_to_the_bit(smoke):
         np.testing.assert_array_equal(p, q)
 
 
-def test_the_warm_up_compiles_the_firmware_call_the_tick_loop_makes(smoke):
-    """twin.sim.warmup compiles _fw_step_call for the argument types run_ticks passes; with the cache
-    warm (the runs above) it starts nothing."""
+def test_the_warm_up_compiles_what_a_run_calls(smoke):
+    """twin.sim.warmup compiles _fw_step_call for the argument types run_ticks passes, and the rotor-loss
+    meter's kernels for the types a run hands them (the run adds no specialisation); with the cache warm
+    it starts nothing."""
     from numba import typeof
     from twin.sim import warmup
+    from twin.thermal import rotorloss
     scn, rig, m = smoke
     d = make_data(m, 1)
     assert warmup.fw_step_signature() == tuple(typeof(a) for a in (d.fw_regs, d.fw_state, d.fw_counters, d.adc,
                                                                     d.duty))
-    _run(m, 11, [10])
-    assert not warmup.start().started
+    warmup.meter_warmup(rig.source)
+    kernels = (rotorloss.rotor_loss_samples, rotorloss._windows)
+    assert [len(k.signatures) for k in kernels] == [1, 1]
+    simulate(scn, rig=rig, model=m, progress=False, max_ticks=400)
+    assert [len(k.signatures) for k in kernels] == [1, 1]
+    assert not warmup.start(rig.source).started
 
 
 def test_smoke_run_levitates_within_limits(smoke):

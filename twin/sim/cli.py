@@ -192,7 +192,7 @@ def _cmd_run(args) -> int:
     _check_run_length(scn, args.scenario, out_dir, rate)
     # a cold cache: the firmware step compiles on the second core meanwhile (twin.sim.warmup)
     from twin.sim import warmup
-    warm = warmup.start()
+    warm = warmup.start(scn.rig_path)
     try:
         return _run_checked(args, scn, rig, out_dir, paths, rate)
     finally:

@@ -4,9 +4,10 @@ A first run after an install (or after an edit of the firmware or the kernel) co
 (:func:`twin.sim.kernel.run_ticks`) into numba's on-disk cache: 35-50 s of CPU on the 2-core development
 machine, of which the bit-exact firmware step it calls (:func:`firmware_model.kernel.fw_step`, compiled
 on its own as ``twin.sim.kernel._fw_step_call``) is about half. :func:`start` begins that half in a
-second process (``python -m twin.sim.warmup``) before the run builds its model; the tick loop's compile,
-on reaching the firmware call, waits for the cache entry under :mod:`twin.jitcache`'s inter-process
-lock and loads it instead of compiling it again. With a warm cache, one core, or ``AMB_TWIN_WARMUP=0`` in
+second process (``python -m twin.sim.warmup RIG``) before the run builds its model, then the AMB
+rotor-loss meter's kernels (:mod:`twin.thermal.rotorloss`, needed after the first block); the run, on
+reaching either, waits for the cache entry under :mod:`twin.jitcache`'s inter-process lock and loads
+it instead of compiling it again. With a warm cache, one core, or ``AMB_TWIN_WARMUP=0`` in
 the environment, nothing is started.
 """
 from __future__ import annotations
@@ -56,19 +57,36 @@ class Warmup:
         self.proc = None
 
 
-def start() -> Warmup:
-    """Start the firmware step's compile in a second process if the cache is cold and a second core exists."""
+def start(rig_path) -> Warmup:
+    """Start the compile of the firmware step and of ``rig_path``'s rotor-loss meter in a second process
+    if the cache is cold and a second core exists."""
     if (os.cpu_count() or 1) < 2 or os.environ.get("AMB_TWIN_WARMUP", "1") == "0" \
             or os.environ.get("NUMBA_DISABLE_JIT", "0") != "0" or not _cold():
         return Warmup()
-    proc = subprocess.Popen([sys.executable, "-m", "twin.sim.warmup"], stdin=subprocess.DEVNULL,
+    proc = subprocess.Popen([sys.executable, "-m", "twin.sim.warmup", str(rig_path)], stdin=subprocess.DEVNULL,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     return Warmup(proc)
 
 
-def main() -> int:
+def meter_warmup(rig_path) -> None:
+    """Compile the rotor-loss meter's kernels as a run does: one short block of samples at standstill."""
+    from twin.inputs.rig import load_rig
+    from twin.sim.state import METER_COLS
+    from twin.thermal.rotorloss import DECIMATION, RotorLossMeter
+    rig = load_rig(rig_path)
+    meter = RotorLossMeter.for_rig(rig, 1.0 / rig.amplifier.main_cycle_hz)
+    if meter is not None:
+        rows = np.zeros((2, METER_COLS))
+        rows[:, 9:11] = 1.0  # a bias current (A) in both bearings
+        meter.samples(rows, 2 * DECIMATION)
+
+
+def main(argv=None) -> int:
     from twin.sim import kernel as kn
+    argv = sys.argv[1:] if argv is None else argv
     kn._fw_step_call.compile(fw_step_signature())
+    if argv:
+        meter_warmup(argv[0])
     return 0
 
 
