@@ -289,3 +289,39 @@ def test_reference_max_forces_order():
     assert amb_max_force_n(s, 7.6) < amb_max_force_unsaturated_n(s, 7.6)
     assert amb_max_force_n(s, 7.6) < amb_max_force_saturated_n(s)
     assert amb_max_force_n(s, 2.4) == pytest.approx(amb_max_force_unsaturated_n(s, 2.4), rel=2e-2)
+
+
+def test_four_lane_square_roots_and_divisions_give_the_scalar_bits():
+    """twin.magnetics.simd and the network's four-pole saturation: IEEE rounds each lane as the scalar
+    operation does, so the vector form is the scalar one to the bit (zeros, tiny, saturated, no B_sat)."""
+    from numba import njit
+    from twin.magnetics import network as nw
+    from twin.magnetics.simd import div4, sqrt4
+
+    @njit
+    def lanes(x, y):
+        out = np.empty((x.shape[0], 4))
+        for i in range(0, x.shape[0] - 3, 4):
+            s = sqrt4(x[i], x[i + 1], x[i + 2], x[i + 3])
+            q = div4(y[i], y[i + 1], y[i + 2], y[i + 3], x[i], x[i + 1], x[i + 2], x[i + 3])
+            for k in range(4):
+                out[i + k, 0] = s[k]
+                out[i + k, 1] = q[k]
+                out[i + k, 2] = math.sqrt(x[i + k])
+                out[i + k, 3] = y[i + k] / x[i + k]
+        return out
+
+    rng = np.random.default_rng(5)
+    x = np.abs(rng.standard_normal(4000)) * 10.0 ** rng.integers(-300, 300, 4000)
+    y = rng.standard_normal(4000) * 10.0 ** rng.integers(-30, 30, 4000)
+    x[:4] = (0.5, 1e-310, 2.0, 3.0)
+    out = lanes(x, y)
+    np.testing.assert_array_equal(out[:, 0], out[:, 2])
+    np.testing.assert_array_equal(out[:, 1], out[:, 3])
+    for inv in (0.0, 1.0 / 1.2, 1.0 / 0.3):
+        b = rng.standard_normal(400) * 2.0
+        b[:4] = (0.0, -0.0, 1e-300, 40.0)
+        for i in range(0, b.size, 4):
+            got_b, got_d = nw._sat4(b[i], b[i + 1], b[i + 2], b[i + 3], inv)
+            for k in range(4):
+                assert (got_b[k], got_d[k]) == nw._sat(b[i + k], inv)

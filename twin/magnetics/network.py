@@ -60,13 +60,20 @@ Both closed forms are provided (:func:`amb_ideal_stiffness_n_per_m`,
 """
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 from numba import njit
 
+from twin.jitcache import invalidate_if_changed
 from twin.magnetics.spec import (AMB_FORCE_DERATING, AMB_GAP_M, AMB_INV_BSAT_PER_T, AMB_IRON_GAP_M,
                                  AMB_MIN_GAP_M, AMB_NPOLE, AMB_POLE_AREA_M2,
                                  AMB_POLE_COS, AMB_POLE_SIGN, AMB_POLE_SIN,
                                  AMB_POLE_WX, AMB_POLE_WY, AMB_TURNS_PER_POLE)
+from twin.magnetics.simd import div4, sqrt4
+
+# this module's compiled functions inline the pole constants and the vector square roots: recompile on a change
+invalidate_if_changed(__file__, [str(Path(__file__).resolve().parent / f) for f in ("spec.py", "simd.py")])
 
 # most bracketed Newton steps on the yoke-rotor potential (usually 1-2 are
 # taken; tests check the flux-conservation residual over a wide range)
@@ -99,10 +106,12 @@ def _pole_mmf(p, ic_x, ic_y, i_b, k):
 def _poles(p, dx, dy, ic_x, ic_y, i_b):
     """Pole permeances per area mu0/g_eff (H/m^2) and MMFs (A), as two 8-tuples."""
     mu0 = 4e-7 * np.pi
-    a = (mu0 / _pole_gap(p, dx, dy, 0), mu0 / _pole_gap(p, dx, dy, 1),
-         mu0 / _pole_gap(p, dx, dy, 2), mu0 / _pole_gap(p, dx, dy, 3),
-         mu0 / _pole_gap(p, dx, dy, 4), mu0 / _pole_gap(p, dx, dy, 5),
-         mu0 / _pole_gap(p, dx, dy, 6), mu0 / _pole_gap(p, dx, dy, 7))
+    # mu0 / g_p four poles at a time (simd.div4: the same quotients, one instruction)
+    a0 = div4(mu0, mu0, mu0, mu0, _pole_gap(p, dx, dy, 0), _pole_gap(p, dx, dy, 1),
+              _pole_gap(p, dx, dy, 2), _pole_gap(p, dx, dy, 3))
+    a1 = div4(mu0, mu0, mu0, mu0, _pole_gap(p, dx, dy, 4), _pole_gap(p, dx, dy, 5),
+              _pole_gap(p, dx, dy, 6), _pole_gap(p, dx, dy, 7))
+    a = (a0[0], a0[1], a0[2], a0[3], a1[0], a1[1], a1[2], a1[3])
     m = (_pole_mmf(p, ic_x, ic_y, i_b, 0), _pole_mmf(p, ic_x, ic_y, i_b, 1),
          _pole_mmf(p, ic_x, ic_y, i_b, 2), _pole_mmf(p, ic_x, ic_y, i_b, 3),
          _pole_mmf(p, ic_x, ic_y, i_b, 4), _pole_mmf(p, ic_x, ic_y, i_b, 5),
@@ -118,6 +127,35 @@ def _sat(b_lin, inv_bsat):
     r = 1.0 / np.sqrt(np.sqrt(1.0 + u2 * u2))
     r2 = r * r
     return b_lin * r, r * r2 * r2
+
+
+@njit(cache=True, inline="always")
+def _sat4(bl0, bl1, bl2, bl3, inv_bsat):
+    """:func:`_sat` of four poles at once: the same operations, the two square roots and the division of
+    each four lanes wide (:mod:`twin.magnetics.simd`); returns ``(B_p, ...)``, ``(dB_p/dB_lin, ...)``."""
+    u0 = bl0 * inv_bsat
+    u1 = bl1 * inv_bsat
+    u2 = bl2 * inv_bsat
+    u3 = bl3 * inv_bsat
+    q0 = u0 * u0
+    q1 = u1 * u1
+    q2 = u2 * u2
+    q3 = u3 * u3
+    s = sqrt4(1.0 + q0 * q0, 1.0 + q1 * q1, 1.0 + q2 * q2, 1.0 + q3 * q3)
+    s = sqrt4(s[0], s[1], s[2], s[3])
+    r0, r1, r2, r3 = div4(1.0, 1.0, 1.0, 1.0, s[0], s[1], s[2], s[3])
+    return ((bl0 * r0, bl1 * r1, bl2 * r2, bl3 * r3),
+            (r0 * (r0 * r0) * (r0 * r0), r1 * (r1 * r1) * (r1 * r1), r2 * (r2 * r2) * (r2 * r2),
+             r3 * (r3 * r3) * (r3 * r3)))
+
+
+@njit(cache=True, inline="always")
+def _sat_poles(a, m, v, inv_bsat):
+    """:func:`_sat` of the 8 poles at potential ``v``: ``B_p``, ``dB_p/dB_lin`` as two 8-tuples."""
+    b0, d0 = _sat4(a[0] * (m[0] - v), a[1] * (m[1] - v), a[2] * (m[2] - v), a[3] * (m[3] - v), inv_bsat)
+    b1, d1 = _sat4(a[4] * (m[4] - v), a[5] * (m[5] - v), a[6] * (m[6] - v), a[7] * (m[7] - v), inv_bsat)
+    return (b0[0], b0[1], b0[2], b0[3], b1[0], b1[1], b1[2], b1[3]), \
+        (d0[0], d0[1], d0[2], d0[3], d1[0], d1[1], d1[2], d1[3])
 
 
 @njit(cache=True, inline="always")
@@ -172,8 +210,10 @@ def _network(p, a, m, extrapolate):
         dsx = 0.0
         dsy = 0.0
         bmax = 0.0
+        bs, dbs = _sat_poles(a, m, v, inv)
         for k in range(AMB_NPOLE):
-            b, db = _sat(a[k] * (m[k] - v), inv)
+            b = bs[k]
+            db = dbs[k]
             s += b
             ds += a[k] * db
             f = b * b
@@ -214,9 +254,9 @@ def amb_force(p, dx, dy, ic_x, ic_y, i_b):
     docstring (docs/physics.md 1.3; Schweitzer & Maslen 2009, Ch. 4). Never
     linearised. The kernel's version: one network pass in normal operation,
     the last Newton step taken to first order (``AMB_EXTRAPOLATE_STEP``;
-    :func:`amb_force_converged` iterates to 1e-12). No allocation; about
-    0.05 us per call on the 2-core development box (two square roots and a
-    division per pole and pass).
+    :func:`amb_force_converged` iterates to 1e-12). No allocation; 80-110 ns
+    per call on the 2-core development box (two square roots and a division
+    per pole and pass, four poles per vector instruction).
 
     Parameters
     ----------
@@ -283,10 +323,10 @@ def amb_pole_flux_density(p, dx, dy, ic_x, ic_y, i_b, out):
     a, m = _poles(p, dx, dy, ic_x, ic_y, i_b)
     v = _network(p, a, m, 0.0)[0]
     s = 0.0
+    bs, _ = _sat_poles(a, m, v, p[AMB_INV_BSAT_PER_T])
     for k in range(AMB_NPOLE):
-        b, _ = _sat(a[k] * (m[k] - v), p[AMB_INV_BSAT_PER_T])
-        out[k] = b
-        s += b
+        out[k] = bs[k]
+        s += bs[k]
     return s
 
 

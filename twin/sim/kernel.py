@@ -96,7 +96,7 @@ _FW = Path(firmware_model.__file__).resolve().parent
 invalidate_if_changed(__file__, [str(f) for f in (
     _FW / "kernel.py", _FW / "fixed.py", _FW / "formats.py", _FW / "regmap.py", _FW / "reference_float.py",
     _HERE.parent / "magnetics" / "network.py", _HERE.parent / "magnetics" / "spec.py",
-    _HERE / "contact.py", _HERE / "model.py", _HERE / "parts.py", _HERE / "state.py", _HERE / "extctrl.py")])
+    _HERE.parent / "magnetics" / "simd.py", _HERE / "contact.py", _HERE / "model.py", _HERE / "parts.py", _HERE / "state.py", _HERE / "extctrl.py")])
 
 
 # Two rarely taken paths are compiled as calls, not inlined into the tick loop: the float64 reference

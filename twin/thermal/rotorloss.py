@@ -19,13 +19,19 @@ nothing, as it should.
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 from numba import njit
 
+from twin.jitcache import invalidate_if_changed
 # the network's own pole and pass helpers (inlined), the same equations as amb_pole_flux_density
-from twin.magnetics.network import AMB_EXTRAPOLATE_STEP, _network, _poles, _sat
+from twin.magnetics.network import AMB_EXTRAPOLATE_STEP, _network, _poles, _sat_poles
 from twin.magnetics.spec import AMB_INV_BSAT_PER_T, AMB_NPOLE
+
+# the meter's kernel inlines the network: recompile it when the network changes
+_MAG = Path(__file__).resolve().parents[1] / "magnetics"
+invalidate_if_changed(__file__, [str(_MAG / f) for f in ("network.py", "spec.py", "simd.py")])
 
 N_POINTS = 4             # material points round the lamination (a quarter turn apart)
 DECIMATION = 8           # the pole fluxes every 8th tick (5 kHz; the path between is walked exactly)
@@ -78,9 +84,9 @@ def _pole_fluxes(p, dx, dy, ic_x, ic_y, i_b, out):
     the flux densities differ from the converged ones by the square of that step (below 1e-8)."""
     a, m = _poles(p, dx, dy, ic_x, ic_y, i_b)
     v = _network(p, a, m, AMB_EXTRAPOLATE_STEP)[0]
-    inv = p[AMB_INV_BSAT_PER_T]
+    bs, _ = _sat_poles(a, m, v, p[AMB_INV_BSAT_PER_T])
     for k in range(AMB_NPOLE):
-        out[k] = _sat(a[k] * (m[k] - v), inv)[0]
+        out[k] = bs[k]
 
 
 @njit(cache=True, nogil=True)
