@@ -240,3 +240,15 @@ def test_run_beyond_every_clearance_stops_with_a_clear_verdict():
     assert s["aborted_at_s"] is not None and 0.05 < s["aborted_at_s"] < 1.0
     assert not s["within_limits"]
     assert s["sim_time_s"] == pytest.approx(s["aborted_at_s"] + 25e-6, abs=1e-9)
+
+
+def test_the_tick_profile_finds_every_step_of_the_kernel():
+    """python -m twin.sim.tickprofile instruments the kernel's own source at its step comments: each is
+    there once, and the instrumented source is Python (a missing step fails with the marker's name)."""
+    from twin.sim import tickprofile
+    src = Path(kn.__file__).read_text()
+    out = tickprofile.instrumented_source(src)
+    compile(out, "<instrumented>", "exec")
+    assert out.count("_cycles()") == len(tickprofile.STEPS) + 1
+    with pytest.raises(RuntimeError, match="statistics on t_k"):
+        tickprofile.instrumented_source(src.replace("# --- statistics on t_k", "# statistics"))

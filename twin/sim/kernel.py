@@ -40,17 +40,16 @@ and the bias slews back up.
 
 All arrays come preallocated; nothing is allocated per tick.
 
-Where the time goes: 0.85-1.0 us per tick on an idle core of the 2-core development
-box (hold_15k at 15,000 rpm, 3,800-4,200 cycles at 2.5 GHz; the CPU time per tick
-doubles when other jobs share the host). Counted by the cycle counter read between
-the steps below (docs/performance.md), in shares of a tick: the AMB network 16-17 %
-(two calls of 8 poles, two square roots and a division each, throughput bound on
-the divider: numba compiles without the SLP vectorizer, which would pack the poles),
-the output projection 15-20 % (18 rows x 28 complex modal states), the firmware
-11-12 %, the PWM coils 10-11 % (each duty code's two exponentials looked up;
-three segments with divisions), the noise 9-10 % (8 normals: the polar method's
-logarithms and square roots), speed profile, runout harmonics and sensor chains 8-9 %,
-the modal update 7-8 %, statistics 3 %, the unbalance's sine and cosine 2.5 %.
+Where the time goes (``python -m twin.sim.tickprofile``: the cycle counter read
+between the steps below; hold_15k at 15,000 rpm, 0.85-1.0 us per tick on an idle
+core of the 2-core development box, up to twice that while other jobs share the
+host), in shares of a tick: the output projection about 20 % (18 rows x 28
+complex modal states), the AMB network 13-17 % (two calls of 8 poles, two square
+roots and a division each, four poles per vector instruction), the modal update,
+the firmware, the noise (8 normals: the polar method's logarithms), the PWM coils
+(each duty code's two exponentials looked up; three segments with divisions) and
+speed profile, runout harmonics and sensor chains 9-11 % each, then statistics,
+the unbalance's sine and cosine, the synchronous response, 1-3 % each.
 Each step keeps its operations in the order that gives today's bits; what would
 be faster changes the round-off (single precision, trigonometric recurrences,
 a faster normal generator). Two things that cost most before are gone: atomic
