@@ -11,7 +11,7 @@ import pytest
 
 from firmware_model.params import Compensation, NotchBearing, load_params
 from twin.analysis.closedloop import closed_loop, frequency_response
-from twin.comp.stability import _FrequencyModel, notch_poles, notch_stability, require_notch_stability
+from twin.comp.stability import _FrequencyModel, notch_stability, require_notch_stability
 from twin.errors import InputError
 from twin.inputs.rig import load_rig
 from twin.inputs.scenario import load_scenario

@@ -8,7 +8,6 @@ stabilisation's abscissa each count one).
 from __future__ import annotations
 
 import numpy as np
-import pytest
 
 from twin.design import optimize as O
 from twin.design import structure as S

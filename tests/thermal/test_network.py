@@ -7,7 +7,7 @@ from scipy.integrate import solve_ivp
 
 from twin.thermal import cycle as C
 from twin.thermal.losses import loss_model
-from twin.thermal.network import KELVIN, SIGMA, build_network, concentric_cylinders_k
+from twin.thermal.network import SIGMA, build_network, concentric_cylinders_k
 from twin.thermal.params import load_thermal_rig
 
 RIG = "scenarios/rigs/reference.toml"
