@@ -242,3 +242,15 @@ def test_a_lower_bearings_own_bias_is_its_own_line_in_the_bias_plot(tmp_path):
     # its change is a milestone and a state lane of its own, named for the bearing
     assert [m.text.split(" in ")[0] for m in d.milestones if m.kind == "bias change"] == ["I_B lower 2.8 A -> 3 A"]
     assert "/states/bias_lower" in {c.entity_path for c in rrc.RrdReader(out).stream()}
+    # the current plot's +-I_B limits: a pair of lines per bearing, each following its own bias
+    limits = {}
+    for c in rrc.RrdReader(out).stream():
+        if c.entity_path.startswith("/limits/current/"):
+            rb = c.to_record_batch()
+            if "Scalars:scalars" in rb.schema.names:     # (Rerun escapes the "+" of a path: "\\+I_B")
+                limits.setdefault(c.entity_path.replace("\\", ""), []).extend(
+                    v[0] for v in rb.column("Scalars:scalars").to_pylist())
+    assert sorted(limits) == ["/limits/current/+I_B", "/limits/current/+I_B_lower", "/limits/current/-I_B",
+                              "/limits/current/-I_B_lower"]
+    assert limits["/limits/current/-I_B"] == [pytest.approx(-1.8)] * 2
+    assert limits["/limits/current/+I_B_lower"] == [pytest.approx(2.8), pytest.approx(3.0), pytest.approx(3.0)]

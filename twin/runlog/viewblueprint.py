@@ -17,7 +17,7 @@ data's peak, otherwise hidden (one click in the view's entity list shows them).
 """
 from __future__ import annotations
 
-from twin.runlog.viewdata import LOCATIONS, TIMELINE
+from twin.runlog.viewdata import LOCATIONS, TIMELINE, current_limit_path
 
 BEARINGS = tuple(LOCATIONS[n][0] for n in (2, 3, 6, 8))
 SPECIMEN = LOCATIONS[9][0]
@@ -70,7 +70,8 @@ def run_tab(ranges, visible):
                  [f"/limits/deflection/{SPECIMEN}"],
                  "specimen", ranges, visible)
     cur = _plot("control current [A], limit +-I_B", [f"/plot/current/{a}" for a in AXES],
-                ["/limits/current/+I_B", "/limits/current/-I_B"], "current", ranges, visible)
+                [current_limit_path(pm, lower) for lower in (False, True) for pm in "+-"], "current", ranges,
+                visible)
     volt = _plot("coil voltage [V], limit +-U_max", [f"/plot/voltage/{a}" for a in AXES],
                  ["/limits/voltage/+U_max", "/limits/voltage/-U_max"], "voltage", ranges, visible)
     speed = _plot("speed [rpm]", ["/plot/speed"], [], "speed", ranges, visible, legend=False)

@@ -94,6 +94,12 @@ class ViewData:
 BIAS_TRANSITION_GAP_TICKS = 40
 
 
+def current_limit_path(sign: str, lower: bool) -> str:
+    """Entity path of a +-I_B limit line of the current plot (``sign`` "+" or "-"; ``lower``: the lower
+    bearing's own bias)."""
+    return f"/limits/current/{sign}I_B" + ("_lower" if lower else "")
+
+
 def bias_lines(d: ViewData) -> list[tuple[bool, str, list, list]]:
     """Each bearing's bias as the view names it: ``(lower, name, change ticks, values)``; one line "I_B" for
     one bias in both bearings, "I_B upper" and "I_B lower" where the lower bearing has a bias of its own."""

@@ -15,7 +15,8 @@ import numpy as np
 
 from twin.runlog.blueprint import PALETTE, application_id
 from twin.runlog.episodes import episode_lines
-from twin.runlog.viewdata import LOCATIONS, QUANTITIES, SHAPE_RATE_HZ, TIMELINE, ViewData, bias_lines, bias_transitions
+from twin.runlog.viewdata import (LOCATIONS, QUANTITIES, SHAPE_RATE_HZ, TIMELINE, ViewData, bias_lines,
+                                  bias_transitions, current_limit_path)
 
 #: bumped when the layout of the view layer changes; older layers are rebuilt by ``twin view``
 VIEW_LAYER_VERSION = 11
@@ -146,13 +147,19 @@ def _write_plots(rec, d: ViewData, gaps: dict, summary: dict | None):
         visible[f"/limits/deflection/{key}"] = limit_visible(g_um, float(np.max(d.env_values["deflection"][..., j])))
         if visible[f"/limits/deflection/{key}"]:
             shown.setdefault("specimen" if n == 9 else "bearings", []).append(g_um)
+    limit_lines = 0
     if d.bias_ticks:
-        bt = list(d.bias_ticks) + [end]
-        ba = list(d.bias_a) + [d.bias_a[-1]]
-        for sign, nm in ((1, "+I_B"), (-1, "-I_B")):
-            _series(rec, f"/limits/current/{nm}", bt, np.array(ba) * sign, name=nm, unit="A",
-                    quantity="bias current (limit of the current command)", color=LIMIT_COLOR, envelope=False,
-                    tick_s=ts, width=1.5, step=True)
+        # the limit of the current commands, +-I_B: a pair of lines per bearing where the lower has its own bias
+        for lower, name, ticks, values in bias_lines(d):
+            if not ticks:
+                continue
+            bt, ba = list(ticks) + [end], list(values) + [values[-1]]
+            for sign, pm in ((1, "+"), (-1, "-")):
+                _series(rec, current_limit_path(pm, lower), bt, np.array(ba) * sign, name=pm + name, unit="A",
+                        quantity="bias current of the lower AMB (limit of its current commands)" if lower else
+                        "bias current (limit of the current command)", color=LIMIT_COLOR, envelope=False,
+                        tick_s=ts, width=1.5, step=True)
+            limit_lines += 2
         top = max(d.bias_a + d.lower_bias_a)       # with a lower bearing's own bias: the larger of the two
         visible["/limits/current"] = limit_visible(top, float(np.max(np.abs(d.env_values["current"]))))
         if visible["/limits/current"]:
@@ -181,7 +188,7 @@ def _write_plots(rec, d: ViewData, gaps: dict, summary: dict | None):
     shown_gaps = {n: visible[f"/limits/deflection/{LOCATIONS[n][0]}"] for n in d.node_ids}
     legend_rows = {"bearings": 4 + marker + sum(v for n, v in shown_gaps.items() if n != 9),
                    "specimen": 1 + marker + shown_gaps.get(9, False),
-                   "current": 4 + marker + 2 * visible.get("/limits/current", False),
+                   "current": 4 + marker + limit_lines * visible.get("/limits/current", False),
                    "voltage": 4 + marker + 2 * visible.get("/limits/voltage", False),
                    "position": 4 + marker, "ripple": 4 + marker, "duty": 4 + marker, "rotor_loss": 2 + marker}
     return visible, plot_ranges(d, legend_rows, shown)
