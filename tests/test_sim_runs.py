@@ -82,6 +82,19 @@ def test_the_warm_up_compiles_what_a_run_calls(smoke):
     assert not warmup.start(rig.source).started
 
 
+def test_the_warm_up_finds_a_cold_cache_by_the_index_files_name(tmp_path, monkeypatch):
+    """Cold means no index of the firmware step under NUMBA_CACHE_DIR (or beside the sources); a lock
+    file alone is no entry."""
+    from twin.sim import warmup
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
+    sub = tmp_path / "work_main_twin_sim"
+    sub.mkdir()
+    (sub / "kernel._fw_step_call-121.py311.nbi.lock").write_text("")
+    assert warmup._cold()
+    (sub / "kernel._fw_step_call-121.py311.nbi").write_bytes(b"")
+    assert not warmup._cold()
+
+
 def test_smoke_run_levitates_within_limits(smoke):
     scn, rig, m = smoke
     res = simulate(scn, rig=rig, model=m, progress=False)

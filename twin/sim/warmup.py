@@ -15,6 +15,7 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 
@@ -34,10 +35,18 @@ def fw_step_signature() -> tuple:
 
 
 def _cold() -> bool:
-    """True if the firmware step has no entry in numba's cache (its index file is missing)."""
-    from twin.sim import kernel as kn
-    index = getattr(getattr(getattr(kn._fw_step_call, "_cache", None), "_cache_file", None), "_index_path", None)
-    return index is not None and not os.path.exists(index)
+    """True unless numba's cache holds an index of the firmware step.
+
+    Looked up by its file name (``kernel._fw_step_call-LINE.pyXY.nbi``, beside the sources or under
+    ``NUMBA_CACHE_DIR``) rather than by asking numba: that would import the kernel first, the 4-5 s of
+    imports the second process is there to overlap. A stale index after an edit of the kernel reads as
+    warm (no second process; the run compiles everything itself, as without it).
+    """
+    pattern = "kernel._fw_step_call-*.nbi"
+    cache = os.environ.get("NUMBA_CACHE_DIR")
+    if cache:
+        return not any(Path(cache).rglob(pattern))
+    return not any((Path(__file__).resolve().parent / "__pycache__").glob(pattern))
 
 
 class Warmup:
