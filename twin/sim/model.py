@@ -281,12 +281,11 @@ def _switch_ticks(scn: Scenario, dt: float):
 def _bank_ranges(scn: Scenario, dt: float, sw_tick, sw_set, set_bank, nbank: int, width: float, ncell: int):
     """``[(lo, hi)]`` per bank: the speed cells the run visits while a set of that bank is in force.
 
-    With one bank, every cell (``0 .. ncell - 1``). Otherwise the profile's
-    speeds over each interval between switches, one cell of margin each side
-    (the kernel clamps to the bank's range; a bank never used gets one cell).
+    The profile's speeds over each interval between switches, one cell of margin each side (the kernel
+    clamps to the bank's range; a bank never used gets one cell). A cell's matrices depend on its own
+    speed only, so a run that starts at or holds a high speed builds only the cells around it, not every
+    cell from standstill (1,500 eigenvalue problems, about 1.3 s, for a hold at 15,000 rpm in 10 rpm cells).
     """
-    if nbank == 1:
-        return [(0, ncell - 1)]
     t_end = scn.duration_s
     bounds = [0.0] + [min(t * dt, t_end) for t in sw_tick[:-1]] + [t_end]
     sets = [0] + [int(s) for s in sw_set[:-1]]
