@@ -135,7 +135,9 @@ def test_calibration_recovers_known_parameters(tmp_path, reference):
     values, _ = ev.metrics(perturbed)
     cal = dc.replace(cal0, targets=tuple(dc.replace(t, value=v) for t, v in zip(cal0.targets, values)))
     ev = Evaluator(cal.targets, [u.name for u in cal.tunables], top_rpm=6000.0)
-    fit = calibrate(setup, cal, max_evals=60, progress=False, evaluator=ev)
+    # 40 evaluations: 10 iterations of the fit (measured: the 8th is the first inside every tolerance below,
+    # the 10th ends 2.5e-6 and 8e-6 (relative) and 3e-4 deg off; 60 evaluations ran 12, to 1e-8, 20 % more CPU)
+    fit = calibrate(setup, cal, max_evals=40, progress=False, evaluator=ev)
     got = dict(zip([u.name for u in cal.tunables], fit.values_after))
     assert got["amb.air_gap_m"] == pytest.approx(truth["amb.air_gap_m"], rel=2e-3), got
     assert got["low.position.lower.kd_a_s_per_m"] == pytest.approx(24.0, rel=1e-2), got

@@ -112,10 +112,15 @@ def test_runup_critical_speeds_match_the_closed_loop_campbell_diagram(runup):
 
 
 def test_halving_the_speed_cell_changes_peaks_by_less_than_0p1_percent():
-    """The only internal discretisation step besides the hardware's tick is the speed cell."""
+    """The only internal discretisation step besides the hardware's tick is the speed cell.
+
+    A ramp through the third critical (12,225 rpm, the sharpest), 10,500 -> 13,500 rpm in 15 s (200 rpm/s);
+    measured, the cells moved the peaks by up to 0.18 % (specimen) and the 1x response by 2.1e-6 on it,
+    0.21 % and 7.6e-6 on a ramp twice as wide (9,000 -> 15,000 rpm in 30 s, the same rate).
+    """
     scn = load_scenario(ROOT / "scenarios" / "runup_0_30k.toml")
-    w0, w1 = 9000 * np.pi / 30, 15000 * np.pi / 30
-    seg = dataclasses.replace(scn.segments[0], duration_s=30.0, omega0_rad_s=w0, omega1_rad_s=w1)
+    w0, w1 = 10500 * np.pi / 30, 13500 * np.pi / 30
+    seg = dataclasses.replace(scn.segments[0], duration_s=15.0, omega0_rad_s=w0, omega1_rad_s=w1)
     base = dataclasses.replace(scn, segments=(seg,), switches=(), log="off", noise=False,
                                controller=scn.switches[0].controller)
     peaks, sync = [], []

@@ -417,9 +417,14 @@ def test_without_the_epigraph_finish_a_screened_start_is_repeated_again():
     assert out == [["False", "()"], ["True", "('trust',)"]]
 
 
-def test_starts_screened_on_a_cheaper_problem_end_minimised_on_the_full_one(plant_43):
+def test_starts_screened_on_a_cheaper_problem_end_minimised_on_the_full_one(plant_43, monkeypatch):
     """``run_starts(screen_problem=...)``: screening and the full minimisations on the cheap problem,
-    then the best result stabilised and minimised on the problem itself; only its value is reported."""
+    then the best result stabilised and minimised on the problem itself; only its value is reported.
+
+    Short passes of 5 iterations per stage instead of 15 (what is checked is which start goes on and where;
+    measured: the starts end the screen at 1.54 and 3.62 on the cheap problem, the chosen one at 1.52 on the
+    full one, against 1.48 with 15 iterations, at less than half the CPU)."""
+    monkeypatch.setattr(O, "SCREEN_ITER", 5)
     theta, _ = S.from_params(pid_start(4.3))
     st = S.Structure(4.3, (True, True))
     theta[[18, 21]] = 15000.0
