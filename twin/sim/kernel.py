@@ -43,19 +43,20 @@ All arrays come preallocated; nothing is allocated per tick.
 Where the time goes (``python -m twin.sim.tickprofile``: the cycle counter read
 between the steps below; hold_15k at 15,000 rpm, 0.85-1.0 us per tick on an idle
 core of the 2-core development box, up to twice that while other jobs share the
-host), in shares of a tick: the output projection about 20 % (18 rows x 28
-complex modal states), the AMB network 13-17 % (two calls of 8 poles, two square
-roots and a division each, four poles per vector instruction), the modal update,
-the firmware, the noise (8 normals: the polar method's logarithms), the PWM coils
-(each duty code's two exponentials looked up; three segments with divisions) and
-speed profile, runout harmonics and sensor chains 9-11 % each, then statistics,
-the unbalance's sine and cosine, the synchronous response, 1-3 % each.
-Each step keeps its operations in the order that gives today's bits; what would
-be faster changes the round-off (single precision, trigonometric recurrences,
-a faster normal generator). Two things that cost most before are gone: atomic
-reference counting of arrays read from the tuples (40 % of a tick; now locals,
-compiled without reference counting) and three network passes per bearing (now
-one, the last Newton step extrapolated).
+host), in shares of a tick: the output projection about 19 % (18 rows x 28
+complex modal states), the AMB network 14 % (two calls of 8 poles, two square
+roots and a division each, four poles per vector instruction), the firmware
+13 %, the noise 11 % (8 normals: the polar method's logarithms), the PWM coils
+10 % (each duty code's two exponentials looked up; three segments with
+divisions), speed profile, runout harmonics and sensor chains 10 %, the modal
+update 8 %, then statistics, the unbalance's sine and cosine and the synchronous
+response 2-3 % each. Each step keeps its operations in the order that gives the
+bits of earlier runs; what would be faster changes the round-off (single
+precision, trigonometric recurrences, a faster normal generator). Two things
+that cost most before are gone: atomic reference counting of arrays read from
+the tuples (40 % of a tick; now locals, compiled without reference counting)
+and three network passes per bearing (now one, the last Newton step
+extrapolated).
 """
 from __future__ import annotations
 
@@ -78,8 +79,8 @@ from twin.sim.state import (DEFL_ROWS, ENV_COLS, E_CONTACT, E_CURRENT_LIMIT, E_F
                             LF_RIPPLE, LF_U, METER_EVERY, S_B, S_DEFL, S_IC, S_U, _add_input, _change_cell,
                             _event, _load_set, _outputs, _write_test_signals)
 from firmware_model.regmap import R_ANGLE
-from twin.sim.parts import (bias_slew_start, bias_slew_step, centred_decays, centred_decays_of, encoder_word, gauss_pair,
-                            harmonics, profile_at, pwm_coil, runout, sensor_step, trip_coil)
+from twin.sim.parts import (bias_slew_start, bias_slew_step, centred_decays, centred_decays_of, encoder_word,
+                            gauss_pair, harmonics, profile_at, pwm_coil, runout, sensor_step, trip_coil)
 
 # The tick loop compiled without reference counting: arrays that numba's inliner
 # hands to helpers otherwise get an atomic incref/decref pair per use, ~20 % of a
@@ -95,7 +96,8 @@ _FW = Path(firmware_model.__file__).resolve().parent
 invalidate_if_changed(__file__, [str(f) for f in (
     _FW / "kernel.py", _FW / "fixed.py", _FW / "formats.py", _FW / "regmap.py", _FW / "reference_float.py",
     _HERE.parent / "magnetics" / "network.py", _HERE.parent / "magnetics" / "spec.py",
-    _HERE.parent / "magnetics" / "simd.py", _HERE / "contact.py", _HERE / "model.py", _HERE / "parts.py", _HERE / "state.py", _HERE / "extctrl.py")])
+    _HERE.parent / "magnetics" / "simd.py", _HERE / "contact.py", _HERE / "model.py", _HERE / "parts.py",
+    _HERE / "state.py", _HERE / "extctrl.py")])
 
 
 # Two rarely taken paths are compiled as calls, not inlined into the tick loop: the float64 reference
