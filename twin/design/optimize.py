@@ -116,11 +116,14 @@ class _Deadline(Exception):
 
 def stabilise(problem: Problem, x0: np.ndarray, *, max_iter: int = 40, max_fun: int = 600,
               deadline=lambda: False) -> np.ndarray | None:
-    """A stabilising ``x`` near ``x0``, or None (after at most ``max_fun`` abscissa evaluations).
+    """A stabilising ``x`` near ``x0``, or None (after at most ``max_iter`` L-BFGS-B iterations).
 
-    Measured at 1.5 A: a random start that cannot be stabilised used 5,359 evaluations
-    (a fifth of that design's time) without ``max_fun``. ``deadline()``: checked before every
-    evaluation; once true the search stops at the lowest abscissa it has seen.
+    ``max_fun`` is scipy's ``maxfun``, which counts the function values of the iterations but not
+    the finite-difference evaluations of each gradient (one per active variable): with scipy 1.17
+    ``max_iter`` is the bound that holds, 1,196 abscissa evaluations for a start at 0.8 A that cannot
+    be stabilised. Measured at 1.5 A: such a start used 5,359 evaluations (a fifth of that design's
+    time) with neither bound. ``deadline()``: checked before every evaluation; once true the search
+    stops at the lowest abscissa it has seen.
     """
     if problem.stable(S.to_theta(x0)):
         return x0
