@@ -79,7 +79,10 @@ def test_the_warm_up_compiles_what_a_run_calls(smoke):
     assert [len(k.signatures) for k in kernels] == [1, 1]
     simulate(scn, rig=rig, model=m, progress=False, max_ticks=400)
     assert [len(k.signatures) for k in kernels] == [1, 1]
-    assert not warmup.start(rig.source).started
+    warm = warmup.start(rig.source)
+    started = warm.started
+    warm.close()  # a process started by mistake is not left behind
+    assert not started
 
 
 def test_the_warm_up_finds_a_cold_cache_by_the_index_files_name(tmp_path, monkeypatch):

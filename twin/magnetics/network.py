@@ -121,7 +121,10 @@ def _poles(p, dx, dy, ic_x, ic_y, i_b):
 
 @njit(cache=True, inline="always")
 def _sat(b_lin, inv_bsat):
-    """Saturated flux density ``B_lin (1 + u^4)^(-1/4)``, u = B_lin/B_sat, and dB/dB_lin."""
+    """Saturated flux density ``B_lin (1 + u^4)^(-1/4)``, u = B_lin/B_sat, and dB/dB_lin.
+
+    The scalar definition; the network evaluates it four poles at a time (:func:`_sat4`,
+    the same bits: tests/test_magnetics.py compares them)."""
     u = b_lin * inv_bsat
     u2 = u * u
     r = 1.0 / np.sqrt(np.sqrt(1.0 + u2 * u2))
@@ -357,9 +360,9 @@ def amb_flux_linkage(p, dx, dy, ic_x, ic_y, i_b):
     v = _network(p, a, m, 0.0)[0]
     px = 0.0
     py = 0.0
+    bs, _ = _sat_poles(a, m, v, p[AMB_INV_BSAT_PER_T])
     for k in range(AMB_NPOLE):
-        b, _ = _sat(a[k] * (m[k] - v), p[AMB_INV_BSAT_PER_T])
-        w = p[AMB_POLE_SIGN + k] * b
+        w = p[AMB_POLE_SIGN + k] * bs[k]
         px += p[AMB_POLE_WX + k] * w
         py += p[AMB_POLE_WY + k] * w
     c = p[AMB_TURNS_PER_POLE] * p[AMB_POLE_AREA_M2]
