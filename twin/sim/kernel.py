@@ -74,6 +74,7 @@ from twin.magnetics.network import amb_force
 from twin.sim import model as mdl
 from twin.sim.contact import contact_candidates, contact_forces
 from twin.sim.extctrl import EXT_STOP, EXT_TRIP, call_controller
+from twin.sim.modalvec import advance
 from twin.sim.state import (DEFL_ROWS, ENV_COLS, E_CONTACT, E_CURRENT_LIMIT, E_FAULT, E_OVERFLOW, E_STEP, E_VOLTAGE_LIMIT,
                             K_ABORT, K_CON_ON, K_EXT_STOP, K_CON_T, K_ILIM_ON, K_ILIM_T, K_SAT_T, K_ULIM_T, LF_IC, LF_POS,
                             LF_RIPPLE, LF_U, METER_EVERY, S_B, S_DEFL, S_IC, S_U, _add_input, _change_cell,
@@ -96,8 +97,8 @@ _FW = Path(firmware_model.__file__).resolve().parent
 invalidate_if_changed(__file__, [str(f) for f in (
     _FW / "kernel.py", _FW / "fixed.py", _FW / "formats.py", _FW / "regmap.py", _FW / "reference_float.py",
     _HERE.parent / "magnetics" / "network.py", _HERE.parent / "magnetics" / "spec.py",
-    _HERE.parent / "magnetics" / "simd.py", _HERE / "contact.py", _HERE / "model.py", _HERE / "parts.py",
-    _HERE / "state.py", _HERE / "extctrl.py")])
+    _HERE.parent / "magnetics" / "simd.py", _HERE / "contact.py", _HERE / "modalvec.py", _HERE / "model.py",
+    _HERE / "parts.py", _HERE / "state.py", _HERE / "extctrl.py")])
 
 
 # Two rarely taken paths are compiled as calls, not inlined into the tick loop: the float64 reference
@@ -476,18 +477,9 @@ def run_ticks(m, d, nticks, log_on, out):
             flags[7 + ch] = 1 if at_lim else 0
         # --- 5. integrate the mechanics exactly over the tick (contact forces implicit, below)
         near = contact_candidates(czr, czi, zr, zi, y, u, con_scratch, con_gap, dt)
-        # z <- e^{lambda dt} z + bz u for the inputs held every tick, in one pass over the states
-        u0, u1, u2, u3 = u[mdl.U_AMB], u[mdl.U_AMB + 1], u[mdl.U_AMB + 2], u[mdl.U_AMB + 3]
-        ua, ub = u[mdl.U_UNB], u[mdl.U_UNB + 1]
-        for j in range(zr.shape[0]):
-            a_r = zr[j]
-            a_i = zi[j]
-            zr[j] = (lr[j] * a_r - li[j] * a_i + bzr[mdl.U_AMB, j] * u0 + bzr[mdl.U_AMB + 1, j] * u1
-                     + bzr[mdl.U_AMB + 2, j] * u2 + bzr[mdl.U_AMB + 3, j] * u3
-                     + bzr[mdl.U_UNB, j] * ua + bzr[mdl.U_UNB + 1, j] * ub)
-            zi[j] = (lr[j] * a_i + li[j] * a_r + bzi[mdl.U_AMB, j] * u0 + bzi[mdl.U_AMB + 1, j] * u1
-                     + bzi[mdl.U_AMB + 2, j] * u2 + bzi[mdl.U_AMB + 3, j] * u3
-                     + bzi[mdl.U_UNB, j] * ua + bzi[mdl.U_UNB + 1, j] * ub)
+        # z <- e^{lambda dt} z + bz u for the inputs held every tick, four states per vector instruction
+        advance(lr, li, bzr, bzi, zr, zi, (mdl.U_AMB, mdl.U_AMB + 1, mdl.U_AMB + 2, mdl.U_AMB + 3, mdl.U_UNB, mdl.U_UNB + 1),
+                (u[mdl.U_AMB], u[mdl.U_AMB + 1], u[mdl.U_AMB + 2], u[mdl.U_AMB + 3], u[mdl.U_UNB], u[mdl.U_UNB + 1]))
         if frag_on:
             _add_input(bzr, bzi, mdl.U_FRAG, u[mdl.U_FRAG], zr, zi)
             _add_input(bzr, bzi, mdl.U_FRAG + 1, u[mdl.U_FRAG + 1], zr, zi)

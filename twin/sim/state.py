@@ -12,6 +12,7 @@ from numba import njit
 
 from firmware_model.regmap import R_TST_CUR, R_TST_POS
 from twin.sim import model as mdl
+from twin.sim.modalvec import project
 
 # statistics (float) slots
 S_DEFL = 0      # 5: max radial relative deflection at nodes 2, 3, 6, 8, 9 (m)
@@ -130,19 +131,15 @@ def _outputs(czT_re, czT_im, zr, zi, y):
 
     Rows ``0 .. Y_CON_V - 1``: the contact velocities (the last rows, left at 0
     in ``y``) are only needed near a contact, where
-    :func:`twin.sim.contact.contact_candidates` computes them.
-
-    The loop runs over the outputs innermost so that it vectorises without
-    reassociating sums (no fastmath). Helpers take arrays, not the
-    model/data tuples: a call that is not inlined copies a NamedTuple argument.
+    :func:`twin.sim.contact.contact_candidates` computes them. Four rows per
+    vector instruction (:func:`twin.sim.modalvec.project`, the bits of the plain loop).
+    Helpers take arrays, not the model/data tuples: a call that is not inlined
+    copies a NamedTuple argument.
     """
-    for r in range(mdl.Y_CON_V):
-        y[r] = 0.0
-    for j in range(zr.shape[0]):
-        a = zr[j]
-        b = zi[j]
-        for r in range(mdl.Y_CON_V):
-            y[r] += czT_re[j, r] * a - czT_im[j, r] * b
+    project(czT_re, czT_im, zr, zi, y, 18)  # mdl.Y_CON_V, written as a literal: it sets the vector blocks
+
+
+assert mdl.Y_CON_V == 18, "state._outputs: the literal row count is mdl.Y_CON_V"
 
 
 @njit(cache=True)
