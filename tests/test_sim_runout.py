@@ -31,14 +31,17 @@ def test_sensors_read_one_pattern_a_quarter_turn_apart(rig):
     """``parts.runout`` equals the target's ``r(alpha - phi)`` evaluated directly from the rig's pattern."""
     ro = rig.runout
     coef = mdl._runout_coefficients(ro)
-    harm = np.zeros(mdl.N_HARMONICS, complex)
+    coef_re, coef_im = np.ascontiguousarray(coef.real.T), np.ascontiguousarray(coef.imag.T)
+    harm = np.zeros((2, mdl.N_HARMONICS))
+    read = np.zeros(4)
     h = np.arange(1, len(ro.amplitudes_m) + 1)
     for phi in np.random.default_rng(0).uniform(0, 2 * np.pi, 20):
         parts.harmonics(math.cos(phi), math.sin(phi), harm)
+        parts.runout(coef_re, coef_im, harm, read)
         for plane, beta in ((0, np.array(ro.upper_phases_rad)), (1, np.array(ro.lower_phases_rad))):
             for axis, alpha in ((0, 0.0), (1, np.pi / 2)):
                 direct = np.sum(np.array(ro.amplitudes_m) * np.cos(h * (alpha - phi) + beta))
-                assert parts.runout(coef, 2 * plane + axis, harm) == pytest.approx(direct, abs=1e-15)
+                assert read[2 * plane + axis] == pytest.approx(direct, abs=1e-15)
 
 
 def _held_run(rig, *, runout: bool):

@@ -172,7 +172,7 @@ def run_ticks(m, d, nticks, log_on, out):
     set_coil_l_h, set_coil_kind = m.set_coil_l_h, m.set_coil_kind
     fault_kind, fault_tick0, fault_tick1 = m.fault_kind, m.fault_tick0, m.fault_tick1
     fault_channel, fault_value = m.fault_channel, m.fault_value
-    inj_amp_v, amb_p, runout_c = m.inj_amp_v, m.amb_p, m.runout
+    inj_amp_v, amb_p, runout_re, runout_im = m.inj_amp_v, m.amb_p, m.runout_re, m.runout_im
     sen_t, sen_d = m.sen_t, m.sen_d
     con_gap, con_radius, con_inertia = m.con_gap_m, m.con_radius_m, m.con_race_inertia
     noise_on, pos_noise, cur_noise = m.noise_on, m.pos_noise_m, m.cur_noise_a
@@ -193,7 +193,7 @@ def run_ticks(m, d, nticks, log_on, out):
     fw_state, fw_counters, fw_fstate = d.fw_state, d.fw_counters, d.fw_fstate
     adc, duty, duty_f, means = d.adc, d.duty, d.duty_f, d.cycle
     rng, flags, stats, counts = d.rng, d.flags, d.stats, d.counts
-    sync_acc, sync_n, env_acc, harm = d.sync_acc, d.sync_n, d.env_acc, d.harm
+    sync_acc, sync_n, env_acc, harm, runout_m = d.sync_acc, d.sync_n, d.env_acc, d.harm, d.runout_m
     race_omega, con_scratch = d.race_omega, d.con_scratch
     bias, trip = d.bias, d.trip
     # an external controller (twin.sim.extctrl; the RTL under Verilator, the HIL port) in place of fw_step;
@@ -503,8 +503,9 @@ def run_ticks(m, d, nticks, log_on, out):
         c1 = math.cos(phi1)
         s1 = math.sin(phi1)
         harmonics(c1, s1, harm)
+        runout(runout_re, runout_im, harm, runout_m)
         for ch in range(4):
-            q_new = y[mdl.Y_SEN + ch] + runout(runout_c, ch, harm)
+            q_new = y[mdl.Y_SEN + ch] + runout_m[ch]
             pos_next[ch] = sensor_step(sen_t, sen_d, sen_s, ch, sen_in[ch], q_new)
             sen_in[ch] = q_new
         b = int(w1 / m.sync_bin_width_rad_s)

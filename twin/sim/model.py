@@ -149,7 +149,8 @@ class SimModel(NamedTuple):
     noise_on: bool
     pos_noise_m: float            # white position noise (RMS)
     cur_noise_a: float            # white current noise (RMS)
-    runout: np.ndarray            # (4, N_HARMONICS) complex: c_h of harmonic h = 1.. per channel (parts.runout)
+    runout_re: np.ndarray         # (N_HARMONICS, 4) real part of c_h of harmonic h = 1.. per channel (parts.runout)
+    runout_im: np.ndarray         # (N_HARMONICS, 4) its imaginary part
     # test inputs
     inj_amp_v: np.ndarray         # (4,) amplitude of a sinusoidal voltage injection per channel (V)
     inj_omega_rad_s: float        # its angular frequency
@@ -318,7 +319,8 @@ def _stack_banks(banks):
 
 
 def _runout_coefficients(ro) -> np.ndarray:
-    """``(4, N_HARMONICS)`` complex ``c_h = a_h e^{-j (beta_h + h alpha)}`` of :func:`twin.sim.parts.runout`.
+    """``(4, N_HARMONICS)`` complex ``c_h = a_h e^{-j (beta_h + h alpha)}`` of :func:`twin.sim.parts.runout`
+    (the model holds their real and imaginary parts transposed).
 
     Channels upper x, upper y, lower x, lower y; x sensors at ``alpha = 0``, y at
     ``pi/2`` (:class:`twin.inputs.rig.RunoutSpec`).
@@ -501,7 +503,7 @@ def compile_model(rig: RigSpec, scn: Scenario, *, n_cells_min: int = 1, float_co
         sen_t=np.column_stack([e_t[0], e_t[1], e_t[2]]), sen_d=np.concatenate([e_d[0][2], [e_d[1][2], e_d[2][2]]]),
         aa_tau_s=taus[2], pos_lsb_m=fwf.POSITION_LSB_M, cur_lsb_a=fwf.CURRENT_LSB_A,
         noise_on=bool(scn.noise), pos_noise_m=0.4 * sen.position_noise_m, cur_noise_a=sen.current_noise_a,
-        runout=runout,
+        runout_re=np.ascontiguousarray(runout.real.T), runout_im=np.ascontiguousarray(runout.imag.T),
         inj_amp_v=np.zeros(4), inj_omega_rad_s=0.0, exc_on=False, exc_codes=np.zeros((1, 8), np.int64),
         unbalance_scale=1.0 if scn.unbalance else 0.0,
         con_gap_m=gaps, con_radius_m=np.array(radius), con_k=rig.contact_stiffness_n_per_m,

@@ -13,6 +13,8 @@ import math
 import numpy as np
 from numba import njit
 
+from twin.sim.modalvec import project
+
 
 @njit(cache=True, inline="always")
 def _uniform(rng):
@@ -214,27 +216,26 @@ def sensor_step(sen_t, sen_d, s, ch, q_old, q_new):
 
 @njit(cache=True, inline="always")
 def harmonics(cos_phi, sin_phi, out):
-    """``out[k] = e^{j (k+1) phi}``: the spin harmonics 1x, 2x, ... of the runout model."""
+    """``out[0, k] + j out[1, k] = e^{j (k+1) phi}``: the spin harmonics 1x, 2x, ... of the runout model."""
     e1 = complex(cos_phi, sin_phi)
     p = e1
-    for k in range(out.shape[0]):
-        out[k] = p
+    for k in range(out.shape[1]):
+        out[0, k] = p.real
+        out[1, k] = p.imag
         p *= e1
 
 
 @njit(cache=True, inline="always")
-def runout(coef, ch, harm):
-    """Target runout (m) read by sensor channel ``ch``: ``Re(sum_h c_h e^{j h phi})``, h = 1, 2, ...
+def runout(coef_re, coef_im, harm, out):
+    """Target runout (m) read by the four sensor channels, ``out[ch] = Re(sum_h c_h,ch e^{j h phi})``, h = 1, 2, ...
 
-    ``coef`` (4, nh) holds ``c_h = a_h e^{-j (beta_h + h alpha)}`` for a target
+    ``coef_re + j coef_im`` (nh, 4) holds ``c_h = a_h e^{-j (beta_h + h alpha)}`` for a target
     pattern ``r(theta) = sum a_h cos(h theta + beta_h)`` seen by a sensor at
     stator angle ``alpha`` (x: 0, y: pi/2): ``r(alpha - phi) = Re(sum c_h e^{j h phi})``
-    (:class:`twin.inputs.rig.RunoutSpec`; target scratches, paper 3.1).
+    (:class:`twin.inputs.rig.RunoutSpec`; target scratches, paper 3.1); ``harm`` from
+    :func:`harmonics`. The four channels' sums run in one vector (:func:`twin.sim.modalvec.project`).
     """
-    acc = 0.0
-    for k in range(coef.shape[1]):
-        acc += coef[ch, k].real * harm[k].real - coef[ch, k].imag * harm[k].imag
-    return acc
+    project(coef_re, coef_im, harm[0], harm[1], out, 4)
 
 
 @njit(cache=True, inline="always")

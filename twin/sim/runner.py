@@ -47,12 +47,12 @@ def make_data(m: mdl.SimModel, seed: int) -> state.SimData:
         sync_n=np.zeros(m.nsync, np.int64), env_acc=np.zeros(state.ENV_COLS), duty=np.zeros(4, np.int64), duty_f=np.zeros(4),
         fw_fstate=np.zeros(make_state().shape[0]),
         adc=np.zeros(8, np.int64), u=np.zeros(mdl.NIN), cycle=np.zeros(12), race_omega=np.zeros(3),
-        con_scratch=np.zeros((3, 8)), x_scratch=np.zeros(2 * m.n_xi), harm=np.zeros(mdl.N_HARMONICS, complex),
+        con_scratch=np.zeros((3, 8)), x_scratch=np.zeros(2 * m.n_xi), harm=np.zeros((2, mdl.N_HARMONICS)),
+        runout_m=np.zeros(4),
         bias=np.array([[ib, ib, ib, 0.0, 1.0, 0.0] for ib in m.set_bias_a[0]]),
         trip=np.zeros(1, np.int64), ext_ctrl=np.zeros(3, np.int64))
     parts.harmonics(1.0, 0.0, d.harm)
-    for ch in range(4):
-        d.sen_in[ch] = parts.runout(m.runout, ch, d.harm)
+    parts.runout(m.runout_re, m.runout_im, d.harm, d.sen_in)
     return d
 
 

@@ -84,7 +84,8 @@ class SimData(NamedTuple):
     race_omega: np.ndarray    # (3,) spin speed of the touchdown bearings' races (rad/s)
     con_scratch: np.ndarray   # (3, 8) contact solver scratch
     x_scratch: np.ndarray     # (2 n_xi,) scratch for basis changes and shapes
-    harm: np.ndarray          # (N_HARMONICS,) complex: e^{j h phi} of this tick
+    harm: np.ndarray          # (2, N_HARMONICS): real and imaginary parts of e^{j h phi} of this tick
+    runout_m: np.ndarray      # (4,) the target runout each sensor channel reads this tick (m)
     bias: np.ndarray          # (2, 6) per bearing (upper, lower): bias in force (A) and its transition: from, to (A),
                               # start tick, tau_B (s), I_ss (A)
     trip: np.ndarray          # (1,) int64 1 while the amplifiers are tripped (controller_off)
