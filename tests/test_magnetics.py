@@ -7,7 +7,7 @@ import pytest
 from twin.errors import InputError
 from twin.magnetics.coil import coil_back_emf_constant_v_s_per_m, coil_inductance_h
 from twin.magnetics.linearise import amb_force_constant_n_m2_per_a2, amb_ideal_current_gain_n_per_a, amb_ideal_stiffness_n_per_m, amb_linearisation, amb_max_force_n, amb_max_force_saturated_n, amb_max_force_unsaturated_n, amb_network_stiffness_n_per_m
-from twin.magnetics.network import amb_flux_linkage, amb_force, amb_force_converged, amb_pole_flux_density
+from twin.magnetics.network import amb_flux_linkage, amb_force, amb_force_converged, amb_force_pair, amb_pole_flux_density
 from twin.magnetics.spec import AMB_NPARAM, MU0, AmbSpec, compile_amb
 from twin.magnetics.pmsm import PmsmSpec, pmsm_airgap_flux_density_t, pmsm_negative_stiffness_n_per_m
 from twin.tomlread import Table
@@ -94,6 +94,21 @@ def test_force_odd_symmetry(spec):
         # the same on the y axis
         g = amb_force(p, 0.0, dx, 0.0, ic, 4.3)
         assert g[1] == pytest.approx(f1[0], rel=1e-9, abs=1e-9)
+
+
+@pytest.mark.parametrize("spec", [ideal(), AmbSpec.reference()], ids=["ideal", "reference"])
+def test_force_pair_is_two_forces_to_the_bit(spec):
+    """amb_force_pair (the kernel's call) gives the bits of amb_force of each bearing, also saturated
+    and off centre, where the Newton iteration of the two bearings takes different numbers of passes."""
+    p = compile_amb(spec)
+    rng = np.random.default_rng(7)
+    for _ in range(300):
+        dx0, dy0, dx1, dy1 = rng.uniform(-3.5e-4, 3.5e-4, 4) * rng.choice([0.01, 0.3, 1.0])
+        icx0, icy0, icx1, icy1 = rng.uniform(-12.0, 12.0, 4) * rng.choice([0.02, 0.3, 1.0])
+        ib0, ib1 = rng.choice([0.0, 2.4, 4.3, 7.6, 10.0], 2)
+        pair = amb_force_pair(p, dx0, dy0, icx0, icy0, ib0, dx1, dy1, icx1, icy1, ib1)
+        assert pair[:3] == amb_force(p, dx0, dy0, icx0, icy0, ib0)
+        assert pair[3:] == amb_force(p, dx1, dy1, icx1, icy1, ib1)
 
 
 def test_saturation_bounds_force_and_is_subquadratic():

@@ -189,6 +189,15 @@ def _network(p, a, m, extrapolate):
     bmax : float
         ``max_p |B_p|`` (T).
     """
+    v, lo, hi, tol, tol_x = _network_start(a, m, extrapolate)
+    inv = p[AMB_INV_BSAT_PER_T]
+    s, ds, sx, sy, dsx, dsy, bmax = _network_pass(p, a, m, v, inv)
+    return _network_finish(p, a, m, inv, v, lo, hi, tol, tol_x, s, ds, sx, sy, dsx, dsy, bmax)
+
+
+@njit(cache=True, inline="always")
+def _network_start(a, m, extrapolate):
+    """:func:`_network`'s start: the linear network's potential, the bracket and the two tolerances."""
     num = 0.0
     den = 0.0
     lo = np.inf
@@ -198,34 +207,42 @@ def _network(p, a, m, extrapolate):
         den += a[k]
         lo = min(lo, m[k])
         hi = max(hi, m[k])
-    v = num / den
-    inv = p[AMB_INV_BSAT_PER_T]
-    tol = 1e-12 * (hi - lo)
-    tol_x = extrapolate * (hi - lo)
+    return num / den, lo, hi, 1e-12 * (hi - lo), extrapolate * (hi - lo)
+
+
+@njit(cache=True, inline="always")
+def _network_pass(p, a, m, v, inv):
+    """One pass of :func:`_network` at potential ``v``: ``sum B_p``, its derivative, the force sums, their
+    derivatives and ``max |B_p|``."""
+    s = 0.0
+    ds = 0.0
     sx = 0.0
     sy = 0.0
+    dsx = 0.0
+    dsy = 0.0
     bmax = 0.0
+    bs, dbs = _sat_poles(a, m, v, inv)
+    for k in range(AMB_NPOLE):
+        b = bs[k]
+        db = dbs[k]
+        s += b
+        ds += a[k] * db
+        f = b * b
+        sx += f * p[AMB_POLE_COS + k]
+        sy += f * p[AMB_POLE_SIN + k]
+        g = b * a[k] * db  # -(1/2) d(B_p^2)/dV
+        dsx += g * p[AMB_POLE_COS + k]
+        dsy += g * p[AMB_POLE_SIN + k]
+        bmax = max(bmax, abs(b))
+    return s, ds, sx, sy, dsx, dsy, bmax
+
+
+@njit(cache=True, inline="always")
+def _network_finish(p, a, m, inv, v, lo, hi, tol, tol_x, s, ds, sx, sy, dsx, dsy, bmax):
+    """:func:`_network` after its first pass (the pass's results given): the Newton steps that follow."""
     for it in range(AMB_NEWTON_STEPS + 1):
-        s = 0.0
-        ds = 0.0
-        sx = 0.0
-        sy = 0.0
-        dsx = 0.0
-        dsy = 0.0
-        bmax = 0.0
-        bs, dbs = _sat_poles(a, m, v, inv)
-        for k in range(AMB_NPOLE):
-            b = bs[k]
-            db = dbs[k]
-            s += b
-            ds += a[k] * db
-            f = b * b
-            sx += f * p[AMB_POLE_COS + k]
-            sy += f * p[AMB_POLE_SIN + k]
-            g = b * a[k] * db  # -(1/2) d(B_p^2)/dV
-            dsx += g * p[AMB_POLE_COS + k]
-            dsy += g * p[AMB_POLE_SIN + k]
-            bmax = max(bmax, abs(b))
+        if it > 0:
+            s, ds, sx, sy, dsx, dsy, bmax = _network_pass(p, a, m, v, inv)
         if inv == 0.0 or it == AMB_NEWTON_STEPS:
             break
         # bracketed Newton step on sum_p B_p(V), decreasing in V
@@ -281,6 +298,28 @@ def amb_force(p, dx, dy, ic_x, ic_y, i_b):
         Largest pole flux density magnitude (T), for saturation counting.
     """
     return _force(p, dx, dy, ic_x, ic_y, i_b, AMB_EXTRAPOLATE_STEP)
+
+
+@njit(cache=True, inline="always")
+def amb_force_pair(p, dx0, dy0, icx0, icy0, ib0, dx1, dy1, icx1, icy1, ib1):
+    """:func:`amb_force` of two bearings with the same parameters ``p``, the same bits, in half the time.
+
+    One network's pass is a chain of dependent slow instructions (divisions, two square roots, a
+    division, the sums, the Newton step): taken one after the other, the two bearings wait out two
+    such chains; here their first passes are written side by side, so the processor runs them
+    together. Returns ``(fx, fy, bmax)`` of the first bearing, then of the second.
+    """
+    inv = p[AMB_INV_BSAT_PER_T]
+    a0, m0 = _poles(p, dx0, dy0, icx0, icy0, ib0)
+    a1, m1 = _poles(p, dx1, dy1, icx1, icy1, ib1)
+    v0, lo0, hi0, tol0, tx0 = _network_start(a0, m0, AMB_EXTRAPOLATE_STEP)
+    v1, lo1, hi1, tol1, tx1 = _network_start(a1, m1, AMB_EXTRAPOLATE_STEP)
+    s0, ds0, sx0, sy0, dsx0, dsy0, bm0 = _network_pass(p, a0, m0, v0, inv)
+    s1, ds1, sx1, sy1, dsx1, dsy1, bm1 = _network_pass(p, a1, m1, v1, inv)
+    _, sx0, sy0, bm0 = _network_finish(p, a0, m0, inv, v0, lo0, hi0, tol0, tx0, s0, ds0, sx0, sy0, dsx0, dsy0, bm0)
+    _, sx1, sy1, bm1 = _network_finish(p, a1, m1, inv, v1, lo1, hi1, tol1, tx1, s1, ds1, sx1, sy1, dsx1, dsy1, bm1)
+    c = p[AMB_FORCE_DERATING] * p[AMB_POLE_AREA_M2] / (2.0 * 4e-7 * np.pi)
+    return c * sx0, c * sy0, bm0, c * sx1, c * sy1, bm1
 
 
 @njit(cache=True)

@@ -70,7 +70,7 @@ import firmware_model
 from firmware_model.kernel import fw_step
 from firmware_model.reference_float import float_step
 from twin.jitcache import invalidate_if_changed
-from twin.magnetics.network import amb_force
+from twin.magnetics.network import amb_force_pair
 from twin.sim import model as mdl
 from twin.sim.contact import contact_candidates, contact_forces
 from twin.sim.extctrl import EXT_STOP, EXT_TRIP, call_controller
@@ -125,12 +125,12 @@ def _fw_step_call(regs, state, counters, adc, duty):
     fw_step(regs, state, counters, adc, duty)
 
 
-# Compiled as calls too: the AMB network (two calls a tick; inlined, its 20 nested helpers were a fifth of the
+# Compiled as calls too: the AMB network of both bearings (inlined, its 20 nested helpers were a fifth of the
 # tick loop's compile) and the rarely taken bias slew start and tripped-bridge coil. The same operations in the
 # same order: the same results to the bit.
 @njit(cache=True, nogil=True, **_NO_REFCOUNT)
-def _amb_force_call(p, dx, dy, ic_x, ic_y, i_b):
-    return amb_force(p, dx, dy, ic_x, ic_y, i_b)
+def _amb_force_pair_call(p, dx0, dy0, icx0, icy0, ib0, dx1, dy1, icx1, icy1, ib1):
+    return amb_force_pair(p, dx0, dy0, icx0, icy0, ib0, dx1, dy1, icx1, icy1, ib1)
 
 
 @njit(cache=True, nogil=True, **_NO_REFCOUNT)
@@ -406,12 +406,18 @@ def run_ticks(m, d, nticks, log_on, out):
             czr, czi = m.cell_czT_re[c], m.cell_czT_im[c]
             hcon = m.cell_hcon[c]
             _outputs(czr, czi, zr, zi, y)
+        dx0 = y[mdl.Y_AMB] + 0.5 * dt * y[mdl.Y_AMB_V]
+        dy0 = y[mdl.Y_AMB + 1] + 0.5 * dt * y[mdl.Y_AMB_V + 1]
+        dx1 = y[mdl.Y_AMB + 2] + 0.5 * dt * y[mdl.Y_AMB_V + 2]
+        dy1 = y[mdl.Y_AMB + 3] + 0.5 * dt * y[mdl.Y_AMB_V + 3]
+        fx0, fy0, bmax0, fx1, fy1, bmax1 = _amb_force_pair_call(amb_p, dx0, dy0, means[0], means[1], bias[0, 0],
+                                                                dx1, dy1, means[2], means[3], bias[1, 0])
+        u[mdl.U_AMB] = fx0 + k_ref[0] * dx0
+        u[mdl.U_AMB + 1] = fy0 + k_ref[0] * dy0
+        u[mdl.U_AMB + 2] = fx1 + k_ref[1] * dx1
+        u[mdl.U_AMB + 3] = fy1 + k_ref[1] * dy1
         for b in range(2):
-            dx = y[mdl.Y_AMB + 2 * b] + 0.5 * dt * y[mdl.Y_AMB_V + 2 * b]
-            dy = y[mdl.Y_AMB + 2 * b + 1] + 0.5 * dt * y[mdl.Y_AMB_V + 2 * b + 1]
-            fx, fy, bmax = _amb_force_call(amb_p, dx, dy, means[2 * b], means[2 * b + 1], bias[b, 0])
-            u[mdl.U_AMB + 2 * b] = fx + k_ref[b] * dx
-            u[mdl.U_AMB + 2 * b + 1] = fy + k_ref[b] * dy
+            bmax = bmax0 if b == 0 else bmax1
             if bmax > stats[S_B + b]:
                 stats[S_B + b] = bmax
             if bmax > m.bsat_count_t:

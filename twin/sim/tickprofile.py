@@ -30,7 +30,7 @@ STEPS = (
     ("        if ctrl_off:\n            # tripped: the controller is held", "firmware"),
     ("        # --- 3. amplifier and coils", "PWM amplifier and coils"),
     ("        # --- 4. forces at the midpoint", "speed profile, speed cell"),
-    ("        for b in range(2):\n            dx = y[mdl.Y_AMB + 2 * b]", "AMB network (2 bearings)"),
+    ("        dx0 = y[mdl.Y_AMB] + 0.5 * dt", "AMB network (2 bearings)"),
     ("        c_phi = math.cos(phi_mid)", "unbalance (sine, cosine)"),
     ("        # --- log the state at t_k", "log rows"),
     ("        # --- statistics on t_k", "statistics"),
