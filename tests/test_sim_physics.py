@@ -123,6 +123,28 @@ def test_noise_generator_is_standard_normal():
     assert np.std(x) == pytest.approx(1.0, abs=0.01)
 
 
+def test_four_noise_pairs_are_four_polar_draws_to_the_bit():
+    """parts.gauss_pairs (the kernel's draw) gives the bits of four parts.gauss_pair calls in turn."""
+    from numba import njit
+
+    @njit
+    def both(n):
+        rng_a = np.array([987], np.uint64)
+        rng_b = np.array([987], np.uint64)
+        four = np.empty(8)
+        a = np.empty((n, 8))
+        b = np.empty((n, 8))
+        for k in range(n):
+            parts.gauss_pairs(rng_a, four)
+            a[k] = four
+            for j in range(4):
+                b[k, 2 * j], b[k, 2 * j + 1] = parts.gauss_pair(rng_b)
+        return a, b, rng_a[0] == rng_b[0]
+
+    a, b, same_state = both(20_000)
+    assert np.array_equal(a, b) and same_state
+
+
 def test_centred_pulse_decays_equal_the_six_exponentials(smoke):
     """The kernel's two-exponential shortcut for a pulse centred in the PWM window."""
     scn, rig, m = smoke

@@ -81,7 +81,7 @@ from twin.sim.state import (DEFL_ROWS, ENV_COLS, E_CONTACT, E_CURRENT_LIMIT, E_F
                             _event, _load_set, _outputs, _write_test_signals)
 from firmware_model.regmap import R_ANGLE
 from twin.sim.parts import (bias_slew_start, bias_slew_step, centred_decays, centred_decays_of, encoder_word,
-                            gauss_pair, harmonics, profile_at, pwm_coil, runout, sensor_step, trip_coil)
+                            gauss_pairs, harmonics, profile_at, pwm_coil, runout, sensor_step, trip_coil)
 
 # The tick loop compiled without reference counting: arrays that numba's inliner
 # hands to helpers otherwise get an atomic incref/decref pair per use, ~20 % of a
@@ -192,7 +192,7 @@ def run_ticks(m, d, nticks, log_on, out):
     coil_i, cur_filt, sen_s, sen_in, pos_next = d.coil_i, d.cur_filt, d.sen_s, d.sen_in, d.pos_next
     fw_state, fw_counters, fw_fstate = d.fw_state, d.fw_counters, d.fw_fstate
     adc, duty, duty_f, means = d.adc, d.duty, d.duty_f, d.cycle
-    rng, flags, stats, counts = d.rng, d.flags, d.stats, d.counts
+    rng, gauss, flags, stats, counts = d.rng, d.gauss, d.flags, d.stats, d.counts
     sync_acc, sync_n, env_acc, harm, runout_m = d.sync_acc, d.sync_n, d.env_acc, d.harm, d.runout_m
     race_omega, con_scratch = d.race_omega, d.con_scratch
     bias, trip = d.bias, d.trip
@@ -290,13 +290,14 @@ def run_ticks(m, d, nticks, log_on, out):
             met[jm, 9] = i_bu
             met[jm, 10] = i_bl
         # --- 1. sense: ADC codes of position and current
+        if noise_on:
+            gauss_pairs(rng, gauss)
         for ch in range(4):
             v = pos_next[ch]
             ic = cur_filt[ch]
             if noise_on:
-                g1, g2 = gauss_pair(rng)
-                v += pos_noise * g1
-                ic += cur_noise * g2
+                v += pos_noise * gauss[2 * ch]
+                ic += cur_noise * gauss[2 * ch + 1]
             code = int(round(v / pos_lsb))
             code = min(max(code, -32768), 32767)
             adc[ch] = 0 if ch == lost else code

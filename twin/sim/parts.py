@@ -13,6 +13,7 @@ import math
 import numpy as np
 from numba import njit
 
+from twin.magnetics.simd import div4, sqrt4
 from twin.sim.modalvec import project
 
 
@@ -41,6 +42,38 @@ def gauss_pair(rng):
         if 0.0 < s < 1.0:
             f = math.sqrt(-2.0 * math.log(s) / s)
             return a * f, b * f
+
+
+@njit(cache=True, inline="always")
+def _polar_point(rng):
+    """A point uniform in the unit disc and its ``s = a^2 + b^2`` (:func:`gauss_pair`'s rejection step)."""
+    while True:
+        a = 2.0 * _uniform(rng) - 1.0
+        b = 2.0 * _uniform(rng) - 1.0
+        s = a * a + b * b
+        if 0.0 < s < 1.0:
+            return a, b, s
+
+
+@njit(cache=True, inline="always")
+def gauss_pairs(rng, out):
+    """Four :func:`gauss_pair` draws into ``out`` (8,), pair ``k`` in ``out[2k], out[2k+1]``: the same
+    uniforms in the same order and the same bits; the square roots and divisions of the four pairs
+    four lanes wide (:mod:`twin.magnetics.simd`)."""
+    a0, b0, s0 = _polar_point(rng)
+    a1, b1, s1 = _polar_point(rng)
+    a2, b2, s2 = _polar_point(rng)
+    a3, b3, s3 = _polar_point(rng)
+    q = div4(-2.0 * math.log(s0), -2.0 * math.log(s1), -2.0 * math.log(s2), -2.0 * math.log(s3), s0, s1, s2, s3)
+    f = sqrt4(q[0], q[1], q[2], q[3])
+    out[0] = a0 * f[0]
+    out[1] = b0 * f[0]
+    out[2] = a1 * f[1]
+    out[3] = b1 * f[1]
+    out[4] = a2 * f[2]
+    out[5] = b2 * f[2]
+    out[6] = a3 * f[3]
+    out[7] = b3 * f[3]
 
 
 @njit(cache=True, inline="always")

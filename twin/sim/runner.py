@@ -48,7 +48,7 @@ def make_data(m: mdl.SimModel, seed: int) -> state.SimData:
         fw_fstate=np.zeros(make_state().shape[0]),
         adc=np.zeros(8, np.int64), u=np.zeros(mdl.NIN), cycle=np.zeros(12), race_omega=np.zeros(3),
         con_scratch=np.zeros((3, 8)), x_scratch=np.zeros(2 * m.n_xi), harm=np.zeros((2, mdl.N_HARMONICS)),
-        runout_m=np.zeros(4),
+        runout_m=np.zeros(4), gauss=np.zeros(8),
         bias=np.array([[ib, ib, ib, 0.0, 1.0, 0.0] for ib in m.set_bias_a[0]]),
         trip=np.zeros(1, np.int64), ext_ctrl=np.zeros(3, np.int64))
     parts.harmonics(1.0, 0.0, d.harm)

@@ -86,6 +86,7 @@ class SimData(NamedTuple):
     x_scratch: np.ndarray     # (2 n_xi,) scratch for basis changes and shapes
     harm: np.ndarray          # (2, N_HARMONICS): real and imaginary parts of e^{j h phi} of this tick
     runout_m: np.ndarray      # (4,) the target runout each sensor channel reads this tick (m)
+    gauss: np.ndarray         # (8,) this tick's standard normals of the ADC noise (parts.gauss_pairs)
     bias: np.ndarray          # (2, 6) per bearing (upper, lower): bias in force (A) and its transition: from, to (A),
                               # start tick, tau_B (s), I_ss (A)
     trip: np.ndarray          # (1,) int64 1 while the amplifiers are tripped (controller_off)
