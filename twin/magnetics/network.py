@@ -237,12 +237,20 @@ def _network_pass(p, a, m, v, inv):
     return s, ds, sx, sy, dsx, dsy, bmax
 
 
+# The passes after the first are rare (normal operation takes one pass and extrapolates): compiled once as
+# a call, not inlined into every function that solves the network (inlined, amb_force_pair compiled in 7.9 s
+# CPU instead of 2.5 s); the same operations, the same bits.
+@njit(cache=True, nogil=True)
+def _network_pass_call(p, a, m, v, inv):
+    return _network_pass(p, a, m, v, inv)
+
+
 @njit(cache=True, inline="always")
 def _network_finish(p, a, m, inv, v, lo, hi, tol, tol_x, s, ds, sx, sy, dsx, dsy, bmax):
     """:func:`_network` after its first pass (the pass's results given): the Newton steps that follow."""
     for it in range(AMB_NEWTON_STEPS + 1):
         if it > 0:
-            s, ds, sx, sy, dsx, dsy, bmax = _network_pass(p, a, m, v, inv)
+            s, ds, sx, sy, dsx, dsy, bmax = _network_pass_call(p, a, m, v, inv)
         if inv == 0.0 or it == AMB_NEWTON_STEPS:
             break
         # bracketed Newton step on sum_p B_p(V), decreasing in V
