@@ -71,6 +71,7 @@ from firmware_model.kernel import fw_step
 from firmware_model.reference_float import float_step
 from twin.jitcache import invalidate_if_changed
 from twin.magnetics.network import amb_force_pair
+from twin.magnetics.simd import sqrt4
 from twin.sim import model as mdl
 from twin.sim.contact import contact_candidates, contact_forces
 from twin.sim.extctrl import EXT_STOP, EXT_TRIP, call_controller
@@ -80,8 +81,9 @@ from twin.sim.state import (DEFL_ROWS, ENV_COLS, E_CONTACT, E_CURRENT_LIMIT, E_F
                             LF_RIPPLE, LF_U, METER_EVERY, S_B, S_DEFL, S_IC, S_U, _add_input, _change_cell,
                             _event, _load_set, _outputs, _write_test_signals)
 from firmware_model.regmap import R_ANGLE
-from twin.sim.parts import (bias_slew_start, bias_slew_step, centred_decays, centred_decays_of, encoder_word,
-                            gauss_pairs, harmonics, profile_at, pwm_coil, runout, sensor_step, trip_coil)
+from twin.sim.parts import (adc_codes, bias_slew_start, bias_slew_step, centred_decays, centred_decays_of,
+                            encoder_word, gauss_pairs, harmonics, profile_at, pwm_coil, runout, sensor_step,
+                            trip_coil)
 
 # The tick loop compiled without reference counting: arrays that numba's inliner
 # hands to helpers otherwise get an atomic incref/decref pair per use, ~20 % of a
@@ -292,17 +294,7 @@ def run_ticks(m, d, nticks, log_on, out):
         # --- 1. sense: ADC codes of position and current
         if noise_on:
             gauss_pairs(rng, gauss)
-        for ch in range(4):
-            v = pos_next[ch]
-            ic = cur_filt[ch]
-            if noise_on:
-                v += pos_noise * gauss[2 * ch]
-                ic += cur_noise * gauss[2 * ch + 1]
-            code = int(round(v / pos_lsb))
-            code = min(max(code, -32768), 32767)
-            adc[ch] = 0 if ch == lost else code
-            code = int(round(ic / cur_lsb))
-            adc[4 + ch] = min(max(code, -32768), 32767)
+        adc_codes(pos_next, cur_filt, gauss, noise_on, pos_noise, cur_noise, pos_lsb, cur_lsb, lost, adc)
         # --- 2. firmware (bit-exact fixed point, or the float reference for comparison), with
         # the excitation written into its test-signal registers
         if exc_on:
@@ -449,9 +441,12 @@ def run_ticks(m, d, nticks, log_on, out):
             log_speed[kk, 1] = i_bu
             log_speed[kk, 2] = i_bl
         # --- statistics on t_k
+        # the five radii, four square roots in one instruction (the same bits)
+        r4 = sqrt4(y[DEFL_ROWS[0]] ** 2 + y[DEFL_ROWS[0] + 1] ** 2, y[DEFL_ROWS[1]] ** 2 + y[DEFL_ROWS[1] + 1] ** 2,
+                   y[DEFL_ROWS[2]] ** 2 + y[DEFL_ROWS[2] + 1] ** 2, y[DEFL_ROWS[3]] ** 2 + y[DEFL_ROWS[3] + 1] ** 2)
+        r_last = math.sqrt(y[DEFL_ROWS[4]] ** 2 + y[DEFL_ROWS[4] + 1] ** 2)
         for loc in range(5):
-            a0 = DEFL_ROWS[loc]
-            rr = math.sqrt(y[a0] ** 2 + y[a0 + 1] ** 2)
+            rr = r4[loc] if loc < 4 else r_last
             if not rr < abort_m:  # also catches NaN
                 counts[K_ABORT] = tick + 1
             if rr > stats[S_DEFL + loc]:

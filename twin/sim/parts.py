@@ -77,6 +77,36 @@ def gauss_pairs(rng, out):
 
 
 @njit(cache=True, inline="always")
+def _adc_code(q):
+    """An ADC code from a value in LSBs: rounded, saturated to int16."""
+    return min(max(int(round(q)), -32768), 32767)
+
+
+@njit(cache=True, inline="always")
+def adc_codes(pos_m, cur_a, gauss, noise_on, pos_noise_m, cur_noise_a, pos_lsb_m, cur_lsb_a, lost, adc):
+    """The 8 ADC codes of a tick: positions ``pos_m`` (4,) and anti-aliased currents ``cur_a`` (4,) plus
+    white noise (``sigma g`` with ``g`` the standard normals ``gauss`` (8,) of :func:`gauss_pairs`, pair
+    ``ch`` for channel ``ch``), in LSBs, rounded to the nearest code and saturated to int16; a lost
+    sensor channel ``lost`` reads 0. The 8 divisions by the LSB four lanes wide (the same quotients)."""
+    v0, v1, v2, v3 = pos_m[0], pos_m[1], pos_m[2], pos_m[3]
+    i0, i1, i2, i3 = cur_a[0], cur_a[1], cur_a[2], cur_a[3]
+    if noise_on:
+        v0 += pos_noise_m * gauss[0]
+        v1 += pos_noise_m * gauss[2]
+        v2 += pos_noise_m * gauss[4]
+        v3 += pos_noise_m * gauss[6]
+        i0 += cur_noise_a * gauss[1]
+        i1 += cur_noise_a * gauss[3]
+        i2 += cur_noise_a * gauss[5]
+        i3 += cur_noise_a * gauss[7]
+    qv = div4(v0, v1, v2, v3, pos_lsb_m, pos_lsb_m, pos_lsb_m, pos_lsb_m)
+    qi = div4(i0, i1, i2, i3, cur_lsb_a, cur_lsb_a, cur_lsb_a, cur_lsb_a)
+    for ch in range(4):
+        adc[ch] = 0 if ch == lost else _adc_code(qv[ch])
+        adc[4 + ch] = _adc_code(qi[ch])
+
+
+@njit(cache=True, inline="always")
 def profile_at(seg_tick0, seg_omega0, seg_alpha, seg_phi0, dt, tick, t_s):
     """Spin speed (rad/s), acceleration (rad/s^2) and angle (rad) of the profile at ``t_s``.
 
