@@ -64,7 +64,7 @@ def test_looked_up_pulse_exponentials_give_the_computed_run_to_the_bit(smoke):
 
 
 def test_the_warm_up_compiles_what_a_run_calls(smoke):
-    """twin.sim.warmup compiles _fw_step_call for the argument types run_ticks passes, and the rotor-loss
+    """twin.sim.warmup compiles the tick loop's callees for the argument types run_ticks passes, and the rotor-loss
     meter's kernels for the types a run hands them (the run adds no specialisation); with the cache warm
     it starts nothing."""
     from numba import typeof
@@ -72,13 +72,21 @@ def test_the_warm_up_compiles_what_a_run_calls(smoke):
     from twin.thermal import rotorloss
     scn, rig, m = smoke
     d = make_data(m, 1)
-    assert warmup.fw_step_signature() == tuple(typeof(a) for a in (d.fw_regs, d.fw_state, d.fw_counters, d.adc,
-                                                                    d.duty))
     warmup.meter_warmup(rig.source)
     kernels = (rotorloss.rotor_loss_samples, rotorloss._windows)
     assert [len(k.signatures) for k in kernels] == [1, 1]
     simulate(scn, rig=rig, model=m, progress=False, max_ticks=400)
     assert [len(k.signatures) for k in kernels] == [1, 1]
+    # the second process compiles the tick loop's callees for the types of what the loop passes them
+    passed = {"_fw_step_call": (d.fw_regs, d.fw_state, d.fw_counters, d.adc, d.duty),
+              "_amb_force_pair_call": (m.amb_p,) + (0.0,) * 10,
+              "_contact_forces_call": (m.cell_czT_re[0], m.cell_czT_im[0], m.cell_hcon[0], d.y, d.zr, d.zi, d.u,
+                                       d.con_scratch, d.race_omega, m.con_gap_m, m.con_radius_m,
+                                       m.con_race_inertia, m.con_k, m.con_c, m.con_mu, 0.0, m.dt_s),
+              "_float_step_call": (d.fw_fregs, d.fw_fstate, d.adc, d.duty_f)}
+    assert [name for name, _ in warmup.callee_signatures()] == list(passed)
+    for name, sig in warmup.callee_signatures():
+        assert sig == tuple(typeof(a) for a in passed[name]), name
     warm = warmup.start(rig.source)
     started = warm.started
     warm.close()  # a process started by mistake is not left behind

@@ -326,8 +326,16 @@ def amb_force_pair(p, dx0, dy0, icx0, icy0, ib0, dx1, dy1, icx1, icy1, ib1):
     s1, ds1, sx1, sy1, dsx1, dsy1, bm1 = _network_pass(p, a1, m1, v1, inv)
     _, sx0, sy0, bm0 = _network_finish(p, a0, m0, inv, v0, lo0, hi0, tol0, tx0, s0, ds0, sx0, sy0, dsx0, dsy0, bm0)
     _, sx1, sy1, bm1 = _network_finish(p, a1, m1, inv, v1, lo1, hi1, tol1, tx1, s1, ds1, sx1, sy1, dsx1, dsy1, bm1)
-    c = p[AMB_FORCE_DERATING] * p[AMB_POLE_AREA_M2] / (2.0 * 4e-7 * np.pi)
-    return c * sx0, c * sy0, bm0, c * sx1, c * sy1, bm1
+    fx0, fy0, bm0 = _force_of(p, sx0, sy0, bm0)
+    fx1, fy1, bm1 = _force_of(p, sx1, sy1, bm1)
+    return fx0, fy0, bm0, fx1, fy1, bm1
+
+
+# The converged solve (Newton to 1e-12) of the functions the model build and the design call, compiled once
+# as a call rather than inlined into each (their cold compile was 2-3 s of CPU apiece); the same bits.
+@njit(cache=True, nogil=True)
+def _network_converged(p, a, m):
+    return _network(p, a, m, 0.0)
 
 
 @njit(cache=True)
@@ -336,15 +344,23 @@ def amb_force_converged(p, dx, dy, ic_x, ic_y, i_b):
 
     For the linearisation and the maximum forces, which take differences of forces.
     """
-    return _force(p, dx, dy, ic_x, ic_y, i_b, 0.0)
+    a, m = _poles(p, dx, dy, ic_x, ic_y, i_b)
+    _, sx, sy, bmax = _network_converged(p, a, m)
+    return _force_of(p, sx, sy, bmax)
+
+
+@njit(cache=True, inline="always")
+def _force_of(p, sx, sy, bmax):
+    """The force (N) from the network's sums: ``eps_F A / (2 mu0) (sx, sy)``, and ``bmax``."""
+    c = p[AMB_FORCE_DERATING] * p[AMB_POLE_AREA_M2] / (2.0 * 4e-7 * np.pi)
+    return c * sx, c * sy, bmax
 
 
 @njit(cache=True, inline="always")
 def _force(p, dx, dy, ic_x, ic_y, i_b, extrapolate):
     a, m = _poles(p, dx, dy, ic_x, ic_y, i_b)
     _, sx, sy, bmax = _network(p, a, m, extrapolate)
-    c = p[AMB_FORCE_DERATING] * p[AMB_POLE_AREA_M2] / (2.0 * 4e-7 * np.pi)
-    return c * sx, c * sy, bmax
+    return _force_of(p, sx, sy, bmax)
 
 
 @njit(cache=True)
@@ -371,7 +387,7 @@ def amb_pole_flux_density(p, dx, dy, ic_x, ic_y, i_b, out):
         Residual of the flux conservation ``sum_p B_p`` (T), for checks.
     """
     a, m = _poles(p, dx, dy, ic_x, ic_y, i_b)
-    v = _network(p, a, m, 0.0)[0]
+    v = _network_converged(p, a, m)[0]
     s = 0.0
     bs, _ = _sat_poles(a, m, v, p[AMB_INV_BSAT_PER_T])
     for k in range(AMB_NPOLE):
@@ -404,7 +420,7 @@ def amb_flux_linkage(p, dx, dy, ic_x, ic_y, i_b):
         Flux linkage of the x and y control channel (V s).
     """
     a, m = _poles(p, dx, dy, ic_x, ic_y, i_b)
-    v = _network(p, a, m, 0.0)[0]
+    v = _network_converged(p, a, m)[0]
     px = 0.0
     py = 0.0
     bs, _ = _sat_poles(a, m, v, p[AMB_INV_BSAT_PER_T])

@@ -1,14 +1,16 @@
-"""Compile the firmware step on a second core while a first run builds its model and compiles the tick loop.
+"""Compile the tick loop's callees on a second core while a first run builds its model and compiles the loop.
 
 A first run after an install (or after an edit of the firmware or the kernel) compiles the tick loop
 (:func:`twin.sim.kernel.run_ticks`) into numba's on-disk cache: 35-50 s of CPU on the 2-core development
-machine, of which the bit-exact firmware step it calls (:func:`firmware_model.kernel.fw_step`, compiled
-on its own as ``twin.sim.kernel._fw_step_call``) is about half. :func:`start` begins that half in a
-second process (``python -m twin.sim.warmup RIG``) before the run builds its model, then the AMB
-rotor-loss meter's kernels (:mod:`twin.thermal.rotorloss`, needed after the first block); the run, on
-reaching either, waits for the cache entry under :mod:`twin.jitcache`'s inter-process lock and loads
-it instead of compiling it again. With a warm cache, one core, or ``AMB_TWIN_WARMUP=0`` in
-the environment, nothing is started.
+machine, of which the functions it calls are more than half: the bit-exact firmware step
+(:func:`firmware_model.kernel.fw_step`, compiled on its own as ``twin.sim.kernel._fw_step_call``), the AMB
+network of both bearings, the contact forces and the float reference controller. :func:`start` begins
+those in a second process (``python -m twin.sim.warmup RIG``) before the run builds its model, in the
+order that keeps ahead of the run (the loop reaches the firmware first), then the AMB rotor-loss meter's
+kernels (:mod:`twin.thermal.rotorloss`, needed after the first block). The run, on reaching one of them,
+waits for its cache entry under :mod:`twin.jitcache`'s inter-process lock and loads it instead of
+compiling it again; one the second process has not begun yet it compiles itself (the other then loads
+it). With a warm cache, one core, or ``AMB_TWIN_WARMUP=0`` in the environment, nothing is started.
 """
 from __future__ import annotations
 
@@ -32,6 +34,19 @@ def fw_step_signature() -> tuple:
     """The numba signature of ``_fw_step_call`` in the tick loop."""
     from numba import typeof
     return tuple(typeof(a) for a in fw_step_arguments())
+
+
+def callee_signatures() -> list[tuple[str, tuple]]:
+    """``(name, numba signature)`` of the tick loop's compiled callees in ``twin.sim.kernel``, in the
+    order the second process compiles them (the types :func:`twin.sim.kernel.run_ticks` passes)."""
+    from numba import types
+    a1 = types.Array(types.float64, 1, "C")
+    a2 = types.Array(types.float64, 2, "C")
+    f = types.float64
+    return [("_fw_step_call", fw_step_signature()),
+            ("_amb_force_pair_call", (a1,) + (f,) * 10),
+            ("_contact_forces_call", (a2, a2, a2, a1, a1, a1, a1, a2, a1, a1, a1, a1) + (f,) * 5),
+            ("_float_step_call", (a1, a1, types.Array(types.int64, 1, "C"), a1))]
 
 
 def _cold() -> bool:
@@ -67,8 +82,8 @@ class Warmup:
 
 
 def start(rig_path) -> Warmup:
-    """Start the compile of the firmware step and of ``rig_path``'s rotor-loss meter in a second process
-    if the cache is cold and a second core exists."""
+    """Start the compile of the tick loop's callees and of ``rig_path``'s rotor-loss meter in a second
+    process if the cache is cold and a second core exists."""
     if (os.cpu_count() or 1) < 2 or os.environ.get("AMB_TWIN_WARMUP", "1") == "0" \
             or os.environ.get("NUMBA_DISABLE_JIT", "0") != "0" or not _cold():
         return Warmup()
@@ -93,7 +108,8 @@ def meter_warmup(rig_path) -> None:
 def main(argv=None) -> int:
     from twin.sim import kernel as kn
     argv = sys.argv[1:] if argv is None else argv
-    kn._fw_step_call.compile(fw_step_signature())
+    for name, sig in callee_signatures():
+        getattr(kn, name).compile(sig)
     if argv:
         meter_warmup(argv[0])
     return 0
