@@ -41,22 +41,24 @@ and the bias slews back up.
 All arrays come preallocated; nothing is allocated per tick.
 
 Where the time goes (``python -m twin.sim.tickprofile``: the cycle counter read
-between the steps below; hold_15k at 15,000 rpm, 0.85-1.0 us per tick on an idle
+between the steps below; hold_15k at 15,000 rpm, 0.6-0.7 us per tick on an idle
 core of the 2-core development box, up to twice that while other jobs share the
-host), in shares of a tick: the output projection about 19 % (18 rows x 28
-complex modal states), the AMB network 14 % (two calls of 8 poles, two square
-roots and a division each, four poles per vector instruction), the firmware
-13 %, the noise 11 % (8 normals: the polar method's logarithms), the PWM coils
-10 % (each duty code's two exponentials looked up; three segments with
-divisions), speed profile, runout harmonics and sensor chains 10 %, the modal
-update 8 %, then statistics, the unbalance's sine and cosine and the synchronous
-response 2-3 % each. Each step keeps its operations in the order that gives the
-bits of earlier runs; what would be faster changes the round-off (single
-precision, trigonometric recurrences, a faster normal generator). Two things
-that cost most before are gone: atomic reference counting of arrays read from
-the tuples (40 % of a tick; now locals, compiled without reference counting)
-and three network passes per bearing (now one, the last Newton step
-extrapolated).
+host), in shares of a tick: the AMB network 21 % (both bearings in one call,
+their first passes side by side; two square roots and a division per pole and
+pass, four poles per vector instruction), the firmware 15 %, the PWM coils 12 %
+(each duty code's two exponentials looked up; three segments with divisions),
+speed profile, runout harmonics and sensor chains 10 %, the output projection 8 %
+(18 rows x 28 complex modal states, four rows per vector instruction:
+:mod:`twin.sim.modalvec`), the noise 8 % (8 normals: the polar method's
+logarithms), then the modal update (four states per instruction), statistics,
+the synchronous response and the unbalance's sine and cosine 3 % each. Each step
+keeps its operations in the order that gives the bits of earlier runs; what would
+be faster changes the round-off (single precision, trigonometric recurrences, a
+faster normal generator). Things that cost most before are gone: atomic reference
+counting of arrays read from the tuples (40 % of a tick; now locals, compiled
+without reference counting), three network passes per bearing (now one, the last
+Newton step extrapolated) and the projection's sums kept in memory (a fifth of a
+tick; now in vector registers).
 """
 from __future__ import annotations
 
