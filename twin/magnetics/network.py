@@ -238,8 +238,8 @@ def _network_pass(p, a, m, v, inv):
 
 
 # The passes after the first are rare (normal operation takes one pass and extrapolates): compiled once as
-# a call, not inlined into every function that solves the network (inlined, amb_force_pair compiled in 7.9 s
-# CPU instead of 2.5 s); the same operations, the same bits.
+# a call, not inlined into every function that solves the network (inlined, amb_force_pair's cold compile
+# took 7.9 s of CPU, as a call 4.8 s); the same operations, the same bits.
 @njit(cache=True, nogil=True)
 def _network_pass_call(p, a, m, v, inv):
     return _network_pass(p, a, m, v, inv)
@@ -310,12 +310,13 @@ def amb_force(p, dx, dy, ic_x, ic_y, i_b):
 
 @njit(cache=True, inline="always")
 def amb_force_pair(p, dx0, dy0, icx0, icy0, ib0, dx1, dy1, icx1, icy1, ib1):
-    """:func:`amb_force` of two bearings with the same parameters ``p``, the same bits, in half the time.
+    """:func:`amb_force` of two bearings with the same parameters ``p``: the same bits, about a tenth faster.
 
     One network's pass is a chain of dependent slow instructions (divisions, two square roots, a
     division, the sums, the Newton step): taken one after the other, the two bearings wait out two
-    such chains; here their first passes are written side by side, so the processor runs them
-    together. Returns ``(fx, fy, bmax)`` of the first bearing, then of the second.
+    such chains; here their first passes are written side by side, so the processor overlaps them
+    (134 ns for both against 151 ns for two :func:`amb_force` calls, in isolation). Returns
+    ``(fx, fy, bmax)`` of the first bearing, then of the second.
     """
     inv = p[AMB_INV_BSAT_PER_T]
     a0, m0 = _poles(p, dx0, dy0, icx0, icy0, ib0)

@@ -2,7 +2,7 @@
 
 Amplifier and coil (PWM segments solved exactly; the freewheel decay of a
 tripped bridge; the bias amplifier's slew), sensor chain with the fractional
-delay, target runout, measurement noise and the speed profile.
+delay, target runout, measurement noise, the ADC's codes and the speed profile.
 Each is a small ``@njit(inline="always")`` function of arrays and scalars that
 :func:`twin.sim.kernel.run_ticks` composes once per 25 us main cycle.
 """
