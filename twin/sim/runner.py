@@ -261,10 +261,10 @@ def simulate(scn: Scenario, *, rig: RigSpec | None = None, log_writer=None, prog
     from twin.sim.onex import OneXMeter, set_names_of
     onex = OneXMeter(m, set_names_of(scn))
     shapes = max(1, int(round(scn.shape_rate_hz * block_ticks * m.dt_s)))
-    # two blocks when a writer consumes them: the kernel (which releases the GIL) fills one while a
-    # worker thread hands the other to the rotor-loss meter and the log writer, in block order
-    outs = [make_block(m, block_ticks, log_on=log_on, shapes_per_block=shapes, meter=True)
-            for _ in range(2 if log_writer is not None else 1)]
+    # two blocks: the kernel (which releases the GIL) fills one while a worker thread hands the other to the
+    # rotor-loss meter, the 1x table and the log writer, in block order (on a second core the meter and the
+    # 1x table then cost the loop nothing: about 0.15 us of its 0.8 us per tick at 15,000 rpm)
+    outs = [make_block(m, block_ticks, log_on=log_on, shapes_per_block=shapes, meter=True) for _ in range(2)]
     # what the writer gets when the scenario does not log at full rate: the block without its tick rows
     writer_views = [out if log_on else out._replace(**{f: getattr(out, f)[:0] for f in (
         "log_adc", "log_f", "log_defl", "log_duty", "log_speed", "log_rloss")}) for out in outs]
@@ -276,7 +276,7 @@ def simulate(scn: Scenario, *, rig: RigSpec | None = None, log_writer=None, prog
         if log_writer is not None:
             log_writer(writer_views[j], first, n, m)
 
-    pool = ThreadPoolExecutor(1, thread_name_prefix="twin-writer") if len(outs) == 2 else None
+    pool = ThreadPoolExecutor(1, thread_name_prefix="twin-writer")
     jobs: list = [None, None]
     env_rows, events = [], []
     t_wall = time.perf_counter()
@@ -298,16 +298,12 @@ def simulate(scn: Scenario, *, rig: RigSpec | None = None, log_writer=None, prog
             stopped = bool(d.counts[state.K_ABORT] or d.counts[state.K_EXT_STOP])
             if stopped:
                 n = int(d.tick[0]) - first  # the block ended early
-            if pool is not None:
-                jobs[j] = pool.submit(consume, j, first, n)
-            else:
-                consume(j, first, n)
+            jobs[j] = pool.submit(consume, j, first, n)
             last_print = _after_block(d, m, stopped, progress, total, t_wall, last_print)
             if last_print is None:
                 break
     finally:
-        if pool is not None:
-            pool.shutdown(wait=True)       # every block handed on before the caller closes its writer
+        pool.shutdown(wait=True)           # every block handed on before the caller closes its writer
     for job in jobs:
         if job is not None:
             job.result()                   # a writer's error surfaces here
