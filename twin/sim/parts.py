@@ -59,21 +59,22 @@ def _polar_point(rng):
 def gauss_pairs(rng, out):
     """Four :func:`gauss_pair` draws into ``out`` (8,), pair ``k`` in ``out[2k], out[2k+1]``: the same
     uniforms in the same order and the same bits; the square roots and divisions of the four pairs
-    four lanes wide (:mod:`twin.magnetics.simd`)."""
-    a0, b0, s0 = _polar_point(rng)
-    a1, b1, s1 = _polar_point(rng)
-    a2, b2, s2 = _polar_point(rng)
-    a3, b3, s3 = _polar_point(rng)
+    four lanes wide (:mod:`twin.magnetics.simd`). ``out`` holds the accepted points until then, and each
+    ``s = a^2 + b^2`` is formed again from them, the same expression (one rejection loop in the compiled
+    code, not four)."""
+    for k in range(4):
+        a, b, _ = _polar_point(rng)
+        out[2 * k] = a
+        out[2 * k + 1] = b
+    s0 = out[0] * out[0] + out[1] * out[1]
+    s1 = out[2] * out[2] + out[3] * out[3]
+    s2 = out[4] * out[4] + out[5] * out[5]
+    s3 = out[6] * out[6] + out[7] * out[7]
     q = div4(-2.0 * math.log(s0), -2.0 * math.log(s1), -2.0 * math.log(s2), -2.0 * math.log(s3), s0, s1, s2, s3)
     f = sqrt4(q[0], q[1], q[2], q[3])
-    out[0] = a0 * f[0]
-    out[1] = b0 * f[0]
-    out[2] = a1 * f[1]
-    out[3] = b1 * f[1]
-    out[4] = a2 * f[2]
-    out[5] = b2 * f[2]
-    out[6] = a3 * f[3]
-    out[7] = b3 * f[3]
+    for k in range(4):
+        out[2 * k] *= f[k]
+        out[2 * k + 1] *= f[k]
 
 
 @njit(cache=True, inline="always")
