@@ -190,8 +190,8 @@ def _cmd_run(args) -> int:
     checks.check_new_outputs(paths.values(), "--out", overwrite=args.overwrite)
     rate = LOG_BYTES_PER_S[scn.log]
     _check_run_length(scn, args.scenario, out_dir, rate)
-    # a cold cache: the firmware step compiles on the second core meanwhile (twin.sim.warmup), started
-    # before the simulator's modules are imported
+    # a cold cache: the tick loop's callees and the rotor-loss meter compile on the second core meanwhile
+    # (twin.sim.warmup), started before the simulator's modules are imported
     from twin.sim import warmup
     warm = warmup.start(scn.rig_path)
     try:

@@ -29,30 +29,26 @@ def _uniform(rng):
 
 
 @njit(cache=True, inline="always")
-def gauss_pair(rng):
-    """Two independent standard normals: Marsaglia's polar method (Marsaglia & Bray 1964).
-
-    A point uniform in the unit disc (accepted with probability pi/4) is scaled
-    by ``sqrt(-2 ln s / s)``: the same pair as Box-Muller without sine and cosine.
-    """
-    while True:
-        a = 2.0 * _uniform(rng) - 1.0
-        b = 2.0 * _uniform(rng) - 1.0
-        s = a * a + b * b
-        if 0.0 < s < 1.0:
-            f = math.sqrt(-2.0 * math.log(s) / s)
-            return a * f, b * f
-
-
-@njit(cache=True, inline="always")
 def _polar_point(rng):
-    """A point uniform in the unit disc and its ``s = a^2 + b^2`` (:func:`gauss_pair`'s rejection step)."""
+    """A point uniform in the unit disc and its ``s = a^2 + b^2``: the polar method's rejection step."""
     while True:
         a = 2.0 * _uniform(rng) - 1.0
         b = 2.0 * _uniform(rng) - 1.0
         s = a * a + b * b
         if 0.0 < s < 1.0:
             return a, b, s
+
+
+@njit(cache=True, inline="always")
+def gauss_pair(rng):
+    """Two independent standard normals: Marsaglia's polar method (Marsaglia & Bray 1964).
+
+    A point uniform in the unit disc (accepted with probability pi/4) is scaled
+    by ``sqrt(-2 ln s / s)``: the same pair as Box-Muller without sine and cosine.
+    """
+    a, b, s = _polar_point(rng)
+    f = math.sqrt(-2.0 * math.log(s) / s)
+    return a * f, b * f
 
 
 @njit(cache=True, inline="always")

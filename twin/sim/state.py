@@ -141,7 +141,8 @@ def _outputs(czT_re, czT_im, zr, zi, y):
     project(czT_re, czT_im, zr, zi, y, 18)  # mdl.Y_CON_V, written as a literal: it sets the vector blocks
 
 
-assert mdl.Y_CON_V == 18, "state._outputs: the literal row count is mdl.Y_CON_V"
+if mdl.Y_CON_V != 18:  # checked at import (an assert would vanish under python -O)
+    raise ImportError("twin.sim.state._outputs: its literal row count 18 is not mdl.Y_CON_V")
 
 
 @njit(cache=True)
